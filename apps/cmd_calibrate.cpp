@@ -1,0 +1,15 @@
+// drapelab calibrate — not implemented yet: registered so that --help lists it, and it fails honestly.
+#include "apps/command.h"
+#include "core/error.h"
+
+namespace drapelab::apps {
+
+void RegisterCalibrate(CLI::App& app, Action& action) {
+  CLI::App* sub = app.add_subcommand("calibrate", "(not implemented yet)");
+  sub->allow_extras();
+  sub->callback([&action] {
+    action = [] () -> int { throw FailureError("'drapelab calibrate' is not implemented yet"); };
+  });
+}
+
+}  // namespace drapelab::apps

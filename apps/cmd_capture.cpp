@@ -1,0 +1,15 @@
+// drapelab capture — not implemented yet: registered so that --help lists it, and it fails honestly.
+#include "apps/command.h"
+#include "core/error.h"
+
+namespace drapelab::apps {
+
+void RegisterCapture(CLI::App& app, Action& action) {
+  CLI::App* sub = app.add_subcommand("capture", "(not implemented yet)");
+  sub->allow_extras();
+  sub->callback([&action] {
+    action = [] () -> int { throw FailureError("'drapelab capture' is not implemented yet"); };
+  });
+}
+
+}  // namespace drapelab::apps

@@ -1,0 +1,15 @@
+// drapelab demo — not implemented yet: registered so that --help lists it, and it fails honestly.
+#include "apps/command.h"
+#include "core/error.h"
+
+namespace drapelab::apps {
+
+void RegisterDemo(CLI::App& app, Action& action) {
+  CLI::App* sub = app.add_subcommand("demo", "(not implemented yet)");
+  sub->allow_extras();
+  sub->callback([&action] {
+    action = [] () -> int { throw FailureError("'drapelab demo' is not implemented yet"); };
+  });
+}
+
+}  // namespace drapelab::apps

@@ -1,0 +1,15 @@
+// drapelab fit — not implemented yet: registered so that --help lists it, and it fails honestly.
+#include "apps/command.h"
+#include "core/error.h"
+
+namespace drapelab::apps {
+
+void RegisterFit(CLI::App& app, Action& action) {
+  CLI::App* sub = app.add_subcommand("fit", "(not implemented yet)");
+  sub->allow_extras();
+  sub->callback([&action] {
+    action = [] () -> int { throw FailureError("'drapelab fit' is not implemented yet"); };
+  });
+}
+
+}  // namespace drapelab::apps

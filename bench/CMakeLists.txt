@@ -1,0 +1,8 @@
+# Google Benchmark programs, one per stage: bench_<stage>. Run them all with scripts/bench.sh.
+file(GLOB DRAPELAB_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
+foreach(src ${DRAPELAB_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  string(REGEX REPLACE "_bench$" "" name ${name})
+  drapelab_add_benchmark(NAME ${name} SOURCES ${src}
+    DEPS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture drapelab::sim drapelab::core)
+endforeach()

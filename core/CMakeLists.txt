@@ -1,0 +1,10 @@
+drapelab_add_library(NAME core
+  SOURCES
+    atomic_file.cpp
+    cloth_mesh.cpp
+    error.cpp
+    grid_spec.cpp
+    material.cpp
+    stereo_calibration.cpp
+    units.cpp
+  PUBLIC_DEPS Eigen3::Eigen)

@@ -1,0 +1,53 @@
+#include "core/atomic_file.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <fstream>
+#include <system_error>
+
+#include "core/error.h"
+
+namespace drapelab {
+
+namespace {
+std::atomic<int> g_temp_counter{0};  // Only makes temporary names unique within a process.
+}
+
+AtomicOutput::AtomicOutput(std::filesystem::path final_path) : final_path_(std::move(final_path)) {
+  DRAPELAB_CHECK_INPUT(!final_path_.empty(), "output path is empty");
+  const auto parent = final_path_.has_parent_path() ? final_path_.parent_path()
+                                                    : std::filesystem::path(".");
+  std::error_code ec;
+  DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(parent, ec),
+                       final_path_.string() << ": output folder '" << parent.string()
+                                            << "' does not exist");
+  temp_path_ = parent / ("." + final_path_.filename().string() + ".tmp-" +
+                         std::to_string(::getpid()) + "-" + std::to_string(g_temp_counter++));
+}
+
+AtomicOutput::~AtomicOutput() {
+  if (!committed_) {
+    std::error_code ec;
+    std::filesystem::remove(temp_path_, ec);
+  }
+}
+
+void AtomicOutput::Commit() {
+  std::error_code ec;
+  std::filesystem::rename(temp_path_, final_path_, ec);
+  DRAPELAB_CHECK_INPUT(!ec, final_path_.string() << ": cannot write output: " << ec.message());
+  committed_ = true;
+}
+
+void RequireReadableFile(const std::filesystem::path& path, const std::string& what) {
+  std::error_code ec;
+  DRAPELAB_CHECK_INPUT(std::filesystem::exists(path, ec),
+                       path.string() << ": " << what << " not found");
+  DRAPELAB_CHECK_INPUT(std::filesystem::is_regular_file(path, ec),
+                       path.string() << ": " << what << " is not a regular file");
+  std::ifstream probe(path, std::ios::binary);
+  DRAPELAB_CHECK_INPUT(probe.good(), path.string() << ": " << what << " cannot be opened for reading");
+}
+
+}  // namespace drapelab

@@ -1,0 +1,40 @@
+#include "testing/test_utils.h"
+
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <sys/wait.h>
+
+namespace drapelab::testing {
+
+std::filesystem::path SourceDir() { return DRAPELAB_SOURCE_DIR; }
+std::filesystem::path Executable() { return DRAPELAB_EXECUTABLE; }
+
+std::filesystem::path TempDir() {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  std::string name = info ? std::string(info->test_suite_name()) + "." + info->name() : "global";
+  for (char& c : name) {
+    if (c == '/') c = '_';
+  }
+  const auto dir = std::filesystem::path(DRAPELAB_BINARY_DIR) / "test_tmp" /
+                   (name + "-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+CommandResult RunDrapelab(const std::string& args) {
+  CommandResult result;
+  const std::string command = "'" + Executable().string() + "' " + args + " 2>&1";
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (!pipe) return result;
+  std::array<char, 4096> buffer{};
+  size_t n = 0;
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  const int status = ::pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+}  // namespace drapelab::testing
