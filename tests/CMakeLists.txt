@@ -1,5 +1,7 @@
-# GoogleTest suite: tests/<module>/<file>_test.cpp mirrors <module>/<file>.h; ctest names
-# "<module>/<name>". Slow tests carry the label "slow".
+# GoogleTest suite. Every tests/<module>/<name>_test.cpp becomes the executable
+# test_<module>_<name>, registered with ctest as "<module>/<name>" (module ∈ core, sim,
+# capture, measure, fit, datasets, apps, e2e). A test file whose name ends in "_slow_test.cpp"
+# gets the ctest label "slow" (skip with `ctest -LE slow`).
 add_library(drapelab_testing STATIC testing/test_utils.cpp)
 target_include_directories(drapelab_testing PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(drapelab_testing PUBLIC drapelab::core GTest::gtest)
@@ -8,8 +10,18 @@ target_compile_definitions(drapelab_testing PUBLIC
   DRAPELAB_BINARY_DIR="${PROJECT_BINARY_DIR}"
   DRAPELAB_EXECUTABLE="$<TARGET_FILE:drapelab>")
 
+set(DRAPELAB_ALL_LIBS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture
+    drapelab::sim drapelab::core)
 foreach(module core sim capture measure fit datasets apps e2e)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
-    add_subdirectory(${module})
-  endif()
+  file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*_test.cpp)
+  foreach(src ${test_sources})
+    get_filename_component(name ${src} NAME_WE)
+    string(REGEX REPLACE "_test$" "" name ${name})
+    set(labels "")
+    if(name MATCHES "_slow$")
+      set(labels slow)
+    endif()
+    drapelab_add_test(MODULE ${module} NAME ${name} SOURCES ${src}
+      DEPS ${DRAPELAB_ALL_LIBS} GTest::gmock nlohmann_json::nlohmann_json LABELS ${labels})
+  endforeach()
 endforeach()
