@@ -1,0 +1,353 @@
+#include "fit/drape_model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <unordered_map>
+
+#include <Eigen/SVD>
+
+#include "core/error.h"
+
+namespace drapelab::fit {
+
+std::string ToString(PinPlacement placement) {
+  switch (placement) {
+    case PinPlacement::kRigidPerPin: return "rigid";
+    case PinPlacement::kMeasuredPerVertex: return "measured";
+    case PinPlacement::kScene: return "scene";
+  }
+  return "unknown";
+}
+
+PinPlacement PinPlacementFromString(const std::string& name) {
+  if (name == "rigid") return PinPlacement::kRigidPerPin;
+  if (name == "measured") return PinPlacement::kMeasuredPerVertex;
+  if (name == "scene") return PinPlacement::kScene;
+  throw InputError("unknown pin placement '" + name + "' (expected rigid, measured or scene)");
+}
+
+bool DrapeModelOptions::IsValid(std::string* error) const {
+  return static_solver.IsValid(error);
+}
+
+namespace {
+
+/// The measured mesh restricted to triangles whose three vertices are valid (so that
+/// interpolating it only uses measured positions).
+ClothMesh ValidTriangleMesh(const ClothMesh& measured) {
+  ClothMesh out = measured;
+  std::vector<int> keep;
+  for (int t = 0; t < measured.num_triangles(); ++t) {
+    bool ok = true;
+    for (int k = 0; k < 3; ++k) ok = ok && measured.valid[measured.triangles(t, k)] != 0;
+    if (ok) keep.push_back(t);
+  }
+  out.triangles.resize(static_cast<Eigen::Index>(keep.size()), 3);
+  for (size_t r = 0; r < keep.size(); ++r) out.triangles.row(r) = measured.triangles.row(keep[r]);
+  return out;
+}
+
+/// Least-squares rigid transform (no scale) taking points a (rows) onto b: b ≈ R a + t
+/// (Umeyama 1991 / Kabsch). Degenerate configurations (one point, collinear points) give a
+/// transform that is exact on the points' span.
+void RigidAlign(const MatrixX3d& a, const MatrixX3d& b, Matrix3d* rotation, Vector3d* translation) {
+  const Vector3d ca = a.colwise().mean().transpose();
+  const Vector3d cb = b.colwise().mean().transpose();
+  Matrix3d cov = Matrix3d::Zero();
+  for (Eigen::Index r = 0; r < a.rows(); ++r)
+    cov += (b.row(r).transpose() - cb) * (a.row(r).transpose() - ca).transpose();
+  Eigen::JacobiSVD<Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Matrix3d d = Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0) d(2, 2) = -1.0;
+  *rotation = svd.matrixU() * d * svd.matrixV().transpose();
+  if (a.rows() < 2) rotation->setIdentity();
+  *translation = cb - *rotation * ca;
+}
+
+}  // namespace
+
+struct DrapeModel::Impl {
+  std::string name;
+  DrapeModelOptions options;
+  sim::DrapeProblem problem;
+  Vector3d scene_gravity = Vector3d::Zero();
+  Vector3d solver_gravity = Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  std::optional<sim::DrapeSolver> solver;
+  MatrixX3d initial_xyz;
+  MatrixX3d last_good_xyz;
+  std::vector<int> measured_vertices;
+  MatrixX3d measured_xyz;
+  std::vector<SurfaceSample> samples;
+  Eigen::VectorXd lumped_mass_kg;
+  std::vector<std::string> warnings;
+  Material last_material;
+  int num_solves = 0;
+};
+
+DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  m.name = experiment.name;
+  m.options = options;
+  std::string error;
+  DRAPELAB_CHECK_INPUT(options.IsValid(&error), experiment.name << ": " << error);
+  const sim::Scene& scene = experiment.scene;
+  const ClothMesh& measured = experiment.measured;
+  measured.Validate(experiment.name + ": measured mesh");
+  const double spacing = scene.cloth.spacing_m;
+
+  // Range pins through sim (one group per pin entry), ij pins resolved here on the finer mesh.
+  sim::Scene range_scene = scene;
+  range_scene.pins.clear();
+  std::vector<sim::PinSpec> ij_pins;
+  for (const sim::PinSpec& pin : scene.pins) (pin.ij.empty() ? range_scene.pins : ij_pins).push_back(pin);
+  m.problem = sim::BuildDrapeProblem(range_scene);
+  m.scene_gravity = scene.gravity_m_s2;
+  const ClothMesh& sim_mesh = m.problem.mesh;
+  const int num_vertices = sim_mesh.num_vertices();
+
+  // Measured surface sampled at every simulation vertex (valid measured triangles only).
+  const ClothMesh measured_valid = ValidTriangleMesh(measured);
+  const SurfaceSampler at_sim_vertices(measured_valid, sim_mesh.uv, 0.25 * spacing);
+  const MatrixX3d measured_at_sim = at_sim_vertices.Evaluate(measured.xyz);
+
+  std::map<int, Vector3d> pins;  // vertex → held position
+  int num_pins_unmeasured = 0;
+  for (size_t g = 0; g < range_scene.pins.size(); ++g) {
+    sim::Scene one = range_scene;
+    one.pins = {range_scene.pins[g]};
+    const sim::DrapeProblem group = sim::BuildDrapeProblem(one);
+    const int n = static_cast<int>(group.pinned_vertices.size());
+    std::vector<int> located;
+    for (int r = 0; r < n; ++r)
+      if (at_sim_vertices.IsInside(group.pinned_vertices[r])) located.push_back(r);
+    if (options.pin_placement == PinPlacement::kScene || located.empty()) {
+      if (options.pin_placement != PinPlacement::kScene) num_pins_unmeasured += n;
+      for (int r = 0; r < n; ++r) pins[group.pinned_vertices[r]] = group.pinned_xyz_m.row(r).transpose();
+      continue;
+    }
+    if (options.pin_placement == PinPlacement::kRigidPerPin) {
+      MatrixX3d a(located.size(), 3), b(located.size(), 3);
+      for (size_t k = 0; k < located.size(); ++k) {
+        a.row(k) = group.pinned_xyz_m.row(located[k]);
+        b.row(k) = measured_at_sim.row(group.pinned_vertices[located[k]]);
+      }
+      Matrix3d rotation;
+      Vector3d translation;
+      RigidAlign(a, b, &rotation, &translation);
+      for (int r = 0; r < n; ++r)
+        pins[group.pinned_vertices[r]] = rotation * group.pinned_xyz_m.row(r).transpose() + translation;
+    } else {
+      for (int r = 0; r < n; ++r) {
+        const int v = group.pinned_vertices[r];
+        if (at_sim_vertices.IsInside(v)) {
+          pins[v] = measured_at_sim.row(v).transpose();
+        } else {
+          pins[v] = group.pinned_xyz_m.row(r).transpose();
+          ++num_pins_unmeasured;
+        }
+      }
+    }
+  }
+  if (num_pins_unmeasured > 0) {
+    std::ostringstream s;
+    s << experiment.name << ": " << num_pins_unmeasured
+      << " pinned vertices are not covered by the measurement and are held where the scene puts them";
+    m.warnings.push_back(s.str());
+  }
+  if (!ij_pins.empty()) {
+    std::unordered_map<long long, int> by_ij;
+    for (int v = 0; v < measured.num_vertices(); ++v)
+      if (measured.ij(v, 0) >= 0) by_ij[measured.ij(v, 0) * 1000003LL + measured.ij(v, 1)] = v;
+    for (const sim::PinSpec& pin : ij_pins) {
+      for (const auto& ij : pin.ij) {
+        auto it = by_ij.find(ij[0] * 1000003LL + ij[1]);
+        DRAPELAB_CHECK_INPUT(it != by_ij.end(), experiment.name << ": pins.ij [" << ij[0] << ", "
+                                                   << ij[1] << "] is not a vertex of the measured mesh");
+        const int mv = it->second;
+        DRAPELAB_CHECK_INPUT(measured.valid[mv] != 0, experiment.name << ": pins.ij [" << ij[0] << ", "
+                                                         << ij[1] << "] was not measured (valid = 0)");
+        int best = -1;
+        double best_dist = std::numeric_limits<double>::infinity();
+        for (int v = 0; v < num_vertices; ++v) {
+          const double d = (sim_mesh.uv.row(v) - measured.uv.row(mv)).norm();
+          if (d < best_dist) best_dist = d, best = v;
+        }
+        DRAPELAB_CHECK_INPUT(best_dist <= 0.25 * spacing,
+                             experiment.name << ": pins.ij [" << ij[0] << ", " << ij[1] << "] at uv ("
+                                             << measured.uv(mv, 0) << ", " << measured.uv(mv, 1)
+                                             << ") m has no simulation vertex within a quarter spacing;"
+                                                " choose cloth.spacing_m dividing the grid pitch");
+        pins[best] = measured.xyz.row(mv).transpose();
+      }
+    }
+  }
+  m.problem.pinned_vertices.clear();
+  m.problem.pinned_xyz_m.resize(static_cast<Eigen::Index>(pins.size()), 3);
+  int row = 0;
+  for (const auto& [v, x] : pins) {
+    m.problem.pinned_vertices.push_back(v);
+    m.problem.pinned_xyz_m.row(row++) = x.transpose();
+  }
+
+  // Initial state: the measured surface where it covers the cloth, elsewhere the rest placement
+  // moved by the mean measured displacement.
+  m.initial_xyz = sim_mesh.xyz;
+  if (options.initial_state_from_measurement) {
+    Vector3d shift = Vector3d::Zero();
+    int count = 0;
+    for (int v = 0; v < num_vertices; ++v)
+      if (at_sim_vertices.IsInside(v)) shift += (measured_at_sim.row(v) - sim_mesh.xyz.row(v)).transpose(), ++count;
+    if (count > 0) {
+      shift /= count;
+      for (int v = 0; v < num_vertices; ++v)
+        if (at_sim_vertices.IsInside(v))
+          m.initial_xyz.row(v) = measured_at_sim.row(v);
+        else
+          m.initial_xyz.row(v) = sim_mesh.xyz.row(v) + shift.transpose();
+    }
+  }
+  for (size_t r = 0; r < m.problem.pinned_vertices.size(); ++r)
+    m.initial_xyz.row(m.problem.pinned_vertices[r]) = m.problem.pinned_xyz_m.row(r);
+  m.problem.mesh.xyz = m.initial_xyz;
+  m.last_good_xyz = m.initial_xyz;
+
+  // Measurements: valid measured vertices inside the simulated cloth, not entirely pinned.
+  std::vector<bool> is_pinned(num_vertices, false);
+  for (int v : m.problem.pinned_vertices) is_pinned[v] = true;
+  MatrixX2d uv_valid(measured.num_vertices(), 2);
+  std::vector<int> valid_index;
+  for (int v = 0; v < measured.num_vertices(); ++v)
+    if (measured.valid[v]) {
+      uv_valid.row(static_cast<Eigen::Index>(valid_index.size())) = measured.uv.row(v);
+      valid_index.push_back(v);
+    }
+  uv_valid.conservativeResize(static_cast<Eigen::Index>(valid_index.size()), 2);
+  const SurfaceSampler at_measured(sim_mesh, uv_valid, 0.25 * spacing);
+  int num_outside = 0;
+  for (size_t k = 0; k < valid_index.size(); ++k) {
+    if (!at_measured.IsInside(static_cast<int>(k))) {
+      ++num_outside;
+      continue;
+    }
+    const SurfaceSample& s = at_measured.samples()[k];
+    bool all_pinned = true;
+    for (int c = 0; c < 3; ++c) all_pinned = all_pinned && (s.weights[c] == 0.0 || is_pinned[s.vertices[c]]);
+    if (all_pinned) continue;
+    m.measured_vertices.push_back(valid_index[k]);
+    m.samples.push_back(s);
+  }
+  if (num_outside > 0) {
+    std::ostringstream s;
+    s << experiment.name << ": " << num_outside
+      << " measured vertices lie outside the simulated cloth and are ignored";
+    m.warnings.push_back(s.str());
+  }
+  DRAPELAB_CHECK_INPUT(!m.measured_vertices.empty(),
+                       experiment.name << ": no valid measured vertex lies on the free part of the "
+                                          "simulated cloth (check cloth size and placement)");
+  m.measured_xyz.resize(static_cast<Eigen::Index>(m.measured_vertices.size()), 3);
+  for (size_t k = 0; k < m.measured_vertices.size(); ++k)
+    m.measured_xyz.row(k) = measured.xyz.row(m.measured_vertices[k]);
+
+  m.lumped_mass_kg = Eigen::VectorXd::Zero(num_vertices);
+  for (int t = 0; t < sim_mesh.num_triangles(); ++t)
+    for (int k = 0; k < 3; ++k)
+      m.lumped_mass_kg[sim_mesh.triangles(t, k)] += sim_mesh.RestArea(t) / 3.0;
+  // (multiplied by the density of the material at each use)
+}
+
+DrapeModel::~DrapeModel() = default;
+DrapeModel::DrapeModel(DrapeModel&&) noexcept = default;
+DrapeModel& DrapeModel::operator=(DrapeModel&&) noexcept = default;
+
+const std::string& DrapeModel::name() const { return impl_->name; }
+int DrapeModel::num_measurements() const { return static_cast<int>(impl_->measured_vertices.size()); }
+const std::vector<int>& DrapeModel::measured_vertices() const { return impl_->measured_vertices; }
+const MatrixX3d& DrapeModel::measured_xyz() const { return impl_->measured_xyz; }
+const sim::DrapeProblem& DrapeModel::problem() const { return impl_->problem; }
+const Vector3d& DrapeModel::scene_gravity_m_s2() const { return impl_->scene_gravity; }
+const std::vector<std::string>& DrapeModel::warnings() const { return impl_->warnings; }
+int DrapeModel::num_solves() const { return impl_->num_solves; }
+
+sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vector3d& gravity_m_s2) {
+  Impl& m = *impl_;
+  if (!m.solver || gravity_m_s2 != m.solver_gravity) {
+    m.problem.gravity_m_s2 = gravity_m_s2;
+    m.problem.material = material;
+    m.solver.emplace(m.problem, m.options.static_solver);
+    m.solver_gravity = gravity_m_s2;
+  }
+  m.last_material = material;
+  ++m.num_solves;
+  sim::StaticSolverSummary summary = m.solver->Solve(material, m.last_good_xyz);
+  if (!summary.IsSolutionUsable()) {
+    ++m.num_solves;
+    summary = m.solver->Solve(material, m.initial_xyz);
+  }
+  if (summary.IsSolutionUsable()) m.last_good_xyz = m.solver->xyz();
+  return summary;
+}
+
+const MatrixX3d& DrapeModel::equilibrium_xyz() const {
+  DRAPELAB_CHECK(impl_->solver.has_value(), "DrapeModel: no Solve yet");
+  return impl_->solver->xyz();
+}
+
+ClothMesh DrapeModel::EquilibriumMesh() const {
+  ClothMesh mesh = impl_->problem.mesh;
+  mesh.xyz = equilibrium_xyz();
+  return mesh;
+}
+
+MatrixX3d DrapeModel::SimulatedAtMeasurements() const {
+  const MatrixX3d& x = equilibrium_xyz();
+  MatrixX3d out(num_measurements(), 3);
+  for (int p = 0; p < num_measurements(); ++p) {
+    const SurfaceSample& s = impl_->samples[p];
+    out.row(p) = s.weights[0] * x.row(s.vertices[0]) + s.weights[1] * x.row(s.vertices[1]) +
+                 s.weights[2] * x.row(s.vertices[2]);
+  }
+  return out;
+}
+
+namespace {
+/// Interpolates a free-DOF vector onto the measurement points (pinned vertices contribute 0).
+Eigen::VectorXd ToMeasurements(const sim::DrapeSolver& solver, const std::vector<SurfaceSample>& samples,
+                               const Eigen::VectorXd& free_dofs) {
+  Eigen::VectorXd out = Eigen::VectorXd::Zero(3 * static_cast<Eigen::Index>(samples.size()));
+  for (size_t p = 0; p < samples.size(); ++p)
+    for (int c = 0; c < 3; ++c) {
+      if (samples[p].weights[c] == 0.0) continue;
+      for (int a = 0; a < 3; ++a) {
+        const int dof = solver.FreeDofIndex(samples[p].vertices[c], a);
+        if (dof >= 0) out[3 * p + a] += samples[p].weights[c] * free_dofs[dof];
+      }
+    }
+  return out;
+}
+}  // namespace
+
+Eigen::VectorXd DrapeModel::MeasurementDerivative(MaterialParameter parameter) const {
+  DRAPELAB_CHECK(impl_->solver.has_value(), "DrapeModel: no Solve yet");
+  return ToMeasurements(*impl_->solver, impl_->samples, impl_->solver->EquilibriumDerivative(parameter));
+}
+
+Eigen::MatrixXd DrapeModel::MeasurementGravityDerivative() const {
+  const Impl& m = *impl_;
+  DRAPELAB_CHECK(m.solver.has_value(), "DrapeModel: no Solve yet");
+  const sim::DrapeSolver& solver = *m.solver;
+  const double density = m.last_material.density_kg_m2;
+  Eigen::MatrixXd out(3 * num_measurements(), 3);
+  for (int a = 0; a < 3; ++a) {
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(solver.num_free_dofs());
+    for (int v : solver.free_vertices()) rhs[solver.FreeDofIndex(v, a)] = density * m.lumped_mass_kg[v];
+    out.col(a) = ToMeasurements(solver, m.samples, solver.SolveWithHessian(rhs));
+  }
+  return out;
+}
+
+}  // namespace drapelab::fit

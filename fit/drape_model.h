@@ -1,0 +1,112 @@
+#pragma once
+/// One experiment of a fit: a scene (boundary conditions, gravity, obstacles, the simulation
+/// mesh) and the mesh measured from it; the model simulates the static drape for a material and
+/// returns the simulated surface at the measured (u,v) together with its derivatives by the
+/// implicit function theorem (DESIGN.md "Fitting"):
+///   dx*/dθ = −H⁻¹ ∂(∇E)/∂θ,   d s_p/dθ = Σ_k w_pk dx*_k/dθ,
+/// where s_p is the simulated point at the rest (u,v) of measured vertex p, interpolated with
+/// the barycentric weights w_pk of the rest simulation triangle that contains it.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/cloth_mesh.h"
+#include "core/material.h"
+#include "core/types.h"
+#include "fit/surface_sampler.h"
+#include "sim/scene.h"
+#include "sim/static_solver.h"
+
+namespace drapelab::fit {
+
+/// A scene together with the mesh measured from it (uv rest, xyz in the scene's world frame —
+/// for a capture, the left camera frame, so the scene's placement/gravity are in that frame).
+struct FitExperiment {
+  std::string name = "experiment";  ///< used in messages and reports (e.g. the file name)
+  sim::Scene scene;
+  ClothMesh measured;
+};
+
+/// Where the pins of the simulation are held.
+enum class PinPlacement {
+  /// Each range pin of the scene is a rigid group: its scene geometry (placement + offset) is
+  /// moved by the rigid transform that best aligns it (least squares, Kabsch/Umeyama without
+  /// scale) to the measured surface at the pinned (u,v). Robust to measurement noise, keeps a
+  /// clamp straight. A one-vertex group is simply translated onto the measurement.
+  kRigidPerPin = 0,
+  /// Every pinned vertex at the measured surface at its (u,v) (noise goes into the pins).
+  kMeasuredPerVertex,
+  /// As in the scene file (placement + offset), ignoring the measurement.
+  kScene,
+};
+/// "rigid", "measured", "scene".
+std::string ToString(PinPlacement placement);
+PinPlacement PinPlacementFromString(const std::string& name);
+
+struct DrapeModelOptions {
+  PinPlacement pin_placement = PinPlacement::kRigidPerPin;
+  /// Start the first drape from the measured surface (interpolated onto the simulation vertices
+  /// where the measurement covers them) instead of the flat rest placement.
+  bool initial_state_from_measurement = true;
+  sim::StaticSolverOptions static_solver;
+
+  bool IsValid(std::string* error = nullptr) const;
+};
+
+/// The simulation side of one experiment, stateful for repeated solves (warm starts, cached
+/// factorization). Not thread-safe.
+class DrapeModel {
+ public:
+  /// Builds the simulation mesh (sim::BuildRestMesh, the scene's cloth spacing), resolves the pins
+  /// (range pins by sim::BuildDrapeProblem, placed per options.pin_placement; ij pins at the
+  /// measured position of that grid vertex, on the simulation vertex at its (u,v), which must lie
+  /// within a quarter spacing) and locates every valid measured vertex in the rest simulation
+  /// mesh. Throws InputError naming the experiment when the measurement does not fit the scene.
+  DrapeModel(const FitExperiment& experiment, const DrapeModelOptions& options = {});
+  ~DrapeModel();
+  DrapeModel(DrapeModel&&) noexcept;
+  DrapeModel& operator=(DrapeModel&&) noexcept;
+
+  const std::string& name() const;
+  /// Number of measured vertices used as residuals (valid and inside the simulated cloth).
+  int num_measurements() const;
+  /// Index in the measured mesh of each measurement.
+  const std::vector<int>& measured_vertices() const;
+  /// num_measurements×3 measured positions, m.
+  const MatrixX3d& measured_xyz() const;
+  /// The problem handed to the solver (mesh, pins as resolved, gravity of the scene).
+  const sim::DrapeProblem& problem() const;
+  /// The nominal gravity of the scene, m/s².
+  const Vector3d& scene_gravity_m_s2() const;
+  /// Warnings collected while building (e.g. measured vertices outside the simulated cloth).
+  const std::vector<std::string>& warnings() const;
+
+  /// Static drape for `material` and gravity `gravity_m_s2` (world frame), warm-started from the
+  /// last usable equilibrium (and, if that fails, once more from the initial state). A new
+  /// gravity rebuilds the solver (its problem changes).
+  sim::StaticSolverSummary Solve(const Material& material, const Vector3d& gravity_m_s2);
+  /// num_measurements×3 simulated points at the measured (u,v) after the last Solve, m.
+  MatrixX3d SimulatedAtMeasurements() const;
+  /// N×3 equilibrium of the last Solve on the simulation mesh, m.
+  const MatrixX3d& equilibrium_xyz() const;
+  /// The simulation rest mesh (uv) with xyz = last equilibrium.
+  ClothMesh EquilibriumMesh() const;
+
+  /// d s/dθ after the last Solve: 3·num_measurements vector (point-major, x,y,z), m per SI unit of
+  /// the parameter. Costs one back-substitution with the cached factorization.
+  Eigen::VectorXd MeasurementDerivative(MaterialParameter parameter) const;
+  /// d s/dg: 3·num_measurements × 3, m per (m/s²) of each gravity component. The gravity energy
+  /// is −Σ m_i g·x_i with lumped masses m_i = ρ Σ_t ā_t/3 over the triangles at vertex i, so
+  /// ∂(∇E)/∂g_a = −m_i e_a.
+  Eigen::MatrixXd MeasurementGravityDerivative() const;
+
+  int num_solves() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace drapelab::fit
