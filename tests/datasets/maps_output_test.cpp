@@ -1,0 +1,126 @@
+// drapelab maps end to end: a mesh with a known deformation → files with the known numbers.
+#include "datasets/maps_output.h"
+
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "datasets/h5_store.h"
+#include "testing/test_utils.h"
+
+namespace drapelab::datasets {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// 31×27 sheet at 10 mm: stretched 5% along u, wrapped on a cylinder of radius 0.25 m along v.
+ClothMesh KnownMesh() {
+  ClothMesh mesh = ClothMesh::FromGrid(31, 27, 0.01, 0.01);
+  const double radius_m = 0.25;
+  for (int k = 0; k < mesh.num_vertices(); ++k) {
+    const double a = mesh.uv(k, 1) / radius_m;
+    mesh.xyz.row(k) << 1.05 * mesh.uv(k, 0), radius_m * std::sin(a), 0.5 + radius_m * (1 - std::cos(a));
+  }
+  return mesh;
+}
+
+std::map<std::string, std::vector<std::string>> ReadStats(const fs::path& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "quantity,unit,mean,std,min,p05,p50,p95,max");
+  std::map<std::string, std::vector<std::string>> rows;
+  while (std::getline(in, line)) {
+    std::stringstream s(line);
+    std::vector<std::string> cells;
+    std::string cell;
+    while (std::getline(s, cell, ',')) cells.push_back(cell);
+    rows[cells.at(0)] = cells;
+  }
+  return rows;
+}
+
+TEST(MapsCommand, WritesPicturesPlyStatsAndH5WithTheKnownNumbers) {
+  const fs::path dir = testing::TempDir();
+  WriteMeshFile(dir / "mesh.h5", KnownMesh());
+  {
+    std::ofstream m(dir / "material.json");
+    m << R"({"material": {"density_kg_m2": 0.2, "stretch_u_N_m": 1000, "bend_v_Nm": 2e-5}})";
+  }
+  const auto r = testing::RunDrapelab("maps --mesh '" + (dir / "mesh.h5").string() + "' --out '" +
+                                      (dir / "maps").string() + "' --material '" +
+                                      (dir / "material.json").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* name : {"strain_u_pct_uv.png", "shear_deg_uv.png", "curvature_v_1_m_uv.png",
+                           "bend_energy_J_m2_uv.png", "maps.ply", "stats.csv", "maps.h5"}) {
+    EXPECT_TRUE(fs::exists(dir / "maps" / name)) << name;
+  }
+  const auto stats = ReadStats(dir / "maps" / "stats.csv");
+  ASSERT_TRUE(stats.count("strain_u_pct"));
+  EXPECT_NEAR(std::stod(stats.at("strain_u_pct")[6]), 5.0, 0.05);  // p50
+  EXPECT_NEAR(std::stod(stats.at("shear_deg")[6]), 0.0, 0.01);
+  EXPECT_NEAR(std::abs(std::stod(stats.at("curvature_v_1_m")[6])), 4.0, 0.08);
+  EXPECT_NEAR(std::stod(stats.at("curvature_u_1_m")[6]), 0.0, 1e-3);
+  ASSERT_TRUE(stats.count("bend_energy_J_m2"));
+  EXPECT_NEAR(std::stod(stats.at("bend_energy_J_m2")[6]), 0.5 * 2e-5 * 16.0, 0.02 * 0.5 * 2e-5 * 16.0);
+
+  const H5File h5 = H5File::OpenRead(dir / "maps" / "maps.h5");
+  const auto strain = h5.ReadMatrixD("/maps/strain_u_pct");
+  EXPECT_EQ(strain.rows(), KnownMesh().num_triangles());
+  EXPECT_EQ(ReadMesh(h5).num_vertices(), 31 * 27);
+}
+
+TEST(MapsCommand, RejectsBadInputWithExitTwoAndWritesNothing) {
+  const fs::path dir = testing::TempDir();
+  // Missing mesh.
+  auto r = testing::RunDrapelab("maps --mesh '" + (dir / "missing.h5").string() + "' --out '" +
+                                (dir / "out").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("missing.h5"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "stats.csv"));
+  // Unknown material key.
+  WriteMeshFile(dir / "mesh.h5", KnownMesh());
+  {
+    std::ofstream m(dir / "material.json");
+    m << R"({"bend_u": 1e-5})";
+  }
+  r = testing::RunDrapelab("maps --mesh '" + (dir / "mesh.h5").string() + "' --out '" +
+                           (dir / "out").string() + "' --material '" + (dir / "material.json").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("bend_u"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "stats.csv"));
+}
+
+TEST(MapsCommand, MeshWithNoValidTriangleFailsWithExitOne) {
+  const fs::path dir = testing::TempDir();
+  ClothMesh mesh = KnownMesh();
+  for (int k = 0; k < mesh.num_vertices(); k += 2) mesh.valid(k) = 0;  // every triangle loses one
+  WriteMeshFile(dir / "mesh.h5", mesh);
+  const auto r = testing::RunDrapelab("maps --mesh '" + (dir / "mesh.h5").string() + "' --out '" +
+                                      (dir / "out").string() + "'");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("no triangle"), std::string::npos) << r.output;
+}
+
+TEST(Figures, ColorScalesAreMonotoneAndSymmetric) {
+  // Viridis gets brighter monotonically (a defining property of the map).
+  double last = -1;
+  for (int k = 0; k <= 20; ++k) {
+    const cv::Vec3b c = Viridis(k / 20.0);
+    const double luma = 0.114 * c[0] + 0.587 * c[1] + 0.299 * c[2];
+    EXPECT_GT(luma, last) << k;
+    last = luma;
+  }
+  Eigen::VectorXd v(4);
+  v << -1, 3, std::nan(""), 2;
+  const ColorScale s = AutoScale(v, ColorMapKind::kDiverging, "x", "1");
+  EXPECT_DOUBLE_EQ(s.min, -s.max);
+  EXPECT_EQ(s.Color(std::nan("")), cv::Vec3b(150, 150, 150));
+}
+
+}  // namespace
+}  // namespace drapelab::datasets
