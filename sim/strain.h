@@ -81,8 +81,8 @@ HingeRest ComputeHingeRest(const Vector2d& uv0_m, const Vector2d& uv1_m, const V
                            const Vector2d& uv3_m);
 
 /// Signed dihedral angle θ ∈ (−π, π] of the hinge x0..x3 (0 flat; robust atan2 form
-/// θ = atan2(−‖e‖ e·(a×b), (e×a)·(b×e)), e = x1−x0, a = x2−x0, b = x3−x0). Positive when the
-/// hinge folds towards the side opposite triangle A's normal (e×a).
+/// θ = atan2(‖e‖ e·(a×b), (e×a)·(b×e)), e = x1−x0, a = x2−x0, b = x3−x0). Positive when the
+/// hinge folds towards the side of triangle A's normal e×a (x3 moves along that normal).
 double DihedralAngle(const Vector3d& x0_m, const Vector3d& x1_m, const Vector3d& x2_m,
                      const Vector3d& x3_m);
 
