@@ -7,6 +7,7 @@
 #include <sstream>
 #include <unordered_map>
 
+#include <Eigen/LU>
 #include <Eigen/SVD>
 
 #include "core/error.h"
