@@ -1,0 +1,404 @@
+// Stage 4 of the grid detection (corners), DetectGrid, debug drawing and label overrides.
+#include <algorithm>
+#include <climits>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <Eigen/Dense>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+#include "measure/grid_detection.h"
+
+namespace drapelab::measure {
+
+void CornerOptions::Check() const {
+  DRAPELAB_CHECK_INPUT(smoothing_sigma_px >= 0, "corners.smoothing_sigma_px must be ≥ 0");
+  DRAPELAB_CHECK_INPUT(window_fraction > 0.05 && window_fraction < 0.5,
+                       "corners.window_fraction must be in (0.05, 0.5)");
+  DRAPELAB_CHECK_INPUT(max_iterations >= 1, "corners.max_iterations must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(max_shift_fraction > 0 && max_shift_fraction < 1,
+                       "corners.max_shift_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(min_eigen_ratio >= 0 && min_eigen_ratio < 1,
+                       "corners.min_eigen_ratio must be in [0, 1)");
+}
+
+void GridDetectionOptions::Check() const {
+  squares.Check();
+  neighbourhoods.Check();
+  lattice.Check();
+  corners.Check();
+}
+
+std::string_view ToString(CornerSeed seed) {
+  switch (seed) {
+    case CornerSeed::kMinimax: return "minimax";
+    case CornerSeed::kExtrapolated: return "extrapolated";
+    case CornerSeed::kCellGeometry: return "cell";
+  }
+  return "minimax";
+}
+
+namespace {
+
+using Key = std::pair<int, int>;  // (i, j)
+
+struct Refiner {
+  cv::Mat gx, gy;        // CV_32F gradients of the smoothed channel
+  cv::Mat weight_mask;   // CV_8U, nonzero where gradients may be used
+  const CornerOptions* options = nullptr;
+
+  // Förstner/cornerSubPix-style: q = argmin Σ w (g·(p − q))². Returns false when the window
+  // has no crossing structure or leaves the image.
+  bool Refine(const Vector2d& start, double pitch_px, Vector2d* q_out) const {
+    const double radius = std::max(3.0, options->window_fraction * pitch_px);
+    const double sigma = 0.6 * radius;
+    const int r = static_cast<int>(std::ceil(radius));
+    Vector2d q = start;
+    for (int it = 0; it < options->max_iterations; ++it) {
+      const int cx = static_cast<int>(std::lround(q.x())), cy = static_cast<int>(std::lround(q.y()));
+      if (cx - r < 1 || cy - r < 1 || cx + r >= gx.cols - 1 || cy + r >= gx.rows - 1) return false;
+      Matrix2d A = Matrix2d::Zero();
+      Vector2d b = Vector2d::Zero();
+      for (int y = cy - r; y <= cy + r; ++y) {
+        const float* px = gx.ptr<float>(y);
+        const float* py = gy.ptr<float>(y);
+        const uint8_t* m = weight_mask.ptr<uint8_t>(y);
+        for (int x = cx - r; x <= cx + r; ++x) {
+          if (!m[x]) continue;
+          const double dx = x - q.x(), dy = y - q.y();
+          const double d2 = dx * dx + dy * dy;
+          if (d2 > radius * radius) continue;
+          const double w = std::exp(-d2 / (2 * sigma * sigma));
+          const double g0 = px[x], g1 = py[x];
+          const double a00 = w * g0 * g0, a01 = w * g0 * g1, a11 = w * g1 * g1;
+          A(0, 0) += a00;
+          A(0, 1) += a01;
+          A(1, 1) += a11;
+          b.x() += a00 * x + a01 * y;
+          b.y() += a01 * x + a11 * y;
+        }
+      }
+      A(1, 0) = A(0, 1);
+      Eigen::SelfAdjointEigenSolver<Matrix2d> eig(A);
+      const double l0 = eig.eigenvalues()(0), l1 = eig.eigenvalues()(1);
+      if (!(l1 > 0) || l0 < options->min_eigen_ratio * l1) return false;
+      const Vector2d next = A.ldlt().solve(b);
+      const double step = (next - q).norm();
+      q = next;
+      if (!q.allFinite()) return false;
+      if (step < 0.005) break;
+    }
+    *q_out = q;
+    return true;
+  }
+};
+
+// Minimax point of the given squares on a crop around `centre`: argmin over pixels of the
+// largest distance to any of the squares (report 3.2.3). Returns false on a degenerate crop.
+bool MinimaxPoint(const cv::Mat& labels, const std::vector<int>& squares, const Vector2d& centre,
+                  double radius, Vector2d* point) {
+  const int r = static_cast<int>(std::ceil(radius));
+  const cv::Rect crop = cv::Rect(static_cast<int>(std::lround(centre.x())) - r,
+                                 static_cast<int>(std::lround(centre.y())) - r, 2 * r + 1, 2 * r + 1) &
+                        cv::Rect(0, 0, labels.cols, labels.rows);
+  if (crop.width < 5 || crop.height < 5) return false;
+  cv::Mat worst(crop.size(), CV_32F, cv::Scalar(0));
+  const cv::Mat lab = labels(crop);
+  for (int s : squares) {
+    cv::Mat not_square = lab != (s + 1);
+    if (cv::countNonZero(not_square) == not_square.total()) return false;  // not in the crop
+    cv::Mat dist;
+    cv::distanceTransform(not_square, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+    cv::max(worst, dist, worst);
+  }
+  double min_value;
+  cv::Point min_loc;
+  cv::minMaxLoc(worst, &min_value, nullptr, &min_loc);
+  if (min_loc.x == 0 || min_loc.y == 0 || min_loc.x == crop.width - 1 || min_loc.y == crop.height - 1)
+    return false;
+  // Centre of the (often flat, line-wide) minimum plateau.
+  double sx = 0, sy = 0;
+  int count = 0;
+  for (int y = 0; y < worst.rows; ++y)
+    for (int x = 0; x < worst.cols; ++x)
+      if (worst.at<float>(y, x) <= min_value + 0.5f) {
+        sx += x;
+        sy += y;
+        ++count;
+      }
+  *point = Vector2d(crop.x + sx / count, crop.y + sy / count);
+  return true;
+}
+
+}  // namespace
+
+std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lattice,
+                                  const GridSpec& grid, const cv::Mat& mask_in,
+                                  const CornerOptions& options) {
+  options.Check();
+  const int n = static_cast<int>(set.squares.size());
+  const auto& sq = set.squares;
+  // Cell (a,b) → square.
+  std::map<Key, int> square_at;
+  for (int s = 0; s < n; ++s)
+    if (lattice.IsLabelled(s)) square_at[{lattice.cell[s].x(), lattice.cell[s].y()}] = s;
+  auto cell = [&](int a, int b) {
+    auto it = square_at.find({a, b});
+    return it == square_at.end() ? -1 : it->second;
+  };
+
+  Refiner refiner;
+  refiner.options = &options;
+  {
+    cv::Mat f;
+    set.channel.convertTo(f, CV_32F);
+    if (options.smoothing_sigma_px > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), options.smoothing_sigma_px);
+    cv::Sobel(f, refiner.gx, CV_32F, 1, 0, 3);
+    cv::Sobel(f, refiner.gy, CV_32F, 0, 1, 3);
+    if (mask_in.empty()) {
+      refiner.weight_mask = cv::Mat(f.size(), CV_8U, cv::Scalar(1));
+    } else {
+      // Keep the cloth outline's own edge out of the refinement.
+      cv::erode(mask_in != 0, refiner.weight_mask,
+                cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
+    }
+  }
+
+  // Local pitch at a square: mean length of its cell axes.
+  auto local_pitch = [&](int s) {
+    const double p = 0.5 * (lattice.axis_i_px[s].norm() + lattice.axis_j_px[s].norm());
+    return p > 2 ? p : set.pitch_px;
+  };
+
+  std::map<Key, Corner> done;
+  struct Pending {
+    std::vector<int> around;  // squares around the intersection (−1 missing): (i−1,j−1),(i,j−1),(i−1,j),(i,j)
+  };
+  std::map<Key, Pending> pending;
+  for (int j = 0; j < grid.num_v; ++j) {
+    for (int i = 0; i < grid.num_u; ++i) {
+      Pending p;
+      p.around = {cell(i - 1, j - 1), cell(i, j - 1), cell(i - 1, j), cell(i, j)};
+      if (std::count(p.around.begin(), p.around.end(), -1) < 4) pending[{i, j}] = p;
+    }
+  }
+
+  auto try_refine = [&](const Key& key, const Vector2d& seed_px, CornerSeed how, double pitch,
+                        int num_squares) {
+    Vector2d q;
+    if (!refiner.Refine(seed_px, pitch, &q)) return false;
+    if ((q - seed_px).norm() > options.max_shift_fraction * pitch) return false;
+    Corner c;
+    c.i = key.first;
+    c.j = key.second;
+    c.px = q;
+    c.seed_px = seed_px;
+    c.seed = how;
+    c.num_squares = num_squares;
+    done[key] = c;
+    return true;
+  };
+
+  // Pass 1: minimax seeds (≥ 3 squares, or 2 diagonal ones).
+  std::vector<Key> failed;
+  for (auto& [key, p] : pending) {
+    std::vector<int> present;
+    for (int s : p.around)
+      if (s >= 0) present.push_back(s);
+    const bool diagonal = present.size() == 2 &&
+                          ((p.around[0] >= 0 && p.around[3] >= 0) || (p.around[1] >= 0 && p.around[2] >= 0));
+    if (present.size() < 3 && !diagonal) continue;
+    double pitch = 0;
+    Vector2d centre = Vector2d::Zero();
+    for (int s : present) {
+      pitch += local_pitch(s);
+      // Corner of square s towards the intersection: ±½ axis from its centroid.
+      const int a = lattice.cell[s].x(), b = lattice.cell[s].y();
+      const double si = a == key.first ? -0.5 : 0.5;   // intersection left (−) or right (+)
+      const double sj = b == key.second ? -0.5 : 0.5;  // below (−) or above (+)
+      centre += sq[s].centroid_px + si * lattice.axis_i_px[s] + sj * lattice.axis_j_px[s];
+    }
+    pitch /= present.size();
+    centre /= present.size();
+    Vector2d seed_px;
+    if (!MinimaxPoint(set.labels, present, centre, 0.45 * pitch, &seed_px)) continue;
+    try_refine(key, seed_px, CornerSeed::kMinimax, pitch, static_cast<int>(present.size()));
+  }
+
+  // Passes 2+: extrapolate along the grid lines from refined neighbours, then cell geometry.
+  for (int pass = 0; pass < 4; ++pass) {
+    int added = 0;
+    for (auto& [key, p] : pending) {
+      if (done.count(key)) continue;
+      const auto [i, j] = key;
+      Vector2d sum = Vector2d::Zero();
+      int count = 0;
+      const int dirs[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+      for (const auto& d : dirs) {
+        auto c1 = done.find({i + d[0], j + d[1]});
+        auto c2 = done.find({i + 2 * d[0], j + 2 * d[1]});
+        if (c1 == done.end() || c2 == done.end()) continue;
+        sum += 2 * c1->second.px - c2->second.px;
+        ++count;
+      }
+      std::vector<int> present;
+      for (int s : p.around)
+        if (s >= 0) present.push_back(s);
+      double pitch = 0;
+      for (int s : present) pitch += local_pitch(s);
+      pitch /= present.size();
+      if (count > 0) {
+        if (try_refine(key, sum / count, CornerSeed::kExtrapolated, pitch, present.size())) ++added;
+      } else if (pass == 3) {
+        Vector2d centre = Vector2d::Zero();
+        for (int s : present) {
+          const int a = lattice.cell[s].x(), b = lattice.cell[s].y();
+          const double si = a == i ? -0.5 : 0.5, sj = b == j ? -0.5 : 0.5;
+          centre += sq[s].centroid_px + si * lattice.axis_i_px[s] + sj * lattice.axis_j_px[s];
+        }
+        if (try_refine(key, centre / present.size(), CornerSeed::kCellGeometry, pitch, present.size())) ++added;
+      }
+    }
+    if (added == 0 && pass < 3) pass = 2;  // jump to the cell-geometry pass
+  }
+
+  std::vector<Corner> corners;
+  for (auto& [key, c] : done) corners.push_back(c);
+  std::sort(corners.begin(), corners.end(),
+            [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
+  // Duplicate positions (two labels refined onto one crossing) are inconsistent: drop both.
+  std::vector<char> drop(corners.size(), 0);
+  for (size_t a = 0; a < corners.size(); ++a)
+    for (size_t b = a + 1; b < corners.size(); ++b)
+      if (std::abs(corners[a].j - corners[b].j) <= 1 && (corners[a].px - corners[b].px).norm() < 0.3 * set.pitch_px)
+        drop[a] = drop[b] = 1;
+  std::vector<Corner> kept;
+  for (size_t a = 0; a < corners.size(); ++a)
+    if (!drop[a]) kept.push_back(corners[a]);
+  return kept;
+}
+
+std::string GridDetection::BriefReport() const {
+  std::ostringstream s;
+  s << corners.size() << " corners from " << lattice.num_labelled << " labelled squares; "
+    << squares.BriefReport() << "; anchoring: " << lattice.anchoring;
+  return s.str();
+}
+
+GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const GridSpec& grid,
+                         const GridDetectionOptions& options) {
+  options.Check();
+  GridDetection out;
+  out.squares = DetectSquares(color_bgr, mask, grid, options.squares);
+  out.neighbourhoods = FindNeighbourhoods(out.squares, options.neighbourhoods);
+  out.lattice = LabelSquares(out.squares, out.neighbourhoods, grid, options.lattice);
+  out.corners = DetectCorners(out.squares, out.lattice, grid, mask, options.corners);
+  if (out.corners.empty()) throw FailureError("no grid corners found: " + out.BriefReport());
+  return out;
+}
+
+cv::Mat DrawDetection(const cv::Mat& color_bgr, const GridDetection& det, int label_every) {
+  cv::Mat out = DrawSquares(color_bgr, det.squares);
+  const int shift = 4;
+  const double scale = 1 << shift;
+  int max_i = 0, max_j = 0;
+  for (const auto& c : det.corners) {
+    max_i = std::max(max_i, c.i);
+    max_j = std::max(max_j, c.j);
+  }
+  for (const auto& c : det.corners) {
+    const cv::Point p(static_cast<int>(std::lround(c.px.x() * scale)), static_cast<int>(std::lround(c.px.y() * scale)));
+    const cv::Scalar colour = c.seed == CornerSeed::kMinimax ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255);
+    cv::circle(out, p, 3 << shift, colour, 1, cv::LINE_AA, shift);
+    cv::drawMarker(out, cv::Point(p.x >> shift, p.y >> shift), colour, cv::MARKER_CROSS, 5, 1);
+    const bool border = c.i == 0 || c.j == 0 || c.i == max_i || c.j == max_j;
+    if (label_every > 0 && ((c.i % label_every == 0 && c.j % label_every == 0) || border)) {
+      cv::putText(out, std::to_string(c.i) + "," + std::to_string(c.j),
+                  cv::Point(static_cast<int>(c.px.x()) + 3, static_cast<int>(c.px.y()) - 3),
+                  cv::FONT_HERSHEY_PLAIN, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    }
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+LabelOverrides ReadLabelOverrides(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  DRAPELAB_CHECK_INPUT(in.good(), path.string() << ": cannot open the label override file");
+  nlohmann::json json;
+  try {
+    in >> json;
+  } catch (const std::exception& e) {
+    throw InputError(path.string() + ": not valid JSON: " + e.what());
+  }
+  DRAPELAB_CHECK_INPUT(json.is_object(), path.string() << ": expected a JSON object");
+  auto read_ij = [&](const nlohmann::json& v, const std::string& key) {
+    DRAPELAB_CHECK_INPUT(v.is_array() && v.size() == 2 && v[0].is_number_integer() && v[1].is_number_integer(),
+                         path.string() << ": " << key << ": expected [i, j] integer pairs");
+    return Eigen::Vector2i(v[0].get<int>(), v[1].get<int>());
+  };
+  LabelOverrides out;
+  for (const auto& [key, value] : json.items()) {
+    if (key == "reject") {
+      DRAPELAB_CHECK_INPUT(value.is_array(), path.string() << ": reject: expected a list of [i, j]");
+      for (const auto& v : value) out.reject.push_back(read_ij(v, "reject"));
+    } else if (key == "relabel") {
+      DRAPELAB_CHECK_INPUT(value.is_array(), path.string() << ": relabel: expected a list");
+      for (const auto& v : value) {
+        DRAPELAB_CHECK_INPUT(v.is_object() && v.contains("from") && v.contains("to"),
+                             path.string() << ": relabel: expected {\"from\": [i, j], \"to\": [i, j]}");
+        out.relabel.emplace_back(read_ij(v["from"], "relabel.from"), read_ij(v["to"], "relabel.to"));
+      }
+    } else if (key == "shift") {
+      out.shift = read_ij(value, "shift");
+    } else {
+      throw InputError(path.string() + ": unknown key '" + key + "' (expected reject, relabel, shift)");
+    }
+  }
+  return out;
+}
+
+int ApplyLabelOverrides(const LabelOverrides& overrides, const GridSpec& grid, std::vector<Corner>* corners) {
+  int changed = 0;
+  std::vector<Corner> result;
+  for (Corner c : *corners) {
+    Eigen::Vector2i ij(c.i, c.j);
+    const Eigen::Vector2i original = ij;
+    ij += overrides.shift;
+    for (const auto& [from, to] : overrides.relabel) {
+      if (from == ij) {
+        ij = to;
+        break;
+      }
+    }
+    bool rejected = std::find(overrides.reject.begin(), overrides.reject.end(), ij) != overrides.reject.end();
+    if (ij.x() < 0 || ij.y() < 0 || ij.x() >= grid.num_u || ij.y() >= grid.num_v) rejected = true;
+    if (rejected || ij != original) ++changed;
+    if (rejected) continue;
+    c.i = ij.x();
+    c.j = ij.y();
+    result.push_back(c);
+  }
+  // Labels made duplicate by the relabelling: drop all copies.
+  std::map<Key, int> count;
+  for (const auto& c : result) ++count[{c.i, c.j}];
+  corners->clear();
+  for (const auto& c : result) {
+    if (count[{c.i, c.j}] > 1) {
+      ++changed;
+      continue;
+    }
+    corners->push_back(c);
+  }
+  std::sort(corners->begin(), corners->end(),
+            [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
+  return changed;
+}
+
+}  // namespace drapelab::measure

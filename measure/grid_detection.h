@@ -1,0 +1,247 @@
+#pragma once
+/// Grid detection on the printed cloth (seed report "Image-Based Cloth Capture", section 3.2),
+/// as separate stages, each with its own options, result and debug image:
+///   1. DetectSquares      (3.2.1) line response → h-minima markers → cv::watershed → squares
+///   2. FindNeighbourhoods (3.2.2) residue masks of small / larger dilations → 4-/8-neighbours
+///   3. LabelSquares       (3.2.4, automatic) walk the 4-adjacency as a lattice → cell (a,b)
+///   4. DetectCorners      (3.2.3) minimax point of the surrounding squares (distance transforms
+///                          on crops), extrapolated where < 3 squares exist, then subpixel
+///                          refinement on the grid lines.
+/// DetectGrid runs the four in order. Pixel coordinates follow OpenCV (pixel centres at integer
+/// coordinates, x right, y down). Grid index (i,j): (0,0) bottom-left intersection as seen by the
+/// camera, i image-right, j image-up (DESIGN.md).
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/grid_spec.h"
+#include "core/types.h"
+
+namespace drapelab::measure {
+
+/// Which image channel carries the grid lines (dark lines on a light cloth).
+/// kAuto picks the colour channel with the largest local line contrast inside the mask
+/// (the report used red, where the blue grid is darkest).
+enum class LineChannel { kAuto, kRed, kGreen, kBlue, kGray };
+/// "auto", "red", "green", "blue", "gray".
+std::string_view ToString(LineChannel channel);
+/// Parses the names above; throws InputError naming `what`.
+LineChannel LineChannelFromString(std::string_view name, const std::string& what = "channel");
+
+// ---------------------------------------------------------------------------------------------
+// Stage 1: squares.
+
+struct SquareDetectionOptions {
+  LineChannel channel = LineChannel::kAuto;
+  /// Expected grid pitch in pixels; 0 = estimate from the mask area and the grid size.
+  double pitch_px = 0.0;
+  /// Depth h of the extended minima (h-minima markers) on the 0..255 line response.
+  int h_minima = 90;
+  /// Lower depths tried inside merged basins (prefer splitting to merging), 0..255.
+  std::vector<int> retry_h_minima = {50, 25};
+  /// Line response (0..255) at and above which a pixel is grid line, not square interior.
+  int line_threshold = 128;
+  /// Local contrast (max − min of the channel, 0..255) below which the response is 0.
+  int min_contrast = 12;
+  /// Basins with interior area below this × the median square area are rejected.
+  double min_area_ratio = 0.3;
+  /// Basins with interior area above this × the median are "merged": split with the retry
+  /// depths, else rejected.
+  double max_area_ratio = 2.0;
+  /// Basins elongated beyond this (sqrt of the ratio of second-moment eigenvalues) are rejected
+  /// (e.g. the cloth margin outside the grid).
+  double max_elongation = 2.5;
+  /// Dilation of the cloth mask, pixels; basins with less than `min_inside_mask` of their
+  /// interior inside the dilated mask are rejected.
+  int mask_dilation_px = 3;
+  double min_inside_mask = 0.9;
+  /// Throws InputError naming the field when a value is out of range.
+  void Check() const;
+};
+
+struct Square {
+  Vector2d centroid_px = Vector2d::Zero();  ///< interior centroid, pixels
+  int area_px = 0;                          ///< interior area, pixels
+  cv::Rect bbox;                            ///< interior bounding box, pixels
+};
+
+/// Result of DetectSquares.
+struct SquareSet {
+  cv::Mat labels;       ///< CV_32SC1 H×W: 1 + square index on square interiors, 0 elsewhere
+  cv::Mat basins;       ///< CV_32SC1 H×W: watershed basin id (−1 on watershed lines)
+  cv::Mat response;     ///< CV_8UC1 H×W contrast-enhanced line response, 255 = line
+  cv::Mat channel;      ///< CV_8UC1 H×W the channel used (lines dark)
+  std::vector<Square> squares;
+  LineChannel channel_used = LineChannel::kRed;
+  double pitch_px = 0.0;         ///< pitch estimate used for the window sizes, pixels
+  double line_width_px = 0.0;    ///< estimated line width, pixels
+  double median_area_px = 0.0;   ///< median accepted interior area, pixels
+  int num_markers = 0;           ///< extended-minima markers of the first pass
+  int num_rejected_small = 0;
+  int num_rejected_mask = 0;     ///< outside the dilated mask or touching the image border
+  int num_rejected_large = 0;    ///< merged and not splittable, or elongated
+  int num_split = 0;             ///< merged basins split by a retry with a lower h
+  /// One line: counts of the above.
+  std::string BriefReport() const;
+};
+
+/// Stage 1 (report 3.2.1): line response r = 255·(B − c)/(B − D) of the channel c with B, D its
+/// local max/min over ≈1.5 pitch (inverted: lines bright; contrast-enhanced), extended-minima
+/// markers (h-minima by morphological reconstruction, Vincent 1993), cv::watershed; interiors
+/// are basin pixels with r < line_threshold. color_bgr: CV_8UC3 H×W. mask: CV_8UC1 H×W
+/// (nonzero = cloth) or empty for "whole image". Throws InputError for wrong image types/sizes,
+/// FailureError when the mask is empty.
+SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask, const GridSpec& grid,
+                        const SquareDetectionOptions& options = {});
+
+/// Debug image: the colour image with every accepted square tinted and its outline drawn.
+cv::Mat DrawSquares(const cv::Mat& color_bgr, const SquareSet& squares);
+
+// ---------------------------------------------------------------------------------------------
+// Stage 2: neighbourhoods.
+
+struct NeighbourhoodOptions {
+  /// Width of the small dilation's residue band beyond the gap to a neighbour, pixels.
+  double edge_margin_px = 2.0;
+  /// Larger dilation = 2·line width + this, pixels (reaches across an intersection).
+  double corner_margin_px = 3.0;
+  /// A 4-neighbour must fill the residue band along at least this fraction of the square's
+  /// side (a diagonal neighbour only fills it at a tip). 4-neighbours must also lie within
+  /// 1.5·line width + edge_margin_px.
+  double min_edge_overlap = 0.25;
+  void Check() const;
+};
+
+/// 4- and 8-neighbourhoods of every square (indices into SquareSet::squares).
+struct Neighbourhoods {
+  std::vector<std::vector<int>> edge;    ///< 4-neighbours (share a grid line segment)
+  std::vector<std::vector<int>> corner;  ///< diagonal neighbours (share only an intersection)
+};
+
+/// Stage 2 (report 3.2.2): residue masks: the squares met by a small dilation of a square are
+/// its 4-neighbours, those met only by the larger dilation its 8-neighbours. Dilations are
+/// distance thresholds on a distance transform of the square's crop.
+Neighbourhoods FindNeighbourhoods(const SquareSet& squares, const NeighbourhoodOptions& options = {});
+
+// ---------------------------------------------------------------------------------------------
+// Stage 3: lattice labels.
+
+struct LatticeOptions {
+  /// A neighbour vector must be within this (in units of the local cell step) of a lattice
+  /// step to be followed.
+  double step_tolerance = 0.4;
+  void Check() const;
+};
+
+/// Lattice cell of every square: cell (a,b) is the grid square whose bottom-left intersection is
+/// (i,j) = (a,b) (after anchoring), a image-right, b image-up.
+struct SquareLattice {
+  std::vector<Eigen::Vector2i> cell;   ///< per square; (INT_MIN, INT_MIN) when unlabelled
+  std::vector<Vector2d> axis_i_px;     ///< per square: image vector of one cell step along +i
+  std::vector<Vector2d> axis_j_px;     ///< per square: image vector of one cell step along +j
+  int num_labelled = 0;
+  int num_rejected_duplicate = 0;      ///< two squares claimed one cell
+  int num_rejected_inconsistent = 0;   ///< more inconsistent than consistent lattice edges
+  int num_unreached = 0;               ///< not connected to the seed's component
+  std::string anchoring;               ///< how the absolute (i,j) were fixed (human readable)
+  bool IsLabelled(int square) const;
+};
+
+/// Stage 3 (report 3.2.4, automatic): breadth-first walk over the 4-adjacency from a central
+/// square, each step classified as ±i/±j in the local (perspective-adapted) cell axes; duplicate
+/// and inconsistent squares rejected. Anchoring: when the detected cells span exactly
+/// (num_u−1)×(num_v−1), the outermost detected lines are the grid's border; otherwise a side is
+/// the border where the cloth beyond its outer line carries no grid square (margin, mask edge).
+/// Throws FailureError (with what was found) when nothing can be labelled, the detected lattice is
+/// larger than the grid (wrong --grid), or the labels cannot be anchored.
+SquareLattice LabelSquares(const SquareSet& squares, const Neighbourhoods& neighbourhoods,
+                           const GridSpec& grid, const LatticeOptions& options = {});
+
+// ---------------------------------------------------------------------------------------------
+// Stage 4: corners.
+
+struct CornerOptions {
+  /// Gaussian smoothing of the channel before the gradient-based refinement, pixels.
+  double smoothing_sigma_px = 1.0;
+  /// Refinement window radius as a fraction of the local pitch (kept off the next line).
+  double window_fraction = 0.3;
+  int max_iterations = 20;
+  /// Corners whose refinement moves them further than this × pitch are rejected.
+  double max_shift_fraction = 0.25;
+  /// Minimum ratio of the structure tensor's eigenvalues (a crossing, not a single line).
+  double min_eigen_ratio = 0.08;
+  void Check() const;
+};
+
+/// How the starting point of a corner was found.
+enum class CornerSeed { kMinimax, kExtrapolated, kCellGeometry };
+std::string_view ToString(CornerSeed seed);
+
+struct Corner {
+  int i = 0, j = 0;                      ///< grid index
+  Vector2d px = Vector2d::Zero();        ///< refined position, pixels
+  Vector2d seed_px = Vector2d::Zero();   ///< starting point, pixels
+  CornerSeed seed = CornerSeed::kMinimax;
+  int num_squares = 0;                   ///< labelled squares around it (1..4)
+};
+
+/// Stage 4 (report 3.2.3): for every intersection with ≥ 1 labelled square around it, the point
+/// minimising the largest distance to the surrounding squares (3–4 squares, or 2 diagonal ones;
+/// distance transforms on crops), else extrapolated along the grid lines from refined neighbours
+/// (border intersections with one 4-neighbour, grid corners), else from the cell geometry; then
+/// refined on the grid lines: the point q minimising Σ w (∇I·(p − q))² over a Gaussian window of
+/// the smoothed channel (Förstner 1987; the gradient on both edges of a dark line makes q its
+/// centre line, so q is the crossing of the line centres), weights zero off the cloth.
+std::vector<Corner> DetectCorners(const SquareSet& squares, const SquareLattice& lattice,
+                                  const GridSpec& grid, const cv::Mat& mask,
+                                  const CornerOptions& options = {});
+
+// ---------------------------------------------------------------------------------------------
+// All stages.
+
+struct GridDetectionOptions {
+  SquareDetectionOptions squares;
+  NeighbourhoodOptions neighbourhoods;
+  LatticeOptions lattice;
+  CornerOptions corners;
+  void Check() const;
+};
+
+struct GridDetection {
+  SquareSet squares;
+  Neighbourhoods neighbourhoods;
+  SquareLattice lattice;
+  std::vector<Corner> corners;  ///< sorted by (j, i)
+  std::string BriefReport() const;
+};
+
+/// Runs the four stages. Throws FailureError (message: what was found) when no grid is found.
+GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const GridSpec& grid,
+                         const GridDetectionOptions& options = {});
+
+/// Debug image: squares tinted, corners (red: minimax seed, orange: extrapolated) and (i,j)
+/// labels every `label_every` intersections (and on the border).
+cv::Mat DrawDetection(const cv::Mat& color_bgr, const GridDetection& detection, int label_every = 2);
+
+// ---------------------------------------------------------------------------------------------
+// Manual corrections.
+
+/// A JSON override file: {"reject": [[i, j], ...], "relabel": [{"from": [i, j], "to": [i, j]}, ...],
+/// "shift": [di, dj]}. "shift" is added to every label first (fixes an anchoring off by whole
+/// cells), then relabels apply, then rejections (by the final label).
+struct LabelOverrides {
+  std::vector<Eigen::Vector2i> reject;
+  std::vector<std::pair<Eigen::Vector2i, Eigen::Vector2i>> relabel;
+  Eigen::Vector2i shift = Eigen::Vector2i::Zero();
+};
+/// Throws InputError naming the file and the bad key.
+LabelOverrides ReadLabelOverrides(const std::filesystem::path& path);
+/// Applies the overrides; corners relabelled outside the grid or onto a duplicate label are
+/// dropped. Returns the number of corners changed or dropped.
+int ApplyLabelOverrides(const LabelOverrides& overrides, const GridSpec& grid,
+                        std::vector<Corner>* corners);
+
+}  // namespace drapelab::measure
