@@ -1,0 +1,72 @@
+#include "core/atomic_file.h"
+
+#include <fstream>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "testing/test_utils.h"
+
+namespace drapelab {
+namespace {
+
+using drapelab::testing::TempDir;
+
+int CountFiles(const std::filesystem::path& dir) {
+  int n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir)) ++n;
+  return n;
+}
+
+TEST(AtomicOutput, WithoutCommitLeavesNothingBehind) {
+  const auto dir = TempDir();
+  {
+    AtomicOutput out(dir / "result.csv");
+    std::ofstream(out.temp_path()) << "half-written";
+    EXPECT_EQ(out.temp_path().parent_path(), dir);
+    EXPECT_FALSE(std::filesystem::exists(dir / "result.csv"));
+    EXPECT_EQ(CountFiles(dir), 1);
+  }
+  EXPECT_EQ(CountFiles(dir), 0);
+}
+
+TEST(AtomicOutput, CommitReplacesTheFinalFile) {
+  const auto dir = TempDir();
+  std::ofstream(dir / "result.csv") << "old";
+  {
+    AtomicOutput out(dir / "result.csv");
+    std::ofstream(out.temp_path()) << "new";
+    out.Commit();
+  }
+  std::ifstream in(dir / "result.csv");
+  std::string text;
+  in >> text;
+  EXPECT_EQ(text, "new");
+  EXPECT_EQ(CountFiles(dir), 1);
+}
+
+TEST(AtomicOutput, MissingOutputFolderIsAnInputError) {
+  const auto dir = TempDir();
+  try {
+    AtomicOutput out(dir / "no_such_folder" / "x.h5");
+    FAIL() << "no exception";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("output folder"));
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("does not exist"));
+  }
+}
+
+TEST(RequireReadableFile, NamesTheFileAndTheProblem) {
+  const auto dir = TempDir();
+  try {
+    RequireReadableFile(dir / "missing.ply", "PLY file");
+    FAIL() << "no exception";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), (dir / "missing.ply").string() + ": PLY file not found");
+  }
+  EXPECT_THROW(RequireReadableFile(dir, "PLY file"), InputError);  // a folder
+}
+
+}  // namespace
+}  // namespace drapelab
