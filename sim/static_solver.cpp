@@ -1,0 +1,405 @@
+#include "sim/static_solver.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "core/error.h"
+#include "sim/cloth_energy.h"
+#include "sim/linear_solver.h"
+#include "sim/obstacles.h"
+
+namespace drapelab::sim {
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+bool InRange(double value, const std::optional<Vector2d>& range, double tolerance) {
+  if (!range) return true;
+  return value >= (*range)[0] - tolerance && value <= (*range)[1] + tolerance;
+}
+
+/// Range pins of `scene` on `mesh` (selected by rest uv), held at mesh.xyz + offset.
+void AddRangePins(const Scene& scene, const ClothMesh& mesh, std::vector<int>& vertices,
+                  std::vector<Vector3d>& positions, std::vector<bool>& taken) {
+  const double tolerance = 0.25 * scene.cloth.spacing_m;
+  for (size_t p = 0; p < scene.pins.size(); ++p) {
+    const PinSpec& pin = scene.pins[p];
+    if (!pin.ij.empty()) continue;
+    int count = 0;
+    for (int v = 0; v < mesh.num_vertices(); ++v) {
+      if (!InRange(mesh.uv(v, 0), pin.u_range_m, tolerance) || !InRange(mesh.uv(v, 1), pin.v_range_m, tolerance)) {
+        continue;
+      }
+      ++count;
+      if (taken[v]) continue;
+      DRAPELAB_CHECK_INPUT(mesh.valid.size() == 0 || mesh.valid[v] != 0,
+                           "pins[" << p << "]: pinned vertex " << v << " has no known position (valid = 0)");
+      taken[v] = true;
+      vertices.push_back(v);
+      positions.push_back(mesh.xyz.row(v).transpose() + pin.offset_m);
+    }
+    DRAPELAB_CHECK_INPUT(count > 0, "pins[" << p << "]: the u/v ranges select no vertex of the cloth");
+  }
+}
+
+DrapeProblem FinishProblem(const Scene& scene, ClothMesh mesh, std::vector<int> vertices,
+                           std::vector<Vector3d> positions) {
+  DrapeProblem problem;
+  std::vector<int> order(vertices.size());
+  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return vertices[a] < vertices[b]; });
+  problem.pinned_xyz_m.resize(static_cast<Eigen::Index>(vertices.size()), 3);
+  for (size_t k = 0; k < order.size(); ++k) {
+    problem.pinned_vertices.push_back(vertices[order[k]]);
+    problem.pinned_xyz_m.row(static_cast<Eigen::Index>(k)) = positions[order[k]].transpose();
+  }
+  problem.mesh = std::move(mesh);
+  problem.material = scene.material;
+  problem.gravity_m_s2 = scene.gravity_m_s2;
+  problem.obstacles = scene.obstacles;
+  problem.contact_stiffness_N_m3 = scene.solve.contact_stiffness_N_m3;
+  return problem;
+}
+
+}  // namespace
+
+void DrapeProblem::Validate(const std::string& what) const {
+  mesh.Validate(what + ": mesh");
+  material.Validate(what + ": material");
+  const int n = mesh.num_vertices();
+  DRAPELAB_CHECK_INPUT(mesh.xyz.allFinite(), what << ": mesh xyz must be finite (initial state)");
+  DRAPELAB_CHECK_INPUT(pinned_xyz_m.rows() == static_cast<Eigen::Index>(pinned_vertices.size()),
+                       what << ": " << pinned_vertices.size() << " pinned vertices but " << pinned_xyz_m.rows()
+                            << " pinned positions");
+  DRAPELAB_CHECK_INPUT(pinned_xyz_m.allFinite(), what << ": pinned positions must be finite");
+  std::vector<bool> seen(n, false);
+  for (int v : pinned_vertices) {
+    DRAPELAB_CHECK_INPUT(v >= 0 && v < n, what << ": pinned vertex " << v << " out of range [0, " << n << ")");
+    DRAPELAB_CHECK_INPUT(!seen[v], what << ": vertex " << v << " is pinned twice");
+    seen[v] = true;
+  }
+  DRAPELAB_CHECK_INPUT(gravity_m_s2.allFinite(), what << ": gravity must be finite");
+  DRAPELAB_CHECK_INPUT(std::isfinite(contact_stiffness_N_m3) && contact_stiffness_N_m3 > 0,
+                       what << ": contact stiffness must be positive");
+  DRAPELAB_CHECK_INPUT(external_force_N.rows() == 0 || (external_force_N.rows() == n && external_force_N.allFinite()),
+                       what << ": external forces must be empty or " << n << "×3 finite values");
+  for (size_t k = 0; k < obstacles.size(); ++k) ValidateObstacle(obstacles[k], what + ": obstacles[" + std::to_string(k) + "]");
+}
+
+DrapeProblem BuildDrapeProblem(const Scene& scene) {
+  for (size_t p = 0; p < scene.pins.size(); ++p) {
+    DRAPELAB_CHECK_INPUT(scene.pins[p].ij.empty(),
+                         "pins[" << p << "].ij: grid-intersection pins need a measured mesh (drapelab fit)");
+  }
+  ClothMesh mesh = BuildRestMesh(scene);
+  std::vector<int> vertices;
+  std::vector<Vector3d> positions;
+  std::vector<bool> taken(mesh.num_vertices(), false);
+  AddRangePins(scene, mesh, vertices, positions, taken);
+  return FinishProblem(scene, std::move(mesh), std::move(vertices), std::move(positions));
+}
+
+DrapeProblem BuildDrapeProblem(const Scene& scene, const ClothMesh& rest_mesh) {
+  rest_mesh.Validate("rest mesh");
+  std::vector<int> vertices;
+  std::vector<Vector3d> positions;
+  std::vector<bool> taken(rest_mesh.num_vertices(), false);
+  for (size_t p = 0; p < scene.pins.size(); ++p) {
+    for (const auto& ij : scene.pins[p].ij) {
+      int found = -1;
+      for (int v = 0; v < rest_mesh.num_vertices(); ++v) {
+        if (rest_mesh.ij(v, 0) == ij[0] && rest_mesh.ij(v, 1) == ij[1]) found = v;
+      }
+      DRAPELAB_CHECK_INPUT(found >= 0, "pins[" << p << "].ij [" << ij[0] << ", " << ij[1] << "]: not a vertex of the mesh");
+      DRAPELAB_CHECK_INPUT(rest_mesh.valid[found] != 0,
+                           "pins[" << p << "].ij [" << ij[0] << ", " << ij[1] << "]: vertex was not measured");
+      if (taken[found]) continue;
+      taken[found] = true;
+      vertices.push_back(found);
+      positions.push_back(rest_mesh.xyz.row(found).transpose() + scene.pins[p].offset_m);
+    }
+  }
+  AddRangePins(scene, rest_mesh, vertices, positions, taken);
+  ClothMesh mesh = rest_mesh;
+  // Unknown positions start at the mean of the known ones (the caller should warm-start).
+  if (!mesh.xyz.allFinite()) {
+    Vector3d mean = Vector3d::Zero();
+    int count = 0;
+    for (int v = 0; v < mesh.num_vertices(); ++v) {
+      if (mesh.valid[v] && mesh.xyz.row(v).allFinite()) mean += mesh.xyz.row(v).transpose(), ++count;
+    }
+    if (count > 0) mean /= count;
+    for (int v = 0; v < mesh.num_vertices(); ++v) {
+      if (!mesh.xyz.row(v).allFinite()) mesh.xyz.row(v) = mean.transpose();
+    }
+  }
+  return FinishProblem(scene, std::move(mesh), std::move(vertices), std::move(positions));
+}
+
+bool StaticSolverOptions::IsValid(std::string* error) const {
+  auto fail = [error](const std::string& message) {
+    if (error) *error = message;
+    return false;
+  };
+  if (max_iterations < 1) return fail("max_iterations must be ≥ 1");
+  if (!(gradient_tolerance_N >= 0) || !std::isfinite(gradient_tolerance_N)) return fail("gradient_tolerance_N must be ≥ 0");
+  if (!(relative_step_tolerance >= 0)) return fail("relative_step_tolerance must be ≥ 0");
+  if (max_line_search_steps < 1) return fail("max_line_search_steps must be ≥ 1");
+  if (!(armijo_c > 0 && armijo_c < 0.5)) return fail("armijo_c must be in (0, 0.5)");
+  if (num_threads < 1) return fail("num_threads must be ≥ 1");
+  return true;
+}
+
+std::string ToString(TerminationType type) {
+  switch (type) {
+    case TerminationType::kConverged: return "CONVERGENCE";
+    case TerminationType::kNoConvergence: return "NO_CONVERGENCE";
+    case TerminationType::kLineSearchFailed: return "LINE_SEARCH_FAILED";
+    case TerminationType::kLinearSolverFailed: return "LINEAR_SOLVER_FAILED";
+  }
+  return "UNKNOWN";
+}
+
+std::string StaticSolverSummary::BriefReport() const {
+  std::ostringstream s;
+  s << "Newton: " << ToString(termination_type) << ", " << iterations << " iterations, energy "
+    << final_energy_J << " J, max |gradient| " << final_gradient_norm_N << " N, max penetration "
+    << max_penetration_m * 1e3 << " mm, " << total_time_s << " s";
+  if (!message.empty()) s << " (" << message << ")";
+  return s.str();
+}
+
+struct DrapeSolver::Impl {
+  DrapeProblem problem;
+  StaticSolverOptions options;
+  std::vector<int> free_slot;       // per vertex, −1 pinned
+  std::vector<int> free_vertices;   // per slot
+  std::unique_ptr<ClothEnergy> energy;
+  std::unique_ptr<HessianAssembler> assembler;
+  std::unique_ptr<SparseSymmetricSolver> solver;
+  MatrixX3d xyz;
+  Material material;
+  bool has_factorization = false;
+  double cloth_size_m = 1.0;
+
+  Eigen::VectorXd FreeOf(const Eigen::VectorXd& full) const {
+    Eigen::VectorXd out(3 * free_vertices.size());
+    for (size_t s = 0; s < free_vertices.size(); ++s) out.segment<3>(3 * s) = full.segment<3>(3 * free_vertices[s]);
+    return out;
+  }
+
+  /// Factorizes the assembled matrix, adding a growing multiple of the mean diagonal on failure.
+  bool FactorizeRegularized(int* num_factorizations) {
+    SymmetricCsc& A = assembler->matrix();
+    if (A.n == 0) return true;
+    ++*num_factorizations;
+    if (solver->Factorize(A)) return true;
+    const double mean_diagonal = std::max(A.Diagonal().cwiseAbs().mean(), 1e-300);
+    double added = 0.0;
+    for (double mu = 1e-10; mu <= 1e2; mu *= 100.0) {
+      assembler->AddToDiagonal(mu * mean_diagonal - added);
+      added = mu * mean_diagonal;
+      ++*num_factorizations;
+      if (solver->Factorize(A)) return true;
+    }
+    return false;
+  }
+};
+
+DrapeSolver::DrapeSolver(const DrapeProblem& problem, const StaticSolverOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  std::string error;
+  DRAPELAB_CHECK_INPUT(options.IsValid(&error), "static solver options: " << error);
+  problem.Validate();
+  m.problem = problem;
+  m.options = options;
+  const int n = problem.mesh.num_vertices();
+  m.free_slot.assign(n, 0);
+  for (int v : problem.pinned_vertices) m.free_slot[v] = -1;
+  for (int v = 0; v < n; ++v) {
+    if (m.free_slot[v] < 0) continue;
+    m.free_slot[v] = static_cast<int>(m.free_vertices.size());
+    m.free_vertices.push_back(v);
+  }
+  m.energy = std::make_unique<ClothEnergy>(m.problem, m.free_slot);
+  m.assembler = std::make_unique<HessianAssembler>(m.energy->MakeAssembler());
+  m.solver = SparseSymmetricSolver::Create(options.linear_solver);
+  if (m.assembler->matrix().n > 0) m.solver->Analyze(m.assembler->matrix());
+  m.xyz = problem.mesh.xyz;
+  m.material = problem.material;
+  const Eigen::Vector2d extent = problem.mesh.uv.colwise().maxCoeff() - problem.mesh.uv.colwise().minCoeff();
+  m.cloth_size_m = std::max(extent.maxCoeff(), 1e-9);
+}
+
+DrapeSolver::~DrapeSolver() = default;
+DrapeSolver::DrapeSolver(DrapeSolver&&) noexcept = default;
+DrapeSolver& DrapeSolver::operator=(DrapeSolver&&) noexcept = default;
+
+StaticSolverSummary DrapeSolver::Solve(const Material& material) { return Solve(material, impl_->xyz); }
+
+StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d& warm_start_xyz) {
+  Impl& m = *impl_;
+  const auto start = std::chrono::steady_clock::now();
+  material.Validate("material");
+  const int n = m.problem.mesh.num_vertices();
+  DRAPELAB_CHECK_INPUT(warm_start_xyz.rows() == n && warm_start_xyz.allFinite(),
+                       "warm start must be " << n << "×3 finite positions");
+  m.material = material;
+  m.has_factorization = false;
+  MatrixX3d x = warm_start_xyz;
+  for (size_t k = 0; k < m.problem.pinned_vertices.size(); ++k) x.row(m.problem.pinned_vertices[k]) = m.problem.pinned_xyz_m.row(k);
+
+  StaticSolverSummary summary;
+  const int nf = static_cast<int>(m.free_vertices.size());
+  Eigen::VectorXd gradient, gradient_trial;
+  auto timed_evaluate = [&](const MatrixX3d& at, Eigen::VectorXd* g, HessianMode mode) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const EnergyTerms terms = m.energy->Evaluate(at, material, g, mode == HessianMode::kNone ? nullptr : m.assembler.get(),
+                                                 mode, m.options.num_threads);
+    summary.assembly_time_s += Seconds(t0);
+    return terms;
+  };
+  auto max_free = [&](const Eigen::VectorXd& full) {
+    double g = 0.0;
+    for (int v : m.free_vertices) g = std::max(g, full.segment<3>(3 * v).cwiseAbs().maxCoeff());
+    return g;
+  };
+
+  EnergyTerms terms = timed_evaluate(x, &gradient, HessianMode::kProjected);
+  summary.initial_energy_J = terms.total_J();
+  double energy = terms.total_J();
+  double gnorm = max_free(gradient);
+  summary.termination_type = TerminationType::kNoConvergence;
+  summary.message = "maximum number of iterations reached";
+  if (nf == 0 || gnorm <= m.options.gradient_tolerance_N) {
+    summary.termination_type = TerminationType::kConverged;
+    summary.message = nf == 0 ? "every vertex is pinned" : "initial state satisfies the gradient tolerance";
+  }
+  Eigen::VectorXd step_free;
+  bool need_hessian = false;  // the Hessian of x is already assembled
+  for (int it = 0; summary.termination_type != TerminationType::kConverged && it < m.options.max_iterations; ++it) {
+    if (need_hessian) terms = timed_evaluate(x, &gradient, HessianMode::kProjected);
+    need_hessian = true;
+    const auto t0 = std::chrono::steady_clock::now();
+    if (!m.FactorizeRegularized(&summary.num_factorizations)) {
+      summary.termination_type = TerminationType::kLinearSolverFailed;
+      summary.message = "the Hessian could not be factorized even with regularisation";
+      break;
+    }
+    const Eigen::VectorXd g_free = m.FreeOf(gradient);
+    step_free.setZero(g_free.size());
+    m.solver->Solve(-g_free, step_free);
+    summary.linear_solver_time_s += Seconds(t0);
+    double slope = g_free.dot(step_free);
+    if (!(slope < 0)) {  // not a descent direction (inexact solve): fall back to steepest descent
+      step_free = -g_free / std::max(m.assembler->matrix().Diagonal().cwiseAbs().maxCoeff(), 1e-300);
+      slope = g_free.dot(step_free);
+    }
+    // Backtracking line search (Armijo) on the total energy; near the optimum the energy change
+    // drops below round-off, then a decrease of the gradient norm is accepted instead.
+    double alpha = 1.0;
+    bool accepted = false;
+    MatrixX3d trial;
+    EnergyTerms trial_terms;
+    for (int ls = 0; ls < m.options.max_line_search_steps; ++ls, alpha *= 0.5) {
+      trial = x;
+      for (int s = 0; s < nf; ++s) trial.row(m.free_vertices[s]) += alpha * step_free.segment<3>(3 * s).transpose();
+      trial_terms = timed_evaluate(trial, &gradient_trial, HessianMode::kNone);
+      const double e_trial = trial_terms.total_J();
+      const double roundoff = 1e-12 * (std::abs(energy) + std::abs(terms.stretch_shear_J) + std::abs(terms.gravity_J) + 1e-300);
+      if (std::isfinite(e_trial) &&
+          (e_trial <= energy + m.options.armijo_c * alpha * slope ||
+           (std::abs(e_trial - energy) <= roundoff && max_free(gradient_trial) < gnorm))) {
+        accepted = true;
+        break;
+      }
+    }
+    summary.iterations = it + 1;
+    if (!accepted) {
+      summary.termination_type = TerminationType::kLineSearchFailed;
+      summary.message = "no decrease of the energy along the Newton direction";
+      break;
+    }
+    x = trial;
+    terms = trial_terms;
+    energy = trial_terms.total_J();
+    gradient = gradient_trial;
+    gnorm = max_free(gradient);
+    const double max_step = alpha * step_free.cwiseAbs().maxCoeff();
+    if (gnorm <= m.options.gradient_tolerance_N) {
+      summary.termination_type = TerminationType::kConverged;
+      summary.message = "gradient tolerance reached";
+    } else if (max_step <= m.options.relative_step_tolerance * m.cloth_size_m) {
+      summary.termination_type = TerminationType::kConverged;
+      summary.message = "step tolerance reached";
+    }
+  }
+
+  // Exact Hessian at the result for SolveWithHessian (projected if the exact one is indefinite).
+  m.xyz = x;
+  const auto t0 = std::chrono::steady_clock::now();
+  terms = timed_evaluate(x, &gradient, HessianMode::kExact);
+  bool ok = m.assembler->matrix().n == 0 || m.solver->Factorize(m.assembler->matrix());
+  ++summary.num_factorizations;
+  if (!ok) {
+    timed_evaluate(x, &gradient, HessianMode::kProjected);
+    ok = m.FactorizeRegularized(&summary.num_factorizations);
+  }
+  summary.linear_solver_time_s += Seconds(t0);
+  m.has_factorization = ok;
+  summary.final_energy_J = terms.total_J();
+  summary.final_gradient_norm_N = max_free(gradient);
+  summary.max_penetration_m = terms.max_penetration_m;
+  summary.total_time_s = Seconds(start);
+  return summary;
+}
+
+const DrapeProblem& DrapeSolver::problem() const { return impl_->problem; }
+const MatrixX3d& DrapeSolver::xyz() const { return impl_->xyz; }
+int DrapeSolver::num_free_dofs() const { return 3 * static_cast<int>(impl_->free_vertices.size()); }
+int DrapeSolver::FreeDofIndex(int vertex, int axis) const {
+  DRAPELAB_CHECK(vertex >= 0 && vertex < static_cast<int>(impl_->free_slot.size()) && axis >= 0 && axis < 3,
+                 "FreeDofIndex out of range");
+  const int s = impl_->free_slot[vertex];
+  return s < 0 ? -1 : 3 * s + axis;
+}
+const std::vector<int>& DrapeSolver::free_vertices() const { return impl_->free_vertices; }
+
+Eigen::VectorXd DrapeSolver::SolveWithHessian(const Eigen::VectorXd& rhs) const {
+  DRAPELAB_CHECK(impl_->has_factorization, "SolveWithHessian needs a successful Solve first");
+  DRAPELAB_CHECK(rhs.size() == num_free_dofs(), "rhs has " << rhs.size() << " entries, expected " << num_free_dofs());
+  Eigen::VectorXd y = Eigen::VectorXd::Zero(rhs.size());
+  if (rhs.size() > 0) impl_->solver->Solve(rhs, y);
+  return y;
+}
+
+Eigen::VectorXd DrapeSolver::ParameterGradientDerivative(MaterialParameter parameter) const {
+  return impl_->FreeOf(impl_->energy->ParameterGradient(impl_->xyz, parameter));
+}
+
+Eigen::VectorXd DrapeSolver::EquilibriumDerivative(MaterialParameter parameter) const {
+  return -SolveWithHessian(ParameterGradientDerivative(parameter));
+}
+
+DrapeResult SolveDrape(const DrapeProblem& problem, const StaticSolverOptions& options) {
+  DrapeSolver solver(problem, options);
+  DrapeResult result;
+  result.summary = solver.Solve(problem.material, problem.mesh.xyz);
+  result.mesh = problem.mesh;
+  result.mesh.xyz = solver.xyz();
+  return result;
+}
+
+DrapeResult SolveDrape(const Scene& scene, const StaticSolverOptions& options) {
+  StaticSolverOptions o = options;
+  o.max_iterations = scene.solve.max_iterations;
+  o.gradient_tolerance_N = scene.solve.gradient_tolerance_N;
+  return SolveDrape(BuildDrapeProblem(scene), o);
+}
+
+}  // namespace drapelab::sim
