@@ -37,6 +37,7 @@ struct SyntheticGrid {
   cv::Mat left, right;   // CV_8UC3 BGR
   cv::Mat depth;         // CV_32F, Z in the left frame, NaN off the cloth
   cv::Mat mask;          // CV_8U 1 = cloth
+  cv::Mat uv;            // CV_64FC2 true rest (u,v) at every left pixel centre, metres
   StereoCalibration calib;
   GridSpec grid;
   std::vector<Vector2d> px_left, px_right;  // per (i + num_u j)
@@ -100,7 +101,7 @@ inline SyntheticGrid RenderSyntheticGrid(const SyntheticGridOptions& o = {}) {
     return {0.90f, 0.92f, 0.93f};
   };
   const int ss = 4;
-  auto render = [&](const Vector3d& cam_offset, cv::Mat* image, cv::Mat* depth, cv::Mat* mask) {
+  auto render = [&](const Vector3d& cam_offset, cv::Mat* image, cv::Mat* depth, cv::Mat* mask, cv::Mat* uv_out) {
     // (u,v) and Z at every pixel centre (one warm-started solve per pixel); sub-pixel samples
     // use the local Jacobian of (u,v) from central differences.
     cv::Mat uvmap(o.height, o.width, CV_64FC2), zmap(o.height, o.width, CV_64F);
@@ -116,6 +117,7 @@ inline SyntheticGrid RenderSyntheticGrid(const SyntheticGridOptions& o = {}) {
       }
       uv = row_start;
     }
+    if (uv_out) *uv_out = uvmap;
     cv::Mat f(o.height, o.width, CV_32FC3);
     if (depth) *depth = cv::Mat(o.height, o.width, CV_32F, cv::Scalar(NAN));
     if (mask) *mask = cv::Mat::zeros(o.height, o.width, CV_8U);
@@ -150,8 +152,8 @@ inline SyntheticGrid RenderSyntheticGrid(const SyntheticGridOptions& o = {}) {
   };
   // Only a coarse "rendering" grid for speed: rendering is done per pixel with a warm start
   // would be faster, but 1024×768×16 fixed-point solves take well under a second.
-  render(Vector3d::Zero(), &s.left, &s.depth, &s.mask);
-  render(s.calib.T, &s.right, nullptr, nullptr);
+  render(Vector3d::Zero(), &s.left, &s.depth, &s.mask, &s.uv);
+  render(s.calib.T, &s.right, nullptr, nullptr, nullptr);
   for (int j = 0; j < o.num_v; ++j)
     for (int i = 0; i < o.num_u; ++i) {
       const Vector3d p = surface(o.margin_m + i * o.pitch_m, o.margin_m + j * o.pitch_m);

@@ -1,0 +1,190 @@
+// 3D corners, mesh, dense uv and `drapelab measure` on the stand-alone synthetic stereo grid.
+#include "measure/measure_capture.h"
+
+#include <cmath>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "capture/calibration_io.h"
+#include "core/error.h"
+#include "datasets/h5_store.h"
+#include "measure/synthetic_grid.h"
+#include "testing/test_utils.h"
+
+namespace drapelab::measure {
+namespace {
+
+const testing::SyntheticGrid& Scene() {
+  static const testing::SyntheticGrid scene = testing::RenderSyntheticGrid();
+  return scene;
+}
+
+capture::Capture CaptureOf(const testing::SyntheticGrid& s, bool with_depth = true) {
+  capture::Capture c;
+  c.color = s.left;
+  c.mask = s.mask;
+  if (with_depth) c.depth = s.depth;
+  return c;
+}
+
+double Rms3d(const std::vector<Corner3d>& corners, const testing::SyntheticGrid& s, CornerSource source, int* n) {
+  double sum2 = 0;
+  *n = 0;
+  for (const auto& c : corners) {
+    if (c.source != source) continue;
+    sum2 += (c.xyz_m - s.xyz[c.i + s.grid.num_u * c.j]).squaredNorm();
+    ++*n;
+  }
+  return *n ? std::sqrt(sum2 / *n) : 1e9;
+}
+
+TEST(MeasureCapture, TriangulatesMatchedCornersWithinAMillimetre) {
+  const auto& s = Scene();
+  const MeasureResult r = MeasureCapture(CaptureOf(s), s.grid, s.right, &s.calib);
+  ASSERT_TRUE(r.right.has_value()) << r.right_failure;
+  int n = 0;
+  const double rms = Rms3d(r.corners, s, CornerSource::kStereo, &n);
+  std::cout << r.BriefReport() << "\nstereo 3D rms " << rms * 1e3 << " mm over " << n << "\n";
+  EXPECT_GE(n, 0.98 * s.xyz.size());
+  EXPECT_LE(rms, 1.5e-3);
+  for (const auto& c : r.corners) {
+    if (c.source == CornerSource::kStereo) {
+      EXPECT_LE(c.reprojection_error_px, 1.0);
+      EXPECT_LE((c.px_right - s.px_right[c.i + s.grid.num_u * c.j]).norm(), 1.0);
+    }
+  }
+  // The mesh: every measured corner valid at its grid vertex, uv from the grid.
+  EXPECT_EQ(r.mesh.num_vertices(), s.grid.num_intersections());
+  int valid = 0;
+  for (int k = 0; k < r.mesh.num_vertices(); ++k) {
+    valid += r.mesh.valid(k);
+    EXPECT_NEAR(r.mesh.uv(k, 0), s.grid.RestUv(r.mesh.ij(k, 0), r.mesh.ij(k, 1)).x(), 1e-12);
+  }
+  EXPECT_EQ(valid, static_cast<int>(r.corners.size()));
+}
+
+TEST(MeasureCapture, FallsBackToTheDepthMapWithoutARightImage) {
+  const auto& s = Scene();
+  const MeasureResult r = MeasureCapture(CaptureOf(s), s.grid, cv::Mat(), &s.calib);
+  int n = 0;
+  const double rms = Rms3d(r.corners, s, CornerSource::kDepth, &n);
+  std::cout << "depth-lookup 3D rms " << rms * 1e3 << " mm over " << n << "\n";
+  EXPECT_EQ(n, static_cast<int>(r.corners.size()));
+  // The lookup's error is the corner's pixel error times the depth slope plus the window
+  // median's bias on the curved sheet: a few mm at most.
+  EXPECT_LE(rms, 3e-3);
+}
+
+TEST(MeasureCapture, DenseUvMatchesTheTrueRestCoordinates) {
+  const auto& s = Scene();
+  const MeasureResult r = MeasureCapture(CaptureOf(s), s.grid, cv::Mat(), &s.calib);
+  std::vector<double> err;
+  int inside_grid = 0;
+  for (int y = 0; y < s.mask.rows; y += 3)
+    for (int x = 0; x < s.mask.cols; x += 3) {
+      const cv::Vec2d t = s.uv.at<cv::Vec2d>(y, x);
+      const bool in_grid = t[0] > 0.0105 && t[0] < 0.4095 && t[1] > 0.0105 && t[1] < 0.4895;
+      if (!in_grid) continue;
+      ++inside_grid;
+      const cv::Vec2f e = r.uv.at<cv::Vec2f>(y, x);
+      if (!std::isfinite(e[0])) continue;
+      err.push_back(std::hypot(e[0] - t[0], e[1] - t[1]));
+    }
+  std::sort(err.begin(), err.end());
+  ASSERT_FALSE(err.empty());
+  const double p99 = err[err.size() * 99 / 100];
+  std::cout << "dense uv: " << err.size() << "/" << inside_grid << " pixels, p99 error " << p99 * 1e3 << " mm\n";
+  EXPECT_GE(err.size(), 0.99 * inside_grid);
+  EXPECT_LE(p99, 0.5e-3);  // a quarter of a pixel's footprint is ≈ 0.2 mm at 1 m
+}
+
+class MeasureCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = testing::TempDir();
+    const auto& s = Scene();
+    WriteCap(dir_ / "cap.h5", CaptureOf(s));
+    capture::WriteCalibrationYaml(dir_ / "calib.yaml", s.calib);
+    cv::imwrite((dir_ / "right.png").string(), s.right);
+  }
+  static void WriteCap(const std::filesystem::path& path, const capture::Capture& c) {
+    auto file = datasets::H5File::Create(path);
+    datasets::WriteCapture(file, c);
+    file.Commit();
+  }
+  std::filesystem::path dir_;
+};
+
+TEST_F(MeasureCli, WritesMeshCsvOverlayAndHeightfield) {
+  const auto& s = Scene();
+  const auto res = testing::RunDrapelab(
+      "measure --capture " + (dir_ / "cap.h5").string() + " --grid 21x25 --pitch-mm 20 --grid-origin-mm 10,10 --out " +
+      (dir_ / "mesh.h5").string() + " --csv " + (dir_ / "corners.csv").string() + " --overlay " +
+      (dir_ / "overlay.png").string() + " --right " + (dir_ / "right.png").string() + " --calib " +
+      (dir_ / "calib.yaml").string() + " --heightfield " + (dir_ / "heightfield.ply").string() + " --store-uv");
+  ASSERT_EQ(res.exit_code, 0) << res.output;
+  const ClothMesh mesh = datasets::ReadMeshFile(dir_ / "mesh.h5");
+  EXPECT_EQ(mesh.num_vertices(), 21 * 25);
+  double sum2 = 0;
+  int n = 0;
+  for (int k = 0; k < mesh.num_vertices(); ++k) {
+    if (!mesh.valid(k)) continue;
+    sum2 += (mesh.xyz.row(k).transpose() - s.xyz[k]).squaredNorm();
+    ++n;
+    EXPECT_NEAR(mesh.uv(k, 0), 0.01 + 0.02 * mesh.ij(k, 0), 1e-9);
+  }
+  EXPECT_GE(n, 0.98 * 525);
+  EXPECT_LE(std::sqrt(sum2 / n), 1.5e-3);
+  std::ifstream csv(dir_ / "corners.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header, "i,j,u_m,v_m,px,py,x_m,y_m,z_m");
+  int rows = 0;
+  for (std::string line; std::getline(csv, line);) ++rows;
+  EXPECT_EQ(rows, n);
+  EXPECT_FALSE(cv::imread((dir_ / "overlay.png").string()).empty());
+  EXPECT_GT(std::filesystem::file_size(dir_ / "heightfield.ply"), 100000u);
+  const auto cap = datasets::H5File::OpenRead(dir_ / "cap.h5");
+  EXPECT_TRUE(cap.Exists("/capture/uv/u"));
+  EXPECT_TRUE(cap.Exists("/capture/color"));
+}
+
+TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
+  const auto& s = Scene();
+  // An image without a grid: exit 1, nothing written.
+  testing::SyntheticGridOptions o;
+  o.draw_grid = false;
+  const auto blank = testing::RenderSyntheticGrid(o);
+  WriteCap(dir_ / "blank.h5", CaptureOf(blank));
+  auto res = testing::RunDrapelab("measure --capture " + (dir_ / "blank.h5").string() +
+                                  " --grid 21x25 --pitch-mm 20 --calib " + (dir_ / "calib.yaml").string() +
+                                  " --out " + (dir_ / "m1.h5").string());
+  EXPECT_EQ(res.exit_code, 1) << res.output;
+  EXPECT_NE(res.output.find("squares"), std::string::npos) << res.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "m1.h5"));
+  // The wrong grid size.
+  res = testing::RunDrapelab("measure --capture " + (dir_ / "cap.h5").string() + " --grid 11x13 --pitch-mm 20 --calib " +
+                             (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m2.h5").string());
+  EXPECT_EQ(res.exit_code, 1) << res.output;
+  EXPECT_NE(res.output.find("wrong grid size"), std::string::npos) << res.output;
+  // An empty mask.
+  capture::Capture empty = CaptureOf(s);
+  empty.mask = cv::Mat::zeros(s.mask.size(), CV_8U);
+  WriteCap(dir_ / "empty.h5", empty);
+  res = testing::RunDrapelab("measure --capture " + (dir_ / "empty.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
+                             (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m3.h5").string());
+  EXPECT_EQ(res.exit_code, 1) << res.output;
+  EXPECT_NE(res.output.find("mask is empty"), std::string::npos) << res.output;
+  // Missing file / bad grid text: exit 2.
+  res = testing::RunDrapelab("measure --capture " + (dir_ / "nope.h5").string() + " --grid 21x25 --pitch-mm 20 --out " +
+                             (dir_ / "m4.h5").string());
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+  res = testing::RunDrapelab("measure --capture " + (dir_ / "cap.h5").string() + " --grid 21by25 --pitch-mm 20 --calib " +
+                             (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m5.h5").string());
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+}
+
+}  // namespace
+}  // namespace drapelab::measure
