@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "datasets/figures.h"
 #include "datasets/h5_store.h"
 #include "testing/test_utils.h"
 
