@@ -174,7 +174,7 @@ cv::Mat RenderUvLayout(const ClothMesh& mesh, const Eigen::VectorXd& values, con
     cv::putText(body, FormatNumber(v * 1e3), cv::Point(8, y + 5), kFont, 0.42, kText, 1, cv::LINE_AA);
   }
   cv::putText(body, "u [mm] (warp)", cv::Point(margin_left + plot_w / 2 - 50, margin + plot_h + 40), kFont, 0.5, kText, 1, cv::LINE_AA);
-  cv::putText(body, "v [mm]", cv::Point(4, margin - 4 > 10 ? margin - 4 : 14), kFont, 0.45, kText, 1, cv::LINE_AA);
+  cv::putText(body, "v [mm]", cv::Point(4, margin + plot_h + 40), kFont, 0.45, kText, 1, cv::LINE_AA);
   return Decorate(body, scale);
 }
 

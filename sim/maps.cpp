@@ -79,11 +79,14 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
   // Tensor accumulators (uu, vv) and whether every interior edge of the triangle was known.
   std::vector<double> k_uu(m, 0.0), k_vv(m, 0.0), bend_energy(m, 0.0);
   std::vector<char> tensor_known(m, 1);
+  std::vector<int> num_hinges(m, 0);
   for (int t = 0; t < m; ++t) tensor_known[t] = triangle_valid(t);
   for (int e = 0; e < h; ++e) {
     const Hinge& hinge = maps.hinges[e];
     const bool known = mesh.valid(hinge.v0) && mesh.valid(hinge.v1) && mesh.valid(hinge.v2) &&
                        mesh.valid(hinge.v3);
+    ++num_hinges[hinge.triangle_a];
+    ++num_hinges[hinge.triangle_b];
     if (!known) {
       tensor_known[hinge.triangle_a] = 0;
       tensor_known[hinge.triangle_b] = 0;
@@ -108,6 +111,9 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
     }
   }
   for (int t = 0; t < m; ++t) {
+    // A triangle on the cloth's border lacks the hinge of its border edge, so its tensor would
+    // miss that direction's bending: unknown, not a biased value.
+    if (num_hinges[t] < 3) tensor_known[t] = 0;
     if (!tensor_known[t]) continue;
     maps.curvature_u_1_m[t] = k_uu[t] / rest_area[t];
     maps.curvature_v_1_m[t] = k_vv[t] / rest_area[t];

@@ -15,7 +15,8 @@
 /// its hinges' energy ½ B_e κ_e² (Ā1+Ā2) divided by Ā_t, J/m².
 ///
 /// Missing data leaves holes, never wrong values: a triangle with an invalid vertex, a hinge
-/// with an invalid vertex, and a triangle curvature that needs such a hinge are NaN.
+/// with an invalid vertex, and a triangle curvature that needs such a hinge are NaN; so is the
+/// curvature of a triangle on the cloth's border (its border edge has no hinge).
 #include <optional>
 #include <string>
 #include <vector>

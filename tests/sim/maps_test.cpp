@@ -40,9 +40,29 @@ TEST(ClothMaps, UniformStretchAlongUIsFivePercentEverywhere) {
     EXPECT_NEAR(maps.strain_u_pct[t], 5.0, 0.05) << "triangle " << t;
     EXPECT_NEAR(maps.strain_v_pct[t], 0.0, 1e-9) << "triangle " << t;
     EXPECT_NEAR(maps.shear_deg[t], 0.0, 1e-9) << "triangle " << t;
-    EXPECT_NEAR(maps.curvature_u_1_m[t], 0.0, 1e-9);
-    EXPECT_NEAR(maps.curvature_v_1_m[t], 0.0, 1e-9);
+    if (IsInterior(mesh, t, 21, 17)) {
+      EXPECT_NEAR(maps.curvature_u_1_m[t], 0.0, 1e-9);
+      EXPECT_NEAR(maps.curvature_v_1_m[t], 0.0, 1e-9);
+    }
   }
+}
+
+TEST(ClothMaps, BorderTrianglesHaveUnknownCurvatureNotABiasedOne) {
+  ClothMesh mesh = Sheet(11, 9);
+  const ClothMaps maps = ComputeClothMaps(mesh, std::nullopt);
+  int border = 0;
+  for (int t = 0; t < mesh.num_triangles(); ++t) {
+    bool has_border_edge = false;
+    for (int k = 0; k < 3; ++k) {
+      const int a = mesh.triangles(t, k), b = mesh.triangles(t, (k + 1) % 3);
+      const bool same_i_border = mesh.ij(a, 0) == mesh.ij(b, 0) && (mesh.ij(a, 0) == 0 || mesh.ij(a, 0) == 10);
+      const bool same_j_border = mesh.ij(a, 1) == mesh.ij(b, 1) && (mesh.ij(a, 1) == 0 || mesh.ij(a, 1) == 8);
+      has_border_edge = has_border_edge || same_i_border || same_j_border;
+    }
+    EXPECT_EQ(std::isnan(maps.curvature_u_1_m[t]), has_border_edge) << "triangle " << t;
+    border += has_border_edge;
+  }
+  EXPECT_EQ(border, 2 * (10 + 8));
 }
 
 TEST(ClothMaps, UniformStretchAlongVIsFivePercent) {
