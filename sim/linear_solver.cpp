@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include <dlfcn.h>
+
 #include <cholmod.h>
 
 #include <Eigen/Cholesky>
@@ -13,10 +15,23 @@
 namespace drapelab::sim {
 namespace {
 
+/// Supernodal CHOLMOD calls BLAS on small dense blocks; a multi-threaded OpenBLAS spends more
+/// time spinning (system time) than computing on these sizes on a shared 2-core machine, so the
+/// BLAS is limited to one thread when it is OpenBLAS (looked up at run time: no link dependency).
+void LimitBlasThreads() {
+  static const bool done = [] {
+    using SetThreads = void (*)(int);
+    if (auto f = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(1);
+    return true;
+  }();
+  (void)done;
+}
+
 /// CHOLMOD supernodal Cholesky; the cholmod_sparse header views the caller's arrays (no copy).
 class CholmodSolver final : public SparseSymmetricSolver {
  public:
   CholmodSolver() {
+    LimitBlasThreads();
     cholmod_start(&common_);
     common_.supernodal = CHOLMOD_SUPERNODAL;
     common_.print = 0;

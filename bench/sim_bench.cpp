@@ -1,0 +1,175 @@
+// sim benchmarks. Every time is also reported as a multiple of one numeric CHOLMOD
+// factorization of that system's Hessian, measured in the same run ("factorizations" counter),
+// so the figures survive a noisy machine. Scenes: a square sheet of n×n vertices (spacing 1 cm),
+// vertical in the xy plane, hung from its two top corners under gravity −y.
+#include <algorithm>
+#include <chrono>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+
+#include "sim/cloth_energy.h"
+#include "sim/dynamics.h"
+#include "sim/linear_solver.h"
+#include "sim/scene.h"
+#include "sim/static_solver.h"
+
+namespace drapelab::sim {
+namespace {
+
+Scene TwoCornerHang(int n) {
+  Scene s;
+  const double size = 0.01 * (n - 1);
+  s.cloth.width_m = size;
+  s.cloth.height_m = size;
+  s.cloth.spacing_m = 0.01;
+  PinSpec left, right;
+  left.u_range_m = Vector2d(0, 0);
+  left.v_range_m = Vector2d(size, size);
+  right.u_range_m = Vector2d(size, size);
+  right.v_range_m = Vector2d(size, size);
+  s.pins = {left, right};
+  // A slight tilt so that the sheet leaves its plane (a 3-D drape, not a planar one).
+  s.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
+  return s;
+}
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+struct System {
+  DrapeProblem problem;
+  std::vector<int> free_slot;
+  std::unique_ptr<ClothEnergy> energy;
+  std::unique_ptr<HessianAssembler> assembler;
+};
+
+System MakeSystem(int n) {
+  System s;
+  s.problem = BuildDrapeProblem(TwoCornerHang(n));
+  s.free_slot.assign(s.problem.mesh.num_vertices(), 0);
+  for (int p : s.problem.pinned_vertices) s.free_slot[p] = -1;
+  int slot = 0;
+  for (int& f : s.free_slot) f = f < 0 ? -1 : slot++;
+  s.energy = std::make_unique<ClothEnergy>(s.problem, s.free_slot);
+  s.assembler = std::make_unique<HessianAssembler>(s.energy->MakeAssembler());
+  return s;
+}
+
+/// Median time of one numeric CHOLMOD factorization of the projected Hessian at xyz (plus
+/// `diagonal_mass_scale` · M on the diagonal, for the dynamics system), s.
+double FactorizationTime(System& s, const MatrixX3d& xyz, double diagonal_mass_scale) {
+  Eigen::VectorXd g;
+  s.energy->Evaluate(xyz, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected);
+  const Eigen::VectorXd mass = s.problem.material.density_kg_m2 * s.energy->lumped_area_m2();
+  for (size_t v = 0; v < s.free_slot.size(); ++v) {
+    if (s.free_slot[v] >= 0) s.assembler->AddDiagonalBlock(s.free_slot[v], (diagonal_mass_scale * mass[v] + 1e-9) * Matrix3d::Identity());
+  }
+  auto solver = SparseSymmetricSolver::Create(LinearSolverType::kCholmod);
+  solver->Analyze(s.assembler->matrix());
+  std::vector<double> times;
+  for (int k = 0; k < 7; ++k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (!solver->Factorize(s.assembler->matrix())) return -1;
+    times.push_back(Seconds(t0));
+  }
+  std::sort(times.begin(), times.end());
+  return times[times.size() / 2];
+}
+
+void BM_Factorization(benchmark::State& state) {
+  System s = MakeSystem(static_cast<int>(state.range(0)));
+  const auto type = static_cast<LinearSolverType>(state.range(1));
+  Eigen::VectorXd g;
+  s.energy->Evaluate(s.problem.mesh.xyz, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected);
+  s.assembler->AddToDiagonal(1e-6);
+  auto solver = SparseSymmetricSolver::Create(type);
+  solver->Analyze(s.assembler->matrix());
+  for (auto _ : state) benchmark::DoNotOptimize(solver->Factorize(s.assembler->matrix()));
+  state.SetLabel(ToString(type));
+  state.counters["dofs"] = s.assembler->matrix().n;
+  state.counters["nnz_upper"] = s.assembler->matrix().nnz();
+}
+
+void BM_Assembly(benchmark::State& state) {
+  System s = MakeSystem(static_cast<int>(state.range(0)));
+  const int threads = static_cast<int>(state.range(1));
+  Eigen::VectorXd g;
+  MatrixX3d x = s.problem.mesh.xyz;
+  x.col(2).array() += 0.001 * x.col(0).array().sin();  // bent, so every kernel does full work
+  for (auto _ : state) {
+    s.energy->Evaluate(x, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected, threads);
+    benchmark::ClobberMemory();
+  }
+  const double tris = s.problem.mesh.num_triangles();
+  state.counters["triangles_per_s_per_core"] =
+      benchmark::Counter(tris / threads, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["hinges"] = s.energy->hinges().size();
+}
+
+void BM_StaticTwoCornerHang(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  System s = MakeSystem(n);
+  StaticSolverSummary last;
+  double total = 0.0;
+  int runs = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    DrapeSolver solver(s.problem);
+    last = solver.Solve(s.problem.material, s.problem.mesh.xyz);
+    total += Seconds(t0);
+    ++runs;
+    if (!last.IsSolutionUsable()) state.SkipWithError(last.BriefReport().c_str());
+    state.PauseTiming();
+    const double f = FactorizationTime(s, solver.xyz(), 0.0);
+    state.counters["factorization_ms"] = 1e3 * f;
+    state.counters["factorizations"] = (total / runs) / f;
+    state.ResumeTiming();
+  }
+  state.counters["newton_iterations"] = last.iterations;
+  state.counters["assembly_s"] = last.assembly_time_s;
+  state.counters["linear_s"] = last.linear_solver_time_s;
+}
+
+void BM_ImplicitStep(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const auto solver_type = static_cast<LinearSolverType>(state.range(1));
+  System s = MakeSystem(n);
+  DynamicsOptions options;
+  options.linear_solver = solver_type;
+  ImplicitEulerIntegrator integrator(s.problem, options);
+  for (int k = 0; k < 5; ++k) integrator.Step();  // in motion
+  double total = 0.0;
+  int steps = 0, cg = 0;
+  for (auto _ : state) {
+    const StepSummary summary = integrator.Step();
+    total += summary.wall_time_s;
+    cg += summary.linear_iterations;
+    ++steps;
+  }
+  const double h = options.time_step_s;
+  const double f = FactorizationTime(s, integrator.xyz(), 1.0 / (h * h) + options.damping_mass_1_s / h);
+  state.counters["factorization_ms"] = 1e3 * f;
+  state.counters["factorizations"] = (total / steps) / f;
+  state.counters["linear_iterations"] = static_cast<double>(cg) / steps;
+  state.SetLabel(ToString(solver_type));
+}
+
+BENCHMARK(BM_Factorization)
+    ->Args({50, 0})->Args({100, 0})->Args({150, 0})->Args({200, 0})->Args({50, 1})->Args({100, 1})
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Assembly)->Args({100, 1})->Args({100, 2})->Args({200, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_StaticTwoCornerHang)->Arg(50)->Arg(101)->Arg(150)->Arg(200)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_ImplicitStep)
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient)})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod)})
+    ->Args({50, static_cast<int>(LinearSolverType::kCholmod)})
+    ->Args({150, static_cast<int>(LinearSolverType::kCholmod)})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod)})
+    ->Unit(benchmark::kMillisecond)->Iterations(10);
+
+}  // namespace
+}  // namespace drapelab::sim
+
+BENCHMARK_MAIN();

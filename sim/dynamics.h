@@ -1,0 +1,66 @@
+#pragma once
+/// Implicit (backward) Euler dynamics on the energies of the static solver (Baraff & Witkin
+/// 1998 §4–5), with Rayleigh damping. A step minimises the incremental potential
+///   Φ(x) = ½ h⁻² ‖x − x_n − h v_n‖²_M + ½ α h⁻¹ ‖x − x_n‖²_M + ½ β h⁻¹ (x − x_n)ᵀ K (x − x_n) + E(x)
+/// (M lumped masses, K the PSD-projected Hessian of E at the current iterate, α = damping_mass_1_s,
+/// β = damping_stiffness_s), whose stationarity is M (v_{n+1} − v_n)/h = f(x_{n+1}) − (αM + βK) v_{n+1}.
+/// One Newton iteration from x_n is exactly Baraff–Witkin's linearised step
+///   (M + h(αM + βK) + h²K) Δv = h (f_n − (αM + βK + hK) v_n);
+/// more iterations (newton_iterations > 1) solve the backward Euler step fully.
+#include <memory>
+#include <string>
+
+#include "core/types.h"
+#include "sim/static_solver.h"
+
+namespace drapelab::sim {
+
+struct DynamicsOptions {
+  double time_step_s = 1.0 / 30.0;  ///< h, s
+  double damping_mass_1_s = 0.5;    ///< α, 1/s
+  double damping_stiffness_s = 0.0; ///< β, s
+  int newton_iterations = 1;        ///< per step (1 = Baraff–Witkin linearised step)
+  LinearSolverType linear_solver = LinearSolverType::kCholmod;  // measured: bench/results/sim.md
+  double cg_relative_tolerance = 1e-4;  ///< PCG stop, relative residual
+  int cg_max_iterations = 500;          ///< PCG iterations per solve
+  int num_threads = 2;                  ///< assembly threads
+
+  bool IsValid(std::string* error = nullptr) const;
+};
+
+struct StepSummary {
+  int newton_iterations = 0;
+  int linear_iterations = 0;        ///< PCG iterations summed over the Newton iterations
+  double kinetic_energy_J = 0.0;    ///< after the step
+  double potential_energy_J = 0.0;  ///< E(x_{n+1}) (elastic + gravity + contact), J
+  double max_penetration_m = 0.0;
+  double wall_time_s = 0.0;
+};
+
+class ImplicitEulerIntegrator {
+ public:
+  /// Starts at rest at problem.mesh.xyz (pinned rows at the pinned positions). Throws InputError
+  /// for an invalid problem or options.
+  ImplicitEulerIntegrator(const DrapeProblem& problem, const DynamicsOptions& options = {});
+  ~ImplicitEulerIntegrator();
+  ImplicitEulerIntegrator(const ImplicitEulerIntegrator&) = delete;
+  ImplicitEulerIntegrator& operator=(const ImplicitEulerIntegrator&) = delete;
+
+  /// Advances by one time step.
+  StepSummary Step();
+
+  const MatrixX3d& xyz() const;         ///< N×3 positions, m
+  const MatrixX3d& velocity_m_s() const;///< N×3 velocities, m/s
+  double time_s() const;
+  int num_steps() const;
+  /// ½ vᵀ M v, J.
+  double KineticEnergy_J() const;
+  /// E(x), J (gravity measured from the problem's initial xyz).
+  double PotentialEnergy_J() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace drapelab::sim

@@ -1,0 +1,55 @@
+// Implicit Euler on a 100×100 sheet at dt = 1/30 s: no blow-up, bounded energy (slow: ~10 s).
+#include "sim/dynamics.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "sim/scene.h"
+#include "sim/static_solver.h"
+
+namespace drapelab::sim {
+namespace {
+
+Scene TwoCornerHang(double size_m, double spacing_m) {
+  Scene s;  // vertical sheet in the xy plane, gravity −y, hung from its two top corners
+  s.cloth.width_m = size_m;
+  s.cloth.height_m = size_m;
+  s.cloth.spacing_m = spacing_m;
+  PinSpec left, right;
+  left.u_range_m = Vector2d(0, 0);
+  left.v_range_m = Vector2d(size_m, size_m);
+  right.u_range_m = Vector2d(size_m, size_m);
+  right.v_range_m = Vector2d(size_m, size_m);
+  s.pins = {left, right};
+  return s;
+}
+
+TEST(Dynamics, StableAtThirtyHertzOnAHundredByHundredSheet) {
+  Scene scene = TwoCornerHang(0.99, 0.01);  // 100 × 100 vertices
+  // Tilt the sheet so that it swings out of plane, the hard case.
+  scene.placement.v_axis = Vector3d(0, 1, 1).normalized();
+  const DrapeProblem problem = BuildDrapeProblem(scene);
+  ASSERT_EQ(problem.mesh.num_vertices(), 100 * 100);
+  DynamicsOptions options;
+  options.time_step_s = 1.0 / 30.0;
+  ImplicitEulerIntegrator integrator(problem, options);
+  const double e0 = integrator.PotentialEnergy_J();  // at rest: kinetic 0
+  double max_total = e0;
+  double max_speed = 0.0;
+  for (int step = 0; step < 45; ++step) {
+    const StepSummary s = integrator.Step();
+    ASSERT_TRUE(integrator.xyz().allFinite()) << "step " << step;
+    max_total = std::max(max_total, s.kinetic_energy_J + s.potential_energy_J);
+    max_speed = std::max(max_speed, integrator.velocity_m_s().rowwise().norm().maxCoeff());
+  }
+  std::printf("100x100 at dt=1/30 s: total energy start %.4g J, max %.4g J, end %.4g J; max speed %.2f m/s\n", e0,
+              max_total, integrator.KineticEnergy_J() + integrator.PotentialEnergy_J(), max_speed);
+  // Backward Euler with damping dissipates: the mechanical energy never exceeds its start.
+  EXPECT_LE(max_total, e0 + 1e-9 * std::abs(e0) + 1e-9);
+  // No blow-up: nothing moves faster than free fall over the simulated time (g t).
+  EXPECT_LT(max_speed, 9.81 * integrator.time_s());
+}
+
+}  // namespace
+}  // namespace drapelab::sim

@@ -1,0 +1,58 @@
+// Implicit Euler: agreement with the static solver, stability at dt = 1/30 s, energy behaviour.
+#include "sim/dynamics.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "sim/scene.h"
+#include "sim/static_solver.h"
+
+namespace drapelab::sim {
+namespace {
+
+Scene TwoCornerHang(double size_m, double spacing_m) {
+  Scene s;  // vertical sheet in the xy plane, gravity −y, hung from its two top corners
+  s.cloth.width_m = size_m;
+  s.cloth.height_m = size_m;
+  s.cloth.spacing_m = spacing_m;
+  PinSpec left, right;
+  left.u_range_m = Vector2d(0, 0);
+  left.v_range_m = Vector2d(size_m, size_m);
+  right.u_range_m = Vector2d(size_m, size_m);
+  right.v_range_m = Vector2d(size_m, size_m);
+  s.pins = {left, right};
+  return s;
+}
+
+double MaxDistance(const MatrixX3d& a, const MatrixX3d& b) { return (a - b).rowwise().norm().maxCoeff(); }
+
+TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
+  Scene scene = TwoCornerHang(0.3, 0.015);
+  // A soft knit, so that the sheet sags well out of its rest shape.
+  scene.material.stretch_u_N_m = scene.material.stretch_v_N_m = 20.0;
+  scene.material.shear_N_m = 2.0;
+  const DrapeProblem problem = BuildDrapeProblem(scene);
+  StaticSolverOptions static_options;
+  static_options.gradient_tolerance_N = 1e-10;
+  const DrapeResult equilibrium = SolveDrape(problem, static_options);
+  ASSERT_TRUE(equilibrium.summary.IsSolutionUsable()) << equilibrium.summary.BriefReport();
+  const double sag = MaxDistance(equilibrium.mesh.xyz, problem.mesh.xyz);
+  ASSERT_GT(sag, 0.005);  // the sheet moves visibly
+
+  DynamicsOptions options;
+  options.time_step_s = 1.0 / 30.0;
+  options.damping_mass_1_s = 2.0;
+  options.cg_relative_tolerance = 1e-8;
+  ImplicitEulerIntegrator integrator(problem, options);
+  double distance = 0.0;
+  for (int step = 0; step < 300; ++step) integrator.Step();
+  distance = MaxDistance(integrator.xyz(), equilibrium.mesh.xyz);
+  std::printf("two-corner hang: static sag %.2f mm, dynamics after %.0f s differs by %.3g mm (max over vertices)\n",
+              1e3 * sag, integrator.time_s(), 1e3 * distance);
+  EXPECT_LT(distance, 1e-4);  // 0.1 mm
+  EXPECT_LT(integrator.KineticEnergy_J(), 1e-10);
+}
+
+}  // namespace
+}  // namespace drapelab::sim
