@@ -1,0 +1,644 @@
+#include "capture/stereo.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "capture/segmentation.h"
+#include "core/error.h"
+
+namespace drapelab::capture {
+
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+cv::Mat ToCvMat(const Eigen::MatrixXd& m) {
+  cv::Mat out(static_cast<int>(m.rows()), static_cast<int>(m.cols()), CV_64F);
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) out.at<double>(r, c) = m(r, c);
+  return out;
+}
+
+cv::Mat ToGray(const cv::Mat& image) {
+  if (image.channels() == 1) return image;
+  cv::Mat gray;
+  cv::cvtColor(image, gray, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  return gray;
+}
+
+int RoundUp16(int n) { return ((std::max(n, 16) + 15) / 16) * 16; }
+
+/// SGBM/BM fixed-point output (×16) → float px with NaN invalid.
+cv::Mat FixedToFloat(const cv::Mat& fixed16, int min_disparity) {
+  cv::Mat out(fixed16.size(), CV_32F);
+  const short invalid_below = static_cast<short>(min_disparity * 16);
+  for (int y = 0; y < fixed16.rows; ++y) {
+    const short* s = fixed16.ptr<short>(y);
+    float* d = out.ptr<float>(y);
+    for (int x = 0; x < fixed16.cols; ++x) d[x] = s[x] < invalid_below ? kNaN : s[x] / 16.0f;
+  }
+  return out;
+}
+
+int CountFinite(const cv::Mat& m) {
+  int n = 0;
+  for (int y = 0; y < m.rows; ++y) {
+    const float* p = m.ptr<float>(y);
+    for (int x = 0; x < m.cols; ++x) n += std::isfinite(p[x]);
+  }
+  return n;
+}
+
+cv::Ptr<cv::StereoSGBM> MakeSgbm(const StereoMatcherOptions& o, int block, int channels,
+                                 int speckle_window, int speckle_range_16, int disp12) {
+  const int area = channels * block * block;
+  return cv::StereoSGBM::create(o.min_disparity, RoundUp16(o.num_disparities), block, 8 * area,
+                                32 * area, disp12, 63, o.uniqueness_ratio_percent, speckle_window,
+                                speckle_range_16,
+                                o.sgbm_paths == 8 ? cv::StereoSGBM::MODE_HH : cv::StereoSGBM::MODE_SGBM);
+}
+
+/// Plain OpenCV SGBM, samples/cpp/stereo_match.cpp settings.
+cv::Mat MatchOpenCvSgbm(const cv::Mat& left, const cv::Mat& right, const StereoMatcherOptions& o) {
+  const int block = 3;
+  const int cn = left.channels();
+  auto sgbm = cv::StereoSGBM::create(o.min_disparity, RoundUp16(o.num_disparities), block,
+                                     8 * cn * block * block, 32 * cn * block * block, 1, 63, 10, 100,
+                                     32, cv::StereoSGBM::MODE_SGBM);
+  cv::Mat fixed;
+  sgbm->compute(left, right, fixed);
+  return FixedToFloat(fixed, o.min_disparity);
+}
+
+/// Triclops (seed report Table 1) on StereoBM; see docs/capture.md for the mapping.
+cv::Mat MatchTriclops(const cv::Mat& left, const cv::Mat& right, const StereoMatcherOptions& o) {
+  cv::Mat l = ToGray(left), r = ToGray(right);
+  // Low-pass filter (Triclops "lowpass" option): 3×3 Gaussian.
+  cv::GaussianBlur(l, l, cv::Size(3, 3), 0);
+  cv::GaussianBlur(r, r, cv::Size(3, 3), 0);
+  auto bm = cv::StereoBM::create(RoundUp16(o.num_disparities), o.block_size);
+  bm->setMinDisparity(o.min_disparity);
+  bm->setPreFilterType(cv::StereoBM::PREFILTER_XSOBEL);  // edge filtering
+  bm->setPreFilterCap(31);
+  bm->setTextureThreshold(static_cast<int>(std::lround(o.texture_threshold)));
+  bm->setUniquenessRatio(o.uniqueness_ratio_percent);
+  bm->setSpeckleWindowSize(o.speckle_window_px);
+  bm->setSpeckleRange(static_cast<int>(std::lround(o.speckle_range_px)));  // BM: already ×16 inside
+  bm->setDisp12MaxDiff(-1);
+  cv::Mat fixed;
+  bm->compute(l, r, fixed);
+  return FixedToFloat(fixed, o.min_disparity);
+}
+
+/// k×k median over the valid (finite) neighbours of every valid pixel; needs a majority of
+/// the window valid, else the pixel is kept as it is.
+cv::Mat MedianOfValid(const cv::Mat& disp, int k) {
+  cv::Mat out = disp.clone();
+  const int r = k / 2;
+  std::vector<float> v;
+  v.reserve(k * k);
+  for (int y = r; y < disp.rows - r; ++y) {
+    float* o = out.ptr<float>(y);
+    const float* c = disp.ptr<float>(y);
+    for (int x = r; x < disp.cols - r; ++x) {
+      if (!std::isfinite(c[x])) continue;
+      v.clear();
+      for (int dy = -r; dy <= r; ++dy) {
+        const float* row = disp.ptr<float>(y + dy);
+        for (int dx = -r; dx <= r; ++dx)
+          if (std::isfinite(row[x + dx])) v.push_back(row[x + dx]);
+      }
+      if (static_cast<int>(v.size()) * 2 <= k * k) continue;
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      o[x] = v[v.size() / 2];
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string ToString(MatcherPreset preset) {
+  switch (preset) {
+    case MatcherPreset::kTriclops: return "triclops";
+    case MatcherPreset::kSgbm: return "sgbm";
+    case MatcherPreset::kOpenCvSgbm: return "opencv-sgbm";
+  }
+  return "unknown";
+}
+
+MatcherPreset MatcherPresetFromString(const std::string& name, const std::string& what) {
+  if (name == "triclops") return MatcherPreset::kTriclops;
+  if (name == "sgbm") return MatcherPreset::kSgbm;
+  if (name == "opencv-sgbm") return MatcherPreset::kOpenCvSgbm;
+  throw InputError(what + ": unknown matcher preset '" + name + "' (valid: sgbm, triclops, opencv-sgbm)");
+}
+
+StereoMatcherOptions StereoMatcherOptions::FromPreset(MatcherPreset preset) {
+  StereoMatcherOptions o;
+  o.preset = preset;
+  if (preset == MatcherPreset::kTriclops) {
+    o.block_size = 11;              // Table 1: stereo mask 11
+    o.num_disparities = 64;         // Table 1: 64 disparities
+    o.left_right_check = LeftRightCheck::kNone;
+    o.uniqueness_ratio_percent = 15;  // Table 1: uniqueness validation
+    o.texture_threshold = 10;       // Table 1: texture validation (StereoBM units: Σ|prefiltered|)
+    o.speckle_window_px = 0;        // not in Table 1
+    o.refine_subpixel = false;      // Table 1: plain (parabolic) subpixel interpolation
+  } else if (preset == MatcherPreset::kOpenCvSgbm) {
+    o.block_size = 3;
+    o.left_right_check = LeftRightCheck::kCostVolume;
+    o.texture_threshold = 0;
+    o.speckle_window_px = 100;
+    o.speckle_range_px = 2;  // 32/16
+    o.refine_subpixel = false;
+  }
+  return o;
+}
+
+std::string StereoMatcherOptions::Check() const {
+  std::ostringstream s;
+  if (num_disparities < 1 || num_disparities > 1024) s << "num_disparities must be in [1, 1024], got " << num_disparities;
+  else if (min_disparity < -1024 || min_disparity > 4096) s << "min_disparity out of range: " << min_disparity;
+  else if (block_size < 1 || block_size % 2 == 0 || block_size > 51) s << "block_size must be odd in [1, 51], got " << block_size;
+  else if (preset == MatcherPreset::kTriclops && block_size < 5) s << "block_size must be ≥ 5 for the triclops preset (StereoBM), got " << block_size;
+  else if (sgbm_paths != 5 && sgbm_paths != 8) s << "sgbm_paths must be 5 or 8, got " << sgbm_paths;
+  else if (!(left_right_max_diff_px >= 0)) s << "left_right_max_diff_px must be ≥ 0";
+  else if (uniqueness_ratio_percent < 0 || uniqueness_ratio_percent > 100) s << "uniqueness_ratio_percent must be in [0, 100]";
+  else if (!(texture_threshold >= 0)) s << "texture_threshold must be ≥ 0";
+  else if (median_filter_px != 0 && (median_filter_px < 3 || median_filter_px % 2 == 0 || median_filter_px > 7))
+    s << "median_filter_px must be 0 or odd in [3, 7], got " << median_filter_px;
+  else if (speckle_window_px < 0) s << "speckle_window_px must be ≥ 0";
+  else if (!(speckle_range_px >= 0)) s << "speckle_range_px must be ≥ 0";
+  else if (refine_window_px < 1 || refine_window_px % 2 == 0) s << "refine_window_px must be odd ≥ 1, got " << refine_window_px;
+  else if (refine_iterations < 0 || refine_iterations > 50) s << "refine_iterations must be in [0, 50]";
+  else if (!(refine_max_step_px > 0)) s << "refine_max_step_px must be > 0";
+  else if (!(refine_smooth_range_px > 0)) s << "refine_smooth_range_px must be > 0";
+  else if (plane_fit_window_px != 0 && (plane_fit_window_px < 3 || plane_fit_window_px % 2 == 0))
+    s << "plane_fit_window_px must be 0 or odd ≥ 3, got " << plane_fit_window_px;
+  else if (!(plane_fit_smooth_range_px > 0)) s << "plane_fit_smooth_range_px must be > 0";
+  else if (!(plane_fit_max_residual_px > 0)) s << "plane_fit_max_residual_px must be > 0";
+  else if ((min_depth_m > 0) != (max_depth_m > 0) || (max_depth_m > 0 && !(max_depth_m > min_depth_m)))
+    s << "depth range must have 0 < min_depth_m < max_depth_m, got " << min_depth_m << ".." << max_depth_m;
+  else if (!(rectify_alpha >= -1 && rectify_alpha <= 1)) s << "rectify_alpha must be in [-1, 1]";
+  return s.str();
+}
+
+std::string StereoSummary::BriefReport() const {
+  std::ostringstream s;
+  s.precision(4);
+  s << "stereo[" << ToString(preset) << "]: disparities " << min_disparity << ".."
+    << (min_disparity + num_disparities - 1) << " px; valid " << num_valid << "/" << num_pixels << " ("
+    << 100.0 * valid_fraction << "%) rectified";
+  if (depth_valid_fraction > 0) s << ", " << 100.0 * depth_valid_fraction << "% of the left image with depth";
+  s << "; rejected LR " << num_rejected_left_right << ", texture " << num_rejected_texture
+    << ", refinement " << num_rejected_refinement << "; " << match_time_s * 1e3 << " ms";
+  return s.str();
+}
+
+Rectification ComputeRectification(const StereoCalibration& calibration, double alpha) {
+  calibration.Validate("calibration");
+  Rectification r;
+  r.size = cv::Size(calibration.image_width, calibration.image_height);
+  const cv::Mat K1 = ToCvMat(calibration.left.K), K2 = ToCvMat(calibration.right.K);
+  const cv::Mat D1 = ToCvMat(calibration.left.distortion), D2 = ToCvMat(calibration.right.distortion);
+  const cv::Mat R = ToCvMat(calibration.R), T = ToCvMat(calibration.T);
+  cv::stereoRectify(K1, D1, K2, D2, r.size, R, T, r.R1, r.R2, r.P1, r.P2, r.Q, cv::CALIB_ZERO_DISPARITY,
+                    alpha, r.size);
+  cv::initUndistortRectifyMap(K1, D1, r.R1, r.P1, r.size, CV_32FC1, r.left_map_x, r.left_map_y);
+  cv::initUndistortRectifyMap(K2, D2, r.R2, r.P2, r.size, CV_32FC1, r.right_map_x, r.right_map_y);
+  r.focal_px = r.P1.at<double>(0, 0);
+  r.baseline_m = std::abs(r.P2.at<double>(0, 3) / r.P2.at<double>(0, 0));
+  // Original left pixel → rectified left pixel.
+  std::vector<cv::Point2f> pixels;
+  pixels.reserve(static_cast<size_t>(r.size.area()));
+  for (int y = 0; y < r.size.height; ++y)
+    for (int x = 0; x < r.size.width; ++x) pixels.emplace_back(static_cast<float>(x), static_cast<float>(y));
+  std::vector<cv::Point2f> rectified;
+  cv::undistortPoints(pixels, rectified, K1, D1, r.R1, r.P1,
+                      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 1e-6));
+  r.left_inverse_x.create(r.size, CV_32F);
+  r.left_inverse_y.create(r.size, CV_32F);
+  size_t i = 0;
+  for (int y = 0; y < r.size.height; ++y) {
+    float* px = r.left_inverse_x.ptr<float>(y);
+    float* py = r.left_inverse_y.ptr<float>(y);
+    for (int x = 0; x < r.size.width; ++x, ++i) {
+      px[x] = rectified[i].x;
+      py[x] = rectified[i].y;
+    }
+  }
+  return r;
+}
+
+cv::Mat RectifyImage(const Rectification& r, const cv::Mat& image, bool right) {
+  DRAPELAB_CHECK_INPUT(image.size() == r.size, "image is " << image.cols << "×" << image.rows
+                                                           << " but the calibration is for " << r.size.width
+                                                           << "×" << r.size.height);
+  cv::Mat out;
+  cv::remap(image, out, right ? r.right_map_x : r.left_map_x, right ? r.right_map_y : r.left_map_y,
+            cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  return out;
+}
+
+int RefineDisparitySubpixel(const cv::Mat& left_gray, const cv::Mat& right_gray, cv::Mat* disparity,
+                            int window_px, int iterations, double max_step_px, double smooth_range_px) {
+  DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
+                 "disparity must be CV_32F of the image size");
+  cv::Mat L, R;
+  left_gray.convertTo(L, CV_32F);
+  right_gray.convertTo(R, CV_32F);
+  // Band-pass (difference of Gaussians): the low-pass gives the Gauss–Newton step smooth,
+  // non-aliased gradients; removing the local mean makes it insensitive to the gain/bias
+  // differences between the two cameras.
+  {
+    cv::Mat l_low, r_low;
+    cv::GaussianBlur(L, L, cv::Size(0, 0), 1.0);
+    cv::GaussianBlur(R, R, cv::Size(0, 0), 1.0);
+    cv::GaussianBlur(L, l_low, cv::Size(0, 0), 5.0);
+    cv::GaussianBlur(R, r_low, cv::Size(0, 0), 5.0);
+    L -= l_low;
+    R -= r_low;
+  }
+  cv::Mat Rx;
+  const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
+  cv::filter2D(R, Rx, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+
+  const int H = L.rows, W = L.cols;
+  cv::Mat& d = *disparity;
+  const cv::Mat d0 = d.clone();
+  cv::Mat map_x(H, W, CV_32F), map_y(H, W, CV_32F), valid(H, W, CV_8U);
+  cv::Mat Rw, Rxw, ej(H, W, CV_32F), jj(H, W, CV_32F), sum_ej, sum_jj;
+  const cv::Size win(window_px, window_px);
+  for (int it = 0; it < iterations; ++it) {
+    for (int y = 0; y < H; ++y) {
+      const float* dp = d.ptr<float>(y);
+      float* mx = map_x.ptr<float>(y);
+      float* my = map_y.ptr<float>(y);
+      uchar* v = valid.ptr<uchar>(y);
+      for (int x = 0; x < W; ++x) {
+        const float xr = x - dp[x];
+        v[x] = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
+        mx[x] = v[x] ? xr : -10.0f;
+        my[x] = static_cast<float>(y);
+      }
+    }
+    cv::remap(R, Rw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+    cv::remap(Rx, Rxw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+    for (int y = 0; y < H; ++y) {
+      const float* l = L.ptr<float>(y);
+      const float* rw = Rw.ptr<float>(y);
+      const float* rx = Rxw.ptr<float>(y);
+      const uchar* v = valid.ptr<uchar>(y);
+      float* a = ej.ptr<float>(y);
+      float* b = jj.ptr<float>(y);
+      for (int x = 0; x < W; ++x) {
+        if (v[x]) {
+          const float e = l[x] - rw[x];
+          a[x] = e * rx[x];
+          b[x] = rx[x] * rx[x];
+        } else {
+          a[x] = b[x] = 0.0f;
+        }
+      }
+    }
+    cv::boxFilter(ej, sum_ej, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    cv::boxFilter(jj, sum_jj, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    for (int y = 0; y < H; ++y) {
+      float* dp = d.ptr<float>(y);
+      const float* a = sum_ej.ptr<float>(y);
+      const float* b = sum_jj.ptr<float>(y);
+      const uchar* v = valid.ptr<uchar>(y);
+      for (int x = 0; x < W; ++x) {
+        // r(d) = L(x) − R(x − d), ∂r/∂d = R_x(x − d): δ = −Σ r R_x / Σ R_x².
+        if (v[x] && b[x] > 1e-3f) dp[x] -= a[x] / b[x];
+      }
+    }
+  }
+  // Accept the refined value only where it lowers the windowed SSD (else keep the matcher's).
+  auto windowed_ssd = [&](const cv::Mat& disp) {
+    for (int y = 0; y < H; ++y) {
+      const float* dp = disp.ptr<float>(y);
+      float* mx = map_x.ptr<float>(y);
+      for (int x = 0; x < W; ++x) {
+        const float xr = x - dp[x];
+        mx[x] = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2 ? xr : -10.0f;
+      }
+    }
+    cv::remap(R, Rw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+    cv::Mat e2 = L - Rw;
+    e2 = e2.mul(e2);
+    cv::Mat out;
+    cv::boxFilter(e2, out, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    return out;
+  };
+  const cv::Mat ssd0 = windowed_ssd(d0), ssd1 = windowed_ssd(d);
+  // Only smooth surfaces are refined: the window must be fully valid and its disparity range
+  // within smooth_range_px (the box-filtered step mixes both sides of a depth edge).
+  cv::Mat smooth;
+  {
+    cv::Mat hi = d0.clone(), lo = d0.clone();
+    hi.setTo(cv::Scalar(1e9), d0 != d0);   // NaN → +∞ for the max
+    lo.setTo(cv::Scalar(-1e9), d0 != d0);  // NaN → −∞ for the min
+    cv::Mat dmax, dmin;
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, win);
+    cv::dilate(hi, dmax, se);
+    cv::erode(lo, dmin, se);
+    smooth = (dmax - dmin) <= smooth_range_px;
+  }
+  int rejected = 0;
+  for (int y = 0; y < H; ++y) {
+    float* dp = d.ptr<float>(y);
+    const float* p0 = d0.ptr<float>(y);
+    const float* s0 = ssd0.ptr<float>(y);
+    const float* s1 = ssd1.ptr<float>(y);
+    for (int x = 0; x < W; ++x) {
+      // A diverged refinement (occlusion edge, repetitive texture) keeps the matcher's value.
+      if (std::isfinite(p0[x]) && !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] &&
+                                    smooth.at<uchar>(y, x))) {
+        dp[x] = p0[x];
+        ++rejected;
+      }
+    }
+  }
+  return rejected;
+}
+
+int SmoothDisparityLocalPlanes(const cv::Mat& left_gray, cv::Mat* disparity, int window_px,
+                               double smooth_range_px, double max_residual_px) {
+  DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
+                 "disparity must be CV_32F of the image size");
+  cv::Mat& d = *disparity;
+  const int H = d.rows, W = d.cols;
+  // Information of each pixel's disparity: the squared horizontal gradient of the band-passed
+  // left image (the Gauss–Newton Hessian of the matching cost for that pixel).
+  cv::Mat L, low, Lx;
+  left_gray.convertTo(L, CV_32F);
+  cv::GaussianBlur(L, L, cv::Size(0, 0), 1.0);
+  cv::GaussianBlur(L, low, cv::Size(0, 0), 5.0);
+  L -= low;
+  const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
+  cv::filter2D(L, Lx, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+  // Weighted moments about the image origin, in double (sums of up to window² terms).
+  cv::Mat w(H, W, CV_64F), wx(H, W, CV_64F), wy(H, W, CV_64F), wxx(H, W, CV_64F), wxy(H, W, CV_64F),
+      wyy(H, W, CV_64F), wd(H, W, CV_64F), wdx(H, W, CV_64F), wdy(H, W, CV_64F), wdd(H, W, CV_64F);
+  for (int y = 0; y < H; ++y) {
+    const float* dp = d.ptr<float>(y);
+    const float* g = Lx.ptr<float>(y);
+    for (int x = 0; x < W; ++x) {
+      const double wi = std::isfinite(dp[x]) ? static_cast<double>(g[x]) * g[x] + 1e-3 : 0.0;
+      const double di = std::isfinite(dp[x]) ? dp[x] : 0.0;
+      w.at<double>(y, x) = wi;
+      wx.at<double>(y, x) = wi * x;
+      wy.at<double>(y, x) = wi * y;
+      wxx.at<double>(y, x) = wi * x * x;
+      wxy.at<double>(y, x) = wi * x * y;
+      wyy.at<double>(y, x) = wi * y * y;
+      wd.at<double>(y, x) = wi * di;
+      wdx.at<double>(y, x) = wi * di * x;
+      wdy.at<double>(y, x) = wi * di * y;
+      wdd.at<double>(y, x) = wi * di * di;
+    }
+  }
+  const cv::Size win(window_px, window_px);
+  for (cv::Mat* m : {&w, &wx, &wy, &wxx, &wxy, &wyy, &wd, &wdx, &wdy, &wdd})
+    cv::boxFilter(*m, *m, CV_64F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+  // Smooth windows only: all valid, disparity range ≤ smooth_range_px.
+  cv::Mat smooth;
+  {
+    cv::Mat hi = d.clone(), lo = d.clone();
+    hi.setTo(cv::Scalar(1e9), d != d);
+    lo.setTo(cv::Scalar(-1e9), d != d);
+    cv::Mat dmax, dmin;
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, win);
+    cv::dilate(hi, dmax, se);
+    cv::erode(lo, dmin, se);
+    smooth = (dmax - dmin) <= smooth_range_px;
+  }
+  int changed = 0;
+  for (int y = 0; y < H; ++y) {
+    float* dp = d.ptr<float>(y);
+    for (int x = 0; x < W; ++x) {
+      if (!std::isfinite(dp[x]) || !smooth.at<uchar>(y, x)) continue;
+      // Weighted least squares of d = a + b (X − x) + c (Y − y): moments about (x, y).
+      const double s0 = w.at<double>(y, x);
+      const double sx = wx.at<double>(y, x) - x * s0, sy = wy.at<double>(y, x) - y * s0;
+      const double sxx = wxx.at<double>(y, x) - 2 * x * wx.at<double>(y, x) + x * x * s0;
+      const double syy = wyy.at<double>(y, x) - 2 * y * wy.at<double>(y, x) + y * y * s0;
+      const double sxy = wxy.at<double>(y, x) - x * wy.at<double>(y, x) - y * wx.at<double>(y, x) + x * y * s0;
+      const double sd = wd.at<double>(y, x);
+      const double sdx = wdx.at<double>(y, x) - x * sd, sdy = wdy.at<double>(y, x) - y * sd;
+      const cv::Matx33d A(s0, sx, sy, sx, sxx, sxy, sy, sxy, syy);
+      const cv::Vec3d b(sd, sdx, sdy);
+      cv::Vec3d abc;
+      if (!cv::solve(A, b, abc, cv::DECOMP_CHOLESKY)) continue;
+      if (!std::isfinite(abc[0]) || std::abs(abc[0] - dp[x]) > smooth_range_px) continue;
+      // Weighted RMS residual of the plane: Σw d² − θᵀb at the least-squares optimum θ.
+      const double residual = (wdd.at<double>(y, x) - abc.dot(b)) / s0;
+      if (!(residual <= max_residual_px * max_residual_px)) continue;
+      dp[x] = static_cast<float>(abc[0]);
+      ++changed;
+    }
+  }
+  return changed;
+}
+
+cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
+                                  const StereoMatcherOptions& options, StereoSummary* summary) {
+  const std::string problem = options.Check();
+  DRAPELAB_CHECK_INPUT(problem.empty(), "stereo options: " << problem);
+  DRAPELAB_CHECK_INPUT(!left.empty() && !right.empty(), "stereo: empty input image");
+  DRAPELAB_CHECK_INPUT(left.size() == right.size(), "stereo: left image is " << left.cols << "×" << left.rows
+                                                                               << ", right " << right.cols << "×"
+                                                                               << right.rows);
+  DRAPELAB_CHECK_INPUT(left.depth() == CV_8U && right.depth() == CV_8U &&
+                           left.channels() == right.channels() &&
+                           (left.channels() == 1 || left.channels() == 3),
+                       "stereo: images must be 8-bit grey or BGR, both the same");
+  const auto t0 = std::chrono::steady_clock::now();
+  StereoSummary local;
+  StereoSummary& s = summary ? *summary : local;
+  s.preset = options.preset;
+  s.min_disparity = options.min_disparity;
+  s.num_disparities = RoundUp16(options.num_disparities);
+  s.num_pixels = left.rows * left.cols;
+  s.num_rejected_left_right = s.num_rejected_texture = s.num_rejected_refinement = 0;
+
+  cv::Mat disparity;
+  if (options.preset == MatcherPreset::kOpenCvSgbm) {
+    disparity = MatchOpenCvSgbm(left, right, options);
+    s.num_matched = CountFinite(disparity);
+  } else if (options.preset == MatcherPreset::kTriclops) {
+    disparity = MatchTriclops(left, right, options);
+    s.num_matched = CountFinite(disparity);
+  } else {
+    const cv::Mat l = ToGray(left), r = ToGray(right);
+    const int speckle_range_16 = static_cast<int>(std::lround(options.speckle_range_px));
+    const int disp12 = options.left_right_check == LeftRightCheck::kCostVolume
+                           ? std::max(0, static_cast<int>(std::lround(options.left_right_max_diff_px)))
+                           : -1;
+    const bool color = options.match_color && left.channels() == 3;
+    auto sgbm = MakeSgbm(options, options.block_size, color ? 3 : 1, options.speckle_window_px,
+                         speckle_range_16, disp12);
+    cv::Mat fixed;
+    sgbm->compute(color ? left : l, color ? right : r, fixed);
+    disparity = FixedToFloat(fixed, options.min_disparity);
+    s.num_matched = CountFinite(disparity);
+    if (options.median_filter_px >= 3) disparity = MedianOfValid(disparity, options.median_filter_px);
+    if (options.left_right_check == LeftRightCheck::kRightMatcher) {
+      // Right disparity: match the mirrored pair with the roles swapped.
+      cv::Mat lf, rf, fixed_r;
+      cv::flip(color ? right : r, lf, 1);
+      cv::flip(color ? left : l, rf, 1);
+      sgbm->compute(lf, rf, fixed_r);
+      cv::flip(fixed_r, fixed_r, 1);
+      const cv::Mat disp_r = FixedToFloat(fixed_r, options.min_disparity);
+      for (int y = 0; y < disparity.rows; ++y) {
+        float* dl = disparity.ptr<float>(y);
+        const float* dr = disp_r.ptr<float>(y);
+        for (int x = 0; x < disparity.cols; ++x) {
+          if (!std::isfinite(dl[x])) continue;
+          const int xr = static_cast<int>(std::lround(x - dl[x]));
+          if (xr < 0 || xr >= disparity.cols || !(std::abs(dr[xr] - dl[x]) <= options.left_right_max_diff_px)) {
+            dl[x] = kNaN;
+            ++s.num_rejected_left_right;
+          }
+        }
+      }
+    }
+    if (options.texture_threshold > 0) {
+      // Mean |∂I/∂x| over the block (grey levels / px); Sobel 3×3 = 8 × the slope.
+      cv::Mat gx, texture;
+      cv::Sobel(l, gx, CV_16S, 1, 0, 3);
+      gx = cv::abs(gx);
+      gx.convertTo(gx, CV_32F, 1.0 / 8.0);
+      cv::boxFilter(gx, texture, CV_32F, cv::Size(options.block_size, options.block_size));
+      for (int y = 0; y < disparity.rows; ++y) {
+        float* d = disparity.ptr<float>(y);
+        const float* t = texture.ptr<float>(y);
+        for (int x = 0; x < disparity.cols; ++x) {
+          if (std::isfinite(d[x]) && t[x] < options.texture_threshold) {
+            d[x] = kNaN;
+            ++s.num_rejected_texture;
+          }
+        }
+      }
+    }
+    if (options.refine_subpixel && options.refine_iterations > 0) {
+      s.num_rejected_refinement = RefineDisparitySubpixel(l, r, &disparity, options.refine_window_px,
+                                                          options.refine_iterations, options.refine_max_step_px,
+                                                          options.refine_smooth_range_px);
+    }
+    if (options.plane_fit_window_px > 0) {
+      SmoothDisparityLocalPlanes(l, &disparity, options.plane_fit_window_px, options.plane_fit_smooth_range_px,
+                                 options.plane_fit_max_residual_px);
+    }
+  }
+  s.num_valid = CountFinite(disparity);
+  s.valid_fraction = s.num_pixels > 0 ? static_cast<double>(s.num_valid) / s.num_pixels : 0;
+  s.match_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return disparity;
+}
+
+void RegisterDisparityToLeft(const Rectification& r, const cv::Mat& disp, cv::Mat* depth_m, cv::Mat* points_m) {
+  DRAPELAB_CHECK(disp.type() == CV_32F && disp.size() == r.size, "disparity must be CV_32F of the rectified size");
+  DRAPELAB_CHECK(depth_m, "depth output required");
+  const int H = r.size.height, W = r.size.width;
+  depth_m->create(H, W, CV_32F);
+  depth_m->setTo(cv::Scalar(kNaN));
+  if (points_m) {
+    points_m->create(H, W, CV_32FC3);
+    points_m->setTo(cv::Scalar(kNaN, kNaN, kNaN));
+  }
+  cv::Matx44d Q;
+  r.Q.convertTo(cv::Mat(4, 4, CV_64F, Q.val), CV_64F);
+  cv::Matx33d R1t;
+  cv::Mat(r.R1.t()).convertTo(cv::Mat(3, 3, CV_64F, R1t.val), CV_64F);
+  auto at = [&](int x, int y) { return disp.at<float>(y, x); };
+  for (int y = 0; y < H; ++y) {
+    const float* ix = r.left_inverse_x.ptr<float>(y);
+    const float* iy = r.left_inverse_y.ptr<float>(y);
+    float* z_out = depth_m->ptr<float>(y);
+    cv::Vec3f* p_out = points_m ? points_m->ptr<cv::Vec3f>(y) : nullptr;
+    for (int x = 0; x < W; ++x) {
+      const float xr = ix[x], yr = iy[x];
+      if (!(xr >= 0 && yr >= 0 && xr <= W - 1 && yr <= H - 1)) continue;
+      const int x0 = std::min(static_cast<int>(xr), W - 2), y0 = std::min(static_cast<int>(yr), H - 2);
+      const float fx = xr - x0, fy = yr - y0;
+      const float d00 = at(x0, y0), d10 = at(x0 + 1, y0), d01 = at(x0, y0 + 1), d11 = at(x0 + 1, y0 + 1);
+      float d = kNaN;
+      if (std::isfinite(d00) && std::isfinite(d10) && std::isfinite(d01) && std::isfinite(d11) &&
+          std::max({d00, d10, d01, d11}) - std::min({d00, d10, d01, d11}) <= 1.0f) {
+        d = (1 - fy) * ((1 - fx) * d00 + fx * d10) + fy * ((1 - fx) * d01 + fx * d11);
+      } else {
+        d = at(static_cast<int>(std::lround(xr)), static_cast<int>(std::lround(yr)));
+      }
+      if (!std::isfinite(d) || d <= 0) continue;
+      const cv::Vec4d h = Q * cv::Vec4d(xr, yr, d, 1.0);
+      if (!(h[3] != 0)) continue;
+      const cv::Vec3d p_rect(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
+      const cv::Vec3d p = R1t * p_rect;
+      if (!(p[2] > 0)) continue;
+      z_out[x] = static_cast<float>(p[2]);
+      if (p_out) p_out[x] = cv::Vec3f(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]));
+    }
+  }
+}
+
+Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right, const StereoCalibration& calibration,
+                       const StereoMatcherOptions& options, StereoSummary* summary, const cv::Mat& manual_mask) {
+  calibration.Validate("calibration");
+  DRAPELAB_CHECK_INPUT(left.cols == calibration.image_width && left.rows == calibration.image_height,
+                       "left image is " << left.cols << "×" << left.rows << " but calib.yaml is for "
+                                        << calibration.image_width << "×" << calibration.image_height);
+  DRAPELAB_CHECK_INPUT(right.size() == left.size(), "right image is " << right.cols << "×" << right.rows
+                                                                      << ", left " << left.cols << "×" << left.rows);
+  const Rectification rect = ComputeRectification(calibration, options.rectify_alpha);
+  StereoMatcherOptions o = options;
+  if (o.min_depth_m > 0 && o.max_depth_m > 0) {
+    const double fb = rect.focal_px * rect.baseline_m;
+    o.min_disparity = static_cast<int>(std::floor(fb / o.max_depth_m));
+    o.num_disparities = RoundUp16(static_cast<int>(std::ceil(fb / o.min_depth_m)) - o.min_disparity + 1);
+  }
+  const cv::Mat left_rect = RectifyImage(rect, left, false), right_rect = RectifyImage(rect, right, true);
+  StereoSummary local;
+  StereoSummary& s = summary ? *summary : local;
+  const cv::Mat disparity = ComputeDisparityRectified(left_rect, right_rect, o, &s);
+  Capture capture;
+  capture.color = left.channels() == 3 ? left.clone() : cv::Mat();
+  if (capture.color.empty()) cv::cvtColor(left, capture.color, cv::COLOR_GRAY2BGR);
+  RegisterDisparityToLeft(rect, disparity, &capture.depth, &capture.points);
+  s.depth_valid_fraction = static_cast<double>(CountFinite(capture.depth)) / (left.rows * left.cols);
+  if (!manual_mask.empty()) {
+    DRAPELAB_CHECK_INPUT(manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
+                         "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
+    capture.mask = (manual_mask != 0) / 255;
+  } else {
+    capture.mask = SegmentCloth(left, capture.depth);
+  }
+  return capture;
+}
+
+Capture ComputeCaptureRectified(const cv::Mat& left, const cv::Mat& right, const StereoMatcherOptions& options,
+                                StereoSummary* summary, const cv::Mat& manual_mask) {
+  Capture capture;
+  capture.disparity = ComputeDisparityRectified(left, right, options, summary);
+  if (left.channels() == 3) capture.color = left.clone();
+  else cv::cvtColor(left, capture.color, cv::COLOR_GRAY2BGR);
+  if (!manual_mask.empty()) {
+    DRAPELAB_CHECK_INPUT(manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
+                         "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
+    capture.mask = (manual_mask != 0) / 255;
+  } else {
+    capture.mask = SegmentCloth(left, capture.disparity);
+  }
+  return capture;
+}
+
+}  // namespace drapelab::capture
