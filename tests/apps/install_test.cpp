@@ -1,0 +1,75 @@
+// The exported CMake package works: install drapelab to a temporary prefix, then configure, build
+// and run a consumer project (tests/install/consumer) that does find_package(drapelab).
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "testing/test_utils.h"
+
+namespace drapelab {
+namespace {
+
+using drapelab::testing::SourceDir;
+using drapelab::testing::TempDir;
+
+struct Result {
+  int exit_code = -1;
+  std::string output;
+};
+
+Result RunShell(const std::string& command) {
+  Result result;
+  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
+  if (!pipe) return result;
+  std::array<char, 4096> buffer{};
+  size_t n = 0;
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  const int status = ::pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+std::string Quote(const std::filesystem::path& path) {
+  std::string quoted = "'";
+  quoted += path.string();
+  quoted += '\'';
+  return quoted;
+}
+
+TEST(Install, FindPackageWorksFromAConsumerProject) {
+  const auto dir = TempDir();
+  const auto prefix = dir / "prefix";
+  const auto build = dir / "consumer-build";
+  const Result install =
+      RunShell("cmake --install " + Quote(DRAPELAB_BINARY_DIR) + " --prefix " + Quote(prefix));
+  ASSERT_EQ(install.exit_code, 0) << install.output;
+  EXPECT_TRUE(std::filesystem::exists(prefix / "lib" / "cmake" / "drapelab" / "drapelabConfig.cmake") ||
+              std::filesystem::exists(prefix / "lib64" / "cmake" / "drapelab" / "drapelabConfig.cmake") ||
+              std::filesystem::exists(prefix / "lib" / "x86_64-linux-gnu" / "cmake" / "drapelab" /
+                                      "drapelabConfig.cmake"))
+      << install.output;
+  EXPECT_TRUE(std::filesystem::exists(prefix / "include" / "drapelab" / "core" / "mesh_io.h"));
+  EXPECT_TRUE(std::filesystem::exists(prefix / "bin" / "drapelab"));
+
+  const Result configure = RunShell("cmake -S " + Quote(SourceDir() / "tests" / "install" / "consumer") +
+                               " -B " + Quote(build) + " -DCMAKE_BUILD_TYPE=Release" +
+                               " -DCMAKE_PREFIX_PATH=" + Quote(prefix));
+  ASSERT_EQ(configure.exit_code, 0) << configure.output;
+  const Result compile = RunShell("cmake --build " + Quote(build));
+  ASSERT_EQ(compile.exit_code, 0) << compile.output;
+  const Result run = RunShell(Quote(build / "consumer") + " " + Quote(dir));
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  // FromRectangle(0.42, 0.5, 0.02): 22 × 26 vertices, 2 · 21 · 25 triangles.
+  EXPECT_EQ(run.output, "consumer ok 572 1050\n");
+  // The installed CLI runs too.
+  const Result version = RunShell(Quote(prefix / "bin" / "drapelab") + " --version");
+  EXPECT_EQ(version.exit_code, 0) << version.output;
+  EXPECT_THAT(version.output, ::testing::StartsWith("drapelab "));
+}
+
+}  // namespace
+}  // namespace drapelab
