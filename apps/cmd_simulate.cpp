@@ -1,15 +1,140 @@
-// drapelab simulate — not implemented yet: registered so that --help lists it, and it fails honestly.
+// drapelab simulate: static drape or implicit dynamics of a scene.json (docs/scene.md).
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
 #include "apps/command.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/mesh_io.h"
+#include "datasets/h5_store.h"
+#include "sim/dynamics.h"
+#include "sim/scene.h"
+#include "sim/static_solver.h"
 
 namespace drapelab::apps {
+namespace {
+
+struct SimulateArgs {
+  std::string scene_path, out_path, csv_path, ply_path, ply_frames_dir, linear_solver = "cholmod";
+  int threads = 2;
+  bool quiet = false;
+};
+
+void WriteMaterialAttributes(datasets::H5File& file, const std::string& group, const Material& m) {
+  file.SetAttribute(group, "density_kg_m2", m.density_kg_m2);
+  file.SetAttribute(group, "stretch_u_N_m", m.stretch_u_N_m);
+  file.SetAttribute(group, "stretch_v_N_m", m.stretch_v_N_m);
+  file.SetAttribute(group, "shear_N_m", m.shear_N_m);
+  file.SetAttribute(group, "bend_u_Nm", m.bend_u_Nm);
+  file.SetAttribute(group, "bend_v_Nm", m.bend_v_Nm);
+}
+
+int RunSimulate(const SimulateArgs& a) {
+  RequireReadableFile(a.scene_path, "--scene");
+  const sim::Scene scene = sim::LoadScene(a.scene_path);
+  const sim::DrapeProblem problem = sim::BuildDrapeProblem(scene);
+  const bool progress = !a.quiet && isatty(STDERR_FILENO);
+  const sim::LinearSolverType solver_type = sim::LinearSolverTypeFromString(a.linear_solver);
+  DRAPELAB_CHECK_INPUT(a.threads >= 1, "--threads: must be ≥ 1");
+
+  ClothMesh result = problem.mesh;
+  std::vector<MatrixX3d> frames;
+  std::vector<double> frame_times;
+  std::string report;
+  if (scene.solve.mode == sim::SolveMode::kStatic) {
+    sim::StaticSolverOptions options;
+    options.linear_solver = solver_type;
+    options.num_threads = a.threads;
+    const sim::DrapeResult r = sim::SolveDrape(scene, options);
+    report = r.summary.BriefReport();
+    if (!r.summary.IsSolutionUsable()) {
+      throw FailureError(a.scene_path + ": static drape did not converge: " + report +
+                         " (tried Newton with line search; raise solve.max_iterations or check pins/obstacles)");
+    }
+    result = r.mesh;
+  } else {
+    sim::DynamicsOptions options;
+    options.time_step_s = scene.solve.dt_s;
+    options.damping_mass_1_s = scene.solve.damping_mass_1_s;
+    options.damping_stiffness_s = scene.solve.damping_stiffness_s;
+    options.linear_solver = solver_type;
+    options.num_threads = a.threads;
+    sim::ImplicitEulerIntegrator integrator(problem, options);
+    frames.push_back(integrator.xyz());
+    frame_times.push_back(0.0);
+    sim::StepSummary last;
+    for (int step = 1; step <= scene.solve.steps; ++step) {
+      last = integrator.Step();
+      if (!integrator.xyz().allFinite()) {
+        throw FailureError(a.scene_path + ": dynamics blew up at step " + std::to_string(step) +
+                           " (non-finite positions); reduce solve.dt_s or raise damping");
+      }
+      if (step % scene.solve.frame_every == 0 || step == scene.solve.steps) {
+        frames.push_back(integrator.xyz());
+        frame_times.push_back(integrator.time_s());
+      }
+      if (progress) {
+        std::fprintf(stderr, "\rstep %d/%d  t = %.3f s  kinetic %.3g J  (%.0f ms/step)", step, scene.solve.steps,
+                     integrator.time_s(), last.kinetic_energy_J, 1e3 * last.wall_time_s);
+      }
+    }
+    if (progress) std::fprintf(stderr, "\n");
+    std::ostringstream s;
+    s << "implicit Euler: " << scene.solve.steps << " steps of " << scene.solve.dt_s << " s, final kinetic energy "
+      << last.kinetic_energy_J << " J, potential " << last.potential_energy_J << " J";
+    report = s.str();
+    result.xyz = integrator.xyz();
+  }
+
+  auto file = datasets::H5File::Create(a.out_path);
+  datasets::WriteMesh(file, result);
+  file.SetAttribute("/mesh", "frame", std::string("world (scene placement)"));
+  file.SetAttribute("/", "scene_json", sim::SceneToJson(scene));
+  file.SetAttribute("/", "solve_mode", sim::ToString(scene.solve.mode));
+  file.SetAttribute("/", "solver_report", report);
+  WriteMaterialAttributes(file, "/", scene.material);
+  for (size_t k = 0; k < frames.size(); ++k) {
+    const std::string path = "/frames/" + std::to_string(k) + "/xyz";
+    file.WriteMatrix(path, datasets::MatrixXdRow(frames[k]), "m");
+    file.SetAttribute("/frames/" + std::to_string(k), "time_s", frame_times[k]);
+  }
+  file.Commit();
+  if (!a.csv_path.empty()) WriteVerticesCsv(a.csv_path, result);
+  if (!a.ply_path.empty()) WritePly(a.ply_path, result);
+  if (!a.ply_frames_dir.empty()) {
+    std::filesystem::create_directories(a.ply_frames_dir);
+    for (size_t k = 0; k < frames.size(); ++k) {
+      ClothMesh frame = result;
+      frame.xyz = frames[k];
+      char name[32];
+      std::snprintf(name, sizeof(name), "frame_%05zu.ply", k);
+      WritePly(std::filesystem::path(a.ply_frames_dir) / name, frame);
+    }
+  }
+  if (!a.quiet) std::cout << report << "\nwrote " << a.out_path << "\n";
+  return 0;
+}
+
+}  // namespace
 
 void RegisterSimulate(CLI::App& app, Action& action) {
-  CLI::App* sub = app.add_subcommand("simulate", "(not implemented yet)");
-  sub->allow_extras();
-  sub->callback([&action] {
-    action = [] () -> int { throw FailureError("'drapelab simulate' is not implemented yet"); };
-  });
+  auto args = std::make_shared<SimulateArgs>();
+  CLI::App* sub = app.add_subcommand(
+      "simulate", "Static drape (Newton) or implicit-Euler dynamics of a scene.json (docs/scene.md)");
+  sub->add_option("--scene", args->scene_path, "scene.json")->required();
+  sub->add_option("--out", args->out_path, "result.h5: /mesh (final state) and, for dynamics, /frames/<k>/xyz")
+      ->required();
+  sub->add_option("--csv", args->csv_path, "also write the final vertices as CSV (u_m,v_m,x_m,y_m,z_m)");
+  sub->add_option("--ply", args->ply_path, "also write the final mesh as PLY");
+  sub->add_option("--ply-frames", args->ply_frames_dir, "dynamics: also write every frame as DIR/frame_NNNNN.ply");
+  sub->add_option("--linear-solver", args->linear_solver, "cholmod | eigen_ldlt | pcg")->capture_default_str();
+  sub->add_option("--threads", args->threads, "assembly threads")->capture_default_str();
+  sub->add_flag("--quiet", args->quiet, "no progress or report");
+  sub->callback([args, &action] { action = [args]() -> int { return RunSimulate(*args); }; });
 }
 
 }  // namespace drapelab::apps
