@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -70,6 +71,26 @@ class H5File {
   /// 1-D datasets of length N.
   void WriteVector(const std::string& object_path, const Eigen::VectorXd& data, const std::string& units);
   void WriteVector(const std::string& object_path, const Eigen::Matrix<uint8_t, -1, 1>& data, const std::string& units);
+  /// Any other Eigen matrix or expression (MatrixX3d, MatrixX2i, `a - b`, ...): evaluated into
+  /// the row-major matrix of its scalar type and written by the overloads above — double →
+  /// float64, float → float32, int32_t → int32, uint8_t → uint8. (Without this, such arguments
+  /// make the overloads above ambiguous.)
+  template <typename Derived>
+  void WriteMatrix(const std::string& object_path, const Eigen::MatrixBase<Derived>& data,
+                   const std::string& units) {
+    using Scalar = typename Derived::Scalar;
+    if constexpr (std::is_same_v<Scalar, double>) {
+      WriteMatrix(object_path, MatrixXdRow(data), units);
+    } else if constexpr (std::is_same_v<Scalar, float>) {
+      WriteMatrixF32(object_path, MatrixXdRow(data.template cast<double>()), units);
+    } else if constexpr (std::is_same_v<Scalar, int32_t>) {
+      WriteMatrix(object_path, MatrixXiRow(data), units);
+    } else {
+      static_assert(std::is_same_v<Scalar, uint8_t>,
+                    "H5File::WriteMatrix stores double, float, int32_t or uint8_t matrices");
+      WriteMatrix(object_path, MatrixXu8Row(data), units);
+    }
+  }
 
   /// Reads a 1-D or 2-D numeric dataset, converting to the requested type. `expected_cols`
   /// ≥ 0 checks the second dimension (a 1-D dataset has 1 column). Throws InputError naming

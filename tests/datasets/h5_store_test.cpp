@@ -225,6 +225,35 @@ TEST(H5Store, MatricesAndVectorsRoundTripWithShapeChecks) {
               HasSubstr(path.string() + ": dataset '/nothing' not found"));
 }
 
+TEST(H5Store, AnyEigenMatrixOrExpressionIsWrittenWithItsScalarType) {
+  const auto path = TempDir() / "eigen.h5";
+  MatrixX3d xyz(2, 3);
+  xyz << 1, 2, 3, 4, 5, 6;
+  MatrixX2i ij(2, 2);
+  ij << -1, 0, 7, 8;
+  Eigen::MatrixXf f = Eigen::MatrixXf::Constant(2, 2, 0.5f);  // column-major
+  {
+    H5File file = H5File::Create(path);
+    file.WriteMatrix("/xyz", xyz, "m");
+    file.WriteMatrix("/twice", 2.0 * xyz, "m");
+    file.WriteMatrix("/ij", ij, "1");
+    file.WriteMatrix("/f", f, "1");
+    file.WriteMatrix("/u8", VectorXu8::Constant(3, 9), "1");
+    file.Commit();
+  }
+  const H5File file = H5File::OpenRead(path);
+  EXPECT_EQ(MaxAbsDiff(file.ReadMatrixD("/xyz", 3), xyz), 0.0);
+  EXPECT_EQ(MaxAbsDiff(file.ReadMatrixD("/twice", 3), 2.0 * xyz), 0.0);
+  EXPECT_EQ(MaxAbsDiff(file.ReadMatrixI("/ij", 2), ij), 0.0);
+  EXPECT_EQ(MaxAbsDiff(file.ReadMatrixU8("/u8", 1), VectorXu8::Constant(3, 9)), 0.0);
+  std::map<std::string, std::string> dtypes;
+  for (const auto& e : file.List()) dtypes[e.path] = e.dtype;
+  EXPECT_EQ(dtypes["/xyz"], "float64");
+  EXPECT_EQ(dtypes["/f"], "float32");
+  EXPECT_EQ(dtypes["/ij"], "int32");
+  EXPECT_EQ(dtypes["/u8"], "uint8");
+}
+
 TEST(H5Store, CaptureRoundTripsWithColorStoredAsRgb) {
   const auto path = TempDir() / "cap.h5";
   capture::Capture cap;
