@@ -2,7 +2,10 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -97,6 +100,149 @@ struct Refiner {
     return true;
   }
 };
+
+double Bilinear(const cv::Mat& f, double x, double y) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  const double ax = x - x0, ay = y - y0;
+  const float* r0 = f.ptr<float>(y0);
+  const float* r1 = f.ptr<float>(y0 + 1);
+  return (1 - ay) * ((1 - ax) * r0[x0] + ax * r0[x0 + 1]) + ay * ((1 - ax) * r1[x0] + ax * r1[x0 + 1]);
+}
+
+// Centre of a dark line across the profile at c along the normal n: the midpoint of the
+// strongest (bright→dark, dark→bright) edge pair whose separation matches the line width.
+// Edges of neighbouring dark features (a stripe printed beside the border line) have the
+// wrong separation or polarity and are not paired. Returns false when no pair is found.
+// side = 0: both edges (pair mode, *separation = edge distance). side = ±1: a border line
+// with the squares on the ±n side only: the edge facing the squares, shifted by half the
+// measured line width (`width_px`) away from them — the far edge may touch a printed stripe.
+bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const Vector2d& n, double width_px,
+                double search_px, int side, double* offset, double* separation) {
+  constexpr double kStep = 0.25;
+  const int half = static_cast<int>(std::ceil((search_px + width_px) / kStep)) + 2;
+  std::vector<double> d(2 * half + 1);
+  for (int k = -half; k <= half; ++k) {
+    const Vector2d a = c + (k - 0.5) * kStep * n, b = c + (k + 0.5) * kStep * n;
+    if (a.x() < 1 || a.y() < 1 || b.x() < 1 || b.y() < 1 || a.x() > f.cols - 2 || b.x() > f.cols - 2 ||
+        a.y() > f.rows - 2 || b.y() > f.rows - 2)
+      return false;
+    const Vector2d m = c + k * kStep * n;
+    if (!mask.at<uint8_t>(static_cast<int>(std::lround(m.y())), static_cast<int>(std::lround(m.x())))) return false;
+    d[k + half] = (Bilinear(f, b.x(), b.y()) - Bilinear(f, a.x(), a.y())) / kStep;
+  }
+  auto peak = [&](int k) {  // parabolic sub-sample peak of d around index k
+    if (k <= 0 || k >= static_cast<int>(d.size()) - 1) return double(k);
+    const double l = d[k - 1], m = d[k], r = d[k + 1], den = l - 2 * m + r;
+    return std::abs(den) < 1e-12 ? double(k) : k + 0.5 * (l - r) / den;
+  };
+  if (side != 0) {
+    // Scan from the squares' side towards the line for the first strong edge of the polarity
+    // of the line's inner edge (dark→bright towards the squares).
+    double strongest = 0;
+    for (double v : d) strongest = std::max(strongest, side * v);
+    if (strongest <= 0) return false;
+    const int n_samples = static_cast<int>(d.size());
+    for (int step = 0; step < n_samples; ++step) {
+      const int k = side > 0 ? n_samples - 2 - step : 1 + step;
+      if (k < 1 || k > n_samples - 2) continue;
+      const double v = side * d[k];
+      if (v >= 0.7 * strongest && v >= side * d[k - 1] && v >= side * d[k + 1]) {
+        *offset = (peak(k) - half) * kStep - side * 0.5 * width_px;
+        return std::abs(*offset) <= search_px;
+      }
+    }
+    return false;
+  }
+  const int min_sep = std::max(1, static_cast<int>(std::floor(0.4 * width_px / kStep)));
+  const int max_sep = static_cast<int>(std::ceil((2.0 * width_px + 1.0) / kStep));
+  double best = 0;
+  int best_a = -1, best_b = -1;
+  for (int a = 1; a + 1 < static_cast<int>(d.size()); ++a) {
+    if (!(d[a] < 0 && d[a] <= d[a - 1] && d[a] <= d[a + 1])) continue;  // entering the dark line
+    for (int b = a + min_sep; b <= std::min(a + max_sep, static_cast<int>(d.size()) - 2); ++b) {
+      if (!(d[b] > 0 && d[b] >= d[b - 1] && d[b] >= d[b + 1])) continue;  // leaving it
+      const double mid = 0.5 * (a + b) - half;
+      if (std::abs(mid * kStep) > search_px) continue;
+      // Strong edges, and a separation close to the expected width.
+      const double strength = std::min(-d[a], d[b]);
+      if (strength > best) {
+        best = strength;
+        best_a = a;
+        best_b = b;
+      }
+    }
+  }
+  if (best_a < 0) return false;
+  *offset = (0.5 * (peak(best_a) + peak(best_b)) - half) * kStep;
+  if (separation) *separation = (peak(best_b) - peak(best_a)) * kStep;
+  return true;
+}
+
+// Fits one grid line through the corner: offsets o(t) of the line centre along the normal n at
+// arc positions t along d, on the arms that exist; returns the polynomial o(t) = p0 + p1 t
+// [+ p2 t²] (quadratic when both arms have enough samples).
+bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Vector2d& d, bool plus, bool minus,
+             double width_px, double pitch_px, int side, Eigen::Vector3d* poly, std::vector<double>* separations) {
+  const Vector2d n(-d.y(), d.x());
+  std::vector<double> ts, os;
+  const double t0 = std::max(2.0, 1.25 * width_px + 1.5), t1 = 0.4 * pitch_px;
+  for (int s : {+1, -1}) {
+    if ((s > 0 && !plus) || (s < 0 && !minus)) continue;
+    for (double t = t0; t <= t1; t += 1.0) {
+      double o, sep = 0;
+      if (LineCentre(f, mask, q0 + s * t * d, n, width_px, 0.12 * pitch_px + 1.0, side, &o, &sep)) {
+        ts.push_back(s * t);
+        os.push_back(o);
+        if (side == 0 && separations) separations->push_back(sep);
+      }
+    }
+  }
+  if (ts.size() < 4) return false;
+  int pos = 0, neg = 0;
+  for (double t : ts) (t > 0 ? pos : neg)++;
+  const int cols = (pos >= 4 && neg >= 4) ? 3 : 2;
+  // Robust: two rounds, dropping samples more than 3 robust sigmas (≥ 0.3 px) away.
+  std::vector<char> use(ts.size(), 1);
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+  for (int round = 0; round < 2; ++round) {
+    Eigen::MatrixXd A(ts.size(), cols);
+    Eigen::VectorXd b(ts.size());
+    int rows = 0;
+    for (size_t k = 0; k < ts.size(); ++k) {
+      if (!use[k]) continue;
+      for (int c = 0; c < cols; ++c) A(rows, c) = std::pow(ts[k], c);
+      b(rows++) = os[k];
+    }
+    if (rows < cols + 2) return false;
+    const Eigen::VectorXd x = A.topRows(rows).colPivHouseholderQr().solve(b.head(rows));
+    p.setZero();
+    p.head(cols) = x;
+    std::vector<double> res;
+    for (size_t k = 0; k < ts.size(); ++k) res.push_back(std::abs(os[k] - (p(0) + p(1) * ts[k] + p(2) * ts[k] * ts[k])));
+    std::vector<double> sorted = res;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double limit = std::max(0.3, 3 * 1.4826 * sorted[sorted.size() / 2]);
+    for (size_t k = 0; k < ts.size(); ++k) use[k] = res[k] <= limit;
+  }
+  *poly = p;
+  return true;
+}
+
+// Crossing of the two fitted lines (each q0 + t d + o(t) n), by fixed-point iteration.
+Vector2d IntersectLines(const Vector2d& q0, const Vector2d& da, const Eigen::Vector3d& pa, const Vector2d& db,
+                        const Eigen::Vector3d& pb) {
+  const Vector2d na(-da.y(), da.x()), nb(-db.y(), db.x());
+  Matrix2d N;
+  N.row(0) = na.transpose();
+  N.row(1) = nb.transpose();
+  Vector2d x = q0;
+  for (int it = 0; it < 10; ++it) {
+    const double ta = (x - q0).dot(da), tb = (x - q0).dot(db);
+    const Vector2d rhs(pa(0) + pa(1) * ta + pa(2) * ta * ta, pb(0) + pb(1) * tb + pb(2) * tb * tb);
+    x = q0 + N.inverse() * rhs;
+  }
+  return x;
+}
 
 // Minimax point of the given squares on a crop around `centre`: argmin over pixels of the
 // largest distance to any of the squares (report 3.2.3). Returns false on a degenerate crop.
@@ -265,6 +411,102 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       }
     }
     if (added == 0 && pass < 3) pass = 2;  // jump to the cell-geometry pass
+  }
+
+  // Final subpixel stage: fit both grid lines to the dark line profile on each arm and
+  // intersect them. Line directions come from the neighbouring corners. Interior lines first
+  // (both edges; their edge separations measure the line width in the image), then the border
+  // lines (the edge facing the squares, shifted by half that width).
+  {
+    cv::Mat f;
+    set.channel.convertTo(f, CV_32F);
+    cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
+    std::map<Key, Corner> refined = done;
+    std::vector<double> separations;
+    double width = std::max(1.5, set.line_width_px);
+    for (int phase = 0; phase < 2; ++phase) {
+      if (phase == 1 && separations.size() >= 20) {
+        std::nth_element(separations.begin(), separations.begin() + separations.size() / 2, separations.end());
+        width = separations[separations.size() / 2];
+      }
+      for (auto& [key, c] : refined) {
+        const auto [i, j] = key;
+        const bool border_a = j == 0 || j == grid.num_v - 1, border_b = i == 0 || i == grid.num_u - 1;
+        if ((phase == 0) == (border_a || border_b)) continue;
+        const Corner& start = done.at(key);
+        auto direction = [&](int di, int dj) -> Vector2d {
+          auto p = done.find({i + di, j + dj}), m = done.find({i - di, j - dj});
+          if (p != done.end() && m != done.end()) return (p->second.px - m->second.px).normalized();
+          if (p != done.end()) return (p->second.px - start.px).normalized();
+          if (m != done.end()) return (start.px - m->second.px).normalized();
+          return Vector2d::Zero();
+        };
+        const Vector2d da = direction(1, 0), db = direction(0, 1);
+        if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) continue;
+        // Local pitch along each line: the mean distance to the neighbouring intersections.
+        auto local_spacing = [&](int di, int dj) {
+          double sum = 0;
+          int n = 0;
+          for (int sgn : {1, -1}) {
+            auto it = done.find({i + sgn * di, j + sgn * dj});
+            if (it != done.end()) {
+              sum += (it->second.px - start.px).norm();
+              ++n;
+            }
+          }
+          return n ? sum / n : set.pitch_px;
+        };
+        // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
+        const bool a_plus = i + 1 < grid.num_u && (cell(i, j - 1) >= 0 || cell(i, j) >= 0);
+        const bool a_minus = i - 1 >= 0 && (cell(i - 1, j - 1) >= 0 || cell(i - 1, j) >= 0);
+        const bool b_plus = j + 1 < grid.num_v && (cell(i - 1, j) >= 0 || cell(i, j) >= 0);
+        const bool b_minus = j - 1 >= 0 && (cell(i - 1, j - 1) >= 0 || cell(i, j - 1) >= 0);
+        // Which side of a border line the squares are on (sign along the line's normal).
+        auto squares_side = [&](const Vector2d& d) {
+          const Vector2d n(-d.y(), d.x());
+          double sum = 0;
+          for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+            const int s = cell(a, b);
+            if (s >= 0) sum += (sq[s].centroid_px - start.px).dot(n);
+          }
+          return sum > 0 ? 1 : -1;
+        };
+        // Pair mode on every line: measured on the renders it beats the single-edge mode even
+        // beside the margin stripes; the single-edge mode stays available for patterns whose
+        // border lines touch a dark band (side = squares_side(d)).
+        (void)squares_side;
+        const int side_a = 0, side_b = 0;
+        const double pitch = set.pitch_px;
+        Eigen::Vector3d pa, pb;
+        Vector2d x = start.px;
+        bool ok = true;
+        for (int round = 0; round < 1 && ok; ++round) {
+          ok = FitLine(f, refiner.weight_mask, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a, &pa,
+                       round == 0 ? &separations : nullptr) &&
+               FitLine(f, refiner.weight_mask, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b, &pb,
+                       round == 0 ? &separations : nullptr);
+          if (ok) x = IntersectLines(x, da, pa, db, pb);
+        }
+        if (!ok) {
+          c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());  // marks "drop"
+          continue;
+        }
+        if (std::getenv("MEASURE_DEBUG") && (border_a || border_b) && (i == 0 || i == 10) && (j == 0 || j == 24))
+          std::fprintf(stderr, "corner %d,%d seed %s (%.2f %.2f) start (%.2f %.2f) -> (%.2f %.2f) sides %d %d width %.2f arms %d%d%d%d pa %.2f %.3f pb %.2f %.3f\n", i, j,
+                       std::string(ToString(start.seed)).c_str(), start.seed_px.x(), start.seed_px.y(), start.px.x(), start.px.y(), x.x(), x.y(), side_a, side_b, width,
+                       a_plus, a_minus, b_plus, b_minus, pa(0), pa(1), pb(0), pb(1));
+        if (x.allFinite() && (x - start.px).norm() <= options.max_shift_fraction * pitch) {
+          c.px = x;
+        } else {
+          c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+        }
+      }
+    }
+    // Corners whose lines could not be fitted are dropped: the gradient estimate alone is biased
+    // next to other dark print (measured up to 3 px beside the margin stripes).
+    done.clear();
+    for (auto& [key, c] : refined)
+      if (c.seed_px.allFinite()) done[key] = c;
   }
 
   std::vector<Corner> corners;
