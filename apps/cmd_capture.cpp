@@ -1,14 +1,202 @@
-// drapelab capture — not implemented yet: registered so that --help lists it, and it fails honestly.
+// drapelab capture — stereo frames (+ calib.yaml) → cap.h5 [and --export DIR].
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <regex>
+#include <sstream>
+
 #include "apps/command.h"
+#include "capture/calibration_io.h"
+#include "capture/export.h"
+#include "capture/segmentation.h"
+#include "capture/sources.h"
+#include "capture/stereo.h"
 #include "core/error.h"
+#include "datasets/h5_store.h"
 
 namespace drapelab::apps {
 
+namespace {
+
+struct CaptureArgs {
+  std::string left, right, third, left_video, right_video, sbs_video, camera;
+  int frames = 1;
+  std::string calib, out = "cap.h5", export_dir, mask, preset = "sgbm", lr_check = "cost";
+  bool rectified = false, no_refine = false;
+  int num_disparities = 0, min_disparity = 0, block_size = 0;
+  std::string depth_range = "0.6,2.0";
+  double texture_threshold = -1;
+};
+
+/// Progress bar on stderr: "[=====>    ] 12/40 frame name".
+void Progress(int done, int total, const std::string& what) {
+  const int width = 30;
+  std::ostringstream s;
+  s << "\r[";
+  if (total > 0) {
+    const int filled = width * done / total;
+    for (int i = 0; i < width; ++i) s << (i < filled ? '=' : i == filled ? '>' : ' ');
+    s << "] " << done << "/" << total;
+  } else {
+    s << std::string(width, '?') << "] " << done;
+  }
+  s << " " << what << "   ";
+  std::cerr << s.str() << std::flush;
+}
+
+std::string NumberedPath(const std::string& pattern, int index, bool sequence, const std::string& default_ext) {
+  const std::string tag = "{frame}";
+  char num[16];
+  std::snprintf(num, sizeof(num), "%06d", index);
+  const auto pos = pattern.find(tag);
+  if (pos != std::string::npos) return pattern.substr(0, pos) + num + pattern.substr(pos + tag.size());
+  if (!sequence) return pattern;
+  std::filesystem::path p(pattern);
+  const std::string ext = p.has_extension() ? p.extension().string() : default_ext;
+  return (p.parent_path() / (p.stem().string() + "_" + num + ext)).string();
+}
+
+std::unique_ptr<capture::FrameSource> OpenSource(const CaptureArgs& a) {
+  const int kinds = (!a.left.empty() || !a.right.empty()) + (!a.left_video.empty() || !a.right_video.empty()) +
+                    !a.sbs_video.empty() + !a.camera.empty();
+  DRAPELAB_CHECK_INPUT(kinds == 1, "give exactly one input: --left/--right images, --left-video/--right-video, "
+                                   "--sbs-video or --camera");
+  if (!a.left.empty() || !a.right.empty()) {
+    DRAPELAB_CHECK_INPUT(!a.left.empty() && !a.right.empty(), "--left and --right must both be given");
+    return capture::OpenImagePairs(a.left, a.right, a.third);
+  }
+  if (!a.left_video.empty() || !a.right_video.empty()) {
+    DRAPELAB_CHECK_INPUT(!a.left_video.empty() && !a.right_video.empty(),
+                         "--left-video and --right-video must both be given");
+    return capture::OpenVideoPair(a.left_video, a.right_video);
+  }
+  if (!a.sbs_video.empty()) return capture::OpenSideBySideVideo(a.sbs_video);
+  capture::CameraSourceOptions o;
+  std::smatch m;
+  static const std::regex kCam("^(\\d+)(,(\\d+))?$");
+  DRAPELAB_CHECK_INPUT(std::regex_match(a.camera, m, kCam),
+                       "--camera '" << a.camera << "': expected L,R device numbers (e.g. 0,1) or one number "
+                                    "for a side-by-side camera");
+  o.left_index = std::stoi(m[1]);
+  o.right_index = m[3].matched ? std::stoi(m[3]) : -1;
+  o.max_frames = a.frames;
+  return capture::OpenCameras(o);
+}
+
+int RunCapture(const CaptureArgs& a) {
+  capture::StereoMatcherOptions options =
+      capture::StereoMatcherOptions::FromPreset(capture::MatcherPresetFromString(a.preset, "--preset"));
+  if (a.block_size > 0) options.block_size = a.block_size;
+  if (a.texture_threshold >= 0) options.texture_threshold = a.texture_threshold;
+  if (a.no_refine) {
+    options.refine_subpixel = false;
+    options.plane_fit_window_px = 0;
+  }
+  if (a.lr_check == "none") options.left_right_check = capture::LeftRightCheck::kNone;
+  else if (a.lr_check == "cost") options.left_right_check = capture::LeftRightCheck::kCostVolume;
+  else if (a.lr_check == "right") options.left_right_check = capture::LeftRightCheck::kRightMatcher;
+  else throw InputError("--lr-check '" + a.lr_check + "': expected none, cost or right");
+  if (a.num_disparities > 0) {
+    options.num_disparities = a.num_disparities;
+    options.min_disparity = a.min_disparity;
+  } else if (!a.rectified) {
+    std::smatch m;
+    static const std::regex kRange("^\\s*([0-9.eE+-]+)\\s*,\\s*([0-9.eE+-]+)\\s*$");
+    DRAPELAB_CHECK_INPUT(std::regex_match(a.depth_range, m, kRange),
+                         "--depth-range '" << a.depth_range << "': expected MIN,MAX in metres");
+    options.min_depth_m = std::stod(m[1]);
+    options.max_depth_m = std::stod(m[2]);
+  } else {
+    options.min_disparity = a.min_disparity;
+  }
+  const std::string problem = options.Check();
+  DRAPELAB_CHECK_INPUT(problem.empty(), "matcher options: " << problem);
+
+  StereoCalibration calibration;
+  if (!a.rectified) {
+    DRAPELAB_CHECK_INPUT(!a.calib.empty(), "--calib calib.yaml is required (or --rectified for pre-rectified pairs)");
+    calibration = capture::ReadCalibrationYaml(a.calib);
+  }
+  auto source = OpenSource(a);
+  const int total = source->FrameCount();
+  const bool sequence = total != 1;
+  std::cerr << "capture: " << source->Describe() << ", preset " << a.preset << "\n";
+  capture::StereoFrame frame;
+  int done = 0;
+  while (source->Next(&frame)) {
+    if (sequence) Progress(done, total, frame.name);
+    cv::Mat manual_mask;
+    if (!a.mask.empty()) manual_mask = capture::ReadManualMask(a.mask, frame.left.cols, frame.left.rows);
+    capture::StereoSummary summary;
+    capture::Capture cap =
+        a.rectified ? capture::ComputeCaptureRectified(frame.left, frame.right, options, &summary, manual_mask)
+                    : capture::ComputeCapture(frame.left, frame.right, calibration, options, &summary, manual_mask);
+    const std::string out = NumberedPath(a.out, frame.index, sequence, ".h5");
+    datasets::H5File file = datasets::H5File::Create(out);
+    datasets::WriteCapture(file, cap);
+    file.SetAttribute("/capture", "matcher_preset", capture::ToString(options.preset));
+    file.SetAttribute("/capture", "valid_fraction_rectified", summary.valid_fraction);
+    if (!a.rectified) file.SetAttribute("/capture", "depth_valid_fraction", summary.depth_valid_fraction);
+    file.SetAttribute("/capture", "source", frame.name);
+    file.Commit();
+    if (!a.export_dir.empty()) {
+      const std::string dir = sequence ? NumberedPath(a.export_dir + "/frame_{frame}", frame.index, true, "")
+                                       : a.export_dir;
+      capture::ExportCapture(dir, cap);
+    }
+    ++done;
+    if (sequence) {
+      Progress(done, total, frame.name);
+    } else {
+      std::printf("%s\n", summary.BriefReport().c_str());
+      long cloth = 0;
+      for (int y = 0; y < cap.mask.rows; ++y)
+        for (int x = 0; x < cap.mask.cols; ++x) cloth += cap.mask.at<uchar>(y, x) != 0;
+      std::printf("cloth mask: %ld pixels (%.1f%% of the image)\n", cloth,
+                  100.0 * cloth / (cap.mask.rows * cap.mask.cols));
+      std::printf("wrote %s%s%s\n", out.c_str(), a.export_dir.empty() ? "" : " and ", a.export_dir.c_str());
+    }
+  }
+  if (sequence) std::cerr << "\n";
+  if (done == 0) throw FailureError(source->Describe() + ": no frame could be read");
+  if (sequence) std::printf("wrote %d capture(s)\n", done);
+  return 0;
+}
+
+}  // namespace
+
 void RegisterCapture(CLI::App& app, Action& action) {
-  CLI::App* sub = app.add_subcommand("capture", "(not implemented yet)");
-  sub->allow_extras();
-  sub->callback([&action] {
-    action = [] () -> int { throw FailureError("'drapelab capture' is not implemented yet"); };
+  auto a = std::make_shared<CaptureArgs>();
+  CLI::App* sub = app.add_subcommand("capture", "stereo frames + calib.yaml → cap.h5 (colour, depth, cloth mask)");
+  sub->add_option("--left", a->left, "left image (or glob pattern for a sequence)");
+  sub->add_option("--right", a->right, "right image (or glob pattern)");
+  sub->add_option("--third", a->third, "optional third view (trinocular rig); read and size-checked, not matched");
+  sub->add_option("--left-video", a->left_video, "left video file");
+  sub->add_option("--right-video", a->right_video, "right video file");
+  sub->add_option("--sbs-video", a->sbs_video, "one side-by-side video (left half | right half)");
+  sub->add_option("--camera", a->camera, "live UVC cameras: L,R device numbers, or one number (side-by-side)");
+  sub->add_option("--frames", a->frames, "frames to grab from --camera (0: until stopped)")->capture_default_str();
+  sub->add_option("--calib", a->calib, "calib.yaml (drapelab calibrate)");
+  sub->add_flag("--rectified", a->rectified, "input is already rectified (e.g. Middlebury): writes /capture/disparity");
+  sub->add_option("--out", a->out, "output cap.h5 (sequences: '{frame}' is replaced, else _NNNNNN is appended)")
+      ->capture_default_str();
+  sub->add_option("--export", a->export_dir,
+                  "also write color.png, depth.tiff (float32 m), mask.png, points.ply, depth_color.png here");
+  sub->add_option("--mask", a->mask, "manual cloth mask image (nonzero = cloth), overrides the segmentation");
+  sub->add_option("--preset", a->preset, "matcher: sgbm (default), triclops (seed report Table 1), opencv-sgbm")
+      ->capture_default_str();
+  sub->add_option("--depth-range", a->depth_range, "MIN,MAX depth searched, metres (sets the disparity range)")
+      ->capture_default_str();
+  sub->add_option("--num-disparities", a->num_disparities, "disparity range width, px (overrides --depth-range)");
+  sub->add_option("--min-disparity", a->min_disparity, "smallest disparity, px (with --num-disparities)");
+  sub->add_option("--block-size", a->block_size, "matching window, px (odd)");
+  sub->add_option("--lr-check", a->lr_check, "left-right check: cost (SGM cost volume), right (second matcher), none")
+      ->capture_default_str();
+  sub->add_option("--texture-threshold", a->texture_threshold, "texture validation, mean |dI/dx| grey levels/px (0 off)");
+  sub->add_flag("--no-refine", a->no_refine, "disable the subpixel ridge suppression");
+  sub->callback([&action, a] {
+    if (a->rectified && a->num_disparities <= 0) a->num_disparities = 64;
+    action = [a]() { return RunCapture(*a); };
   });
 }
 

@@ -1,14 +1,19 @@
-// drapelab devices — not implemented yet: registered so that --help lists it, and it fails honestly.
+// drapelab devices — USB (libusb) and V4L2 cameras found on this machine.
+#include <cstdio>
+
 #include "apps/command.h"
-#include "core/error.h"
+#include "capture/devices.h"
 
 namespace drapelab::apps {
 
 void RegisterDevices(CLI::App& app, Action& action) {
-  CLI::App* sub = app.add_subcommand("devices", "(not implemented yet)");
-  sub->allow_extras();
+  CLI::App* sub = app.add_subcommand("devices", "list USB / V4L2 cameras (known stereo cameras named)");
   sub->callback([&action] {
-    action = [] () -> int { throw FailureError("'drapelab devices' is not implemented yet"); };
+    action = []() -> int {
+      const capture::DeviceReport report = capture::ListVideoDevices();
+      std::printf("%s", capture::FormatDeviceReport(report).c_str());
+      return 0;
+    };
   });
 }
 

@@ -136,6 +136,7 @@ std::vector<std::filesystem::path> ExpandGlob(const std::string& pattern) {
 std::vector<std::pair<std::filesystem::path, std::filesystem::path>> PairFiles(
     const std::vector<std::filesystem::path>& left, const std::vector<std::filesystem::path>& right) {
   std::vector<std::pair<std::filesystem::path, std::filesystem::path>> pairs;
+  if (left.size() == 1 && right.size() == 1) return {{left[0], right[0]}};  // e.g. im2.png + im6.png
   std::map<long, std::filesystem::path> left_by_number, right_by_number;
   bool numbered = true;
   for (const auto& p : left) numbered = numbered && LastNumber(p) >= 0 && left_by_number.emplace(LastNumber(p), p).second;

@@ -56,7 +56,7 @@ struct CalibrationSummary {
 /// nothing matches.
 std::vector<std::filesystem::path> ExpandGlob(const std::string& pattern);
 
-/// Pairs left and right files: by the last number in the file name when every file has a
+/// Pairs left and right files: one file each → that pair; else by the last number in the file name when every file has a
 /// distinct one (left03 ↔ right03), otherwise by sorted order (counts must match).
 /// Throws InputError naming the unmatched file.
 std::vector<std::pair<std::filesystem::path, std::filesystem::path>> PairFiles(

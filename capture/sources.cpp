@@ -1,0 +1,221 @@
+#include "capture/sources.h"
+
+#include <filesystem>
+#include <sstream>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "capture/calibrate.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
+
+namespace drapelab::capture {
+
+namespace {
+
+cv::Mat ToBgr(const cv::Mat& m) {
+  if (m.channels() == 3) return m;
+  cv::Mat out;
+  cv::cvtColor(m, out, m.channels() == 4 ? cv::COLOR_BGRA2BGR : cv::COLOR_GRAY2BGR);
+  return out;
+}
+
+cv::Mat ReadImageOrThrow(const std::filesystem::path& p) {
+  const cv::Mat m = cv::imread(p.string(), cv::IMREAD_COLOR);
+  DRAPELAB_CHECK_INPUT(!m.empty(), p.string() << ": cannot read image (missing, unsupported or corrupt)");
+  return m;
+}
+
+std::vector<std::filesystem::path> Expand(const std::string& pattern) {
+  if (pattern.find_first_of("*?[") == std::string::npos) {
+    RequireReadableFile(pattern, "image");
+    return {pattern};
+  }
+  return ExpandGlob(pattern);
+}
+
+class ImagePairSource : public FrameSource {
+ public:
+  ImagePairSource(const std::string& l, const std::string& r, const std::string& t) {
+    pairs_ = PairFiles(Expand(l), Expand(r));
+    if (!t.empty()) {
+      std::vector<std::filesystem::path> lefts;
+      for (const auto& p : pairs_) lefts.push_back(p.first);
+      const auto lt = PairFiles(lefts, Expand(t));
+      for (const auto& p : lt) third_.push_back(p.second);
+    }
+  }
+  bool Next(StereoFrame* f) override {
+    if (next_ >= pairs_.size()) return false;
+    const auto& [lp, rp] = pairs_[next_];
+    f->left = ReadImageOrThrow(lp);
+    f->right = ReadImageOrThrow(rp);
+    DRAPELAB_CHECK_INPUT(f->left.size() == f->right.size(),
+                         rp.string() << ": size " << f->right.cols << "×" << f->right.rows << " differs from "
+                                     << lp.string() << " (" << f->left.cols << "×" << f->left.rows << ")");
+    f->third = third_.empty() ? cv::Mat() : ReadImageOrThrow(third_[next_]);
+    DRAPELAB_CHECK_INPUT(f->third.empty() || f->third.size() == f->left.size(),
+                         third_[next_].string() << ": third view size differs from the left image");
+    f->index = static_cast<int>(next_);
+    f->name = lp.filename().string();
+    ++next_;
+    return true;
+  }
+  int FrameCount() const override { return static_cast<int>(pairs_.size()); }
+  std::string Describe() const override {
+    return std::to_string(pairs_.size()) + " image pair(s)" + (third_.empty() ? "" : " with a third view");
+  }
+
+ private:
+  std::vector<std::pair<std::filesystem::path, std::filesystem::path>> pairs_;
+  std::vector<std::filesystem::path> third_;
+  size_t next_ = 0;
+};
+
+cv::VideoCapture OpenVideoOrThrow(const std::string& path) {
+  RequireReadableFile(path, "video");
+  cv::VideoCapture cap(path);
+  DRAPELAB_CHECK_INPUT(cap.isOpened(), path << ": cannot open video (unsupported container/codec?)");
+  return cap;
+}
+
+class VideoPairSource : public FrameSource {
+ public:
+  VideoPairSource(const std::string& l, const std::string& r)
+      : left_path_(l), right_path_(r), left_(OpenVideoOrThrow(l)), right_(OpenVideoOrThrow(r)) {
+    const int nl = static_cast<int>(left_.get(cv::CAP_PROP_FRAME_COUNT));
+    const int nr = static_cast<int>(right_.get(cv::CAP_PROP_FRAME_COUNT));
+    count_ = nl > 0 && nr > 0 ? std::min(nl, nr) : -1;
+  }
+  bool Next(StereoFrame* f) override {
+    cv::Mat l, r;
+    const bool ok_l = left_.read(l), ok_r = right_.read(r);
+    if (!ok_l || !ok_r || l.empty() || r.empty()) return false;
+    DRAPELAB_CHECK_INPUT(l.size() == r.size(), right_path_ << ": frame " << index_ << " size differs from "
+                                                           << left_path_);
+    f->left = ToBgr(l);
+    f->right = ToBgr(r);
+    f->third.release();
+    f->index = index_;
+    f->name = "frame " + std::to_string(index_);
+    ++index_;
+    return true;
+  }
+  int FrameCount() const override { return count_; }
+  std::string Describe() const override { return "videos " + left_path_ + " + " + right_path_; }
+
+ private:
+  std::string left_path_, right_path_;
+  cv::VideoCapture left_, right_;
+  int count_ = -1;
+  int index_ = 0;
+};
+
+class SideBySideSource : public FrameSource {
+ public:
+  SideBySideSource(cv::VideoCapture cap, std::string what, int count, int max_frames)
+      : cap_(std::move(cap)), what_(std::move(what)), count_(count), max_frames_(max_frames) {}
+  bool Next(StereoFrame* f) override {
+    if (max_frames_ > 0 && index_ >= max_frames_) return false;
+    cv::Mat frame;
+    if (!cap_.read(frame) || frame.empty()) return false;
+    SplitSideBySide(ToBgr(frame), &f->left, &f->right);
+    f->third.release();
+    f->index = index_;
+    f->name = "frame " + std::to_string(index_);
+    ++index_;
+    return true;
+  }
+  int FrameCount() const override { return max_frames_ > 0 && count_ > 0 ? std::min(count_, max_frames_) : (max_frames_ > 0 ? max_frames_ : count_); }
+  std::string Describe() const override { return what_; }
+
+ private:
+  cv::VideoCapture cap_;
+  std::string what_;
+  int count_ = -1;
+  int max_frames_ = 0;
+  int index_ = 0;
+};
+
+cv::VideoCapture OpenCameraOrThrow(int index, int width, int height) {
+  const std::string node = "/dev/video" + std::to_string(index);
+  cv::VideoCapture cap;
+  cap.open(index, cv::CAP_V4L2);
+  DRAPELAB_CHECK_INPUT(cap.isOpened(), node << ": cannot open camera (not present, busy, or no permission — "
+                                               "see 'drapelab devices')");
+  if (width > 0) cap.set(cv::CAP_PROP_FRAME_WIDTH, width);
+  if (height > 0) cap.set(cv::CAP_PROP_FRAME_HEIGHT, height);
+  return cap;
+}
+
+class CameraPairSource : public FrameSource {
+ public:
+  explicit CameraPairSource(const CameraSourceOptions& o)
+      : o_(o), left_(OpenCameraOrThrow(o.left_index, o.width_px, o.height_px)),
+        right_(OpenCameraOrThrow(o.right_index, o.width_px, o.height_px)) {}
+  bool Next(StereoFrame* f) override {
+    if (o_.max_frames > 0 && index_ >= o_.max_frames) return false;
+    // grab() both first, then retrieve(): the two exposures are as close in time as V4L2 allows.
+    if (!left_.grab() || !right_.grab()) return false;
+    cv::Mat l, r;
+    if (!left_.retrieve(l) || !right_.retrieve(r) || l.empty() || r.empty()) return false;
+    DRAPELAB_CHECK_INPUT(l.size() == r.size(), "/dev/video" << o_.left_index << " and /dev/video" << o_.right_index
+                                                            << " deliver different frame sizes");
+    f->left = ToBgr(l);
+    f->right = ToBgr(r);
+    f->third.release();
+    f->index = index_;
+    f->name = "frame " + std::to_string(index_);
+    ++index_;
+    return true;
+  }
+  int FrameCount() const override { return o_.max_frames > 0 ? o_.max_frames : -1; }
+  std::string Describe() const override {
+    return "cameras /dev/video" + std::to_string(o_.left_index) + " + /dev/video" + std::to_string(o_.right_index);
+  }
+
+ private:
+  CameraSourceOptions o_;
+  cv::VideoCapture left_, right_;
+  int index_ = 0;
+};
+
+}  // namespace
+
+void SplitSideBySide(const cv::Mat& frame, cv::Mat* left, cv::Mat* right) {
+  DRAPELAB_CHECK_INPUT(!frame.empty() && frame.cols % 2 == 0,
+                       "side-by-side frame must have an even width, got " << frame.cols);
+  const int w = frame.cols / 2;
+  *left = frame(cv::Rect(0, 0, w, frame.rows)).clone();
+  *right = frame(cv::Rect(w, 0, w, frame.rows)).clone();
+}
+
+std::unique_ptr<FrameSource> OpenImagePairs(const std::string& l, const std::string& r, const std::string& t) {
+  return std::make_unique<ImagePairSource>(l, r, t);
+}
+
+std::unique_ptr<FrameSource> OpenVideoPair(const std::string& l, const std::string& r) {
+  return std::make_unique<VideoPairSource>(l, r);
+}
+
+std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video) {
+  cv::VideoCapture cap = OpenVideoOrThrow(video);
+  const int n = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_COUNT));
+  return std::make_unique<SideBySideSource>(std::move(cap), "side-by-side video " + video, n > 0 ? n : -1, 0);
+}
+
+std::unique_ptr<FrameSource> OpenCameras(const CameraSourceOptions& o) {
+  DRAPELAB_CHECK_INPUT(o.left_index >= 0, "camera index must be ≥ 0, got " << o.left_index);
+  if (o.right_index < 0) {
+    cv::VideoCapture cap = OpenCameraOrThrow(o.left_index, o.width_px, o.height_px);
+    return std::make_unique<SideBySideSource>(std::move(cap),
+                                              "side-by-side camera /dev/video" + std::to_string(o.left_index), -1,
+                                              o.max_frames);
+  }
+  DRAPELAB_CHECK_INPUT(o.right_index != o.left_index, "left and right camera indices are both " << o.left_index);
+  return std::make_unique<CameraPairSource>(o);
+}
+
+}  // namespace drapelab::capture
