@@ -141,5 +141,131 @@ TEST(Cantilever, TwoResolutionsAgreeWithinOnePercent) {
   EXPECT_LT(diff, 0.01);
 }
 
+Scene SmallHang() {
+  Scene s;
+  s.cloth.width_m = 0.1;
+  s.cloth.height_m = 0.1;
+  s.cloth.spacing_m = 0.02;
+  s.material.stretch_u_N_m = 30;
+  s.material.stretch_v_N_m = 20;
+  s.material.shear_N_m = 3;
+  s.material.bend_u_Nm = 2e-5;
+  s.material.bend_v_Nm = 1e-5;
+  PinSpec left, right;
+  left.u_range_m = Vector2d(0, 0);
+  left.v_range_m = Vector2d(0.1, 0.1);
+  right.u_range_m = Vector2d(0.1, 0.1);
+  right.v_range_m = Vector2d(0.1, 0.1);
+  PinSpec corner;  // a third corner pulled out of the plane: the drape bends and twists
+  corner.u_range_m = Vector2d(0, 0);
+  corner.v_range_m = Vector2d(0, 0);
+  corner.offset_m = Vector3d(0.02, 0.01, 0.03);
+  s.pins = {left, right, corner};
+  return s;
+}
+
+TEST(DrapeSolver, EquilibriumDerivativeMatchesFiniteDifferences) {
+  const DrapeProblem problem = BuildDrapeProblem(SmallHang());
+  StaticSolverOptions options;
+  options.gradient_tolerance_N = 1e-13;
+  DrapeSolver solver(problem, options);
+  const StaticSolverSummary base = solver.Solve(problem.material, problem.mesh.xyz);
+  ASSERT_TRUE(base.IsSolutionUsable()) << base.BriefReport();
+  const MatrixX3d x0 = solver.xyz();
+  for (MaterialParameter p : {MaterialParameter::kStretchU, MaterialParameter::kShear, MaterialParameter::kBendU,
+                              MaterialParameter::kBendV}) {
+    solver.Solve(problem.material, x0);
+    const Eigen::VectorXd analytic = solver.EquilibriumDerivative(p);
+    const double theta = Get(problem.material, p), eps = 1e-4 * theta;
+    Eigen::VectorXd side[2];
+    for (int k = 0; k < 2; ++k) {
+      Material m = problem.material;
+      Set(m, p, theta + (k == 0 ? eps : -eps));
+      ASSERT_TRUE(solver.Solve(m, x0).IsSolutionUsable());
+      side[k].resize(solver.num_free_dofs());
+      for (int v : solver.free_vertices()) {
+        for (int a = 0; a < 3; ++a) side[k][solver.FreeDofIndex(v, a)] = solver.xyz()(v, a);
+      }
+    }
+    const Eigen::VectorXd fd = (side[0] - side[1]) / (2 * eps);
+    const double rel = (analytic - fd).norm() / fd.norm();
+    std::printf("dx*/d%s: |FD| = %.3g, relative mismatch %.2e\n", std::string(ToString(p)).c_str(), fd.norm(), rel);
+    EXPECT_LT(rel, 1e-4) << ToString(p);
+  }
+}
+
+TEST(DrapeSolver, ParameterGradientDerivativeIsGradientPerUnitStiffness) {
+  // ∂(∇E)/∂θ at a fixed state equals the FD of the free-DOF gradient in θ (E linear in θ).
+  const DrapeProblem problem = BuildDrapeProblem(SmallHang());
+  DrapeSolver solver(problem);
+  ASSERT_TRUE(solver.Solve(problem.material, problem.mesh.xyz).IsSolutionUsable());
+  // At equilibrium ∇E(θ) = 0, so Σ_θ θ ∂(∇E)/∂θ = −(gravity + contact force) on the free DOFs.
+  Eigen::VectorXd elastic = Eigen::VectorXd::Zero(solver.num_free_dofs());
+  for (int k = 0; k < kNumMaterialParameters; ++k) {
+    const auto p = static_cast<MaterialParameter>(k);
+    elastic += Get(problem.material, p) * solver.ParameterGradientDerivative(p);
+  }
+  Eigen::VectorXd weight = Eigen::VectorXd::Zero(solver.num_free_dofs());
+  MatrixX3d areas = MatrixX3d::Zero(problem.mesh.num_vertices(), 3);
+  for (int t = 0; t < problem.mesh.num_triangles(); ++t) {
+    for (int c = 0; c < 3; ++c) areas(problem.mesh.triangles(t, c), 0) += problem.mesh.RestArea(t) / 3;
+  }
+  for (int v : solver.free_vertices()) {
+    for (int a = 0; a < 3; ++a) {
+      weight[solver.FreeDofIndex(v, a)] = problem.material.density_kg_m2 * areas(v, 0) * problem.gravity_m_s2[a];
+    }
+  }
+  EXPECT_LT((elastic - weight).norm(), 1e-6 * weight.norm());
+}
+
+class ObstacleContact : public ::testing::TestWithParam<ObstacleType> {};
+
+TEST_P(ObstacleContact, ClothRestsOnTheObstacleWithinOneMillimetre) {
+  // A 0.3 m square pinned at its corners at z = 0, pushed up 3 cm in the middle by the obstacle.
+  Scene s;
+  s.cloth.width_m = s.cloth.height_m = 0.3;
+  s.cloth.spacing_m = 0.015;
+  s.gravity_m_s2 = Vector3d(0, 0, -9.81);
+  for (double u : {0.0, 0.3}) {
+    for (double v : {0.0, 0.3}) {
+      PinSpec pin;
+      pin.u_range_m = Vector2d(u, u);
+      pin.v_range_m = Vector2d(v, v);
+      s.pins.push_back(pin);
+    }
+  }
+  s.material.stretch_u_N_m = s.material.stretch_v_N_m = 50;  // soft enough to wrap the obstacle
+  s.material.shear_N_m = 5;
+  Obstacle o;
+  o.type = GetParam();
+  const Vector3d c(0.15, 0.15, 0.0);
+  switch (o.type) {
+    case ObstacleType::kSphere: o.center_m = c + Vector3d(0, 0, -0.05), o.radius_m = 0.08; break;
+    case ObstacleType::kBox: o.min_m = c + Vector3d(-0.05, -0.05, -0.2), o.max_m = c + Vector3d(0.05, 0.05, 0.03); break;
+    case ObstacleType::kDisk: o.center_m = c + Vector3d(0, 0, 0.03), o.normal = Vector3d::UnitZ(), o.radius_m = 0.06, o.thickness_m = 0.1; break;
+    case ObstacleType::kPlane: o.point_m = c + Vector3d(0, 0, 0.03), o.normal = Vector3d::UnitZ(); break;
+  }
+  s.obstacles = {o};
+  if (o.type == ObstacleType::kPlane) {
+    // A plane above the pins would hold the whole cloth: lower the pins onto it instead.
+    for (PinSpec& pin : s.pins) pin.offset_m = Vector3d(0, 0, 0.03);
+    s.gravity_m_s2 = Vector3d(0, 0, -9.81);
+  }
+  const DrapeProblem problem = BuildDrapeProblem(s);
+  StaticSolverOptions options;
+  options.max_iterations = 400;
+  const DrapeResult r = SolveDrape(problem, options);
+  ASSERT_TRUE(r.summary.IsSolutionUsable()) << r.summary.BriefReport();
+  std::printf("%s: %d Newton iterations, max penetration %.4f mm, highest vertex z = %.2f mm\n", ToString(o.type).c_str(),
+              r.summary.iterations, 1e3 * r.summary.max_penetration_m, 1e3 * r.mesh.xyz.col(2).maxCoeff());
+  EXPECT_GT(r.summary.max_penetration_m, 0.0);  // the obstacle carries the cloth
+  EXPECT_LE(r.summary.max_penetration_m, 1e-3);
+  EXPECT_GT(r.mesh.xyz.col(2).maxCoeff(), 0.029);
+}
+INSTANTIATE_TEST_SUITE_P(EveryType, ObstacleContact,
+                         ::testing::Values(ObstacleType::kPlane, ObstacleType::kSphere, ObstacleType::kBox,
+                                           ObstacleType::kDisk),
+                         [](const auto& info) { return ToString(info.param); });
+
 }  // namespace
 }  // namespace drapelab::sim

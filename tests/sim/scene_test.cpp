@@ -1,0 +1,113 @@
+// scene.json parsing: every DESIGN.md key, defaults, and errors that name the key path.
+#include "sim/scene.h"
+
+#include <cmath>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "sim/static_solver.h"
+
+namespace drapelab::sim {
+namespace {
+
+const char* kDesignScene = R"({"cloth":     {"width_m": 0.42, "height_m": 0.50, "spacing_m": 0.01},
+ "material":  {"density_kg_m2": 0.2, "stretch_u_N_m": 2000, "stretch_v_N_m": 1500,
+               "shear_N_m": 50, "bend_u_Nm": 1e-5, "bend_v_Nm": 2e-5},
+ "placement": {"origin_m": [0, 0, 0], "u_axis": [1, 0, 0], "v_axis": [0, 1, 0]},
+ "pins":      [{"u_range_m": [0, 0.42], "v_range_m": [0.50, 0.50], "offset_m": [0, 0, 0]}],
+ "gravity_m_s2": [0, -9.81, 0],
+ "obstacles": [{"type": "plane", "point_m": [0, -1, 0], "normal": [0, 1, 0]}],
+ "solve":     {"mode": "static"}})";
+
+std::string ErrorOf(const std::string& json) {
+  try {
+    ParseScene(json, "scene.json");
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Scene, ParsesTheDesignExample) {
+  const Scene s = ParseScene(kDesignScene, "scene.json");
+  EXPECT_EQ(s.cloth.width_m, 0.42);
+  EXPECT_EQ(s.cloth.height_m, 0.50);
+  EXPECT_EQ(s.material.stretch_v_N_m, 1500);
+  EXPECT_EQ(s.material.bend_v_Nm, 2e-5);
+  ASSERT_EQ(s.pins.size(), 1u);
+  EXPECT_EQ((*s.pins[0].v_range_m)[0], 0.5);
+  EXPECT_EQ(s.gravity_m_s2.y(), -9.81);
+  ASSERT_EQ(s.obstacles.size(), 1u);
+  EXPECT_EQ(s.obstacles[0].type, ObstacleType::kPlane);
+  EXPECT_EQ(s.solve.mode, SolveMode::kStatic);
+  EXPECT_TRUE(s.pattern_json.empty());
+}
+
+TEST(Scene, KeepsPatternAndCamerasVerbatimAndRoundTrips) {
+  std::string json = kDesignScene;
+  json.insert(json.size() - 1, R"(, "pattern": {"kind": "grid", "pitch_m": 0.02}, "cameras": {"baseline_m": 0.1})");
+  const Scene s = ParseScene(json, "scene.json");
+  EXPECT_NE(s.pattern_json.find("pitch_m"), std::string::npos);
+  EXPECT_NE(s.cameras_json.find("baseline_m"), std::string::npos);
+  const Scene again = ParseScene(SceneToJson(s), "round trip");
+  EXPECT_EQ(again.material.bend_v_Nm, s.material.bend_v_Nm);
+  EXPECT_EQ(again.pattern_json, s.pattern_json);
+  EXPECT_EQ(again.cameras_json, s.cameras_json);
+  EXPECT_EQ(again.pins.size(), s.pins.size());
+}
+
+TEST(Scene, UnknownKeysAndWrongUnitsNameTheKeyPath) {
+  const std::string e1 = ErrorOf(R"({"material": {"bend_u": 1e-5}})");
+  EXPECT_NE(e1.find("scene.json: material.bend_u: unknown key (did you mean bend_u_Nm?)"), std::string::npos) << e1;
+  const std::string e2 = ErrorOf(R"({"cloth": {"width_mm": 420}})");
+  EXPECT_NE(e2.find("cloth.width_mm: unknown key (did you mean width_m?)"), std::string::npos) << e2;
+  const std::string e3 = ErrorOf(R"({"pins": [{"u_range": [0, 1]}]})");
+  EXPECT_NE(e3.find("pins[0].u_range: unknown key (did you mean u_range_m?)"), std::string::npos) << e3;
+  const std::string e4 = ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0,0,0], "radius": 1}]})");
+  EXPECT_NE(e4.find("obstacles[0].radius: unknown key (did you mean radius_m?)"), std::string::npos) << e4;
+  const std::string e5 = ErrorOf(R"({"gravity": [0, -9.81, 0]})");
+  EXPECT_NE(e5.find("gravity: unknown key (did you mean gravity_m_s2?)"), std::string::npos) << e5;
+}
+
+TEST(Scene, BadValuesAreInputErrors) {
+  EXPECT_NE(ErrorOf(R"({"cloth": {"width_m": -1}})").find("cloth.width_m: must be > 0"), std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"material": {"shear_N_m": "50"}})").find("material.shear_N_m: expected a number"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"solve": {"mode": "fast"}})").find("solve.mode: unknown value"), std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "cone"}]})").find("obstacles[0].type: unknown obstacle type"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0, 0, 0]}]})").find("obstacles[0].radius_m: missing"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"placement": {"u_axis": [1, 0]}})").find("placement.u_axis: expected an array of 3"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("{not json").find("scene.json: invalid JSON"), std::string::npos);
+  EXPECT_THROW(LoadScene("/nonexistent/scene.json"), InputError);
+}
+
+TEST(Scene, RestMeshIsPlacedAndPinsSelectTheTopEdge) {
+  Scene s = ParseScene(kDesignScene, "scene.json");
+  s.placement.origin_m = Vector3d(1, 2, 3);
+  s.placement.u_axis = Vector3d(0, 0, 1);
+  s.placement.v_axis = Vector3d(0, -1, 0);
+  s.pins[0].offset_m = Vector3d(0.01, 0, 0);
+  const DrapeProblem p = BuildDrapeProblem(s);
+  ASSERT_EQ(p.mesh.num_vertices(), 43 * 51);
+  // Vertex (i, j) sits at origin + u·u_axis + v·v_axis.
+  const int v = 5 + 43 * 7;
+  EXPECT_NEAR((p.mesh.xyz.row(v).transpose() - Vector3d(1, 2 - p.mesh.uv(v, 1), 3 + p.mesh.uv(v, 0))).norm(), 0, 1e-12);
+  ASSERT_EQ(p.pinned_vertices.size(), 43u);  // the whole top edge v = 0.5
+  for (size_t k = 0; k < p.pinned_vertices.size(); ++k) {
+    const int pv = p.pinned_vertices[k];
+    EXPECT_NEAR(p.mesh.uv(pv, 1), 0.5, 1e-12);
+    EXPECT_NEAR((p.pinned_xyz_m.row(k) - p.mesh.xyz.row(pv)).norm(), 0.01, 1e-12);
+  }
+  Scene ij = s;
+  ij.pins[0] = PinSpec{};
+  ij.pins[0].ij = {{0, 24}};
+  EXPECT_THROW(BuildDrapeProblem(ij), InputError);  // ij pins need a measured mesh
+}
+
+}  // namespace
+}  // namespace drapelab::sim
