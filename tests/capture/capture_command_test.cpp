@@ -1,0 +1,179 @@
+// `drapelab capture` and `drapelab devices` end to end on a synthetic render written to disk,
+// plus the sources, export and device helpers.
+#include <cmath>
+#include <fstream>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include <gtest/gtest.h>
+
+#include "capture/calibration_io.h"
+#include "capture/devices.h"
+#include "capture/export.h"
+#include "capture/sources.h"
+#include "capture/stereo.h"
+#include "core/error.h"
+#include "datasets/h5_store.h"
+#include "datasets/test_scene.h"
+#include "testing/test_utils.h"
+
+namespace drapelab::capture {
+namespace {
+
+TEST(CaptureCommand, SyntheticPairToCapH5AndExport) {
+  const auto dir = testing::TempDir();
+  datasets::TestSceneOptions options;
+  options.render.seed = 3;
+  options.yaw_deg = -10;
+  const datasets::TestStereoScene scene = datasets::MakeTestStereoScene(options);
+  cv::imwrite((dir / "left.png").string(), scene.render.left);
+  cv::imwrite((dir / "right.png").string(), scene.render.right);
+  WriteCalibrationYaml(dir / "calib.yaml", scene.render.calibration);
+  const auto r = testing::RunDrapelab("capture --left '" + (dir / "left.png").string() + "' --right '" +
+                                      (dir / "right.png").string() + "' --calib '" + (dir / "calib.yaml").string() +
+                                      "' --out '" + (dir / "cap.h5").string() + "' --export '" +
+                                      (dir / "export").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const Capture cap = datasets::ReadCapture(datasets::H5File::OpenRead(dir / "cap.h5"));
+  ASSERT_EQ(cap.depth.size(), scene.render.left.size());
+  // Colour stored RGB, read back BGR = the left image.
+  EXPECT_EQ(cv::norm(cap.color, scene.render.left, cv::NORM_INF), 0.0);
+  // Depth on the original left grid vs truth, over the truth cloth.
+  std::vector<double> err;
+  long cloth = 0;
+  for (int y = 0; y < cap.depth.rows; ++y)
+    for (int x = 0; x < cap.depth.cols; ++x) {
+      if (!scene.render.mask_left.at<uchar>(y, x)) continue;
+      ++cloth;
+      const float z = cap.depth.at<float>(y, x);
+      if (std::isfinite(z)) err.push_back(std::abs(z - scene.render.depth_left.at<float>(y, x)));
+    }
+  std::nth_element(err.begin(), err.begin() + err.size() / 2, err.end());
+  EXPECT_LT(err[err.size() / 2], 1.5e-3);
+  EXPECT_GT(static_cast<double>(err.size()) / cloth, 0.95);
+  // Export files.
+  const cv::Mat depth_tiff = cv::imread((dir / "export/depth.tiff").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(depth_tiff.type(), CV_32FC1);
+  cv::Mat diff;
+  cv::absdiff(depth_tiff, cap.depth, diff);
+  diff.setTo(0, cap.depth != cap.depth);
+  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
+  const cv::Mat mask_png = cv::imread((dir / "export/mask.png").string(), cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(cv::countNonZero(mask_png), cv::countNonZero(cap.mask));
+  const cv::Mat color_png = cv::imread((dir / "export/color.png").string(), cv::IMREAD_COLOR);
+  EXPECT_EQ(cv::norm(color_png, scene.render.left, cv::NORM_INF), 0.0);
+  const cv::Mat bar = cv::imread((dir / "export/depth_color.png").string(), cv::IMREAD_COLOR);
+  EXPECT_GT(bar.cols, cap.depth.cols);  // the colour bar is beside the map
+  std::ifstream ply(dir / "export/points.ply", std::ios::binary);
+  std::string line;
+  long vertices = -1;
+  while (std::getline(ply, line) && line != "end_header")
+    if (line.rfind("element vertex ", 0) == 0) vertices = std::stol(line.substr(15));
+  EXPECT_EQ(vertices, cv::countNonZero(cap.depth == cap.depth));
+}
+
+TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
+  const auto dir = testing::TempDir();
+  auto r = testing::RunDrapelab("capture --left nope.png --right nope2.png --calib nope.yaml --out '" +
+                                (dir / "cap.h5").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("nope.yaml"), std::string::npos) << r.output;
+  r = testing::RunDrapelab("capture --left a.png --right b.png --preset magic --calib x.yaml");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("magic"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
+}
+
+TEST(CaptureCommand, RectifiedMiddleburyWritesDisparity) {
+  const auto dir = testing::TempDir();
+  const auto d = testing::SourceDir() / "datasets/real/middlebury2001_tsukuba";
+  const auto r = testing::RunDrapelab("capture --left '" + (d / "left.png").string() + "' --right '" +
+                                      (d / "right.png").string() + "' --rectified --num-disparities 32 --out '" +
+                                      (dir / "cap.h5").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto file = datasets::H5File::OpenRead(dir / "cap.h5");
+  EXPECT_TRUE(file.Exists("/capture/disparity"));
+  const cv::Mat disp = file.ReadImage("/capture/disparity");
+  EXPECT_EQ(disp.size(), cv::Size(384, 288));
+  // Ground truth ×16: the median absolute error over known pixels is well below a pixel.
+  const cv::Mat gt = cv::imread((d / "groundtruth.png").string(), cv::IMREAD_GRAYSCALE);
+  std::vector<float> e;
+  for (int y = 0; y < gt.rows; ++y)
+    for (int x = 0; x < gt.cols; ++x)
+      if (gt.at<uchar>(y, x) && std::isfinite(disp.at<float>(y, x)))
+        e.push_back(std::abs(disp.at<float>(y, x) - gt.at<uchar>(y, x) / 16.0f));
+  std::nth_element(e.begin(), e.begin() + e.size() / 2, e.end());
+  EXPECT_LT(e[e.size() / 2], 0.5f);
+}
+
+TEST(Sources, SideBySideVideoSplitsHalvesAndCountsFrames) {
+  const auto dir = testing::TempDir();
+  const auto path = (dir / "sbs.avi").string();
+  cv::VideoWriter w(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10, cv::Size(128, 48));
+  ASSERT_TRUE(w.isOpened());
+  for (int i = 0; i < 3; ++i) {
+    cv::Mat f(48, 128, CV_8UC3, cv::Scalar(0, 0, 0));
+    f(cv::Rect(64, 0, 64, 48)).setTo(cv::Scalar(255, 255, 255));  // right half white
+    w.write(f);
+  }
+  w.release();
+  auto source = OpenSideBySideVideo(path);
+  StereoFrame frame;
+  int n = 0;
+  while (source->Next(&frame)) {
+    EXPECT_EQ(frame.left.size(), cv::Size(64, 48));
+    EXPECT_LT(cv::mean(frame.left)[0], 20);
+    EXPECT_GT(cv::mean(frame.right)[0], 235);
+    ++n;
+  }
+  EXPECT_EQ(n, 3);
+  EXPECT_THROW(OpenSideBySideVideo((dir / "missing.avi").string()), InputError);
+}
+
+TEST(Sources, ImagePairsWithThirdView) {
+  const auto dir = testing::TempDir();
+  for (int i = 1; i <= 2; ++i) {
+    cv::Mat m(20, 30, CV_8UC1, cv::Scalar(10 * i));
+    cv::imwrite((dir / ("L" + std::to_string(i) + ".png")).string(), m);
+    cv::imwrite((dir / ("R" + std::to_string(i) + ".png")).string(), m);
+    cv::imwrite((dir / ("T" + std::to_string(i) + ".png")).string(), m);
+  }
+  auto s = OpenImagePairs((dir / "L*.png").string(), (dir / "R*.png").string(), (dir / "T*.png").string());
+  EXPECT_EQ(s->FrameCount(), 2);
+  StereoFrame f;
+  ASSERT_TRUE(s->Next(&f));
+  EXPECT_EQ(f.left.type(), CV_8UC3);
+  EXPECT_FALSE(f.third.empty());
+  ASSERT_TRUE(s->Next(&f));
+  EXPECT_EQ(f.left.at<cv::Vec3b>(0, 0)[0], 20);
+  EXPECT_FALSE(s->Next(&f));
+}
+
+TEST(Devices, KnownStereoCamerasAreNamed) {
+  EXPECT_NE(KnownStereoCameraName(0x2b03, 0xf780).find("ZED 2"), std::string::npos);
+  EXPECT_NE(KnownStereoCameraName(0x8086, 0x0b07).find("D435"), std::string::npos);
+  EXPECT_NE(KnownStereoCameraName(0x1e10, 0x1234).find("Point Grey"), std::string::npos);
+  EXPECT_EQ(KnownStereoCameraName(0x046d, 0x0825), "");  // a plain Logitech webcam
+  EXPECT_EQ(KnownStereoCameraName(0x8086, 0x1234), "");  // other Intel hardware
+}
+
+TEST(Devices, CommandReportsAndExitsZero) {
+  const auto r = testing::RunDrapelab("devices");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("V4L2 nodes:"), std::string::npos) << r.output;
+  const DeviceReport report = ListVideoDevices();
+  if (!report.any_camera()) EXPECT_NE(r.output.find("no cameras found"), std::string::npos) << r.output;
+  DeviceReport empty;
+  EXPECT_NE(FormatDeviceReport(empty).find("no cameras found"), std::string::npos);
+  DeviceReport denied;
+  V4l2Node node;
+  node.path = "/dev/video0";
+  node.error = "permission denied (add yourself to the 'video' group)";
+  denied.v4l2.push_back(node);
+  EXPECT_NE(FormatDeviceReport(denied).find("permission denied"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace drapelab::capture
