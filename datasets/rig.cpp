@@ -4,10 +4,7 @@
 #include <sstream>
 
 #include <Eigen/Geometry>
-#include <opencv2/core.hpp>
-#include <opencv2/core/eigen.hpp>
 
-#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace drapelab::datasets {
@@ -139,28 +136,6 @@ StereoRig MakeStereoRig(const RigOptions& o) {
   }
   rig.Validate("cameras");
   return rig;
-}
-
-void WriteRigCalibrationYaml(const std::filesystem::path& path, const StereoCalibration& c) {
-  c.Validate(path.string());
-  AtomicOutput out(path);
-  {
-    // The temporary name has no .yaml extension, so the format is forced explicitly.
-    cv::FileStorage fs(out.temp_path().string(), cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
-    DRAPELAB_CHECK_INPUT(fs.isOpened(), path.string() << ": cannot open for writing");
-    cv::Mat K1, D1, K2, D2, R, T;
-    cv::eigen2cv(c.left.K, K1);
-    cv::eigen2cv(c.right.K, K2);
-    Eigen::MatrixXd d1 = c.left.distortion.transpose(), d2 = c.right.distortion.transpose();
-    cv::eigen2cv(d1, D1);
-    cv::eigen2cv(d2, D2);
-    cv::eigen2cv(c.R, R);
-    cv::eigen2cv(c.T, T);
-    fs << "image_width" << c.image_width << "image_height" << c.image_height << "K1" << K1 << "D1"
-       << D1 << "K2" << K2 << "D2" << D2 << "R" << R << "T" << T;
-    fs.release();
-  }
-  out.Commit();
 }
 
 }  // namespace drapelab::datasets

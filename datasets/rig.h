@@ -5,7 +5,6 @@
 /// Frames (DESIGN.md): camera frames follow OpenCV (x right, y down, z forward); the world frame
 /// is the scene's frame (sim:: positions, gravity along −y in the default scene). Poses are
 /// written `b_from_a` (x_b = R_b_from_a · x_a + t_b_from_a).
-#include <filesystem>
 #include <limits>
 #include <optional>
 #include <string>
@@ -82,12 +81,8 @@ struct RigOptions {
 
 /// Builds a rig from placement options (the default: 1024×768, f = 1250 px, 12 cm baseline,
 /// cameras 1 m in front of the default 0.42 × 0.50 m cloth, which then fills most of the
-/// frame). Throws InputError for invalid options.
+/// frame). Throws InputError for invalid options. Write its Calibration() as calib.yaml with
+/// capture::WriteCalibrationYaml.
 StereoRig MakeStereoRig(const RigOptions& options = RigOptions());
-
-/// Writes calib.yaml (DESIGN.md: OpenCV FileStorage YAML with image_width, image_height, K1,
-/// D1, K2, D2, R, T; T in metres) atomically. Uses cv::FileStorage with the exact DESIGN keys,
-/// so capture::ReadCalibrationYaml reads it.
-void WriteRigCalibrationYaml(const std::filesystem::path& path, const StereoCalibration& calibration);
 
 }  // namespace drapelab::datasets

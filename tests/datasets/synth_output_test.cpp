@@ -1,0 +1,210 @@
+// SynthesizeDrape / WriteSynthOutput / `drapelab synth`: scene parsing, the truth.h5 layout of
+// DESIGN.md, consistency of every output with the others, atomic folder output.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <opencv2/imgcodecs.hpp>
+
+#include "capture/calibration_io.h"
+#include "core/error.h"
+#include "datasets/h5_store.h"
+#include "datasets/synth.h"
+#include "sim/scene.h"
+#include "testing/test_utils.h"
+
+namespace drapelab::datasets {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// A quick scene: coarse mesh, hung by the whole top edge, small images.
+constexpr const char* kQuickScene = R"({
+  "cloth": {"width_m": 0.42, "height_m": 0.50, "spacing_m": 0.02},
+  "pins": [{"v_range_m": [0.5, 0.5], "offset_m": [0, 0, 0]},
+           {"u_range_m": [0.42, 0.42], "v_range_m": [0.5, 0.5], "offset_m": [-0.04, 0, 0.03]}],
+  "solve": {"mode": "static", "gradient_tolerance_N": 1e-8},
+  "pattern": {"type": "tea_towel", "grid": [21, 25], "pitch_m": 0.02, "origin_m": [0.0, 0.0]},
+  "cameras": {"image_size_px": [512, 384], "focal_px": 625, "distortion": [-0.05, 0.01, 0, 0, 0],
+              "distance_m": 1.0, "render": {"supersampling": 1}}
+})";
+
+const SynthResult& QuickResult() {
+  static const SynthResult result = [] {
+    SynthOptions o;
+    o.seed = 5;
+    return SynthesizeDrape(sim::ParseScene(kQuickScene, "quick"), o);
+  }();
+  return result;
+}
+
+TEST(SynthPattern, DefaultsAreTheSeedTeaTowelFillingTheCloth) {
+  const Pattern p = ParsePattern("", sim::ClothSpec{});
+  EXPECT_EQ(p.type, PatternType::kTeaTowel);
+  EXPECT_EQ(p.grid.num_u, 21);
+  EXPECT_EQ(p.grid.num_v, 25);
+  EXPECT_DOUBLE_EQ(p.grid.pitch_u_m, 0.02);
+  EXPECT_NEAR(p.grid.origin_uv_m.x(), 0.01, 1e-12);
+  EXPECT_NEAR(p.grid.origin_uv_m.y(), 0.01, 1e-12);
+  EXPECT_EQ(p.stripes.size(), 2u);
+}
+
+TEST(SynthPattern, KeysAreParsedAndUnknownOrBadKeysAreErrors) {
+  const Pattern p = ParsePattern(
+      R"({"type": "checkerboard", "grid": [9, 11], "pitch_m": 0.03, "origin_m": [0.05, 0.06],
+          "dark_rgb": [0.1, 0.2, 0.3], "fluff": {"amplitude": 0.1, "seed": 4}})",
+      sim::ClothSpec{});
+  EXPECT_EQ(p.type, PatternType::kCheckerboard);
+  EXPECT_EQ(p.grid.num_u, 9);
+  EXPECT_NEAR(p.grid.origin_uv_m.y(), 0.06, 1e-12);
+  EXPECT_NEAR(p.dark_bgr[0], 0.3, 1e-12);  // RGB in the file, BGR inside
+  EXPECT_EQ(p.fluff.seed, 4u);
+  auto message = [](const std::string& json) {
+    try {
+      ParsePattern(json, sim::ClothSpec{}, "s.json");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message(R"({"pitch": 0.02})").find("pattern.pitch: unknown key"), std::string::npos);
+  EXPECT_NE(message(R"({"type": "plaid"})").find("plaid"), std::string::npos);
+  EXPECT_NE(message(R"({"grid": [21]})").find("pattern.grid"), std::string::npos);
+  EXPECT_NE(message(R"({"line_width_m": 0.05})").find("line_width_m"), std::string::npos);
+  EXPECT_NE(message(R"({"fluff": {"amp": 1}})").find("pattern.fluff.amp"), std::string::npos);
+  EXPECT_NE(message(R"({"cloth_rgb": [2, 0, 0]})").find("cloth_rgb"), std::string::npos);
+}
+
+TEST(SynthCameras, DefaultsLookAtTheClothFromOneMetreAndBadKeysAreErrors) {
+  sim::Scene scene;
+  RenderOptions render;
+  const RigOptions o = ParseCameras("", scene, &render);
+  EXPECT_NEAR((o.target_m - Vector3d(0.21, 0.25, 0)).norm(), 0, 1e-12);
+  EXPECT_NEAR((o.eye_m - Vector3d(0.21, 0.25, 1.0)).norm(), 0, 1e-12);
+  EXPECT_THROW(ParseCameras(R"({"focal": 100})", scene, &render), InputError);
+  EXPECT_THROW(ParseCameras(R"({"distortion": [0, 0, 0]})", scene, &render), InputError);
+  EXPECT_THROW(ParseCameras(R"({"render": {"supersampling": 2}})", scene, &render), InputError);
+  EXPECT_THROW(ParseCameras(R"({"eye_m": [0, 0, 1], "distance_m": 2})", scene, &render), InputError);
+  const RigOptions c = ParseCameras(R"({"render": {"noise_sigma_dn": 0}, "converge": true})", scene, &render);
+  EXPECT_TRUE(c.converge);
+  EXPECT_EQ(render.noise_sigma_dn, 0.0);
+}
+
+TEST(SynthDrape, TruthIsConsistentAcrossMeshCornersAndCalibration) {
+  const SynthResult& r = QuickResult();
+  ASSERT_TRUE(r.solve_summary.IsSolutionUsable()) << r.solve_summary.BriefReport();
+  const CornerTruth& c = r.render.corners;
+  const ClothMesh& mesh = r.render.mesh_in_left;
+  // With the grid origin at the cloth corner every intersection is a vertex of the 20 mm sim
+  // mesh: /mesh carries its ij and the
+  // same position as /truth/corners/xyz.
+  int labelled = 0;
+  double worst_xyz = 0, worst_px = 0;
+  for (int k = 0; k < mesh.num_vertices(); ++k) {
+    if (mesh.ij(k, 0) < 0) continue;
+    ++labelled;
+    const int n = mesh.ij(k, 0) + 21 * mesh.ij(k, 1);
+    worst_xyz = std::max(worst_xyz, (mesh.xyz.row(k) - c.xyz.row(n)).norm());
+  }
+  EXPECT_EQ(labelled, 21 * 25);
+  EXPECT_LT(worst_xyz, 1e-12);
+  for (int k = 0; k < c.size(); ++k) {
+    Vector2d l, rr;
+    ASSERT_TRUE(ProjectPoint(r.render.calibration.left, c.xyz.row(k).transpose(), &l));
+    ASSERT_TRUE(ProjectPoint(r.render.calibration.right,
+                             r.render.calibration.R * c.xyz.row(k).transpose() + r.render.calibration.T, &rr));
+    worst_px = std::max({worst_px, (l - c.px_left.row(k).transpose()).norm(),
+                         (rr - c.px_right.row(k).transpose()).norm()});
+  }
+  EXPECT_LT(worst_px, 1e-9);
+  // The top edge hangs where it was pinned: 1 m in front of the cameras.
+  EXPECT_NEAR(c.xyz(21 * 24 + 10, 2), 1.0, 0.02);
+}
+
+TEST(SynthOutput, WritesTheDesignLayoutAndReadsBack) {
+  const SynthResult& r = QuickResult();
+  const fs::path dir = testing::TempDir() / "synth_out";
+  WriteSynthOutput(dir, r);
+  for (const char* name : {"left.png", "right.png", "calib.yaml", "truth.h5"}) {
+    EXPECT_TRUE(fs::is_regular_file(dir / name)) << name;
+  }
+  // Nothing else (no temporary folder left beside it).
+  int siblings = 0;
+  for (const auto& e : fs::directory_iterator(dir.parent_path())) siblings += e.path().filename().string().find("synth_out") != std::string::npos;
+  EXPECT_EQ(siblings, 1);
+
+  const cv::Mat left = cv::imread((dir / "left.png").string(), cv::IMREAD_COLOR);
+  ASSERT_FALSE(left.empty());
+  EXPECT_EQ(cv::norm(left, r.render.left, cv::NORM_INF), 0.0);
+
+  const StereoCalibration calib = capture::ReadCalibrationYaml(dir / "calib.yaml");
+  EXPECT_EQ(calib.image_width, 512);
+  EXPECT_LT((calib.left.K - r.render.calibration.left.K).norm(), 1e-9);
+  EXPECT_LT((calib.T - r.render.calibration.T).norm(), 1e-12);
+  EXPECT_LT((calib.left.distortion - r.render.calibration.left.distortion).norm(), 1e-12);
+
+  const H5File file = H5File::OpenRead(dir / "truth.h5");
+  const ClothMesh mesh = ReadMesh(file, "/mesh");
+  EXPECT_LT(testing::MaxAbsDiff(mesh.xyz, r.render.mesh_in_left.xyz), 1e-12);
+  EXPECT_EQ(testing::MaxAbsDiff(mesh.ij, r.render.mesh_in_left.ij), 0.0);
+  const cv::Mat depth = file.ReadImage("/truth/depth");
+  ASSERT_EQ(depth.type(), CV_32FC1);
+  EXPECT_EQ(depth.rows, 384);
+  const cv::Mat mask = file.ReadImage("/truth/mask");
+  ASSERT_EQ(mask.type(), CV_8UC1);
+  EXPECT_EQ(cv::countNonZero(mask), cv::countNonZero(r.render.mask_left));
+  const int n = 21 * 25;
+  EXPECT_EQ(file.ReadMatrixI("/truth/corners/ij", 2).rows(), n);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/uv", 2), r.render.corners.uv), 1e-15);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/xyz", 3), r.render.corners.xyz), 1e-15);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/px_left", 2), r.render.corners.px_left), 1e-12);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/px_right", 2), r.render.corners.px_right), 1e-12);
+  EXPECT_EQ(file.ReadMatrixU8("/truth/corners/visible_left", 1).rows(), n);
+  EXPECT_EQ(file.ReadMatrixU8("/truth/corners/visible_right", 1).rows(), n);
+  EXPECT_NEAR(file.GetAttributeDouble("/truth", "bend_u_Nm"), r.scene.material.bend_u_Nm, 1e-20);
+  EXPECT_NE(file.GetAttributeString("/truth", "pattern").find("tea_towel"), std::string::npos);
+  EXPECT_NE(file.GetAttributeString("/truth", "cameras").find("R_left_from_world"), std::string::npos);
+}
+
+TEST(SynthOutput, ReplacesItsOwnOutputButNotForeignFolders) {
+  const SynthResult& r = QuickResult();
+  const fs::path dir = testing::TempDir() / "replace";
+  WriteSynthOutput(dir, r);
+  WriteSynthOutput(dir, r);  // its own output: replaced
+  EXPECT_TRUE(fs::is_regular_file(dir / "truth.h5"));
+  std::ofstream(dir / "notes.txt") << "mine";
+  EXPECT_THROW(WriteSynthOutput(dir, r), InputError);
+  EXPECT_TRUE(fs::is_regular_file(dir / "notes.txt"));
+  EXPECT_THROW(WriteSynthOutput(testing::TempDir() / "no_such_parent" / "out", r), InputError);
+}
+
+TEST(SynthCli, BadInputExitsWithCode2NamingTheFileAndKey) {
+  const fs::path dir = testing::TempDir();
+  const fs::path scene = dir / "bad_pattern.json";
+  std::ofstream(scene) << R"({"pattern": {"pitch": 0.02}})";
+  const auto bad = testing::RunDrapelab("synth --scene " + scene.string() + " --out " + (dir / "o").string());
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_NE(bad.output.find("bad_pattern.json"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("pattern.pitch"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(dir / "o"));
+  const auto missing = testing::RunDrapelab("synth --scene " + (dir / "missing.json").string() + " --out " + (dir / "o").string());
+  EXPECT_EQ(missing.exit_code, 2) << missing.output;
+}
+
+TEST(SynthScenes, BundledScenesParse) {
+  for (const char* name : {"seed_top_edge", "two_corner", "corner_fold", "rotated"}) {
+    const fs::path path = testing::SourceDir() / "datasets" / "scenes" / (std::string(name) + ".json");
+    const sim::Scene scene = sim::LoadScene(path.string());
+    RenderOptions render;
+    const Pattern p = ParsePattern(scene.pattern_json, scene.cloth, path.string());
+    EXPECT_EQ(p.grid.num_u, 21) << name;
+    EXPECT_EQ(p.grid.num_v, 25) << name;
+    EXPECT_NO_THROW(MakeStereoRig(ParseCameras(scene.cameras_json, scene, &render, path.string()))) << name;
+  }
+}
+
+}  // namespace
+}  // namespace drapelab::datasets
