@@ -137,6 +137,42 @@ TEST(SyntheticAccuracy, TeaTowelAtOneMetreMeetsDepthBudget) {
   EXPECT_GE(iou, 0.95);
 }
 
+TEST(SyntheticAccuracy, DistortedConvergingRigIsRegisteredToTheOriginalLeftImage) {
+  // Lens distortion and toe-in: rectification rotates and undistorts, so depth must be mapped
+  // back through R1ᵀ and the distortion model to land on the right original pixels.
+  datasets::TestSceneOptions scene_options;
+  scene_options.render.seed = 21;
+  scene_options.rig.converge = true;
+  scene_options.rig.distortion = Eigen::VectorXd::Zero(5);
+  scene_options.rig.distortion << -0.12, 0.03, 0.0, 0.0, 0.0;
+  scene_options.yaw_deg = -15.0;
+  const datasets::TestStereoScene scene = datasets::MakeTestStereoScene(scene_options);
+  StereoSummary summary;
+  const Capture cap = ComputeCapture(scene.render.left, scene.render.right, scene.render.calibration,
+                                     Options(MatcherPreset::kSgbm), &summary);
+  const DepthStats s = Compare(cap.depth, scene.render, cv::Mat());
+  std::printf("distorted converging rig: median |dz| = %.3f mm, %.2f%% valid\n", s.median_abs_error_mm,
+              100 * s.valid_fraction);
+  EXPECT_LE(s.median_abs_error_mm, 1.5);
+  EXPECT_GE(s.valid_fraction, 0.95);
+  // Points are the depth back-projected through the left camera: x/z, y/z are the
+  // undistorted normalised coordinates of each pixel.
+  const Matrix3d& K = scene.render.calibration.left.K;
+  int checked = 0;
+  for (int y = 100; y < cap.points.rows; y += 97)
+    for (int x = 100; x < cap.points.cols; x += 89) {
+      const cv::Vec3f p = cap.points.at<cv::Vec3f>(y, x);
+      if (!std::isfinite(p[2])) continue;
+      EXPECT_FLOAT_EQ(p[2], cap.depth.at<float>(y, x));
+      Vector2d px;
+      ASSERT_TRUE(ProjectPoint(scene.render.calibration.left, Vector3d(p[0], p[1], p[2]), &px));
+      EXPECT_NEAR(px.x(), x, 0.05) << K;
+      EXPECT_NEAR(px.y(), y, 0.05);
+      ++checked;
+    }
+  EXPECT_GT(checked, 10);
+}
+
 TEST(SyntheticAccuracy, StripeRidgesAreMeasuredAndSuppressed) {
   datasets::TestSceneOptions scene_options;
   scene_options.render.seed = 5;
