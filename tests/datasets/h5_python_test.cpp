@@ -42,6 +42,13 @@ Result RunPython(const std::filesystem::path& script, const std::string& args) {
   return result;
 }
 
+std::string Quote(const std::filesystem::path& path) {
+  std::string quoted = "'";
+  quoted += path.string();
+  quoted += '\'';
+  return quoted;
+}
+
 bool PythonHasH5py() {
   return std::system("/usr/bin/python3 -c 'import h5py, numpy' >/dev/null 2>&1") == 0;
 }
@@ -93,7 +100,7 @@ with h5py.File(sys.argv[1], "r") as f:
     assert f["/capture/mask"][...].sum() == 48
 print("python ok")
 )";
-  const Result result = RunPython(dir / "check.py", "'" + (dir / "cap.h5").string() + "'");
+  const Result result = RunPython(dir / "check.py", Quote(dir / "cap.h5"));
   EXPECT_EQ(result.exit_code, 0) << result.output;
   EXPECT_EQ(result.output, "python ok\n");
 }
@@ -124,7 +131,7 @@ with h5py.File(sys.argv[1], "w") as f:
     f["/bad/xyz"] = xyz
 )";
   const auto path = dir / "mine.h5";
-  const Result result = RunPython(dir / "write.py", "'" + path.string() + "'");
+  const Result result = RunPython(dir / "write.py", Quote(path));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   const ClothMesh mesh = ReadMeshFile(path);
   ASSERT_EQ(mesh.num_vertices(), 6);
@@ -160,7 +167,7 @@ with h5py.File(sys.argv[1], "w") as f:
     f["/capture/mask"] = np.ones((4, 5), np.uint8)
 )";
   const auto path = dir / "cap.h5";
-  ASSERT_EQ(RunPython(dir / "write.py", "'" + path.string() + "'").exit_code, 0);
+  ASSERT_EQ(RunPython(dir / "write.py", Quote(path)).exit_code, 0);
   const capture::Capture cap = ReadCapture(H5File::OpenRead(path));
   ASSERT_EQ(cap.color.type(), CV_8UC3);
   EXPECT_EQ(cap.color.at<cv::Vec3b>(2, 3), cv::Vec3b(0, 0, 200));  // BGR in memory
