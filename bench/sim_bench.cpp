@@ -3,7 +3,7 @@
 // so the figures survive a noisy machine. Scenes: a square sheet of n×n vertices (spacing 1 cm),
 // vertical in the xy plane, hung from its two top corners under gravity −y.
 #include <algorithm>
-#include <chrono>
+#include <ctime>
 #include <vector>
 
 #include <benchmark/benchmark.h>
@@ -34,8 +34,12 @@ Scene TwoCornerHang(int n) {
   return s;
 }
 
-double Seconds(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+/// Process CPU time, s. The machine is shared (load ≫ cores), so wall-clock ratios are noise;
+/// every ratio below is of CPU times of the same process (assembly threads counted in full).
+double CpuNow() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
 struct System {
@@ -70,9 +74,9 @@ double FactorizationTime(System& s, const MatrixX3d& xyz, double diagonal_mass_s
   solver->Analyze(s.assembler->matrix());
   std::vector<double> times;
   for (int k = 0; k < 7; ++k) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const double t0 = CpuNow();
     if (!solver->Factorize(s.assembler->matrix())) return -1;
-    times.push_back(Seconds(t0));
+    times.push_back(CpuNow() - t0);
   }
   std::sort(times.begin(), times.end());
   return times[times.size() / 2];
@@ -98,13 +102,18 @@ void BM_Assembly(benchmark::State& state) {
   Eigen::VectorXd g;
   MatrixX3d x = s.problem.mesh.xyz;
   x.col(2).array() += 0.001 * x.col(0).array().sin();  // bent, so every kernel does full work
+  double cpu = 0.0;
+  int runs = 0;
   for (auto _ : state) {
+    const double t0 = CpuNow();
     s.energy->Evaluate(x, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected, threads);
     benchmark::ClobberMemory();
+    cpu += CpuNow() - t0;
+    ++runs;
   }
   const double tris = s.problem.mesh.num_triangles();
-  state.counters["triangles_per_s_per_core"] =
-      benchmark::Counter(tris / threads, benchmark::Counter::kIsIterationInvariantRate);
+  // CPU time summed over the threads, so this is per core.
+  state.counters["triangles_per_s_per_core"] = tris * runs / cpu;
   state.counters["hinges"] = s.energy->hinges().size();
 }
 
@@ -115,10 +124,10 @@ void BM_StaticTwoCornerHang(benchmark::State& state) {
   double total = 0.0;
   int runs = 0;
   for (auto _ : state) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const double t0 = CpuNow();
     DrapeSolver solver(s.problem);
     last = solver.Solve(s.problem.material, s.problem.mesh.xyz);
-    total += Seconds(t0);
+    total += CpuNow() - t0;
     ++runs;
     if (!last.IsSolutionUsable()) state.SkipWithError(last.BriefReport().c_str());
     state.PauseTiming();
@@ -138,13 +147,18 @@ void BM_ImplicitStep(benchmark::State& state) {
   System s = MakeSystem(n);
   DynamicsOptions options;
   options.linear_solver = solver_type;
+  if (state.range(2) > 0) {  // Baraff–Witkin-style inexact CG: loose tolerance, capped iterations
+    options.cg_relative_tolerance = 1e-2;
+    options.cg_max_iterations = static_cast<int>(state.range(2));
+  }
   ImplicitEulerIntegrator integrator(s.problem, options);
   for (int k = 0; k < 5; ++k) integrator.Step();  // in motion
   double total = 0.0;
   int steps = 0, cg = 0;
   for (auto _ : state) {
+    const double t0 = CpuNow();
     const StepSummary summary = integrator.Step();
-    total += summary.wall_time_s;
+    total += CpuNow() - t0;
     cg += summary.linear_iterations;
     ++steps;
   }
@@ -153,7 +167,7 @@ void BM_ImplicitStep(benchmark::State& state) {
   state.counters["factorization_ms"] = 1e3 * f;
   state.counters["factorizations"] = (total / steps) / f;
   state.counters["linear_iterations"] = static_cast<double>(cg) / steps;
-  state.SetLabel(ToString(solver_type));
+  state.SetLabel(ToString(solver_type) + (state.range(2) > 0 ? " tol 1e-2 max " + std::to_string(state.range(2)) : ""));
 }
 
 BENCHMARK(BM_Factorization)
@@ -162,11 +176,12 @@ BENCHMARK(BM_Factorization)
 BENCHMARK(BM_Assembly)->Args({100, 1})->Args({100, 2})->Args({200, 1})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StaticTwoCornerHang)->Arg(50)->Arg(101)->Arg(150)->Arg(200)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_ImplicitStep)
-    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient)})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod)})
-    ->Args({50, static_cast<int>(LinearSolverType::kCholmod)})
-    ->Args({150, static_cast<int>(LinearSolverType::kCholmod)})
-    ->Args({200, static_cast<int>(LinearSolverType::kCholmod)})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0})
+    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0})
+    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0})
     ->Unit(benchmark::kMillisecond)->Iterations(10);
 
 }  // namespace

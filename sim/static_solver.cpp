@@ -282,11 +282,26 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   }
   Eigen::VectorXd step_free;
   bool need_hessian = false;  // the Hessian of x is already assembled
+  // Projected (PSD) Hessians are robust far from the solution but converge only linearly; once
+  // two full Newton steps in a row were accepted, the exact Hessian is used (quadratic
+  // convergence), falling back to the projected one whenever it is not positive definite.
+  HessianMode hessian_mode = HessianMode::kProjected;
+  int full_steps = 0;
   for (int it = 0; summary.termination_type != TerminationType::kConverged && it < m.options.max_iterations; ++it) {
-    if (need_hessian) terms = timed_evaluate(x, &gradient, HessianMode::kProjected);
+    if (need_hessian) terms = timed_evaluate(x, &gradient, hessian_mode);
     need_hessian = true;
     const auto t0 = std::chrono::steady_clock::now();
-    if (!m.FactorizeRegularized(&summary.num_factorizations)) {
+    bool factorized = false;
+    if (hessian_mode == HessianMode::kExact) {
+      ++summary.num_factorizations;
+      factorized = m.solver->Factorize(m.assembler->matrix());
+      if (!factorized) {
+        hessian_mode = HessianMode::kProjected;
+        full_steps = 0;
+        terms = timed_evaluate(x, &gradient, hessian_mode);
+      }
+    }
+    if (!factorized && !m.FactorizeRegularized(&summary.num_factorizations)) {
       summary.termination_type = TerminationType::kLinearSolverFailed;
       summary.message = "the Hessian could not be factorized even with regularisation";
       break;
@@ -296,6 +311,12 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
     m.solver->Solve(-g_free, step_free);
     summary.linear_solver_time_s += Seconds(t0);
     double slope = g_free.dot(step_free);
+    if (!(slope < 0) && hessian_mode == HessianMode::kExact) {  // back to the projected Hessian
+      hessian_mode = HessianMode::kProjected;
+      full_steps = 0;
+      need_hessian = true;
+      continue;
+    }
     if (!(slope < 0)) {  // not a descent direction (inexact solve): fall back to steepest descent
       step_free = -g_free / std::max(m.assembler->matrix().Diagonal().cwiseAbs().maxCoeff(), 1e-300);
       slope = g_free.dot(step_free);
@@ -325,6 +346,8 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
       summary.message = "no decrease of the energy along the Newton direction";
       break;
     }
+    full_steps = alpha == 1.0 ? full_steps + 1 : 0;
+    if (full_steps >= 2) hessian_mode = HessianMode::kExact;
     x = trial;
     terms = trial_terms;
     energy = trial_terms.total_J();
