@@ -126,6 +126,8 @@ MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const Cl
     H5File file = H5File::Create(staging / "maps.h5");
     WriteMesh(file, mesh);
     for (const MapSpec& spec : specs) file.WriteVector("/maps/" + spec.quantity, *spec.values, spec.unit);
+    file.WriteVector("/maps/curvature_u_raw_1_m", maps.curvature_u_raw_1_m, "1/m");
+    file.WriteVector("/maps/curvature_v_raw_1_m", maps.curvature_v_raw_1_m, "1/m");
     file.WriteVector("/maps/vertex_curvature_u_1_m", maps.vertex_curvature_u_1_m, "1/m");
     file.WriteVector("/maps/vertex_curvature_v_1_m", maps.vertex_curvature_v_1_m, "1/m");
     MatrixXiRow hinges(static_cast<int>(maps.hinges.size()), 4);

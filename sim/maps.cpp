@@ -43,6 +43,8 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
   maps.shear_deg.setConstant(m, kNaN);
   maps.curvature_u_1_m.setConstant(m, kNaN);
   maps.curvature_v_1_m.setConstant(m, kNaN);
+  maps.curvature_u_raw_1_m.setConstant(m, kNaN);
+  maps.curvature_v_raw_1_m.setConstant(m, kNaN);
   if (material) {
     maps.stretch_energy_J_m2.setConstant(m, kNaN);
     maps.shear_energy_J_m2.setConstant(m, kNaN);
@@ -115,8 +117,8 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
     // miss that direction's bending: unknown, not a biased value.
     if (num_hinges[t] < 3) tensor_known[t] = 0;
     if (!tensor_known[t]) continue;
-    maps.curvature_u_1_m[t] = k_uu[t] / rest_area[t];
-    maps.curvature_v_1_m[t] = k_vv[t] / rest_area[t];
+    maps.curvature_u_raw_1_m[t] = k_uu[t] / rest_area[t];
+    maps.curvature_v_raw_1_m[t] = k_vv[t] / rest_area[t];
     if (material) maps.bend_energy_J_m2[t] = bend_energy[t] / rest_area[t];
   }
 
@@ -127,8 +129,8 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
     if (!tensor_known[t]) continue;
     for (int k = 0; k < 3; ++k) {
       const int v = mesh.triangles(t, k);
-      sum_u[v] += rest_area[t] * maps.curvature_u_1_m[t];
-      sum_v[v] += rest_area[t] * maps.curvature_v_1_m[t];
+      sum_u[v] += rest_area[t] * maps.curvature_u_raw_1_m[t];
+      sum_v[v] += rest_area[t] * maps.curvature_v_raw_1_m[t];
       weight[v] += rest_area[t];
     }
   }
@@ -139,6 +141,16 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
       maps.vertex_curvature_u_1_m[v] = sum_u[v] / weight[v];
       maps.vertex_curvature_v_1_m[v] = sum_v[v] / weight[v];
     }
+  }
+  for (int t = 0; t < m; ++t) {
+    if (!triangle_valid(t)) continue;
+    double cu = 0.0, cv = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      cu += maps.vertex_curvature_u_1_m[mesh.triangles(t, k)] / 3.0;
+      cv += maps.vertex_curvature_v_1_m[mesh.triangles(t, k)] / 3.0;
+    }
+    maps.curvature_u_1_m[t] = cu;  // NaN when a vertex has no known curvature
+    maps.curvature_v_1_m[t] = cv;
   }
   return maps;
 }

@@ -11,7 +11,8 @@
 /// rest normal of the edge in uv; cf. Cohen-Steiner & Morvan 2003), whose diagonal gives the
 /// curvature along u (K_uu) and along v (K_vv). On a cylinder of radius R meshed on a regular
 /// grid this is exactly 1/R along the wrapped direction and 0 along the axis. Per vertex: the
-/// rest-area-weighted mean of its triangles. Bend energy density per triangle: half of each of
+/// rest-area-weighted mean of its triangles' tensors; the reported per-triangle curvature is the
+/// mean of its three vertices' values (a one-ring smoothing; the raw tensor is kept too). Bend energy density per triangle: half of each of
 /// its hinges' energy ½ B_e κ_e² (Ā1+Ā2) divided by Ā_t, J/m².
 ///
 /// Missing data leaves holes, never wrong values: a triangle with an invalid vertex, a hinge
@@ -34,8 +35,13 @@ struct ClothMaps {
   Eigen::VectorXd strain_u_pct;        ///< (‖w_u‖−1)·100, %
   Eigen::VectorXd strain_v_pct;        ///< (‖w_v‖−1)·100, %
   Eigen::VectorXd shear_deg;           ///< 90° − ∠(w_u, w_v), degrees
-  Eigen::VectorXd curvature_u_1_m;     ///< K_uu of the triangle's curvature tensor, 1/m
-  Eigen::VectorXd curvature_v_1_m;     ///< K_vv, 1/m
+  /// Curvature along u / v per triangle, 1/m: the mean of its three vertices' curvatures (below),
+  /// which smooths the mesh-diagonal checkerboard that folds at 45° leave in the raw tensor.
+  Eigen::VectorXd curvature_u_1_m;
+  Eigen::VectorXd curvature_v_1_m;
+  /// K_uu, K_vv of each triangle's own curvature tensor, 1/m (NaN on the border).
+  Eigen::VectorXd curvature_u_raw_1_m;
+  Eigen::VectorXd curvature_v_raw_1_m;
   // Per vertex (N entries; NaN where no valid triangle touches it).
   Eigen::VectorXd vertex_curvature_u_1_m;  ///< 1/m
   Eigen::VectorXd vertex_curvature_v_1_m;  ///< 1/m

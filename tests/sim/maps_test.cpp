@@ -59,7 +59,7 @@ TEST(ClothMaps, BorderTrianglesHaveUnknownCurvatureNotABiasedOne) {
       const bool same_j_border = mesh.ij(a, 1) == mesh.ij(b, 1) && (mesh.ij(a, 1) == 0 || mesh.ij(a, 1) == 8);
       has_border_edge = has_border_edge || same_i_border || same_j_border;
     }
-    EXPECT_EQ(std::isnan(maps.curvature_u_1_m[t]), has_border_edge) << "triangle " << t;
+    EXPECT_EQ(std::isnan(maps.curvature_u_raw_1_m[t]), has_border_edge) << "triangle " << t;
     border += has_border_edge;
   }
   EXPECT_EQ(border, 2 * (10 + 8));
@@ -117,6 +117,8 @@ TEST(ClothMaps, CylinderCurvatureIsOneOverRadiusAlongTheWrappedDirection) {
       EXPECT_NEAR(std::abs(wrapped[t]), 1.0 / radius_m, 0.02 / radius_m)
           << (along_v ? "v" : "u") << " triangle " << t;
       EXPECT_NEAR(axial[t], 0.0, 1e-3 / radius_m) << "triangle " << t;
+      const Eigen::VectorXd& raw = along_v ? maps.curvature_v_raw_1_m : maps.curvature_u_raw_1_m;
+      EXPECT_NEAR(std::abs(raw[t]), 1.0 / radius_m, 0.02 / radius_m) << "triangle " << t;
       ++checked;
     }
     EXPECT_GT(checked, 1000);
