@@ -1,15 +1,237 @@
-// drapelab demo — not implemented yet: registered so that --help lists it, and it fails honestly.
+// drapelab demo [--out DIR] [--scene S]: the whole pipeline on a bundled synthetic drape —
+// synth (drape + stereo render) → capture → measure → maps → fit — and a table of true versus
+// estimated values. Every intermediate product is written to DIR, as the subcommands would.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include <opencv2/imgcodecs.hpp>
+
 #include "apps/command.h"
+#include "capture/stereo.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/mesh_io.h"
+#include "core/units.h"
+#include "datasets/fit_report.h"
+#include "datasets/h5_store.h"
+#include "datasets/maps_output.h"
+#include "datasets/synth.h"
+#include "fit/fit_io.h"
+#include "fit/material_fit.h"
+#include "measure/measure_capture.h"
+#include "sim/maps.h"
+#include "sim/scene.h"
+
+#ifndef DRAPELAB_DATASETS_DIR
+#define DRAPELAB_DATASETS_DIR "datasets"
+#endif
 
 namespace drapelab::apps {
 
+namespace {
+
+namespace fs = std::filesystem;
+
+struct DemoOptions {
+  std::string out_dir = "out/demo";
+  std::string scene_path = std::string(DRAPELAB_DATASETS_DIR) + "/scenes/seed_top_edge.json";
+  std::string params = "shear,bend_u,bend_v";
+  double start_factor = 2.0;  ///< fitted parameters start at truth × f or truth / f (alternating)
+  uint64_t seed = 1;
+};
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+/// The scene expressed in another frame (x' = R x + t): what a user does to fit a measurement
+/// made in the left camera frame, where gravity points along the camera's "down".
+sim::Scene TransformScene(const sim::Scene& scene, const Matrix3d& R, const Vector3d& t) {
+  sim::Scene out = scene;
+  out.placement.origin_m = R * scene.placement.origin_m + t;
+  out.placement.u_axis = R * scene.placement.u_axis;
+  out.placement.v_axis = R * scene.placement.v_axis;
+  for (auto& pin : out.pins) pin.offset_m = R * pin.offset_m;
+  out.gravity_m_s2 = R * scene.gravity_m_s2;
+  for (auto& o : out.obstacles) {
+    DRAPELAB_CHECK_INPUT(o.type != sim::ObstacleType::kBox || (R - Matrix3d::Identity()).norm() < 1e-12,
+                         "demo: an axis-aligned box obstacle cannot be rotated into the camera frame");
+    o.point_m = R * o.point_m + t;
+    o.center_m = R * o.center_m + t;
+    o.normal = R * o.normal;
+  }
+  return out;
+}
+
+void Stage(const char* name) { std::cerr << "\n== " << name << "\n"; }
+
+int RunDemo(const DemoOptions& o) {
+  const auto t0 = Clock::now();
+  const fs::path out = o.out_dir;
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  DRAPELAB_CHECK_INPUT(fs::is_directory(out), out.string() << ": cannot create the output folder");
+  const sim::Scene scene = sim::LoadScene(o.scene_path);
+
+  // 1. Synthetic ground truth: drape and stereo render.
+  Stage("synth: static drape + stereo render");
+  datasets::SynthOptions synth_options;
+  synth_options.seed = o.seed;
+  const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, synth_options);
+  datasets::WriteSynthOutput(out / "synth", synth);
+  std::cerr << "drape: " << synth.solve_summary.BriefReport() << "\n"
+            << "wrote " << (out / "synth").string() << "/{left.png, right.png, calib.yaml, truth.h5}\n";
+  const StereoCalibration calibration = synth.rig.Calibration();
+
+  // 2. Capture: rectify, match, validate, register depth to the left image, segment.
+  Stage("capture: stereo matching → depth and cloth mask");
+  capture::StereoMatcherOptions matcher;
+  matcher.min_depth_m = 0.5;  // the working range of the bundled rig
+  matcher.max_depth_m = 2.0;
+  capture::StereoSummary stereo_summary;
+  const cv::Mat left = cv::imread((out / "synth" / "left.png").string(), cv::IMREAD_COLOR);
+  const cv::Mat right = cv::imread((out / "synth" / "right.png").string(), cv::IMREAD_COLOR);
+  DRAPELAB_CHECK_INPUT(!left.empty() && !right.empty(), "demo: cannot read the rendered pair back");
+  const capture::Capture cap = capture::ComputeCapture(left, right, calibration, matcher, &stereo_summary);
+  {
+    datasets::H5File file = datasets::H5File::Create(out / "cap.h5");
+    datasets::WriteCapture(file, cap);
+    file.Commit();
+  }
+  // Depth accuracy against the truth.
+  std::vector<double> depth_errors;
+  int cloth_pixels = 0;
+  const cv::Mat& true_depth = synth.render.depth_left;
+  for (int r = 0; r < true_depth.rows; ++r) {
+    for (int c = 0; c < true_depth.cols; ++c) {
+      const float z = true_depth.at<float>(r, c);
+      if (!std::isfinite(z)) continue;
+      ++cloth_pixels;
+      const float d = cap.depth.at<float>(r, c);
+      if (std::isfinite(d)) depth_errors.push_back(std::abs(d - z));
+    }
+  }
+  std::sort(depth_errors.begin(), depth_errors.end());
+  const double median_depth_error_mm =
+      depth_errors.empty() ? NAN : 1e3 * depth_errors[depth_errors.size() / 2];
+  const double depth_valid_pct = cloth_pixels ? 100.0 * depth_errors.size() / cloth_pixels : 0.0;
+  std::cerr << "depth valid on " << depth_valid_pct << "% of cloth pixels, median |error| "
+            << median_depth_error_mm << " mm\n";
+
+  // 3. Measure: grid squares → corners → (i,j) → 3D → uv-xyz mesh.
+  Stage("measure: grid detection → labelled corners → uv-xyz mesh");
+  const GridSpec grid = synth.pattern.grid;
+  const measure::MeasureResult measured = measure::MeasureCapture(cap, grid, right, &calibration);
+  datasets::WriteMeshFile(out / "mesh.h5", measured.mesh);
+  measure::WriteCornersCsv(out / "corners.csv", grid, measured.corners);
+  cv::imwrite((out / "overlay.png").string(), measure::DrawOverlay(cap.color, measured));
+  std::cerr << measured.BriefReport() << "\n";
+  // 3D accuracy of the measured intersections against the truth.
+  const datasets::CornerTruth& truth = synth.render.corners;
+  double ss3 = 0.0;
+  int n3 = 0, visible = 0, found = 0;
+  for (int k = 0; k < truth.size(); ++k) {
+    if (!truth.visible_left[k]) continue;
+    ++visible;
+    const int i = truth.ij(k, 0), j = truth.ij(k, 1);
+    if (i < 0 || j < 0 || i >= grid.num_u || j >= grid.num_v) continue;
+    const int v = i + grid.num_u * j;
+    if (!measured.mesh.valid(v)) continue;
+    ++found;
+    ss3 += (measured.mesh.xyz.row(v) - truth.xyz.row(k)).squaredNorm();
+    ++n3;
+  }
+  const double rms_3d_mm = n3 ? 1e3 * std::sqrt(ss3 / n3) : NAN;
+  std::cerr << "found " << found << " of " << visible << " visible intersections, 3D RMS " << rms_3d_mm << " mm\n";
+
+  // 4. Maps of the measured cloth, drawn over the left image too.
+  Stage("maps: stretch, shear and bend of the measured cloth");
+  const sim::ClothMaps maps = sim::ComputeClothMaps(measured.mesh, scene.material, "measured mesh");
+  datasets::MapsOutputOptions map_options;
+  map_options.image = cap.color;
+  map_options.camera = calibration.left;
+  map_options.source = (out / "mesh.h5").string();
+  const auto map_summary = datasets::WriteMapsOutput(out / "maps", measured.mesh, maps, map_options);
+  std::cerr << "wrote " << map_summary.files.size() << " files to " << (out / "maps").string() << "\n";
+
+  // 5. Fit the material to the measured drape, starting away from the truth.
+  Stage("fit: Ceres adjusts the stiffness until the simulated drape matches the measured one");
+  const datasets::RigidTransform& left_from_world = synth.rig.left_from_world;
+  sim::Scene fit_scene = TransformScene(scene, left_from_world.R, left_from_world.t);
+  fit::FitOptions fit_options;
+  fit_options.parameters = fit::ParseParameterList(o.params);
+  double factor = o.start_factor;
+  for (const MaterialParameter p : fit_options.parameters) {
+    Set(fit_scene.material, p, Get(scene.material, p) * factor);
+    factor = 1.0 / factor;
+  }
+  {
+    AtomicOutput scene_out(out / "fit_scene.json");
+    std::ofstream(scene_out.temp_path()) << sim::SceneToJson(fit_scene);
+    scene_out.Commit();
+  }
+  fit_options.progress = [](const fit::FitIteration& it) {
+    std::fprintf(stderr, "  iteration %2d  cost %.4e  rms %.3f mm  (%.1f s)\n", it.iteration, it.cost,
+                 1e3 * it.rms_residual_m, it.time_s);
+  };
+  fit::FitExperiment experiment;
+  experiment.name = "demo drape";
+  experiment.scene = fit_scene;
+  experiment.measured = measured.mesh;
+  const fit::FitSummary fit_summary = fit::FitMaterial({experiment}, fit_options);
+  fit::WriteFitJson(out / "fit.json", fit_summary, fit_options);
+  datasets::WriteFitReportPng(out / "fit_report.png", fit_summary, {measured.mesh});
+  {
+    AtomicOutput report(out / "fit_report.txt");
+    std::ofstream(report.temp_path()) << fit::FitReportText(fit_summary);
+    report.Commit();
+  }
+
+  // The table.
+  std::printf("\ndrapelab demo — %s (%.1f s)\n\n", o.scene_path.c_str(), Seconds(t0));
+  std::printf("capture   depth valid %.1f%% of cloth pixels, median |depth error| %.2f mm\n",
+              depth_valid_pct, median_depth_error_mm);
+  std::printf("measure   %d of %d visible intersections, 3D RMS %.2f mm\n", found, visible, rms_3d_mm);
+  std::printf("fit       %s after %d iterations, rms residual %.2f mm\n\n",
+              fit_summary.converged ? "converged" : "NOT converged", fit_summary.iterations,
+              1e3 * fit_summary.rms_residual_m);
+  std::printf("%-12s %-6s %12s %12s %12s %12s %9s\n", "parameter", "unit", "true", "start", "estimated",
+              "std. error", "error");
+  for (const fit::ParameterEstimate& e : fit_summary.estimates) {
+    const double truth_value = Get(scene.material, e.parameter);
+    std::printf("%-12s %-6s %12.4g %12.4g %12.4g %12.4g %8.1f%%%s\n", std::string(ToString(e.parameter)).c_str(),
+                e.parameter == MaterialParameter::kBendU || e.parameter == MaterialParameter::kBendV ? "N·m" : "N/m",
+                truth_value, e.initial_si, e.value_si, e.std_error_si,
+                100.0 * (e.value_si - truth_value) / truth_value, e.determined ? "" : "  (not determined)");
+  }
+  for (const std::string& w : fit_summary.warnings) std::printf("warning: %s\n", w.c_str());
+  std::printf("\noutputs in %s: synth/, cap.h5, mesh.h5, corners.csv, overlay.png, maps/, fit.json, "
+              "fit_report.{txt,png}\n", out.string().c_str());
+  return fit_summary.converged ? 0 : 1;
+}
+
+}  // namespace
+
 void RegisterDemo(CLI::App& app, Action& action) {
-  CLI::App* sub = app.add_subcommand("demo", "(not implemented yet)");
-  sub->allow_extras();
-  sub->callback([&action] {
-    action = [] () -> int { throw FailureError("'drapelab demo' is not implemented yet"); };
-  });
+  auto o = std::make_shared<DemoOptions>();
+  CLI::App* sub = app.add_subcommand(
+      "demo", "The whole pipeline on a bundled synthetic drape (synth → capture → measure → maps → fit)");
+  sub->add_option("--out", o->out_dir, "output folder")->capture_default_str();
+  sub->add_option("--scene", o->scene_path, "scene.json with pattern and cameras")->capture_default_str();
+  sub->add_option("--params", o->params, "parameters to fit (stretch_u, stretch_v, shear, bend_u, bend_v)")
+      ->capture_default_str();
+  sub->add_option("--start-factor", o->start_factor,
+                  "fitted parameters start at truth × f, ÷ f, × f, ... (> 0)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--seed", o->seed, "sensor-noise seed of the render")->capture_default_str();
+  sub->callback([o, &action] { action = [o] { return RunDemo(*o); }; });
 }
 
 }  // namespace drapelab::apps
