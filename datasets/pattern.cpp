@@ -178,9 +178,8 @@ double PatternSampler::Fluff(double u, double v, double h) {
   return 1.0 + fluff.amplitude * sum / weight_sum;
 }
 
-Vector3d PatternSampler::Color(double u, double v, double h) {
-  h = std::max(h, 1e-7);
-  return pattern_.Albedo(u, v, h) * Fluff(u, v, h);
+Vector3d PatternSampler::Color(double u, double v, double h_albedo, double h_fluff) {
+  return pattern_.Albedo(u, v, std::max(h_albedo, 1e-7)) * Fluff(u, v, std::max(h_fluff, 1e-7));
 }
 
 void Pattern::Validate(const std::string& what) const {

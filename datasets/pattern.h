@@ -90,7 +90,10 @@ class PatternSampler {
  public:
   explicit PatternSampler(const Pattern& pattern) : pattern_(pattern) {}
   /// BGR in [0, 1], box-filtered over [u ± h_m] × [v ± h_m] (see Pattern::Color).
-  Vector3d Color(double u_m, double v_m, double h_m);
+  Vector3d Color(double u_m, double v_m, double h_m) { return Color(u_m, v_m, h_m, h_m); }
+  /// The same with separate footprints for the printed albedo and the fluff texture (the fluff
+  /// is point-sampled; h_fluff_m only fades octaves finer than the sample spacing).
+  Vector3d Color(double u_m, double v_m, double h_albedo_m, double h_fluff_m);
 
  private:
   struct CellCache {

@@ -417,59 +417,94 @@ ViewImages RenderView(const ViewGeometry& view, const RayField& rays, const Shad
           }
         }
       }
-      // Shading pass: per sample, averaged into the pixel.
+      // Shading pass. The colour of sample i, the pattern box-filtered over ±h_albedo in uv.
+      auto shade = [&](size_t i, double h_albedo, double h_fluff) -> Vector3d {
+        const ViewTriangle& tri = view.triangles[tri_id[i]];
+        const double b1 = bary1[i], b2 = bary2[i], b0 = 1.0 - b1 - b2;
+        // Perspective-correct weights: screen barycentrics divided by depth, renormalised.
+        const double z = zbuf[i];
+        const double w0 = b0 * tri.inv_z[0] * z, w1 = b1 * tri.inv_z[1] * z, w2 = b2 * tri.inv_z[2] * z;
+        const int v0 = tri.vertex[0], v1 = tri.vertex[1], v2 = tri.vertex[2];
+        const double u = w0 * mesh.uv(v0, 0) + w1 * mesh.uv(v1, 0) + w2 * mesh.uv(v2, 0);
+        const double v = w0 * mesh.uv(v0, 1) + w1 * mesh.uv(v1, 1) + w2 * mesh.uv(v2, 1);
+        Vector3d n = w0 * in.normals_in_camera[v0] + w1 * in.normals_in_camera[v1] +
+                     w2 * in.normals_in_camera[v2];
+        // Two-sided: the normal of the side facing the camera.
+        if (n.x() * ray_x[i] + n.y() * ray_y[i] + n.z() > 0) n = -n;
+        const double len = n.norm();
+        const double cos_l = len > 0 ? n.dot(in.to_light_in_camera) / len : 0.0;
+        const double diffuse = std::max(0.0, (cos_l + wrap) / (1 + wrap));
+        double lit = 1.0;
+        if (in.shadow) lit = w0 * (*in.shadow)[v0] + w1 * (*in.shadow)[v1] + w2 * (*in.shadow)[v2];
+        const double light = opt.ambient + opt.key_intensity * diffuse * lit;
+        return sampler.Color(u, v, h_albedo, h_fluff) * light;
+      };
+      const double fx = rays.lens().fx;
       for (int r = 0; r < rows; ++r) {
         cv::Vec3f* color_row = out.color.ptr<cv::Vec3f>(y0 + r);
         float* depth_row = out.depth.ptr<float>(y0 + r);
         uint8_t* mask_row = out.mask.ptr<uint8_t>(y0 + r);
         for (int px = 0; px < width; ++px) {
-          double acc[3] = {0, 0, 0};
-          for (int a = 0; a < S; ++a) {
-            const size_t row = static_cast<size_t>(r * S + a) * sw;
-            for (int b = 0; b < S; ++b) {
-              const size_t i = row + px * S + b;
-              const int t = tri_id[i];
-              if (t < 0) {
-                acc[0] += background;
-                acc[1] += background;
-                acc[2] += background;
-                continue;
+          const size_t ci = static_cast<size_t>(r * S + centre) * sw + px * S + centre;
+          const int tc = tri_id[ci];
+          // A pixel covered by one smooth piece of cloth (every sample within 0.2 mm of the
+          // plane of the centre sample's triangle: no silhouette, no occlusion edge) is shaded
+          // once at its centre with the pattern box-filtered over the whole pixel — the average
+          // of the S² sub-pixel box filters for a locally affine map (multisampling). Other
+          // pixels average S² individually shaded samples.
+          bool flat = tc >= 0;
+          if (flat) {
+            const ViewTriangle& t = view.triangles[tc];
+            for (int a = 0; a < S && flat; ++a) {
+              const size_t row = static_cast<size_t>(r * S + a) * sw + px * S;
+              for (int b = 0; b < S; ++b) {
+                const size_t i = row + b;
+                if (tri_id[i] < 0) {
+                  flat = false;
+                  break;
+                }
+                const double x = ray_x[i], y = ray_y[i];
+                const double inv_z = (t.A[0] * x + t.B[0] * y + t.C[0]) * t.inv_z[0] +
+                                     (t.A[1] * x + t.B[1] * y + t.C[1]) * t.inv_z[1] +
+                                     (t.A[2] * x + t.B[2] * y + t.C[2]) * t.inv_z[2];
+                if (!(std::abs(1.0 / inv_z - zbuf[i]) < 2e-4)) {
+                  flat = false;
+                  break;
+                }
               }
-              const ViewTriangle& tri = view.triangles[t];
-              const double b1 = bary1[i], b2 = bary2[i], b0 = 1.0 - b1 - b2;
-              // Perspective-correct weights: screen barycentrics divided by depth, renormalised.
-              const double z = zbuf[i];
-              const double w0 = b0 * tri.inv_z[0] * z, w1 = b1 * tri.inv_z[1] * z, w2 = b2 * tri.inv_z[2] * z;
-              const int v0 = tri.vertex[0], v1 = tri.vertex[1], v2 = tri.vertex[2];
-              const double u = w0 * mesh.uv(v0, 0) + w1 * mesh.uv(v1, 0) + w2 * mesh.uv(v2, 0);
-              const double v = w0 * mesh.uv(v0, 1) + w1 * mesh.uv(v1, 1) + w2 * mesh.uv(v2, 1);
-              Vector3d n = w0 * in.normals_in_camera[v0] + w1 * in.normals_in_camera[v1] +
-                           w2 * in.normals_in_camera[v2];
-              // Two-sided: the normal of the side facing the camera.
-              if (n.x() * ray_x[i] + n.y() * ray_y[i] + n.z() > 0) n = -n;
-              const double len = n.norm();
-              double cos_l = len > 0 ? n.dot(in.to_light_in_camera) / len : 0.0;
-              const double diffuse = std::max(0.0, (cos_l + wrap) / (1 + wrap));
-              double lit = 1.0;
-              if (in.shadow) {
-                lit = w0 * (*in.shadow)[v0] + w1 * (*in.shadow)[v1] + w2 * (*in.shadow)[v2];
-              }
-              const double light = opt.ambient + opt.key_intensity * diffuse * lit;
-              // Footprint half-width in uv: half the sample spacing mapped onto the cloth.
-              const double h = 0.5 * tri.footprint_uv_m / (rays.lens().fx * S);
-              const Vector3d c = sampler.Color(u, v, h) * light;
-              acc[0] += c[0];
-              acc[1] += c[1];
-              acc[2] += c[2];
             }
           }
-          color_row[px] = cv::Vec3f(static_cast<float>(acc[0] * inv_samples),
-                                    static_cast<float>(acc[1] * inv_samples),
-                                    static_cast<float>(acc[2] * inv_samples));
-          const size_t ci = static_cast<size_t>(r * S + centre) * sw + px * S + centre;
-          const bool hit = tri_id[ci] >= 0;
-          depth_row[px] = hit ? zbuf[ci] : std::numeric_limits<float>::quiet_NaN();
-          mask_row[px] = hit ? 1 : 0;
+          if (flat) {
+            const double h_sample = 0.5 * view.triangles[tc].footprint_uv_m / (fx * S);
+            const Vector3d c = shade(ci, h_sample * S, h_sample);
+            color_row[px] = cv::Vec3f(static_cast<float>(c[0]), static_cast<float>(c[1]),
+                                      static_cast<float>(c[2]));
+          } else {
+            double acc[3] = {0, 0, 0};
+            for (int a = 0; a < S; ++a) {
+              const size_t row = static_cast<size_t>(r * S + a) * sw + px * S;
+              for (int b = 0; b < S; ++b) {
+                const size_t i = row + b;
+                if (tri_id[i] < 0) {
+                  acc[0] += background;
+                  acc[1] += background;
+                  acc[2] += background;
+                  continue;
+                }
+                // Footprint half-width in uv: half the sample spacing mapped onto the cloth.
+                const double h = 0.5 * view.triangles[tri_id[i]].footprint_uv_m / (fx * S);
+                const Vector3d c = shade(i, h, h);
+                acc[0] += c[0];
+                acc[1] += c[1];
+                acc[2] += c[2];
+              }
+            }
+            color_row[px] = cv::Vec3f(static_cast<float>(acc[0] * inv_samples),
+                                      static_cast<float>(acc[1] * inv_samples),
+                                      static_cast<float>(acc[2] * inv_samples));
+          }
+          depth_row[px] = tc >= 0 ? zbuf[ci] : std::numeric_limits<float>::quiet_NaN();
+          mask_row[px] = tc >= 0 ? 1 : 0;
         }
       }
     }
