@@ -12,7 +12,8 @@
 ///    (barycentrics divided by depth); the pattern is evaluated procedurally per sample
 ///    (Pattern::Color, analytically box-filtered over the sample footprint), never from a bitmap.
 ///  - S×S supersampling per pixel (S odd: the centre sample is the pixel centre, which gives the
-///    exact depth/mask truth), Lambertian shading with ambient light and a wrapped ("soft") key
+///    exact depth/mask truth); pixels inside one smooth piece of cloth are shaded once with the
+///    pattern box-filtered over the whole pixel, edge pixels per sample. Lambertian shading with ambient light and a wrapped ("soft") key
 ///    light, optional self-shadowing from a shadow map (per vertex, PCF-softened), a dark
 ///    background, Gaussian defocus blur, Gaussian sensor noise, 8-bit quantisation.
 ///  - Deterministic: identical inputs and seed → identical bytes, independent of thread count.
