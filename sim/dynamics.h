@@ -21,8 +21,12 @@ struct DynamicsOptions {
   double damping_stiffness_s = 0.0; ///< β, s
   int newton_iterations = 1;        ///< per step (1 = Baraff–Witkin linearised step)
   LinearSolverType linear_solver = LinearSolverType::kCholmod;  // measured: bench/results/sim.md
-  double cg_relative_tolerance = 1e-4;  ///< PCG stop, relative residual
-  int cg_max_iterations = 500;          ///< PCG iterations per solve
+  /// PCG (linear_solver = kConjugateGradient): measured on a 100×100 sheet at 30 Hz, a
+  /// Baraff–Witkin-style inexact solve (tolerance 1e-2, 30 iterations) costs 0.07 factorizations
+  /// per step but gains energy (tests/sim/dynamics_slow_test.cpp), and an accurate one needs > 500
+  /// iterations (> 1 factorization), so CHOLMOD is the default (bench/results/sim.md).
+  double cg_relative_tolerance = 1e-6;  ///< PCG stop, relative residual
+  int cg_max_iterations = 2000;         ///< PCG iterations per solve
   int num_threads = 2;                  ///< assembly threads
 
   bool IsValid(std::string* error = nullptr) const;

@@ -150,6 +150,7 @@ bool StaticSolverOptions::IsValid(std::string* error) const {
   if (!(relative_step_tolerance >= 0)) return fail("relative_step_tolerance must be ≥ 0");
   if (max_line_search_steps < 1) return fail("max_line_search_steps must be ≥ 1");
   if (!(armijo_c > 0 && armijo_c < 0.5)) return fail("armijo_c must be in (0, 0.5)");
+  if (!(max_step_fraction > 0) || !std::isfinite(max_step_fraction)) return fail("max_step_fraction must be > 0");
   if (num_threads < 1) return fail("num_threads must be ≥ 1");
   return true;
 }
@@ -321,6 +322,14 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
       step_free = -g_free / std::max(m.assembler->matrix().Diagonal().cwiseAbs().maxCoeff(), 1e-300);
       slope = g_free.dot(step_free);
     }
+    // Cap the step: at a flat start the Hessian is (nearly) singular along rigid swings about the
+    // pins and out-of-plane modes, and the raw Newton step can be absurdly long.
+    const double max_step = step_free.cwiseAbs().maxCoeff();
+    const double step_cap = m.options.max_step_fraction * m.cloth_size_m;
+    if (max_step > step_cap) {
+      step_free *= step_cap / max_step;
+      slope = g_free.dot(step_free);
+    }
     // Backtracking line search (Armijo) on the total energy; near the optimum the energy change
     // drops below round-off, then a decrease of the gradient norm is accepted instead.
     double alpha = 1.0;
@@ -353,11 +362,11 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
     energy = trial_terms.total_J();
     gradient = gradient_trial;
     gnorm = max_free(gradient);
-    const double max_step = alpha * step_free.cwiseAbs().maxCoeff();
+    const double taken_step = alpha * step_free.cwiseAbs().maxCoeff();
     if (gnorm <= m.options.gradient_tolerance_N) {
       summary.termination_type = TerminationType::kConverged;
       summary.message = "gradient tolerance reached";
-    } else if (max_step <= m.options.relative_step_tolerance * m.cloth_size_m) {
+    } else if (taken_step <= m.options.relative_step_tolerance * m.cloth_size_m) {
       summary.termination_type = TerminationType::kConverged;
       summary.message = "step tolerance reached";
     }

@@ -55,6 +55,7 @@ struct StaticSolverOptions {
   double relative_step_tolerance = 1e-12;  ///< or when max |Δx| ≤ this · cloth size
   int max_line_search_steps = 40;        ///< halvings before giving up (≥ 1)
   double armijo_c = 1e-4;                ///< sufficient-decrease constant, (0, 0.5)
+  double max_step_fraction = 0.1;        ///< largest vertex move per iteration / cloth size (> 0)
   LinearSolverType linear_solver = LinearSolverType::kCholmod;
   int num_threads = 2;                   ///< assembly threads (≥ 1)
 
