@@ -96,23 +96,45 @@ cv::Mat MatchTriclops(const cv::Mat& left, const cv::Mat& right, const StereoMat
   return FixedToFloat(fixed, o.min_disparity);
 }
 
-/// k×k median over the valid (finite) neighbours of every valid pixel; needs a majority of
-/// the window valid, else the pixel is kept as it is.
-cv::Mat MedianOfValid(const cv::Mat& disp, int k) {
+/// k×k median (k = 3 or 5) over the valid neighbours of every valid pixel (invalid pixels
+/// stay invalid; fewer than a majority of valid neighbours → unchanged). Fast path: where
+/// the whole window is valid, cv::medianBlur on 1/16-px fixed point; elsewhere an explicit
+/// median of the valid neighbours.
+cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
+  cv::Mat fixed(disp.size(), CV_16U), invalid(disp.size(), CV_8U);
+  const float offset = static_cast<float>(min_disparity - 1);
+  for (int y = 0; y < disp.rows; ++y) {
+    const float* d = disp.ptr<float>(y);
+    uint16_t* f = fixed.ptr<uint16_t>(y);
+    uchar* inv = invalid.ptr<uchar>(y);
+    for (int x = 0; x < disp.cols; ++x) {
+      inv[x] = !std::isfinite(d[x]);
+      f[x] = inv[x] ? 0 : cv::saturate_cast<uint16_t>((d[x] - offset) * 16.0f + 0.5f);
+    }
+  }
+  cv::Mat med, any_invalid;
+  cv::medianBlur(fixed, med, k);
+  cv::dilate(invalid, any_invalid, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k)));
   cv::Mat out = disp.clone();
   const int r = k / 2;
   std::vector<float> v;
   v.reserve(k * k);
-  for (int y = r; y < disp.rows - r; ++y) {
+  for (int y = 0; y < disp.rows; ++y) {
     float* o = out.ptr<float>(y);
-    const float* c = disp.ptr<float>(y);
-    for (int x = r; x < disp.cols - r; ++x) {
-      if (!std::isfinite(c[x])) continue;
+    const uint16_t* m = med.ptr<uint16_t>(y);
+    const uchar* ai = any_invalid.ptr<uchar>(y);
+    for (int x = 0; x < disp.cols; ++x) {
+      if (!std::isfinite(o[x])) continue;
+      if (!ai[x] && y >= r && y < disp.rows - r && x >= r && x < disp.cols - r) {
+        o[x] = m[x] / 16.0f + offset;
+        continue;
+      }
       v.clear();
       for (int dy = -r; dy <= r; ++dy) {
+        if (y + dy < 0 || y + dy >= disp.rows) continue;
         const float* row = disp.ptr<float>(y + dy);
         for (int dx = -r; dx <= r; ++dx)
-          if (std::isfinite(row[x + dx])) v.push_back(row[x + dx]);
+          if (x + dx >= 0 && x + dx < disp.cols && std::isfinite(row[x + dx])) v.push_back(row[x + dx]);
       }
       if (static_cast<int>(v.size()) * 2 <= k * k) continue;
       std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
@@ -120,6 +142,38 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k) {
     }
   }
   return out;
+}
+
+/// Band-pass (difference of low-passes) of a grey image, CV_32F: a 5×5 Gaussian (σ = 1)
+/// minus a twice-applied 11×11 box (≈ Gaussian σ ≈ 4.5) — smooth, non-aliased gradients for
+/// the Gauss–Newton step and insensitivity to gain/bias differences between the cameras.
+cv::Mat BandPass(const cv::Mat& gray) {
+  cv::Mat f, low;
+  gray.convertTo(f, CV_32F);
+  cv::GaussianBlur(f, f, cv::Size(5, 5), 1.0);
+  cv::blur(f, low, cv::Size(11, 11));
+  cv::blur(low, low, cv::Size(11, 11));
+  return f - low;
+}
+
+cv::Mat HorizontalGradient(const cv::Mat& f) {
+  cv::Mat g;
+  const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
+  cv::filter2D(f, g, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+  return g;
+}
+
+/// 255 where the window around a pixel is all valid and its disparity range ≤ range_px.
+cv::Mat SmoothWindows(const cv::Mat& d, int window_px, double range_px) {
+  cv::Mat hi = d.clone(), lo = d.clone();
+  const cv::Mat nan_mask = d != d;
+  hi.setTo(cv::Scalar(1e9), nan_mask);
+  lo.setTo(cv::Scalar(-1e9), nan_mask);
+  cv::Mat dmax, dmin;
+  const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(window_px, window_px));
+  cv::dilate(hi, dmax, se);
+  cv::erode(lo, dmin, se);
+  return (dmax - dmin) <= range_px;
 }
 
 }  // namespace
@@ -172,8 +226,8 @@ std::string StereoMatcherOptions::Check() const {
   else if (!(left_right_max_diff_px >= 0)) s << "left_right_max_diff_px must be ≥ 0";
   else if (uniqueness_ratio_percent < 0 || uniqueness_ratio_percent > 100) s << "uniqueness_ratio_percent must be in [0, 100]";
   else if (!(texture_threshold >= 0)) s << "texture_threshold must be ≥ 0";
-  else if (median_filter_px != 0 && (median_filter_px < 3 || median_filter_px % 2 == 0 || median_filter_px > 7))
-    s << "median_filter_px must be 0 or odd in [3, 7], got " << median_filter_px;
+  else if (median_filter_px != 0 && median_filter_px != 3 && median_filter_px != 5)
+    s << "median_filter_px must be 0, 3 or 5, got " << median_filter_px;
   else if (speckle_window_px < 0) s << "speckle_window_px must be ≥ 0";
   else if (!(speckle_range_px >= 0)) s << "speckle_range_px must be ≥ 0";
   else if (refine_window_px < 1 || refine_window_px % 2 == 0) s << "refine_window_px must be odd ≥ 1, got " << refine_window_px;
@@ -247,67 +301,54 @@ cv::Mat RectifyImage(const Rectification& r, const cv::Mat& image, bool right) {
   return out;
 }
 
-int RefineDisparitySubpixel(const cv::Mat& left_gray, const cv::Mat& right_gray, cv::Mat* disparity,
-                            int window_px, int iterations, double max_step_px, double smooth_range_px) {
-  DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
-                 "disparity must be CV_32F of the image size");
-  cv::Mat L, R;
-  left_gray.convertTo(L, CV_32F);
-  right_gray.convertTo(R, CV_32F);
-  // Band-pass (difference of Gaussians): the low-pass gives the Gauss–Newton step smooth,
-  // non-aliased gradients; removing the local mean makes it insensitive to the gain/bias
-  // differences between the two cameras.
-  {
-    cv::Mat l_low, r_low;
-    cv::GaussianBlur(L, L, cv::Size(0, 0), 1.0);
-    cv::GaussianBlur(R, R, cv::Size(0, 0), 1.0);
-    cv::GaussianBlur(L, l_low, cv::Size(0, 0), 5.0);
-    cv::GaussianBlur(R, r_low, cv::Size(0, 0), 5.0);
-    L -= l_low;
-    R -= r_low;
-  }
-  cv::Mat Rx;
-  const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
-  cv::filter2D(R, Rx, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+namespace {
 
+/// Gauss–Newton refinement on band-passed images (see RefineDisparitySubpixel).
+int RefineOnBandPassed(const cv::Mat& L, const cv::Mat& R, const cv::Mat& Rx, cv::Mat* disparity, int window_px,
+                       int iterations, double max_step_px, double smooth_range_px) {
   const int H = L.rows, W = L.cols;
   cv::Mat& d = *disparity;
   const cv::Mat d0 = d.clone();
   cv::Mat map_x(H, W, CV_32F), map_y(H, W, CV_32F), valid(H, W, CV_8U);
-  cv::Mat Rw, Rxw, ej(H, W, CV_32F), jj(H, W, CV_32F), sum_ej, sum_jj;
+  for (int y = 0; y < H; ++y) map_y.row(y).setTo(cv::Scalar(static_cast<float>(y)));
+  cv::Mat Rw, Rxw, ej(H, W, CV_32F), jj(H, W, CV_32F), ee(H, W, CV_32F), sum_ej, sum_jj, ssd0, ssd1;
   const cv::Size win(window_px, window_px);
-  for (int it = 0; it < iterations; ++it) {
+  auto build_map = [&]() {
     for (int y = 0; y < H; ++y) {
       const float* dp = d.ptr<float>(y);
       float* mx = map_x.ptr<float>(y);
-      float* my = map_y.ptr<float>(y);
       uchar* v = valid.ptr<uchar>(y);
       for (int x = 0; x < W; ++x) {
         const float xr = x - dp[x];
         v[x] = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
         mx[x] = v[x] ? xr : -10.0f;
-        my[x] = static_cast<float>(y);
       }
     }
+  };
+  for (int it = 0; it <= iterations; ++it) {
+    build_map();
     cv::remap(R, Rw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-    cv::remap(Rx, Rxw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+    const bool last = it == iterations;  // the last pass only evaluates the cost
+    if (!last) cv::remap(Rx, Rxw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
     for (int y = 0; y < H; ++y) {
       const float* l = L.ptr<float>(y);
       const float* rw = Rw.ptr<float>(y);
-      const float* rx = Rxw.ptr<float>(y);
+      const float* rx = last ? nullptr : Rxw.ptr<float>(y);
       const uchar* v = valid.ptr<uchar>(y);
       float* a = ej.ptr<float>(y);
       float* b = jj.ptr<float>(y);
+      float* c = ee.ptr<float>(y);
       for (int x = 0; x < W; ++x) {
-        if (v[x]) {
-          const float e = l[x] - rw[x];
-          a[x] = e * rx[x];
-          b[x] = rx[x] * rx[x];
-        } else {
-          a[x] = b[x] = 0.0f;
+        const float e = v[x] ? l[x] - rw[x] : 0.0f;
+        c[x] = e * e;
+        if (!last) {
+          a[x] = v[x] ? e * rx[x] : 0.0f;
+          b[x] = v[x] ? rx[x] * rx[x] : 0.0f;
         }
       }
     }
+    cv::boxFilter(ee, it == 0 ? ssd0 : ssd1, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    if (last) break;
     cv::boxFilter(ej, sum_ej, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
     cv::boxFilter(jj, sum_jj, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
     for (int y = 0; y < H; ++y) {
@@ -321,132 +362,135 @@ int RefineDisparitySubpixel(const cv::Mat& left_gray, const cv::Mat& right_gray,
       }
     }
   }
-  // Accept the refined value only where it lowers the windowed SSD (else keep the matcher's).
-  auto windowed_ssd = [&](const cv::Mat& disp) {
-    for (int y = 0; y < H; ++y) {
-      const float* dp = disp.ptr<float>(y);
-      float* mx = map_x.ptr<float>(y);
-      for (int x = 0; x < W; ++x) {
-        const float xr = x - dp[x];
-        mx[x] = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2 ? xr : -10.0f;
-      }
-    }
-    cv::remap(R, Rw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-    cv::Mat e2 = L - Rw;
-    e2 = e2.mul(e2);
-    cv::Mat out;
-    cv::boxFilter(e2, out, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-    return out;
-  };
-  const cv::Mat ssd0 = windowed_ssd(d0), ssd1 = windowed_ssd(d);
-  // Only smooth surfaces are refined: the window must be fully valid and its disparity range
-  // within smooth_range_px (the box-filtered step mixes both sides of a depth edge).
-  cv::Mat smooth;
-  {
-    cv::Mat hi = d0.clone(), lo = d0.clone();
-    hi.setTo(cv::Scalar(1e9), d0 != d0);   // NaN → +∞ for the max
-    lo.setTo(cv::Scalar(-1e9), d0 != d0);  // NaN → −∞ for the min
-    cv::Mat dmax, dmin;
-    const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, win);
-    cv::dilate(hi, dmax, se);
-    cv::erode(lo, dmin, se);
-    smooth = (dmax - dmin) <= smooth_range_px;
-  }
-  int rejected = 0;
+  if (iterations == 0) return 0;
+  // Keep a refined value only where it lowered the windowed SSD, moved ≤ max_step_px and the
+  // window is a smooth surface (the box-filtered step mixes both sides of a depth edge).
+  const cv::Mat smooth = SmoothWindows(d0, window_px, smooth_range_px);
+  int kept = 0;
   for (int y = 0; y < H; ++y) {
     float* dp = d.ptr<float>(y);
     const float* p0 = d0.ptr<float>(y);
     const float* s0 = ssd0.ptr<float>(y);
     const float* s1 = ssd1.ptr<float>(y);
+    const uchar* sm = smooth.ptr<uchar>(y);
     for (int x = 0; x < W; ++x) {
-      // A diverged refinement (occlusion edge, repetitive texture) keeps the matcher's value.
-      if (std::isfinite(p0[x]) && !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] &&
-                                    smooth.at<uchar>(y, x))) {
+      if (std::isfinite(p0[x]) && !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] && sm[x])) {
         dp[x] = p0[x];
-        ++rejected;
+        ++kept;
       }
     }
   }
-  return rejected;
+  return kept;
+}
+
+/// Information-weighted local plane fit on the band-passed left gradient (see
+/// SmoothDisparityLocalPlanes).
+int PlanesOnGradient(const cv::Mat& Lx, cv::Mat* disparity, int window_px, double smooth_range_px,
+                     double max_residual_px) {
+  cv::Mat& d = *disparity;
+  const int H = d.rows, W = d.cols;
+  // Moments in float about the image centre, of δ = d − mean(d): small magnitudes keep the
+  // centring below (about each pixel) accurate; boxFilter accumulates in double.
+  double mean_d = 0, mean_w = 0;
+  long n = 0;
+  for (int y = 0; y < H; ++y) {
+    const float* dp = d.ptr<float>(y);
+    const float* g = Lx.ptr<float>(y);
+    for (int x = 0; x < W; ++x)
+      if (std::isfinite(dp[x])) {
+        mean_d += dp[x];
+        mean_w += static_cast<double>(g[x]) * g[x];
+        ++n;
+      }
+  }
+  if (n == 0) return 0;
+  mean_d /= n;
+  const double w_scale = mean_w > 0 ? n / mean_w : 1.0;
+  const float cx = 0.5f * W, cy = 0.5f * H;
+  constexpr int kMoments = 10;  // w, wx, wy, wxx, wxy, wyy, wd, wdx, wdy, wdd
+  std::vector<cv::Mat> m(kMoments);
+  for (auto& mm : m) mm.create(H, W, CV_32F);
+  for (int y = 0; y < H; ++y) {
+    const float* dp = d.ptr<float>(y);
+    const float* g = Lx.ptr<float>(y);
+    float* p[kMoments];
+    for (int k = 0; k < kMoments; ++k) p[k] = m[k].ptr<float>(y);
+    const float yy = y - cy;
+    for (int x = 0; x < W; ++x) {
+      const bool ok = std::isfinite(dp[x]);
+      const float wi = ok ? static_cast<float>(g[x] * g[x] * w_scale + 1e-3) : 0.0f;
+      const float di = ok ? static_cast<float>(dp[x] - mean_d) : 0.0f;
+      const float xx = x - cx;
+      p[0][x] = wi;
+      p[1][x] = wi * xx;
+      p[2][x] = wi * yy;
+      p[3][x] = wi * xx * xx;
+      p[4][x] = wi * xx * yy;
+      p[5][x] = wi * yy * yy;
+      p[6][x] = wi * di;
+      p[7][x] = wi * di * xx;
+      p[8][x] = wi * di * yy;
+      p[9][x] = wi * di * di;
+    }
+  }
+  const cv::Size win(window_px, window_px);
+  for (auto& mm : m) cv::boxFilter(mm, mm, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+  const cv::Mat smooth = SmoothWindows(d, window_px, smooth_range_px);
+  const double max_res2 = max_residual_px * max_residual_px;
+  int changed = 0;
+  for (int y = 0; y < H; ++y) {
+    float* dp = d.ptr<float>(y);
+    const uchar* sm = smooth.ptr<uchar>(y);
+    const float* p[kMoments];
+    for (int k = 0; k < kMoments; ++k) p[k] = m[k].ptr<float>(y);
+    const double y0 = y - cy;
+    for (int x = 0; x < W; ++x) {
+      if (!sm[x] || !std::isfinite(dp[x])) continue;
+      const double x0 = x - cx;
+      // Weighted least squares of δ = a + b (X − x) + c (Y − y): moments about (x, y).
+      const double s0 = p[0][x], wx = p[1][x], wy = p[2][x];
+      const double sx = wx - x0 * s0, sy = wy - y0 * s0;
+      const double sxx = p[3][x] - 2 * x0 * wx + x0 * x0 * s0;
+      const double syy = p[5][x] - 2 * y0 * wy + y0 * y0 * s0;
+      const double sxy = p[4][x] - x0 * wy - y0 * wx + x0 * y0 * s0;
+      const double sd = p[6][x], sdx = p[7][x] - x0 * sd, sdy = p[8][x] - y0 * sd;
+      // Symmetric 3×3 solve by cofactors.
+      const double c00 = sxx * syy - sxy * sxy, c01 = sxy * sy - sx * syy, c02 = sx * sxy - sxx * sy;
+      const double det = s0 * c00 + sx * c01 + sy * c02;
+      if (!(std::abs(det) > 1e-9 * s0 * s0 * s0)) continue;
+      const double c11 = s0 * syy - sy * sy, c12 = sx * sy - s0 * sxy, c22 = s0 * sxx - sx * sx;
+      const double a = (c00 * sd + c01 * sdx + c02 * sdy) / det;
+      const double b = (c01 * sd + c11 * sdx + c12 * sdy) / det;
+      const double c = (c02 * sd + c12 * sdx + c22 * sdy) / det;
+      const double fitted = a + mean_d;
+      if (!std::isfinite(fitted) || std::abs(fitted - dp[x]) > smooth_range_px) continue;
+      // Weighted mean squared residual: (Σw δ² − θᵀ(sd, sdx, sdy)) / Σw at the optimum θ.
+      const double residual = (p[9][x] - (a * sd + b * sdx + c * sdy)) / s0;
+      if (!(residual <= max_res2)) continue;
+      dp[x] = static_cast<float>(fitted);
+      ++changed;
+    }
+  }
+  return changed;
+}
+
+}  // namespace
+
+int RefineDisparitySubpixel(const cv::Mat& left_gray, const cv::Mat& right_gray, cv::Mat* disparity,
+                            int window_px, int iterations, double max_step_px, double smooth_range_px) {
+  DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
+                 "disparity must be CV_32F of the image size");
+  const cv::Mat L = BandPass(ToGray(left_gray)), R = BandPass(ToGray(right_gray));
+  return RefineOnBandPassed(L, R, HorizontalGradient(R), disparity, window_px, iterations, max_step_px,
+                            smooth_range_px);
 }
 
 int SmoothDisparityLocalPlanes(const cv::Mat& left_gray, cv::Mat* disparity, int window_px,
                                double smooth_range_px, double max_residual_px) {
   DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
                  "disparity must be CV_32F of the image size");
-  cv::Mat& d = *disparity;
-  const int H = d.rows, W = d.cols;
-  // Information of each pixel's disparity: the squared horizontal gradient of the band-passed
-  // left image (the Gauss–Newton Hessian of the matching cost for that pixel).
-  cv::Mat L, low, Lx;
-  left_gray.convertTo(L, CV_32F);
-  cv::GaussianBlur(L, L, cv::Size(0, 0), 1.0);
-  cv::GaussianBlur(L, low, cv::Size(0, 0), 5.0);
-  L -= low;
-  const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
-  cv::filter2D(L, Lx, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
-  // Weighted moments about the image origin, in double (sums of up to window² terms).
-  cv::Mat w(H, W, CV_64F), wx(H, W, CV_64F), wy(H, W, CV_64F), wxx(H, W, CV_64F), wxy(H, W, CV_64F),
-      wyy(H, W, CV_64F), wd(H, W, CV_64F), wdx(H, W, CV_64F), wdy(H, W, CV_64F), wdd(H, W, CV_64F);
-  for (int y = 0; y < H; ++y) {
-    const float* dp = d.ptr<float>(y);
-    const float* g = Lx.ptr<float>(y);
-    for (int x = 0; x < W; ++x) {
-      const double wi = std::isfinite(dp[x]) ? static_cast<double>(g[x]) * g[x] + 1e-3 : 0.0;
-      const double di = std::isfinite(dp[x]) ? dp[x] : 0.0;
-      w.at<double>(y, x) = wi;
-      wx.at<double>(y, x) = wi * x;
-      wy.at<double>(y, x) = wi * y;
-      wxx.at<double>(y, x) = wi * x * x;
-      wxy.at<double>(y, x) = wi * x * y;
-      wyy.at<double>(y, x) = wi * y * y;
-      wd.at<double>(y, x) = wi * di;
-      wdx.at<double>(y, x) = wi * di * x;
-      wdy.at<double>(y, x) = wi * di * y;
-      wdd.at<double>(y, x) = wi * di * di;
-    }
-  }
-  const cv::Size win(window_px, window_px);
-  for (cv::Mat* m : {&w, &wx, &wy, &wxx, &wxy, &wyy, &wd, &wdx, &wdy, &wdd})
-    cv::boxFilter(*m, *m, CV_64F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-  // Smooth windows only: all valid, disparity range ≤ smooth_range_px.
-  cv::Mat smooth;
-  {
-    cv::Mat hi = d.clone(), lo = d.clone();
-    hi.setTo(cv::Scalar(1e9), d != d);
-    lo.setTo(cv::Scalar(-1e9), d != d);
-    cv::Mat dmax, dmin;
-    const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, win);
-    cv::dilate(hi, dmax, se);
-    cv::erode(lo, dmin, se);
-    smooth = (dmax - dmin) <= smooth_range_px;
-  }
-  int changed = 0;
-  for (int y = 0; y < H; ++y) {
-    float* dp = d.ptr<float>(y);
-    for (int x = 0; x < W; ++x) {
-      if (!std::isfinite(dp[x]) || !smooth.at<uchar>(y, x)) continue;
-      // Weighted least squares of d = a + b (X − x) + c (Y − y): moments about (x, y).
-      const double s0 = w.at<double>(y, x);
-      const double sx = wx.at<double>(y, x) - x * s0, sy = wy.at<double>(y, x) - y * s0;
-      const double sxx = wxx.at<double>(y, x) - 2 * x * wx.at<double>(y, x) + x * x * s0;
-      const double syy = wyy.at<double>(y, x) - 2 * y * wy.at<double>(y, x) + y * y * s0;
-      const double sxy = wxy.at<double>(y, x) - x * wy.at<double>(y, x) - y * wx.at<double>(y, x) + x * y * s0;
-      const double sd = wd.at<double>(y, x);
-      const double sdx = wdx.at<double>(y, x) - x * sd, sdy = wdy.at<double>(y, x) - y * sd;
-      const cv::Matx33d A(s0, sx, sy, sx, sxx, sxy, sy, sxy, syy);
-      const cv::Vec3d b(sd, sdx, sdy);
-      cv::Vec3d abc;
-      if (!cv::solve(A, b, abc, cv::DECOMP_CHOLESKY)) continue;
-      if (!std::isfinite(abc[0]) || std::abs(abc[0] - dp[x]) > smooth_range_px) continue;
-      // Weighted RMS residual of the plane: Σw d² − θᵀb at the least-squares optimum θ.
-      const double residual = (wdd.at<double>(y, x) - abc.dot(b)) / s0;
-      if (!(residual <= max_residual_px * max_residual_px)) continue;
-      dp[x] = static_cast<float>(abc[0]);
-      ++changed;
-    }
-  }
-  return changed;
+  return PlanesOnGradient(HorizontalGradient(BandPass(ToGray(left_gray))), disparity, window_px, smooth_range_px,
+                          max_residual_px);
 }
 
 cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
@@ -490,7 +534,8 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     sgbm->compute(color ? left : l, color ? right : r, fixed);
     disparity = FixedToFloat(fixed, options.min_disparity);
     s.num_matched = CountFinite(disparity);
-    if (options.median_filter_px >= 3) disparity = MedianOfValid(disparity, options.median_filter_px);
+    if (options.median_filter_px >= 3)
+      disparity = MedianOfValid(disparity, options.median_filter_px, options.min_disparity);
     if (options.left_right_check == LeftRightCheck::kRightMatcher) {
       // Right disparity: match the mirrored pair with the roles swapped.
       cv::Mat lf, rf, fixed_r;
@@ -530,14 +575,19 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
         }
       }
     }
-    if (options.refine_subpixel && options.refine_iterations > 0) {
-      s.num_rejected_refinement = RefineDisparitySubpixel(l, r, &disparity, options.refine_window_px,
-                                                          options.refine_iterations, options.refine_max_step_px,
-                                                          options.refine_smooth_range_px);
-    }
-    if (options.plane_fit_window_px > 0) {
-      SmoothDisparityLocalPlanes(l, &disparity, options.plane_fit_window_px, options.plane_fit_smooth_range_px,
-                                 options.plane_fit_max_residual_px);
+    const bool refine = options.refine_subpixel && options.refine_iterations > 0;
+    if (refine || options.plane_fit_window_px > 0) {
+      const cv::Mat L = BandPass(l);
+      if (refine) {
+        const cv::Mat R = BandPass(r);
+        s.num_rejected_refinement =
+            RefineOnBandPassed(L, R, HorizontalGradient(R), &disparity, options.refine_window_px,
+                               options.refine_iterations, options.refine_max_step_px, options.refine_smooth_range_px);
+      }
+      if (options.plane_fit_window_px > 0) {
+        PlanesOnGradient(HorizontalGradient(L), &disparity, options.plane_fit_window_px,
+                         options.plane_fit_smooth_range_px, options.plane_fit_max_residual_px);
+      }
     }
   }
   s.num_valid = CountFinite(disparity);
