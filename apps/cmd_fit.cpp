@@ -3,7 +3,7 @@
 // Several --scene/--measured pairs make a joint fit of one fabric (shared parameters).
 // Until sim/static_solver.cpp and sim/scene.cpp land, the real command would not link; the
 // switch below keeps the binary linkable (set to 1 once the solver is committed).
-#define DRAPELAB_FIT_CLI_READY 0
+#define DRAPELAB_FIT_CLI_READY 1
 
 #include <cstdio>
 #include <filesystem>

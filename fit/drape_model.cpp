@@ -139,6 +139,21 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
       Matrix3d rotation;
       Vector3d translation;
       RigidAlign(a, b, &rotation, &translation);
+      // Trim false corners among the pin measurements: refit without the points farther than
+      // the threshold from the aligned pin shape (a few rounds).
+      for (int round = 0; round < 3 && a.rows() > 1; ++round) {
+        std::vector<int> keep;
+        for (Eigen::Index k = 0; k < a.rows(); ++k)
+          if ((rotation * a.row(k).transpose() + translation - b.row(k).transpose()).norm() <=
+              options.pin_outlier_threshold_m)
+            keep.push_back(static_cast<int>(k));
+        if (keep.size() == static_cast<size_t>(a.rows()) || keep.empty()) break;
+        MatrixX3d a2(keep.size(), 3), b2(keep.size(), 3);
+        for (size_t k = 0; k < keep.size(); ++k) a2.row(k) = a.row(keep[k]), b2.row(k) = b.row(keep[k]);
+        a = a2;
+        b = b2;
+        RigidAlign(a, b, &rotation, &translation);
+      }
       for (int r = 0; r < n; ++r)
         pins[group.pinned_vertices[r]] = rotation * group.pinned_xyz_m.row(r).transpose() + translation;
     } else {
@@ -236,7 +251,7 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
     }
     const SurfaceSample& s = at_measured.samples()[k];
     bool all_pinned = true;
-    for (int c = 0; c < 3; ++c) all_pinned = all_pinned && (s.weights[c] == 0.0 || is_pinned[s.vertices[c]]);
+    for (int c = 0; c < 3; ++c) all_pinned = all_pinned && (std::abs(s.weights[c]) < 1e-12 || is_pinned[s.vertices[c]]);
     if (all_pinned) continue;
     m.measured_vertices.push_back(valid_index[k]);
     m.samples.push_back(s);
@@ -274,6 +289,44 @@ const Vector3d& DrapeModel::scene_gravity_m_s2() const { return impl_->scene_gra
 const std::vector<std::string>& DrapeModel::warnings() const { return impl_->warnings; }
 int DrapeModel::num_solves() const { return impl_->num_solves; }
 
+sim::StaticSolverSummary DrapeModel::PolishedSolve(const Material& material, const Vector3d& gravity_m_s2,
+                                                   const MatrixX3d& start_xyz) {
+  Impl& m = *impl_;
+  sim::DrapeSolver& solver = *m.solver;
+  sim::StaticSolverSummary summary = solver.Solve(material, start_xyz);
+  const bool has_contact = !m.problem.obstacles.empty();
+  // sim's Newton projects every element Hessian, so it converges only linearly where elements are
+  // compressed; finish with full Newton steps on the exact Hessian it factorized at its result.
+  // The gradient is rebuilt from the API: E is linear in each stiffness (∇E = Σ θ ∂∇E/∂θ) plus
+  // gravity −m g. (Contact forces are not available, so with obstacles the re-solve decides.)
+  for (int polish = 0; polish < m.options.max_polish_steps && !summary.IsSolutionUsable() &&
+                       summary.final_gradient_norm_N < m.options.polish_below_gradient_N;
+       ++polish) {
+    Eigen::VectorXd gradient = Eigen::VectorXd::Zero(solver.num_free_dofs());
+    for (int k = 0; k < kNumMaterialParameters; ++k) {
+      const auto p = static_cast<MaterialParameter>(k);
+      if (Get(material, p) != 0.0) gradient += Get(material, p) * solver.ParameterGradientDerivative(p);
+    }
+    for (int v : solver.free_vertices())
+      for (int a = 0; a < 3; ++a)
+        gradient[solver.FreeDofIndex(v, a)] -= material.density_kg_m2 * m.lumped_mass_kg[v] * gravity_m_s2[a];
+    const Eigen::VectorXd step = -solver.SolveWithHessian(gradient);
+    if (!step.allFinite()) break;
+    MatrixX3d x = solver.xyz();
+    for (int v : solver.free_vertices())
+      for (int a = 0; a < 3; ++a) x(v, a) += step[solver.FreeDofIndex(v, a)];
+    const int iterations_so_far = summary.iterations;
+    const sim::StaticSolverSummary next = solver.Solve(material, x);
+    if (!next.IsSolutionUsable() && next.final_gradient_norm_N > summary.final_gradient_norm_N && !has_contact) {
+      summary = solver.Solve(material, start_xyz);  // restore the unpolished state
+      break;
+    }
+    summary = next;
+    summary.iterations += iterations_so_far;
+  }
+  return summary;
+}
+
 sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vector3d& gravity_m_s2) {
   Impl& m = *impl_;
   if (!m.solver || gravity_m_s2 != m.solver_gravity) {
@@ -284,10 +337,10 @@ sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vecto
   }
   m.last_material = material;
   ++m.num_solves;
-  sim::StaticSolverSummary summary = m.solver->Solve(material, m.last_good_xyz);
+  sim::StaticSolverSummary summary = PolishedSolve(material, gravity_m_s2, m.last_good_xyz);
   if (!summary.IsSolutionUsable()) {
     ++m.num_solves;
-    summary = m.solver->Solve(material, m.initial_xyz);
+    summary = PolishedSolve(material, gravity_m_s2, m.initial_xyz);
   }
   if (summary.IsSolutionUsable()) m.last_good_xyz = m.solver->xyz();
   return summary;

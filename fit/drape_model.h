@@ -47,10 +47,28 @@ PinPlacement PinPlacementFromString(const std::string& name);
 
 struct DrapeModelOptions {
   PinPlacement pin_placement = PinPlacement::kRigidPerPin;
+  /// kRigidPerPin: measured pin vertices farther than this from the aligned pin shape are
+  /// dropped from the alignment (false corners), m.
+  double pin_outlier_threshold_m = 0.004;
   /// Start the first drape from the measured surface (interpolated onto the simulation vertices
   /// where the measurement covers them) instead of the flat rest placement.
   bool initial_state_from_measurement = true;
-  sim::StaticSolverOptions static_solver;
+  /// Static solver settings of every drape of the fit (sim's tolerance 1e-9 N; 100 iterations,
+  /// after which the polish below takes over: sim's Newton converges linearly in its last
+  /// iterations while per-element Hessians are projected).
+  sim::StaticSolverOptions static_solver = DefaultStaticSolverOptions();
+
+  /// When a drape solve stops without converging but with max |∇E| below polish_below_gradient_N,
+  /// up to max_polish_steps full Newton steps on the exact Hessian are taken (then re-solved).
+  int max_polish_steps = 4;
+  double polish_below_gradient_N = 1e-5;
+
+  static sim::StaticSolverOptions DefaultStaticSolverOptions() {
+    sim::StaticSolverOptions o;
+    o.gradient_tolerance_N = 1e-9;
+    o.max_iterations = 100;
+    return o;
+  }
 
   bool IsValid(std::string* error = nullptr) const;
 };
@@ -105,6 +123,8 @@ class DrapeModel {
   int num_solves() const;
 
  private:
+  sim::StaticSolverSummary PolishedSolve(const Material& material, const Vector3d& gravity_m_s2,
+                                         const MatrixX3d& start_xyz);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

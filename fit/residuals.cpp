@@ -1,6 +1,8 @@
 #include "fit/residuals.h"
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
 
 #include <Eigen/Geometry>
@@ -60,7 +62,9 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
   if (key != c.key) {
     c.key = key;
     c.has_jacobian = false;
-    c.ok = model.Solve(material, gravity).IsSolutionUsable();
+    const auto dbg_summary = model.Solve(material, gravity);
+    c.ok = dbg_summary.IsSolutionUsable();
+    if (std::getenv("DRAPELAB_FIT_DEBUG")) fprintf(stderr, "solve %s: %s\n", c.ok ? "ok" : "FAILED", dbg_summary.BriefReport().c_str());
     if (!c.ok) {
       ++num_failed_;
       c.key.clear();  // retry next time
