@@ -17,7 +17,7 @@
 namespace drapelab::sim {
 namespace {
 
-Scene TwoCornerHang(int n) {
+Scene TwoCornerHang(int n, double tilt) {
   Scene s;
   const double size = 0.01 * (n - 1);
   s.cloth.width_m = size;
@@ -29,8 +29,9 @@ Scene TwoCornerHang(int n) {
   right.u_range_m = Vector2d(size, size);
   right.v_range_m = Vector2d(size, size);
   s.pins = {left, right};
-  // A slight tilt so that the sheet leaves its plane (a 3-D drape, not a planar one).
-  s.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
+  // tilt > 0 leans the sheet out of the vertical so that it swings into a 3-D drape; tilt 0 is
+  // the vertical sheet of DESIGN.md's example scene (an in-plane sag).
+  s.placement.v_axis = Vector3d(0, 1, tilt).normalized();
   return s;
 }
 
@@ -49,9 +50,9 @@ struct System {
   std::unique_ptr<HessianAssembler> assembler;
 };
 
-System MakeSystem(int n) {
+System MakeSystem(int n, double tilt = 0.2) {
   System s;
-  s.problem = BuildDrapeProblem(TwoCornerHang(n));
+  s.problem = BuildDrapeProblem(TwoCornerHang(n, tilt));
   s.free_slot.assign(s.problem.mesh.num_vertices(), 0);
   for (int p : s.problem.pinned_vertices) s.free_slot[p] = -1;
   int slot = 0;
@@ -119,24 +120,30 @@ void BM_Assembly(benchmark::State& state) {
 
 void BM_StaticTwoCornerHang(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
-  System s = MakeSystem(n);
+  System s = MakeSystem(n, 0.01 * state.range(1));
   StaticSolverSummary last;
   double total = 0.0;
   int runs = 0;
   for (auto _ : state) {
     const double t0 = CpuNow();
-    DrapeSolver solver(s.problem);
+    StaticSolverOptions options;
+    options.factorize_at_solution = false;  // as SolveDrape: equilibrium only, no IFT factorization
+    DrapeSolver solver(s.problem, options);
     last = solver.Solve(s.problem.material, s.problem.mesh.xyz);
     total += CpuNow() - t0;
     ++runs;
-    if (!last.IsSolutionUsable()) state.SkipWithError(last.BriefReport().c_str());
     state.PauseTiming();
+    if (!last.IsSolutionUsable()) {
+      state.SkipWithError(last.BriefReport().c_str());
+      break;
+    }
     const double f = FactorizationTime(s, solver.xyz(), 0.0);
     state.counters["factorization_ms"] = 1e3 * f;
     state.counters["factorizations"] = (total / runs) / f;
     state.ResumeTiming();
   }
   state.counters["newton_iterations"] = last.iterations;
+  state.counters["numeric_factorizations"] = last.num_factorizations;
   state.counters["assembly_s"] = last.assembly_time_s;
   state.counters["linear_s"] = last.linear_solver_time_s;
 }
@@ -174,7 +181,9 @@ BENCHMARK(BM_Factorization)
     ->Args({50, 0})->Args({100, 0})->Args({150, 0})->Args({200, 0})->Args({50, 1})->Args({100, 1})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Assembly)->Args({100, 1})->Args({100, 2})->Args({200, 1})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_StaticTwoCornerHang)->Arg(50)->Arg(101)->Arg(150)->Arg(200)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_StaticTwoCornerHang)
+    ->Args({50, 0})->Args({101, 0})->Args({150, 0})->Args({200, 0})->Args({50, 20})->Args({101, 20})
+    ->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_ImplicitStep)
     ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0})
     ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30})

@@ -375,15 +375,17 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   // Exact Hessian at the result for SolveWithHessian (projected if the exact one is indefinite).
   m.xyz = x;
   const auto t0 = std::chrono::steady_clock::now();
-  terms = timed_evaluate(x, &gradient, HessianMode::kExact);
-  bool ok = m.assembler->matrix().n == 0 || m.solver->Factorize(m.assembler->matrix());
-  ++summary.num_factorizations;
-  if (!ok) {
-    timed_evaluate(x, &gradient, HessianMode::kProjected);
-    ok = m.FactorizeRegularized(&summary.num_factorizations);
+  if (m.options.factorize_at_solution) {
+    terms = timed_evaluate(x, &gradient, HessianMode::kExact);
+    bool ok = m.assembler->matrix().n == 0 || m.solver->Factorize(m.assembler->matrix());
+    ++summary.num_factorizations;
+    if (!ok) {
+      timed_evaluate(x, &gradient, HessianMode::kProjected);
+      ok = m.FactorizeRegularized(&summary.num_factorizations);
+    }
+    m.has_factorization = ok;
   }
   summary.linear_solver_time_s += Seconds(t0);
-  m.has_factorization = ok;
   summary.final_energy_J = terms.total_J();
   summary.final_gradient_norm_N = max_free(gradient);
   summary.max_penetration_m = terms.max_penetration_m;
@@ -403,7 +405,8 @@ int DrapeSolver::FreeDofIndex(int vertex, int axis) const {
 const std::vector<int>& DrapeSolver::free_vertices() const { return impl_->free_vertices; }
 
 Eigen::VectorXd DrapeSolver::SolveWithHessian(const Eigen::VectorXd& rhs) const {
-  DRAPELAB_CHECK(impl_->has_factorization, "SolveWithHessian needs a successful Solve first");
+  DRAPELAB_CHECK(impl_->has_factorization,
+                 "SolveWithHessian needs a successful Solve with options.factorize_at_solution first");
   DRAPELAB_CHECK(rhs.size() == num_free_dofs(), "rhs has " << rhs.size() << " entries, expected " << num_free_dofs());
   Eigen::VectorXd y = Eigen::VectorXd::Zero(rhs.size());
   if (rhs.size() > 0) impl_->solver->Solve(rhs, y);
@@ -419,7 +422,9 @@ Eigen::VectorXd DrapeSolver::EquilibriumDerivative(MaterialParameter parameter) 
 }
 
 DrapeResult SolveDrape(const DrapeProblem& problem, const StaticSolverOptions& options) {
-  DrapeSolver solver(problem, options);
+  StaticSolverOptions o = options;
+  o.factorize_at_solution = false;
+  DrapeSolver solver(problem, o);
   DrapeResult result;
   result.summary = solver.Solve(problem.material, problem.mesh.xyz);
   result.mesh = problem.mesh;

@@ -58,6 +58,9 @@ struct StaticSolverOptions {
   double max_step_fraction = 0.1;        ///< largest vertex move per iteration / cloth size (> 0)
   LinearSolverType linear_solver = LinearSolverType::kCholmod;
   int num_threads = 2;                   ///< assembly threads (≥ 1)
+  /// Factorize the exact Hessian at the result (needed by SolveWithHessian and the derivatives;
+  /// the one-off SolveDrape turns it off, saving one factorization).
+  bool factorize_at_solution = true;
 
   /// False (and a reason in *error when given) when a field is out of range.
   bool IsValid(std::string* error = nullptr) const;
