@@ -75,6 +75,14 @@ void BM_DrapelabNoRidgeSuppression(benchmark::State& state) {
   o.plane_fit_window_px = 0;
   Run(state, o);
 }
+void BM_DrapelabFullValidationNoRidgeSuppression(benchmark::State& state) {
+  // Every validation (cost-volume LR, uniqueness, texture, speckle, median), no ridge suppression.
+  StereoMatcherOptions o = StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm);
+  o.texture_threshold = 0.5;
+  o.refine_subpixel = false;
+  o.plane_fit_window_px = 0;
+  Run(state, o);
+}
 void BM_Triclops(benchmark::State& state) { Run(state, StereoMatcherOptions::FromPreset(MatcherPreset::kTriclops)); }
 
 BENCHMARK(BM_PlainOpenCvSgbm)->Unit(benchmark::kMillisecond)->MinTime(2.0);
@@ -82,6 +90,7 @@ BENCHMARK(BM_DrapelabDefault)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabFullValidation)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabRightMatcherCheck)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabNoRidgeSuppression)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_DrapelabFullValidationNoRidgeSuppression)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Triclops)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 }  // namespace
