@@ -52,7 +52,9 @@ int Inspect(const std::string& path) {
   std::vector<std::string> kinds(entries.size());
   for (size_t k = 0; k < entries.size(); ++k) {
     const auto& e = entries[k];
-    kinds[k] = e.is_group ? "group" : e.dtype + " " + (e.dtype == "unresolved link" ? "" : ShapeText(e.shape));
+    kinds[k] = e.is_group
+                   ? "group"
+                   : e.dtype + " " + (e.dtype == "unresolved link" ? "" : ShapeText(e.shape));
     path_width = std::max(path_width, e.path.size());
     type_width = std::max(type_width, kinds[k].size());
   }

@@ -131,14 +131,13 @@ void CheckMeshShapes(const ClothMesh& mesh, const std::filesystem::path& path) {
   DRAPELAB_CHECK_INPUT(mesh.xyz.rows() == n && mesh.valid.size() == n && mesh.ij.rows() == n,
                        path.string() << ": cannot write a mesh with inconsistent sizes (uv " << n
                                      << ", xyz " << mesh.xyz.rows() << ", valid "
-                                     << mesh.valid.size() << ", ij " << mesh.ij.rows()
-                                     << " rows)");
+                                     << mesh.valid.size() << ", ij " << mesh.ij.rows() << " rows)");
   for (int t = 0; t < mesh.num_triangles(); ++t) {
     for (int c = 0; c < 3; ++c) {
       const int v = mesh.triangles(t, c);
-      DRAPELAB_CHECK_INPUT(v >= 0 && v < n, path.string() << ": cannot write triangle " << t
-                                                          << ": vertex " << v
-                                                          << " is outside 0.." << n - 1);
+      DRAPELAB_CHECK_INPUT(v >= 0 && v < n, path.string()
+                                                << ": cannot write triangle " << t << ": vertex "
+                                                << v << " is outside 0.." << n - 1);
     }
   }
 }
@@ -158,9 +157,7 @@ struct TextureMap {
     for (int a = 0; a < 2; ++a) map.scale[a] = range[a] > 0 ? 1.0 / range[a] : 1.0;
     return map;
   }
-  Vector2d ToTexture(const Vector2d& uv_m) const {
-    return (uv_m - min_m).cwiseProduct(scale);
-  }
+  Vector2d ToTexture(const Vector2d& uv_m) const { return (uv_m - min_m).cwiseProduct(scale); }
   Vector2d max_m() const { return min_m + scale.cwiseInverse(); }
 };
 
@@ -217,7 +214,9 @@ size_t PlyTypeSize(PlyType type) {
   return 0;
 }
 
-bool IsIntegerType(PlyType type) { return type != PlyType::kFloat32 && type != PlyType::kFloat64; }
+bool IsIntegerType(PlyType type) {
+  return type != PlyType::kFloat32 && type != PlyType::kFloat64;
+}
 
 template <typename T>
 T LoadLittleEndian(const char* bytes) {
@@ -231,14 +230,22 @@ T LoadLittleEndian(const char* bytes) {
 
 double LoadBinary(PlyType type, const char* bytes) {
   switch (type) {
-    case PlyType::kInt8: return LoadLittleEndian<int8_t>(bytes);
-    case PlyType::kUInt8: return LoadLittleEndian<uint8_t>(bytes);
-    case PlyType::kInt16: return LoadLittleEndian<int16_t>(bytes);
-    case PlyType::kUInt16: return LoadLittleEndian<uint16_t>(bytes);
-    case PlyType::kInt32: return LoadLittleEndian<int32_t>(bytes);
-    case PlyType::kUInt32: return LoadLittleEndian<uint32_t>(bytes);
-    case PlyType::kFloat32: return LoadLittleEndian<float>(bytes);
-    case PlyType::kFloat64: return LoadLittleEndian<double>(bytes);
+    case PlyType::kInt8:
+      return LoadLittleEndian<int8_t>(bytes);
+    case PlyType::kUInt8:
+      return LoadLittleEndian<uint8_t>(bytes);
+    case PlyType::kInt16:
+      return LoadLittleEndian<int16_t>(bytes);
+    case PlyType::kUInt16:
+      return LoadLittleEndian<uint16_t>(bytes);
+    case PlyType::kInt32:
+      return LoadLittleEndian<int32_t>(bytes);
+    case PlyType::kUInt32:
+      return LoadLittleEndian<uint32_t>(bytes);
+    case PlyType::kFloat32:
+      return LoadLittleEndian<float>(bytes);
+    case PlyType::kFloat64:
+      return LoadLittleEndian<double>(bytes);
   }
   return kNaN;
 }
@@ -381,9 +388,9 @@ PlyFile ParsePly(const std::filesystem::path& path, const std::string& data) {
           auto load = [&](PlyType type) {
             const size_t bytes = PlyTypeSize(type);
             DRAPELAB_CHECK_INPUT(position + bytes <= size,
-                                 file << ": truncated binary PLY: data ends inside "
-                                      << element.name << " " << index << " of " << element.count
-                                      << " (property '" << p.name << "')");
+                                 file << ": truncated binary PLY: data ends inside " << element.name
+                                      << " " << index << " of " << element.count << " (property '"
+                                      << p.name << "')");
             const double value = LoadBinary(type, data.data() + position);
             position += bytes;
             return value;
@@ -392,7 +399,8 @@ PlyFile ParsePly(const std::filesystem::path& path, const std::string& data) {
             const double n = load(p.count_type);
             DRAPELAB_CHECK_INPUT(n >= 0, file << ": " << element.name << " " << index
                                               << ": negative list length " << n);
-            for (long long k = 0; k < static_cast<long long>(n); ++k) p.values.push_back(load(p.type));
+            for (long long k = 0; k < static_cast<long long>(n); ++k)
+              p.values.push_back(load(p.type));
             p.offsets.push_back(p.values.size());
           } else {
             p.values.push_back(load(p.type));
@@ -420,10 +428,10 @@ PlyFile ParsePly(const std::filesystem::path& path, const std::string& data) {
           tokens = Tokens(*line);
           if (!tokens.empty()) break;
         }
-        DRAPELAB_CHECK_INPUT(line.has_value(),
-                             file << ": PLY ends after " << index << " of the " << element.count
-                                  << " " << element.name << " elements declared on line "
-                                  << element.header_line);
+        DRAPELAB_CHECK_INPUT(line.has_value(), file << ": PLY ends after " << index << " of the "
+                                                    << element.count << " " << element.name
+                                                    << " elements declared on line "
+                                                    << element.header_line);
         element.lines.push_back(line_number);
         const std::string where = file + ": line " + std::to_string(line_number) + ": ";
         size_t t = 0;
@@ -432,9 +440,9 @@ PlyFile ParsePly(const std::filesystem::path& path, const std::string& data) {
                                                         << tokens.size()
                                                         << " values, too few for its properties");
           double value = 0;
-          DRAPELAB_CHECK_INPUT(ParseDouble(tokens[t], &value),
-                               where << "'" << tokens[t] << "' is not a number (property '"
-                                     << p.name << "')");
+          DRAPELAB_CHECK_INPUT(
+              ParseDouble(tokens[t], &value),
+              where << "'" << tokens[t] << "' is not a number (property '" << p.name << "')");
           ++t;
           // A float property holds a float: the same value a binary file would give.
           if (!p.is_list && p.type == PlyType::kFloat32) value = static_cast<float>(value);
@@ -443,18 +451,18 @@ PlyFile ParsePly(const std::filesystem::path& path, const std::string& data) {
         for (auto& p : element.properties) {
           if (p.is_list) {
             const double n = take(p);
-            DRAPELAB_CHECK_INPUT(n >= 0 && n == std::floor(n) && n <= 1e6,
-                                 where << "bad list length '" << n << "' (property '" << p.name
-                                       << "')");
+            DRAPELAB_CHECK_INPUT(
+                n >= 0 && n == std::floor(n) && n <= 1e6,
+                where << "bad list length '" << n << "' (property '" << p.name << "')");
             for (int k = 0; k < static_cast<int>(n); ++k) p.values.push_back(take(p));
             p.offsets.push_back(p.values.size());
           } else {
             p.values.push_back(take(p));
           }
         }
-        DRAPELAB_CHECK_INPUT(t == tokens.size(),
-                             where << element.name << " " << index << " has " << tokens.size()
-                                   << " values, expected " << t);
+        DRAPELAB_CHECK_INPUT(t == tokens.size(), where << element.name << " " << index << " has "
+                                                       << tokens.size() << " values, expected "
+                                                       << t);
       }
     }
     while (const auto line = next_line()) {
@@ -467,8 +475,8 @@ PlyFile ParsePly(const std::filesystem::path& path, const std::string& data) {
 }
 
 const std::set<std::string>& ReservedVertexProperties() {
-  static const std::set<std::string> names = {"x", "y", "z", "s", "t", "u_m", "v_m", "valid",
-                                              "i", "j", "red", "green", "blue"};
+  static const std::set<std::string> names = {"x",     "y", "z", "s",   "t",     "u_m", "v_m",
+                                              "valid", "i", "j", "red", "green", "blue"};
   return names;
 }
 
@@ -497,11 +505,11 @@ void WritePly(const std::filesystem::path& path, const ClothMesh& mesh,
   const int n = mesh.num_vertices();
   const int m = mesh.num_triangles();
   DRAPELAB_CHECK_INPUT(attributes.vertex_colors.rows() == 0 || attributes.vertex_colors.rows() == n,
-                       file << ": " << attributes.vertex_colors.rows()
-                            << " vertex colours for " << n << " vertices");
-  DRAPELAB_CHECK_INPUT(attributes.face_colors.rows() == 0 || attributes.face_colors.rows() == m,
-                       file << ": " << attributes.face_colors.rows() << " face colours for " << m
-                            << " triangles");
+                       file << ": " << attributes.vertex_colors.rows() << " vertex colours for "
+                            << n << " vertices");
+  DRAPELAB_CHECK_INPUT(
+      attributes.face_colors.rows() == 0 || attributes.face_colors.rows() == m,
+      file << ": " << attributes.face_colors.rows() << " face colours for " << m << " triangles");
   std::set<std::string> vertex_names = ReservedVertexProperties();
   for (const auto& [name, values] : attributes.vertex_scalars) {
     DRAPELAB_CHECK_INPUT(IsPlyIdentifier(name),
@@ -541,7 +549,8 @@ void WritePly(const std::filesystem::path& path, const ClothMesh& mesh,
     out += std::string("property ") + p + "\n";
   }
   if (vertex_colors) out += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
-  for (const auto& [name, values] : attributes.vertex_scalars) out += "property float " + name + "\n";
+  for (const auto& [name, values] : attributes.vertex_scalars)
+    out += "property float " + name + "\n";
   out += "element face " + std::to_string(faces.size()) + "\n";
   out += "property list uchar int vertex_indices\n";
   if (face_colors) out += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
@@ -589,7 +598,8 @@ void WritePly(const std::filesystem::path& path, const ClothMesh& mesh,
   for (int t : faces) {
     if (binary) {
       AppendLittleEndian(&out, static_cast<uint8_t>(3));
-      for (int c = 0; c < 3; ++c) AppendLittleEndian(&out, static_cast<int32_t>(mesh.triangles(t, c)));
+      for (int c = 0; c < 3; ++c)
+        AppendLittleEndian(&out, static_cast<int32_t>(mesh.triangles(t, c)));
       if (face_colors) {
         for (int c = 0; c < 3; ++c) AppendLittleEndian(&out, attributes.face_colors(t, c));
       }
@@ -627,9 +637,9 @@ ClothMesh ReadPly(const std::filesystem::path& path, MeshAttributes* attributes)
                        file << ": too many vertices (" << n << ")");
   auto scalar = [&](const PlyElement& element, const char* name) -> const PlyProperty* {
     const PlyProperty* p = element.Find(name);
-    DRAPELAB_CHECK_INPUT(p == nullptr || !p->is_list,
-                         file << ": PLY " << element.name << " property '" << name
-                              << "' is a list, expected a scalar");
+    DRAPELAB_CHECK_INPUT(p == nullptr || !p->is_list, file << ": PLY " << element.name
+                                                           << " property '" << name
+                                                           << "' is a list, expected a scalar");
     return p;
   };
   const PlyProperty* x = scalar(*vertex, "x");
@@ -697,11 +707,10 @@ ClothMesh ReadPly(const std::filesystem::path& path, MeshAttributes* attributes)
                                                   << " vertices, expected at least 3");
       for (size_t c = begin; c < end; ++c) {
         const double index = indices->values[c];
-        DRAPELAB_CHECK_INPUT(index >= 0 && index < static_cast<double>(n) &&
-                                 index == std::floor(index),
-                             file << ": " << face->Where(f) << ": face " << f
-                                  << " refers to vertex " << index << ", but the file has " << n
-                                  << " vertices");
+        DRAPELAB_CHECK_INPUT(
+            index >= 0 && index < static_cast<double>(n) && index == std::floor(index),
+            file << ": " << face->Where(f) << ": face " << f << " refers to vertex " << index
+                 << ", but the file has " << n << " vertices");
       }
       for (size_t c = begin + 1; c + 1 < end; ++c) {
         triangles.push_back({static_cast<int>(indices->values[begin]),
@@ -737,8 +746,9 @@ ClothMesh ReadPly(const std::filesystem::path& path, MeshAttributes* attributes)
       }
     };
     colors(*vertex, nullptr, &attributes->vertex_colors);
-    const std::set<std::string> known_vertex = {"x", "y", "z", "s", "t", "u_m", "v_m", "valid",
-                                                "i", "j", "red", "green", "blue", u->name, v->name};
+    const std::set<std::string> known_vertex = {"x",   "y",     "z",     "s",     "t",
+                                                "u_m", "v_m",   "valid", "i",     "j",
+                                                "red", "green", "blue",  u->name, v->name};
     for (const auto& p : vertex->properties) {
       if (p.is_list || known_vertex.count(p.name)) continue;
       attributes->vertex_scalars.emplace_back(
@@ -889,7 +899,7 @@ ClothMesh ReadObj(const std::filesystem::path& path) {
         if (slash != std::string_view::npos) {
           const size_t slash2 = ref.find('/', slash + 1);
           vt_text = ref.substr(slash + 1, slash2 == std::string_view::npos ? std::string_view::npos
-                                                                            : slash2 - slash - 1);
+                                                                           : slash2 - slash - 1);
         }
         long long vi = 0, ti = 0;
         DRAPELAB_CHECK_INPUT(ParseInt(v_text, &vi) && vi != 0,
@@ -901,11 +911,11 @@ ClothMesh ReadObj(const std::filesystem::path& path) {
           DRAPELAB_CHECK_INPUT(ParseInt(vt_text, &ti) && ti != 0,
                                where << "bad face texture reference '" << ref << "'");
           vti = ti > 0 ? ti - 1 : static_cast<long long>(texcoords.size()) + ti;
-          DRAPELAB_CHECK_INPUT(vti >= 0, where << "texture reference '" << ref
-                                               << "' points before the first vt");
+          DRAPELAB_CHECK_INPUT(
+              vti >= 0, where << "texture reference '" << ref << "' points before the first vt");
         }
-        DRAPELAB_CHECK_INPUT(vi >= 0, where << "vertex reference '" << ref
-                                            << "' points before the first v");
+        DRAPELAB_CHECK_INPUT(vi >= 0,
+                             where << "vertex reference '" << ref << "' points before the first v");
         face.corners.push_back({vi, vti});
       }
       faces.push_back(std::move(face));
@@ -930,8 +940,8 @@ ClothMesh ReadObj(const std::filesystem::path& path) {
       long long vt = c.vt;
       // Faces without texture references use the vt of the same index (one vt per v).
       if (vt < 0 && static_cast<long long>(texcoords.size()) == n) vt = c.v;
-      DRAPELAB_CHECK_INPUT(vt >= 0, where << "face vertex " << c.v + 1
-                                          << " has no texture coordinate");
+      DRAPELAB_CHECK_INPUT(vt >= 0,
+                           where << "face vertex " << c.v + 1 << " has no texture coordinate");
       DRAPELAB_CHECK_INPUT(vt < static_cast<long long>(texcoords.size()),
                            where << "face refers to texture coordinate " << vt + 1
                                  << ", but the file has " << texcoords.size());
@@ -1010,8 +1020,8 @@ std::vector<std::string_view> CsvFields(std::string_view line) {
   size_t start = 0;
   while (true) {
     const size_t comma = line.find(',', start);
-    fields.push_back(Trim(line.substr(start, comma == std::string_view::npos ? std::string_view::npos
-                                                                             : comma - start)));
+    fields.push_back(Trim(line.substr(
+        start, comma == std::string_view::npos ? std::string_view::npos : comma - start)));
     if (comma == std::string_view::npos) break;
     start = comma + 1;
   }
@@ -1025,8 +1035,8 @@ std::vector<std::pair<int, std::vector<std::string_view>>> ReadCsv(
   const auto lines = SplitLines(data);
   size_t first = 0;
   while (first < lines.size() && Trim(lines[first]).empty()) ++first;
-  DRAPELAB_CHECK_INPUT(first < lines.size(), file << ": empty CSV file (expected header '"
-                                                  << header << "')");
+  DRAPELAB_CHECK_INPUT(first < lines.size(),
+                       file << ": empty CSV file (expected header '" << header << "')");
   std::string got;
   for (const auto& f : CsvFields(lines[first])) {
     if (!got.empty()) got += ',';
@@ -1041,9 +1051,9 @@ std::vector<std::pair<int, std::vector<std::string_view>>> ReadCsv(
   for (size_t l = first + 1; l < lines.size(); ++l) {
     if (Trim(lines[l]).empty()) continue;
     auto fields = CsvFields(lines[l]);
-    DRAPELAB_CHECK_INPUT(fields.size() == columns,
-                         file << ": line " << l + 1 << ": " << fields.size()
-                              << " fields, expected " << columns << " (" << header << ")");
+    DRAPELAB_CHECK_INPUT(fields.size() == columns, file << ": line " << l + 1 << ": "
+                                                        << fields.size() << " fields, expected "
+                                                        << columns << " (" << header << ")");
     rows.emplace_back(static_cast<int>(l) + 1, std::move(fields));
   }
   return rows;
@@ -1056,9 +1066,9 @@ double CsvNumber(const std::string& file, int line, std::string_view header, siz
   DRAPELAB_CHECK_INPUT(ParseDouble(field, &value), file << ": line " << line << ": "
                                                         << names[column] << " = '" << field
                                                         << "' is not a number");
-  DRAPELAB_CHECK_INPUT(std::isfinite(value) || (allow_nan && std::isnan(value)),
-                       file << ": line " << line << ": " << names[column] << " = '" << field
-                            << "' is not finite");
+  DRAPELAB_CHECK_INPUT(
+      std::isfinite(value) || (allow_nan && std::isnan(value)),
+      file << ": line " << line << ": " << names[column] << " = '" << field << "' is not finite");
   return value;
 }
 
@@ -1095,8 +1105,10 @@ std::vector<CornerCsvRow> ReadCornersCsv(const std::filesystem::path& path) {
                                 << f[a] << "' is not an integer");
       (a == 0 ? c.i : c.j) = static_cast<int>(index);
     }
-    for (int a = 0; a < 2; ++a) c.uv_m[a] = CsvNumber(file, line, kCornersHeader, 2 + a, f[2 + a], false);
-    for (int a = 0; a < 2; ++a) c.px[a] = CsvNumber(file, line, kCornersHeader, 4 + a, f[4 + a], false);
+    for (int a = 0; a < 2; ++a)
+      c.uv_m[a] = CsvNumber(file, line, kCornersHeader, 2 + a, f[2 + a], false);
+    for (int a = 0; a < 2; ++a)
+      c.px[a] = CsvNumber(file, line, kCornersHeader, 4 + a, f[4 + a], false);
     for (int a = 0; a < 3; ++a) {
       c.xyz_m[a] = CsvNumber(file, line, kCornersHeader, 6 + a, f[6 + a], true);
     }
@@ -1132,7 +1144,8 @@ ClothMesh ReadVerticesCsv(const std::filesystem::path& path) {
   mesh.triangles.resize(0, 3);
   for (int k = 0; k < n; ++k) {
     const auto& [line, f] = rows[k];
-    for (int a = 0; a < 2; ++a) mesh.uv(k, a) = CsvNumber(file, line, kVerticesHeader, a, f[a], false);
+    for (int a = 0; a < 2; ++a)
+      mesh.uv(k, a) = CsvNumber(file, line, kVerticesHeader, a, f[a], false);
     for (int a = 0; a < 3; ++a) {
       mesh.xyz(k, a) = CsvNumber(file, line, kVerticesHeader, 2 + a, f[2 + a], true);
     }

@@ -90,12 +90,12 @@ ClothMesh ReadObj(const std::filesystem::path& path);
 
 /// One row of corners.csv (DESIGN.md): a detected grid intersection.
 struct CornerCsvRow {
-  int i = -1;                            ///< grid index along u
-  int j = -1;                            ///< grid index along v
-  Vector2d uv_m = Vector2d::Zero();      ///< rest (u,v), metres
-  Vector2d px = Vector2d::Zero();        ///< position in the original left image, pixels
-                                         ///< (OpenCV pixel-centre convention)
-  Vector3d xyz_m = Vector3d::Zero();     ///< left camera frame, metres; NaN when unknown
+  int i = -1;                         ///< grid index along u
+  int j = -1;                         ///< grid index along v
+  Vector2d uv_m = Vector2d::Zero();   ///< rest (u,v), metres
+  Vector2d px = Vector2d::Zero();     ///< position in the original left image, pixels
+                                      ///< (OpenCV pixel-centre convention)
+  Vector3d xyz_m = Vector3d::Zero();  ///< left camera frame, metres; NaN when unknown
 };
 
 /// Header `i,j,u_m,v_m,px,py,x_m,y_m,z_m`, one row per corner, numbers in shortest round-trip

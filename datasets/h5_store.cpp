@@ -2,8 +2,6 @@
 // Layout and units of the files: datasets/SCHEMA.md.
 #include "datasets/h5_store.h"
 
-#include <hdf5.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -11,6 +9,7 @@
 #include <sstream>
 #include <utility>
 
+#include <hdf5.h>
 #include <opencv2/imgproc.hpp>
 
 #include "core/atomic_file.h"
@@ -294,25 +293,41 @@ herr_t CollectAttribute(hid_t location, const char* name, const H5A_info_t*, voi
 template <typename T>
 hid_t NativeType();
 template <>
-hid_t NativeType<double>() { return H5T_NATIVE_DOUBLE; }
+hid_t NativeType<double>() {
+  return H5T_NATIVE_DOUBLE;
+}
 template <>
-hid_t NativeType<float>() { return H5T_NATIVE_FLOAT; }
+hid_t NativeType<float>() {
+  return H5T_NATIVE_FLOAT;
+}
 template <>
-hid_t NativeType<int32_t>() { return H5T_NATIVE_INT32; }
+hid_t NativeType<int32_t>() {
+  return H5T_NATIVE_INT32;
+}
 template <>
-hid_t NativeType<uint8_t>() { return H5T_NATIVE_UINT8; }
+hid_t NativeType<uint8_t>() {
+  return H5T_NATIVE_UINT8;
+}
 
 // Little-endian file type for each stored element type (the same on every machine).
 template <typename T>
 hid_t FileType();
 template <>
-hid_t FileType<double>() { return H5T_IEEE_F64LE; }
+hid_t FileType<double>() {
+  return H5T_IEEE_F64LE;
+}
 template <>
-hid_t FileType<float>() { return H5T_IEEE_F32LE; }
+hid_t FileType<float>() {
+  return H5T_IEEE_F32LE;
+}
 template <>
-hid_t FileType<int32_t>() { return H5T_STD_I32LE; }
+hid_t FileType<int32_t>() {
+  return H5T_STD_I32LE;
+}
 template <>
-hid_t FileType<uint8_t>() { return H5T_STD_U8LE; }
+hid_t FileType<uint8_t>() {
+  return H5T_STD_U8LE;
+}
 
 }  // namespace
 
@@ -332,7 +347,8 @@ struct H5File::Impl {
   }
 
   hid_t id() const {
-    DRAPELAB_CHECK(file.valid(), final_path.string() << ": HDF5 file is not open (used after Commit()?)");
+    DRAPELAB_CHECK(file.valid(), final_path.string()
+                                     << ": HDF5 file is not open (used after Commit()?)");
     return file.get();
   }
 
@@ -389,16 +405,16 @@ struct H5File::Impl {
     if (H5Aexists(object, name.c_str()) > 0) H5Adelete(object, name.c_str());
     DatatypeHandle type = Utf8StringType();
     DataspaceHandle space(H5Screate(H5S_SCALAR));
-    AttributeHandle attr(H5Acreate2(object, name.c_str(), type.get(), space.get(), H5P_DEFAULT,
-                                    H5P_DEFAULT));
+    AttributeHandle attr(
+        H5Acreate2(object, name.c_str(), type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT));
     const char* data = value.c_str();
     if (!attr.valid() || H5Awrite(attr.get(), type.get(), &data) < 0) {
       Fail("cannot write attribute '" + name + "' on '" + object_path + "'");
     }
   }
 
-  void WriteNumericAttribute(hid_t object, const std::string& name, hid_t file_type,
-                             hid_t mem_type, const void* data, hsize_t count, bool scalar,
+  void WriteNumericAttribute(hid_t object, const std::string& name, hid_t file_type, hid_t mem_type,
+                             const void* data, hsize_t count, bool scalar,
                              const std::string& object_path) const {
     if (H5Aexists(object, name.c_str()) > 0) H5Adelete(object, name.c_str());
     DataspaceHandle space(scalar ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &count, nullptr));
@@ -442,8 +458,8 @@ struct H5File::Impl {
   }
 
   // Reads a 1-D or 2-D numeric dataset as doubles (row-major) with its dimensions.
-  std::vector<double> ReadNumeric(const std::string& object_path, int expected_cols,
-                                  hsize_t* rows, hsize_t* cols) const {
+  std::vector<double> ReadNumeric(const std::string& object_path, int expected_cols, hsize_t* rows,
+                                  hsize_t* cols) const {
     const std::string path = NormalizePath(object_path);
     DatasetHandle dataset = OpenDataset(path);
     DatatypeHandle type(H5Dget_type(dataset.get()));
@@ -464,8 +480,8 @@ struct H5File::Impl {
            std::to_string(expected_cols) + " columns");
     }
     std::vector<double> values(*rows * *cols);
-    if (!values.empty() && H5Dread(dataset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL,
-                                   H5P_DEFAULT, values.data()) < 0) {
+    if (!values.empty() && H5Dread(dataset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT,
+                                   values.data()) < 0) {
       Fail("cannot read dataset '" + path + "' (corrupt or truncated file?)");
     }
     return values;
@@ -482,8 +498,8 @@ struct H5File::Impl {
       const double v = values[k];
       if (!(v == std::floor(v) && v >= std::numeric_limits<Int>::min() &&
             v <= std::numeric_limits<Int>::max())) {
-        Fail("dataset '" + NormalizePath(object_path) + "' element " + std::to_string(k) +
-             " = " + FormatNumber(v) + " is not an integer in the range of " +
+        Fail("dataset '" + NormalizePath(object_path) + "' element " + std::to_string(k) + " = " +
+             FormatNumber(v) + " is not an integer in the range of " +
              (sizeof(Int) == 1 ? "uint8" : "int32"));
       }
       out.data()[k] = static_cast<Int>(v);
@@ -593,10 +609,10 @@ H5File H5File::OpenRead(const std::filesystem::path& path, bool require_drapelab
     DRAPELAB_CHECK_INPUT(file.HasAttribute("/", "version"),
                          name << ": drapelab file without a root 'version' attribute");
     const double version = file.GetAttributeDouble("/", "version");
-    DRAPELAB_CHECK_INPUT(version >= 1 && version <= kSchemaVersion && version == std::floor(version),
-                         name << ": drapelab schema version " << version
-                              << " is not supported (this build reads versions 1.."
-                              << kSchemaVersion << ")");
+    DRAPELAB_CHECK_INPUT(
+        version >= 1 && version <= kSchemaVersion && version == std::floor(version),
+        name << ": drapelab schema version " << version
+             << " is not supported (this build reads versions 1.." << kSchemaVersion << ")");
   }
   return file;
 }
@@ -630,7 +646,9 @@ void H5File::Commit() {
   impl_->output.reset();
 }
 
-const std::filesystem::path& H5File::path() const { return impl_->final_path; }
+const std::filesystem::path& H5File::path() const {
+  return impl_->final_path;
+}
 
 bool H5File::Exists(const std::string& object_path) const {
   const std::string path = NormalizePath(object_path);
@@ -813,8 +831,8 @@ void H5File::SetAttribute(const std::string& object_path, const std::string& nam
 void H5File::SetAttribute(const std::string& object_path, const std::string& name, int64_t value) {
   impl_->RequireWritable();
   ObjectHandle object = impl_->OpenObject(object_path);
-  impl_->WriteNumericAttribute(object.get(), name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value, 1,
-                               true, NormalizePath(object_path));
+  impl_->WriteNumericAttribute(object.get(), name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value, 1, true,
+                               NormalizePath(object_path));
 }
 
 void H5File::SetAttribute(const std::string& object_path, const std::string& name,
@@ -957,11 +975,16 @@ constexpr CaptureImageSpec kDisparity{"disparity", CV_32FC1, "px"};
 
 const char* TypeName(int type) {
   switch (type) {
-    case CV_8UC1: return "CV_8UC1 (H×W uint8)";
-    case CV_8UC3: return "CV_8UC3 (H×W×3 uint8)";
-    case CV_32FC1: return "CV_32FC1 (H×W float32)";
-    case CV_32FC3: return "CV_32FC3 (H×W×3 float32)";
-    default: return "another type";
+    case CV_8UC1:
+      return "CV_8UC1 (H×W uint8)";
+    case CV_8UC3:
+      return "CV_8UC3 (H×W×3 uint8)";
+    case CV_32FC1:
+      return "CV_32FC1 (H×W float32)";
+    case CV_32FC3:
+      return "CV_32FC3 (H×W×3 float32)";
+    default:
+      return "another type";
   }
 }
 
@@ -976,14 +999,14 @@ void WriteCapture(H5File& file, const capture::Capture& capture) {
         std::pair{kMask, &capture.mask}, std::pair{kPoints, &capture.points},
         std::pair{kDisparity, &capture.disparity}}) {
     if (image->empty()) continue;
-    DRAPELAB_CHECK_INPUT(image->type() == spec.type, name << ": capture " << spec.name << " must be "
-                                                          << TypeName(spec.type) << ", got "
-                                                          << TypeName(image->type()));
+    DRAPELAB_CHECK_INPUT(image->type() == spec.type, name << ": capture " << spec.name
+                                                          << " must be " << TypeName(spec.type)
+                                                          << ", got " << TypeName(image->type()));
     if (count++ == 0) size = image->size();
-    DRAPELAB_CHECK_INPUT(image->size() == size,
-                         name << ": capture " << spec.name << " is " << image->cols << "×"
-                              << image->rows << " but the other images are " << size.width << "×"
-                              << size.height);
+    DRAPELAB_CHECK_INPUT(image->size() == size, name << ": capture " << spec.name << " is "
+                                                     << image->cols << "×" << image->rows
+                                                     << " but the other images are " << size.width
+                                                     << "×" << size.height);
   }
   DRAPELAB_CHECK_INPUT(count > 0, name << ": capture has no images to write");
   if (!capture.color.empty()) {
@@ -1013,22 +1036,23 @@ capture::Capture ReadCapture(const H5File& file) {
     if (!file.Exists(path)) return {};
     cv::Mat image = file.ReadImage(path);
     const int channels = CV_MAT_CN(spec.type);
-    DRAPELAB_CHECK_INPUT(image.channels() == channels,
-                         name << ": '" << path << "' has " << image.channels()
-                              << " channels, expected " << channels);
+    DRAPELAB_CHECK_INPUT(image.channels() == channels, name << ": '" << path << "' has "
+                                                            << image.channels()
+                                                            << " channels, expected " << channels);
     if (image.type() != spec.type) {
       // Files written by other tools may store e.g. float64 depth or a bool-like mask as
       // another integer type; convert (values are kept, not rescaled).
       DRAPELAB_CHECK_INPUT(CV_MAT_DEPTH(spec.type) != CV_8U || image.depth() <= CV_32S,
-                           name << ": '" << path << "' holds floating-point values, expected "
-                                                    "uint8");
+                           name << ": '" << path
+                                << "' holds floating-point values, expected "
+                                   "uint8");
       cv::Mat converted;
       image.convertTo(converted, spec.type);
       image = converted;
     }
     if (count++ == 0) size = image.size();
-    DRAPELAB_CHECK_INPUT(image.size() == size, name << ": '" << path << "' is " << image.cols
-                                                    << "×" << image.rows << " but other capture "
+    DRAPELAB_CHECK_INPUT(image.size() == size, name << ": '" << path << "' is " << image.cols << "×"
+                                                    << image.rows << " but other capture "
                                                     << "images are " << size.width << "×"
                                                     << size.height);
     return image;

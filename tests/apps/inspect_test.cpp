@@ -13,11 +13,11 @@
 namespace drapelab {
 namespace {
 
-using ::testing::HasSubstr;
-using ::testing::MatchesRegex;
 using drapelab::testing::RunDrapelab;
 using drapelab::testing::SourceDir;
 using drapelab::testing::TempDir;
+using ::testing::HasSubstr;
+using ::testing::MatchesRegex;
 
 std::string Quote(const std::filesystem::path& path) {
   std::string quoted = "'";
@@ -50,15 +50,19 @@ with h5py.File(sys.argv[1], 'w') as f:
     f['flags'] = np.array([1, 0, 1], np.uint8)
     f['note'] = 'hello'
 )";
-  ASSERT_EQ(std::system(("/usr/bin/python3 " + Quote(dir / "write.py") + " " + Quote(path)).c_str()), 0);
+  ASSERT_EQ(
+      std::system(("/usr/bin/python3 " + Quote(dir / "write.py") + " " + Quote(path)).c_str()), 0);
   const auto result = RunDrapelab("inspect " + Quote(path));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   const std::string& out = result.output;
   EXPECT_THAT(out, HasSubstr(path.string() + ": HDF5 file\n"));
   EXPECT_THAT(out, MatchesRegex("(.|\n)*\n/ +group +creator=h5py\n(.|\n)*"));
   EXPECT_THAT(out, MatchesRegex("(.|\n)*\n/measurements +group\n(.|\n)*"));
-  EXPECT_THAT(out, MatchesRegex("(.|\n)*\n/measurements/depth +float32 \\(48, 64\\) +units=m\n(.|\n)*"));
-  EXPECT_THAT(out, MatchesRegex("(.|\n)*\n/measurements/ids +int64 \\(3, 4\\) +scale=\\[1.5, 2.5\\]\n(.|\n)*"));
+  EXPECT_THAT(out,
+              MatchesRegex("(.|\n)*\n/measurements/depth +float32 \\(48, 64\\) +units=m\n(.|\n)*"));
+  EXPECT_THAT(
+      out,
+      MatchesRegex("(.|\n)*\n/measurements/ids +int64 \\(3, 4\\) +scale=\\[1.5, 2.5\\]\n(.|\n)*"));
   EXPECT_THAT(out, MatchesRegex("(.|\n)*\n/flags +uint8 \\(3,\\)\n(.|\n)*"));
   EXPECT_THAT(out, MatchesRegex("(.|\n)*\n/note +string \\(\\)\n(.|\n)*"));
   EXPECT_EQ(Lines(out), 1 + 6);  // header + six objects
@@ -70,9 +74,12 @@ TEST(Inspect, ShowsShapesDtypesUnitsAndSchemaOfADrapelabFile) {
   const auto result = RunDrapelab("inspect " + Quote(path));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_THAT(result.output, HasSubstr(": HDF5 file, drapelab schema version 1\n"));
-  EXPECT_THAT(result.output, MatchesRegex("(.|\n)*\n/mesh/uv +float64 \\(525, 2\\) +units=m\n(.|\n)*"));
-  EXPECT_THAT(result.output, MatchesRegex("(.|\n)*\n/mesh/triangles +int32 \\(960, 3\\) +units=1\n(.|\n)*"));
-  EXPECT_THAT(result.output, MatchesRegex("(.|\n)*\n/mesh/valid +uint8 \\(525,\\) +units=1\n(.|\n)*"));
+  EXPECT_THAT(result.output,
+              MatchesRegex("(.|\n)*\n/mesh/uv +float64 \\(525, 2\\) +units=m\n(.|\n)*"));
+  EXPECT_THAT(result.output,
+              MatchesRegex("(.|\n)*\n/mesh/triangles +int32 \\(960, 3\\) +units=1\n(.|\n)*"));
+  EXPECT_THAT(result.output,
+              MatchesRegex("(.|\n)*\n/mesh/valid +uint8 \\(525,\\) +units=1\n(.|\n)*"));
 }
 
 // Exit code 2 and one line naming the file and the problem.
@@ -115,7 +122,8 @@ TEST(Cli, VersionFlagPrintsTheProjectVersion) {
   std::ifstream in(SourceDir() / "CMakeLists.txt");
   const std::string cmake((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   std::smatch match;
-  ASSERT_TRUE(std::regex_search(cmake, match, std::regex(R"(project\(drapelab VERSION ([0-9.]+))")));
+  ASSERT_TRUE(
+      std::regex_search(cmake, match, std::regex(R"(project\(drapelab VERSION ([0-9.]+))")));
   const auto result = RunDrapelab("--version");
   EXPECT_EQ(result.exit_code, 0);
   EXPECT_EQ(result.output, "drapelab " + match[1].str() + "\n");

@@ -1,12 +1,11 @@
 // The exported CMake package works: install drapelab to a temporary prefix, then configure, build
 // and run a consumer project (tests/install/consumer) that does find_package(drapelab).
-#include <sys/wait.h>
-
 #include <array>
 #include <cstdio>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include "testing/test_utils.h"
 
@@ -27,7 +26,8 @@ Result RunShell(const std::string& command) {
   if (!pipe) return result;
   std::array<char, 4096> buffer{};
   size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
+    result.output.append(buffer.data(), n);
   const int status = ::pclose(pipe);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return result;
@@ -47,17 +47,18 @@ TEST(Install, FindPackageWorksFromAConsumerProject) {
   const Result install =
       RunShell("cmake --install " + Quote(DRAPELAB_BINARY_DIR) + " --prefix " + Quote(prefix));
   ASSERT_EQ(install.exit_code, 0) << install.output;
-  EXPECT_TRUE(std::filesystem::exists(prefix / "lib" / "cmake" / "drapelab" / "drapelabConfig.cmake") ||
-              std::filesystem::exists(prefix / "lib64" / "cmake" / "drapelab" / "drapelabConfig.cmake") ||
-              std::filesystem::exists(prefix / "lib" / "x86_64-linux-gnu" / "cmake" / "drapelab" /
-                                      "drapelabConfig.cmake"))
+  EXPECT_TRUE(
+      std::filesystem::exists(prefix / "lib" / "cmake" / "drapelab" / "drapelabConfig.cmake") ||
+      std::filesystem::exists(prefix / "lib64" / "cmake" / "drapelab" / "drapelabConfig.cmake") ||
+      std::filesystem::exists(prefix / "lib" / "x86_64-linux-gnu" / "cmake" / "drapelab" /
+                              "drapelabConfig.cmake"))
       << install.output;
   EXPECT_TRUE(std::filesystem::exists(prefix / "include" / "drapelab" / "core" / "mesh_io.h"));
   EXPECT_TRUE(std::filesystem::exists(prefix / "bin" / "drapelab"));
 
-  const Result configure = RunShell("cmake -S " + Quote(SourceDir() / "tests" / "install" / "consumer") +
-                               " -B " + Quote(build) + " -DCMAKE_BUILD_TYPE=Release" +
-                               " -DCMAKE_PREFIX_PATH=" + Quote(prefix));
+  const Result configure = RunShell(
+      "cmake -S " + Quote(SourceDir() / "tests" / "install" / "consumer") + " -B " + Quote(build) +
+      " -DCMAKE_BUILD_TYPE=Release" + " -DCMAKE_PREFIX_PATH=" + Quote(prefix));
   ASSERT_EQ(configure.exit_code, 0) << configure.output;
   const Result compile = RunShell("cmake --build " + Quote(build));
   ASSERT_EQ(compile.exit_code, 0) << compile.output;

@@ -112,7 +112,8 @@ TEST(ClothMesh, ValidateNamesTheOffendingElement) {
   const ClothMesh good = ClothMesh::FromGrid(3, 3, 0.01, 0.01);
   ClothMesh m = good;
   m.triangles.row(2) << 0, 1, 2;  // collinear in (u,v)
-  EXPECT_THAT(ValidateMessage(m), HasSubstr("test.h5: triangle 2 (vertices 0, 1, 2) has zero rest area"));
+  EXPECT_THAT(ValidateMessage(m),
+              HasSubstr("test.h5: triangle 2 (vertices 0, 1, 2) has zero rest area"));
   m = good;
   m.triangles(1, 1) = 9;
   EXPECT_THAT(ValidateMessage(m), HasSubstr("triangle 1 refers to vertex 9, outside 0..8"));

@@ -15,10 +15,10 @@
 namespace drapelab {
 namespace {
 
-using ::testing::AllOf;
-using ::testing::HasSubstr;
 using drapelab::testing::MaxAbsDiff;
 using drapelab::testing::TempDir;
+using ::testing::AllOf;
+using ::testing::HasSubstr;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
@@ -123,8 +123,10 @@ TEST_P(PlyRoundTrip, MeshAttributesColoursAndInvalidVerticesSurvive) {
   const Eigen::VectorXd* strain = back_attributes.FindFaceScalar("strain_u_pct");
   const Eigen::VectorXd* shear = back_attributes.FindFaceScalar("shear_deg");
   ASSERT_TRUE(strain && shear);
-  EXPECT_EQ(MaxAbsDiff(*strain, attributes.face_scalars[0].second.cast<float>().cast<double>()), 0.0);
-  EXPECT_EQ(MaxAbsDiff(*shear, attributes.face_scalars[1].second.cast<float>().cast<double>()), 0.0);
+  EXPECT_EQ(MaxAbsDiff(*strain, attributes.face_scalars[0].second.cast<float>().cast<double>()),
+            0.0);
+  EXPECT_EQ(MaxAbsDiff(*shear, attributes.face_scalars[1].second.cast<float>().cast<double>()),
+            0.0);
   EXPECT_EQ(MaxAbsDiff(back_attributes.vertex_colors, attributes.vertex_colors), 0.0);
   EXPECT_EQ(MaxAbsDiff(back_attributes.face_colors, attributes.face_colors), 0.0);
   EXPECT_EQ(back_attributes.FindVertexScalar("s"), nullptr);  // texture coordinates are not extras
@@ -236,8 +238,9 @@ TEST(MeshIo, ObjFromOtherToolsWithQuadsNormalsAndNegativeIndices) {
   EXPECT_EQ(mesh.num_triangles(), 2);
   EXPECT_EQ(mesh.triangles.row(1), Eigen::RowVector3i(0, 2, 3).cast<int32_t>());
   EXPECT_EQ(mesh.uv(3, 1), 1.0);
-  WriteText(path, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
-                  "f 1 2 3 4\n");  // no texture references: vt k belongs to v k
+  WriteText(path,
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+            "f 1 2 3 4\n");  // no texture references: vt k belongs to v k
   EXPECT_EQ(ReadObj(path).num_triangles(), 2);
 }
 

@@ -1,8 +1,6 @@
 // drapelab's HDF5 files and h5py agree (datasets/SCHEMA.md): files written by drapelab read in
 // Python with the documented layout, and files written by h5py as documented read in drapelab.
 // Skipped only when /usr/bin/python3 lacks h5py.
-#include <sys/wait.h>
-
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -10,6 +8,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include "core/error.h"
 #include "datasets/h5_store.h"
@@ -36,7 +35,8 @@ Result RunPython(const std::filesystem::path& script, const std::string& args) {
   if (!pipe) return result;
   std::array<char, 4096> buffer{};
   size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
+    result.output.append(buffer.data(), n);
   const int status = ::pclose(pipe);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return result;
@@ -149,7 +149,9 @@ with h5py.File(sys.argv[1], "w") as f:
     ReadMesh(H5File::OpenRead(path), "/bad");
     FAIL() << "no exception";
   } catch (const InputError& e) {
-    EXPECT_THAT(e.what(), ::testing::HasSubstr(path.string() + ": dataset '/bad/triangles' element 2 = 2.5 is not an integer"));
+    EXPECT_THAT(e.what(), ::testing::HasSubstr(
+                              path.string() +
+                              ": dataset '/bad/triangles' element 2 = 2.5 is not an integer"));
   }
 }
 

@@ -14,9 +14,9 @@
 namespace drapelab::datasets {
 namespace {
 
-using ::testing::HasSubstr;
 using drapelab::testing::MaxAbsDiff;
 using drapelab::testing::TempDir;
+using ::testing::HasSubstr;
 
 // Runs `fn`, expects an InputError, and returns its message.
 template <typename Fn>
@@ -403,9 +403,9 @@ TEST(H5Store, NewerSchemaVersionIsRejected) {
     file.SetAttribute("/", "version", static_cast<int64_t>(kSchemaVersion + 1));
     file.Commit();
   }
-  EXPECT_THAT(InputErrorMessage([&] { H5File::OpenRead(path); }),
-              HasSubstr("schema version " + std::to_string(kSchemaVersion + 1) +
-                        " is not supported"));
+  EXPECT_THAT(
+      InputErrorMessage([&] { H5File::OpenRead(path); }),
+      HasSubstr("schema version " + std::to_string(kSchemaVersion + 1) + " is not supported"));
 }
 
 // Writes a mesh group by hand with one defect.
@@ -424,7 +424,7 @@ TEST(H5Store, InvalidMeshesAreInputErrorsNamingFileAndProblem) {
   const ClothMesh good = ClothMesh::FromGrid(3, 3, 0.01, 0.01);
   {
     ClothMesh m = good;
-    m.uv.row(4) = m.uv.row(0);  // collapses triangles around the centre vertex
+    m.uv.row(4) = m.uv.row(0);      // collapses triangles around the centre vertex
     m.triangles.row(0) << 0, 1, 2;  // 0,1,2 are collinear: zero rest area
     WriteRawMesh(dir / "zero_area.h5", m);
     EXPECT_THAT(InputErrorMessage([&] { ReadMeshFile(dir / "zero_area.h5"); }),

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   const bool ok = ply.num_vertices() == mesh.num_vertices() &&
                   ply.num_triangles() == mesh.num_triangles() && (ply.uv - mesh.uv).norm() == 0 &&
                   b_uNm > 5.55 && b_uNm < 5.57;
-  std::printf("consumer %s %d %d\n", ok ? "ok" : "MISMATCH", ply.num_vertices(), ply.num_triangles());
+  std::printf("consumer %s %d %d\n", ok ? "ok" : "MISMATCH", ply.num_vertices(),
+              ply.num_triangles());
   return ok ? 0 : 1;
 }
