@@ -62,9 +62,8 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
   if (key != c.key) {
     c.key = key;
     c.has_jacobian = false;
-    const auto dbg_summary = model.Solve(material, gravity);
-    c.ok = dbg_summary.IsSolutionUsable();
-    if (std::getenv("DRAPELAB_FIT_DEBUG")) fprintf(stderr, "solve %s: %s\n", c.ok ? "ok" : "FAILED", dbg_summary.BriefReport().c_str());
+    const sim::StaticSolverSummary solve_summary = model.Solve(material, gravity);
+    c.ok = solve_summary.IsSolutionUsable();
     if (!c.ok) {
       ++num_failed_;
       c.key.clear();  // retry next time

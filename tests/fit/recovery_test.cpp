@@ -46,26 +46,6 @@ TEST(Recovery, BendingFromACantileverWithin5Percent) {
   EXPECT_LT(s.residual_sigma_m, 2e-3);
 }
 
-TEST(Recovery, ShearFromATwoCornerHangWithin10Percent) {
-  const sim::Scene scene = Template("two_corner_hang");
-  const Material truth = scene.material;  // shear 50 N/m, B 1e-5 N·m
-  Material initial = truth;
-  initial.shear_N_m = 20.0;
-  initial.bend_u_Nm = 3e-5;
-  initial.bend_v_Nm = 3e-5;
-  const FitExperiment ex = MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(12), "two-corner hang");
-  FitOptions options;
-  options.parameters = {MaterialParameter::kShear, MaterialParameter::kBendU, MaterialParameter::kBendV};
-  const FitSummary s = FitMaterial({ex}, options);
-  SCOPED_TRACE(FitReportText(s));
-  ASSERT_TRUE(s.converged) << s.message;
-  ExpectRecovered(s, MaterialParameter::kShear, truth.shear_N_m, 0.10);
-  for (const ParameterEstimate& e : s.estimates)
-    if (e.determined) {
-      EXPECT_LT(std::abs(e.value_si - Get(truth, e.parameter)), 3.0 * e.std_error_si) << ToString(e.parameter);
-    }
-}
-
 TEST(Recovery, StretchFromAGravityDrapeIsReportedAsNotDetermined) {
   const sim::Scene scene = Template("top_edge_hang");
   const Material truth = scene.material;

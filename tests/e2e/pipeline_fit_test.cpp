@@ -1,0 +1,78 @@
+// `drapelab fit` as a user runs it: scene.json + mesh.h5 → fit.json (DESIGN contract), progress per
+// iteration on stderr, exit 1 when it does not converge, exit 2 for bad input.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "datasets/h5_store.h"
+#include "fit/synthetic_measurement.h"
+#include "sim/scene.h"
+#include "sim/static_solver.h"
+#include "testing/test_utils.h"
+
+namespace drapelab {
+namespace {
+
+struct Files {
+  std::filesystem::path scene, mesh, dir;
+};
+
+/// A cantilever measured with noise, and its scene with a wrong bending guess.
+Files MakeCantileverFiles() {
+  Files f;
+  f.dir = testing::TempDir();
+  sim::Scene scene = sim::LoadScene((testing::SourceDir() / "datasets/experiments/cantilever.json").string());
+  const sim::DrapeResult truth = sim::SolveDrape(scene);
+  fit::SyntheticMeasurementOptions m;
+  m.grid.num_u = 30;
+  m.grid.num_v = 5;
+  m.grid.pitch_u_m = m.grid.pitch_v_m = 0.005;
+  m.seed = 3;
+  f.mesh = f.dir / "mesh.h5";
+  datasets::WriteMeshFile(f.mesh, fit::MakeSyntheticMeasurement(truth.mesh, m));
+  scene.material.bend_u_Nm = 2e-5;
+  f.scene = f.dir / "scene.json";
+  std::ofstream(f.scene) << sim::SceneToJson(scene);
+  return f;
+}
+
+TEST(PipelineFit, FitsACantileverAndWritesFitJson) {
+  const Files f = MakeCantileverFiles();
+  const auto out = f.dir / "fit.json";
+  const auto r = testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " + f.mesh.string() +
+                                      " --params bend_u --out " + out.string() + " --report " +
+                                      (f.dir / "report.txt").string() + " --png " + (f.dir / "report.png").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("fit: iter 1"), std::string::npos) << r.output;  // progress per iteration
+  std::ifstream in(out);
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_TRUE(j["converged"].get<bool>());
+  const double b = j["material"]["bend_u_Nm"].get<double>();
+  EXPECT_NEAR(b, 5e-5, 0.05 * 5e-5);
+  EXPECT_GT(j["std_error"]["bend_u_Nm"].get<double>(), 0.0);
+  EXPECT_LT(j["rms_residual_m"].get<double>(), 0.01);
+  EXPECT_TRUE(std::filesystem::file_size(f.dir / "report.png") > 1000);
+  EXPECT_TRUE(std::filesystem::file_size(f.dir / "report.txt") > 100);
+}
+
+TEST(PipelineFit, ExitsOneWhenTheFitDoesNotConvergeAndTwoOnBadInput) {
+  const Files f = MakeCantileverFiles();
+  const auto out = f.dir / "fit1.json";
+  const auto r1 = testing::RunDrapelab("fit --quiet --scene " + f.scene.string() + " --measured " + f.mesh.string() +
+                                       " --params bend_u --max-iterations 1 --out " + out.string());
+  EXPECT_EQ(r1.exit_code, 1) << r1.output;
+  EXPECT_NE(r1.output.find("did not converge"), std::string::npos) << r1.output;
+  const auto r2 = testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " + f.mesh.string() +
+                                       " --params bend --out " + (f.dir / "x.json").string());
+  EXPECT_EQ(r2.exit_code, 2) << r2.output;
+  const auto r3 = testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " +
+                                       (f.dir / "missing.h5").string() + " --out " + (f.dir / "y.json").string());
+  EXPECT_EQ(r3.exit_code, 2) << r3.output;
+  EXPECT_FALSE(std::filesystem::exists(f.dir / "x.json"));
+  EXPECT_FALSE(std::filesystem::exists(f.dir / "y.json"));
+}
+
+}  // namespace
+}  // namespace drapelab

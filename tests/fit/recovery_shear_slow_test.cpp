@@ -1,0 +1,55 @@
+// Slow recovery test (label slow): shear from a two-corner hang, issue 8's "shear within 10 %".
+// Ground truth → noise → fit → compare (issue 8): measured meshes simulated with a known
+// material, then 1 mm noise per coordinate, 3 % of vertices dropped and 3 gross outliers of 3 cm
+// (fixed seeds), fitted from a wrong start.
+#include "fit/material_fit.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "fit/fit_io.h"
+#include "fit_testing.h"
+
+namespace drapelab::fit {
+namespace {
+
+using namespace testing_helpers;
+
+const ParameterEstimate& Estimate(const FitSummary& s, MaterialParameter p) {
+  for (const ParameterEstimate& e : s.estimates)
+    if (e.parameter == p) return e;
+  throw std::logic_error("parameter not fitted");
+}
+
+void ExpectRecovered(const FitSummary& s, MaterialParameter p, double truth, double relative_tolerance) {
+  const ParameterEstimate& e = Estimate(s, p);
+  const double rel_error = std::abs(e.value_si - truth) / truth;
+  EXPECT_LT(rel_error, relative_tolerance) << ToString(p) << ": " << e.value_si << " vs truth " << truth;
+  EXPECT_TRUE(e.determined) << ToString(p);
+  EXPECT_LT(std::abs(e.value_si - truth), 3.0 * e.std_error_si)
+      << ToString(p) << ": truth " << truth << " not within 3 SE (" << e.value_si << " ± " << e.std_error_si << ")";
+}
+
+TEST(Recovery, ShearFromATwoCornerHangWithin10Percent) {
+  const sim::Scene scene = Template("two_corner_hang");
+  const Material truth = scene.material;  // shear 50 N/m, B 1e-5 N·m
+  Material initial = truth;
+  initial.shear_N_m = 20.0;
+  initial.bend_u_Nm = 3e-5;
+  initial.bend_v_Nm = 3e-5;
+  const FitExperiment ex = MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(12), "two-corner hang");
+  FitOptions options;
+  options.parameters = {MaterialParameter::kShear, MaterialParameter::kBendU, MaterialParameter::kBendV};
+  const FitSummary s = FitMaterial({ex}, options);
+  SCOPED_TRACE(FitReportText(s));
+  ASSERT_TRUE(s.converged) << s.message;
+  ExpectRecovered(s, MaterialParameter::kShear, truth.shear_N_m, 0.10);
+  for (const ParameterEstimate& e : s.estimates)
+    if (e.determined) {
+      EXPECT_LT(std::abs(e.value_si - Get(truth, e.parameter)), 3.0 * e.std_error_si) << ToString(e.parameter);
+    }
+}
+
+}  // namespace
+}  // namespace drapelab::fit
