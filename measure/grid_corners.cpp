@@ -127,7 +127,11 @@ bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const 
         a.y() > f.rows - 2 || b.y() > f.rows - 2)
       return false;
     const Vector2d m = c + k * kStep * n;
-    if (!mask.at<uint8_t>(static_cast<int>(std::lround(m.y())), static_cast<int>(std::lround(m.x())))) return false;
+    // Only the line itself must be on the cloth; the profile's ends may reach past the cloth
+    // edge (narrow, foreshortened margins) — that edge has no partner at the line's width.
+    if (std::abs(k * kStep) <= 0.5 * width_px + 0.5 &&
+        !mask.at<uint8_t>(static_cast<int>(std::lround(m.y())), static_cast<int>(std::lround(m.x()))))
+      return false;
     d[k + half] = (Bilinear(f, b.x(), b.y()) - Bilinear(f, a.x(), a.y())) / kStep;
   }
   auto peak = [&](int k) {  // parabolic sub-sample peak of d around index k
@@ -188,7 +192,8 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
   const double t0 = std::max(2.0, 1.25 * width_px + 1.5), t1 = 0.4 * pitch_px;
   for (int s : {+1, -1}) {
     if ((s > 0 && !plus) || (s < 0 && !minus)) continue;
-    for (double t = t0; t <= t1; t += 1.0) {
+    const double t_step = 0.5;
+    for (double t = t0; t <= t1; t += t_step) {
       double o, sep = 0;
       if (LineCentre(f, mask, q0 + s * t * d, n, width_px, 0.12 * pitch_px + 1.0, side, &o, &sep)) {
         ts.push_back(s * t);
@@ -259,7 +264,7 @@ bool MinimaxPoint(const cv::Mat& labels, const std::vector<int>& squares, const 
     cv::Mat not_square = lab != (s + 1);
     if (cv::countNonZero(not_square) == not_square.total()) return false;  // not in the crop
     cv::Mat dist;
-    cv::distanceTransform(not_square, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+    cv::distanceTransform(not_square, dist, cv::DIST_L2, cv::DIST_MASK_3);
     cv::max(worst, dist, worst);
   }
   double min_value;
@@ -423,6 +428,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
     std::map<Key, Corner> refined = done;
     std::vector<double> separations;
+    const cv::Mat cloth = mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
     double width = std::max(1.5, set.line_width_px);
     for (int phase = 0; phase < 2; ++phase) {
       if (phase == 1 && separations.size() >= 20) {
@@ -433,6 +439,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const auto [i, j] = key;
         const bool border_a = j == 0 || j == grid.num_v - 1, border_b = i == 0 || i == grid.num_u - 1;
         if ((phase == 0) == (border_a || border_b)) continue;
+        if (phase == 0 && !options.line_fit_interior) continue;
         const Corner& start = done.at(key);
         auto direction = [&](int di, int dj) -> Vector2d {
           auto p = done.find({i + di, j + dj}), m = done.find({i - di, j - dj});
@@ -481,20 +488,18 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         Vector2d x = start.px;
         bool ok = true;
         for (int round = 0; round < 1 && ok; ++round) {
-          ok = FitLine(f, refiner.weight_mask, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a, &pa,
+          ok = FitLine(f, cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a, &pa,
                        round == 0 ? &separations : nullptr) &&
-               FitLine(f, refiner.weight_mask, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b, &pb,
+               FitLine(f, cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b, &pb,
                        round == 0 ? &separations : nullptr);
           if (ok) x = IntersectLines(x, da, pa, db, pb);
         }
         if (!ok) {
-          c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());  // marks "drop"
+          // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
+          // border ones are dropped (see below).
+          if (border_a || border_b) c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
           continue;
         }
-        if (std::getenv("MEASURE_DEBUG") && (border_a || border_b) && (i == 0 || i == 10) && (j == 0 || j == 24))
-          std::fprintf(stderr, "corner %d,%d seed %s (%.2f %.2f) start (%.2f %.2f) -> (%.2f %.2f) sides %d %d width %.2f arms %d%d%d%d pa %.2f %.3f pb %.2f %.3f\n", i, j,
-                       std::string(ToString(start.seed)).c_str(), start.seed_px.x(), start.seed_px.y(), start.px.x(), start.px.y(), x.x(), x.y(), side_a, side_b, width,
-                       a_plus, a_minus, b_plus, b_minus, pa(0), pa(1), pb(0), pb(1));
         if (x.allFinite() && (x - start.px).norm() <= options.max_shift_fraction * pitch) {
           c.px = x;
         } else {

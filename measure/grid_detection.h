@@ -173,6 +173,9 @@ struct CornerOptions {
   double max_shift_fraction = 0.25;
   /// Minimum ratio of the structure tensor's eigenvalues (a crossing, not a single line).
   double min_eigen_ratio = 0.08;
+  /// Also refit interior crossings with the line-profile fit (always done on the grid border,
+  /// where the gradient estimate is biased by print beyond the border line).
+  bool line_fit_interior = false;
   void Check() const;
 };
 

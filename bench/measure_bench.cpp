@@ -1,0 +1,50 @@
+// bench_measure: grid detection (all four stages) and the whole MeasureCapture on a 1024×768
+// render of the 21×25 tea towel (datasets::MakeTestStereoScene, default options).
+#include <benchmark/benchmark.h>
+
+#include "datasets/test_scene.h"
+#include "measure/measure_capture.h"
+
+namespace {
+
+const drapelab::datasets::TestStereoScene& Scene() {
+  static const drapelab::datasets::TestStereoScene scene = drapelab::datasets::MakeTestStereoScene();
+  return scene;
+}
+
+void BM_DetectGrid(benchmark::State& state) {
+  const auto& r = Scene().render;
+  const auto grid = Scene().pattern.grid;
+  size_t corners = 0;
+  for (auto _ : state) {
+    const auto det = drapelab::measure::DetectGrid(r.left, r.mask_left, grid);
+    corners = det.corners.size();
+    benchmark::DoNotOptimize(corners);
+  }
+  state.counters["corners"] = static_cast<double>(corners);
+}
+BENCHMARK(BM_DetectGrid)->Unit(benchmark::kMillisecond);
+
+void BM_DetectSquares(benchmark::State& state) {
+  const auto& r = Scene().render;
+  const auto grid = Scene().pattern.grid;
+  for (auto _ : state) benchmark::DoNotOptimize(drapelab::measure::DetectSquares(r.left, r.mask_left, grid));
+}
+BENCHMARK(BM_DetectSquares)->Unit(benchmark::kMillisecond);
+
+void BM_MeasureCaptureStereo(benchmark::State& state) {
+  const auto& r = Scene().render;
+  const auto grid = Scene().pattern.grid;
+  drapelab::capture::Capture cap;
+  cap.color = r.left;
+  cap.mask = r.mask_left;
+  cap.depth = r.depth_left;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(drapelab::measure::MeasureCapture(cap, grid, r.right, &r.calibration));
+  }
+}
+BENCHMARK(BM_MeasureCaptureStereo)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
