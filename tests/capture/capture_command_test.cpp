@@ -108,6 +108,22 @@ TEST(CaptureCommand, RectifiedMiddleburyWritesDisparity) {
   EXPECT_LT(e[e.size() / 2], 0.5f);
 }
 
+TEST(CaptureCommand, ImageSequenceIsProcessedFrameByFrameWithProgress) {
+  const auto dir = testing::TempDir();
+  const auto d = testing::SourceDir() / "datasets/real/middlebury2001_tsukuba";
+  for (int i = 1; i <= 2; ++i) {
+    std::filesystem::copy_file(d / "left.png", dir / ("left" + std::to_string(i) + ".png"));
+    std::filesystem::copy_file(d / "right.png", dir / ("right" + std::to_string(i) + ".png"));
+  }
+  const auto r = testing::RunDrapelab("capture --left '" + (dir / "left*.png").string() + "' --right '" +
+                                      (dir / "right*.png").string() + "' --rectified --num-disparities 32 --out '" +
+                                      (dir / "cap_{frame}.h5").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("2/2"), std::string::npos) << r.output;  // progress bar
+  EXPECT_TRUE(std::filesystem::exists(dir / "cap_000000.h5"));
+  EXPECT_TRUE(std::filesystem::exists(dir / "cap_000001.h5"));
+}
+
 TEST(Sources, SideBySideVideoSplitsHalvesAndCountsFrames) {
   const auto dir = testing::TempDir();
   const auto path = (dir / "sbs.avi").string();
