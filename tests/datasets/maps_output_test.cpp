@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/error.h"
 #include "datasets/figures.h"
@@ -105,6 +106,68 @@ TEST(MapsCommand, MeshWithNoValidTriangleFailsWithExitOne) {
                                       (dir / "out").string() + "'");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("no triangle"), std::string::npos) << r.output;
+}
+
+/// A capture of a plane 1 m in front of a pinhole camera (fx 800, cx 319.5), with its points.
+capture::Capture PlaneCapture(cv::Size size, const Eigen::Matrix3d& K) {
+  capture::Capture cap;
+  cap.color = cv::Mat(size, CV_8UC3, cv::Scalar(40, 40, 40));
+  cap.depth = cv::Mat(size, CV_32FC1, cv::Scalar(1.0f));
+  cap.mask = cv::Mat(size, CV_8UC1, cv::Scalar(1));
+  cap.points = cv::Mat(size, CV_32FC3);
+  for (int r = 0; r < size.height; ++r) {
+    for (int c = 0; c < size.width; ++c) {
+      const double z = 1.0;
+      cap.points.at<cv::Vec3f>(r, c) = cv::Vec3f(static_cast<float>((c - K(0, 2)) / K(0, 0) * z),
+                                                 static_cast<float>((r - K(1, 2)) / K(1, 1) * z),
+                                                 static_cast<float>(z));
+    }
+  }
+  return cap;
+}
+
+TEST(Figures, IntrinsicsAreRecoveredFromAnOrganisedPointCloud) {
+  Eigen::Matrix3d K;
+  K << 800, 0, 319.5, 0, 790, 241.0, 0, 0, 1;
+  const capture::Capture cap = PlaneCapture(cv::Size(640, 480), K);
+  CameraIntrinsics camera;
+  double rms_px = -1;
+  ASSERT_TRUE(EstimateIntrinsicsFromPoints(cap.points, &camera, &rms_px));
+  EXPECT_LT(rms_px, 0.01);  // float32 points
+  EXPECT_NEAR(camera.K(0, 0), 800, 0.05);
+  EXPECT_NEAR(camera.K(1, 1), 790, 0.05);
+  EXPECT_NEAR(camera.K(0, 2), 319.5, 0.05);
+  EXPECT_NEAR(camera.K(1, 2), 241.0, 0.05);
+}
+
+TEST(MapsCommand, DrawsTheMapsOverTheCaptureImage) {
+  const fs::path dir = testing::TempDir();
+  Eigen::Matrix3d K;
+  K << 800, 0, 319.5, 0, 800, 239.5, 0, 0, 1;
+  {
+    H5File file = H5File::Create(dir / "cap.h5");
+    WriteCapture(file, PlaneCapture(cv::Size(640, 480), K));
+    file.Commit();
+  }
+  // A 0.3 × 0.26 m sheet 1 m in front of the camera, centred: it covers the middle of the image.
+  ClothMesh mesh = KnownMesh();
+  for (int k = 0; k < mesh.num_vertices(); ++k) {
+    mesh.xyz(k, 0) -= 0.15;
+    mesh.xyz(k, 1) -= 0.13;
+    mesh.xyz(k, 2) += 0.5;
+  }
+  WriteMeshFile(dir / "mesh.h5", mesh);
+  const auto r = testing::RunDrapelab("maps --mesh '" + (dir / "mesh.h5").string() + "' --capture '" +
+                                      (dir / "cap.h5").string() + "' --out '" + (dir / "maps").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const cv::Mat overlay = cv::imread((dir / "maps" / "strain_u_pct_image.png").string());
+  ASSERT_FALSE(overlay.empty());
+  // The image sits below a title strip of 44 px; its centre pixel is covered by the (uniform
+  // 5% strain, the top of the diverging scale) map, a corner is still the grey capture.
+  const cv::Vec3b centre = overlay.at<cv::Vec3b>(44 + 240, 320);
+  const cv::Vec3b corner = overlay.at<cv::Vec3b>(44 + 5, 5);
+  EXPECT_EQ(corner, cv::Vec3b(40, 40, 40));
+  EXPECT_GT(centre[2], centre[0] + 40) << "expected a warm (red) colour, got " << centre;
 }
 
 TEST(Figures, ColorScalesAreMonotoneAndSymmetric) {
