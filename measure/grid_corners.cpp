@@ -205,7 +205,9 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
   if (ts.size() < 4) return false;
   int pos = 0, neg = 0;
   for (double t : ts) (t > 0 ? pos : neg)++;
-  const int cols = (pos >= 4 && neg >= 4) ? 3 : 2;
+  // One arm only (the stem of a T or L junction): extrapolating a fitted slope to the crossing
+  // amplifies noise, so keep the direction from the neighbouring corners and fit the offset.
+  const int cols = (pos >= 4 && neg >= 4) ? 3 : 1;
   // Robust: two rounds, dropping samples more than 3 robust sigmas (≥ 0.3 px) away.
   std::vector<char> use(ts.size(), 1);
   Eigen::Vector3d p = Eigen::Vector3d::Zero();
