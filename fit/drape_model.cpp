@@ -337,7 +337,8 @@ sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vecto
   }
   m.last_material = material;
   ++m.num_solves;
-  sim::StaticSolverSummary summary = PolishedSolve(material, gravity_m_s2, m.last_good_xyz);
+  sim::StaticSolverSummary summary =
+      PolishedSolve(material, gravity_m_s2, m.options.warm_start_from_previous ? m.last_good_xyz : m.initial_xyz);
   if (!summary.IsSolutionUsable()) {
     ++m.num_solves;
     summary = PolishedSolve(material, gravity_m_s2, m.initial_xyz);

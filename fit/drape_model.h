@@ -50,6 +50,10 @@ struct DrapeModelOptions {
   /// kRigidPerPin: measured pin vertices farther than this from the aligned pin shape are
   /// dropped from the alignment (false corners), m.
   double pin_outlier_threshold_m = 0.004;
+  /// Warm-start each drape from the previous equilibrium (fast). False: start every drape from
+  /// the initial state (the measured surface), which keeps the solves on the measured branch when
+  /// the drape has several equilibria (folds: a two-corner hang), at more Newton iterations.
+  bool warm_start_from_previous = true;
   /// Start the first drape from the measured surface (interpolated onto the simulation vertices
   /// where the measurement covers them) instead of the flat rest placement.
   bool initial_state_from_measurement = true;

@@ -31,6 +31,23 @@ void ExpectRecovered(const FitSummary& s, MaterialParameter p, double truth, dou
       << ToString(p) << ": truth " << truth << " not within 3 SE (" << e.value_si << " ± " << e.std_error_si << ")";
 }
 
+
+TEST(Recovery, ShearFromATwoCornerHangWithKnownBendingWithin10Percent) {
+  // The workflow of docs/fit.md: bending from a cantilever first, then shear from the hang.
+  const sim::Scene scene = Template("two_corner_hang");
+  const Material truth = scene.material;
+  Material initial = truth;
+  initial.shear_N_m = 20.0;
+  const FitExperiment ex = MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(12), "two-corner hang");
+  FitOptions options;
+  options.parameters = {MaterialParameter::kShear};
+  options.model.warm_start_from_previous = false;  // stay on the measured fold branch
+  const FitSummary s = FitMaterial({ex}, options);
+  SCOPED_TRACE(FitReportText(s));
+  ASSERT_TRUE(s.converged) << s.message;
+  ExpectRecovered(s, MaterialParameter::kShear, truth.shear_N_m, 0.10);
+}
+
 TEST(Recovery, ShearFromATwoCornerHangWithin10Percent) {
   const sim::Scene scene = Template("two_corner_hang");
   const Material truth = scene.material;  // shear 50 N/m, B 1e-5 N·m
