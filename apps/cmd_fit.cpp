@@ -1,10 +1,6 @@
 // drapelab fit — Ceres estimation of cloth stiffness from measured drapes (fit/material_fit.h).
 //   drapelab fit --scene scene.json --measured mesh.h5 --params shear,bend_u,bend_v --out fit.json
 // Several --scene/--measured pairs make a joint fit of one fabric (shared parameters).
-// Until sim/static_solver.cpp and sim/scene.cpp land, the real command would not link; the
-// switch below keeps the binary linkable (set to 1 once the solver is committed).
-#define DRAPELAB_FIT_CLI_READY 1
-
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -23,7 +19,6 @@
 #include "fit/material_fit.h"
 #include "sim/scene.h"
 
-#if DRAPELAB_FIT_CLI_READY
 namespace drapelab::apps {
 namespace {
 
@@ -139,14 +134,3 @@ void RegisterFit(CLI::App& app, Action& action) {
 }
 
 }  // namespace drapelab::apps
-#else
-namespace drapelab::apps {
-void RegisterFit(CLI::App& app, Action& action) {
-  CLI::App* sub = app.add_subcommand("fit", "(waiting for the static solver of sim/)");
-  sub->allow_extras();
-  sub->callback([&action] {
-    action = []() -> int { throw FailureError("'drapelab fit' needs sim::DrapeSolver, not built yet"); };
-  });
-}
-}  // namespace drapelab::apps
-#endif
