@@ -1,12 +1,14 @@
 #include "capture/stereo.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <sstream>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/segmentation.h"
@@ -147,33 +149,57 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
 /// Band-pass (difference of low-passes) of a grey image, CV_32F: a 5×5 Gaussian (σ = 1)
 /// minus a twice-applied 11×11 box (≈ Gaussian σ ≈ 4.5) — smooth, non-aliased gradients for
 /// the Gauss–Newton step and insensitivity to gain/bias differences between the cameras.
-cv::Mat BandPass(const cv::Mat& gray) {
-  cv::Mat f, low;
-  gray.convertTo(f, CV_32F);
-  cv::GaussianBlur(f, f, cv::Size(5, 5), 1.0);
-  cv::blur(f, low, cv::Size(11, 11));
-  cv::blur(low, low, cv::Size(11, 11));
-  return f - low;
+/// Reusable buffers of the ridge suppression, one set per thread. A 1024×768 frame needs about
+/// 30 float images; allocating them afresh on every call made the kernel zero ~90 MB of new
+/// pages per frame (page faults were ~5× the arithmetic). cv::Mat::create is a no-op when the
+/// size and type are unchanged, so repeated frames reuse the same memory.
+struct RidgeWorkspace {
+  cv::Mat f, low, L, R, Rx, Lx, d0, map_x, map_y, valid, Rw, Rxw, ej, jj, ee, sum_ej, sum_jj, ssd0, ssd1;
+  cv::Mat hi, lo, dmax, dmin, smooth, nan_mask;
+  cv::Mat moments[10], boxed[10];
+};
+
+RidgeWorkspace& Workspace() {
+  thread_local RidgeWorkspace ws;
+  return ws;
 }
 
-cv::Mat HorizontalGradient(const cv::Mat& f) {
-  cv::Mat g;
+/// Runs body(y0, y1) over row ranges on the OpenCV thread pool.
+template <typename Body>
+void ParallelRows(int rows, const Body& body) {
+  cv::parallel_for_(cv::Range(0, rows), [&](const cv::Range& r) { body(r.start, r.end); },
+                    std::max(1, rows / 64));
+}
+
+/// Band-pass (difference of low-passes) of a grey image into `out` (CV_32F): a 5×5 Gaussian
+/// (σ = 1) minus a twice-applied 11×11 box (≈ Gaussian σ ≈ 4.5) — smooth, non-aliased
+/// gradients for the Gauss–Newton step and insensitivity to gain/bias differences between
+/// the cameras.
+void BandPass(const cv::Mat& gray, cv::Mat& out, RidgeWorkspace& ws) {
+  gray.convertTo(out, CV_32F);
+  cv::GaussianBlur(out, out, cv::Size(5, 5), 1.0);
+  cv::blur(out, ws.low, cv::Size(11, 11));
+  cv::blur(ws.low, ws.low, cv::Size(11, 11));
+  cv::subtract(out, ws.low, out);
+}
+
+void HorizontalGradient(const cv::Mat& f, cv::Mat& g) {
   const cv::Mat kernel = (cv::Mat_<float>(1, 3) << -0.5f, 0.0f, 0.5f);
   cv::filter2D(f, g, CV_32F, kernel, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
-  return g;
 }
 
-/// 255 where the window around a pixel is all valid and its disparity range ≤ range_px.
-cv::Mat SmoothWindows(const cv::Mat& d, int window_px, double range_px) {
-  cv::Mat hi = d.clone(), lo = d.clone();
-  const cv::Mat nan_mask = d != d;
-  hi.setTo(cv::Scalar(1e9), nan_mask);
-  lo.setTo(cv::Scalar(-1e9), nan_mask);
-  cv::Mat dmax, dmin;
+/// ws.smooth = 255 where the window around a pixel is all valid and its disparity range ≤ range_px.
+void SmoothWindows(const cv::Mat& d, int window_px, double range_px, RidgeWorkspace& ws) {
+  cv::compare(d, d, ws.nan_mask, cv::CMP_NE);
+  d.copyTo(ws.hi);
+  d.copyTo(ws.lo);
+  ws.hi.setTo(cv::Scalar(1e9), ws.nan_mask);
+  ws.lo.setTo(cv::Scalar(-1e9), ws.nan_mask);
   const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(window_px, window_px));
-  cv::dilate(hi, dmax, se);
-  cv::erode(lo, dmin, se);
-  return (dmax - dmin) <= range_px;
+  cv::dilate(ws.hi, ws.dmax, se);
+  cv::erode(ws.lo, ws.dmin, se);
+  cv::subtract(ws.dmax, ws.dmin, ws.dmax);
+  cv::compare(ws.dmax, cv::Scalar(range_px), ws.smooth, cv::CMP_LE);
 }
 
 }  // namespace
@@ -305,88 +331,107 @@ namespace {
 
 /// Gauss–Newton refinement on band-passed images (see RefineDisparitySubpixel).
 int RefineOnBandPassed(const cv::Mat& L, const cv::Mat& R, const cv::Mat& Rx, cv::Mat* disparity, int window_px,
-                       int iterations, double max_step_px, double smooth_range_px) {
+                       int iterations, double max_step_px, double smooth_range_px, RidgeWorkspace& ws) {
   const int H = L.rows, W = L.cols;
   cv::Mat& d = *disparity;
-  const cv::Mat d0 = d.clone();
-  cv::Mat map_x(H, W, CV_32F), map_y(H, W, CV_32F), valid(H, W, CV_8U);
-  for (int y = 0; y < H; ++y) map_y.row(y).setTo(cv::Scalar(static_cast<float>(y)));
-  cv::Mat Rw, Rxw, ej(H, W, CV_32F), jj(H, W, CV_32F), ee(H, W, CV_32F), sum_ej, sum_jj, ssd0, ssd1;
+  d.copyTo(ws.d0);
+  const cv::Mat& d0 = ws.d0;
+  ws.map_x.create(H, W, CV_32F);
+  ws.map_y.create(H, W, CV_32F);
+  ws.valid.create(H, W, CV_8U);
+  ws.ej.create(H, W, CV_32F);
+  ws.jj.create(H, W, CV_32F);
+  ws.ee.create(H, W, CV_32F);
+  ParallelRows(H, [&](int y0, int y1) {
+    for (int y = y0; y < y1; ++y) ws.map_y.row(y).setTo(cv::Scalar(static_cast<float>(y)));
+  });
   const cv::Size win(window_px, window_px);
-  auto build_map = [&]() {
-    for (int y = 0; y < H; ++y) {
-      const float* dp = d.ptr<float>(y);
-      float* mx = map_x.ptr<float>(y);
-      uchar* v = valid.ptr<uchar>(y);
-      for (int x = 0; x < W; ++x) {
-        const float xr = x - dp[x];
-        v[x] = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
-        mx[x] = v[x] ? xr : -10.0f;
-      }
-    }
-  };
   for (int it = 0; it <= iterations; ++it) {
-    build_map();
-    cv::remap(R, Rw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-    const bool last = it == iterations;  // the last pass only evaluates the cost
-    if (!last) cv::remap(Rx, Rxw, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-    for (int y = 0; y < H; ++y) {
-      const float* l = L.ptr<float>(y);
-      const float* rw = Rw.ptr<float>(y);
-      const float* rx = last ? nullptr : Rxw.ptr<float>(y);
-      const uchar* v = valid.ptr<uchar>(y);
-      float* a = ej.ptr<float>(y);
-      float* b = jj.ptr<float>(y);
-      float* c = ee.ptr<float>(y);
-      for (int x = 0; x < W; ++x) {
-        const float e = v[x] ? l[x] - rw[x] : 0.0f;
-        c[x] = e * e;
-        if (!last) {
-          a[x] = v[x] ? e * rx[x] : 0.0f;
-          b[x] = v[x] ? rx[x] * rx[x] : 0.0f;
+    ParallelRows(H, [&](int y0, int y1) {
+      for (int y = y0; y < y1; ++y) {
+        const float* dp = d.ptr<float>(y);
+        float* mx = ws.map_x.ptr<float>(y);
+        uchar* v = ws.valid.ptr<uchar>(y);
+        for (int x = 0; x < W; ++x) {
+          const float xr = x - dp[x];
+          v[x] = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
+          mx[x] = v[x] ? xr : -10.0f;
         }
       }
-    }
-    cv::boxFilter(ee, it == 0 ? ssd0 : ssd1, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-    if (last) break;
-    cv::boxFilter(ej, sum_ej, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-    cv::boxFilter(jj, sum_jj, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-    for (int y = 0; y < H; ++y) {
-      float* dp = d.ptr<float>(y);
-      const float* a = sum_ej.ptr<float>(y);
-      const float* b = sum_jj.ptr<float>(y);
-      const uchar* v = valid.ptr<uchar>(y);
-      for (int x = 0; x < W; ++x) {
-        // r(d) = L(x) − R(x − d), ∂r/∂d = R_x(x − d): δ = −Σ r R_x / Σ R_x².
-        if (v[x] && b[x] > 1e-3f) dp[x] -= a[x] / b[x];
+    });
+    cv::remap(R, ws.Rw, ws.map_x, ws.map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+    const bool last = it == iterations;  // the last pass only evaluates the cost
+    if (!last) cv::remap(Rx, ws.Rxw, ws.map_x, ws.map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+    ParallelRows(H, [&](int y0, int y1) {
+      for (int y = y0; y < y1; ++y) {
+        const float* l = L.ptr<float>(y);
+        const float* rw = ws.Rw.ptr<float>(y);
+        const float* rx = last ? nullptr : ws.Rxw.ptr<float>(y);
+        const uchar* v = ws.valid.ptr<uchar>(y);
+        float* a = ws.ej.ptr<float>(y);
+        float* b = ws.jj.ptr<float>(y);
+        float* c = ws.ee.ptr<float>(y);
+        if (last) {
+          for (int x = 0; x < W; ++x) {
+            const float e = v[x] ? l[x] - rw[x] : 0.0f;
+            c[x] = e * e;
+          }
+        } else {
+          for (int x = 0; x < W; ++x) {
+            const float e = v[x] ? l[x] - rw[x] : 0.0f;
+            c[x] = e * e;
+            a[x] = v[x] ? e * rx[x] : 0.0f;
+            b[x] = v[x] ? rx[x] * rx[x] : 0.0f;
+          }
+        }
       }
-    }
+    });
+    cv::boxFilter(ws.ee, it == 0 ? ws.ssd0 : ws.ssd1, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    if (last) break;
+    cv::boxFilter(ws.ej, ws.sum_ej, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    cv::boxFilter(ws.jj, ws.sum_jj, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    ParallelRows(H, [&](int y0, int y1) {
+      for (int y = y0; y < y1; ++y) {
+        float* dp = d.ptr<float>(y);
+        const float* a = ws.sum_ej.ptr<float>(y);
+        const float* b = ws.sum_jj.ptr<float>(y);
+        const uchar* v = ws.valid.ptr<uchar>(y);
+        for (int x = 0; x < W; ++x) {
+          // r(d) = L(x) − R(x − d), ∂r/∂d = R_x(x − d): δ = −Σ r R_x / Σ R_x².
+          if (v[x] && b[x] > 1e-3f) dp[x] -= a[x] / b[x];
+        }
+      }
+    });
   }
   if (iterations == 0) return 0;
   // Keep a refined value only where it lowered the windowed SSD, moved ≤ max_step_px and the
   // window is a smooth surface (the box-filtered step mixes both sides of a depth edge).
-  const cv::Mat smooth = SmoothWindows(d0, window_px, smooth_range_px);
-  int kept = 0;
-  for (int y = 0; y < H; ++y) {
-    float* dp = d.ptr<float>(y);
-    const float* p0 = d0.ptr<float>(y);
-    const float* s0 = ssd0.ptr<float>(y);
-    const float* s1 = ssd1.ptr<float>(y);
-    const uchar* sm = smooth.ptr<uchar>(y);
-    for (int x = 0; x < W; ++x) {
-      if (std::isfinite(p0[x]) && !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] && sm[x])) {
-        dp[x] = p0[x];
-        ++kept;
+  SmoothWindows(d0, window_px, smooth_range_px, ws);
+  std::atomic<int> kept{0};
+  ParallelRows(H, [&](int y0, int y1) {
+    int k = 0;
+    for (int y = y0; y < y1; ++y) {
+      float* dp = d.ptr<float>(y);
+      const float* p0 = d0.ptr<float>(y);
+      const float* s0 = ws.ssd0.ptr<float>(y);
+      const float* s1 = ws.ssd1.ptr<float>(y);
+      const uchar* sm = ws.smooth.ptr<uchar>(y);
+      for (int x = 0; x < W; ++x) {
+        if (std::isfinite(p0[x]) && !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] && sm[x])) {
+          dp[x] = p0[x];
+          ++k;
+        }
       }
     }
-  }
-  return kept;
+    kept += k;
+  });
+  return kept.load();
 }
 
 /// Information-weighted local plane fit on the band-passed left gradient (see
 /// SmoothDisparityLocalPlanes).
 int PlanesOnGradient(const cv::Mat& Lx, cv::Mat* disparity, int window_px, double smooth_range_px,
-                     double max_residual_px) {
+                     double max_residual_px, RidgeWorkspace& ws) {
   cv::Mat& d = *disparity;
   const int H = d.rows, W = d.cols;
   // Moments in float about the image centre, of δ = d − mean(d): small magnitudes keep the
@@ -408,70 +453,81 @@ int PlanesOnGradient(const cv::Mat& Lx, cv::Mat* disparity, int window_px, doubl
   const double w_scale = mean_w > 0 ? n / mean_w : 1.0;
   const float cx = 0.5f * W, cy = 0.5f * H;
   constexpr int kMoments = 10;  // w, wx, wy, wxx, wxy, wyy, wd, wdx, wdy, wdd
-  std::vector<cv::Mat> m(kMoments);
-  for (auto& mm : m) mm.create(H, W, CV_32F);
-  for (int y = 0; y < H; ++y) {
-    const float* dp = d.ptr<float>(y);
-    const float* g = Lx.ptr<float>(y);
-    float* p[kMoments];
-    for (int k = 0; k < kMoments; ++k) p[k] = m[k].ptr<float>(y);
-    const float yy = y - cy;
-    for (int x = 0; x < W; ++x) {
-      const bool ok = std::isfinite(dp[x]);
-      const float wi = ok ? static_cast<float>(g[x] * g[x] * w_scale + 1e-3) : 0.0f;
-      const float di = ok ? static_cast<float>(dp[x] - mean_d) : 0.0f;
-      const float xx = x - cx;
-      p[0][x] = wi;
-      p[1][x] = wi * xx;
-      p[2][x] = wi * yy;
-      p[3][x] = wi * xx * xx;
-      p[4][x] = wi * xx * yy;
-      p[5][x] = wi * yy * yy;
-      p[6][x] = wi * di;
-      p[7][x] = wi * di * xx;
-      p[8][x] = wi * di * yy;
-      p[9][x] = wi * di * di;
+  cv::Mat* m = ws.moments;
+  for (int k = 0; k < kMoments; ++k) m[k].create(H, W, CV_32F);
+  ParallelRows(H, [&](int ya, int yb) {
+    for (int y = ya; y < yb; ++y) {
+      const float* dp = d.ptr<float>(y);
+      const float* g = Lx.ptr<float>(y);
+      float* p[kMoments];
+      for (int k = 0; k < kMoments; ++k) p[k] = m[k].ptr<float>(y);
+      const float yy = y - cy;
+      for (int x = 0; x < W; ++x) {
+        const bool ok = std::isfinite(dp[x]);
+        const float wi = ok ? static_cast<float>(g[x] * g[x] * w_scale + 1e-3) : 0.0f;
+        const float di = ok ? static_cast<float>(dp[x] - mean_d) : 0.0f;
+        const float xx = x - cx;
+        p[0][x] = wi;
+        p[1][x] = wi * xx;
+        p[2][x] = wi * yy;
+        p[3][x] = wi * xx * xx;
+        p[4][x] = wi * xx * yy;
+        p[5][x] = wi * yy * yy;
+        p[6][x] = wi * di;
+        p[7][x] = wi * di * xx;
+        p[8][x] = wi * di * yy;
+        p[9][x] = wi * di * di;
+      }
     }
-  }
+  });
   const cv::Size win(window_px, window_px);
-  for (auto& mm : m) cv::boxFilter(mm, mm, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-  const cv::Mat smooth = SmoothWindows(d, window_px, smooth_range_px);
+  // The ten box filters are independent: run them on the thread pool (cv::boxFilter itself
+  // is single-threaded).
+  cv::parallel_for_(cv::Range(0, kMoments), [&](const cv::Range& r) {
+    for (int k = r.start; k < r.end; ++k)
+      cv::boxFilter(m[k], ws.boxed[k], CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+  });
+  SmoothWindows(d, window_px, smooth_range_px, ws);
   const double max_res2 = max_residual_px * max_residual_px;
-  int changed = 0;
-  for (int y = 0; y < H; ++y) {
-    float* dp = d.ptr<float>(y);
-    const uchar* sm = smooth.ptr<uchar>(y);
-    const float* p[kMoments];
-    for (int k = 0; k < kMoments; ++k) p[k] = m[k].ptr<float>(y);
-    const double y0 = y - cy;
-    for (int x = 0; x < W; ++x) {
-      if (!sm[x] || !std::isfinite(dp[x])) continue;
-      const double x0 = x - cx;
-      // Weighted least squares of δ = a + b (X − x) + c (Y − y): moments about (x, y).
-      const double s0 = p[0][x], wx = p[1][x], wy = p[2][x];
-      const double sx = wx - x0 * s0, sy = wy - y0 * s0;
-      const double sxx = p[3][x] - 2 * x0 * wx + x0 * x0 * s0;
-      const double syy = p[5][x] - 2 * y0 * wy + y0 * y0 * s0;
-      const double sxy = p[4][x] - x0 * wy - y0 * wx + x0 * y0 * s0;
-      const double sd = p[6][x], sdx = p[7][x] - x0 * sd, sdy = p[8][x] - y0 * sd;
-      // Symmetric 3×3 solve by cofactors.
-      const double c00 = sxx * syy - sxy * sxy, c01 = sxy * sy - sx * syy, c02 = sx * sxy - sxx * sy;
-      const double det = s0 * c00 + sx * c01 + sy * c02;
-      if (!(std::abs(det) > 1e-9 * s0 * s0 * s0)) continue;
-      const double c11 = s0 * syy - sy * sy, c12 = sx * sy - s0 * sxy, c22 = s0 * sxx - sx * sx;
-      const double a = (c00 * sd + c01 * sdx + c02 * sdy) / det;
-      const double b = (c01 * sd + c11 * sdx + c12 * sdy) / det;
-      const double c = (c02 * sd + c12 * sdx + c22 * sdy) / det;
-      const double fitted = a + mean_d;
-      if (!std::isfinite(fitted) || std::abs(fitted - dp[x]) > smooth_range_px) continue;
-      // Weighted mean squared residual: (Σw δ² − θᵀ(sd, sdx, sdy)) / Σw at the optimum θ.
-      const double residual = (p[9][x] - (a * sd + b * sdx + c * sdy)) / s0;
-      if (!(residual <= max_res2)) continue;
-      dp[x] = static_cast<float>(fitted);
-      ++changed;
+  std::atomic<int> changed{0};
+  ParallelRows(H, [&](int ya, int yb) {
+    int ch = 0;
+    for (int y = ya; y < yb; ++y) {
+      float* dp = d.ptr<float>(y);
+      const uchar* sm = ws.smooth.ptr<uchar>(y);
+      const float* p[kMoments];
+      for (int k = 0; k < kMoments; ++k) p[k] = ws.boxed[k].ptr<float>(y);
+      const double y0 = y - cy;
+      for (int x = 0; x < W; ++x) {
+        if (!sm[x] || !std::isfinite(dp[x])) continue;
+        const double x0 = x - cx;
+        // Weighted least squares of δ = a + b (X − x) + c (Y − y): moments about (x, y).
+        const double s0 = p[0][x], wx = p[1][x], wy = p[2][x];
+        const double sx = wx - x0 * s0, sy = wy - y0 * s0;
+        const double sxx = p[3][x] - 2 * x0 * wx + x0 * x0 * s0;
+        const double syy = p[5][x] - 2 * y0 * wy + y0 * y0 * s0;
+        const double sxy = p[4][x] - x0 * wy - y0 * wx + x0 * y0 * s0;
+        const double sd = p[6][x], sdx = p[7][x] - x0 * sd, sdy = p[8][x] - y0 * sd;
+        // Symmetric 3×3 solve by cofactors.
+        const double c00 = sxx * syy - sxy * sxy, c01 = sxy * sy - sx * syy, c02 = sx * sxy - sxx * sy;
+        const double det = s0 * c00 + sx * c01 + sy * c02;
+        if (!(std::abs(det) > 1e-9 * s0 * s0 * s0)) continue;
+        const double c11 = s0 * syy - sy * sy, c12 = sx * sy - s0 * sxy, c22 = s0 * sxx - sx * sx;
+        const double a = (c00 * sd + c01 * sdx + c02 * sdy) / det;
+        const double b = (c01 * sd + c11 * sdx + c12 * sdy) / det;
+        const double c = (c02 * sd + c12 * sdx + c22 * sdy) / det;
+        const double fitted = a + mean_d;
+        if (!std::isfinite(fitted) || std::abs(fitted - dp[x]) > smooth_range_px) continue;
+        // Weighted mean squared residual: (Σw δ² − θᵀ(sd, sdx, sdy)) / Σw at the optimum θ.
+        const double residual = (p[9][x] - (a * sd + b * sdx + c * sdy)) / s0;
+        if (!(residual <= max_res2)) continue;
+        dp[x] = static_cast<float>(fitted);
+        ++ch;
+      }
     }
-  }
-  return changed;
+    changed += ch;
+  });
+  return changed.load();
 }
 
 }  // namespace
@@ -480,17 +536,21 @@ int RefineDisparitySubpixel(const cv::Mat& left_gray, const cv::Mat& right_gray,
                             int window_px, int iterations, double max_step_px, double smooth_range_px) {
   DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
                  "disparity must be CV_32F of the image size");
-  const cv::Mat L = BandPass(ToGray(left_gray)), R = BandPass(ToGray(right_gray));
-  return RefineOnBandPassed(L, R, HorizontalGradient(R), disparity, window_px, iterations, max_step_px,
-                            smooth_range_px);
+  RidgeWorkspace& ws = Workspace();
+  BandPass(ToGray(left_gray), ws.L, ws);
+  BandPass(ToGray(right_gray), ws.R, ws);
+  HorizontalGradient(ws.R, ws.Rx);
+  return RefineOnBandPassed(ws.L, ws.R, ws.Rx, disparity, window_px, iterations, max_step_px, smooth_range_px, ws);
 }
 
 int SmoothDisparityLocalPlanes(const cv::Mat& left_gray, cv::Mat* disparity, int window_px,
                                double smooth_range_px, double max_residual_px) {
   DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
                  "disparity must be CV_32F of the image size");
-  return PlanesOnGradient(HorizontalGradient(BandPass(ToGray(left_gray))), disparity, window_px, smooth_range_px,
-                          max_residual_px);
+  RidgeWorkspace& ws = Workspace();
+  BandPass(ToGray(left_gray), ws.L, ws);
+  HorizontalGradient(ws.L, ws.Lx);
+  return PlanesOnGradient(ws.Lx, disparity, window_px, smooth_range_px, max_residual_px, ws);
 }
 
 cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
@@ -577,16 +637,19 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     }
     const bool refine = options.refine_subpixel && options.refine_iterations > 0;
     if (refine || options.plane_fit_window_px > 0) {
-      const cv::Mat L = BandPass(l);
+      RidgeWorkspace& ws = Workspace();
+      BandPass(l, ws.L, ws);
       if (refine) {
-        const cv::Mat R = BandPass(r);
+        BandPass(r, ws.R, ws);
+        HorizontalGradient(ws.R, ws.Rx);
         s.num_rejected_refinement =
-            RefineOnBandPassed(L, R, HorizontalGradient(R), &disparity, options.refine_window_px,
-                               options.refine_iterations, options.refine_max_step_px, options.refine_smooth_range_px);
+            RefineOnBandPassed(ws.L, ws.R, ws.Rx, &disparity, options.refine_window_px, options.refine_iterations,
+                               options.refine_max_step_px, options.refine_smooth_range_px, ws);
       }
       if (options.plane_fit_window_px > 0) {
-        PlanesOnGradient(HorizontalGradient(L), &disparity, options.plane_fit_window_px,
-                         options.plane_fit_smooth_range_px, options.plane_fit_max_residual_px);
+        HorizontalGradient(ws.L, ws.Lx);
+        PlanesOnGradient(ws.Lx, &disparity, options.plane_fit_window_px, options.plane_fit_smooth_range_px,
+                         options.plane_fit_max_residual_px, ws);
       }
     }
   }
