@@ -154,7 +154,7 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
 /// pages per frame (page faults were ~5× the arithmetic). cv::Mat::create is a no-op when the
 /// size and type are unchanged, so repeated frames reuse the same memory.
 struct RidgeWorkspace {
-  cv::Mat f, low, L, R, Rx, Lx, d0, map_x, map_y, valid, Rw, Rxw, ej, jj, ee, sum_ej, sum_jj, ssd0, ssd1;
+  cv::Mat f, low, L, R, Rx, Lx, d0, valid, ej, jj, ee, sum_ej, sum_jj, ssd0, ssd1;
   cv::Mat hi, lo, dmax, dmin, smooth, nan_mask;
   cv::Mat moments[10], boxed[10];
 };
@@ -336,60 +336,56 @@ int RefineOnBandPassed(const cv::Mat& L, const cv::Mat& R, const cv::Mat& Rx, cv
   cv::Mat& d = *disparity;
   d.copyTo(ws.d0);
   const cv::Mat& d0 = ws.d0;
-  ws.map_x.create(H, W, CV_32F);
-  ws.map_y.create(H, W, CV_32F);
   ws.valid.create(H, W, CV_8U);
   ws.ej.create(H, W, CV_32F);
   ws.jj.create(H, W, CV_32F);
   ws.ee.create(H, W, CV_32F);
-  ParallelRows(H, [&](int y0, int y1) {
-    for (int y = y0; y < y1; ++y) ws.map_y.row(y).setTo(cv::Scalar(static_cast<float>(y)));
-  });
   const cv::Size win(window_px, window_px);
   for (int it = 0; it <= iterations; ++it) {
+    const bool last = it == iterations;  // the last pass only evaluates the cost
+    // Residual e = L(x) − R(x − d) and its Jacobian R_x(x − d), sampled by exact linear
+    // interpolation along the (horizontal) epipolar line. Fused into one pass: no remap maps
+    // (cv::remap would also quantise the subpixel shift to 1/32 px).
     ParallelRows(H, [&](int y0, int y1) {
       for (int y = y0; y < y1; ++y) {
         const float* dp = d.ptr<float>(y);
-        float* mx = ws.map_x.ptr<float>(y);
-        uchar* v = ws.valid.ptr<uchar>(y);
-        for (int x = 0; x < W; ++x) {
-          const float xr = x - dp[x];
-          v[x] = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
-          mx[x] = v[x] ? xr : -10.0f;
-        }
-      }
-    });
-    cv::remap(R, ws.Rw, ws.map_x, ws.map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-    const bool last = it == iterations;  // the last pass only evaluates the cost
-    if (!last) cv::remap(Rx, ws.Rxw, ws.map_x, ws.map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-    ParallelRows(H, [&](int y0, int y1) {
-      for (int y = y0; y < y1; ++y) {
         const float* l = L.ptr<float>(y);
-        const float* rw = ws.Rw.ptr<float>(y);
-        const float* rx = last ? nullptr : ws.Rxw.ptr<float>(y);
-        const uchar* v = ws.valid.ptr<uchar>(y);
+        const float* r = R.ptr<float>(y);
+        const float* rxp = Rx.ptr<float>(y);
+        uchar* v = ws.valid.ptr<uchar>(y);
         float* a = ws.ej.ptr<float>(y);
         float* b = ws.jj.ptr<float>(y);
         float* c = ws.ee.ptr<float>(y);
-        if (last) {
-          for (int x = 0; x < W; ++x) {
-            const float e = v[x] ? l[x] - rw[x] : 0.0f;
-            c[x] = e * e;
+        for (int x = 0; x < W; ++x) {
+          const float xr = x - dp[x];
+          const bool ok = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
+          v[x] = ok;
+          if (!ok) {
+            c[x] = 0.0f;
+            if (!last) a[x] = b[x] = 0.0f;
+            continue;
           }
-        } else {
-          for (int x = 0; x < W; ++x) {
-            const float e = v[x] ? l[x] - rw[x] : 0.0f;
-            c[x] = e * e;
-            a[x] = v[x] ? e * rx[x] : 0.0f;
-            b[x] = v[x] ? rx[x] * rx[x] : 0.0f;
+          const int x0 = static_cast<int>(xr);  // xr ≥ 1, so truncation = floor
+          const float t = xr - x0;
+          const float rw = r[x0] + t * (r[x0 + 1] - r[x0]);
+          const float e = l[x] - rw;
+          c[x] = e * e;
+          if (!last) {
+            const float rx = rxp[x0] + t * (rxp[x0 + 1] - rxp[x0]);
+            a[x] = e * rx;
+            b[x] = rx * rx;
           }
         }
       }
     });
-    cv::boxFilter(ws.ee, it == 0 ? ws.ssd0 : ws.ssd1, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    // The window sums are independent; cv::boxFilter is single-threaded, so run them side by side.
+    cv::Mat* const src[3] = {&ws.ee, &ws.ej, &ws.jj};
+    cv::Mat* const dst[3] = {it == 0 ? &ws.ssd0 : &ws.ssd1, &ws.sum_ej, &ws.sum_jj};
+    cv::parallel_for_(cv::Range(0, last ? 1 : 3), [&](const cv::Range& r) {
+      for (int k = r.start; k < r.end; ++k)
+        cv::boxFilter(*src[k], *dst[k], CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+    });
     if (last) break;
-    cv::boxFilter(ws.ej, ws.sum_ej, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-    cv::boxFilter(ws.jj, ws.sum_jj, CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
     ParallelRows(H, [&](int y0, int y1) {
       for (int y = y0; y < y1; ++y) {
         float* dp = d.ptr<float>(y);
