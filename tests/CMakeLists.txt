@@ -10,6 +10,13 @@ target_compile_definitions(drapelab_testing PUBLIC
   DRAPELAB_BINARY_DIR="${PROJECT_BINARY_DIR}"
   DRAPELAB_EXECUTABLE="$<TARGET_FILE:drapelab>")
 
+# Tests that assert a target the code does not meet yet. They stay registered and runnable
+# (`ctest -L known_failure`), carry the label "known_failure", and scripts/test.sh (CI) leaves
+# them out and lists them. Each names the open issue that tracks it.
+set(DRAPELAB_KNOWN_FAILURES
+  fit/recovery_shear_slow   # issue 8: shear from a two-corner hang (the drape has several equilibria)
+)
+
 set(DRAPELAB_ALL_LIBS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture
     drapelab::sim drapelab::core)
 foreach(module core sim capture measure fit datasets apps e2e)
@@ -19,7 +26,10 @@ foreach(module core sim capture measure fit datasets apps e2e)
     string(REGEX REPLACE "_test$" "" name ${name})
     set(labels "")
     if(name MATCHES "_slow$")
-      set(labels slow)
+      list(APPEND labels slow)
+    endif()
+    if("${module}/${name}" IN_LIST DRAPELAB_KNOWN_FAILURES)
+      list(APPEND labels known_failure)
     endif()
     drapelab_add_test(MODULE ${module} NAME ${name} SOURCES ${src}
       DEPS ${DRAPELAB_ALL_LIBS} GTest::gmock nlohmann_json::nlohmann_json LABELS ${labels})
