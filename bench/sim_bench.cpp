@@ -154,6 +154,8 @@ void BM_ImplicitStep(benchmark::State& state) {
   System s = MakeSystem(n);
   DynamicsOptions options;
   options.linear_solver = solver_type;
+  options.reuse_factorization = state.range(3) > 0;  // range(3): PCG iterations before refactorizing
+  if (state.range(3) > 0) options.reuse_max_iterations = static_cast<int>(state.range(3));
   if (state.range(2) > 0) {  // Baraff–Witkin-style inexact CG: loose tolerance, capped iterations
     options.cg_relative_tolerance = 1e-2;
     options.cg_max_iterations = static_cast<int>(state.range(2));
@@ -161,12 +163,13 @@ void BM_ImplicitStep(benchmark::State& state) {
   ImplicitEulerIntegrator integrator(s.problem, options);
   for (int k = 0; k < 5; ++k) integrator.Step();  // in motion
   double total = 0.0;
-  int steps = 0, cg = 0;
+  int steps = 0, cg = 0, factorizations = 0;
   for (auto _ : state) {
     const double t0 = CpuNow();
     const StepSummary summary = integrator.Step();
     total += CpuNow() - t0;
     cg += summary.linear_iterations;
+    factorizations += summary.numeric_factorizations;
     ++steps;
   }
   const double h = options.time_step_s;
@@ -174,7 +177,9 @@ void BM_ImplicitStep(benchmark::State& state) {
   state.counters["factorization_ms"] = 1e3 * f;
   state.counters["factorizations"] = (total / steps) / f;
   state.counters["linear_iterations"] = static_cast<double>(cg) / steps;
-  state.SetLabel(ToString(solver_type) + (state.range(2) > 0 ? " tol 1e-2 max " + std::to_string(state.range(2)) : ""));
+  state.counters["numeric_factorizations"] = static_cast<double>(factorizations) / steps;
+  state.SetLabel(ToString(solver_type) + (state.range(2) > 0 ? " tol 1e-2 max " + std::to_string(state.range(2)) : "") +
+                 (solver_type == LinearSolverType::kCholmod ? (options.reuse_factorization ? " reuse k=" + std::to_string(options.reuse_max_iterations) : " refactorize") : ""));
 }
 
 BENCHMARK(BM_Factorization)
@@ -185,12 +190,13 @@ BENCHMARK(BM_StaticTwoCornerHang)
     ->Args({50, 0})->Args({101, 0})->Args({150, 0})->Args({200, 0})->Args({50, 20})->Args({101, 20})
     ->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_ImplicitStep)
-    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0})
-    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0})
-    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0})
-    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 30})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 100})
+    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0, 10})
+    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0, 10})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 10})
     ->Unit(benchmark::kMillisecond)->Iterations(10);
 
 }  // namespace

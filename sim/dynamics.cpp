@@ -1,5 +1,6 @@
 #include "sim/dynamics.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -21,8 +22,55 @@ bool DynamicsOptions::IsValid(std::string* error) const {
   if (!(cg_relative_tolerance > 0 && cg_relative_tolerance < 1)) return fail("cg_relative_tolerance must be in (0, 1)");
   if (cg_max_iterations < 1) return fail("cg_max_iterations must be ≥ 1");
   if (num_threads < 1) return fail("num_threads must be ≥ 1");
+  if (reuse_max_iterations < 1) return fail("reuse_max_iterations must be ≥ 1");
+  if (!(reuse_relative_tolerance > 0 && reuse_relative_tolerance < 1)) return fail("reuse_relative_tolerance must be in (0, 1)");
   return true;
 }
+
+namespace {
+
+struct PcgWork {
+  Eigen::VectorXd r, z, p, Ap;
+};
+
+/// Solves A d = b by conjugate gradients preconditioned with the solver's (older) Cholesky
+/// factorization P ≈ A. True when ‖b − A d‖ ≤ reuse_relative_tolerance · ‖b‖ within
+/// reuse_max_iterations; false (d unusable) otherwise, and the caller refactorizes.
+bool PreconditionedSolve(const SparseSymmetricSolver& P, const DynamicsOptions& options, const SymmetricCsc& A,
+                         const Eigen::VectorXd& b, Eigen::VectorXd& d, PcgWork& m, int* iterations) {
+  const double bnorm = b.norm();
+  d.setZero(b.size());
+  if (bnorm == 0.0) return true;
+  const double target = options.reuse_relative_tolerance * bnorm;
+  m.r = b;
+  P.Solve(m.r, m.z);
+  m.p = m.z;
+  double rz = m.r.dot(m.z);
+  for (int k = 0; k < options.reuse_max_iterations; ++k) {
+    A.Multiply(m.p, m.Ap);
+    const double pAp = m.p.dot(m.Ap);
+    if (!(pAp > 0) || !(rz > 0)) return false;  // A (or P) not positive definite along p
+    const double alpha = rz / pAp;
+    d += alpha * m.p;
+    m.r -= alpha * m.Ap;
+    ++*iterations;
+    const double residual = m.r.norm();
+    if (residual <= target) return true;
+    // After three iterations, extrapolate the mean convergence rate so far; give up early when
+    // it cannot reach the target within the budget (a fast-moving sheet: P is a poor fit of A).
+    if (k == 2) {
+      const double rate = std::cbrt(residual / bnorm);
+      if (!(residual * std::pow(rate, options.reuse_max_iterations - 3) <= target)) return false;
+    }
+    P.Solve(m.r, m.z);
+    const double rz_new = m.r.dot(m.z);
+    m.p = m.z + (rz_new / rz) * m.p;
+    rz = rz_new;
+  }
+  return false;
+}
+
+}  // namespace
 
 struct ImplicitEulerIntegrator::Impl {
   DrapeProblem problem;
@@ -34,6 +82,10 @@ struct ImplicitEulerIntegrator::Impl {
   Eigen::VectorXd mass;  // per vertex, kg
   MatrixX3d x, v;
   Eigen::VectorXd last_step;  // free DOFs, warm start of the next solve
+  bool have_factor = false;   // solver holds a factorization of some earlier step's matrix
+  int skip_reuse = 0;  // solves left before the next reuse attempt (back-off after a failed one)
+  int backoff = 1;
+  PcgWork work;
   double time = 0.0;
   int steps = 0;
 };
@@ -97,11 +149,27 @@ StepSummary ImplicitEulerIntegrator::Step() {
       rhs.segment<3>(3 * s) = -(gradient.segment<3>(3 * vtx) + mv / (h * h) * inertia + alpha * mv / h * dx.segment<3>(3 * s));
       if (beta > 0) rhs.segment<3>(3 * s) -= beta / h * Kdx.segment<3>(3 * s);
     }
-    DRAPELAB_CHECK(m.solver->Factorize(A), "implicit Euler system is not positive definite");
-    // Warm start: the previous step's displacement (a constant-velocity guess) on the first iteration.
-    d = it == 0 ? m.last_step : Eigen::VectorXd::Zero(3 * nf);
-    m.solver->Solve(rhs, d);
-    summary.linear_iterations += m.solver->last_iterations();
+    const bool reuse = m.options.reuse_factorization && m.solver->type() == LinearSolverType::kCholmod;
+    bool solved = false;
+    if (reuse && m.have_factor) {
+      if (m.skip_reuse > 0) {
+        --m.skip_reuse;
+      } else {
+        solved = PreconditionedSolve(*m.solver, m.options, A, rhs, d, m.work, &summary.linear_iterations);
+        // Back off exponentially while the old factorization keeps failing (fast motion).
+        if (solved) m.backoff = 1;
+        else m.skip_reuse = m.backoff, m.backoff = std::min(2 * m.backoff, 32);
+      }
+    }
+    if (!solved) {
+      DRAPELAB_CHECK(m.solver->Factorize(A), "implicit Euler system is not positive definite");
+      m.have_factor = true;
+      ++summary.numeric_factorizations;
+      // Warm start: the previous step's displacement (a constant-velocity guess) on the first iteration.
+      d = it == 0 ? m.last_step : Eigen::VectorXd::Zero(3 * nf);
+      m.solver->Solve(rhs, d);
+      summary.linear_iterations += m.solver->last_iterations();
+    }
     for (int s = 0; s < nf; ++s) x.row(m.free_vertices[s]) += d.segment<3>(3 * s).transpose();
     summary.newton_iterations = it + 1;
   }

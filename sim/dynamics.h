@@ -25,6 +25,14 @@ struct DynamicsOptions {
   /// Baraff–Witkin-style inexact solve (tolerance 1e-2, 30 iterations) costs 0.07 factorizations
   /// per step but gains energy (tests/sim/dynamics_slow_test.cpp), and an accurate one needs > 500
   /// iterations (> 1 factorization), so CHOLMOD is the default (bench/results/sim.md).
+  /// With linear_solver = kCholmod: keep the last Cholesky factorization and use it as the
+  /// preconditioner of a PCG on the current step's exact system (the matrix changes slowly
+  /// between steps); refactorize only when PCG does not reach reuse_relative_tolerance within
+  /// reuse_max_iterations. The tolerance is tight, so the step is as accurate as the direct solve
+  /// (the energy tests pass unchanged); measured 100×100 cost in bench/results/sim.md.
+  bool reuse_factorization = true;
+  int reuse_max_iterations = 10;            ///< PCG iterations before refactorizing (≥ 1)
+  double reuse_relative_tolerance = 1e-10;  ///< stop when ‖r‖ ≤ this · ‖b‖
   double cg_relative_tolerance = 1e-6;  ///< PCG stop, relative residual
   int cg_max_iterations = 2000;         ///< PCG iterations per solve
   int num_threads = 2;                  ///< assembly threads
@@ -35,6 +43,7 @@ struct DynamicsOptions {
 struct StepSummary {
   int newton_iterations = 0;
   int linear_iterations = 0;        ///< PCG iterations summed over the Newton iterations
+  int numeric_factorizations = 0;   ///< Cholesky factorizations done in this step
   double kinetic_energy_J = 0.0;    ///< after the step
   double potential_energy_J = 0.0;  ///< E(x_{n+1}) (elastic + gravity + contact), J
   double max_penetration_m = 0.0;

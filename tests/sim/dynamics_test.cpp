@@ -46,11 +46,21 @@ TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
   options.cg_relative_tolerance = 1e-8;
   ImplicitEulerIntegrator integrator(problem, options);
   double distance = 0.0;
-  for (int step = 0; step < 300; ++step) integrator.Step();
+  int factorizations = 0, pcg_iterations = 0;
+  for (int step = 0; step < 300; ++step) {
+    const StepSummary summary = integrator.Step();
+    factorizations += summary.numeric_factorizations;
+    if (summary.numeric_factorizations == 0) pcg_iterations += summary.linear_iterations;
+  }
+  std::printf("factorization reuse: %d numeric factorizations in 300 steps, %d PCG iterations on reused ones\n",
+              factorizations, pcg_iterations);
   distance = MaxDistance(integrator.xyz(), equilibrium.mesh.xyz);
   std::printf("two-corner hang: static sag %.2f mm, dynamics after %.0f s differs by %.3g mm (max over vertices)\n",
               1e3 * sag, integrator.time_s(), 1e3 * distance);
   EXPECT_LT(distance, 1e-4);  // 0.1 mm
+  // Default reuse_factorization: as the sheet settles the old Cholesky factor preconditions PCG
+  // to the tight tolerance, so most steps need no factorization (measured 8 in 300 steps).
+  EXPECT_LT(factorizations, 100);
   EXPECT_LT(integrator.KineticEnergy_J(), 1e-10);
 }
 
