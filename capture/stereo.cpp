@@ -98,6 +98,13 @@ cv::Mat MatchTriclops(const cv::Mat& left, const cv::Mat& right, const StereoMat
   return FixedToFloat(fixed, o.min_disparity);
 }
 
+/// Runs body(y0, y1) over row ranges on the OpenCV thread pool.
+template <typename Body>
+void ParallelRows(int rows, const Body& body) {
+  cv::parallel_for_(cv::Range(0, rows), [&](const cv::Range& r) { body(r.start, r.end); },
+                    std::max(1, rows / 64));
+}
+
 /// k×k median (k = 3 or 5) over the valid neighbours of every valid pixel (invalid pixels
 /// stay invalid; fewer than a majority of valid neighbours → unchanged). Fast path: where
 /// the whole window is valid, cv::medianBlur on 1/16-px fixed point; elsewhere an explicit
@@ -119,9 +126,10 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
   cv::dilate(invalid, any_invalid, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k)));
   cv::Mat out = disp.clone();
   const int r = k / 2;
+  ParallelRows(disp.rows, [&](int y0, int y1) {
   std::vector<float> v;
   v.reserve(k * k);
-  for (int y = 0; y < disp.rows; ++y) {
+  for (int y = y0; y < y1; ++y) {
     float* o = out.ptr<float>(y);
     const uint16_t* m = med.ptr<uint16_t>(y);
     const uchar* ai = any_invalid.ptr<uchar>(y);
@@ -143,6 +151,7 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
       o[x] = v[v.size() / 2];
     }
   }
+  });
   return out;
 }
 
@@ -162,13 +171,6 @@ struct RidgeWorkspace {
 RidgeWorkspace& Workspace() {
   thread_local RidgeWorkspace ws;
   return ws;
-}
-
-/// Runs body(y0, y1) over row ranges on the OpenCV thread pool.
-template <typename Body>
-void ParallelRows(int rows, const Body& body) {
-  cv::parallel_for_(cv::Range(0, rows), [&](const cv::Range& r) { body(r.start, r.end); },
-                    std::max(1, rows / 64));
 }
 
 /// Band-pass (difference of low-passes) of a grey image into `out` (CV_32F): a 5×5 Gaussian
@@ -586,8 +588,26 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     const bool color = options.match_color && left.channels() == 3;
     auto sgbm = MakeSgbm(options, options.block_size, color ? 3 : 1, options.speckle_window_px,
                          speckle_range_16, disp12);
+    const bool refine = options.refine_subpixel && options.refine_iterations > 0;
+    const bool ridge = refine || options.plane_fit_window_px > 0;
+    RidgeWorkspace& ws = Workspace();
+    // cv::StereoSGBM (MODE_SGBM) runs on one thread: prepare the band-passed images of the
+    // ridge suppression on a second one meanwhile (they do not depend on the disparity).
     cv::Mat fixed;
-    sgbm->compute(color ? left : l, color ? right : r, fixed);
+    cv::parallel_for_(cv::Range(0, 2), [&](const cv::Range& task) {
+      for (int k = task.start; k < task.end; ++k) {
+        if (k == 0) {
+          sgbm->compute(color ? left : l, color ? right : r, fixed);
+        } else if (ridge) {
+          BandPass(l, ws.L, ws);
+          if (options.plane_fit_window_px > 0) HorizontalGradient(ws.L, ws.Lx);
+          if (refine) {
+            BandPass(r, ws.R, ws);
+            HorizontalGradient(ws.R, ws.Rx);
+          }
+        }
+      }
+    }, 2);
     disparity = FixedToFloat(fixed, options.min_disparity);
     s.num_matched = CountFinite(disparity);
     if (options.median_filter_px >= 3)
@@ -631,19 +651,13 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
         }
       }
     }
-    const bool refine = options.refine_subpixel && options.refine_iterations > 0;
-    if (refine || options.plane_fit_window_px > 0) {
-      RidgeWorkspace& ws = Workspace();
-      BandPass(l, ws.L, ws);
+    if (ridge) {
       if (refine) {
-        BandPass(r, ws.R, ws);
-        HorizontalGradient(ws.R, ws.Rx);
         s.num_rejected_refinement =
             RefineOnBandPassed(ws.L, ws.R, ws.Rx, &disparity, options.refine_window_px, options.refine_iterations,
                                options.refine_max_step_px, options.refine_smooth_range_px, ws);
       }
       if (options.plane_fit_window_px > 0) {
-        HorizontalGradient(ws.L, ws.Lx);
         PlanesOnGradient(ws.Lx, &disparity, options.plane_fit_window_px, options.plane_fit_smooth_range_px,
                          options.plane_fit_max_residual_px, ws);
       }
