@@ -1,0 +1,16 @@
+// Issue 6 targets on the remaining bundled scenes (seed_top_edge is in bundled_scene_test.cpp).
+#include "scene_accuracy.h"
+
+namespace drapelab::measure {
+namespace {
+
+class MeasureBundledScenes : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(MeasureBundledScenes, MeetsTheIssueTargets) { testing_scenes::ExpectIssueTargetsOnScene(GetParam()); }
+
+INSTANTIATE_TEST_SUITE_P(Scenes, MeasureBundledScenes,
+                         ::testing::Values("corner_fold", "rotated", "two_corner"),
+                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
+
+}  // namespace
+}  // namespace drapelab::measure

@@ -1,0 +1,93 @@
+#pragma once
+// Issue 6 targets on a bundled scene (datasets/scenes/*.json): SynthesizeDrape (static solve +
+// stereo render of the default tea towel, stripes in the margins), then MeasureCapture on the
+// rendered left image with the renderer's true mask/depth, compared with the renderer's exact
+// corner truth: ≥ 98 % of visible intersections found, ≥ 99.5 % of corners within 1 px, every
+// label right, pixel RMS ≤ 0.3 px, 3D RMS ≤ 1.5 mm.
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "datasets/synth.h"
+#include "measure/measure_capture.h"
+#include "sim/scene.h"
+#include "testing/test_utils.h"
+
+namespace drapelab::measure::testing_scenes {
+
+inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
+  const sim::Scene scene =
+      sim::LoadScene((drapelab::testing::SourceDir() / "datasets" / "scenes" / (scene_name + ".json")).string());
+  datasets::SynthOptions o;
+  o.seed = 1;
+  const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, o);
+  const auto& r = synth.render;
+  const GridSpec grid = synth.pattern.grid;
+
+  capture::Capture cap;
+  cap.color = r.left;
+  cap.mask = r.mask_left;
+  cap.depth = r.depth_left;
+  const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration);
+
+  const auto& t = r.corners;
+  int visible = 0;
+  std::map<std::pair<int, int>, int> truth_of;
+  for (int k = 0; k < t.size(); ++k) {
+    visible += t.visible_left(k);
+    truth_of[{t.ij(k, 0), t.ij(k, 1)}] = k;
+  }
+  int found_visible = 0, within_1px = 0, wrong_label = 0, n3d = 0;
+  double sum2_px = 0, sum2_3d = 0, max_px = 0;
+  for (const auto& c : m.corners) {
+    int best = -1;
+    double best_d = 1e300;
+    for (int k = 0; k < t.size(); ++k) {
+      if (!t.visible_left(k)) continue;
+      const double d = (t.px_left.row(k).transpose() - c.px_left).norm();
+      if (d < best_d) {
+        best_d = d;
+        best = k;
+      }
+    }
+    if (best_d <= 1.0) ++within_1px;
+    else if (std::getenv("MEASURE_VERBOSE")) std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px\n";
+    const auto it = truth_of.find({c.i, c.j});
+    ASSERT_TRUE(it != truth_of.end()) << "corner labelled outside the grid: " << c.i << "," << c.j;
+    const int labelled = it->second;
+    if (best != labelled) ++wrong_label;
+    if (t.visible_left(labelled)) ++found_visible;
+    const double e = (t.px_left.row(labelled).transpose() - c.px_left).norm();
+    sum2_px += e * e;
+    max_px = std::max(max_px, e);
+    if (c.source != CornerSource::kNone) {
+      sum2_3d += (t.xyz.row(labelled).transpose() - c.xyz_m).squaredNorm();
+      ++n3d;
+    }
+  }
+  if (std::getenv("MEASURE_VERBOSE")) {
+    std::map<std::pair<int, int>, int> found;
+    for (const auto& c : m.corners) found[{c.i, c.j}] = 1;
+    for (int k = 0; k < t.size(); ++k)
+      if (t.visible_left(k) && !found.count({t.ij(k, 0), t.ij(k, 1)}))
+        std::cout << "  missing: (" << t.ij(k, 0) << "," << t.ij(k, 1) << ")\n";
+  }
+  const int n = static_cast<int>(m.corners.size());
+  const double rms_px = std::sqrt(sum2_px / std::max(1, n));
+  const double rms_3d = std::sqrt(sum2_3d / std::max(1, n3d));
+  std::cout << scene_name << ": found " << found_visible << "/" << visible << " visible, within 1 px "
+            << within_1px << "/" << n << ", wrong labels " << wrong_label << ", pixel rms " << rms_px
+            << " (max " << max_px << "), 3D rms " << rms_3d * 1e3 << " mm over " << n3d << "\n";
+  EXPECT_GT(visible, 0);
+  EXPECT_GE(found_visible, 0.98 * visible);
+  EXPECT_GE(within_1px, 0.995 * n);
+  EXPECT_EQ(wrong_label, 0);
+  EXPECT_LE(rms_px, 0.3);
+  EXPECT_LE(rms_3d, 1.5e-3);
+}
+
+}  // namespace drapelab::measure::testing_scenes
