@@ -27,7 +27,7 @@ std::string Pad(const std::string& text, size_t width) {
   return text.size() >= width ? text + " " : text + std::string(width - text.size(), ' ');
 }
 
-int Inspect(const std::string& path) {
+int Inspect(const std::string& path, bool full) {
   const datasets::H5File file = datasets::H5File::OpenRead(path, /*require_drapelab_format=*/false);
   const std::vector<datasets::H5Entry> entries = file.List();
 
@@ -62,7 +62,15 @@ int Inspect(const std::string& path) {
     const auto& e = entries[k];
     std::string line = Pad(e.path, path_width + 1) + Pad(kinds[k], type_width + 1);
     if (!e.units.empty()) line += "units=" + e.units + "  ";
-    for (const auto& [name, value] : e.attributes) line += name + "=" + value + "  ";
+    for (const auto& [name, value] : e.attributes) {
+      // Long values (JSON of a scene, a pattern) are cut to one line unless --full.
+      std::string shown = value;
+      for (char& c : shown) {
+        if (c == '\n') c = ' ';
+      }
+      if (!full && shown.size() > 60) shown = shown.substr(0, 57) + "...";
+      line += name + "=" + shown + "  ";
+    }
     while (!line.empty() && line.back() == ' ') line.pop_back();
     out << line << "\n";
   }
@@ -80,7 +88,9 @@ void RegisterInspect(CLI::App& app, Action& action) {
   auto path = std::make_shared<std::string>();
   sub->add_option("file", *path, "HDF5 file (cap.h5, mesh.h5, result.h5, truth.h5, maps.h5, ...)")
       ->required();
-  sub->callback([&action, path] { action = [path] { return Inspect(*path); }; });
+  auto full = std::make_shared<bool>(false);
+  sub->add_flag("--full", *full, "print long attribute values (scene, pattern JSON) in full");
+  sub->callback([&action, path, full] { action = [path, full] { return Inspect(*path, *full); }; });
 }
 
 }  // namespace drapelab::apps
