@@ -161,7 +161,9 @@ void BM_ImplicitStep(benchmark::State& state) {
     options.cg_max_iterations = static_cast<int>(state.range(2));
   }
   ImplicitEulerIntegrator integrator(s.problem, options);
-  for (int k = 0; k < 5; ++k) integrator.Step();  // in motion
+  // range(4): warm-up steps (5: swinging fast just after release; 150: 5 s later, settling).
+  const int warm_up = state.range(4) > 0 ? static_cast<int>(state.range(4)) : 5;
+  for (int k = 0; k < warm_up; ++k) integrator.Step();
   double total = 0.0;
   int steps = 0, cg = 0, factorizations = 0;
   for (auto _ : state) {
@@ -179,7 +181,8 @@ void BM_ImplicitStep(benchmark::State& state) {
   state.counters["linear_iterations"] = static_cast<double>(cg) / steps;
   state.counters["numeric_factorizations"] = static_cast<double>(factorizations) / steps;
   state.SetLabel(ToString(solver_type) + (state.range(2) > 0 ? " tol 1e-2 max " + std::to_string(state.range(2)) : "") +
-                 (solver_type == LinearSolverType::kCholmod ? (options.reuse_factorization ? " reuse k=" + std::to_string(options.reuse_max_iterations) : " refactorize") : ""));
+                 (solver_type == LinearSolverType::kCholmod ? (options.reuse_factorization ? " reuse k=" + std::to_string(options.reuse_max_iterations) : " refactorize") : "") +
+                 " after " + std::to_string(warm_up) + " steps");
 }
 
 BENCHMARK(BM_Factorization)
@@ -190,13 +193,14 @@ BENCHMARK(BM_StaticTwoCornerHang)
     ->Args({50, 0})->Args({101, 0})->Args({150, 0})->Args({200, 0})->Args({50, 20})->Args({101, 20})
     ->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_ImplicitStep)
-    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 30})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 100})
-    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0, 10})
-    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0, 10})
-    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 10})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0, 0, 5})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30, 0, 5})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 30, 5})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 100, 5})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 150})
+    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})
+    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})
     ->Unit(benchmark::kMillisecond)->Iterations(10);
 
 }  // namespace

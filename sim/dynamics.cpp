@@ -164,7 +164,7 @@ StepSummary ImplicitEulerIntegrator::Step() {
     if (!solved) {
       DRAPELAB_CHECK(m.solver->Factorize(A), "implicit Euler system is not positive definite");
       m.have_factor = true;
-      ++summary.numeric_factorizations;
+      if (m.solver->type() != LinearSolverType::kConjugateGradient) ++summary.numeric_factorizations;
       // Warm start: the previous step's displacement (a constant-velocity guess) on the first iteration.
       d = it == 0 ? m.last_step : Eigen::VectorXd::Zero(3 * nf);
       m.solver->Solve(rhs, d);

@@ -28,9 +28,14 @@ struct DynamicsOptions {
   /// With linear_solver = kCholmod: keep the last Cholesky factorization and use it as the
   /// preconditioner of a PCG on the current step's exact system (the matrix changes slowly
   /// between steps); refactorize only when PCG does not reach reuse_relative_tolerance within
-  /// reuse_max_iterations. The tolerance is tight, so the step is as accurate as the direct solve
-  /// (the energy tests pass unchanged); measured 100×100 cost in bench/results/sim.md.
-  bool reuse_factorization = true;
+  /// reuse_max_iterations (or, after 3 iterations, its convergence rate shows it will not). The
+  /// tolerance is tight, so the step is as accurate as the direct solve (the energy tests pass
+  /// unchanged). After a failed attempt the next 1, 2, 4, … 32 solves skip straight to a
+  /// factorization (back-off). Measured (bench/results/sim.md): a fast-swinging sheet changes
+  /// its matrix too much per step (PCG reaches only ~7e-2 in 30 iterations), so it costs the same
+  /// as refactorizing or more (still no reuse 5 s after release at α = 0.5/s); a sheet settling
+  /// to rest (α = 2/s) needs 8 factorizations in 300 steps (tests/sim/dynamics_test).
+  bool reuse_factorization = false;  // off by default: not faster on the benchmarked swinging sheet
   int reuse_max_iterations = 10;            ///< PCG iterations before refactorizing (≥ 1)
   double reuse_relative_tolerance = 1e-10;  ///< stop when ‖r‖ ≤ this · ‖b‖
   double cg_relative_tolerance = 1e-6;  ///< PCG stop, relative residual
@@ -43,7 +48,7 @@ struct DynamicsOptions {
 struct StepSummary {
   int newton_iterations = 0;
   int linear_iterations = 0;        ///< PCG iterations summed over the Newton iterations
-  int numeric_factorizations = 0;   ///< Cholesky factorizations done in this step
+  int numeric_factorizations = 0;   ///< Cholesky factorizations done in this step (0 for PCG)
   double kinetic_energy_J = 0.0;    ///< after the step
   double potential_energy_J = 0.0;  ///< E(x_{n+1}) (elastic + gravity + contact), J
   double max_penetration_m = 0.0;

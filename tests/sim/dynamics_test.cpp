@@ -44,6 +44,7 @@ TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
   options.time_step_s = 1.0 / 30.0;
   options.damping_mass_1_s = 2.0;
   options.cg_relative_tolerance = 1e-8;
+  options.reuse_factorization = true;
   ImplicitEulerIntegrator integrator(problem, options);
   double distance = 0.0;
   int factorizations = 0, pcg_iterations = 0;
@@ -58,7 +59,7 @@ TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
   std::printf("two-corner hang: static sag %.2f mm, dynamics after %.0f s differs by %.3g mm (max over vertices)\n",
               1e3 * sag, integrator.time_s(), 1e3 * distance);
   EXPECT_LT(distance, 1e-4);  // 0.1 mm
-  // Default reuse_factorization: as the sheet settles the old Cholesky factor preconditions PCG
+  // reuse_factorization: as the sheet settles the old Cholesky factor preconditions PCG
   // to the tight tolerance, so most steps need no factorization (measured 8 in 300 steps).
   EXPECT_LT(factorizations, 100);
   EXPECT_LT(integrator.KineticEnergy_J(), 1e-10);
