@@ -110,7 +110,12 @@ void ParallelRows(int rows, const Body& body) {
 /// the whole window is valid, cv::medianBlur on 1/16-px fixed point; elsewhere an explicit
 /// median of the valid neighbours.
 cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
-  cv::Mat fixed(disp.size(), CV_16U), invalid(disp.size(), CV_8U);
+  // Reused per-thread buffers (fresh multi-MB allocations cost more in page faults than the filter).
+  // (Local references: the worker threads below must see this thread's buffers.)
+  thread_local cv::Mat buffers[4];
+  cv::Mat &fixed = buffers[0], &invalid = buffers[1], &med = buffers[2], &any_invalid = buffers[3];
+  fixed.create(disp.size(), CV_16U);
+  invalid.create(disp.size(), CV_8U);
   const float offset = static_cast<float>(min_disparity - 1);
   for (int y = 0; y < disp.rows; ++y) {
     const float* d = disp.ptr<float>(y);
@@ -121,36 +126,35 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
       f[x] = inv[x] ? 0 : cv::saturate_cast<uint16_t>((d[x] - offset) * 16.0f + 0.5f);
     }
   }
-  cv::Mat med, any_invalid;
   cv::medianBlur(fixed, med, k);
   cv::dilate(invalid, any_invalid, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k)));
   cv::Mat out = disp.clone();
   const int r = k / 2;
   ParallelRows(disp.rows, [&](int y0, int y1) {
-  std::vector<float> v;
-  v.reserve(k * k);
-  for (int y = y0; y < y1; ++y) {
-    float* o = out.ptr<float>(y);
-    const uint16_t* m = med.ptr<uint16_t>(y);
-    const uchar* ai = any_invalid.ptr<uchar>(y);
-    for (int x = 0; x < disp.cols; ++x) {
-      if (!std::isfinite(o[x])) continue;
-      if (!ai[x] && y >= r && y < disp.rows - r && x >= r && x < disp.cols - r) {
-        o[x] = m[x] / 16.0f + offset;
-        continue;
+    std::vector<float> v;
+    v.reserve(k * k);
+    for (int y = y0; y < y1; ++y) {
+      float* o = out.ptr<float>(y);
+      const uint16_t* m = med.ptr<uint16_t>(y);
+      const uchar* ai = any_invalid.ptr<uchar>(y);
+      for (int x = 0; x < disp.cols; ++x) {
+        if (!std::isfinite(o[x])) continue;
+        if (!ai[x] && y >= r && y < disp.rows - r && x >= r && x < disp.cols - r) {
+          o[x] = m[x] / 16.0f + offset;
+          continue;
+        }
+        v.clear();
+        for (int dy = -r; dy <= r; ++dy) {
+          if (y + dy < 0 || y + dy >= disp.rows) continue;
+          const float* row = disp.ptr<float>(y + dy);
+          for (int dx = -r; dx <= r; ++dx)
+            if (x + dx >= 0 && x + dx < disp.cols && std::isfinite(row[x + dx])) v.push_back(row[x + dx]);
+        }
+        if (static_cast<int>(v.size()) * 2 <= k * k) continue;
+        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+        o[x] = v[v.size() / 2];
       }
-      v.clear();
-      for (int dy = -r; dy <= r; ++dy) {
-        if (y + dy < 0 || y + dy >= disp.rows) continue;
-        const float* row = disp.ptr<float>(y + dy);
-        for (int dx = -r; dx <= r; ++dx)
-          if (x + dx >= 0 && x + dx < disp.cols && std::isfinite(row[x + dx])) v.push_back(row[x + dx]);
-      }
-      if (static_cast<int>(v.size()) * 2 <= k * k) continue;
-      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-      o[x] = v[v.size() / 2];
     }
-  }
   });
   return out;
 }
