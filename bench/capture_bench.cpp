@@ -92,6 +92,12 @@ BENCHMARK(BM_DrapelabRightMatcherCheck)->Unit(benchmark::kMillisecond)->MinTime(
 BENCHMARK(BM_DrapelabNoRidgeSuppression)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabFullValidationNoRidgeSuppression)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Triclops)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+// The same with the CPU column = CPU time of the whole process (all threads): the ridge
+// suppression and the median run on the OpenCV thread pool, which the default (main-thread)
+// CPU column does not count.
+BENCHMARK(BM_PlainOpenCvSgbm)->Name("BM_PlainOpenCvSgbm_ProcessCpu")->Unit(benchmark::kMillisecond)->MinTime(2.0)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_DrapelabDefault)->Name("BM_DrapelabDefault_ProcessCpu")->Unit(benchmark::kMillisecond)->MinTime(2.0)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_DrapelabNoRidgeSuppression)->Name("BM_DrapelabNoRidgeSuppression_ProcessCpu")->Unit(benchmark::kMillisecond)->MinTime(2.0)->MeasureProcessCPUTime()->UseRealTime();
 
 }  // namespace
 
