@@ -344,8 +344,16 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   auto try_refine = [&](const Key& key, const Vector2d& seed_px, CornerSeed how, double pitch,
                         int num_squares) {
     Vector2d q;
-    if (!refiner.Refine(seed_px, pitch, &q)) return false;
-    if ((q - seed_px).norm() > options.max_shift_fraction * pitch) return false;
+    const bool border = key.first == 0 || key.second == 0 || key.first == grid.num_u - 1 ||
+                        key.second == grid.num_v - 1;
+    if (!refiner.Refine(seed_px, pitch, &q) || (q - seed_px).norm() > options.max_shift_fraction * pitch) {
+      // Border T/L junctions beside dark print in the margin (stripes): the gradient estimate
+      // has no crossing structure or is pulled onto the stripe. Keep the seed: the line-profile
+      // fit of the final stage positions border corners from the grid lines themselves (and
+      // drops the corner when its lines cannot be fitted).
+      if (!border) return false;
+      q = seed_px;
+    }
     Corner c;
     c.i = key.first;
     c.j = key.second;
@@ -450,7 +458,54 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           if (m != done.end()) return (start.px - m->second.px).normalized();
           return Vector2d::Zero();
         };
-        const Vector2d da = direction(1, 0), db = direction(0, 1);
+        Vector2d da = direction(1, 0), db = direction(0, 1);
+        // Border corners: the gradient estimate beside margin print (stripes) may sit on the
+        // stripe, and so may its border neighbours. Start from the grid lines inside instead:
+        // the position extrapolated from the next two intersections inwards, x = 2 x₁ − x₂, and
+        // the line directions from the interior row/column next to the border.
+        Vector2d x_start = start.px;
+        {
+          const int si = i == 0 ? 1 : (i == grid.num_u - 1 ? -1 : 0);
+          const int sj = j == 0 ? 1 : (j == grid.num_v - 1 ? -1 : 0);
+          auto at = [&](int a, int b) -> const Corner* {
+            auto it = done.find({a, b});
+            return it == done.end() ? nullptr : &it->second;
+          };
+          const Corner* x1 = at(i + si, j + sj);
+          const Corner* x2 = at(i + 2 * si, j + 2 * sj);
+          if (x1 && x2) {
+            x_start = 2 * x1->px - x2->px;
+            if (sj != 0) {
+              // Line along j: through the column inside (this one, or the next inwards at a
+              // grid corner).
+              const Corner* p1 = at(i + si, j + sj);
+              const Corner* p2 = at(i + si, j + 2 * sj);
+              if (p1 && p2) db = (sj > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
+            }
+            if (si != 0) {
+              const Corner* p1 = at(i + si, j + sj);
+              const Corner* p2 = at(i + 2 * si, j + sj);
+              if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
+            }
+            // A border line along a side: the direction of the row/column inside.
+            if (sj != 0 && si == 0) {
+              const Corner* p = at(i + 1, j + sj);
+              const Corner* m = at(i - 1, j + sj);
+              const Corner* c0 = at(i, j + sj);
+              if (p && m) da = (p->px - m->px).normalized();
+              else if (p && c0) da = (p->px - c0->px).normalized();
+              else if (m && c0) da = (c0->px - m->px).normalized();
+            }
+            if (si != 0 && sj == 0) {
+              const Corner* p = at(i + si, j + 1);
+              const Corner* m = at(i + si, j - 1);
+              const Corner* c0 = at(i + si, j);
+              if (p && m) db = (p->px - m->px).normalized();
+              else if (p && c0) db = (p->px - c0->px).normalized();
+              else if (m && c0) db = (c0->px - m->px).normalized();
+            }
+          }
+        }
         if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) continue;
         // Local pitch along each line: the mean distance to the neighbouring intersections.
         auto local_spacing = [&](int di, int dj) {
@@ -487,7 +542,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const int side_a = 0, side_b = 0;
         const double pitch = set.pitch_px;
         Eigen::Vector3d pa, pb;
-        Vector2d x = start.px;
+        Vector2d x = x_start;
         bool ok = true;
         for (int round = 0; round < 1 && ok; ++round) {
           ok = FitLine(f, cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a, &pa,
@@ -502,7 +557,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           if (border_a || border_b) c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
           continue;
         }
-        if (x.allFinite() && (x - start.px).norm() <= options.max_shift_fraction * pitch) {
+        if (x.allFinite() && (x - x_start).norm() <= options.max_shift_fraction * pitch) {
           c.px = x;
         } else {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
@@ -511,6 +566,13 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     }
     // Corners whose lines could not be fitted are dropped: the gradient estimate alone is biased
     // next to other dark print (measured up to 3 px beside the margin stripes).
+    if (std::getenv("MEASURE_DEBUG")) {
+      for (const auto& [key, p] : pending)
+        if (!done.count(key) && (key.second == 0 || key.second == grid.num_v - 1))
+          std::fprintf(stderr, "DBG unrefined (%d,%d)\n", key.first, key.second);
+      for (auto& [key, c] : refined)
+        if (!c.seed_px.allFinite()) std::fprintf(stderr, "DBG linefit-drop (%d,%d)\n", key.first, key.second);
+    }
     done.clear();
     for (auto& [key, c] : refined)
       if (c.seed_px.allFinite()) done[key] = c;
