@@ -26,6 +26,8 @@ void CornerOptions::Check() const {
   DRAPELAB_CHECK_INPUT(max_iterations >= 1, "corners.max_iterations must be ≥ 1");
   DRAPELAB_CHECK_INPUT(max_shift_fraction > 0 && max_shift_fraction < 1,
                        "corners.max_shift_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(max_border_disagreement_fraction > 0 && max_border_disagreement_fraction < 1,
+                       "corners.max_border_disagreement_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(min_eigen_ratio >= 0 && min_eigen_ratio < 1,
                        "corners.min_eigen_ratio must be in [0, 1)");
 }
@@ -464,6 +466,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // the position extrapolated from the next two intersections inwards, x = 2 x₁ − x₂, and
         // the line directions from the interior row/column next to the border.
         Vector2d x_start = start.px;
+        bool extrapolated = false;
         {
           const int si = i == 0 ? 1 : (i == grid.num_u - 1 ? -1 : 0);
           const int sj = j == 0 ? 1 : (j == grid.num_v - 1 ? -1 : 0);
@@ -475,6 +478,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           const Corner* x2 = at(i + 2 * si, j + 2 * sj);
           if (x1 && x2) {
             x_start = 2 * x1->px - x2->px;
+            extrapolated = true;
             if (sj != 0) {
               // Line along j: through the column inside (this one, or the next inwards at a
               // grid corner).
@@ -557,7 +561,13 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           if (border_a || border_b) c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
           continue;
         }
-        if (x.allFinite() && (x - x_start).norm() <= options.max_shift_fraction * pitch) {
+        // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
+        // from the two intersections diagonally inwards and fitted on its own lines. Where they
+        // disagree the fit has locked onto the corner of the margin print (stripes).
+        const double limit = extrapolated && border_a && border_b
+                                 ? options.max_border_disagreement_fraction * pitch
+                                          : options.max_shift_fraction * pitch;
+        if (x.allFinite() && (x - x_start).norm() <= limit) {
           c.px = x;
         } else {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());

@@ -173,6 +173,10 @@ struct CornerOptions {
   double max_shift_fraction = 0.25;
   /// Minimum ratio of the structure tensor's eigenvalues (a crossing, not a single line).
   double min_eigen_ratio = 0.08;
+  /// Border corners are started from the position extrapolated from the next two intersections
+  /// inwards; grid corners (L junctions) whose line-profile fit ends further than this × pitch
+  /// from it are dropped (the fit locked onto print in the margin, e.g. the stripes' corner).
+  double max_border_disagreement_fraction = 0.1;
   /// Also refit interior crossings with the line-profile fit (always done on the grid border,
   /// where the gradient estimate is biased by print beyond the border line).
   bool line_fit_interior = false;
