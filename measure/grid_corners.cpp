@@ -2,8 +2,6 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -576,13 +574,6 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     }
     // Corners whose lines could not be fitted are dropped: the gradient estimate alone is biased
     // next to other dark print (measured up to 3 px beside the margin stripes).
-    if (std::getenv("MEASURE_DEBUG")) {
-      for (const auto& [key, p] : pending)
-        if (!done.count(key) && (key.second == 0 || key.second == grid.num_v - 1))
-          std::fprintf(stderr, "DBG unrefined (%d,%d)\n", key.first, key.second);
-      for (auto& [key, c] : refined)
-        if (!c.seed_px.allFinite()) std::fprintf(stderr, "DBG linefit-drop (%d,%d)\n", key.first, key.second);
-    }
     done.clear();
     for (auto& [key, c] : refined)
       if (c.seed_px.allFinite()) done[key] = c;
