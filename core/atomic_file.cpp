@@ -22,8 +22,14 @@ AtomicOutput::AtomicOutput(std::filesystem::path final_path) : final_path_(std::
   DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(parent, ec),
                        final_path_.string() << ": output folder '" << parent.string()
                                             << "' does not exist");
-  temp_path_ = parent / ("." + final_path_.filename().string() + ".tmp-" +
-                         std::to_string(::getpid()) + "-" + std::to_string(g_temp_counter++));
+  // Built with append(): GCC 12 warns falsely (-Wrestrict) on "literal" + std::string.
+  std::string name(".");
+  name.append(final_path_.filename().string())
+      .append(".tmp-")
+      .append(std::to_string(::getpid()))
+      .append("-")
+      .append(std::to_string(g_temp_counter++));
+  temp_path_ = parent / name;
 }
 
 AtomicOutput::~AtomicOutput() {

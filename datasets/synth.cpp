@@ -392,7 +392,7 @@ void WriteSynthOutput(const std::filesystem::path& dir_in, const SynthResult& re
     }
   }
   const std::string stamp = std::to_string(::getpid()) + "-" + std::to_string(g_temp_dir_counter++);
-  const fs::path temp = parent / ("." + name.string() + ".tmp-" + stamp);
+  const fs::path temp = parent / std::string(".").append(name.string()).append(".tmp-").append(stamp);
   DRAPELAB_CHECK_INPUT(fs::create_directory(temp, ec), temp.string() << ": cannot create: " << ec.message());
   TempDirGuard guard(temp);
 
@@ -440,7 +440,7 @@ void WriteSynthOutput(const std::filesystem::path& dir_in, const SynthResult& re
   // Swap the complete folder into place.
   fs::path backup;
   if (fs::exists(target, ec)) {
-    backup = parent / ("." + name.string() + ".old-" + stamp);
+    backup = parent / std::string(".").append(name.string()).append(".old-").append(stamp);
     fs::rename(target, backup, ec);
     DRAPELAB_CHECK_INPUT(!ec, target.string() << ": cannot replace: " << ec.message());
   }

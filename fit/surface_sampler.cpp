@@ -89,7 +89,7 @@ SurfaceSampler::SurfaceSampler(const ClothMesh& mesh, const MatrixX2d& points_uv
     double best = std::numeric_limits<double>::infinity();
     for (int t : bucket) {
       const Eigen::Vector3i v = mesh.triangles.row(t).transpose().cast<int>();
-      Vector3d w;
+      Vector3d w = Vector3d::Zero();
       const double dist = ClosestOnTriangle(uv, mesh.uv.row(v[0]).transpose(),
                                             mesh.uv.row(v[1]).transpose(),
                                             mesh.uv.row(v[2]).transpose(), &w);

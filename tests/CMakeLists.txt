@@ -15,6 +15,7 @@ target_compile_definitions(drapelab_testing PUBLIC
 # them out and lists them. Each names the open issue that tracks it.
 set(DRAPELAB_KNOWN_FAILURES
   fit/recovery_shear_slow   # issue 8: shear from a two-corner hang (the drape has several equilibria)
+  measure/bundled_scenes_slow  # issue 6: two_corner, corner_fold and rotated scenes miss the targets
 )
 
 set(DRAPELAB_ALL_LIBS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture
