@@ -24,6 +24,9 @@ if(CCACHE_PROGRAM)
 endif()
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+# Before the modules: their install() rules use CMAKE_INSTALL_INCLUDEDIR/LIBDIR, which must be
+# set already on the first configure of a fresh build folder.
+include(GNUInstallDirs)
 include(Dependencies)
 include(DrapelabHelpers)
 
@@ -46,7 +49,6 @@ endif()
 
 # Installable, exported CMake package: find_package(drapelab) then drapelab::core etc.
 include(CMakePackageConfigHelpers)
-include(GNUInstallDirs)
 install(EXPORT drapelabTargets NAMESPACE drapelab:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/drapelab)
 configure_package_config_file(cmake/drapelabConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/drapelabConfig.cmake

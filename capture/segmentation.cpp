@@ -1,5 +1,6 @@
 #include "capture/segmentation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -14,6 +15,8 @@ std::string SegmentationOptions::Check() const {
   std::ostringstream s;
   if (threshold > 255) s << "threshold must be < 0 (Otsu) or in [0, 255], got " << threshold;
   else if (morphology_radius_px < 0 || morphology_radius_px > 50) s << "morphology_radius_px must be in [0, 50]";
+  else if (grow_into_depth_px < 0 || grow_into_depth_px > 500) s << "grow_into_depth_px must be in [0, 500]";
+  else if (!(grow_depth_step_m > 0)) s << "grow_depth_step_m must be > 0";
   return s.str();
 }
 
@@ -25,7 +28,8 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth, const Segmentat
   if (image.channels() == 1) gray = image;
   else cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
   cv::Mat bright;
-  if (options.threshold < 0) cv::threshold(gray, bright, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
+  double threshold_used = options.threshold;
+  if (options.threshold < 0) threshold_used = cv::threshold(gray, bright, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
   else cv::threshold(gray, bright, options.threshold, 255, cv::THRESH_BINARY);
   if (options.morphology_radius_px > 0) {
     const int k = 2 * options.morphology_radius_px + 1;
@@ -53,9 +57,58 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth, const Segmentat
     bright = padded(cv::Rect(1, 1, gray.cols, gray.rows)) != 128;
   }
   cv::Mat mask = bright / 255;
-  if (options.require_valid_depth && !depth.empty()) {
+  if (!depth.empty()) {
     DRAPELAB_CHECK_INPUT(depth.size() == gray.size() && depth.type() == CV_32F,
                          "segmentation: depth must be CV_32F of the image size");
+  }
+  if (!depth.empty() && image.channels() == 3 && options.grow_into_depth_px > 0) {
+    cv::Mat chroma(image.size(), CV_8U);
+    for (int y = 0; y < image.rows; ++y) {
+      const cv::Vec3b* p = image.ptr<cv::Vec3b>(y);
+      uchar* c = chroma.ptr<uchar>(y);
+      for (int x = 0; x < image.cols; ++x) {
+        c[x] = static_cast<uchar>(std::max({p[x][0], p[x][1], p[x][2]}) - std::min({p[x][0], p[x][1], p[x][2]}));
+      }
+    }
+    // Geodesic growth, one pixel ring per pass: a pixel joins when its depth is finite and
+    // within grow_depth_step_m of the nearest-depth range of its cloth neighbours (3×3).
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3));
+    const float step = static_cast<float>(options.grow_depth_step_m);
+    for (int pass = 0; pass < options.grow_into_depth_px; ++pass) {
+      cv::Mat lo(depth.size(), CV_32F), hi(depth.size(), CV_32F);
+      for (int y = 0; y < depth.rows; ++y) {
+        const uchar* m = mask.ptr<uchar>(y);
+        const float* d = depth.ptr<float>(y);
+        float* l = lo.ptr<float>(y);
+        float* h = hi.ptr<float>(y);
+        for (int x = 0; x < depth.cols; ++x) {
+          const bool cloth = m[x] && std::isfinite(d[x]);
+          l[x] = cloth ? d[x] : 1e30f;
+          h[x] = cloth ? d[x] : -1e30f;
+        }
+      }
+      cv::erode(lo, lo, se);   // smallest cloth depth among the 3×3 neighbours
+      cv::dilate(hi, hi, se);  // largest
+      int added = 0;
+      for (int y = 0; y < depth.rows; ++y) {
+        uchar* m = mask.ptr<uchar>(y);
+        const float* d = depth.ptr<float>(y);
+        const float* l = lo.ptr<float>(y);
+        const float* h = hi.ptr<float>(y);
+        for (int x = 0; x < depth.cols; ++x) {
+          if (m[x] || !std::isfinite(d[x]) || h[x] < -1e29f) continue;
+          // Cloth-like: bright (thin white gaps the opening removed) or coloured print.
+          if (chroma.at<uchar>(y, x) < options.grow_min_chroma && gray.at<uchar>(y, x) <= threshold_used) continue;
+          if (d[x] >= l[x] - step && d[x] <= h[x] + step) {
+            m[x] = 1;
+            ++added;
+          }
+        }
+      }
+      if (added == 0) break;
+    }
+  }
+  if (options.require_valid_depth && !depth.empty()) {
     for (int y = 0; y < mask.rows; ++y) {
       uchar* m = mask.ptr<uchar>(y);
       const float* d = depth.ptr<float>(y);
