@@ -171,11 +171,7 @@ int RunDemo(const DemoOptions& o) {
     Set(fit_scene.material, p, Get(scene.material, p) * factor);
     factor = 1.0 / factor;
   }
-  {
-    AtomicOutput scene_out(out / "fit_scene.json");
-    std::ofstream(scene_out.temp_path()) << sim::SceneToJson(fit_scene);
-    scene_out.Commit();
-  }
+  WriteTextFileAtomically(out / "fit_scene.json", sim::SceneToJson(fit_scene));
   fit_options.progress = [](const fit::FitIteration& it) {
     std::fprintf(stderr, "  iteration %2d  cost %.4e  rms %.3f mm  (%.1f s)\n", it.iteration, it.cost,
                  1e3 * it.rms_residual_m, it.time_s);
@@ -187,11 +183,7 @@ int RunDemo(const DemoOptions& o) {
   const fit::FitSummary fit_summary = fit::FitMaterial({experiment}, fit_options);
   fit::WriteFitJson(out / "fit.json", fit_summary, fit_options);
   datasets::WriteFitReportPng(out / "fit_report.png", fit_summary, {measured.mesh});
-  {
-    AtomicOutput report(out / "fit_report.txt");
-    std::ofstream(report.temp_path()) << fit::FitReportText(fit_summary);
-    report.Commit();
-  }
+  WriteTextFileAtomically(out / "fit_report.txt", fit::FitReportText(fit_summary));
 
   // The table.
   std::printf("\ndrapelab demo — %s (%.1f s)\n\n", o.scene_path.c_str(), Seconds(t0));

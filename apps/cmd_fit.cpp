@@ -38,18 +38,6 @@ struct FitArgs {
   bool quiet = false;
 };
 
-void WriteTextAtomically(const std::filesystem::path& path, const std::string& text) {
-  AtomicOutput out(path);
-  {
-    std::ofstream f(out.temp_path(), std::ios::binary);
-    DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": cannot write");
-    f << text;
-    f.close();
-    DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": write failed");
-  }
-  out.Commit();
-}
-
 int RunFit(const FitArgs& a) {
   DRAPELAB_CHECK_INPUT(!a.scenes.empty(), "--scene is required");
   DRAPELAB_CHECK_INPUT(a.scenes.size() == a.measured.size(),
@@ -90,7 +78,7 @@ int RunFit(const FitArgs& a) {
   const fit::FitSummary summary = fit::FitMaterial(experiments, options);
   fit::WriteFitJson(a.out, summary, options);
   const std::string report = fit::FitReportText(summary);
-  if (!a.report_txt.empty()) WriteTextAtomically(a.report_txt, report);
+  if (!a.report_txt.empty()) WriteTextFileAtomically(a.report_txt, report);
   if (!a.report_png.empty()) datasets::WriteFitReportPng(a.report_png, summary, meshes);
   if (!a.quiet) std::cerr << report;
   std::cout << summary.BriefReport() << std::endl;

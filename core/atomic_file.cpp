@@ -46,6 +46,18 @@ void AtomicOutput::Commit() {
   committed_ = true;
 }
 
+void WriteTextFileAtomically(const std::filesystem::path& path, const std::string& text) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path(), std::ios::binary);
+    DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": cannot write");
+    f << text;
+    f.close();
+    DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": write failed");
+  }
+  out.Commit();
+}
+
 void RequireReadableFile(const std::filesystem::path& path, const std::string& what) {
   std::error_code ec;
   DRAPELAB_CHECK_INPUT(std::filesystem::exists(path, ec),

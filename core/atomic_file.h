@@ -29,6 +29,10 @@ class AtomicOutput {
   bool committed_ = false;
 };
 
+/// Writes `text` to `path` through an AtomicOutput; throws InputError naming `path` when the
+/// write fails.
+void WriteTextFileAtomically(const std::filesystem::path& path, const std::string& text);
+
 /// Throws InputError naming `path` unless it exists and is a regular, readable file.
 void RequireReadableFile(const std::filesystem::path& path, const std::string& what);
 

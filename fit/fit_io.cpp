@@ -130,16 +130,7 @@ std::string FitSummaryToJson(const FitSummary& s, const FitOptions& options) {
 }
 
 void WriteFitJson(const std::filesystem::path& path, const FitSummary& summary, const FitOptions& options) {
-  const std::string text = FitSummaryToJson(summary, options);
-  AtomicOutput out(path);
-  {
-    std::ofstream f(out.temp_path(), std::ios::binary);
-    DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": cannot write");
-    f << text;
-    f.close();
-    DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": write failed");
-  }
-  out.Commit();
+  WriteTextFileAtomically(path, FitSummaryToJson(summary, options));
 }
 
 std::string FitReportText(const FitSummary& s) {
