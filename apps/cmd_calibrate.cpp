@@ -57,14 +57,18 @@ int RunCalibrate(const CalibrateArgs& a) {
 
 void RegisterCalibrate(CLI::App& app, Action& action) {
   auto args = std::make_shared<CalibrateArgs>();
-  CLI::App* sub = app.add_subcommand("calibrate", "stereo calibration from chessboard image pairs → calib.yaml");
-  sub->add_option("--left", args->left, "glob pattern of the left images, e.g. 'calib/left*.png'")->required();
+  CLI::App* sub = app.add_subcommand("calibrate",
+                                     "stereo calibration from chessboard image pairs → calib.yaml");
+  sub->add_option("--left", args->left, "glob pattern of the left images, e.g. 'calib/left*.png'")
+      ->required();
   sub->add_option("--right", args->right, "glob pattern of the right images")->required();
   sub->add_option("--board", args->board, "inner corners COLSxROWS")->capture_default_str();
-  sub->add_option("--square-mm", args->square_mm, "chessboard square side, mm")->capture_default_str();
+  sub->add_option("--square-mm", args->square_mm, "chessboard square side, mm")
+      ->capture_default_str();
   sub->add_option("--out", args->out, "output calib.yaml")->capture_default_str();
   sub->add_option("--outlier-factor", args->outlier_factor,
-                  "refuse views whose error exceeds this × the median (and --outlier-min-px)")->capture_default_str();
+                  "refuse views whose error exceeds this × the median (and --outlier-min-px)")
+      ->capture_default_str();
   sub->add_option("--outlier-min-px", args->outlier_min_px, "px")->capture_default_str();
   sub->add_option("--min-views", args->min_views, "minimum usable pairs")->capture_default_str();
   sub->callback([&action, args] { action = [args]() { return RunCalibrate(*args); }; });

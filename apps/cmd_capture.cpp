@@ -44,12 +44,14 @@ void Progress(int done, int total, const std::string& what) {
   std::cerr << s.str() << std::flush;
 }
 
-std::string NumberedPath(const std::string& pattern, int index, bool sequence, const std::string& default_ext) {
+std::string NumberedPath(const std::string& pattern, int index, bool sequence,
+                         const std::string& default_ext) {
   const std::string tag = "{frame}";
   char num[16];
   std::snprintf(num, sizeof(num), "%06d", index);
   const auto pos = pattern.find(tag);
-  if (pos != std::string::npos) return pattern.substr(0, pos) + num + pattern.substr(pos + tag.size());
+  if (pos != std::string::npos)
+    return pattern.substr(0, pos) + num + pattern.substr(pos + tag.size());
   if (!sequence) return pattern;
   std::filesystem::path p(pattern);
   const std::string ext = p.has_extension() ? p.extension().string() : default_ext;
@@ -57,12 +59,15 @@ std::string NumberedPath(const std::string& pattern, int index, bool sequence, c
 }
 
 std::unique_ptr<capture::FrameSource> OpenSource(const CaptureArgs& a) {
-  const int kinds = (!a.left.empty() || !a.right.empty()) + (!a.left_video.empty() || !a.right_video.empty()) +
-                    !a.sbs_video.empty() + !a.camera.empty();
-  DRAPELAB_CHECK_INPUT(kinds == 1, "give exactly one input: --left/--right images, --left-video/--right-video, "
-                                   "--sbs-video or --camera");
+  const int kinds = (!a.left.empty() || !a.right.empty()) +
+                    (!a.left_video.empty() || !a.right_video.empty()) + !a.sbs_video.empty() +
+                    !a.camera.empty();
+  DRAPELAB_CHECK_INPUT(kinds == 1,
+                       "give exactly one input: --left/--right images, --left-video/--right-video, "
+                       "--sbs-video or --camera");
   if (!a.left.empty() || !a.right.empty()) {
-    DRAPELAB_CHECK_INPUT(!a.left.empty() && !a.right.empty(), "--left and --right must both be given");
+    DRAPELAB_CHECK_INPUT(!a.left.empty() && !a.right.empty(),
+                         "--left and --right must both be given");
     return capture::OpenImagePairs(a.left, a.right, a.third);
   }
   if (!a.left_video.empty() || !a.right_video.empty()) {
@@ -75,8 +80,9 @@ std::unique_ptr<capture::FrameSource> OpenSource(const CaptureArgs& a) {
   std::smatch m;
   static const std::regex kCam("^(\\d+)(,(\\d+))?$");
   DRAPELAB_CHECK_INPUT(std::regex_match(a.camera, m, kCam),
-                       "--camera '" << a.camera << "': expected L,R device numbers (e.g. 0,1) or one number "
-                                    "for a side-by-side camera");
+                       "--camera '" << a.camera
+                                    << "': expected L,R device numbers (e.g. 0,1) or one number "
+                                       "for a side-by-side camera");
   o.left_index = std::stoi(m[1]);
   o.right_index = m[3].matched ? std::stoi(m[3]) : -1;
   o.max_frames = a.frames;
@@ -84,18 +90,22 @@ std::unique_ptr<capture::FrameSource> OpenSource(const CaptureArgs& a) {
 }
 
 int RunCapture(const CaptureArgs& a) {
-  capture::StereoMatcherOptions options =
-      capture::StereoMatcherOptions::FromPreset(capture::MatcherPresetFromString(a.preset, "--preset"));
+  capture::StereoMatcherOptions options = capture::StereoMatcherOptions::FromPreset(
+      capture::MatcherPresetFromString(a.preset, "--preset"));
   if (a.block_size > 0) options.block_size = a.block_size;
   if (a.texture_threshold >= 0) options.texture_threshold = a.texture_threshold;
   if (a.no_refine) {
     options.refine_subpixel = false;
     options.plane_fit_window_px = 0;
   }
-  if (a.lr_check == "none") options.left_right_check = capture::LeftRightCheck::kNone;
-  else if (a.lr_check == "cost") options.left_right_check = capture::LeftRightCheck::kCostVolume;
-  else if (a.lr_check == "right") options.left_right_check = capture::LeftRightCheck::kRightMatcher;
-  else throw InputError("--lr-check '" + a.lr_check + "': expected none, cost or right");
+  if (a.lr_check == "none")
+    options.left_right_check = capture::LeftRightCheck::kNone;
+  else if (a.lr_check == "cost")
+    options.left_right_check = capture::LeftRightCheck::kCostVolume;
+  else if (a.lr_check == "right")
+    options.left_right_check = capture::LeftRightCheck::kRightMatcher;
+  else
+    throw InputError("--lr-check '" + a.lr_check + "': expected none, cost or right");
   if (a.num_disparities > 0) {
     options.num_disparities = a.num_disparities;
     options.min_disparity = a.min_disparity;
@@ -114,7 +124,8 @@ int RunCapture(const CaptureArgs& a) {
 
   StereoCalibration calibration;
   if (!a.rectified) {
-    DRAPELAB_CHECK_INPUT(!a.calib.empty(), "--calib calib.yaml is required (or --rectified for pre-rectified pairs)");
+    DRAPELAB_CHECK_INPUT(!a.calib.empty(),
+                         "--calib calib.yaml is required (or --rectified for pre-rectified pairs)");
     calibration = capture::ReadCalibrationYaml(a.calib);
   }
   auto source = OpenSource(a);
@@ -126,22 +137,27 @@ int RunCapture(const CaptureArgs& a) {
   while (source->Next(&frame)) {
     if (sequence) Progress(done, total, frame.name);
     cv::Mat manual_mask;
-    if (!a.mask.empty()) manual_mask = capture::ReadManualMask(a.mask, frame.left.cols, frame.left.rows);
+    if (!a.mask.empty())
+      manual_mask = capture::ReadManualMask(a.mask, frame.left.cols, frame.left.rows);
     capture::StereoSummary summary;
-    capture::Capture cap =
-        a.rectified ? capture::ComputeCaptureRectified(frame.left, frame.right, options, &summary, manual_mask)
-                    : capture::ComputeCapture(frame.left, frame.right, calibration, options, &summary, manual_mask);
+    capture::Capture cap = a.rectified
+                               ? capture::ComputeCaptureRectified(frame.left, frame.right, options,
+                                                                  &summary, manual_mask)
+                               : capture::ComputeCapture(frame.left, frame.right, calibration,
+                                                         options, &summary, manual_mask);
     const std::string out = NumberedPath(a.out, frame.index, sequence, ".h5");
     datasets::H5File file = datasets::H5File::Create(out);
     datasets::WriteCapture(file, cap);
     file.SetAttribute("/capture", "matcher_preset", capture::ToString(options.preset));
     file.SetAttribute("/capture", "valid_fraction_rectified", summary.valid_fraction);
-    if (!a.rectified) file.SetAttribute("/capture", "depth_valid_fraction", summary.depth_valid_fraction);
+    if (!a.rectified)
+      file.SetAttribute("/capture", "depth_valid_fraction", summary.depth_valid_fraction);
     file.SetAttribute("/capture", "source", frame.name);
     file.Commit();
     if (!a.export_dir.empty()) {
-      const std::string dir = sequence ? NumberedPath(a.export_dir + "/frame_{frame}", frame.index, true, "")
-                                       : a.export_dir;
+      const std::string dir =
+          sequence ? NumberedPath(a.export_dir + "/frame_{frame}", frame.index, true, "")
+                   : a.export_dir;
       capture::ExportCapture(dir, cap);
     }
     ++done;
@@ -154,7 +170,8 @@ int RunCapture(const CaptureArgs& a) {
         for (int x = 0; x < cap.mask.cols; ++x) cloth += cap.mask.at<uchar>(y, x) != 0;
       std::printf("cloth mask: %ld pixels (%.1f%% of the image)\n", cloth,
                   100.0 * cloth / (cap.mask.rows * cap.mask.cols));
-      std::printf("wrote %s%s%s\n", out.c_str(), a.export_dir.empty() ? "" : " and ", a.export_dir.c_str());
+      std::printf("wrote %s%s%s\n", out.c_str(), a.export_dir.empty() ? "" : " and ",
+                  a.export_dir.c_str());
     }
   }
   if (sequence) std::cerr << "\n";
@@ -167,32 +184,46 @@ int RunCapture(const CaptureArgs& a) {
 
 void RegisterCapture(CLI::App& app, Action& action) {
   auto a = std::make_shared<CaptureArgs>();
-  CLI::App* sub = app.add_subcommand("capture", "stereo frames + calib.yaml → cap.h5 (colour, depth, cloth mask)");
+  CLI::App* sub = app.add_subcommand(
+      "capture", "stereo frames + calib.yaml → cap.h5 (colour, depth, cloth mask)");
   sub->add_option("--left", a->left, "left image (or glob pattern for a sequence)");
   sub->add_option("--right", a->right, "right image (or glob pattern)");
-  sub->add_option("--third", a->third, "optional third view (trinocular rig); read and size-checked, not matched");
+  sub->add_option("--third", a->third,
+                  "optional third view (trinocular rig); read and size-checked, not matched");
   sub->add_option("--left-video", a->left_video, "left video file");
   sub->add_option("--right-video", a->right_video, "right video file");
   sub->add_option("--sbs-video", a->sbs_video, "one side-by-side video (left half | right half)");
-  sub->add_option("--camera", a->camera, "live UVC cameras: L,R device numbers, or one number (side-by-side)");
-  sub->add_option("--frames", a->frames, "frames to grab from --camera (0: until stopped)")->capture_default_str();
+  sub->add_option("--camera", a->camera,
+                  "live UVC cameras: L,R device numbers, or one number (side-by-side)");
+  sub->add_option("--frames", a->frames, "frames to grab from --camera (0: until stopped)")
+      ->capture_default_str();
   sub->add_option("--calib", a->calib, "calib.yaml (drapelab calibrate)");
-  sub->add_flag("--rectified", a->rectified, "input is already rectified (e.g. Middlebury): writes /capture/disparity");
-  sub->add_option("--out", a->out, "output cap.h5 (sequences: '{frame}' is replaced, else _NNNNNN is appended)")
+  sub->add_flag("--rectified", a->rectified,
+                "input is already rectified (e.g. Middlebury): writes /capture/disparity");
+  sub->add_option("--out", a->out,
+                  "output cap.h5 (sequences: '{frame}' is replaced, else _NNNNNN is appended)")
       ->capture_default_str();
-  sub->add_option("--export", a->export_dir,
-                  "also write color.png, depth.tiff (float32 m), mask.png, points.ply, depth_color.png here");
-  sub->add_option("--mask", a->mask, "manual cloth mask image (nonzero = cloth), overrides the segmentation");
-  sub->add_option("--preset", a->preset, "matcher: sgbm (default), triclops (seed report Table 1), opencv-sgbm")
+  sub->add_option(
+      "--export", a->export_dir,
+      "also write color.png, depth.tiff (float32 m), mask.png, points.ply, depth_color.png here");
+  sub->add_option("--mask", a->mask,
+                  "manual cloth mask image (nonzero = cloth), overrides the segmentation");
+  sub->add_option("--preset", a->preset,
+                  "matcher: sgbm (default), triclops (seed report Table 1), opencv-sgbm")
       ->capture_default_str();
-  sub->add_option("--depth-range", a->depth_range, "MIN,MAX depth searched, metres (sets the disparity range)")
+  sub->add_option("--depth-range", a->depth_range,
+                  "MIN,MAX depth searched, metres (sets the disparity range)")
       ->capture_default_str();
-  sub->add_option("--num-disparities", a->num_disparities, "disparity range width, px (overrides --depth-range)");
-  sub->add_option("--min-disparity", a->min_disparity, "smallest disparity, px (with --num-disparities)");
+  sub->add_option("--num-disparities", a->num_disparities,
+                  "disparity range width, px (overrides --depth-range)");
+  sub->add_option("--min-disparity", a->min_disparity,
+                  "smallest disparity, px (with --num-disparities)");
   sub->add_option("--block-size", a->block_size, "matching window, px (odd)");
-  sub->add_option("--lr-check", a->lr_check, "left-right check: cost (SGM cost volume), right (second matcher), none")
+  sub->add_option("--lr-check", a->lr_check,
+                  "left-right check: cost (SGM cost volume), right (second matcher), none")
       ->capture_default_str();
-  sub->add_option("--texture-threshold", a->texture_threshold, "texture validation, mean |dI/dx| grey levels/px (0 off)");
+  sub->add_option("--texture-threshold", a->texture_threshold,
+                  "texture validation, mean |dI/dx| grey levels/px (0 off)");
   sub->add_flag("--no-refine", a->no_refine, "disable the subpixel ridge suppression");
   sub->callback([&action, a] {
     if (a->rectified && a->num_disparities <= 0) a->num_disparities = 64;

@@ -60,8 +60,9 @@ sim::Scene TransformScene(const sim::Scene& scene, const Matrix3d& R, const Vect
   for (auto& pin : out.pins) pin.offset_m = R * pin.offset_m;
   out.gravity_m_s2 = R * scene.gravity_m_s2;
   for (auto& o : out.obstacles) {
-    DRAPELAB_CHECK_INPUT(o.type != sim::ObstacleType::kBox || (R - Matrix3d::Identity()).norm() < 1e-12,
-                         "demo: an axis-aligned box obstacle cannot be rotated into the camera frame");
+    DRAPELAB_CHECK_INPUT(
+        o.type != sim::ObstacleType::kBox || (R - Matrix3d::Identity()).norm() < 1e-12,
+        "demo: an axis-aligned box obstacle cannot be rotated into the camera frame");
     o.point_m = R * o.point_m + t;
     o.center_m = R * o.center_m + t;
     o.normal = R * o.normal;
@@ -69,7 +70,9 @@ sim::Scene TransformScene(const sim::Scene& scene, const Matrix3d& R, const Vect
   return out;
 }
 
-void Stage(const char* name) { std::cerr << "\n== " << name << "\n"; }
+void Stage(const char* name) {
+  std::cerr << "\n== " << name << "\n";
+}
 
 int RunDemo(const DemoOptions& o) {
   const auto t0 = Clock::now();
@@ -86,7 +89,8 @@ int RunDemo(const DemoOptions& o) {
   const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, synth_options);
   datasets::WriteSynthOutput(out / "synth", synth);
   std::cerr << "drape: " << synth.solve_summary.BriefReport() << "\n"
-            << "wrote " << (out / "synth").string() << "/{left.png, right.png, calib.yaml, truth.h5}\n";
+            << "wrote " << (out / "synth").string()
+            << "/{left.png, right.png, calib.yaml, truth.h5}\n";
   const StereoCalibration calibration = synth.rig.Calibration();
 
   // 2. Capture: rectify, match, validate, register depth to the left image, segment.
@@ -98,7 +102,8 @@ int RunDemo(const DemoOptions& o) {
   const cv::Mat left = cv::imread((out / "synth" / "left.png").string(), cv::IMREAD_COLOR);
   const cv::Mat right = cv::imread((out / "synth" / "right.png").string(), cv::IMREAD_COLOR);
   DRAPELAB_CHECK_INPUT(!left.empty() && !right.empty(), "demo: cannot read the rendered pair back");
-  const capture::Capture cap = capture::ComputeCapture(left, right, calibration, matcher, &stereo_summary);
+  const capture::Capture cap =
+      capture::ComputeCapture(left, right, calibration, matcher, &stereo_summary);
   {
     datasets::H5File file = datasets::H5File::Create(out / "cap.h5");
     datasets::WriteCapture(file, cap);
@@ -148,7 +153,8 @@ int RunDemo(const DemoOptions& o) {
     ++n3;
   }
   const double rms_3d_mm = n3 ? 1e3 * std::sqrt(ss3 / n3) : NAN;
-  std::cerr << "found " << found << " of " << visible << " visible intersections, 3D RMS " << rms_3d_mm << " mm\n";
+  std::cerr << "found " << found << " of " << visible << " visible intersections, 3D RMS "
+            << rms_3d_mm << " mm\n";
 
   // 4. Maps of the measured cloth, drawn over the left image too.
   Stage("maps: stretch, shear and bend of the measured cloth");
@@ -157,8 +163,10 @@ int RunDemo(const DemoOptions& o) {
   map_options.image = cap.color;
   map_options.camera = calibration.left;
   map_options.source = (out / "mesh.h5").string();
-  const auto map_summary = datasets::WriteMapsOutput(out / "maps", measured.mesh, maps, map_options);
-  std::cerr << "wrote " << map_summary.files.size() << " files to " << (out / "maps").string() << "\n";
+  const auto map_summary =
+      datasets::WriteMapsOutput(out / "maps", measured.mesh, maps, map_options);
+  std::cerr << "wrote " << map_summary.files.size() << " files to " << (out / "maps").string()
+            << "\n";
 
   // 5. Fit the material to the measured drape, starting away from the truth.
   Stage("fit: Ceres adjusts the stiffness until the simulated drape matches the measured one");
@@ -173,8 +181,8 @@ int RunDemo(const DemoOptions& o) {
   }
   WriteTextFileAtomically(out / "fit_scene.json", sim::SceneToJson(fit_scene));
   fit_options.progress = [](const fit::FitIteration& it) {
-    std::fprintf(stderr, "  iteration %2d  cost %.4e  rms %.3f mm  (%.1f s)\n", it.iteration, it.cost,
-                 1e3 * it.rms_residual_m, it.time_s);
+    std::fprintf(stderr, "  iteration %2d  cost %.4e  rms %.3f mm  (%.1f s)\n", it.iteration,
+                 it.cost, 1e3 * it.rms_residual_m, it.time_s);
   };
   fit::FitExperiment experiment;
   experiment.name = "demo drape";
@@ -189,22 +197,29 @@ int RunDemo(const DemoOptions& o) {
   std::printf("\ndrapelab demo — %s (%.1f s)\n\n", o.scene_path.c_str(), Seconds(t0));
   std::printf("capture   depth valid %.1f%% of cloth pixels, median |depth error| %.2f mm\n",
               depth_valid_pct, median_depth_error_mm);
-  std::printf("measure   %d of %d visible intersections, 3D RMS %.2f mm\n", found, visible, rms_3d_mm);
+  std::printf("measure   %d of %d visible intersections, 3D RMS %.2f mm\n", found, visible,
+              rms_3d_mm);
   std::printf("fit       %s after %d iterations, rms residual %.2f mm\n\n",
               fit_summary.converged ? "converged" : "NOT converged", fit_summary.iterations,
               1e3 * fit_summary.rms_residual_m);
-  std::printf("%-12s %-6s %12s %12s %12s %12s %9s\n", "parameter", "unit", "true", "start", "estimated",
-              "std. error", "error");
+  std::printf("%-12s %-6s %12s %12s %12s %12s %9s\n", "parameter", "unit", "true", "start",
+              "estimated", "std. error", "error");
   for (const fit::ParameterEstimate& e : fit_summary.estimates) {
     const double truth_value = Get(scene.material, e.parameter);
-    std::printf("%-12s %-6s %12.4g %12.4g %12.4g %12.4g %8.1f%%%s\n", std::string(ToString(e.parameter)).c_str(),
-                e.parameter == MaterialParameter::kBendU || e.parameter == MaterialParameter::kBendV ? "N·m" : "N/m",
+    std::printf("%-12s %-6s %12.4g %12.4g %12.4g %12.4g %8.1f%%%s\n",
+                std::string(ToString(e.parameter)).c_str(),
+                e.parameter == MaterialParameter::kBendU || e.parameter == MaterialParameter::kBendV
+                    ? "N·m"
+                    : "N/m",
                 truth_value, e.initial_si, e.value_si, e.std_error_si,
-                100.0 * (e.value_si - truth_value) / truth_value, e.determined ? "" : "  (not determined)");
+                100.0 * (e.value_si - truth_value) / truth_value,
+                e.determined ? "" : "  (not determined)");
   }
   for (const std::string& w : fit_summary.warnings) std::printf("warning: %s\n", w.c_str());
-  std::printf("\noutputs in %s: synth/, cap.h5, mesh.h5, corners.csv, overlay.png, maps/, fit.json, "
-              "fit_report.{txt,png}\n", out.string().c_str());
+  std::printf(
+      "\noutputs in %s: synth/, cap.h5, mesh.h5, corners.csv, overlay.png, maps/, fit.json, "
+      "fit_report.{txt,png}\n",
+      out.string().c_str());
   return fit_summary.converged ? 0 : 1;
 }
 
@@ -213,10 +228,13 @@ int RunDemo(const DemoOptions& o) {
 void RegisterDemo(CLI::App& app, Action& action) {
   auto o = std::make_shared<DemoOptions>();
   CLI::App* sub = app.add_subcommand(
-      "demo", "The whole pipeline on a bundled synthetic drape (synth → capture → measure → maps → fit)");
+      "demo",
+      "The whole pipeline on a bundled synthetic drape (synth → capture → measure → maps → fit)");
   sub->add_option("--out", o->out_dir, "output folder")->capture_default_str();
-  sub->add_option("--scene", o->scene_path, "scene.json with pattern and cameras")->capture_default_str();
-  sub->add_option("--params", o->params, "parameters to fit (stretch_u, stretch_v, shear, bend_u, bend_v)")
+  sub->add_option("--scene", o->scene_path, "scene.json with pattern and cameras")
+      ->capture_default_str();
+  sub->add_option("--params", o->params,
+                  "parameters to fit (stretch_u, stretch_v, shear, bend_u, bend_v)")
       ->capture_default_str();
   sub->add_option("--start-factor", o->start_factor,
                   "fitted parameters start at truth × f, ÷ f, × f, ... (> 0)")

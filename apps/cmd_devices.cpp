@@ -7,7 +7,8 @@
 namespace drapelab::apps {
 
 void RegisterDevices(CLI::App& app, Action& action) {
-  CLI::App* sub = app.add_subcommand("devices", "list USB / V4L2 cameras (known stereo cameras named)");
+  CLI::App* sub =
+      app.add_subcommand("devices", "list USB / V4L2 cameras (known stereo cameras named)");
   sub->callback([&action] {
     action = []() -> int {
       const capture::DeviceReport report = capture::ListVideoDevices();

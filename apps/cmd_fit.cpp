@@ -67,8 +67,9 @@ int RunFit(const FitArgs& a) {
     options.progress = [&options](const fit::FitIteration& it) {
       std::ostringstream s;
       s.precision(4);
-      s << "fit: iter " << it.iteration << "  cost " << it.cost << " m^2  rms " << it.rms_residual_m * 1e3
-        << " mm  |g| " << it.gradient_max_norm << (it.step_is_successful ? "" : "  (step rejected)");
+      s << "fit: iter " << it.iteration << "  cost " << it.cost << " m^2  rms "
+        << it.rms_residual_m * 1e3 << " mm  |g| " << it.gradient_max_norm
+        << (it.step_is_successful ? "" : "  (step rejected)");
       for (size_t k = 0; k < it.parameters_si.size(); ++k)
         s << "  " << ToString(options.parameters[k]) << "=" << it.parameters_si[k];
       s << "  [" << it.time_s << " s]";
@@ -83,10 +84,11 @@ int RunFit(const FitArgs& a) {
   if (!a.quiet) std::cerr << report;
   std::cout << summary.BriefReport() << std::endl;
   if (!summary.converged) {
-    std::cerr << "drapelab fit: the fit did not converge (" << summary.termination << "): " << summary.message
-              << " — tried " << summary.iterations << " Levenberg–Marquardt iterations with "
-              << summary.num_drape_solves << " drape solves; " << a.out
-              << " holds the last estimate (converged: false)" << std::endl;
+    std::cerr << "drapelab fit: the fit did not converge (" << summary.termination
+              << "): " << summary.message << " — tried " << summary.iterations
+              << " Levenberg–Marquardt iterations with " << summary.num_drape_solves
+              << " drape solves; " << a.out << " holds the last estimate (converged: false)"
+              << std::endl;
     return 1;
   }
   return 0;
@@ -97,23 +99,31 @@ int RunFit(const FitArgs& a) {
 void RegisterFit(CLI::App& app, Action& action) {
   auto args = std::make_shared<FitArgs>();
   CLI::App* sub = app.add_subcommand(
-      "fit", "Estimate stiffness (stretch, shear, bend) so the simulated drape matches a measured mesh");
-  sub->add_option("--scene", args->scenes, "scene.json of the experiment (repeat for a joint fit)")->required();
+      "fit",
+      "Estimate stiffness (stretch, shear, bend) so the simulated drape matches a measured mesh");
+  sub->add_option("--scene", args->scenes, "scene.json of the experiment (repeat for a joint fit)")
+      ->required();
   sub->add_option("--measured", args->measured, "measured mesh.h5, one per --scene")->required();
   sub->add_option("--params", args->params,
                   "parameters to fit, comma-separated: stretch_u,stretch_v,shear,bend_u,bend_v")
       ->capture_default_str();
   sub->add_option("--out", args->out, "fit.json to write")->required();
   sub->add_option("--report", args->report_txt, "also write the text report here");
-  sub->add_option("--png", args->report_png, "also write the report picture (residual map, convergence)");
-  sub->add_option("--loss", args->loss, "robust loss: huber, cauchy or none")->capture_default_str();
-  sub->add_option("--loss-scale-mm", args->loss_scale_mm, "robust loss scale, mm")->capture_default_str();
-  sub->add_option("--pins", args->pins,
-                  "where pins are held: rigid (scene pin shape aligned to the measurement), measured "
-                  "(each pinned vertex at its measured position) or scene")
+  sub->add_option("--png", args->report_png,
+                  "also write the report picture (residual map, convergence)");
+  sub->add_option("--loss", args->loss, "robust loss: huber, cauchy or none")
       ->capture_default_str();
-  sub->add_flag("--fit-gravity", args->fit_gravity, "also fit the gravity direction (2 angles per experiment)");
-  sub->add_option("--max-iterations", args->max_iterations, "Levenberg–Marquardt iterations")->capture_default_str();
+  sub->add_option("--loss-scale-mm", args->loss_scale_mm, "robust loss scale, mm")
+      ->capture_default_str();
+  sub->add_option(
+         "--pins", args->pins,
+         "where pins are held: rigid (scene pin shape aligned to the measurement), measured "
+         "(each pinned vertex at its measured position) or scene")
+      ->capture_default_str();
+  sub->add_flag("--fit-gravity", args->fit_gravity,
+                "also fit the gravity direction (2 angles per experiment)");
+  sub->add_option("--max-iterations", args->max_iterations, "Levenberg–Marquardt iterations")
+      ->capture_default_str();
   sub->add_option("--max-relative-se", args->max_relative_se,
                   "relative standard error above which a parameter is reported as not determined")
       ->capture_default_str();

@@ -1,5 +1,6 @@
-// drapelab maps --mesh mesh.h5 --out DIR [--material material.json] [--capture cap.h5] [--calib calib.yaml]
-// Stretch, shear and bend maps of a measured or simulated cloth (sim/maps.h, datasets/maps_output.h).
+// drapelab maps --mesh mesh.h5 --out DIR [--material material.json] [--capture cap.h5] [--calib
+// calib.yaml] Stretch, shear and bend maps of a measured or simulated cloth (sim/maps.h,
+// datasets/maps_output.h).
 #include <iostream>
 #include <memory>
 
@@ -30,7 +31,8 @@ int RunMaps(const MapsOptions& o) {
   if (!o.material_path.empty()) material = datasets::ReadMaterialJson(o.material_path);
   const sim::ClothMaps maps = sim::ComputeClothMaps(mesh, material, o.mesh_path);
   if (maps.num_valid_triangles == 0) {
-    throw FailureError(o.mesh_path + ": no triangle has three valid vertices, so there is nothing to map");
+    throw FailureError(o.mesh_path +
+                       ": no triangle has three valid vertices, so there is nothing to map");
   }
 
   datasets::MapsOutputOptions options;
@@ -45,11 +47,14 @@ int RunMaps(const MapsOptions& o) {
       CameraIntrinsics camera;
       double rms_px = 0.0;
       DRAPELAB_CHECK_INPUT(!cap.points.empty(),
-                           o.capture_path << ": has no /capture/points to place the mesh in the image; "
-                                             "give --calib calib.yaml");
+                           o.capture_path
+                               << ": has no /capture/points to place the mesh in the image; "
+                                  "give --calib calib.yaml");
       DRAPELAB_CHECK_INPUT(datasets::EstimateIntrinsicsFromPoints(cap.points, &camera, &rms_px),
-                           o.capture_path << ": /capture/points is not an organised pinhole point cloud "
-                                             "(fit RMS " << rms_px << " px); give --calib calib.yaml");
+                           o.capture_path
+                               << ": /capture/points is not an organised pinhole point cloud "
+                                  "(fit RMS "
+                               << rms_px << " px); give --calib calib.yaml");
       options.camera = camera;
     }
   }
@@ -58,8 +63,8 @@ int RunMaps(const MapsOptions& o) {
             << mesh.num_triangles() << " triangles measured\n";
   std::cout << "quantity             unit       mean        p05        p50        p95\n";
   for (const auto& s : summary.statistics) {
-    std::printf("%-20s %-6s %10.4g %10.4g %10.4g %10.4g\n", s.quantity.c_str(), s.unit.c_str(), s.mean,
-                s.p05, s.p50, s.p95);
+    std::printf("%-20s %-6s %10.4g %10.4g %10.4g %10.4g\n", s.quantity.c_str(), s.unit.c_str(),
+                s.mean, s.p05, s.p50, s.p95);
   }
   std::cout << "wrote " << summary.files.size() << " files to " << o.out_dir << "\n";
   return 0;
@@ -68,15 +73,20 @@ int RunMaps(const MapsOptions& o) {
 
 void RegisterMaps(CLI::App& app, Action& action) {
   auto o = std::make_shared<MapsOptions>();
-  CLI::App* sub = app.add_subcommand(
-      "maps", "Stretch, shear and bend maps of a measured or simulated cloth (pictures, PLY, stats.csv, maps.h5)");
-  sub->add_option("--mesh", o->mesh_path, "mesh.h5 (measure output) or any file with /mesh (truth.h5, result.h5)")
+  CLI::App* sub = app.add_subcommand("maps",
+                                     "Stretch, shear and bend maps of a measured or simulated "
+                                     "cloth (pictures, PLY, stats.csv, maps.h5)");
+  sub->add_option("--mesh", o->mesh_path,
+                  "mesh.h5 (measure output) or any file with /mesh (truth.h5, result.h5)")
       ->required();
   sub->add_option("--out", o->out_dir, "output folder")->required();
-  sub->add_option("--material", o->material_path,
-                  "material JSON (scene.json, fit.json or the material keys) for energy-density maps");
-  sub->add_option("--capture", o->capture_path, "cap.h5 whose colour image the maps are drawn over");
-  sub->add_option("--calib", o->calib_path, "calib.yaml (left camera) to place the mesh in the capture image");
+  sub->add_option(
+      "--material", o->material_path,
+      "material JSON (scene.json, fit.json or the material keys) for energy-density maps");
+  sub->add_option("--capture", o->capture_path,
+                  "cap.h5 whose colour image the maps are drawn over");
+  sub->add_option("--calib", o->calib_path,
+                  "calib.yaml (left camera) to place the mesh in the capture image");
   sub->callback([o, &action] { action = [o] { return RunMaps(*o); }; });
 }
 

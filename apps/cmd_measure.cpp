@@ -18,7 +18,8 @@ namespace drapelab::apps {
 namespace {
 
 struct MeasureArgs {
-  std::string capture_path, grid = "21x25", out_path, csv_path, overlay_path, right_path, calib_path;
+  std::string capture_path, grid = "21x25", out_path, csv_path, overlay_path, right_path,
+                            calib_path;
   std::string overrides_path, channel = "auto", heightfield_path, debug_dir;
   double pitch_mm = 20.0, pitch_v_mm = 0.0;
   std::vector<double> origin_mm = {0.0, 0.0};
@@ -37,7 +38,8 @@ void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
 int RunMeasure(const MeasureArgs& a) {
   RequireReadableFile(a.capture_path, "--capture");
   DRAPELAB_CHECK_INPUT(a.origin_mm.size() == 2, "--grid-origin-mm: expected two values U,V");
-  GridSpec grid = GridSpec::Parse(a.grid, a.pitch_mm * 1e-3, (a.pitch_v_mm > 0 ? a.pitch_v_mm : a.pitch_mm) * 1e-3);
+  GridSpec grid = GridSpec::Parse(a.grid, a.pitch_mm * 1e-3,
+                                  (a.pitch_v_mm > 0 ? a.pitch_v_mm : a.pitch_mm) * 1e-3);
   grid.origin_uv_m = Vector2d(a.origin_mm[0] * 1e-3, a.origin_mm[1] * 1e-3);
   grid.Validate("--grid/--pitch-mm");
 
@@ -50,12 +52,14 @@ int RunMeasure(const MeasureArgs& a) {
   std::optional<StereoCalibration> calib;
   if (!a.calib_path.empty()) calib = capture::ReadCalibrationYaml(a.calib_path);
   if (calib) {
-    DRAPELAB_CHECK_INPUT(calib->image_width == cap.color.cols && calib->image_height == cap.color.rows,
-                         a.calib_path << ": calibration is for " << calib->image_width << "×" << calib->image_height
-                                      << " images, the capture is " << cap.color.cols << "×" << cap.color.rows);
+    DRAPELAB_CHECK_INPUT(
+        calib->image_width == cap.color.cols && calib->image_height == cap.color.rows,
+        a.calib_path << ": calibration is for " << calib->image_width << "×" << calib->image_height
+                     << " images, the capture is " << cap.color.cols << "×" << cap.color.rows);
   }
-  DRAPELAB_CHECK_INPUT(calib || !cap.points.empty(),
-                       a.capture_path << ": has no /capture/points; give --calib to back-project the depth map");
+  DRAPELAB_CHECK_INPUT(
+      calib || !cap.points.empty(),
+      a.capture_path << ": has no /capture/points; give --calib to back-project the depth map");
   cv::Mat right;
   if (!a.right_path.empty()) {
     RequireReadableFile(a.right_path, "--right");
@@ -67,7 +71,8 @@ int RunMeasure(const MeasureArgs& a) {
   options.detection.squares.channel = measure::LineChannelFromString(a.channel, "--channel");
   if (!a.overrides_path.empty()) options.overrides = measure::ReadLabelOverrides(a.overrides_path);
 
-  const measure::MeasureResult result = measure::MeasureCapture(cap, grid, right, calib ? &*calib : nullptr, options);
+  const measure::MeasureResult result =
+      measure::MeasureCapture(cap, grid, right, calib ? &*calib : nullptr, options);
   int valid = 0;
   for (int k = 0; k < result.mesh.num_vertices(); ++k) valid += result.mesh.valid(k);
   if (valid == 0) {
@@ -81,13 +86,15 @@ int RunMeasure(const MeasureArgs& a) {
     WritePng(d / "response.png", result.left.squares.response);
     WritePng(d / "squares.png", measure::DrawSquares(cap.color, result.left.squares));
     WritePng(d / "corners.png", measure::DrawDetection(cap.color, result.left));
-    if (result.right) WritePng(d / "right_corners.png", measure::DrawDetection(right, *result.right));
+    if (result.right)
+      WritePng(d / "right_corners.png", measure::DrawDetection(right, *result.right));
   }
   datasets::WriteMeshFile(a.out_path, result.mesh);
   if (!a.csv_path.empty()) measure::WriteCornersCsv(a.csv_path, grid, result.corners);
   if (!a.overlay_path.empty()) WritePng(a.overlay_path, measure::DrawOverlay(cap.color, result));
   if (!a.heightfield_path.empty()) {
-    measure::WriteHeightfieldMesh(a.heightfield_path, cap, calib ? &*calib : nullptr, a.heightfield_step_px);
+    measure::WriteHeightfieldMesh(a.heightfield_path, cap, calib ? &*calib : nullptr,
+                                  a.heightfield_step_px);
   }
   if (a.store_uv) {
     cv::Mat uv[2];
@@ -96,8 +103,10 @@ int RunMeasure(const MeasureArgs& a) {
     datasets::WriteCapture(file, cap);
     file.WriteImage("/capture/uv/u", uv[0], "m");
     file.WriteImage("/capture/uv/v", uv[1], "m");
-    file.SetAttribute("/capture/uv", "description",
-                      std::string("dense rest (u,v) per left-image pixel from drapelab measure; NaN off the grid"));
+    file.SetAttribute(
+        "/capture/uv", "description",
+        std::string(
+            "dense rest (u,v) per left-image pixel from drapelab measure; NaN off the grid"));
     file.Commit();
   }
   std::cout << result.BriefReport() << "\nmesh: " << valid << " of " << result.mesh.num_vertices()
@@ -110,29 +119,40 @@ int RunMeasure(const MeasureArgs& a) {
 void RegisterMeasure(CLI::App& app, Action& action) {
   auto args = std::make_shared<MeasureArgs>();
   CLI::App* sub = app.add_subcommand(
-      "measure", "Detect the printed grid on a capture, label its intersections and build the uv-xyz mesh");
+      "measure",
+      "Detect the printed grid on a capture, label its intersections and build the uv-xyz mesh");
   sub->add_option("--capture", args->capture_path, "cap.h5 from drapelab capture")->required();
   sub->add_option("--grid", args->grid, "grid intersections U x V, e.g. 21x25")->required();
-  sub->add_option("--pitch-mm", args->pitch_mm, "grid line spacing along u (and v), mm")->required();
+  sub->add_option("--pitch-mm", args->pitch_mm, "grid line spacing along u (and v), mm")
+      ->required();
   sub->add_option("--pitch-v-mm", args->pitch_v_mm, "grid line spacing along v if different, mm");
-  sub->add_option("--grid-origin-mm", args->origin_mm, "rest uv of intersection (0,0) on the cloth, mm (U V)")
+  sub->add_option("--grid-origin-mm", args->origin_mm,
+                  "rest uv of intersection (0,0) on the cloth, mm (U V)")
       ->expected(2)
       ->delimiter(',');
-  sub->add_option("--out", args->out_path, "mesh.h5 output (/mesh/{uv,xyz,valid,ij,triangles})")->required();
+  sub->add_option("--out", args->out_path, "mesh.h5 output (/mesh/{uv,xyz,valid,ij,triangles})")
+      ->required();
   sub->add_option("--csv", args->csv_path, "corners.csv output (i,j,u_m,v_m,px,py,x_m,y_m,z_m)");
-  sub->add_option("--overlay", args->overlay_path, "PNG: squares, corners and labels drawn on the image");
-  sub->add_option("--right", args->right_path, "original right image: triangulate corners matched by (i,j)");
-  sub->add_option("--calib", args->calib_path, "calib.yaml (needed for --right and to back-project depth)");
+  sub->add_option("--overlay", args->overlay_path,
+                  "PNG: squares, corners and labels drawn on the image");
+  sub->add_option("--right", args->right_path,
+                  "original right image: triangulate corners matched by (i,j)");
+  sub->add_option("--calib", args->calib_path,
+                  "calib.yaml (needed for --right and to back-project depth)");
   sub->add_option("--overrides", args->overrides_path,
-                  "JSON {\"reject\": [[i,j]], \"relabel\": [{\"from\": [i,j], \"to\": [i,j]}], \"shift\": [di,dj]}");
+                  "JSON {\"reject\": [[i,j]], \"relabel\": [{\"from\": [i,j], \"to\": [i,j]}], "
+                  "\"shift\": [di,dj]}");
   sub->add_option("--channel", args->channel, "grid-line channel: auto, red, green, blue, gray")
       ->capture_default_str();
   sub->add_option("--heightfield", args->heightfield_path,
-                  "textured heightfield mesh of the depth map (.ply with vertex colours, or .obj + .mtl + .png)");
-  sub->add_option("--heightfield-step-px", args->heightfield_step_px, "heightfield vertex spacing, pixels")
+                  "textured heightfield mesh of the depth map (.ply with vertex colours, or .obj + "
+                  ".mtl + .png)");
+  sub->add_option("--heightfield-step-px", args->heightfield_step_px,
+                  "heightfield vertex spacing, pixels")
       ->capture_default_str();
-  sub->add_flag("--store-uv", args->store_uv,
-                "store the dense (u,v) image in the capture file (/capture/uv/{u,v}; rewrites cap.h5)");
+  sub->add_flag(
+      "--store-uv", args->store_uv,
+      "store the dense (u,v) image in the capture file (/capture/uv/{u,v}; rewrites cap.h5)");
   sub->add_option("--debug-dir", args->debug_dir, "write each stage's debug image here");
   sub->callback([&action, args] { action = [args]() -> int { return RunMeasure(*args); }; });
 }

@@ -1,10 +1,9 @@
 // drapelab simulate: static drape or implicit dynamics of a scene.json (docs/scene.md).
-#include <unistd.h>
-
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
+#include <unistd.h>
 
 #include "apps/command.h"
 #include "core/atomic_file.h"
@@ -52,8 +51,9 @@ int RunSimulate(const SimulateArgs& a) {
     const sim::DrapeResult r = sim::SolveDrape(scene, options);
     report = r.summary.BriefReport();
     if (!r.summary.IsSolutionUsable()) {
-      throw FailureError(a.scene_path + ": static drape did not converge: " + report +
-                         " (tried Newton with line search; raise solve.max_iterations or check pins/obstacles)");
+      throw FailureError(
+          a.scene_path + ": static drape did not converge: " + report +
+          " (tried Newton with line search; raise solve.max_iterations or check pins/obstacles)");
     }
     result = r.mesh;
   } else {
@@ -78,14 +78,16 @@ int RunSimulate(const SimulateArgs& a) {
         frame_times.push_back(integrator.time_s());
       }
       if (progress) {
-        std::fprintf(stderr, "\rstep %d/%d  t = %.3f s  kinetic %.3g J  (%.0f ms/step)", step, scene.solve.steps,
-                     integrator.time_s(), last.kinetic_energy_J, 1e3 * last.wall_time_s);
+        std::fprintf(stderr, "\rstep %d/%d  t = %.3f s  kinetic %.3g J  (%.0f ms/step)", step,
+                     scene.solve.steps, integrator.time_s(), last.kinetic_energy_J,
+                     1e3 * last.wall_time_s);
       }
     }
     if (progress) std::fprintf(stderr, "\n");
     std::ostringstream s;
-    s << "implicit Euler: " << scene.solve.steps << " steps of " << scene.solve.dt_s << " s, final kinetic energy "
-      << last.kinetic_energy_J << " J, potential " << last.potential_energy_J << " J";
+    s << "implicit Euler: " << scene.solve.steps << " steps of " << scene.solve.dt_s
+      << " s, final kinetic energy " << last.kinetic_energy_J << " J, potential "
+      << last.potential_energy_J << " J";
     report = s.str();
     result.xyz = integrator.xyz();
   }
@@ -124,14 +126,19 @@ int RunSimulate(const SimulateArgs& a) {
 void RegisterSimulate(CLI::App& app, Action& action) {
   auto args = std::make_shared<SimulateArgs>();
   CLI::App* sub = app.add_subcommand(
-      "simulate", "Static drape (Newton) or implicit-Euler dynamics of a scene.json (docs/scene.md)");
+      "simulate",
+      "Static drape (Newton) or implicit-Euler dynamics of a scene.json (docs/scene.md)");
   sub->add_option("--scene", args->scene_path, "scene.json")->required();
-  sub->add_option("--out", args->out_path, "result.h5: /mesh (final state) and, for dynamics, /frames/<k>/xyz")
+  sub->add_option("--out", args->out_path,
+                  "result.h5: /mesh (final state) and, for dynamics, /frames/<k>/xyz")
       ->required();
-  sub->add_option("--csv", args->csv_path, "also write the final vertices as CSV (u_m,v_m,x_m,y_m,z_m)");
+  sub->add_option("--csv", args->csv_path,
+                  "also write the final vertices as CSV (u_m,v_m,x_m,y_m,z_m)");
   sub->add_option("--ply", args->ply_path, "also write the final mesh as PLY");
-  sub->add_option("--ply-frames", args->ply_frames_dir, "dynamics: also write every frame as DIR/frame_NNNNN.ply");
-  sub->add_option("--linear-solver", args->linear_solver, "cholmod | eigen_ldlt | pcg")->capture_default_str();
+  sub->add_option("--ply-frames", args->ply_frames_dir,
+                  "dynamics: also write every frame as DIR/frame_NNNNN.ply");
+  sub->add_option("--linear-solver", args->linear_solver, "cholmod | eigen_ldlt | pcg")
+      ->capture_default_str();
   sub->add_option("--threads", args->threads, "assembly threads")->capture_default_str();
   sub->add_flag("--quiet", args->quiet, "no progress or report");
   sub->callback([args, &action] { action = [args]() -> int { return RunSimulate(*args); }; });

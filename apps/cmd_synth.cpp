@@ -37,9 +37,10 @@ int RunSynth(const SynthArgs& a) {
     if (!a.quiet) {
       const auto& c = result.render.corners;
       std::cout << "synth: " << result.solve_summary.BriefReport() << "\n"
-                << "synth: " << result.rig.image_width << "×" << result.rig.image_height << " pair, "
-                << c.visible_left.cast<int>().sum() << "/" << c.size() << " intersections visible left, "
-                << c.visible_right.cast<int>().sum() << " right\n"
+                << "synth: " << result.rig.image_width << "×" << result.rig.image_height
+                << " pair, " << c.visible_left.cast<int>().sum() << "/" << c.size()
+                << " intersections visible left, " << c.visible_right.cast<int>().sum()
+                << " right\n"
                 << "synth: wrote " << a.out_dir << "/{left.png, right.png, calib.yaml, truth.h5}\n";
     }
   } catch (const InputError& e) {
@@ -55,11 +56,14 @@ int RunSynth(const SynthArgs& a) {
 void RegisterSynth(CLI::App& app, Action& action) {
   auto args = std::make_shared<SynthArgs>();
   CLI::App* sub = app.add_subcommand(
-      "synth", "Drape a scene (static) and render it with a calibrated stereo rig: left.png, right.png, "
-               "calib.yaml and truth.h5 with exact ground truth (docs/synth.md)");
-  sub->add_option("--scene", args->scene_path, "scene.json with optional 'pattern' and 'cameras' objects")
+      "synth",
+      "Drape a scene (static) and render it with a calibrated stereo rig: left.png, right.png, "
+      "calib.yaml and truth.h5 with exact ground truth (docs/synth.md)");
+  sub->add_option("--scene", args->scene_path,
+                  "scene.json with optional 'pattern' and 'cameras' objects")
       ->required();
-  sub->add_option("--out", args->out_dir, "output folder (created; replaced only if it holds synth output)")
+  sub->add_option("--out", args->out_dir,
+                  "output folder (created; replaced only if it holds synth output)")
       ->required();
   sub->add_option("--seed", args->seed, "sensor-noise seed (default 0)");
   sub->add_option("--supersampling", args->supersampling, "S×S samples per pixel, odd (default 3)");

@@ -10,9 +10,8 @@
 
 int main(int argc, char** argv) {
   using namespace drapelab;
-  CLI::App app{
-      "drapelab " DRAPELAB_VERSION
-      " — measure a real cloth from stereo images and estimate its material parameters"};
+  CLI::App app{"drapelab " DRAPELAB_VERSION
+               " — measure a real cloth from stereo images and estimate its material parameters"};
   app.set_version_flag("--version", std::string("drapelab ") + DRAPELAB_VERSION);
   app.require_subcommand(1);
   app.fallthrough(false);

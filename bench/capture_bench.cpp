@@ -4,12 +4,10 @@
 #include <filesystem>
 
 #include <benchmark/benchmark.h>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/stereo.h"
-
 
 namespace {
 
@@ -25,9 +23,9 @@ struct Pair {
 const Pair& AloePair() {
   static const Pair pair = [] {
     // The source tree from this file's path (bench/capture_bench.cpp).
-    const std::string dir =
-        (std::filesystem::path(__FILE__).parent_path().parent_path() / "datasets/real/middlebury2006_aloe_opencv/")
-            .string();
+    const std::string dir = (std::filesystem::path(__FILE__).parent_path().parent_path() /
+                             "datasets/real/middlebury2006_aloe_opencv/")
+                                .string();
     Pair p;
     cv::resize(cv::imread(dir + "aloeL.jpg"), p.left, cv::Size(1024, 768), 0, 0, cv::INTER_AREA);
     cv::resize(cv::imread(dir + "aloeR.jpg"), p.right, cv::Size(1024, 768), 0, 0, cv::INTER_AREA);
@@ -83,7 +81,9 @@ void BM_DrapelabFullValidationNoRidgeSuppression(benchmark::State& state) {
   o.plane_fit_window_px = 0;
   Run(state, o);
 }
-void BM_Triclops(benchmark::State& state) { Run(state, StereoMatcherOptions::FromPreset(MatcherPreset::kTriclops)); }
+void BM_Triclops(benchmark::State& state) {
+  Run(state, StereoMatcherOptions::FromPreset(MatcherPreset::kTriclops));
+}
 
 BENCHMARK(BM_PlainOpenCvSgbm)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabDefault)->Unit(benchmark::kMillisecond)->MinTime(2.0);
@@ -95,9 +95,24 @@ BENCHMARK(BM_Triclops)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 // The same with the CPU column = CPU time of the whole process (all threads): the ridge
 // suppression and the median run on the OpenCV thread pool, which the default (main-thread)
 // CPU column does not count.
-BENCHMARK(BM_PlainOpenCvSgbm)->Name("BM_PlainOpenCvSgbm_ProcessCpu")->Unit(benchmark::kMillisecond)->MinTime(2.0)->MeasureProcessCPUTime()->UseRealTime();
-BENCHMARK(BM_DrapelabDefault)->Name("BM_DrapelabDefault_ProcessCpu")->Unit(benchmark::kMillisecond)->MinTime(2.0)->MeasureProcessCPUTime()->UseRealTime();
-BENCHMARK(BM_DrapelabNoRidgeSuppression)->Name("BM_DrapelabNoRidgeSuppression_ProcessCpu")->Unit(benchmark::kMillisecond)->MinTime(2.0)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_PlainOpenCvSgbm)
+    ->Name("BM_PlainOpenCvSgbm_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_DrapelabDefault)
+    ->Name("BM_DrapelabDefault_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_DrapelabNoRidgeSuppression)
+    ->Name("BM_DrapelabNoRidgeSuppression_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
 
 }  // namespace
 

@@ -1,9 +1,9 @@
 // Speed of the material fit (issue 8): a 3-parameter fit (shear, bend_u, bend_v) of the
-// top-edge hang (the seed's setup) measured on a 21×25 grid, against one static drape solve of the same scene
-// from its rest state. Target: fit ≤ 30 × one solve. Run: build-*/bench/bench_fit
-#include <benchmark/benchmark.h>
-
+// top-edge hang (the seed's setup) measured on a 21×25 grid, against one static drape solve of the
+// same scene from its rest state. Target: fit ≤ 30 × one solve. Run: build-*/bench/bench_fit
 #include <filesystem>
+
+#include <benchmark/benchmark.h>
 
 #include "core/error.h"
 #include "fit/material_fit.h"
@@ -16,7 +16,9 @@ namespace {
 using namespace drapelab;
 
 sim::Scene BenchScene() {
-  return sim::LoadScene((std::filesystem::path(__FILE__).parent_path().parent_path() / "datasets/experiments/top_edge_hang.json").string());
+  return sim::LoadScene((std::filesystem::path(__FILE__).parent_path().parent_path() /
+                         "datasets/experiments/top_edge_hang.json")
+                            .string());
 }
 
 void BM_StaticDrapeSolve(benchmark::State& state) {

@@ -1,12 +1,11 @@
 // I/O speed of the HDF5 store and mesh formats: a 1024×768 capture (cap.h5) and a 200×200-vertex
 // mesh (mesh.h5, PLY). Files go to the system temporary folder; figures in bench/results/io.md.
-#include <benchmark/benchmark.h>
-#include <unistd.h>
-
 #include <cmath>
 #include <filesystem>
 #include <random>
+#include <unistd.h>
 
+#include <benchmark/benchmark.h>
 #include <opencv2/imgproc.hpp>
 
 #include "core/cloth_mesh.h"
@@ -20,7 +19,8 @@ using drapelab::ClothMesh;
 using drapelab::capture::Capture;
 
 fs::path BenchDir() {
-  const fs::path dir = fs::temp_directory_path() / ("drapelab_io_bench_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("drapelab_io_bench_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   return dir;
 }
@@ -97,8 +97,8 @@ BENCHMARK(BM_ReadMeshH5)->Unit(benchmark::kMillisecond);
 void BM_WritePly(benchmark::State& state) {
   const ClothMesh mesh = MakeMesh(200);
   drapelab::MeshWriteOptions options;
-  options.ply_format = state.range(0) ? drapelab::PlyFormat::kBinaryLittleEndian
-                                      : drapelab::PlyFormat::kAscii;
+  options.ply_format =
+      state.range(0) ? drapelab::PlyFormat::kBinaryLittleEndian : drapelab::PlyFormat::kAscii;
   const fs::path path = BenchDir() / "mesh.ply";
   for (auto _ : state) drapelab::WritePly(path, mesh, {}, options);
   state.counters["file_MB"] = fs::file_size(path) / 1e6;
@@ -108,8 +108,8 @@ BENCHMARK(BM_WritePly)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 void BM_ReadPly(benchmark::State& state) {
   drapelab::MeshWriteOptions options;
-  options.ply_format = state.range(0) ? drapelab::PlyFormat::kBinaryLittleEndian
-                                      : drapelab::PlyFormat::kAscii;
+  options.ply_format =
+      state.range(0) ? drapelab::PlyFormat::kBinaryLittleEndian : drapelab::PlyFormat::kAscii;
   const fs::path path = BenchDir() / "mesh_read.ply";
   drapelab::WritePly(path, MakeMesh(200), {}, options);
   for (auto _ : state) benchmark::DoNotOptimize(drapelab::ReadPly(path));

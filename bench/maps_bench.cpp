@@ -33,7 +33,8 @@ BENCHMARK(BM_ComputeClothMaps)->Arg(50)->Arg(100)->Arg(200)->Unit(benchmark::kMi
 void BM_RenderUvLayout(benchmark::State& state) {
   const auto mesh = Cylinder(static_cast<int>(state.range(0)));
   const auto maps = drapelab::sim::ComputeClothMaps(mesh, std::nullopt);
-  const auto scale = drapelab::datasets::AutoScale(maps.curvature_u_1_m, drapelab::datasets::ColorMapKind::kDiverging,
+  const auto scale = drapelab::datasets::AutoScale(maps.curvature_u_1_m,
+                                                   drapelab::datasets::ColorMapKind::kDiverging,
                                                    "Curvature along u", "1/m");
   for (auto _ : state) {
     auto image = drapelab::datasets::RenderUvLayout(mesh, maps.curvature_u_1_m, scale, 900);

@@ -8,7 +8,8 @@
 namespace {
 
 const drapelab::datasets::TestStereoScene& Scene() {
-  static const drapelab::datasets::TestStereoScene scene = drapelab::datasets::MakeTestStereoScene();
+  static const drapelab::datasets::TestStereoScene scene =
+      drapelab::datasets::MakeTestStereoScene();
   return scene;
 }
 
@@ -28,7 +29,8 @@ BENCHMARK(BM_DetectGrid)->Unit(benchmark::kMillisecond);
 void BM_DetectSquares(benchmark::State& state) {
   const auto& r = Scene().render;
   const auto grid = Scene().pattern.grid;
-  for (auto _ : state) benchmark::DoNotOptimize(drapelab::measure::DetectSquares(r.left, r.mask_left, grid));
+  for (auto _ : state)
+    benchmark::DoNotOptimize(drapelab::measure::DetectSquares(r.left, r.mask_left, grid));
 }
 BENCHMARK(BM_DetectSquares)->Unit(benchmark::kMillisecond);
 

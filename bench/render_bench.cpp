@@ -26,7 +26,8 @@ void BM_RenderStereoPair(benchmark::State& state) {
     benchmark::DoNotOptimize(r.left.data);
   }
   state.counters["triangles"] = mesh.num_triangles();
-  state.counters["Mpx_per_s"] = benchmark::Counter(2.0 * 1024 * 768 * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["Mpx_per_s"] =
+      benchmark::Counter(2.0 * 1024 * 768 * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_RenderStereoPair)
     ->ArgNames({"S", "threads", "spacing_mm", "shadows"})

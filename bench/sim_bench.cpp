@@ -69,7 +69,9 @@ double FactorizationTime(System& s, const MatrixX3d& xyz, double diagonal_mass_s
   s.energy->Evaluate(xyz, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected);
   const Eigen::VectorXd mass = s.problem.material.density_kg_m2 * s.energy->lumped_area_m2();
   for (size_t v = 0; v < s.free_slot.size(); ++v) {
-    if (s.free_slot[v] >= 0) s.assembler->AddDiagonalBlock(s.free_slot[v], (diagonal_mass_scale * mass[v] + 1e-9) * Matrix3d::Identity());
+    if (s.free_slot[v] >= 0)
+      s.assembler->AddDiagonalBlock(s.free_slot[v],
+                                    (diagonal_mass_scale * mass[v] + 1e-9) * Matrix3d::Identity());
   }
   auto solver = SparseSymmetricSolver::Create(LinearSolverType::kCholmod);
   solver->Analyze(s.assembler->matrix());
@@ -87,7 +89,8 @@ void BM_Factorization(benchmark::State& state) {
   System s = MakeSystem(static_cast<int>(state.range(0)));
   const auto type = static_cast<LinearSolverType>(state.range(1));
   Eigen::VectorXd g;
-  s.energy->Evaluate(s.problem.mesh.xyz, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected);
+  s.energy->Evaluate(s.problem.mesh.xyz, s.problem.material, &g, s.assembler.get(),
+                     HessianMode::kProjected);
   s.assembler->AddToDiagonal(1e-6);
   auto solver = SparseSymmetricSolver::Create(type);
   solver->Analyze(s.assembler->matrix());
@@ -107,7 +110,8 @@ void BM_Assembly(benchmark::State& state) {
   int runs = 0;
   for (auto _ : state) {
     const double t0 = CpuNow();
-    s.energy->Evaluate(x, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected, threads);
+    s.energy->Evaluate(x, s.problem.material, &g, s.assembler.get(), HessianMode::kProjected,
+                       threads);
     benchmark::ClobberMemory();
     cpu += CpuNow() - t0;
     ++runs;
@@ -154,7 +158,8 @@ void BM_ImplicitStep(benchmark::State& state) {
   System s = MakeSystem(n);
   DynamicsOptions options;
   options.linear_solver = solver_type;
-  options.reuse_factorization = state.range(3) > 0;  // range(3): PCG iterations before refactorizing
+  options.reuse_factorization =
+      state.range(3) > 0;  // range(3): PCG iterations before refactorizing
   if (state.range(3) > 0) options.reuse_max_iterations = static_cast<int>(state.range(3));
   if (state.range(2) > 0) {  // Baraff–Witkin-style inexact CG: loose tolerance, capped iterations
     options.cg_relative_tolerance = 1e-2;
@@ -175,33 +180,58 @@ void BM_ImplicitStep(benchmark::State& state) {
     ++steps;
   }
   const double h = options.time_step_s;
-  const double f = FactorizationTime(s, integrator.xyz(), 1.0 / (h * h) + options.damping_mass_1_s / h);
+  const double f =
+      FactorizationTime(s, integrator.xyz(), 1.0 / (h * h) + options.damping_mass_1_s / h);
   state.counters["factorization_ms"] = 1e3 * f;
   state.counters["factorizations"] = (total / steps) / f;
   state.counters["linear_iterations"] = static_cast<double>(cg) / steps;
   state.counters["numeric_factorizations"] = static_cast<double>(factorizations) / steps;
-  state.SetLabel(ToString(solver_type) + (state.range(2) > 0 ? " tol 1e-2 max " + std::to_string(state.range(2)) : "") +
-                 (solver_type == LinearSolverType::kCholmod ? (options.reuse_factorization ? " reuse k=" + std::to_string(options.reuse_max_iterations) : " refactorize") : "") +
+  state.SetLabel(ToString(solver_type) +
+                 (state.range(2) > 0 ? " tol 1e-2 max " + std::to_string(state.range(2)) : "") +
+                 (solver_type == LinearSolverType::kCholmod
+                      ? (options.reuse_factorization
+                             ? " reuse k=" + std::to_string(options.reuse_max_iterations)
+                             : " refactorize")
+                      : "") +
                  " after " + std::to_string(warm_up) + " steps");
 }
 
 BENCHMARK(BM_Factorization)
-    ->Args({50, 0})->Args({100, 0})->Args({150, 0})->Args({200, 0})->Args({50, 1})->Args({100, 1})
+    ->Args({50, 0})
+    ->Args({100, 0})
+    ->Args({150, 0})
+    ->Args({200, 0})
+    ->Args({50, 1})
+    ->Args({100, 1})
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Assembly)->Args({100, 1})->Args({100, 2})->Args({200, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Assembly)
+    ->Args({100, 1})
+    ->Args({100, 2})
+    ->Args({200, 1})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StaticTwoCornerHang)
-    ->Args({50, 0})->Args({101, 0})->Args({150, 0})->Args({200, 0})->Args({50, 20})->Args({101, 20})
-    ->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->Args({50, 0})
+    ->Args({101, 0})
+    ->Args({150, 0})
+    ->Args({200, 0})
+    ->Args({50, 20})
+    ->Args({101, 20})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 BENCHMARK(BM_ImplicitStep)
     ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0, 0, 5})
     ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30, 0, 5})
     ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 30, 5})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 100, 5})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150})->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 150})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 30, 5})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 100, 5})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 150})
     ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})
     ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})
     ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5})
-    ->Unit(benchmark::kMillisecond)->Iterations(10);
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(10);
 
 }  // namespace
 }  // namespace drapelab::sim

@@ -1,9 +1,8 @@
 #include "capture/calibrate.h"
 
-#include <glob.h>
-
 #include <algorithm>
 #include <cmath>
+#include <glob.h>
 #include <map>
 #include <regex>
 #include <sstream>
@@ -32,8 +31,8 @@ Detection DetectBoard(const cv::Mat& gray, const cv::Size& board) {
       gray, board, d.corners,
       cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK);
   if (!d.found) {  // FAST_CHECK occasionally rejects valid boards; retry without it
-    d.found = cv::findChessboardCorners(gray, board, d.corners,
-                                        cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
+    d.found = cv::findChessboardCorners(
+        gray, board, d.corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
   }
   if (d.found) {
     cv::cornerSubPix(gray, d.corners, cv::Size(11, 11), cv::Size(-1, -1),
@@ -96,8 +95,8 @@ std::string CalibrationOptions::Check() const {
 
 std::string CalibrationSummary::BriefReport() const {
   std::ostringstream s;
-  s << "calibration: " << num_used << "/" << views.size() << " views used; RMS left "
-    << left_rms_px << " px, right " << right_rms_px << " px, stereo " << stereo_rms_px << " px";
+  s << "calibration: " << num_used << "/" << views.size() << " views used; RMS left " << left_rms_px
+    << " px, right " << right_rms_px << " px, stereo " << stereo_rms_px << " px";
   return s.str();
 }
 
@@ -134,13 +133,17 @@ std::vector<std::filesystem::path> ExpandGlob(const std::string& pattern) {
 }
 
 std::vector<std::pair<std::filesystem::path, std::filesystem::path>> PairFiles(
-    const std::vector<std::filesystem::path>& left, const std::vector<std::filesystem::path>& right) {
+    const std::vector<std::filesystem::path>& left,
+    const std::vector<std::filesystem::path>& right) {
   std::vector<std::pair<std::filesystem::path, std::filesystem::path>> pairs;
-  if (left.size() == 1 && right.size() == 1) return {{left[0], right[0]}};  // e.g. im2.png + im6.png
+  if (left.size() == 1 && right.size() == 1)
+    return {{left[0], right[0]}};  // e.g. im2.png + im6.png
   std::map<long, std::filesystem::path> left_by_number, right_by_number;
   bool numbered = true;
-  for (const auto& p : left) numbered = numbered && LastNumber(p) >= 0 && left_by_number.emplace(LastNumber(p), p).second;
-  for (const auto& p : right) numbered = numbered && LastNumber(p) >= 0 && right_by_number.emplace(LastNumber(p), p).second;
+  for (const auto& p : left)
+    numbered = numbered && LastNumber(p) >= 0 && left_by_number.emplace(LastNumber(p), p).second;
+  for (const auto& p : right)
+    numbered = numbered && LastNumber(p) >= 0 && right_by_number.emplace(LastNumber(p), p).second;
   if (numbered) {
     for (const auto& [n, l] : left_by_number) {
       auto it = right_by_number.find(n);
@@ -149,7 +152,8 @@ std::vector<std::pair<std::filesystem::path, std::filesystem::path>> PairFiles(
       pairs.emplace_back(l, it->second);
     }
     for (const auto& [n, r] : right_by_number) {
-      DRAPELAB_CHECK_INPUT(left_by_number.count(n), r.string() << ": no left image with number " << n);
+      DRAPELAB_CHECK_INPUT(left_by_number.count(n), r.string()
+                                                        << ": no left image with number " << n);
     }
     return pairs;
   }
@@ -192,8 +196,8 @@ StereoCalibration CalibrateStereo(
     DRAPELAB_CHECK_INPUT(l.size() == image_size && r.size() == image_size,
                          lp.string() << " / " << rp.string() << ": image size " << l.cols << "×"
                                      << l.rows << " / " << r.cols << "×" << r.rows
-                                     << " differs from the first pair's " << image_size.width
-                                     << "×" << image_size.height);
+                                     << " differs from the first pair's " << image_size.width << "×"
+                                     << image_size.height);
     const Detection dl = DetectBoard(l, board), dr = DetectBoard(r, board);
     if (!dl.found || !dr.found) {
       v.refused_reason = std::string("chessboard ") + std::to_string(board.width) + "x" +
@@ -213,18 +217,23 @@ StereoCalibration CalibrateStereo(
   auto refused_list = [&] {
     std::ostringstream s;
     for (const auto& v : sum.views)
-      if (!v.refused_reason.empty()) s << "\n  " << v.left_name << " | " << v.right_name << ": " << v.refused_reason;
+      if (!v.refused_reason.empty())
+        s << "\n  " << v.left_name << " | " << v.right_name << ": " << v.refused_reason;
     return s.str();
   };
   // Calibrate each camera; refuse outlier views and recalibrate until none is left.
   for (int round = 0;; ++round) {
     if (static_cast<int>(left_pts.size()) < options.min_views) {
-      throw FailureError("calibration: only " + std::to_string(left_pts.size()) + " usable view(s), need " +
-                         std::to_string(options.min_views) + ". Refused views:" + refused_list());
+      throw FailureError("calibration: only " + std::to_string(left_pts.size()) +
+                         " usable view(s), need " + std::to_string(options.min_views) +
+                         ". Refused views:" + refused_list());
     }
     std::vector<Points3> objects(left_pts.size(), object);
     std::vector<cv::Mat> rl, tl, rr, tr;
-    K1 = cv::Mat(); D1 = cv::Mat(); K2 = cv::Mat(); D2 = cv::Mat();
+    K1 = cv::Mat();
+    D1 = cv::Mat();
+    K2 = cv::Mat();
+    D2 = cv::Mat();
     sum.left_rms_px = cv::calibrateCamera(objects, left_pts, image_size, K1, D1, rl, tl);
     sum.right_rms_px = cv::calibrateCamera(objects, right_pts, image_size, K2, D2, rr, tr);
     std::vector<double> errors;
@@ -234,15 +243,16 @@ StereoCalibration CalibrateStereo(
       v.right_error_px = ViewRms(object, right_pts[i], K2, D2, rr[i], tr[i]);
       errors.push_back(std::max(v.left_error_px, v.right_error_px));
     }
-    const double threshold = std::max(options.outlier_factor * Median(errors), options.outlier_min_px);
+    const double threshold =
+        std::max(options.outlier_factor * Median(errors), options.outlier_min_px);
     std::vector<size_t> keep;
     for (size_t i = 0; i < errors.size(); ++i) {
       if (errors[i] <= threshold) {
         keep.push_back(i);
       } else {
         std::ostringstream s;
-        s << "outlier: reprojection error " << errors[i] << " px > " << threshold
-          << " px (max of " << options.outlier_factor << "× median and " << options.outlier_min_px << " px)";
+        s << "outlier: reprojection error " << errors[i] << " px > " << threshold << " px (max of "
+          << options.outlier_factor << "× median and " << options.outlier_min_px << " px)";
         sum.views[view_of[i]].refused_reason = s.str();
       }
     }
@@ -261,7 +271,8 @@ StereoCalibration CalibrateStereo(
 
   std::vector<Points3> objects(left_pts.size(), object);
   cv::Mat R, T, E, F;
-  const int flags = options.refine_stereo_intrinsics ? cv::CALIB_USE_INTRINSIC_GUESS : cv::CALIB_FIX_INTRINSIC;
+  const int flags =
+      options.refine_stereo_intrinsics ? cv::CALIB_USE_INTRINSIC_GUESS : cv::CALIB_FIX_INTRINSIC;
   sum.stereo_rms_px = cv::stereoCalibrate(
       objects, left_pts, right_pts, K1, D1, K2, D2, image_size, R, T, E, F, flags,
       cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-6));

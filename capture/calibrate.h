@@ -16,14 +16,14 @@ namespace drapelab::capture {
 
 /// Options of CalibrateStereo.
 struct CalibrationOptions {
-  int board_cols = 9;              ///< inner corners along a row of the chessboard
-  int board_rows = 6;              ///< inner corners along a column
-  double square_size_m = 0.025;    ///< side of one chessboard square, metres
-  int min_views = 3;               ///< fewer usable pairs than this → FailureError
+  int board_cols = 9;            ///< inner corners along a row of the chessboard
+  int board_rows = 6;            ///< inner corners along a column
+  double square_size_m = 0.025;  ///< side of one chessboard square, metres
+  int min_views = 3;             ///< fewer usable pairs than this → FailureError
   /// A view is an outlier when its RMS reprojection error (px) exceeds both
   /// `outlier_factor` × the median view error and `outlier_min_px`.
   double outlier_factor = 3.0;
-  double outlier_min_px = 1.0;     ///< px
+  double outlier_min_px = 1.0;            ///< px
   bool refine_stereo_intrinsics = false;  ///< false: CALIB_FIX_INTRINSIC in stereoCalibrate
 
   /// Empty string when valid, otherwise what is wrong.
@@ -32,12 +32,12 @@ struct CalibrationOptions {
 
 /// One input pair, after detection.
 struct CalibrationView {
-  std::string left_name;            ///< file name of the left image
-  std::string right_name;           ///< file name of the right image
-  bool used = false;                ///< true if the view entered the final calibration
-  std::string refused_reason;       ///< why it was refused (empty if used)
-  double left_error_px = -1;        ///< RMS reprojection error in the left image, px
-  double right_error_px = -1;       ///< RMS reprojection error in the right image, px
+  std::string left_name;       ///< file name of the left image
+  std::string right_name;      ///< file name of the right image
+  bool used = false;           ///< true if the view entered the final calibration
+  std::string refused_reason;  ///< why it was refused (empty if used)
+  double left_error_px = -1;   ///< RMS reprojection error in the left image, px
+  double right_error_px = -1;  ///< RMS reprojection error in the right image, px
 };
 
 /// Result of CalibrateStereo.
@@ -56,11 +56,12 @@ struct CalibrationSummary {
 /// nothing matches.
 std::vector<std::filesystem::path> ExpandGlob(const std::string& pattern);
 
-/// Pairs left and right files: one file each → that pair; else by the last number in the file name when every file has a
-/// distinct one (left03 ↔ right03), otherwise by sorted order (counts must match).
-/// Throws InputError naming the unmatched file.
+/// Pairs left and right files: one file each → that pair; else by the last number in the file name
+/// when every file has a distinct one (left03 ↔ right03), otherwise by sorted order (counts must
+/// match). Throws InputError naming the unmatched file.
 std::vector<std::pair<std::filesystem::path, std::filesystem::path>> PairFiles(
-    const std::vector<std::filesystem::path>& left, const std::vector<std::filesystem::path>& right);
+    const std::vector<std::filesystem::path>& left,
+    const std::vector<std::filesystem::path>& right);
 
 /// Calibrates a stereo rig from image pairs of a chessboard. Throws InputError for an
 /// unreadable image or size mismatch, FailureError when fewer than options.min_views

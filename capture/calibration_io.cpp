@@ -29,13 +29,14 @@ Eigen::MatrixXd ReadMat(const cv::FileStorage& fs, const std::string& key, int r
   } catch (const cv::Exception& e) {
     throw InputError(file + ": key '" + key + "' is not an OpenCV matrix: " + e.what());
   }
-  DRAPELAB_CHECK_INPUT(!m.empty(), file << ": key '" << key << "' is not an OpenCV matrix (!!opencv-matrix)");
+  DRAPELAB_CHECK_INPUT(!m.empty(),
+                       file << ": key '" << key << "' is not an OpenCV matrix (!!opencv-matrix)");
   DRAPELAB_CHECK_INPUT(m.channels() == 1, file << ": key '" << key << "' must be single-channel");
   m.convertTo(m, CV_64F);
   if (rows >= 0 && cols >= 0) {
-    DRAPELAB_CHECK_INPUT(m.rows == rows && m.cols == cols,
-                         file << ": key '" << key << "' must be " << rows << "×" << cols << ", got "
-                              << m.rows << "×" << m.cols);
+    DRAPELAB_CHECK_INPUT(m.rows == rows && m.cols == cols, file << ": key '" << key << "' must be "
+                                                                << rows << "×" << cols << ", got "
+                                                                << m.rows << "×" << m.cols);
   }
   Eigen::MatrixXd out(m.rows, m.cols);
   for (int r = 0; r < m.rows; ++r)
@@ -44,11 +45,12 @@ Eigen::MatrixXd ReadMat(const cv::FileStorage& fs, const std::string& key, int r
   return out;
 }
 
-Eigen::VectorXd ReadVec(const cv::FileStorage& fs, const std::string& key, const std::string& file) {
+Eigen::VectorXd ReadVec(const cv::FileStorage& fs, const std::string& key,
+                        const std::string& file) {
   Eigen::MatrixXd m = ReadMat(fs, key, -1, -1, file);
-  DRAPELAB_CHECK_INPUT(m.rows() == 1 || m.cols() == 1,
-                       file << ": key '" << key << "' must be a 1×N or N×1 vector, got " << m.rows()
-                            << "×" << m.cols());
+  DRAPELAB_CHECK_INPUT(m.rows() == 1 || m.cols() == 1, file << ": key '" << key
+                                                            << "' must be a 1×N or N×1 vector, got "
+                                                            << m.rows() << "×" << m.cols());
   return Eigen::Map<Eigen::VectorXd>(m.data(), m.size());
 }
 
@@ -120,8 +122,8 @@ void WriteCalibrationYaml(const std::filesystem::path& path, const StereoCalibra
 void WriteCalibrationYaml(const std::filesystem::path& path, const StereoCalibration& calibration,
                           const CalibrationYamlReport& report) {
   calibration.Validate(path.string() + " (calibration to write)");
-  cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY |
-                                  cv::FileStorage::FORMAT_YAML);
+  cv::FileStorage fs(
+      ".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
   WriteRequired(fs, calibration);
   fs.writeComment("T in metres; x_right = R * x_left + T (OpenCV stereoCalibrate convention)");
   if (report.rms_px >= 0) fs << "rms_px" << report.rms_px;
@@ -133,15 +135,18 @@ void WriteCalibrationYaml(const std::filesystem::path& path, const StereoCalibra
     DRAPELAB_CHECK(report.view_left_error_px.size() == report.view_names.size() &&
                        report.view_right_error_px.size() == report.view_names.size(),
                    "per-view error arrays must match view_names");
-    fs << "views" << "[";
+    fs << "views"
+       << "[";
     for (size_t i = 0; i < report.view_names.size(); ++i) {
-      fs << "{" << "name" << report.view_names[i] << "left_error_px" << report.view_left_error_px[i]
+      fs << "{"
+         << "name" << report.view_names[i] << "left_error_px" << report.view_left_error_px[i]
          << "right_error_px" << report.view_right_error_px[i] << "}";
     }
     fs << "]";
   }
   if (!report.refused_views.empty()) {
-    fs << "refused_views" << "[";
+    fs << "refused_views"
+       << "[";
     for (const auto& r : report.refused_views) fs << r;
     fs << "]";
   }

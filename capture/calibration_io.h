@@ -18,15 +18,15 @@ void WriteCalibrationYaml(const std::filesystem::path& path, const StereoCalibra
 
 /// Optional report written after the required keys of calib.yaml by `drapelab calibrate`.
 struct CalibrationYamlReport {
-  double rms_px = -1;                        ///< stereoCalibrate RMS reprojection error, px (<0: omit)
-  double left_rms_px = -1;                   ///< calibrateCamera RMS of the left camera, px
-  double right_rms_px = -1;                  ///< calibrateCamera RMS of the right camera, px
-  std::string board;                         ///< e.g. "9x6" (inner corners)
-  double square_size_m = 0;                  ///< chessboard square side, metres
-  std::vector<std::string> view_names;       ///< used views (left file names)
-  std::vector<double> view_left_error_px;    ///< per used view, RMS reprojection error, px
-  std::vector<double> view_right_error_px;   ///< per used view, RMS reprojection error, px
-  std::vector<std::string> refused_views;    ///< "name: reason" for every refused view
+  double rms_px = -1;                   ///< stereoCalibrate RMS reprojection error, px (<0: omit)
+  double left_rms_px = -1;              ///< calibrateCamera RMS of the left camera, px
+  double right_rms_px = -1;             ///< calibrateCamera RMS of the right camera, px
+  std::string board;                    ///< e.g. "9x6" (inner corners)
+  double square_size_m = 0;             ///< chessboard square side, metres
+  std::vector<std::string> view_names;  ///< used views (left file names)
+  std::vector<double> view_left_error_px;   ///< per used view, RMS reprojection error, px
+  std::vector<double> view_right_error_px;  ///< per used view, RMS reprojection error, px
+  std::vector<std::string> refused_views;   ///< "name: reason" for every refused view
 };
 
 /// Same as above, followed by `report` (keys rms_px, left_rms_px, right_rms_px, board,

@@ -1,19 +1,18 @@
 #include "capture/devices.h"
 
-#include <fcntl.h>
-#include <linux/videodev2.h>
-#include <sys/ioctl.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <fcntl.h>
 #include <filesystem>
+#include <libusb.h>
 #include <memory>
 #include <sstream>
+#include <unistd.h>
 
-#include <libusb.h>
+#include <linux/videodev2.h>
+#include <sys/ioctl.h>
 
 namespace drapelab::capture {
 
@@ -79,7 +78,8 @@ void ScanUsb(DeviceReport* report) {
   libusb_context* ctx = nullptr;
   const int rc = libusb_init(&ctx);
   if (rc != 0) {
-    report->usb_error = std::string("libusb_init failed: ") + libusb_strerror(static_cast<libusb_error>(rc)) +
+    report->usb_error = std::string("libusb_init failed: ") +
+                        libusb_strerror(static_cast<libusb_error>(rc)) +
                         " (no USB bus visible — container or missing /dev/bus/usb?)";
     return;
   }
@@ -112,10 +112,13 @@ void ScanUsb(DeviceReport* report) {
       cam.product = UsbString(h, desc.iProduct);
       libusb_close(h);
     } else if (orc == LIBUSB_ERROR_ACCESS) {
-      cam.access_note = "permission denied opening the device (names unavailable; install the vendor's udev rules "
-                        "or add yourself to the 'plugdev'/'video' group)";
+      cam.access_note =
+          "permission denied opening the device (names unavailable; install the vendor's udev "
+          "rules "
+          "or add yourself to the 'plugdev'/'video' group)";
     } else {
-      cam.access_note = std::string("cannot open: ") + libusb_strerror(static_cast<libusb_error>(orc));
+      cam.access_note =
+          std::string("cannot open: ") + libusb_strerror(static_cast<libusb_error>(orc));
     }
     report->usb.push_back(cam);
   }
@@ -135,7 +138,8 @@ void ScanV4l2(DeviceReport* report) {
     node.path = p.string();
     const int fd = ::open(node.path.c_str(), O_RDONLY | O_NONBLOCK);
     if (fd < 0) {
-      node.error = errno == EACCES ? "permission denied (add yourself to the 'video' group)" : std::strerror(errno);
+      node.error = errno == EACCES ? "permission denied (add yourself to the 'video' group)"
+                                   : std::strerror(errno);
     } else {
       v4l2_capability cap{};
       if (::ioctl(fd, VIDIOC_QUERYCAP, &cap) == 0) {
@@ -143,7 +147,8 @@ void ScanV4l2(DeviceReport* report) {
         node.card = reinterpret_cast<const char*>(cap.card);
         node.driver = reinterpret_cast<const char*>(cap.driver);
         node.bus_info = reinterpret_cast<const char*>(cap.bus_info);
-        const uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
+        const uint32_t caps =
+            (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
         node.capture_capable = caps & V4L2_CAP_VIDEO_CAPTURE;
       } else {
         node.error = std::string("VIDIOC_QUERYCAP failed: ") + std::strerror(errno);
@@ -183,13 +188,16 @@ std::string FormatDeviceReport(const DeviceReport& r) {
   if (!r.usb_error.empty()) {
     s << "  USB enumeration unavailable: " << r.usb_error << "\n";
   } else if (r.usb.empty()) {
-    s << "  none (" << r.usb_devices_scanned << " USB device(s) scanned, none is a video-class or known stereo camera)\n";
+    s << "  none (" << r.usb_devices_scanned
+      << " USB device(s) scanned, none is a video-class or known stereo camera)\n";
   }
   for (const auto& c : r.usb) {
-    s << "  bus " << c.bus << " addr " << c.address << "  " << Hex4(c.vendor_id) << ":" << Hex4(c.product_id);
+    s << "  bus " << c.bus << " addr " << c.address << "  " << Hex4(c.vendor_id) << ":"
+      << Hex4(c.product_id);
     if (!c.known_name.empty()) s << "  [stereo/depth: " << c.known_name << "]";
     if (c.video_class) s << "  UVC";
-    if (!c.manufacturer.empty() || !c.product.empty()) s << "  \"" << c.manufacturer << " " << c.product << "\"";
+    if (!c.manufacturer.empty() || !c.product.empty())
+      s << "  \"" << c.manufacturer << " " << c.product << "\"";
     if (!c.access_note.empty()) s << "\n      " << c.access_note;
     s << "\n";
   }

@@ -14,30 +14,30 @@ struct UsbCamera {
   uint16_t product_id = 0;
   int bus = 0;
   int address = 0;
-  bool video_class = false;     ///< has a USB video class interface (UVC)
-  std::string known_name;       ///< e.g. "Stereolabs ZED 2" (empty if unknown)
-  bool known_stereo = false;    ///< a stereo or depth camera by vendor/product
-  std::string manufacturer;     ///< USB string descriptor (empty if it could not be read)
-  std::string product;          ///< USB string descriptor (empty if it could not be read)
-  std::string access_note;      ///< e.g. "permission denied reading strings (udev rules?)"
+  bool video_class = false;   ///< has a USB video class interface (UVC)
+  std::string known_name;     ///< e.g. "Stereolabs ZED 2" (empty if unknown)
+  bool known_stereo = false;  ///< a stereo or depth camera by vendor/product
+  std::string manufacturer;   ///< USB string descriptor (empty if it could not be read)
+  std::string product;        ///< USB string descriptor (empty if it could not be read)
+  std::string access_note;    ///< e.g. "permission denied reading strings (udev rules?)"
 };
 
 /// One V4L2 node.
 struct V4l2Node {
-  std::string path;       ///< "/dev/video0"
+  std::string path;  ///< "/dev/video0"
   bool accessible = false;
-  std::string card;       ///< VIDIOC_QUERYCAP card name
+  std::string card;  ///< VIDIOC_QUERYCAP card name
   std::string driver;
   std::string bus_info;
   bool capture_capable = false;  ///< V4L2_CAP_VIDEO_CAPTURE
-  std::string error;      ///< why it could not be opened/queried
+  std::string error;             ///< why it could not be opened/queried
 };
 
 struct DeviceReport {
   std::vector<UsbCamera> usb;
   std::vector<V4l2Node> v4l2;
-  int usb_devices_scanned = 0;   ///< all USB devices seen by libusb
-  std::string usb_error;         ///< libusb could not enumerate (e.g. no /dev/bus/usb)
+  int usb_devices_scanned = 0;  ///< all USB devices seen by libusb
+  std::string usb_error;        ///< libusb could not enumerate (e.g. no /dev/bus/usb)
   bool any_camera() const { return !usb.empty() || !v4l2.empty(); }
 };
 

@@ -26,14 +26,15 @@ void WriteImageAtomic(const std::filesystem::path& path, const cv::Mat& image) {
   AtomicOutput out(path);
   {
     std::ofstream f(out.temp_path(), std::ios::binary);
-    f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+    f.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
     DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": write failed");
   }
   out.Commit();
 }
 
-int WritePointCloudPly(const std::filesystem::path& path, const cv::Mat& points, const cv::Mat& color,
-                       const cv::Mat& mask) {
+int WritePointCloudPly(const std::filesystem::path& path, const cv::Mat& points,
+                       const cv::Mat& color, const cv::Mat& mask) {
   DRAPELAB_CHECK(points.type() == CV_32FC3, "points must be CV_32FC3");
   struct Vertex {
     float x, y, z;
@@ -52,7 +53,8 @@ int WritePointCloudPly(const std::filesystem::path& path, const cv::Mat& points,
   AtomicOutput out(path);
   {
     std::ofstream f(out.temp_path(), std::ios::binary);
-    f << "ply\nformat binary_little_endian 1.0\ncomment drapelab capture point cloud, metres, left camera frame\n"
+    f << "ply\nformat binary_little_endian 1.0\ncomment drapelab capture point cloud, metres, left "
+         "camera frame\n"
       << "element vertex " << v.size() << "\nproperty float x\nproperty float y\nproperty float z\n"
       << "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
     for (const Vertex& p : v) {  // x86/ARM are little-endian; write field by field (no padding)
@@ -82,7 +84,8 @@ cv::Mat FalseColorWithBar(const cv::Mat& values, const std::string& units) {
   for (int y = 0; y < values.rows; ++y)
     for (int x = 0; x < values.cols; ++x) {
       const float v = values.at<float>(y, x);
-      scaled.at<uchar>(y, x) = std::isfinite(v) ? cv::saturate_cast<uchar>(255.0 * (v - lo) / (hi - lo)) : 0;
+      scaled.at<uchar>(y, x) =
+          std::isfinite(v) ? cv::saturate_cast<uchar>(255.0 * (v - lo) / (hi - lo)) : 0;
     }
   cv::Mat colored;
   cv::applyColorMap(scaled, colored, cv::COLORMAP_TURBO);
@@ -96,13 +99,14 @@ cv::Mat FalseColorWithBar(const cv::Mat& values, const std::string& units) {
     const uchar level = cv::saturate_cast<uchar>(255.0 * (bottom - y) / std::max(1, bottom - top));
     cv::Mat one(1, 1, CV_8U, cv::Scalar(level)), c;
     cv::applyColorMap(one, c, cv::COLORMAP_TURBO);
-    cv::line(canvas, {values.cols + 8, y}, {values.cols + 8 + bar_w, y}, cv::Scalar(c.at<cv::Vec3b>(0, 0)));
+    cv::line(canvas, {values.cols + 8, y}, {values.cols + 8 + bar_w, y},
+             cv::Scalar(c.at<cv::Vec3b>(0, 0)));
   }
   auto label = [&](double v, int y) {
     char buf[64];
     std::snprintf(buf, sizeof(buf), "%.3f %s", v, units.c_str());
-    cv::putText(canvas, buf, {values.cols + bar_w + 12, y}, cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 0), 1,
-                cv::LINE_AA);
+    cv::putText(canvas, buf, {values.cols + bar_w + 12, y}, cv::FONT_HERSHEY_SIMPLEX, 0.4,
+                cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   };
   label(hi, top + 5);
   label(0.5 * (lo + hi), (top + bottom) / 2 + 5);
@@ -113,8 +117,9 @@ cv::Mat FalseColorWithBar(const cv::Mat& values, const std::string& units) {
 void ExportCapture(const std::filesystem::path& dir, const Capture& c) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
-  DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(dir), dir.string() << ": cannot create the export folder"
-                                                                        << (ec ? ": " + ec.message() : ""));
+  DRAPELAB_CHECK_INPUT(
+      std::filesystem::is_directory(dir),
+      dir.string() << ": cannot create the export folder" << (ec ? ": " + ec.message() : ""));
   if (!c.color.empty()) WriteImageAtomic(dir / "color.png", c.color);
   if (!c.mask.empty()) WriteImageAtomic(dir / "mask.png", c.mask * 255);
   if (!c.depth.empty()) {

@@ -26,8 +26,8 @@ void WriteImageAtomic(const std::filesystem::path& path, const cv::Mat& image);
 /// Writes a coloured point cloud PLY (binary little-endian) of the finite points of `points`
 /// (CV_32FC3, metres) with colours from `color` (CV_8UC3 BGR, same size; may be empty);
 /// `mask` (CV_8U, optional) restricts to nonzero pixels. Returns the number of points.
-int WritePointCloudPly(const std::filesystem::path& path, const cv::Mat& points, const cv::Mat& color,
-                       const cv::Mat& mask = cv::Mat());
+int WritePointCloudPly(const std::filesystem::path& path, const cv::Mat& points,
+                       const cv::Mat& color, const cv::Mat& mask = cv::Mat());
 
 /// False-colour rendering of a float map (depth in m or disparity in px; NaN → black) with a
 /// vertical colour bar and min/max labels at the right; the range is the 1st–99th

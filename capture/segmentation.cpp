@@ -13,24 +13,34 @@ namespace drapelab::capture {
 
 std::string SegmentationOptions::Check() const {
   std::ostringstream s;
-  if (threshold > 255) s << "threshold must be < 0 (Otsu) or in [0, 255], got " << threshold;
-  else if (morphology_radius_px < 0 || morphology_radius_px > 50) s << "morphology_radius_px must be in [0, 50]";
-  else if (grow_into_depth_px < 0 || grow_into_depth_px > 500) s << "grow_into_depth_px must be in [0, 500]";
-  else if (!(grow_depth_step_m > 0)) s << "grow_depth_step_m must be > 0";
+  if (threshold > 255)
+    s << "threshold must be < 0 (Otsu) or in [0, 255], got " << threshold;
+  else if (morphology_radius_px < 0 || morphology_radius_px > 50)
+    s << "morphology_radius_px must be in [0, 50]";
+  else if (grow_into_depth_px < 0 || grow_into_depth_px > 500)
+    s << "grow_into_depth_px must be in [0, 500]";
+  else if (!(grow_depth_step_m > 0))
+    s << "grow_depth_step_m must be > 0";
   return s.str();
 }
 
-cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth, const SegmentationOptions& options) {
+cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
+                     const SegmentationOptions& options) {
   const std::string problem = options.Check();
   DRAPELAB_CHECK_INPUT(problem.empty(), "segmentation options: " << problem);
-  DRAPELAB_CHECK_INPUT(!image.empty() && image.depth() == CV_8U, "segmentation: image must be 8-bit");
+  DRAPELAB_CHECK_INPUT(!image.empty() && image.depth() == CV_8U,
+                       "segmentation: image must be 8-bit");
   cv::Mat gray;
-  if (image.channels() == 1) gray = image;
-  else cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  if (image.channels() == 1)
+    gray = image;
+  else
+    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
   cv::Mat bright;
   double threshold_used = options.threshold;
-  if (options.threshold < 0) threshold_used = cv::threshold(gray, bright, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
-  else cv::threshold(gray, bright, options.threshold, 255, cv::THRESH_BINARY);
+  if (options.threshold < 0)
+    threshold_used = cv::threshold(gray, bright, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
+  else
+    cv::threshold(gray, bright, options.threshold, 255, cv::THRESH_BINARY);
   if (options.morphology_radius_px > 0) {
     const int k = 2 * options.morphology_radius_px + 1;
     const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k));
@@ -67,7 +77,8 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth, const Segmentat
       const cv::Vec3b* p = image.ptr<cv::Vec3b>(y);
       uchar* c = chroma.ptr<uchar>(y);
       for (int x = 0; x < image.cols; ++x) {
-        c[x] = static_cast<uchar>(std::max({p[x][0], p[x][1], p[x][2]}) - std::min({p[x][0], p[x][1], p[x][2]}));
+        c[x] = static_cast<uchar>(std::max({p[x][0], p[x][1], p[x][2]}) -
+                                  std::min({p[x][0], p[x][1], p[x][2]}));
       }
     }
     // Geodesic growth, one pixel ring per pass: a pixel joins when its depth is finite and
@@ -98,7 +109,9 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth, const Segmentat
         for (int x = 0; x < depth.cols; ++x) {
           if (m[x] || !std::isfinite(d[x]) || h[x] < -1e29f) continue;
           // Cloth-like: bright (thin white gaps the opening removed) or coloured print.
-          if (chroma.at<uchar>(y, x) < options.grow_min_chroma && gray.at<uchar>(y, x) <= threshold_used) continue;
+          if (chroma.at<uchar>(y, x) < options.grow_min_chroma &&
+              gray.at<uchar>(y, x) <= threshold_used)
+            continue;
           if (d[x] >= l[x] - step && d[x] <= h[x] + step) {
             m[x] = 1;
             ++added;
@@ -122,8 +135,9 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth, const Segmentat
 cv::Mat ReadManualMask(const std::string& path, int width, int height) {
   const cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
   DRAPELAB_CHECK_INPUT(!m.empty(), path << ": cannot read the mask image");
-  DRAPELAB_CHECK_INPUT(m.cols == width && m.rows == height,
-                       path << ": mask is " << m.cols << "×" << m.rows << ", expected " << width << "×" << height);
+  DRAPELAB_CHECK_INPUT(m.cols == width && m.rows == height, path << ": mask is " << m.cols << "×"
+                                                                 << m.rows << ", expected " << width
+                                                                 << "×" << height);
   cv::Mat out = (m != 0) / 255;
   return out;
 }

@@ -13,15 +13,16 @@ namespace drapelab::capture {
 struct SegmentationOptions {
   /// Brightness threshold (grey levels 0..255); < 0 → Otsu's threshold.
   double threshold = -1;
-  int morphology_radius_px = 2;   ///< opening/closing structuring element radius, px
+  int morphology_radius_px = 2;  ///< opening/closing structuring element radius, px
   bool largest_component_only = true;
-  bool fill_holes = true;         ///< grid lines printed dark on the cloth stay cloth
-  bool require_valid_depth = true;///< mask ∧ finite depth (when a depth map is given)
+  bool fill_holes = true;           ///< grid lines printed dark on the cloth stay cloth
+  bool require_valid_depth = true;  ///< mask ∧ finite depth (when a depth map is given)
   /// Dark coloured print at the cloth's edge (a margin stripe, a border line) falls below the
   /// brightness threshold like the background. With a colour image and a depth map, the mask
   /// grows by up to this many pixels into neighbouring pixels that are coloured (chroma below)
-  /// or bright (above the threshold: thin white gaps the opening removed) and whose depth continues the cloth's surface (0: off). The grey background is never
-  /// taken, even where the matcher's foreground fattening gave it a depth.
+  /// or bright (above the threshold: thin white gaps the opening removed) and whose depth continues
+  /// the cloth's surface (0: off). The grey background is never taken, even where the matcher's
+  /// foreground fattening gave it a depth.
   int grow_into_depth_px = 24;
   double grow_depth_step_m = 0.004;  ///< max depth change from a cloth neighbour per pixel grown, m
   int grow_min_chroma = 30;          ///< max(B,G,R) − min(B,G,R) a grown pixel needs, grey levels

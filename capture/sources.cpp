@@ -24,7 +24,8 @@ cv::Mat ToBgr(const cv::Mat& m) {
 
 cv::Mat ReadImageOrThrow(const std::filesystem::path& p) {
   const cv::Mat m = cv::imread(p.string(), cv::IMREAD_COLOR);
-  DRAPELAB_CHECK_INPUT(!m.empty(), p.string() << ": cannot read image (missing, unsupported or corrupt)");
+  DRAPELAB_CHECK_INPUT(!m.empty(), p.string()
+                                       << ": cannot read image (missing, unsupported or corrupt)");
   return m;
 }
 
@@ -53,8 +54,9 @@ class ImagePairSource : public FrameSource {
     f->left = ReadImageOrThrow(lp);
     f->right = ReadImageOrThrow(rp);
     DRAPELAB_CHECK_INPUT(f->left.size() == f->right.size(),
-                         rp.string() << ": size " << f->right.cols << "×" << f->right.rows << " differs from "
-                                     << lp.string() << " (" << f->left.cols << "×" << f->left.rows << ")");
+                         rp.string() << ": size " << f->right.cols << "×" << f->right.rows
+                                     << " differs from " << lp.string() << " (" << f->left.cols
+                                     << "×" << f->left.rows << ")");
     f->third = third_.empty() ? cv::Mat() : ReadImageOrThrow(third_[next_]);
     DRAPELAB_CHECK_INPUT(f->third.empty() || f->third.size() == f->left.size(),
                          third_[next_].string() << ": third view size differs from the left image");
@@ -65,7 +67,8 @@ class ImagePairSource : public FrameSource {
   }
   int FrameCount() const override { return static_cast<int>(pairs_.size()); }
   std::string Describe() const override {
-    return std::to_string(pairs_.size()) + " image pair(s)" + (third_.empty() ? "" : " with a third view");
+    return std::to_string(pairs_.size()) + " image pair(s)" +
+           (third_.empty() ? "" : " with a third view");
   }
 
  private:
@@ -77,7 +80,8 @@ class ImagePairSource : public FrameSource {
 cv::VideoCapture OpenVideoOrThrow(const std::string& path) {
   RequireReadableFile(path, "video");
   cv::VideoCapture cap(path);
-  DRAPELAB_CHECK_INPUT(cap.isOpened(), path << ": cannot open video (unsupported container/codec?)");
+  DRAPELAB_CHECK_INPUT(cap.isOpened(),
+                       path << ": cannot open video (unsupported container/codec?)");
   return cap;
 }
 
@@ -93,8 +97,8 @@ class VideoPairSource : public FrameSource {
     cv::Mat l, r;
     const bool ok_l = left_.read(l), ok_r = right_.read(r);
     if (!ok_l || !ok_r || l.empty() || r.empty()) return false;
-    DRAPELAB_CHECK_INPUT(l.size() == r.size(), right_path_ << ": frame " << index_ << " size differs from "
-                                                           << left_path_);
+    DRAPELAB_CHECK_INPUT(l.size() == r.size(), right_path_ << ": frame " << index_
+                                                           << " size differs from " << left_path_);
     f->left = ToBgr(l);
     f->right = ToBgr(r);
     f->third.release();
@@ -128,7 +132,10 @@ class SideBySideSource : public FrameSource {
     ++index_;
     return true;
   }
-  int FrameCount() const override { return max_frames_ > 0 && count_ > 0 ? std::min(count_, max_frames_) : (max_frames_ > 0 ? max_frames_ : count_); }
+  int FrameCount() const override {
+    return max_frames_ > 0 && count_ > 0 ? std::min(count_, max_frames_)
+                                         : (max_frames_ > 0 ? max_frames_ : count_);
+  }
   std::string Describe() const override { return what_; }
 
  private:
@@ -143,8 +150,9 @@ cv::VideoCapture OpenCameraOrThrow(int index, int width, int height) {
   const std::string node = "/dev/video" + std::to_string(index);
   cv::VideoCapture cap;
   cap.open(index, cv::CAP_V4L2);
-  DRAPELAB_CHECK_INPUT(cap.isOpened(), node << ": cannot open camera (not present, busy, or no permission — "
-                                               "see 'drapelab devices')");
+  DRAPELAB_CHECK_INPUT(cap.isOpened(),
+                       node << ": cannot open camera (not present, busy, or no permission — "
+                               "see 'drapelab devices')");
   if (width > 0) cap.set(cv::CAP_PROP_FRAME_WIDTH, width);
   if (height > 0) cap.set(cv::CAP_PROP_FRAME_HEIGHT, height);
   return cap;
@@ -153,7 +161,8 @@ cv::VideoCapture OpenCameraOrThrow(int index, int width, int height) {
 class CameraPairSource : public FrameSource {
  public:
   explicit CameraPairSource(const CameraSourceOptions& o)
-      : o_(o), left_(OpenCameraOrThrow(o.left_index, o.width_px, o.height_px)),
+      : o_(o),
+        left_(OpenCameraOrThrow(o.left_index, o.width_px, o.height_px)),
         right_(OpenCameraOrThrow(o.right_index, o.width_px, o.height_px)) {}
   bool Next(StereoFrame* f) override {
     if (o_.max_frames > 0 && index_ >= o_.max_frames) return false;
@@ -161,7 +170,8 @@ class CameraPairSource : public FrameSource {
     if (!left_.grab() || !right_.grab()) return false;
     cv::Mat l, r;
     if (!left_.retrieve(l) || !right_.retrieve(r) || l.empty() || r.empty()) return false;
-    DRAPELAB_CHECK_INPUT(l.size() == r.size(), "/dev/video" << o_.left_index << " and /dev/video" << o_.right_index
+    DRAPELAB_CHECK_INPUT(l.size() == r.size(), "/dev/video" << o_.left_index << " and /dev/video"
+                                                            << o_.right_index
                                                             << " deliver different frame sizes");
     f->left = ToBgr(l);
     f->right = ToBgr(r);
@@ -173,7 +183,8 @@ class CameraPairSource : public FrameSource {
   }
   int FrameCount() const override { return o_.max_frames > 0 ? o_.max_frames : -1; }
   std::string Describe() const override {
-    return "cameras /dev/video" + std::to_string(o_.left_index) + " + /dev/video" + std::to_string(o_.right_index);
+    return "cameras /dev/video" + std::to_string(o_.left_index) + " + /dev/video" +
+           std::to_string(o_.right_index);
   }
 
  private:
@@ -192,7 +203,8 @@ void SplitSideBySide(const cv::Mat& frame, cv::Mat* left, cv::Mat* right) {
   *right = frame(cv::Rect(w, 0, w, frame.rows)).clone();
 }
 
-std::unique_ptr<FrameSource> OpenImagePairs(const std::string& l, const std::string& r, const std::string& t) {
+std::unique_ptr<FrameSource> OpenImagePairs(const std::string& l, const std::string& r,
+                                            const std::string& t) {
   return std::make_unique<ImagePairSource>(l, r, t);
 }
 
@@ -203,18 +215,20 @@ std::unique_ptr<FrameSource> OpenVideoPair(const std::string& l, const std::stri
 std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video) {
   cv::VideoCapture cap = OpenVideoOrThrow(video);
   const int n = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_COUNT));
-  return std::make_unique<SideBySideSource>(std::move(cap), "side-by-side video " + video, n > 0 ? n : -1, 0);
+  return std::make_unique<SideBySideSource>(std::move(cap), "side-by-side video " + video,
+                                            n > 0 ? n : -1, 0);
 }
 
 std::unique_ptr<FrameSource> OpenCameras(const CameraSourceOptions& o) {
   DRAPELAB_CHECK_INPUT(o.left_index >= 0, "camera index must be ≥ 0, got " << o.left_index);
   if (o.right_index < 0) {
     cv::VideoCapture cap = OpenCameraOrThrow(o.left_index, o.width_px, o.height_px);
-    return std::make_unique<SideBySideSource>(std::move(cap),
-                                              "side-by-side camera /dev/video" + std::to_string(o.left_index), -1,
-                                              o.max_frames);
+    return std::make_unique<SideBySideSource>(
+        std::move(cap), "side-by-side camera /dev/video" + std::to_string(o.left_index), -1,
+        o.max_frames);
   }
-  DRAPELAB_CHECK_INPUT(o.right_index != o.left_index, "left and right camera indices are both " << o.left_index);
+  DRAPELAB_CHECK_INPUT(o.right_index != o.left_index,
+                       "left and right camera indices are both " << o.left_index);
   return std::make_unique<CameraPairSource>(o);
 }
 

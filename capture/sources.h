@@ -15,9 +15,9 @@ namespace drapelab::capture {
 struct StereoFrame {
   cv::Mat left;
   cv::Mat right;
-  cv::Mat third;        ///< optional third view (empty if the source has none)
-  int index = 0;        ///< 0-based frame number in the source
-  std::string name;     ///< e.g. the left file name or "frame 12"
+  cv::Mat third;     ///< optional third view (empty if the source has none)
+  int index = 0;     ///< 0-based frame number in the source
+  std::string name;  ///< e.g. the left file name or "frame 12"
 };
 
 /// A sequence of stereo frames.
@@ -35,10 +35,12 @@ class FrameSource {
 
 /// Image pairs from glob patterns or single paths (left/right paired by number or sorted
 /// order, calibrate.h PairFiles); `third_pattern` optional (empty: none), paired the same way.
-std::unique_ptr<FrameSource> OpenImagePairs(const std::string& left_pattern, const std::string& right_pattern,
+std::unique_ptr<FrameSource> OpenImagePairs(const std::string& left_pattern,
+                                            const std::string& right_pattern,
                                             const std::string& third_pattern = "");
 /// Two video files of the same length, frame i of each = one pair.
-std::unique_ptr<FrameSource> OpenVideoPair(const std::string& left_video, const std::string& right_video);
+std::unique_ptr<FrameSource> OpenVideoPair(const std::string& left_video,
+                                           const std::string& right_video);
 /// One video whose frames hold the left view in the left half and the right in the right half
 /// (ZED and many UVC stereo cameras deliver this). Width must be even.
 std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video);
@@ -49,10 +51,10 @@ std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video);
 /// cannot be opened (naming /dev/video<N>).
 struct CameraSourceOptions {
   int left_index = 0;
-  int right_index = 1;    ///< < 0: side-by-side single device
-  int width_px = 0;       ///< requested frame width per device (0: default), px
-  int height_px = 0;      ///< requested frame height (0: default), px
-  int max_frames = 1;     ///< frames to grab (≤ 0: unlimited)
+  int right_index = 1;  ///< < 0: side-by-side single device
+  int width_px = 0;     ///< requested frame width per device (0: default), px
+  int height_px = 0;    ///< requested frame height (0: default), px
+  int max_frames = 1;   ///< frames to grab (≤ 0: unlimited)
 };
 std::unique_ptr<FrameSource> OpenCameras(const CameraSourceOptions& options);
 

@@ -34,7 +34,9 @@ cv::Mat ToGray(const cv::Mat& image) {
   return gray;
 }
 
-int RoundUp16(int n) { return ((std::max(n, 16) + 15) / 16) * 16; }
+int RoundUp16(int n) {
+  return ((std::max(n, 16) + 15) / 16) * 16;
+}
 
 /// SGBM/BM fixed-point output (×16) → float px with NaN invalid.
 cv::Mat FixedToFloat(const cv::Mat& fixed16, int min_disparity) {
@@ -60,10 +62,10 @@ int CountFinite(const cv::Mat& m) {
 cv::Ptr<cv::StereoSGBM> MakeSgbm(const StereoMatcherOptions& o, int block, int channels,
                                  int speckle_window, int speckle_range_16, int disp12) {
   const int area = channels * block * block;
-  return cv::StereoSGBM::create(o.min_disparity, RoundUp16(o.num_disparities), block, 8 * area,
-                                32 * area, disp12, 63, o.uniqueness_ratio_percent, speckle_window,
-                                speckle_range_16,
-                                o.sgbm_paths == 8 ? cv::StereoSGBM::MODE_HH : cv::StereoSGBM::MODE_SGBM);
+  return cv::StereoSGBM::create(
+      o.min_disparity, RoundUp16(o.num_disparities), block, 8 * area, 32 * area, disp12, 63,
+      o.uniqueness_ratio_percent, speckle_window, speckle_range_16,
+      o.sgbm_paths == 8 ? cv::StereoSGBM::MODE_HH : cv::StereoSGBM::MODE_SGBM);
 }
 
 /// Plain OpenCV SGBM, samples/cpp/stereo_match.cpp settings.
@@ -71,8 +73,8 @@ cv::Mat MatchOpenCvSgbm(const cv::Mat& left, const cv::Mat& right, const StereoM
   const int block = 3;
   const int cn = left.channels();
   auto sgbm = cv::StereoSGBM::create(o.min_disparity, RoundUp16(o.num_disparities), block,
-                                     8 * cn * block * block, 32 * cn * block * block, 1, 63, 10, 100,
-                                     32, cv::StereoSGBM::MODE_SGBM);
+                                     8 * cn * block * block, 32 * cn * block * block, 1, 63, 10,
+                                     100, 32, cv::StereoSGBM::MODE_SGBM);
   cv::Mat fixed;
   sgbm->compute(left, right, fixed);
   return FixedToFloat(fixed, o.min_disparity);
@@ -101,8 +103,9 @@ cv::Mat MatchTriclops(const cv::Mat& left, const cv::Mat& right, const StereoMat
 /// Runs body(y0, y1) over row ranges on the OpenCV thread pool.
 template <typename Body>
 void ParallelRows(int rows, const Body& body) {
-  cv::parallel_for_(cv::Range(0, rows), [&](const cv::Range& r) { body(r.start, r.end); },
-                    std::max(1, rows / 64));
+  cv::parallel_for_(
+      cv::Range(0, rows), [&](const cv::Range& r) { body(r.start, r.end); },
+      std::max(1, rows / 64));
 }
 
 /// k×k median (k = 3 or 5) over the valid neighbours of every valid pixel (invalid pixels
@@ -110,8 +113,8 @@ void ParallelRows(int rows, const Body& body) {
 /// the whole window is valid, cv::medianBlur on 1/16-px fixed point; elsewhere an explicit
 /// median of the valid neighbours.
 cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
-  // Reused per-thread buffers (fresh multi-MB allocations cost more in page faults than the filter).
-  // (Local references: the worker threads below must see this thread's buffers.)
+  // Reused per-thread buffers (fresh multi-MB allocations cost more in page faults than the
+  // filter). (Local references: the worker threads below must see this thread's buffers.)
   thread_local cv::Mat buffers[4];
   cv::Mat &fixed = buffers[0], &invalid = buffers[1], &med = buffers[2], &any_invalid = buffers[3];
   fixed.create(disp.size(), CV_16U);
@@ -148,7 +151,8 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
           if (y + dy < 0 || y + dy >= disp.rows) continue;
           const float* row = disp.ptr<float>(y + dy);
           for (int dx = -r; dx <= r; ++dx)
-            if (x + dx >= 0 && x + dx < disp.cols && std::isfinite(row[x + dx])) v.push_back(row[x + dx]);
+            if (x + dx >= 0 && x + dx < disp.cols && std::isfinite(row[x + dx]))
+              v.push_back(row[x + dx]);
         }
         if (static_cast<int>(v.size()) * 2 <= k * k) continue;
         std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
@@ -212,9 +216,12 @@ void SmoothWindows(const cv::Mat& d, int window_px, double range_px, RidgeWorksp
 
 std::string ToString(MatcherPreset preset) {
   switch (preset) {
-    case MatcherPreset::kTriclops: return "triclops";
-    case MatcherPreset::kSgbm: return "sgbm";
-    case MatcherPreset::kOpenCvSgbm: return "opencv-sgbm";
+    case MatcherPreset::kTriclops:
+      return "triclops";
+    case MatcherPreset::kSgbm:
+      return "sgbm";
+    case MatcherPreset::kOpenCvSgbm:
+      return "opencv-sgbm";
   }
   return "unknown";
 }
@@ -223,20 +230,21 @@ MatcherPreset MatcherPresetFromString(const std::string& name, const std::string
   if (name == "triclops") return MatcherPreset::kTriclops;
   if (name == "sgbm") return MatcherPreset::kSgbm;
   if (name == "opencv-sgbm") return MatcherPreset::kOpenCvSgbm;
-  throw InputError(what + ": unknown matcher preset '" + name + "' (valid: sgbm, triclops, opencv-sgbm)");
+  throw InputError(what + ": unknown matcher preset '" + name +
+                   "' (valid: sgbm, triclops, opencv-sgbm)");
 }
 
 StereoMatcherOptions StereoMatcherOptions::FromPreset(MatcherPreset preset) {
   StereoMatcherOptions o;
   o.preset = preset;
   if (preset == MatcherPreset::kTriclops) {
-    o.block_size = 11;              // Table 1: stereo mask 11
-    o.num_disparities = 64;         // Table 1: 64 disparities
+    o.block_size = 11;       // Table 1: stereo mask 11
+    o.num_disparities = 64;  // Table 1: 64 disparities
     o.left_right_check = LeftRightCheck::kNone;
     o.uniqueness_ratio_percent = 15;  // Table 1: uniqueness validation
-    o.texture_threshold = 10;       // Table 1: texture validation (StereoBM units: Σ|prefiltered|)
-    o.speckle_window_px = 0;        // not in Table 1
-    o.refine_subpixel = false;      // Table 1: plain (parabolic) subpixel interpolation
+    o.texture_threshold = 10;   // Table 1: texture validation (StereoBM units: Σ|prefiltered|)
+    o.speckle_window_px = 0;    // not in Table 1
+    o.refine_subpixel = false;  // Table 1: plain (parabolic) subpixel interpolation
   } else if (preset == MatcherPreset::kOpenCvSgbm) {
     o.block_size = 3;
     o.left_right_check = LeftRightCheck::kCostVolume;
@@ -250,29 +258,48 @@ StereoMatcherOptions StereoMatcherOptions::FromPreset(MatcherPreset preset) {
 
 std::string StereoMatcherOptions::Check() const {
   std::ostringstream s;
-  if (num_disparities < 1 || num_disparities > 1024) s << "num_disparities must be in [1, 1024], got " << num_disparities;
-  else if (min_disparity < -1024 || min_disparity > 4096) s << "min_disparity out of range: " << min_disparity;
-  else if (block_size < 1 || block_size % 2 == 0 || block_size > 51) s << "block_size must be odd in [1, 51], got " << block_size;
-  else if (preset == MatcherPreset::kTriclops && block_size < 5) s << "block_size must be ≥ 5 for the triclops preset (StereoBM), got " << block_size;
-  else if (sgbm_paths != 5 && sgbm_paths != 8) s << "sgbm_paths must be 5 or 8, got " << sgbm_paths;
-  else if (!(left_right_max_diff_px >= 0)) s << "left_right_max_diff_px must be ≥ 0";
-  else if (uniqueness_ratio_percent < 0 || uniqueness_ratio_percent > 100) s << "uniqueness_ratio_percent must be in [0, 100]";
-  else if (!(texture_threshold >= 0)) s << "texture_threshold must be ≥ 0";
+  if (num_disparities < 1 || num_disparities > 1024)
+    s << "num_disparities must be in [1, 1024], got " << num_disparities;
+  else if (min_disparity < -1024 || min_disparity > 4096)
+    s << "min_disparity out of range: " << min_disparity;
+  else if (block_size < 1 || block_size % 2 == 0 || block_size > 51)
+    s << "block_size must be odd in [1, 51], got " << block_size;
+  else if (preset == MatcherPreset::kTriclops && block_size < 5)
+    s << "block_size must be ≥ 5 for the triclops preset (StereoBM), got " << block_size;
+  else if (sgbm_paths != 5 && sgbm_paths != 8)
+    s << "sgbm_paths must be 5 or 8, got " << sgbm_paths;
+  else if (!(left_right_max_diff_px >= 0))
+    s << "left_right_max_diff_px must be ≥ 0";
+  else if (uniqueness_ratio_percent < 0 || uniqueness_ratio_percent > 100)
+    s << "uniqueness_ratio_percent must be in [0, 100]";
+  else if (!(texture_threshold >= 0))
+    s << "texture_threshold must be ≥ 0";
   else if (median_filter_px != 0 && median_filter_px != 3 && median_filter_px != 5)
     s << "median_filter_px must be 0, 3 or 5, got " << median_filter_px;
-  else if (speckle_window_px < 0) s << "speckle_window_px must be ≥ 0";
-  else if (!(speckle_range_px >= 0)) s << "speckle_range_px must be ≥ 0";
-  else if (refine_window_px < 1 || refine_window_px % 2 == 0) s << "refine_window_px must be odd ≥ 1, got " << refine_window_px;
-  else if (refine_iterations < 0 || refine_iterations > 50) s << "refine_iterations must be in [0, 50]";
-  else if (!(refine_max_step_px > 0)) s << "refine_max_step_px must be > 0";
-  else if (!(refine_smooth_range_px > 0)) s << "refine_smooth_range_px must be > 0";
+  else if (speckle_window_px < 0)
+    s << "speckle_window_px must be ≥ 0";
+  else if (!(speckle_range_px >= 0))
+    s << "speckle_range_px must be ≥ 0";
+  else if (refine_window_px < 1 || refine_window_px % 2 == 0)
+    s << "refine_window_px must be odd ≥ 1, got " << refine_window_px;
+  else if (refine_iterations < 0 || refine_iterations > 50)
+    s << "refine_iterations must be in [0, 50]";
+  else if (!(refine_max_step_px > 0))
+    s << "refine_max_step_px must be > 0";
+  else if (!(refine_smooth_range_px > 0))
+    s << "refine_smooth_range_px must be > 0";
   else if (plane_fit_window_px != 0 && (plane_fit_window_px < 3 || plane_fit_window_px % 2 == 0))
     s << "plane_fit_window_px must be 0 or odd ≥ 3, got " << plane_fit_window_px;
-  else if (!(plane_fit_smooth_range_px > 0)) s << "plane_fit_smooth_range_px must be > 0";
-  else if (!(plane_fit_max_residual_px > 0)) s << "plane_fit_max_residual_px must be > 0";
-  else if ((min_depth_m > 0) != (max_depth_m > 0) || (max_depth_m > 0 && !(max_depth_m > min_depth_m)))
-    s << "depth range must have 0 < min_depth_m < max_depth_m, got " << min_depth_m << ".." << max_depth_m;
-  else if (!(rectify_alpha >= -1 && rectify_alpha <= 1)) s << "rectify_alpha must be in [-1, 1]";
+  else if (!(plane_fit_smooth_range_px > 0))
+    s << "plane_fit_smooth_range_px must be > 0";
+  else if (!(plane_fit_max_residual_px > 0))
+    s << "plane_fit_max_residual_px must be > 0";
+  else if ((min_depth_m > 0) != (max_depth_m > 0) ||
+           (max_depth_m > 0 && !(max_depth_m > min_depth_m)))
+    s << "depth range must have 0 < min_depth_m < max_depth_m, got " << min_depth_m << ".."
+      << max_depth_m;
+  else if (!(rectify_alpha >= -1 && rectify_alpha <= 1))
+    s << "rectify_alpha must be in [-1, 1]";
   return s.str();
 }
 
@@ -280,9 +307,10 @@ std::string StereoSummary::BriefReport() const {
   std::ostringstream s;
   s.precision(4);
   s << "stereo[" << ToString(preset) << "]: disparities " << min_disparity << ".."
-    << (min_disparity + num_disparities - 1) << " px; valid " << num_valid << "/" << num_pixels << " ("
-    << 100.0 * valid_fraction << "%) rectified";
-  if (depth_valid_fraction > 0) s << ", " << 100.0 * depth_valid_fraction << "% of the left image with depth";
+    << (min_disparity + num_disparities - 1) << " px; valid " << num_valid << "/" << num_pixels
+    << " (" << 100.0 * valid_fraction << "%) rectified";
+  if (depth_valid_fraction > 0)
+    s << ", " << 100.0 * depth_valid_fraction << "% of the left image with depth";
   s << "; rejected LR " << num_rejected_left_right << ", texture " << num_rejected_texture
     << ", refinement " << num_rejected_refinement << "; " << match_time_s * 1e3 << " ms";
   return s.str();
@@ -293,10 +321,11 @@ Rectification ComputeRectification(const StereoCalibration& calibration, double 
   Rectification r;
   r.size = cv::Size(calibration.image_width, calibration.image_height);
   const cv::Mat K1 = ToCvMat(calibration.left.K), K2 = ToCvMat(calibration.right.K);
-  const cv::Mat D1 = ToCvMat(calibration.left.distortion), D2 = ToCvMat(calibration.right.distortion);
+  const cv::Mat D1 = ToCvMat(calibration.left.distortion),
+                D2 = ToCvMat(calibration.right.distortion);
   const cv::Mat R = ToCvMat(calibration.R), T = ToCvMat(calibration.T);
-  cv::stereoRectify(K1, D1, K2, D2, r.size, R, T, r.R1, r.R2, r.P1, r.P2, r.Q, cv::CALIB_ZERO_DISPARITY,
-                    alpha, r.size);
+  cv::stereoRectify(K1, D1, K2, D2, r.size, R, T, r.R1, r.R2, r.P1, r.P2, r.Q,
+                    cv::CALIB_ZERO_DISPARITY, alpha, r.size);
   cv::initUndistortRectifyMap(K1, D1, r.R1, r.P1, r.size, CV_32FC1, r.left_map_x, r.left_map_y);
   cv::initUndistortRectifyMap(K2, D2, r.R2, r.P2, r.size, CV_32FC1, r.right_map_x, r.right_map_y);
   r.focal_px = r.P1.at<double>(0, 0);
@@ -305,7 +334,8 @@ Rectification ComputeRectification(const StereoCalibration& calibration, double 
   std::vector<cv::Point2f> pixels;
   pixels.reserve(static_cast<size_t>(r.size.area()));
   for (int y = 0; y < r.size.height; ++y)
-    for (int x = 0; x < r.size.width; ++x) pixels.emplace_back(static_cast<float>(x), static_cast<float>(y));
+    for (int x = 0; x < r.size.width; ++x)
+      pixels.emplace_back(static_cast<float>(x), static_cast<float>(y));
   std::vector<cv::Point2f> rectified;
   cv::undistortPoints(pixels, rectified, K1, D1, r.R1, r.P1,
                       cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 1e-6));
@@ -325,8 +355,8 @@ Rectification ComputeRectification(const StereoCalibration& calibration, double 
 
 cv::Mat RectifyImage(const Rectification& r, const cv::Mat& image, bool right) {
   DRAPELAB_CHECK_INPUT(image.size() == r.size, "image is " << image.cols << "×" << image.rows
-                                                           << " but the calibration is for " << r.size.width
-                                                           << "×" << r.size.height);
+                                                           << " but the calibration is for "
+                                                           << r.size.width << "×" << r.size.height);
   cv::Mat out;
   cv::remap(image, out, right ? r.right_map_x : r.left_map_x, right ? r.right_map_y : r.left_map_y,
             cv::INTER_LINEAR, cv::BORDER_CONSTANT);
@@ -336,8 +366,9 @@ cv::Mat RectifyImage(const Rectification& r, const cv::Mat& image, bool right) {
 namespace {
 
 /// Gauss–Newton refinement on band-passed images (see RefineDisparitySubpixel).
-int RefineOnBandPassed(const cv::Mat& L, const cv::Mat& R, const cv::Mat& Rx, cv::Mat* disparity, int window_px,
-                       int iterations, double max_step_px, double smooth_range_px, RidgeWorkspace& ws) {
+int RefineOnBandPassed(const cv::Mat& L, const cv::Mat& R, const cv::Mat& Rx, cv::Mat* disparity,
+                       int window_px, int iterations, double max_step_px, double smooth_range_px,
+                       RidgeWorkspace& ws) {
   const int H = L.rows, W = L.cols;
   cv::Mat& d = *disparity;
   d.copyTo(ws.d0);
@@ -419,7 +450,8 @@ int RefineOnBandPassed(const cv::Mat& L, const cv::Mat& R, const cv::Mat& Rx, cv
       const float* s1 = ws.ssd1.ptr<float>(y);
       const uchar* sm = ws.smooth.ptr<uchar>(y);
       for (int x = 0; x < W; ++x) {
-        if (std::isfinite(p0[x]) && !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] && sm[x])) {
+        if (std::isfinite(p0[x]) &&
+            !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] && sm[x])) {
           dp[x] = p0[x];
           ++k;
         }
@@ -511,7 +543,8 @@ int PlanesOnGradient(const cv::Mat& Lx, cv::Mat* disparity, int window_px, doubl
         const double sxy = p[4][x] - x0 * wy - y0 * wx + x0 * y0 * s0;
         const double sd = p[6][x], sdx = p[7][x] - x0 * sd, sdy = p[8][x] - y0 * sd;
         // Symmetric 3×3 solve by cofactors.
-        const double c00 = sxx * syy - sxy * sxy, c01 = sxy * sy - sx * syy, c02 = sx * sxy - sxx * sy;
+        const double c00 = sxx * syy - sxy * sxy, c01 = sxy * sy - sx * syy,
+                     c02 = sx * sxy - sxx * sy;
         const double det = s0 * c00 + sx * c01 + sy * c02;
         if (!(std::abs(det) > 1e-9 * s0 * s0 * s0)) continue;
         const double c11 = s0 * syy - sy * sy, c12 = sx * sy - s0 * sxy, c22 = s0 * sxx - sx * sx;
@@ -535,14 +568,16 @@ int PlanesOnGradient(const cv::Mat& Lx, cv::Mat* disparity, int window_px, doubl
 }  // namespace
 
 int RefineDisparitySubpixel(const cv::Mat& left_gray, const cv::Mat& right_gray, cv::Mat* disparity,
-                            int window_px, int iterations, double max_step_px, double smooth_range_px) {
+                            int window_px, int iterations, double max_step_px,
+                            double smooth_range_px) {
   DRAPELAB_CHECK(disparity && disparity->type() == CV_32F && disparity->size() == left_gray.size(),
                  "disparity must be CV_32F of the image size");
   RidgeWorkspace& ws = Workspace();
   BandPass(ToGray(left_gray), ws.L, ws);
   BandPass(ToGray(right_gray), ws.R, ws);
   HorizontalGradient(ws.R, ws.Rx);
-  return RefineOnBandPassed(ws.L, ws.R, ws.Rx, disparity, window_px, iterations, max_step_px, smooth_range_px, ws);
+  return RefineOnBandPassed(ws.L, ws.R, ws.Rx, disparity, window_px, iterations, max_step_px,
+                            smooth_range_px, ws);
 }
 
 int SmoothDisparityLocalPlanes(const cv::Mat& left_gray, cv::Mat* disparity, int window_px,
@@ -560,9 +595,9 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
   const std::string problem = options.Check();
   DRAPELAB_CHECK_INPUT(problem.empty(), "stereo options: " << problem);
   DRAPELAB_CHECK_INPUT(!left.empty() && !right.empty(), "stereo: empty input image");
-  DRAPELAB_CHECK_INPUT(left.size() == right.size(), "stereo: left image is " << left.cols << "×" << left.rows
-                                                                               << ", right " << right.cols << "×"
-                                                                               << right.rows);
+  DRAPELAB_CHECK_INPUT(left.size() == right.size(),
+                       "stereo: left image is " << left.cols << "×" << left.rows << ", right "
+                                                << right.cols << "×" << right.rows);
   DRAPELAB_CHECK_INPUT(left.depth() == CV_8U && right.depth() == CV_8U &&
                            left.channels() == right.channels() &&
                            (left.channels() == 1 || left.channels() == 3),
@@ -586,9 +621,10 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
   } else {
     const cv::Mat l = ToGray(left), r = ToGray(right);
     const int speckle_range_16 = static_cast<int>(std::lround(options.speckle_range_px));
-    const int disp12 = options.left_right_check == LeftRightCheck::kCostVolume
-                           ? std::max(0, static_cast<int>(std::lround(options.left_right_max_diff_px)))
-                           : -1;
+    const int disp12 =
+        options.left_right_check == LeftRightCheck::kCostVolume
+            ? std::max(0, static_cast<int>(std::lround(options.left_right_max_diff_px)))
+            : -1;
     const bool color = options.match_color && left.channels() == 3;
     auto sgbm = MakeSgbm(options, options.block_size, color ? 3 : 1, options.speckle_window_px,
                          speckle_range_16, disp12);
@@ -598,20 +634,23 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     // cv::StereoSGBM (MODE_SGBM) runs on one thread: prepare the band-passed images of the
     // ridge suppression on a second one meanwhile (they do not depend on the disparity).
     cv::Mat fixed;
-    cv::parallel_for_(cv::Range(0, 2), [&](const cv::Range& task) {
-      for (int k = task.start; k < task.end; ++k) {
-        if (k == 0) {
-          sgbm->compute(color ? left : l, color ? right : r, fixed);
-        } else if (ridge) {
-          BandPass(l, ws.L, ws);
-          if (options.plane_fit_window_px > 0) HorizontalGradient(ws.L, ws.Lx);
-          if (refine) {
-            BandPass(r, ws.R, ws);
-            HorizontalGradient(ws.R, ws.Rx);
+    cv::parallel_for_(
+        cv::Range(0, 2),
+        [&](const cv::Range& task) {
+          for (int k = task.start; k < task.end; ++k) {
+            if (k == 0) {
+              sgbm->compute(color ? left : l, color ? right : r, fixed);
+            } else if (ridge) {
+              BandPass(l, ws.L, ws);
+              if (options.plane_fit_window_px > 0) HorizontalGradient(ws.L, ws.Lx);
+              if (refine) {
+                BandPass(r, ws.R, ws);
+                HorizontalGradient(ws.R, ws.Rx);
+              }
+            }
           }
-        }
-      }
-    }, 2);
+        },
+        2);
     disparity = FixedToFloat(fixed, options.min_disparity);
     s.num_matched = CountFinite(disparity);
     if (options.median_filter_px >= 3)
@@ -630,7 +669,8 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
         for (int x = 0; x < disparity.cols; ++x) {
           if (!std::isfinite(dl[x])) continue;
           const int xr = static_cast<int>(std::lround(x - dl[x]));
-          if (xr < 0 || xr >= disparity.cols || !(std::abs(dr[xr] - dl[x]) <= options.left_right_max_diff_px)) {
+          if (xr < 0 || xr >= disparity.cols ||
+              !(std::abs(dr[xr] - dl[x]) <= options.left_right_max_diff_px)) {
             dl[x] = kNaN;
             ++s.num_rejected_left_right;
           }
@@ -657,13 +697,13 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     }
     if (ridge) {
       if (refine) {
-        s.num_rejected_refinement =
-            RefineOnBandPassed(ws.L, ws.R, ws.Rx, &disparity, options.refine_window_px, options.refine_iterations,
-                               options.refine_max_step_px, options.refine_smooth_range_px, ws);
+        s.num_rejected_refinement = RefineOnBandPassed(
+            ws.L, ws.R, ws.Rx, &disparity, options.refine_window_px, options.refine_iterations,
+            options.refine_max_step_px, options.refine_smooth_range_px, ws);
       }
       if (options.plane_fit_window_px > 0) {
-        PlanesOnGradient(ws.Lx, &disparity, options.plane_fit_window_px, options.plane_fit_smooth_range_px,
-                         options.plane_fit_max_residual_px, ws);
+        PlanesOnGradient(ws.Lx, &disparity, options.plane_fit_window_px,
+                         options.plane_fit_smooth_range_px, options.plane_fit_max_residual_px, ws);
       }
     }
   }
@@ -673,8 +713,10 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
   return disparity;
 }
 
-void RegisterDisparityToLeft(const Rectification& r, const cv::Mat& disp, cv::Mat* depth_m, cv::Mat* points_m) {
-  DRAPELAB_CHECK(disp.type() == CV_32F && disp.size() == r.size, "disparity must be CV_32F of the rectified size");
+void RegisterDisparityToLeft(const Rectification& r, const cv::Mat& disp, cv::Mat* depth_m,
+                             cv::Mat* points_m) {
+  DRAPELAB_CHECK(disp.type() == CV_32F && disp.size() == r.size,
+                 "disparity must be CV_32F of the rectified size");
   DRAPELAB_CHECK(depth_m, "depth output required");
   const int H = r.size.height, W = r.size.width;
   depth_m->create(H, W, CV_32F);
@@ -696,9 +738,11 @@ void RegisterDisparityToLeft(const Rectification& r, const cv::Mat& disp, cv::Ma
     for (int x = 0; x < W; ++x) {
       const float xr = ix[x], yr = iy[x];
       if (!(xr >= 0 && yr >= 0 && xr <= W - 1 && yr <= H - 1)) continue;
-      const int x0 = std::min(static_cast<int>(xr), W - 2), y0 = std::min(static_cast<int>(yr), H - 2);
+      const int x0 = std::min(static_cast<int>(xr), W - 2),
+                y0 = std::min(static_cast<int>(yr), H - 2);
       const float fx = xr - x0, fy = yr - y0;
-      const float d00 = at(x0, y0), d10 = at(x0 + 1, y0), d01 = at(x0, y0 + 1), d11 = at(x0 + 1, y0 + 1);
+      const float d00 = at(x0, y0), d10 = at(x0 + 1, y0), d01 = at(x0, y0 + 1),
+                  d11 = at(x0 + 1, y0 + 1);
       float d = kNaN;
       if (std::isfinite(d00) && std::isfinite(d10) && std::isfinite(d01) && std::isfinite(d11) &&
           std::max({d00, d10, d01, d11}) - std::min({d00, d10, d01, d11}) <= 1.0f) {
@@ -713,27 +757,34 @@ void RegisterDisparityToLeft(const Rectification& r, const cv::Mat& disp, cv::Ma
       const cv::Vec3d p = R1t * p_rect;
       if (!(p[2] > 0)) continue;
       z_out[x] = static_cast<float>(p[2]);
-      if (p_out) p_out[x] = cv::Vec3f(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]));
+      if (p_out)
+        p_out[x] =
+            cv::Vec3f(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]));
     }
   }
 }
 
-Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right, const StereoCalibration& calibration,
-                       const StereoMatcherOptions& options, StereoSummary* summary, const cv::Mat& manual_mask) {
+Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
+                       const StereoCalibration& calibration, const StereoMatcherOptions& options,
+                       StereoSummary* summary, const cv::Mat& manual_mask) {
   calibration.Validate("calibration");
-  DRAPELAB_CHECK_INPUT(left.cols == calibration.image_width && left.rows == calibration.image_height,
-                       "left image is " << left.cols << "×" << left.rows << " but calib.yaml is for "
-                                        << calibration.image_width << "×" << calibration.image_height);
-  DRAPELAB_CHECK_INPUT(right.size() == left.size(), "right image is " << right.cols << "×" << right.rows
-                                                                      << ", left " << left.cols << "×" << left.rows);
+  DRAPELAB_CHECK_INPUT(
+      left.cols == calibration.image_width && left.rows == calibration.image_height,
+      "left image is " << left.cols << "×" << left.rows << " but calib.yaml is for "
+                       << calibration.image_width << "×" << calibration.image_height);
+  DRAPELAB_CHECK_INPUT(right.size() == left.size(),
+                       "right image is " << right.cols << "×" << right.rows << ", left "
+                                         << left.cols << "×" << left.rows);
   const Rectification rect = ComputeRectification(calibration, options.rectify_alpha);
   StereoMatcherOptions o = options;
   if (o.min_depth_m > 0 && o.max_depth_m > 0) {
     const double fb = rect.focal_px * rect.baseline_m;
     o.min_disparity = static_cast<int>(std::floor(fb / o.max_depth_m));
-    o.num_disparities = RoundUp16(static_cast<int>(std::ceil(fb / o.min_depth_m)) - o.min_disparity + 1);
+    o.num_disparities =
+        RoundUp16(static_cast<int>(std::ceil(fb / o.min_depth_m)) - o.min_disparity + 1);
   }
-  const cv::Mat left_rect = RectifyImage(rect, left, false), right_rect = RectifyImage(rect, right, true);
+  const cv::Mat left_rect = RectifyImage(rect, left, false),
+                right_rect = RectifyImage(rect, right, true);
   StereoSummary local;
   StereoSummary& s = summary ? *summary : local;
   const cv::Mat disparity = ComputeDisparityRectified(left_rect, right_rect, o, &s);
@@ -741,10 +792,12 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right, const StereoCa
   capture.color = left.channels() == 3 ? left.clone() : cv::Mat();
   if (capture.color.empty()) cv::cvtColor(left, capture.color, cv::COLOR_GRAY2BGR);
   RegisterDisparityToLeft(rect, disparity, &capture.depth, &capture.points);
-  s.depth_valid_fraction = static_cast<double>(CountFinite(capture.depth)) / (left.rows * left.cols);
+  s.depth_valid_fraction =
+      static_cast<double>(CountFinite(capture.depth)) / (left.rows * left.cols);
   if (!manual_mask.empty()) {
-    DRAPELAB_CHECK_INPUT(manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
-                         "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
+    DRAPELAB_CHECK_INPUT(
+        manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
+        "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
     capture.mask = (manual_mask != 0) / 255;
   } else {
     capture.mask = SegmentCloth(left, capture.depth);
@@ -752,15 +805,19 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right, const StereoCa
   return capture;
 }
 
-Capture ComputeCaptureRectified(const cv::Mat& left, const cv::Mat& right, const StereoMatcherOptions& options,
-                                StereoSummary* summary, const cv::Mat& manual_mask) {
+Capture ComputeCaptureRectified(const cv::Mat& left, const cv::Mat& right,
+                                const StereoMatcherOptions& options, StereoSummary* summary,
+                                const cv::Mat& manual_mask) {
   Capture capture;
   capture.disparity = ComputeDisparityRectified(left, right, options, summary);
-  if (left.channels() == 3) capture.color = left.clone();
-  else cv::cvtColor(left, capture.color, cv::COLOR_GRAY2BGR);
+  if (left.channels() == 3)
+    capture.color = left.clone();
+  else
+    cv::cvtColor(left, capture.color, cv::COLOR_GRAY2BGR);
   if (!manual_mask.empty()) {
-    DRAPELAB_CHECK_INPUT(manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
-                         "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
+    DRAPELAB_CHECK_INPUT(
+        manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
+        "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
     capture.mask = (manual_mask != 0) / 255;
   } else {
     capture.mask = SegmentCloth(left, capture.disparity);

@@ -54,16 +54,16 @@ enum class LeftRightCheck {
 /// Options of the matcher. Disparities are in pixels of the rectified images, d = x_l − x_r.
 struct StereoMatcherOptions {
   MatcherPreset preset = MatcherPreset::kSgbm;
-  int num_disparities = 64;   ///< search range width, px (rounded up to a multiple of 16)
-  int min_disparity = 0;      ///< smallest disparity searched, px
+  int num_disparities = 64;  ///< search range width, px (rounded up to a multiple of 16)
+  int min_disparity = 0;     ///< smallest disparity searched, px
   /// If both > 0, ComputeCapture sets min_disparity/num_disparities from this depth range
   /// (d = f·B/Z in the rectified frame), metres.
   double min_depth_m = 0;
   double max_depth_m = 0;
-  int block_size = 3;         ///< matching window side, px (odd; kTriclops uses 11)
+  int block_size = 3;  ///< matching window side, px (odd; kTriclops uses 11)
   /// SGBM aggregation paths: 5 (cv MODE_SGBM, one pass) or 8 (MODE_HH, Hirschmüller's full).
   int sgbm_paths = 5;
-  bool match_color = true;    ///< SGBM cost on the BGR images instead of grey (kSgbm)
+  bool match_color = true;  ///< SGBM cost on the BGR images instead of grey (kSgbm)
   LeftRightCheck left_right_check = LeftRightCheck::kCostVolume;
   double left_right_max_diff_px = 1.0;  ///< tolerance of the LR check, px
   int uniqueness_ratio_percent = 10;    ///< best cost must beat the 2nd best by this %
@@ -75,15 +75,16 @@ struct StereoMatcherOptions {
   /// Median filter of the valid disparities (3 → 3×3, 0 → off) after matching: removes
   /// isolated outliers (Hirschmüller 2008, §4.1); invalid pixels stay invalid.
   int median_filter_px = 5;
-  int speckle_window_px = 100;          ///< connected regions smaller than this are removed (0: off)
-  double speckle_range_px = 32.0;       ///< max disparity step inside a region, px (OpenCV sample value)
+  int speckle_window_px = 100;     ///< connected regions smaller than this are removed (0: off)
+  double speckle_range_px = 32.0;  ///< max disparity step inside a region, px (OpenCV sample value)
   /// Ridge suppression: Gauss–Newton refinement of the subpixel disparity on the
   /// (lightly smoothed) intensities over a window (Lucas–Kanade 1981, 1-D).
   bool refine_subpixel = true;
-  int refine_window_px = 7;             ///< refinement window side, px (odd)
+  int refine_window_px = 7;  ///< refinement window side, px (odd)
   int refine_iterations = 3;
-  double refine_max_step_px = 0.5;      ///< larger total corrections are undone, px
-  double refine_smooth_range_px = 2.0;  ///< refine only where the window's disparity range ≤ this, px
+  double refine_max_step_px = 0.5;  ///< larger total corrections are undone, px
+  double refine_smooth_range_px =
+      2.0;  ///< refine only where the window's disparity range ≤ this, px
   /// Ridge suppression, second step: information-weighted local plane fit of the disparity
   /// (weights = squared image gradient, the Gauss–Newton Hessian), so that untextured
   /// stripe interiors take the plane anchored by the well-localised edges around them.
@@ -93,7 +94,7 @@ struct StereoMatcherOptions {
   /// The plane replaces d only where its information-weighted RMS residual is ≤ this
   /// (a depth edge inside the window leaves a large residual), px.
   double plane_fit_max_residual_px = 0.3;
-  double rectify_alpha = 0.0;           ///< cv::stereoRectify alpha (0: only valid pixels)
+  double rectify_alpha = 0.0;  ///< cv::stereoRectify alpha (0: only valid pixels)
 
   /// Settings of `preset` with everything else default.
   static StereoMatcherOptions FromPreset(MatcherPreset preset);
@@ -104,32 +105,32 @@ struct StereoMatcherOptions {
 /// What the matcher did.
 struct StereoSummary {
   MatcherPreset preset = MatcherPreset::kSgbm;
-  int min_disparity = 0;           ///< px, as used
-  int num_disparities = 0;         ///< px, as used
-  int num_pixels = 0;              ///< rectified left pixels
-  int num_matched = 0;             ///< valid after the matcher's own checks
-  int num_rejected_left_right = 0; ///< removed by the right-matcher LR check
-  int num_rejected_texture = 0;    ///< removed by texture validation
-  int num_rejected_refinement = 0; ///< refinement diverged there; matcher value kept
-  int num_valid = 0;               ///< valid in the final rectified disparity
-  double valid_fraction = 0;       ///< num_valid / num_pixels (rectified)
+  int min_disparity = 0;            ///< px, as used
+  int num_disparities = 0;          ///< px, as used
+  int num_pixels = 0;               ///< rectified left pixels
+  int num_matched = 0;              ///< valid after the matcher's own checks
+  int num_rejected_left_right = 0;  ///< removed by the right-matcher LR check
+  int num_rejected_texture = 0;     ///< removed by texture validation
+  int num_rejected_refinement = 0;  ///< refinement diverged there; matcher value kept
+  int num_valid = 0;                ///< valid in the final rectified disparity
+  double valid_fraction = 0;        ///< num_valid / num_pixels (rectified)
   /// Share of the original left image pixels with finite depth (ComputeCapture only).
   double depth_valid_fraction = 0;
-  double match_time_s = 0;         ///< wall time of matching + validation + refinement, s
+  double match_time_s = 0;  ///< wall time of matching + validation + refinement, s
   std::string BriefReport() const;
 };
 
 /// Rectification of a calibrated pair (cv::stereoRectify with CALIB_ZERO_DISPARITY +
 /// cv::initUndistortRectifyMap).
 struct Rectification {
-  cv::Mat R1, R2;       ///< 3×3 CV_64F, rectified_from_original rotations (left, right)
-  cv::Mat P1, P2;       ///< 3×4 CV_64F projection matrices of the rectified cameras, px
-  cv::Mat Q;            ///< 4×4 CV_64F, [X Y Z W]ᵀ = Q [x y d 1]ᵀ in the rectified left frame
+  cv::Mat R1, R2;  ///< 3×3 CV_64F, rectified_from_original rotations (left, right)
+  cv::Mat P1, P2;  ///< 3×4 CV_64F projection matrices of the rectified cameras, px
+  cv::Mat Q;       ///< 4×4 CV_64F, [X Y Z W]ᵀ = Q [x y d 1]ᵀ in the rectified left frame
   cv::Mat left_map_x, left_map_y;    ///< CV_32F H×W: rectified pixel → original left pixel
   cv::Mat right_map_x, right_map_y;  ///< CV_32F H×W: rectified pixel → original right pixel
-  cv::Size size;        ///< image size, px (same for original and rectified)
-  double focal_px = 0;  ///< rectified focal length, px
-  double baseline_m = 0;///< rectified baseline, metres
+  cv::Size size;                     ///< image size, px (same for original and rectified)
+  double focal_px = 0;               ///< rectified focal length, px
+  double baseline_m = 0;             ///< rectified baseline, metres
   /// CV_32F H×W: original left pixel → rectified left pixel (inverse of left_map_*),
   /// used to register depth to the original left image.
   cv::Mat left_inverse_x, left_inverse_y;
@@ -144,7 +145,8 @@ cv::Mat RectifyImage(const Rectification& rectification, const cv::Mat& image, b
 /// Returns H×W CV_32FC1 disparity in px (d = x_l − x_r), NaN where invalid, on the left grid.
 /// Throws InputError for empty, mismatched or unsupported images or invalid options.
 cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
-                                  const StereoMatcherOptions& options, StereoSummary* summary = nullptr);
+                                  const StereoMatcherOptions& options,
+                                  StereoSummary* summary = nullptr);
 
 /// The subpixel ridge suppression alone: Gauss–Newton refinement of `disparity` (CV_32F px,
 /// NaN invalid, modified in place) minimising Σ_window (L(x) − R(x − d))² on grey images.
@@ -176,14 +178,15 @@ void RegisterDisparityToLeft(const Rectification& rectification, const cv::Mat& 
 /// register depth and points to the original left image, segment the cloth
 /// (SegmentCloth, see segmentation.h). `manual_mask` (CV_8UC1, nonzero = cloth, optional)
 /// overrides the segmentation. Colour is the original left image (BGR).
-Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right, const StereoCalibration& calibration,
-                       const StereoMatcherOptions& options, StereoSummary* summary = nullptr,
-                       const cv::Mat& manual_mask = cv::Mat());
+Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
+                       const StereoCalibration& calibration, const StereoMatcherOptions& options,
+                       StereoSummary* summary = nullptr, const cv::Mat& manual_mask = cv::Mat());
 
 /// Capture of a pre-rectified pair (Middlebury): disparity only (color, disparity; depth
 /// and points are left empty, the mask is the segmentation ∧ valid disparity).
 Capture ComputeCaptureRectified(const cv::Mat& left, const cv::Mat& right,
-                                const StereoMatcherOptions& options, StereoSummary* summary = nullptr,
+                                const StereoMatcherOptions& options,
+                                StereoSummary* summary = nullptr,
                                 const cv::Mat& manual_mask = cv::Mat());
 
 }  // namespace drapelab::capture

@@ -1,10 +1,9 @@
 #include "core/atomic_file.h"
 
-#include <unistd.h>
-
 #include <atomic>
 #include <fstream>
 #include <system_error>
+#include <unistd.h>
 
 #include "core/error.h"
 
@@ -16,12 +15,12 @@ std::atomic<int> g_temp_counter{0};  // Only makes temporary names unique within
 
 AtomicOutput::AtomicOutput(std::filesystem::path final_path) : final_path_(std::move(final_path)) {
   DRAPELAB_CHECK_INPUT(!final_path_.empty(), "output path is empty");
-  const auto parent = final_path_.has_parent_path() ? final_path_.parent_path()
-                                                    : std::filesystem::path(".");
+  const auto parent =
+      final_path_.has_parent_path() ? final_path_.parent_path() : std::filesystem::path(".");
   std::error_code ec;
   DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(parent, ec),
-                       final_path_.string() << ": output folder '" << parent.string()
-                                            << "' does not exist");
+                       final_path_.string()
+                           << ": output folder '" << parent.string() << "' does not exist");
   // Built with append(): GCC 12 warns falsely (-Wrestrict) on "literal" + std::string.
   std::string name(".");
   name.append(final_path_.filename().string())
@@ -60,12 +59,13 @@ void WriteTextFileAtomically(const std::filesystem::path& path, const std::strin
 
 void RequireReadableFile(const std::filesystem::path& path, const std::string& what) {
   std::error_code ec;
-  DRAPELAB_CHECK_INPUT(std::filesystem::exists(path, ec),
-                       path.string() << ": " << what << " not found");
+  DRAPELAB_CHECK_INPUT(std::filesystem::exists(path, ec), path.string()
+                                                              << ": " << what << " not found");
   DRAPELAB_CHECK_INPUT(std::filesystem::is_regular_file(path, ec),
                        path.string() << ": " << what << " is not a regular file");
   std::ifstream probe(path, std::ios::binary);
-  DRAPELAB_CHECK_INPUT(probe.good(), path.string() << ": " << what << " cannot be opened for reading");
+  DRAPELAB_CHECK_INPUT(probe.good(), path.string()
+                                         << ": " << what << " cannot be opened for reading");
 }
 
 }  // namespace drapelab

@@ -10,10 +10,9 @@ ClothMesh ClothMesh::FromGrid(int num_u, int num_v, double pitch_u_m, double pit
                               const Vector2d& origin_uv_m) {
   DRAPELAB_CHECK_INPUT(num_u >= 2 && num_v >= 2,
                        "grid must have at least 2×2 vertices, got " << num_u << "×" << num_v);
-  DRAPELAB_CHECK_INPUT(std::isfinite(pitch_u_m) && std::isfinite(pitch_v_m) && pitch_u_m > 0 &&
-                           pitch_v_m > 0,
-                       "grid pitch must be positive and finite, got " << pitch_u_m << " × "
-                                                                      << pitch_v_m << " m");
+  DRAPELAB_CHECK_INPUT(
+      std::isfinite(pitch_u_m) && std::isfinite(pitch_v_m) && pitch_u_m > 0 && pitch_v_m > 0,
+      "grid pitch must be positive and finite, got " << pitch_u_m << " × " << pitch_v_m << " m");
   ClothMesh mesh;
   const int n = num_u * num_v;
   mesh.uv.resize(n, 2);
@@ -50,11 +49,10 @@ ClothMesh ClothMesh::FromGrid(int num_u, int num_v, double pitch_u_m, double pit
 
 ClothMesh ClothMesh::FromRectangle(double width_m, double height_m, double spacing_m) {
   DRAPELAB_CHECK_INPUT(std::isfinite(width_m) && std::isfinite(height_m) &&
-                           std::isfinite(spacing_m) && width_m > 0 && height_m > 0 &&
-                           spacing_m > 0,
+                           std::isfinite(spacing_m) && width_m > 0 && height_m > 0 && spacing_m > 0,
                        "cloth size and spacing must be positive and finite, got width "
-                           << width_m << " m, height " << height_m << " m, spacing "
-                           << spacing_m << " m");
+                           << width_m << " m, height " << height_m << " m, spacing " << spacing_m
+                           << " m");
   const int nu = std::max(1, static_cast<int>(std::lround(width_m / spacing_m))) + 1;
   const int nv = std::max(1, static_cast<int>(std::lround(height_m / spacing_m))) + 1;
   DRAPELAB_CHECK_INPUT(static_cast<long long>(nu) * nv <= 50'000'000,
@@ -75,11 +73,12 @@ double ClothMesh::RestArea(int t) const {
 void ClothMesh::Validate(const std::string& what) const {
   const int n = num_vertices();
   DRAPELAB_CHECK_INPUT(n > 0, what << ": mesh has no vertices");
-  DRAPELAB_CHECK_INPUT(xyz.rows() == n, what << ": xyz has " << xyz.rows() << " rows but uv has "
-                                             << n);
+  DRAPELAB_CHECK_INPUT(xyz.rows() == n,
+                       what << ": xyz has " << xyz.rows() << " rows but uv has " << n);
   DRAPELAB_CHECK_INPUT(valid.size() == n,
                        what << ": valid has " << valid.size() << " entries but uv has " << n);
-  DRAPELAB_CHECK_INPUT(ij.rows() == n, what << ": ij has " << ij.rows() << " rows but uv has " << n);
+  DRAPELAB_CHECK_INPUT(ij.rows() == n,
+                       what << ": ij has " << ij.rows() << " rows but uv has " << n);
   for (int k = 0; k < n; ++k) {
     DRAPELAB_CHECK_INPUT(std::isfinite(uv(k, 0)) && std::isfinite(uv(k, 1)),
                          what << ": vertex " << k << " has a non-finite uv");

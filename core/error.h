@@ -36,22 +36,22 @@ namespace internal {
 }  // namespace drapelab
 
 /// Internal invariant; throws std::logic_error with file:line and the message.
-#define DRAPELAB_CHECK(condition, message)                                                \
-  do {                                                                                    \
-    if (!(condition)) {                                                                   \
-      std::ostringstream drapelab_check_stream_;                                          \
-      drapelab_check_stream_ << message;                                                  \
-      ::drapelab::internal::ThrowCheckFailure(__FILE__, __LINE__, #condition,             \
-                                              drapelab_check_stream_.str());              \
-    }                                                                                     \
+#define DRAPELAB_CHECK(condition, message)                                    \
+  do {                                                                        \
+    if (!(condition)) {                                                       \
+      std::ostringstream drapelab_check_stream_;                              \
+      drapelab_check_stream_ << message;                                      \
+      ::drapelab::internal::ThrowCheckFailure(__FILE__, __LINE__, #condition, \
+                                              drapelab_check_stream_.str());  \
+    }                                                                         \
   } while (false)
 
 /// Input validation; throws drapelab::InputError with the streamed message.
-#define DRAPELAB_CHECK_INPUT(condition, message)          \
-  do {                                                    \
-    if (!(condition)) {                                   \
-      std::ostringstream drapelab_check_stream_;          \
-      drapelab_check_stream_ << message;                  \
+#define DRAPELAB_CHECK_INPUT(condition, message)                  \
+  do {                                                            \
+    if (!(condition)) {                                           \
+      std::ostringstream drapelab_check_stream_;                  \
+      drapelab_check_stream_ << message;                          \
       throw ::drapelab::InputError(drapelab_check_stream_.str()); \
-    }                                                     \
+    }                                                             \
   } while (false)

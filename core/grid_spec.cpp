@@ -8,13 +8,12 @@
 namespace drapelab {
 
 void GridSpec::Validate(const std::string& what) const {
-  DRAPELAB_CHECK_INPUT(num_u >= 2 && num_v >= 2,
-                       what << ": grid needs at least 2×2 intersections, got " << num_u << "×"
-                            << num_v);
-  DRAPELAB_CHECK_INPUT(std::isfinite(pitch_u_m) && std::isfinite(pitch_v_m) && pitch_u_m > 0 &&
-                           pitch_v_m > 0,
-                       what << ": grid pitch must be positive, got " << pitch_u_m << " × "
-                            << pitch_v_m << " m");
+  DRAPELAB_CHECK_INPUT(
+      num_u >= 2 && num_v >= 2,
+      what << ": grid needs at least 2×2 intersections, got " << num_u << "×" << num_v);
+  DRAPELAB_CHECK_INPUT(
+      std::isfinite(pitch_u_m) && std::isfinite(pitch_v_m) && pitch_u_m > 0 && pitch_v_m > 0,
+      what << ": grid pitch must be positive, got " << pitch_u_m << " × " << pitch_v_m << " m");
   DRAPELAB_CHECK_INPUT(origin_uv_m.allFinite(), what << ": grid origin is not finite");
 }
 

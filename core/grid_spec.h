@@ -11,11 +11,11 @@ namespace drapelab {
 /// j ∈ [0,num_v), has rest uv = origin_uv_m + (i·pitch_u_m, j·pitch_v_m); (0,0) is the
 /// bottom-left intersection as seen by the camera, i to image-right, j to image-up.
 struct GridSpec {
-  int num_u = 21;                              ///< intersections along u (first index i)
-  int num_v = 25;                              ///< intersections along v (second index j)
-  double pitch_u_m = 0.02;                     ///< line spacing along u, metres
-  double pitch_v_m = 0.02;                     ///< line spacing along v, metres
-  Vector2d origin_uv_m = Vector2d::Zero();     ///< rest uv of intersection (0,0), metres
+  int num_u = 21;                           ///< intersections along u (first index i)
+  int num_v = 25;                           ///< intersections along v (second index j)
+  double pitch_u_m = 0.02;                  ///< line spacing along u, metres
+  double pitch_v_m = 0.02;                  ///< line spacing along v, metres
+  Vector2d origin_uv_m = Vector2d::Zero();  ///< rest uv of intersection (0,0), metres
 
   Vector2d RestUv(int i, int j) const {
     return origin_uv_m + Vector2d(i * pitch_u_m, j * pitch_v_m);

@@ -15,8 +15,9 @@ constexpr std::array<std::string_view, kNumMaterialParameters> kKeys = {
 }  // namespace
 
 void Material::Validate(const std::string& what) const {
-  DRAPELAB_CHECK_INPUT(std::isfinite(density_kg_m2) && density_kg_m2 > 0,
-                       what << ": density_kg_m2 must be positive and finite, got " << density_kg_m2);
+  DRAPELAB_CHECK_INPUT(
+      std::isfinite(density_kg_m2) && density_kg_m2 > 0,
+      what << ": density_kg_m2 must be positive and finite, got " << density_kg_m2);
   for (int k = 0; k < kNumMaterialParameters; ++k) {
     const auto p = static_cast<MaterialParameter>(k);
     const double v = Get(*this, p);
@@ -25,8 +26,12 @@ void Material::Validate(const std::string& what) const {
   }
 }
 
-std::string_view ToString(MaterialParameter p) { return kNames[static_cast<int>(p)]; }
-std::string_view KeyWithUnit(MaterialParameter p) { return kKeys[static_cast<int>(p)]; }
+std::string_view ToString(MaterialParameter p) {
+  return kNames[static_cast<int>(p)];
+}
+std::string_view KeyWithUnit(MaterialParameter p) {
+  return kKeys[static_cast<int>(p)];
+}
 
 MaterialParameter MaterialParameterFromString(std::string_view name) {
   for (int k = 0; k < kNumMaterialParameters; ++k) {
@@ -38,22 +43,37 @@ MaterialParameter MaterialParameterFromString(std::string_view name) {
 
 double Get(const Material& m, MaterialParameter p) {
   switch (p) {
-    case MaterialParameter::kStretchU: return m.stretch_u_N_m;
-    case MaterialParameter::kStretchV: return m.stretch_v_N_m;
-    case MaterialParameter::kShear: return m.shear_N_m;
-    case MaterialParameter::kBendU: return m.bend_u_Nm;
-    case MaterialParameter::kBendV: return m.bend_v_Nm;
+    case MaterialParameter::kStretchU:
+      return m.stretch_u_N_m;
+    case MaterialParameter::kStretchV:
+      return m.stretch_v_N_m;
+    case MaterialParameter::kShear:
+      return m.shear_N_m;
+    case MaterialParameter::kBendU:
+      return m.bend_u_Nm;
+    case MaterialParameter::kBendV:
+      return m.bend_v_Nm;
   }
   DRAPELAB_CHECK(false, "bad MaterialParameter " << static_cast<int>(p));
 }
 
 void Set(Material& m, MaterialParameter p, double value) {
   switch (p) {
-    case MaterialParameter::kStretchU: m.stretch_u_N_m = value; return;
-    case MaterialParameter::kStretchV: m.stretch_v_N_m = value; return;
-    case MaterialParameter::kShear: m.shear_N_m = value; return;
-    case MaterialParameter::kBendU: m.bend_u_Nm = value; return;
-    case MaterialParameter::kBendV: m.bend_v_Nm = value; return;
+    case MaterialParameter::kStretchU:
+      m.stretch_u_N_m = value;
+      return;
+    case MaterialParameter::kStretchV:
+      m.stretch_v_N_m = value;
+      return;
+    case MaterialParameter::kShear:
+      m.shear_N_m = value;
+      return;
+    case MaterialParameter::kBendU:
+      m.bend_u_Nm = value;
+      return;
+    case MaterialParameter::kBendV:
+      m.bend_v_Nm = value;
+      return;
   }
   DRAPELAB_CHECK(false, "bad MaterialParameter " << static_cast<int>(p));
 }

@@ -11,7 +11,7 @@ namespace drapelab {
 
 /// Pinhole camera with OpenCV's distortion model (k1, k2, p1, p2[, k3[, k4, k5, k6]]).
 struct CameraIntrinsics {
-  Matrix3d K = Matrix3d::Identity();       ///< [fx 0 cx; 0 fy cy; 0 0 1], pixels
+  Matrix3d K = Matrix3d::Identity();                      ///< [fx 0 cx; 0 fy cy; 0 0 1], pixels
   Eigen::VectorXd distortion = Eigen::VectorXd::Zero(5);  ///< OpenCV order, dimensionless
 };
 

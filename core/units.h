@@ -13,28 +13,50 @@ inline constexpr double kStandardGravity_m_s2 = 9.80665;
 inline constexpr double kGramForce_N = 9.80665e-3;
 inline constexpr double kRadiansPerDegree = std::numbers::pi / 180.0;
 
-constexpr double MillimetresToMetres(double mm) { return mm * 1e-3; }
-constexpr double MetresToMillimetres(double m) { return m * 1e3; }
-constexpr double DegreesToRadians(double deg) { return deg * kRadiansPerDegree; }
-constexpr double RadiansToDegrees(double rad) { return rad / kRadiansPerDegree; }
+constexpr double MillimetresToMetres(double mm) {
+  return mm * 1e-3;
+}
+constexpr double MetresToMillimetres(double m) {
+  return m * 1e3;
+}
+constexpr double DegreesToRadians(double deg) {
+  return deg * kRadiansPerDegree;
+}
+constexpr double RadiansToDegrees(double rad) {
+  return rad / kRadiansPerDegree;
+}
 
 /// KES-F bending rigidity (gf·cm²/cm) → N·m (per unit width): 1 gf·cm²/cm = 9.80665e-5 N·m.
-constexpr double KesBendingToSI(double b_gf_cm2_per_cm) { return b_gf_cm2_per_cm * kGramForce_N * 1e-2; }
-constexpr double SIBendingToKes(double b_Nm) { return b_Nm / (kGramForce_N * 1e-2); }
+constexpr double KesBendingToSI(double b_gf_cm2_per_cm) {
+  return b_gf_cm2_per_cm * kGramForce_N * 1e-2;
+}
+constexpr double SIBendingToKes(double b_Nm) {
+  return b_Nm / (kGramForce_N * 1e-2);
+}
 
 /// KES-F shear rigidity G (gf/cm/degree) → N/m per radian of shear angle:
 /// 1 gf/cm = 0.980665 N/m, and per degree = 180/π per radian.
 constexpr double KesShearToSI(double g_gf_per_cm_deg) {
   return g_gf_per_cm_deg * (kGramForce_N / 1e-2) / kRadiansPerDegree;
 }
-constexpr double SIShearToKes(double g_N_m) { return g_N_m * kRadiansPerDegree / (kGramForce_N / 1e-2); }
+constexpr double SIShearToKes(double g_N_m) {
+  return g_N_m * kRadiansPerDegree / (kGramForce_N / 1e-2);
+}
 
 /// FAST bending rigidity (µN·m) ↔ N·m.
-constexpr double FastBendingToSI(double b_uNm) { return b_uNm * 1e-6; }
-constexpr double SIBendingToFast(double b_Nm) { return b_Nm * 1e6; }
+constexpr double FastBendingToSI(double b_uNm) {
+  return b_uNm * 1e-6;
+}
+constexpr double SIBendingToFast(double b_Nm) {
+  return b_Nm * 1e6;
+}
 /// FAST shear rigidity G (N/m) is already SI.
-constexpr double FastShearToSI(double g_N_m) { return g_N_m; }
-constexpr double SIShearToFast(double g_N_m) { return g_N_m; }
+constexpr double FastShearToSI(double g_N_m) {
+  return g_N_m;
+}
+constexpr double SIShearToFast(double g_N_m) {
+  return g_N_m;
+}
 
 /// Flexural rigidity from a bending length (Peirce 1930; FAST and ASTM D1388):
 ///   B = ρ g C³, ρ areal density (kg/m²), C bending length (m), g = 9.81 m/s² → N·m.

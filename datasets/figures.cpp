@@ -16,7 +16,9 @@ namespace drapelab::datasets {
 namespace {
 
 // Viridis (van der Walt & Smith, matplotlib) at t = 0, 1/8, ..., 1, and t = 15/16; RGB 0..255.
-constexpr double kViridis[9][3] = {{68, 1, 84}, {72, 40, 120}, {62, 73, 137}, {49, 104, 142}, {38, 130, 142}, {31, 158, 137}, {53, 183, 121}, {110, 206, 88}, {253, 231, 37}};
+constexpr double kViridis[9][3] = {{68, 1, 84},    {72, 40, 120},  {62, 73, 137},
+                                   {49, 104, 142}, {38, 130, 142}, {31, 158, 137},
+                                   {53, 183, 121}, {110, 206, 88}, {253, 231, 37}};
 constexpr double kViridisTail[3] = {181, 222, 43};  // #b5de2b, t = 0.9375
 
 // Moreland's cool–warm diverging map control points, RGB 0..255 (t = 0, 0.25, 0.5, 0.75, 1).
@@ -67,7 +69,8 @@ cv::Mat Decorate(const cv::Mat& body, const ColorScale& scale) {
     cv::putText(out, FormatNumber(scale.min + t * (scale.max - scale.min)),
                 cv::Point(x0 + bar_width + 8, y + 5), kFont, 0.45, kText, 1, cv::LINE_AA);
   }
-  cv::putText(out, scale.unit, cv::Point(x0, bar_top + bar_h + 16), kFont, 0.45, kText, 1, cv::LINE_AA);
+  cv::putText(out, scale.unit, cv::Point(x0, bar_top + bar_h + 16), kFont, 0.45, kText, 1,
+              cv::LINE_AA);
   return out;
 }
 
@@ -98,7 +101,8 @@ cv::Vec3b CoolWarm(double t) {
   const int k = std::min(3, static_cast<int>(pos));
   const double f = pos - k;
   double rgb[3];
-  for (int c = 0; c < 3; ++c) rgb[c] = kCoolWarm[k][c] + f * (kCoolWarm[k + 1][c] - kCoolWarm[k][c]);
+  for (int c = 0; c < 3; ++c)
+    rgb[c] = kCoolWarm[k][c] + f * (kCoolWarm[k + 1][c] - kCoolWarm[k][c]);
   return ToBgr(rgb[0], rgb[1], rgb[2]);
 }
 
@@ -138,11 +142,11 @@ ColorScale AutoScale(const Eigen::VectorXd& values, ColorMapKind kind, const std
   return scale;
 }
 
-cv::Mat RenderUvLayout(const ClothMesh& mesh, const Eigen::VectorXd& values, const ColorScale& scale,
-                       int width_px) {
-  DRAPELAB_CHECK_INPUT(values.size() == mesh.num_triangles(),
-                       "map has " << values.size() << " values for " << mesh.num_triangles()
-                                  << " triangles");
+cv::Mat RenderUvLayout(const ClothMesh& mesh, const Eigen::VectorXd& values,
+                       const ColorScale& scale, int width_px) {
+  DRAPELAB_CHECK_INPUT(
+      values.size() == mesh.num_triangles(),
+      "map has " << values.size() << " values for " << mesh.num_triangles() << " triangles");
   const Eigen::Vector2d lo = mesh.uv.colwise().minCoeff().transpose();
   const Eigen::Vector2d hi = mesh.uv.colwise().maxCoeff().transpose();
   const Eigen::Vector2d size = (hi - lo).cwiseMax(1e-9);
@@ -170,19 +174,25 @@ cv::Mat RenderUvLayout(const ClothMesh& mesh, const Eigen::VectorXd& values, con
     const double u = lo.x() + k * size.x() / 4, v = lo.y() + k * size.y() / 4;
     const int x = margin_left + static_cast<int>(std::lround((u - lo.x()) * s));
     const int y = margin + static_cast<int>(std::lround((hi.y() - v) * s));
-    cv::putText(body, FormatNumber(u * 1e3), cv::Point(x - 12, margin + plot_h + 18), kFont, 0.42, kText, 1, cv::LINE_AA);
-    cv::putText(body, FormatNumber(v * 1e3), cv::Point(8, y + 5), kFont, 0.42, kText, 1, cv::LINE_AA);
+    cv::putText(body, FormatNumber(u * 1e3), cv::Point(x - 12, margin + plot_h + 18), kFont, 0.42,
+                kText, 1, cv::LINE_AA);
+    cv::putText(body, FormatNumber(v * 1e3), cv::Point(8, y + 5), kFont, 0.42, kText, 1,
+                cv::LINE_AA);
   }
-  cv::putText(body, "u [mm] (warp)", cv::Point(margin_left + plot_w / 2 - 50, margin + plot_h + 40), kFont, 0.5, kText, 1, cv::LINE_AA);
-  cv::putText(body, "v [mm]", cv::Point(4, margin + plot_h + 40), kFont, 0.45, kText, 1, cv::LINE_AA);
+  cv::putText(body, "u [mm] (warp)", cv::Point(margin_left + plot_w / 2 - 50, margin + plot_h + 40),
+              kFont, 0.5, kText, 1, cv::LINE_AA);
+  cv::putText(body, "v [mm]", cv::Point(4, margin + plot_h + 40), kFont, 0.45, kText, 1,
+              cv::LINE_AA);
   return Decorate(body, scale);
 }
 
-cv::Mat RenderImageOverlay(const cv::Mat& image, const ClothMesh& mesh, const CameraIntrinsics& camera,
-                           const Eigen::VectorXd& values, const ColorScale& scale, double alpha) {
+cv::Mat RenderImageOverlay(const cv::Mat& image, const ClothMesh& mesh,
+                           const CameraIntrinsics& camera, const Eigen::VectorXd& values,
+                           const ColorScale& scale, double alpha) {
   DRAPELAB_CHECK_INPUT(image.type() == CV_8UC3 && !image.empty(), "overlay needs a colour image");
-  DRAPELAB_CHECK_INPUT(values.size() == mesh.num_triangles(),
-                       "map has " << values.size() << " values for " << mesh.num_triangles() << " triangles");
+  DRAPELAB_CHECK_INPUT(
+      values.size() == mesh.num_triangles(),
+      "map has " << values.size() << " values for " << mesh.num_triangles() << " triangles");
   std::vector<Eigen::Vector2d> px(mesh.num_vertices());
   std::vector<char> ok(mesh.num_vertices(), 0);
   for (int v = 0; v < mesh.num_vertices(); ++v) {
@@ -201,7 +211,8 @@ cv::Mat RenderImageOverlay(const cv::Mat& image, const ClothMesh& mesh, const Ca
     cv::Point pts[3];
     for (int k = 0; k < 3; ++k) {
       const Eigen::Vector2d& p = px[mesh.triangles(t, k)];
-      pts[k] = cv::Point(static_cast<int>(std::lround(p.x() * 16)), static_cast<int>(std::lround(p.y() * 16)));
+      pts[k] = cv::Point(static_cast<int>(std::lround(p.x() * 16)),
+                         static_cast<int>(std::lround(p.y() * 16)));
     }
     const cv::Vec3b c = scale.Color(values[t]);
     cv::fillConvexPoly(layer, pts, 3, cv::Scalar(c[0], c[1], c[2]), cv::LINE_8, 4);

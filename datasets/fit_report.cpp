@@ -45,8 +45,9 @@ cv::Mat RenderConvergence(const fit::FitSummary& s, int width, int height) {
     cv::Point prev(-1, -1);
     for (size_t k = 0; k < v.size(); ++k) {
       if (!std::isfinite(v[k])) continue;
-      const cv::Point p(plot.x + static_cast<int>(it[k] / imax * plot.width),
-                        plot.y + plot.height - static_cast<int>((v[k] - lo) / (hi - lo) * plot.height));
+      const cv::Point p(
+          plot.x + static_cast<int>(it[k] / imax * plot.width),
+          plot.y + plot.height - static_cast<int>((v[k] - lo) / (hi - lo) * plot.height));
       cv::circle(img, p, 3, color, cv::FILLED, cv::LINE_AA);
       if (prev.x >= 0) cv::line(img, prev, p, color, 2, cv::LINE_AA);
       prev = p;
@@ -65,11 +66,11 @@ cv::Mat RenderConvergence(const fit::FitSummary& s, int width, int height) {
   draw(rms, cv::Scalar(0, 0, 200), false);
   for (int t = 0; t <= static_cast<int>(imax); t += std::max(1, static_cast<int>(imax) / 10)) {
     const int x = plot.x + static_cast<int>(t / imax * plot.width);
-    cv::putText(img, std::to_string(t), {x - 4, plot.y + plot.height + 18}, cv::FONT_HERSHEY_SIMPLEX, 0.4,
-                cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    cv::putText(img, std::to_string(t), {x - 4, plot.y + plot.height + 18},
+                cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   }
-  cv::putText(img, "iteration", {plot.x + plot.width / 2 - 30, height - 10}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
-              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(img, "iteration", {plot.x + plot.width / 2 - 30, height - 10},
+              cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   return img;
 }
 
@@ -91,11 +92,13 @@ void WriteFitReportPng(const std::filesystem::path& path, const fit::FitSummary&
   for (size_t e = 0; e < measured.size(); ++e) {
     const ClothMesh& mesh = measured[e];
     const Eigen::VectorXd& r = summary.experiments[e].residual_m;
-    DRAPELAB_CHECK_INPUT(r.size() == mesh.num_vertices(), path.string() << ": experiment " << e
-                                                                        << " residuals do not match its mesh");
+    DRAPELAB_CHECK_INPUT(r.size() == mesh.num_vertices(),
+                         path.string()
+                             << ": experiment " << e << " residuals do not match its mesh");
     Eigen::VectorXd per_triangle(mesh.num_triangles());
     for (int t = 0; t < mesh.num_triangles(); ++t)
-      per_triangle[t] = 1e3 * (r[mesh.triangles(t, 0)] + r[mesh.triangles(t, 1)] + r[mesh.triangles(t, 2)]) / 3.0;
+      per_triangle[t] =
+          1e3 * (r[mesh.triangles(t, 0)] + r[mesh.triangles(t, 1)] + r[mesh.triangles(t, 2)]) / 3.0;
     ColorScale scale = AutoScale(per_triangle, ColorMapKind::kSequential,
                                  "Residual |sim - measured|, " + summary.experiments[e].name, "mm");
     scale.min = 0.0;

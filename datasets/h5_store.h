@@ -25,11 +25,11 @@ inline constexpr int kSchemaVersion = 1;
 
 /// One entry of a file's tree (for `drapelab inspect`).
 struct H5Entry {
-  std::string path;              ///< e.g. "/mesh/uv"
+  std::string path;  ///< e.g. "/mesh/uv"
   bool is_group = false;
-  std::vector<uint64_t> shape;   ///< dataset dimensions
-  std::string dtype;             ///< "float64", "float32", "int32", "uint8", "string", ...
-  std::string units;             ///< the `units` attribute, empty if none
+  std::vector<uint64_t> shape;  ///< dataset dimensions
+  std::string dtype;            ///< "float64", "float32", "int32", "uint8", "string", ...
+  std::string units;            ///< the `units` attribute, empty if none
   std::vector<std::pair<std::string, std::string>> attributes;  ///< other attributes, as text
 };
 
@@ -64,13 +64,19 @@ class H5File {
 
   // Numeric datasets (2-D; a vector is written as N×1 only when cols == 1 is requested by
   // WriteVector). Parent groups are created as needed. Throws InputError on failure.
-  void WriteMatrix(const std::string& object_path, const MatrixXdRow& data, const std::string& units);
-  void WriteMatrixF32(const std::string& object_path, const MatrixXdRow& data, const std::string& units);
-  void WriteMatrix(const std::string& object_path, const MatrixXiRow& data, const std::string& units);
-  void WriteMatrix(const std::string& object_path, const MatrixXu8Row& data, const std::string& units);
+  void WriteMatrix(const std::string& object_path, const MatrixXdRow& data,
+                   const std::string& units);
+  void WriteMatrixF32(const std::string& object_path, const MatrixXdRow& data,
+                      const std::string& units);
+  void WriteMatrix(const std::string& object_path, const MatrixXiRow& data,
+                   const std::string& units);
+  void WriteMatrix(const std::string& object_path, const MatrixXu8Row& data,
+                   const std::string& units);
   /// 1-D datasets of length N.
-  void WriteVector(const std::string& object_path, const Eigen::VectorXd& data, const std::string& units);
-  void WriteVector(const std::string& object_path, const Eigen::Matrix<uint8_t, -1, 1>& data, const std::string& units);
+  void WriteVector(const std::string& object_path, const Eigen::VectorXd& data,
+                   const std::string& units);
+  void WriteVector(const std::string& object_path, const Eigen::Matrix<uint8_t, -1, 1>& data,
+                   const std::string& units);
   /// Any other Eigen matrix or expression (MatrixX3d, MatrixX2i, `a - b`, ...): evaluated into
   /// the row-major matrix of its scalar type and written by the overloads above — double →
   /// float64, float → float32, int32_t → int32, uint8_t → uint8. (Without this, such arguments
@@ -105,14 +111,17 @@ class H5File {
   cv::Mat ReadImage(const std::string& object_path) const;
 
   /// Attributes on a group or dataset ("/" for the root).
-  void SetAttribute(const std::string& object_path, const std::string& name, const std::string& value);
+  void SetAttribute(const std::string& object_path, const std::string& name,
+                    const std::string& value);
   void SetAttribute(const std::string& object_path, const std::string& name, double value);
   void SetAttribute(const std::string& object_path, const std::string& name, int64_t value);
-  void SetAttribute(const std::string& object_path, const std::string& name, const std::vector<double>& value);
+  void SetAttribute(const std::string& object_path, const std::string& name,
+                    const std::vector<double>& value);
   bool HasAttribute(const std::string& object_path, const std::string& name) const;
   std::string GetAttributeString(const std::string& object_path, const std::string& name) const;
   double GetAttributeDouble(const std::string& object_path, const std::string& name) const;
-  std::vector<double> GetAttributeDoubles(const std::string& object_path, const std::string& name) const;
+  std::vector<double> GetAttributeDoubles(const std::string& object_path,
+                                          const std::string& name) const;
 
  private:
   struct Impl;

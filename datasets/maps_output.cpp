@@ -31,13 +31,18 @@ std::vector<MapSpec> MapSpecs(const sim::ClothMaps& maps) {
       {"strain_u_pct", "%", "Strain along u (warp)", &maps.strain_u_pct, ColorMapKind::kDiverging},
       {"strain_v_pct", "%", "Strain along v (weft)", &maps.strain_v_pct, ColorMapKind::kDiverging},
       {"shear_deg", "deg", "Shear angle", &maps.shear_deg, ColorMapKind::kDiverging},
-      {"curvature_u_1_m", "1/m", "Curvature along u", &maps.curvature_u_1_m, ColorMapKind::kDiverging},
-      {"curvature_v_1_m", "1/m", "Curvature along v", &maps.curvature_v_1_m, ColorMapKind::kDiverging},
+      {"curvature_u_1_m", "1/m", "Curvature along u", &maps.curvature_u_1_m,
+       ColorMapKind::kDiverging},
+      {"curvature_v_1_m", "1/m", "Curvature along v", &maps.curvature_v_1_m,
+       ColorMapKind::kDiverging},
   };
   if (maps.stretch_energy_J_m2.size() > 0) {
-    specs.push_back({"stretch_energy_J_m2", "J/m^2", "Stretch energy density", &maps.stretch_energy_J_m2, ColorMapKind::kSequential});
-    specs.push_back({"shear_energy_J_m2", "J/m^2", "Shear energy density", &maps.shear_energy_J_m2, ColorMapKind::kSequential});
-    specs.push_back({"bend_energy_J_m2", "J/m^2", "Bend energy density", &maps.bend_energy_J_m2, ColorMapKind::kSequential});
+    specs.push_back({"stretch_energy_J_m2", "J/m^2", "Stretch energy density",
+                     &maps.stretch_energy_J_m2, ColorMapKind::kSequential});
+    specs.push_back({"shear_energy_J_m2", "J/m^2", "Shear energy density", &maps.shear_energy_J_m2,
+                     ColorMapKind::kSequential});
+    specs.push_back({"bend_energy_J_m2", "J/m^2", "Bend energy density", &maps.bend_energy_J_m2,
+                     ColorMapKind::kSequential});
   }
   return specs;
 }
@@ -63,8 +68,7 @@ MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const Cl
   std::filesystem::create_directories(out_dir, ec);
   DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(out_dir),
                        out_dir.string() << ": cannot create the output folder");
-  const std::filesystem::path staging =
-      out_dir / (".maps.tmp-" + std::to_string(::getpid()));
+  const std::filesystem::path staging = out_dir / (".maps.tmp-" + std::to_string(::getpid()));
   std::filesystem::remove_all(staging, ec);
   std::filesystem::create_directories(staging);
   struct Cleanup {
@@ -94,7 +98,8 @@ MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const Cl
 
   // PLY with per-face scalars and colours (strain along u).
   MeshAttributes attributes;
-  for (const MapSpec& spec : specs) attributes.face_scalars.emplace_back(spec.quantity, *spec.values);
+  for (const MapSpec& spec : specs)
+    attributes.face_scalars.emplace_back(spec.quantity, *spec.values);
   attributes.vertex_scalars.emplace_back("curvature_u_1_m", maps.vertex_curvature_u_1_m);
   attributes.vertex_scalars.emplace_back("curvature_v_1_m", maps.vertex_curvature_v_1_m);
   {
@@ -125,7 +130,8 @@ MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const Cl
   {
     H5File file = H5File::Create(staging / "maps.h5");
     WriteMesh(file, mesh);
-    for (const MapSpec& spec : specs) file.WriteVector("/maps/" + spec.quantity, *spec.values, spec.unit);
+    for (const MapSpec& spec : specs)
+      file.WriteVector("/maps/" + spec.quantity, *spec.values, spec.unit);
     file.WriteVector("/maps/curvature_u_raw_1_m", maps.curvature_u_raw_1_m, "1/m");
     file.WriteVector("/maps/curvature_v_raw_1_m", maps.curvature_v_raw_1_m, "1/m");
     file.WriteVector("/maps/vertex_curvature_u_1_m", maps.vertex_curvature_u_1_m, "1/m");
@@ -165,7 +171,8 @@ Material ReadMaterialJson(const std::filesystem::path& path) {
   DRAPELAB_CHECK_INPUT(m.is_object(), path.string() << ": 'material' must be an object");
   Material material;
   for (const auto& [key, value] : m.items()) {
-    DRAPELAB_CHECK_INPUT(value.is_number(), path.string() << ": material." << key << " must be a number");
+    DRAPELAB_CHECK_INPUT(value.is_number(), path.string()
+                                                << ": material." << key << " must be a number");
     const double x = value.get<double>();
     if (key == "density_kg_m2") {
       material.density_kg_m2 = x;
@@ -179,9 +186,10 @@ Material ReadMaterialJson(const std::filesystem::path& path) {
         known = true;
       }
     }
-    DRAPELAB_CHECK_INPUT(known, path.string() << ": material." << key
-                                              << ": unknown key (expected density_kg_m2, stretch_u_N_m, "
-                                                 "stretch_v_N_m, shear_N_m, bend_u_Nm, bend_v_Nm)");
+    DRAPELAB_CHECK_INPUT(known, path.string()
+                                    << ": material." << key
+                                    << ": unknown key (expected density_kg_m2, stretch_u_N_m, "
+                                       "stretch_v_N_m, shear_N_m, bend_u_Nm, bend_v_Nm)");
   }
   material.Validate(path.string());
   return material;

@@ -16,12 +16,12 @@
 namespace drapelab::datasets {
 
 struct MapsOutputOptions {
-  int uv_image_width_px = 900;                ///< width of the uv-layout pictures, pixels
+  int uv_image_width_px = 900;  ///< width of the uv-layout pictures, pixels
   /// Camera image for the image-space overlays (CV_8UC3 BGR, the capture's colour image) and the
   /// camera that sees the mesh (mesh xyz in its frame). Both or neither.
   cv::Mat image;
   std::optional<CameraIntrinsics> camera;
-  std::string source;                         ///< where the mesh came from (an attribute)
+  std::string source;  ///< where the mesh came from (an attribute)
 };
 
 /// What was written, relative to the output folder.
@@ -40,11 +40,12 @@ struct MapsOutputSummary {
 /// Everything is first written to a temporary folder beside `out_dir`, then moved in, so a
 /// failure leaves no partial set of outputs.
 MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const ClothMesh& mesh,
-                                  const sim::ClothMaps& maps, const MapsOutputOptions& options = {});
+                                  const sim::ClothMaps& maps,
+                                  const MapsOutputOptions& options = {});
 
 /// Reads a material from JSON: either an object with the scene's material keys
-/// (`density_kg_m2`, `stretch_u_N_m`, `stretch_v_N_m`, `shear_N_m`, `bend_u_Nm`, `bend_v_Nm`; missing
-/// keys keep Material's defaults) or any object with such a `material` member (scene.json,
+/// (`density_kg_m2`, `stretch_u_N_m`, `stretch_v_N_m`, `shear_N_m`, `bend_u_Nm`, `bend_v_Nm`;
+/// missing keys keep Material's defaults) or any object with such a `material` member (scene.json,
 /// fit.json). Unknown material keys are an InputError naming the key and file.
 Material ReadMaterialJson(const std::filesystem::path& path);
 

@@ -54,7 +54,9 @@ inline double LatticeValue(int64_t ix, int64_t iy, uint64_t seed) {
   return static_cast<double>(h >> 11) * (2.0 / 9007199254740992.0) - 1.0;
 }
 
-inline double Smooth(double t) { return t * t * (3 - 2 * t); }
+inline double Smooth(double t) {
+  return t * t * (3 - 2 * t);
+}
 
 /// Value noise with smoothstep interpolation, in [−1, 1]; x, y in cells.
 inline double ValueNoise(double x, double y, uint64_t seed) {
@@ -67,7 +69,9 @@ inline double ValueNoise(double x, double y, uint64_t seed) {
   return a + (b - a) * ty;
 }
 
-bool IsColor(const Vector3d& c) { return c.allFinite() && c.minCoeff() >= 0 && c.maxCoeff() <= 1; }
+bool IsColor(const Vector3d& c) {
+  return c.allFinite() && c.minCoeff() >= 0 && c.maxCoeff() <= 1;
+}
 
 }  // namespace
 
@@ -118,7 +122,8 @@ Vector3d Pattern::Albedo(double u, double v, double h) const {
   double stripe = 0.0;
   const double across = stripe_direction == 'u' ? v : u;
   for (const Stripe& s : stripes) {
-    stripe += IntervalCoverage(across, h, s.center_m - 0.5 * s.width_m, s.center_m + 0.5 * s.width_m);
+    stripe +=
+        IntervalCoverage(across, h, s.center_m - 0.5 * s.width_m, s.center_m + 0.5 * s.width_m);
   }
   stripe = std::min(stripe, 1.0);
   blue = 1.0 - (1.0 - std::clamp(blue, 0.0, 1.0)) * (1.0 - stripe);
@@ -188,13 +193,12 @@ void Pattern::Validate(const std::string& what) const {
   const double pitch = std::min(grid.pitch_u_m, grid.pitch_v_m);
   DRAPELAB_CHECK_INPUT(std::isfinite(line_width_m) && line_width_m > 0 && line_width_m < pitch,
                        what << ": line_width_m must be in (0, pitch), got " << line_width_m);
-  DRAPELAB_CHECK_INPUT(std::isfinite(yellow_line_width_m) && yellow_line_width_m > 0 &&
-                           yellow_line_width_m < pitch,
-                       what << ": yellow_line_width_m must be in (0, pitch), got "
-                            << yellow_line_width_m);
-  DRAPELAB_CHECK_INPUT(IsColor(cloth_bgr) && IsColor(line_bgr) && IsColor(yellow_bgr) &&
-                           IsColor(dark_bgr),
-                       what << ": colours must be BGR triples in [0, 1]");
+  DRAPELAB_CHECK_INPUT(
+      std::isfinite(yellow_line_width_m) && yellow_line_width_m > 0 && yellow_line_width_m < pitch,
+      what << ": yellow_line_width_m must be in (0, pitch), got " << yellow_line_width_m);
+  DRAPELAB_CHECK_INPUT(
+      IsColor(cloth_bgr) && IsColor(line_bgr) && IsColor(yellow_bgr) && IsColor(dark_bgr),
+      what << ": colours must be BGR triples in [0, 1]");
   DRAPELAB_CHECK_INPUT(stripe_direction == 'u' || stripe_direction == 'v',
                        what << ": stripe_direction must be \"u\" or \"v\"");
   for (size_t k = 0; k < stripes.size(); ++k) {
@@ -202,9 +206,9 @@ void Pattern::Validate(const std::string& what) const {
                              stripes[k].width_m > 0,
                          what << ": stripe " << k << " needs a finite centre and positive width");
   }
-  DRAPELAB_CHECK_INPUT(std::isfinite(fluff.amplitude) && fluff.amplitude >= 0 &&
-                           fluff.amplitude < 1,
-                       what << ": fluff_amplitude must be in [0, 1), got " << fluff.amplitude);
+  DRAPELAB_CHECK_INPUT(
+      std::isfinite(fluff.amplitude) && fluff.amplitude >= 0 && fluff.amplitude < 1,
+      what << ": fluff_amplitude must be in [0, 1), got " << fluff.amplitude);
   DRAPELAB_CHECK_INPUT(std::isfinite(fluff.cell_m) && fluff.cell_m > 0,
                        what << ": fluff_cell_m must be positive, got " << fluff.cell_m);
   DRAPELAB_CHECK_INPUT(fluff.octaves >= 1 && fluff.octaves <= 8,

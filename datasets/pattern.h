@@ -26,7 +26,7 @@ PatternType PatternTypeFromString(std::string_view name, const std::string& what
 
 /// A solid band of the tea towel, running the full length of the cloth along `direction`.
 struct Stripe {
-  double center_m = 0.0;  ///< centre of the band across the stripe direction (v for "u"), m
+  double center_m = 0.0;   ///< centre of the band across the stripe direction (v for "u"), m
   double width_m = 0.006;  ///< full width of the band, m
 };
 
@@ -34,10 +34,10 @@ struct Stripe {
 /// of value noise on square cells in (u,v) (cell sizes cell_m, cell_m/2, ...). Deterministic
 /// from `seed`; octaves finer than the render footprint fade out (no aliasing).
 struct FluffOptions {
-  double amplitude = 0.18;   ///< relative albedo modulation, dimensionless (0 disables)
-  double cell_m = 0.0016;    ///< coarsest noise cell, m (≈ 2 px at 1 m with f = 1250 px)
-  int octaves = 2;           ///< number of octaves, each half the cell of the previous one
-  uint64_t seed = 1;         ///< selects the noise field
+  double amplitude = 0.18;  ///< relative albedo modulation, dimensionless (0 disables)
+  double cell_m = 0.0016;   ///< coarsest noise cell, m (≈ 2 px at 1 m with f = 1250 px)
+  int octaves = 2;          ///< number of octaves, each half the cell of the previous one
+  uint64_t seed = 1;        ///< selects the noise field
 };
 
 /// A printed pattern in rest coordinates (u,v), metres. Grid intersection (i,j) lies at
@@ -48,11 +48,11 @@ struct Pattern {
   /// The printed grid: 21 × 25 intersections at 20 mm, origin 10 mm from the corner of the
   /// default 0.42 × 0.50 m cloth (margin to the cloth edge 10 mm).
   GridSpec grid = DefaultGrid();
-  double line_width_m = 0.002;            ///< blue grid line width, m
+  double line_width_m = 0.002;                      ///< blue grid line width, m
   Vector3d cloth_bgr = Vector3d(0.90, 0.92, 0.93);  ///< white cloth
   Vector3d line_bgr = Vector3d(0.55, 0.22, 0.08);   ///< blue lines and stripes
-  bool yellow_grid = true;                ///< low-contrast yellow lines half-way between blue ones
-  double yellow_line_width_m = 0.0015;    ///< m
+  bool yellow_grid = true;              ///< low-contrast yellow lines half-way between blue ones
+  double yellow_line_width_m = 0.0015;  ///< m
   Vector3d yellow_bgr = Vector3d(0.62, 0.84, 0.90);
   /// Thick solid stripes (blue). "u": bands of constant v running along u (centre = v);
   /// "v": bands of constant u running along v (centre = u).

@@ -44,7 +44,8 @@ struct Lens {
   }
   void Distort(double x, double y, double* xd, double* yd) const {
     const double r2 = x * x + y * y, r4 = r2 * r2, r6 = r4 * r2;
-    const double radial = (1 + k[0] * r2 + k[1] * r4 + k[4] * r6) / (1 + k[5] * r2 + k[6] * r4 + k[7] * r6);
+    const double radial =
+        (1 + k[0] * r2 + k[1] * r4 + k[4] * r6) / (1 + k[5] * r2 + k[6] * r4 + k[7] * r6);
     *xd = x * radial + 2 * k[2] * x * y + k[3] * (r2 + 2 * x * x) + k[8] * r2 + k[9] * r4;
     *yd = y * radial + k[2] * (r2 + 2 * y * y) + 2 * k[3] * x * y + k[10] * r2 + k[11] * r4;
   }
@@ -159,7 +160,8 @@ ViewGeometry SetUpView(const ClothMesh& mesh, const RigidTransform& camera_from_
   ViewGeometry g;
   const int n = mesh.num_vertices();
   g.xyz_in_camera.resize(n);
-  for (int i = 0; i < n; ++i) g.xyz_in_camera[i] = camera_from_world * Vector3d(mesh.xyz.row(i).transpose());
+  for (int i = 0; i < n; ++i)
+    g.xyz_in_camera[i] = camera_from_world * Vector3d(mesh.xyz.row(i).transpose());
   g.triangles.reserve(mesh.num_triangles());
   for (int t = 0; t < mesh.num_triangles(); ++t) {
     ViewTriangle tri;
@@ -249,7 +251,8 @@ std::vector<float> VertexShadow(const ClothMesh& mesh, const std::vector<Vector3
   const int n = mesh.num_vertices();
   std::vector<float> lit(n, 1.0f);
   const Vector3d l = to_light.normalized();
-  const Vector3d e1 = (std::abs(l.x()) < 0.9 ? Vector3d::UnitX() : Vector3d::UnitY()).cross(l).normalized();
+  const Vector3d e1 =
+      (std::abs(l.x()) < 0.9 ? Vector3d::UnitX() : Vector3d::UnitY()).cross(l).normalized();
   const Vector3d e2 = l.cross(e1);
   std::vector<Vector3d> q(n);  // (s, t, height towards the light)
   double s_min = 1e300, s_max = -1e300, t_min = 1e300, t_max = -1e300, mean_edge = 0.0;
@@ -356,9 +359,13 @@ ViewImages RenderView(const ViewGeometry& view, const RayField& rays, const Shad
   std::vector<std::vector<int>> bins(num_bands);
   for (int t = 0; t < static_cast<int>(view.triangles.size()); ++t) {
     const ViewTriangle& tri = view.triangles[t];
-    if (tri.px_max < -0.5 || tri.px_min > width - 0.5 || tri.py_max < -0.5 || tri.py_min > height - 0.5) continue;
-    const int b0 = std::clamp(static_cast<int>(std::floor((tri.py_min + 0.5) / kBandRows)), 0, num_bands - 1);
-    const int b1 = std::clamp(static_cast<int>(std::floor((tri.py_max + 0.5) / kBandRows)), 0, num_bands - 1);
+    if (tri.px_max < -0.5 || tri.px_min > width - 0.5 || tri.py_max < -0.5 ||
+        tri.py_min > height - 0.5)
+      continue;
+    const int b0 =
+        std::clamp(static_cast<int>(std::floor((tri.py_min + 0.5) / kBandRows)), 0, num_bands - 1);
+    const int b1 =
+        std::clamp(static_cast<int>(std::floor((tri.py_max + 0.5) / kBandRows)), 0, num_bands - 1);
     for (int b = b0; b <= b1; ++b) bins[b].push_back(t);
   }
   ViewImages out;
@@ -394,9 +401,12 @@ ViewImages RenderView(const ViewGeometry& view, const RayField& rays, const Shad
       for (int t : bins[band]) {
         const ViewTriangle& tri = view.triangles[t];
         const int sx_a = std::max(0, static_cast<int>(std::ceil((tri.px_min + 0.5) * S - 0.5)));
-        const int sx_b = std::min(sw - 1, static_cast<int>(std::floor((tri.px_max + 0.5) * S - 0.5)));
-        const int sy_a = std::max(0, static_cast<int>(std::ceil((tri.py_min + 0.5) * S - 0.5)) - sy0);
-        const int sy_b = std::min(srows - 1, static_cast<int>(std::floor((tri.py_max + 0.5) * S - 0.5)) - sy0);
+        const int sx_b =
+            std::min(sw - 1, static_cast<int>(std::floor((tri.px_max + 0.5) * S - 0.5)));
+        const int sy_a =
+            std::max(0, static_cast<int>(std::ceil((tri.py_min + 0.5) * S - 0.5)) - sy0);
+        const int sy_b =
+            std::min(srows - 1, static_cast<int>(std::floor((tri.py_max + 0.5) * S - 0.5)) - sy0);
         for (int sy = sy_a; sy <= sy_b; ++sy) {
           const size_t row = static_cast<size_t>(sy) * sw;
           for (int sx = sx_a; sx <= sx_b; ++sx) {
@@ -423,7 +433,8 @@ ViewImages RenderView(const ViewGeometry& view, const RayField& rays, const Shad
         const double b1 = bary1[i], b2 = bary2[i], b0 = 1.0 - b1 - b2;
         // Perspective-correct weights: screen barycentrics divided by depth, renormalised.
         const double z = zbuf[i];
-        const double w0 = b0 * tri.inv_z[0] * z, w1 = b1 * tri.inv_z[1] * z, w2 = b2 * tri.inv_z[2] * z;
+        const double w0 = b0 * tri.inv_z[0] * z, w1 = b1 * tri.inv_z[1] * z,
+                     w2 = b2 * tri.inv_z[2] * z;
         const int v0 = tri.vertex[0], v1 = tri.vertex[1], v2 = tri.vertex[2];
         const double u = w0 * mesh.uv(v0, 0) + w1 * mesh.uv(v1, 0) + w2 * mesh.uv(v2, 0);
         const double v = w0 * mesh.uv(v0, 1) + w1 * mesh.uv(v1, 1) + w2 * mesh.uv(v2, 1);
@@ -539,7 +550,8 @@ cv::Mat Finish(const cv::Mat& color, const RenderOptions& opt, int view_index) {
     const cv::Vec3f* src = blurred.ptr<cv::Vec3f>(y);
     cv::Vec3b* dst = out.ptr<cv::Vec3b>(y);
     for (int x = 0; x < color.cols; ++x) {
-      const uint64_t pixel = Mix(base ^ (static_cast<uint64_t>(y) << 32 | static_cast<uint32_t>(x)));
+      const uint64_t pixel =
+          Mix(base ^ (static_cast<uint64_t>(y) << 32 | static_cast<uint32_t>(x)));
       for (int c = 0; c < 3; ++c) {
         double value = 255.0 * src[x][c];
         if (sigma > 0) {
@@ -576,8 +588,12 @@ class BoxGrid {
   }
 
  private:
-  int Cx(double x) const { return std::clamp(static_cast<int>(std::floor((x - x0_) * sx_)), 0, nx_ - 1); }
-  int Cy(double y) const { return std::clamp(static_cast<int>(std::floor((y - y0_) * sy_)), 0, ny_ - 1); }
+  int Cx(double x) const {
+    return std::clamp(static_cast<int>(std::floor((x - x0_) * sx_)), 0, nx_ - 1);
+  }
+  int Cy(double y) const {
+    return std::clamp(static_cast<int>(std::floor((y - y0_) * sy_)), 0, ny_ - 1);
+  }
   double x0_, y0_, sx_, sy_;
   int nx_, ny_;
   std::vector<std::vector<int>> buckets_;
@@ -649,7 +665,8 @@ void ProjectAndTestVisibility(const MatrixX3d& xyz_world, const ClothMesh& mesh,
   if (view.triangles.empty()) x0 = y0 = 0, x1 = y1 = 1;
   const int cells = std::clamp(static_cast<int>(std::sqrt(view.triangles.size() / 2.0)), 1, 256);
   BoxGrid grid(x0, y0, x1, y1, cells);
-  for (size_t t = 0; t < boxes.size(); ++t) grid.Insert(static_cast<int>(t), boxes[t][0], boxes[t][1], boxes[t][2], boxes[t][3]);
+  for (size_t t = 0; t < boxes.size(); ++t)
+    grid.Insert(static_cast<int>(t), boxes[t][0], boxes[t][1], boxes[t][2], boxes[t][3]);
   constexpr double kOcclusionTolerance_m = 1e-3;
   for (int k = 0; k < n; ++k) {
     if (!xyz_world.row(k).allFinite()) continue;
@@ -689,15 +706,24 @@ bool RenderOptions::IsValid(std::string* error) const {
   std::ostringstream e;
   if (supersampling < 1 || supersampling > 7 || supersampling % 2 == 0)
     e << "supersampling must be odd in [1, 7], got " << supersampling;
-  else if (!(ambient >= 0 && ambient <= 2)) e << "ambient must be in [0, 2], got " << ambient;
-  else if (!(key_intensity >= 0 && key_intensity <= 2)) e << "key_intensity must be in [0, 2], got " << key_intensity;
-  else if (!key_direction_world.allFinite() || key_direction_world.norm() == 0) e << "key_direction_world must be finite and non-zero";
-  else if (!(key_wrap >= 0 && key_wrap < 1)) e << "key_wrap must be in [0, 1), got " << key_wrap;
-  else if (!(shadow_softness_m >= 0 && shadow_softness_m < 1)) e << "shadow_softness_m must be in [0, 1), got " << shadow_softness_m;
-  else if (!(background >= 0 && background <= 1)) e << "background must be in [0, 1], got " << background;
-  else if (!(blur_sigma_px >= 0 && blur_sigma_px <= 10)) e << "blur_sigma_px must be in [0, 10], got " << blur_sigma_px;
-  else if (!(noise_sigma_dn >= 0 && noise_sigma_dn <= 64)) e << "noise_sigma_dn must be in [0, 64], got " << noise_sigma_dn;
-  else if (num_threads < 0 || num_threads > 256) e << "num_threads must be in [0, 256], got " << num_threads;
+  else if (!(ambient >= 0 && ambient <= 2))
+    e << "ambient must be in [0, 2], got " << ambient;
+  else if (!(key_intensity >= 0 && key_intensity <= 2))
+    e << "key_intensity must be in [0, 2], got " << key_intensity;
+  else if (!key_direction_world.allFinite() || key_direction_world.norm() == 0)
+    e << "key_direction_world must be finite and non-zero";
+  else if (!(key_wrap >= 0 && key_wrap < 1))
+    e << "key_wrap must be in [0, 1), got " << key_wrap;
+  else if (!(shadow_softness_m >= 0 && shadow_softness_m < 1))
+    e << "shadow_softness_m must be in [0, 1), got " << shadow_softness_m;
+  else if (!(background >= 0 && background <= 1))
+    e << "background must be in [0, 1], got " << background;
+  else if (!(blur_sigma_px >= 0 && blur_sigma_px <= 10))
+    e << "blur_sigma_px must be in [0, 10], got " << blur_sigma_px;
+  else if (!(noise_sigma_dn >= 0 && noise_sigma_dn <= 64))
+    e << "noise_sigma_dn must be in [0, 64], got " << noise_sigma_dn;
+  else if (num_threads < 0 || num_threads > 256)
+    e << "num_threads must be in [0, 256], got " << num_threads;
   if (e.str().empty()) return true;
   if (error) *error = e.str();
   return false;
@@ -733,10 +759,12 @@ CornerTruth ComputeCornerTruth(const ClothMesh& mesh, const GridSpec& grid, cons
   ProjectAndTestVisibility(xyz_world, mesh, rig.CameraFromWorld(0), rig.left.intrinsics,
                            rig.image_width, rig.image_height, &truth.px_left, &truth.visible_left);
   ProjectAndTestVisibility(xyz_world, mesh, rig.CameraFromWorld(1), rig.right.intrinsics,
-                           rig.image_width, rig.image_height, &truth.px_right, &truth.visible_right);
+                           rig.image_width, rig.image_height, &truth.px_right,
+                           &truth.visible_right);
   if (rig.third) {
     ProjectAndTestVisibility(xyz_world, mesh, rig.CameraFromWorld(2), rig.third->intrinsics,
-                             rig.image_width, rig.image_height, &truth.px_third, &truth.visible_third);
+                             rig.image_width, rig.image_height, &truth.px_third,
+                             &truth.visible_third);
   }
   return truth;
 }
@@ -767,7 +795,8 @@ StereoRender RenderStereo(const ClothMesh& mesh, const Pattern& pattern, const S
     in.shadow = options.shadows ? &shadow : nullptr;
     in.to_light_in_camera = camera_from_world.R * to_light;
     in.normals_in_camera.resize(normals.size());
-    for (size_t i = 0; i < normals.size(); ++i) in.normals_in_camera[i] = camera_from_world.R * normals[i];
+    for (size_t i = 0; i < normals.size(); ++i)
+      in.normals_in_camera[i] = camera_from_world.R * normals[i];
     ViewImages images = RenderView(view, rays, in, rig.image_width, rig.image_height, num_threads);
     cv::Mat finished = Finish(images.color, options, view_index);
     if (view_index == 0) {
@@ -785,7 +814,8 @@ StereoRender RenderStereo(const ClothMesh& mesh, const Pattern& pattern, const S
   result.corners = ComputeCornerTruth(mesh, pattern.grid, rig);
   result.mesh_in_left = mesh;
   for (int i = 0; i < mesh.num_vertices(); ++i) {
-    result.mesh_in_left.xyz.row(i) = (rig.left_from_world * Vector3d(mesh.xyz.row(i).transpose())).transpose();
+    result.mesh_in_left.xyz.row(i) =
+        (rig.left_from_world * Vector3d(mesh.xyz.row(i).transpose())).transpose();
   }
   result.calibration = rig.Calibration();
   return result;

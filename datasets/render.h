@@ -13,9 +13,10 @@
 ///    (Pattern::Color, analytically box-filtered over the sample footprint), never from a bitmap.
 ///  - S×S supersampling per pixel (S odd: the centre sample is the pixel centre, which gives the
 ///    exact depth/mask truth); pixels inside one smooth piece of cloth are shaded once with the
-///    pattern box-filtered over the whole pixel, edge pixels per sample. Lambertian shading with ambient light and a wrapped ("soft") key
-///    light, optional self-shadowing from a shadow map (per vertex, PCF-softened), a dark
-///    background, Gaussian defocus blur, Gaussian sensor noise, 8-bit quantisation.
+///    pattern box-filtered over the whole pixel, edge pixels per sample. Lambertian shading with
+///    ambient light and a wrapped ("soft") key light, optional self-shadowing from a shadow map
+///    (per vertex, PCF-softened), a dark background, Gaussian defocus blur, Gaussian sensor noise,
+///    8-bit quantisation.
 ///  - Deterministic: identical inputs and seed → identical bytes, independent of thread count.
 #include <optional>
 #include <string>
@@ -30,9 +31,9 @@
 namespace drapelab::datasets {
 
 struct RenderOptions {
-  int supersampling = 3;             ///< S: S×S samples per pixel; odd, 1..7
-  double ambient = 0.30;             ///< ambient light, fraction of full white
-  double key_intensity = 0.75;       ///< key light at normal incidence, fraction of full white
+  int supersampling = 3;        ///< S: S×S samples per pixel; odd, 1..7
+  double ambient = 0.30;        ///< ambient light, fraction of full white
+  double key_intensity = 0.75;  ///< key light at normal incidence, fraction of full white
   /// Direction towards the key light, world frame (normalised internally): upper left, in front.
   Vector3d key_direction_world = Vector3d(-0.35, 0.55, 0.75);
   double key_wrap = 0.25;            ///< wrap lighting softness, [0, 1) (0 = pure Lambert)
@@ -57,31 +58,32 @@ struct RenderOptions {
 /// projects inside the image ([−0.5, W−0.5) × [−0.5, H−0.5)) and the ray to it hits no other
 /// part of the cloth first (1 mm tolerance along the ray).
 struct CornerTruth {
-  MatrixX2i ij;              ///< N×2 grid index (i, j)
-  MatrixX2d uv;              ///< N×2 rest (u, v), m
-  MatrixX3d xyz;             ///< N×3 position in the left camera frame, m (NaN off the cloth)
-  MatrixX2d px_left;         ///< N×2 pixels in the left image (NaN when behind the camera)
-  VectorXu8 visible_left;    ///< N, 1 = visible in the left image
-  MatrixX2d px_right;        ///< N×2 pixels in the right image
-  VectorXu8 visible_right;   ///< N
-  MatrixX2d px_third;        ///< N×2 pixels in the third image (empty without a third camera)
-  VectorXu8 visible_third;   ///< N (empty without a third camera)
+  MatrixX2i ij;             ///< N×2 grid index (i, j)
+  MatrixX2d uv;             ///< N×2 rest (u, v), m
+  MatrixX3d xyz;            ///< N×3 position in the left camera frame, m (NaN off the cloth)
+  MatrixX2d px_left;        ///< N×2 pixels in the left image (NaN when behind the camera)
+  VectorXu8 visible_left;   ///< N, 1 = visible in the left image
+  MatrixX2d px_right;       ///< N×2 pixels in the right image
+  VectorXu8 visible_right;  ///< N
+  MatrixX2d px_third;       ///< N×2 pixels in the third image (empty without a third camera)
+  VectorXu8 visible_third;  ///< N (empty without a third camera)
 
   int size() const { return static_cast<int>(ij.rows()); }
 };
 
 /// Images and truth of one stereo render.
 struct StereoRender {
-  cv::Mat left;          ///< H×W CV_8UC3, BGR
-  cv::Mat right;         ///< H×W CV_8UC3, BGR
-  cv::Mat third;         ///< H×W CV_8UC3, BGR (empty without a third camera)
-  cv::Mat depth_left;    ///< H×W CV_32FC1, Z in the left camera frame at each pixel centre, m, NaN off the cloth
-  cv::Mat mask_left;     ///< H×W CV_8UC1, 1 where the pixel centre's ray hits the cloth
-  cv::Mat depth_right;   ///< H×W CV_32FC1, Z in the right camera frame, m, NaN off the cloth
-  cv::Mat mask_right;    ///< H×W CV_8UC1
-  CornerTruth corners;   ///< the pattern's grid intersections
-  ClothMesh mesh_in_left;          ///< the rendered mesh with xyz in the left camera frame, m
-  StereoCalibration calibration;   ///< left/right calibration of the rig (calib.yaml contents)
+  cv::Mat left;         ///< H×W CV_8UC3, BGR
+  cv::Mat right;        ///< H×W CV_8UC3, BGR
+  cv::Mat third;        ///< H×W CV_8UC3, BGR (empty without a third camera)
+  cv::Mat depth_left;   ///< H×W CV_32FC1, Z in the left camera frame at each pixel centre, m, NaN
+                        ///< off the cloth
+  cv::Mat mask_left;    ///< H×W CV_8UC1, 1 where the pixel centre's ray hits the cloth
+  cv::Mat depth_right;  ///< H×W CV_32FC1, Z in the right camera frame, m, NaN off the cloth
+  cv::Mat mask_right;   ///< H×W CV_8UC1
+  CornerTruth corners;  ///< the pattern's grid intersections
+  ClothMesh mesh_in_left;         ///< the rendered mesh with xyz in the left camera frame, m
+  StereoCalibration calibration;  ///< left/right calibration of the rig (calib.yaml contents)
 };
 
 /// Renders `mesh` (xyz in the world frame of `rig.left_from_world`, uv the rest coordinates

@@ -74,10 +74,10 @@ void StereoRig::Validate(const std::string& what) const {
 }
 
 void RigOptions::Validate(const std::string& what) const {
-  DRAPELAB_CHECK_INPUT(image_width >= 16 && image_height >= 16 && image_width <= 16384 &&
-                           image_height <= 16384,
-                       what << ": image_size_px must be within [16, 16384], got " << image_width
-                            << "×" << image_height);
+  DRAPELAB_CHECK_INPUT(
+      image_width >= 16 && image_height >= 16 && image_width <= 16384 && image_height <= 16384,
+      what << ": image_size_px must be within [16, 16384], got " << image_width << "×"
+           << image_height);
   DRAPELAB_CHECK_INPUT(std::isfinite(focal_px) && focal_px > 0,
                        what << ": focal_px must be positive, got " << focal_px);
   DRAPELAB_CHECK_INPUT(principal_point_px.hasNaN() || principal_point_px.allFinite(),

@@ -35,10 +35,10 @@ struct RigCamera {
 
 /// The rig: image size, the cameras and where the left camera sits in the world.
 struct StereoRig {
-  int image_width = 1024;   ///< pixels
-  int image_height = 768;   ///< pixels
-  RigCamera left;           ///< camera_from_left = identity
-  RigCamera right;          ///< camera_from_left = (R, T) of calib.yaml
+  int image_width = 1024;          ///< pixels
+  int image_height = 768;          ///< pixels
+  RigCamera left;                  ///< camera_from_left = identity
+  RigCamera right;                 ///< camera_from_left = (R, T) of calib.yaml
   std::optional<RigCamera> third;  ///< optional third camera (trinocular rig)
   RigidTransform left_from_world;  ///< world (scene) frame → left camera frame
 
@@ -56,14 +56,14 @@ struct StereoRig {
 
 /// How to place a rig in the world (the `cameras` block of scene.json, docs/synth.md).
 struct RigOptions {
-  int image_width = 1024;            ///< pixels
-  int image_height = 768;            ///< pixels
-  double focal_px = 1250.0;          ///< fx = fy, pixels (≈ 35° vertical field of view)
+  int image_width = 1024;    ///< pixels
+  int image_height = 768;    ///< pixels
+  double focal_px = 1250.0;  ///< fx = fy, pixels (≈ 35° vertical field of view)
   /// Principal point, pixels; NaN → the image centre ((W−1)/2, (H−1)/2).
   Vector2d principal_point_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
   /// OpenCV distortion (k1, k2, p1, p2, k3), the same for every camera, dimensionless.
   Eigen::VectorXd distortion = Eigen::VectorXd::Zero(5);
-  double baseline_m = 0.12;          ///< distance between the left and right camera centres, m
+  double baseline_m = 0.12;  ///< distance between the left and right camera centres, m
   Vector3d target_m = Vector3d(0.21, 0.25, 0.0);  ///< world point the rig looks at, m
   /// Midpoint between the left and right camera centres, world, m.
   Vector3d eye_m = Vector3d(0.21, 0.25, 1.0);

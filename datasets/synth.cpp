@@ -1,12 +1,11 @@
 #include "datasets/synth.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <sstream>
 #include <system_error>
+#include <unistd.h>
 
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
@@ -53,12 +52,14 @@ class Reader {
   int Integer(const std::string& key, int fallback) const {
     if (!Has(key)) return fallback;
     const Json& j = At(key);
-    DRAPELAB_CHECK_INPUT(j.is_number_integer(), what_ << ": " << Key(key) << ": expected an integer");
+    DRAPELAB_CHECK_INPUT(j.is_number_integer(),
+                         what_ << ": " << Key(key) << ": expected an integer");
     return j.get<int>();
   }
   bool Bool(const std::string& key, bool fallback) const {
     if (!Has(key)) return fallback;
-    DRAPELAB_CHECK_INPUT(At(key).is_boolean(), what_ << ": " << Key(key) << ": expected true or false");
+    DRAPELAB_CHECK_INPUT(At(key).is_boolean(),
+                         what_ << ": " << Key(key) << ": expected true or false");
     return At(key).get<bool>();
   }
   std::string String(const std::string& key, const std::string& fallback) const {
@@ -68,7 +69,8 @@ class Reader {
   }
   Eigen::VectorXd Numbers(const std::string& key, const std::vector<int>& sizes) const {
     const Json& j = At(key);
-    bool ok = j.is_array() && std::find(sizes.begin(), sizes.end(), static_cast<int>(j.size())) != sizes.end();
+    bool ok = j.is_array() &&
+              std::find(sizes.begin(), sizes.end(), static_cast<int>(j.size())) != sizes.end();
     Eigen::VectorXd v(ok ? j.size() : 0);
     for (size_t k = 0; ok && k < j.size(); ++k) {
       ok = j[k].is_number() && std::isfinite(j[k].get<double>());
@@ -76,8 +78,8 @@ class Reader {
     }
     std::ostringstream sizes_text;
     for (size_t k = 0; k < sizes.size(); ++k) sizes_text << (k ? " or " : "") << sizes[k];
-    DRAPELAB_CHECK_INPUT(ok, what_ << ": " << Key(key) << ": expected an array of " << sizes_text.str()
-                                   << " finite numbers");
+    DRAPELAB_CHECK_INPUT(ok, what_ << ": " << Key(key) << ": expected an array of "
+                                   << sizes_text.str() << " finite numbers");
     return v;
   }
   Vector3d Vec3(const std::string& key, const Vector3d& fallback) const {
@@ -113,11 +115,14 @@ Json ParseObject(const std::string& text, const std::string& what, const std::st
   }
 }
 
-Json RgbJson(const Vector3d& bgr) { return Json::array({bgr[2], bgr[1], bgr[0]}); }
+Json RgbJson(const Vector3d& bgr) {
+  return Json::array({bgr[2], bgr[1], bgr[0]});
+}
 
 Json PatternToJson(const Pattern& p) {
   Json stripes = Json::array();
-  for (const Stripe& s : p.stripes) stripes.push_back({{"center_m", s.center_m}, {"width_m", s.width_m}});
+  for (const Stripe& s : p.stripes)
+    stripes.push_back({{"center_m", s.center_m}, {"width_m", s.width_m}});
   return {{"type", std::string(ToString(p.type))},
           {"grid", {p.grid.num_u, p.grid.num_v}},
           {"pitch_u_m", p.grid.pitch_u_m},
@@ -132,8 +137,11 @@ Json PatternToJson(const Pattern& p) {
           {"line_rgb", RgbJson(p.line_bgr)},
           {"yellow_rgb", RgbJson(p.yellow_bgr)},
           {"dark_rgb", RgbJson(p.dark_bgr)},
-          {"fluff", {{"amplitude", p.fluff.amplitude}, {"cell_m", p.fluff.cell_m},
-                     {"octaves", p.fluff.octaves}, {"seed", p.fluff.seed}}}};
+          {"fluff",
+           {{"amplitude", p.fluff.amplitude},
+            {"cell_m", p.fluff.cell_m},
+            {"octaves", p.fluff.octaves},
+            {"seed", p.fluff.seed}}}};
 }
 
 Json MatrixJson(const Eigen::MatrixXd& m) {
@@ -177,7 +185,10 @@ void LabelGridVertices(const GridSpec& grid, ClothMesh* mesh) {
     const double fj = (mesh->uv(k, 1) - grid.origin_uv_m.y()) / grid.pitch_v_m;
     const long i = std::lround(fi), j = std::lround(fj);
     if (i < 0 || j < 0 || i >= grid.num_u || j >= grid.num_v) continue;
-    if ((grid.RestUv(static_cast<int>(i), static_cast<int>(j)) - Vector2d(mesh->uv.row(k).transpose())).norm() > 1e-9) continue;
+    if ((grid.RestUv(static_cast<int>(i), static_cast<int>(j)) -
+         Vector2d(mesh->uv.row(k).transpose()))
+            .norm() > 1e-9)
+      continue;
     mesh->ij(k, 0) = static_cast<int32_t>(i);
     mesh->ij(k, 1) = static_cast<int32_t>(j);
   }
@@ -221,7 +232,8 @@ Pattern ParsePattern(const std::string& pattern_json, const sim::ClothSpec& clot
                  {"type", "grid", "pitch_m", "pitch_u_m", "pitch_v_m", "origin_m", "line_width_m",
                   "yellow_grid", "yellow_line_width_m", "stripe_direction", "stripes", "cloth_rgb",
                   "line_rgb", "yellow_rgb", "dark_rgb", "fluff"});
-  const PatternType type = PatternTypeFromString(r.String("type", "tea_towel"), what + ": pattern.type");
+  const PatternType type =
+      PatternTypeFromString(r.String("type", "tea_towel"), what + ": pattern.type");
   DRAPELAB_CHECK_INPUT(!(r.Has("pitch_m") && (r.Has("pitch_u_m") || r.Has("pitch_v_m"))),
                        what << ": pattern: give pitch_m or pitch_u_m/pitch_v_m, not both");
   const double pitch = r.Number("pitch_m", 0.02);
@@ -258,14 +270,17 @@ Pattern ParsePattern(const std::string& pattern_json, const sim::ClothSpec& clot
   p.yellow_grid = r.Bool("yellow_grid", type == PatternType::kTeaTowel);
   p.yellow_line_width_m = r.Number("yellow_line_width_m", p.yellow_line_width_m);
   const std::string dir = r.String("stripe_direction", "u");
-  DRAPELAB_CHECK_INPUT(dir == "u" || dir == "v", what << ": pattern.stripe_direction: expected \"u\" or \"v\"");
+  DRAPELAB_CHECK_INPUT(dir == "u" || dir == "v",
+                       what << ": pattern.stripe_direction: expected \"u\" or \"v\"");
   p.stripe_direction = dir[0];
   if (r.Has("stripes")) {
     const Json& s = r.At("stripes");
-    DRAPELAB_CHECK_INPUT(s.is_array(), what << ": pattern.stripes: expected an array of {center_m, width_m}");
+    DRAPELAB_CHECK_INPUT(s.is_array(),
+                         what << ": pattern.stripes: expected an array of {center_m, width_m}");
     p.stripes.clear();
     for (size_t k = 0; k < s.size(); ++k) {
-      const Reader sr(s[k], "pattern.stripes[" + std::to_string(k) + "]", what, {"center_m", "width_m"});
+      const Reader sr(s[k], "pattern.stripes[" + std::to_string(k) + "]", what,
+                      {"center_m", "width_m"});
       DRAPELAB_CHECK_INPUT(sr.Has("center_m") && sr.Has("width_m"),
                            what << ": pattern.stripes[" << k << "]: needs center_m and width_m");
       p.stripes.push_back({sr.Number("center_m", 0), sr.Number("width_m", 0)});
@@ -308,7 +323,8 @@ RigOptions ParseCameras(const std::string& cameras_json, const sim::Scene& scene
   o.baseline_m = r.Number("baseline_m", o.baseline_m);
   const sim::Placement& pl = scene.placement;
   const Vector3d u_axis = pl.u_axis.normalized(), v_axis = pl.v_axis.normalized();
-  const Vector3d centre = pl.origin_m + 0.5 * scene.cloth.width_m * u_axis + 0.5 * scene.cloth.height_m * v_axis;
+  const Vector3d centre =
+      pl.origin_m + 0.5 * scene.cloth.width_m * u_axis + 0.5 * scene.cloth.height_m * v_axis;
   o.target_m = r.Vec3("target_m", centre);
   const double distance = r.Number("distance_m", 1.0);
   DRAPELAB_CHECK_INPUT(distance > 0, what << ": cameras.distance_m must be positive");
@@ -320,9 +336,10 @@ RigOptions ParseCameras(const std::string& cameras_json, const sim::Scene& scene
   if (r.Has("third_offset_m")) o.third_offset_m = r.Vec3("third_offset_m", Vector3d::Zero());
   if (r.Has("render") && render) {
     RenderOptions parsed = *render;  // *render stays untouched unless everything parses
-    const Reader rr = r.Child("render", {"supersampling", "ambient", "key_intensity", "key_direction",
-                                         "key_wrap", "shadows", "shadow_softness_m", "background",
-                                         "blur_sigma_px", "noise_sigma_dn"});
+    const Reader rr =
+        r.Child("render",
+                {"supersampling", "ambient", "key_intensity", "key_direction", "key_wrap",
+                 "shadows", "shadow_softness_m", "background", "blur_sigma_px", "noise_sigma_dn"});
     parsed.supersampling = rr.Integer("supersampling", parsed.supersampling);
     parsed.ambient = rr.Number("ambient", parsed.ambient);
     parsed.key_intensity = rr.Number("key_intensity", parsed.key_intensity);
@@ -340,7 +357,8 @@ RigOptions ParseCameras(const std::string& cameras_json, const sim::Scene& scene
   return o;
 }
 
-SynthResult RenderDrape(const sim::Scene& scene, const ClothMesh& drape_world, const SynthOptions& options) {
+SynthResult RenderDrape(const sim::Scene& scene, const ClothMesh& drape_world,
+                        const SynthOptions& options) {
   options.Check();
   SynthResult result;
   result.scene = scene;
@@ -352,7 +370,8 @@ SynthResult RenderDrape(const sim::Scene& scene, const ClothMesh& drape_world, c
   result.drape_world = drape_world;
   result.drape_world.valid.setOnes(drape_world.num_vertices());
   LabelGridVertices(result.pattern.grid, &result.drape_world);
-  result.render = RenderStereo(result.drape_world, result.pattern, result.rig, result.render_options);
+  result.render =
+      RenderStereo(result.drape_world, result.pattern, result.rig, result.render_options);
   return result;
 }
 
@@ -363,7 +382,8 @@ SynthResult SynthesizeDrape(const sim::Scene& scene, const SynthOptions& options
   ParsePattern(scene.pattern_json, scene.cloth);
   ParseCameras(scene.cameras_json, scene, &render);
   DRAPELAB_CHECK_INPUT(scene.solve.mode == sim::SolveMode::kStatic,
-                       "scene: solve.mode: synth drapes statically; got \"" << sim::ToString(scene.solve.mode) << "\"");
+                       "scene: solve.mode: synth drapes statically; got \""
+                           << sim::ToString(scene.solve.mode) << "\"");
   sim::DrapeResult drape = sim::SolveDrape(scene, options.solver);
   if (options.require_converged && !drape.summary.IsSolutionUsable()) {
     throw FailureError("synth: the static drape did not converge: " + drape.summary.BriefReport());
@@ -381,24 +401,30 @@ void WriteSynthOutput(const std::filesystem::path& dir_in, const SynthResult& re
   const fs::path name = dir.has_filename() ? dir.filename() : dir.parent_path().filename();
   const fs::path target = parent / name;
   std::error_code ec;
-  DRAPELAB_CHECK_INPUT(fs::is_directory(parent, ec),
-                       target.string() << ": output folder's parent '" << parent.string() << "' does not exist");
+  DRAPELAB_CHECK_INPUT(fs::is_directory(parent, ec), target.string()
+                                                         << ": output folder's parent '"
+                                                         << parent.string() << "' does not exist");
   if (fs::exists(target, ec)) {
-    DRAPELAB_CHECK_INPUT(fs::is_directory(target, ec), target.string() << ": exists and is not a folder");
+    DRAPELAB_CHECK_INPUT(fs::is_directory(target, ec), target.string()
+                                                           << ": exists and is not a folder");
     for (const auto& entry : fs::directory_iterator(target)) {
       DRAPELAB_CHECK_INPUT(IsSynthFileName(entry.path().filename().string()),
-                           target.string() << ": folder holds '" << entry.path().filename().string()
-                                           << "', which synth did not write; refusing to replace it");
+                           target.string()
+                               << ": folder holds '" << entry.path().filename().string()
+                               << "', which synth did not write; refusing to replace it");
     }
   }
   const std::string stamp = std::to_string(::getpid()) + "-" + std::to_string(g_temp_dir_counter++);
-  const fs::path temp = parent / std::string(".").append(name.string()).append(".tmp-").append(stamp);
-  DRAPELAB_CHECK_INPUT(fs::create_directory(temp, ec), temp.string() << ": cannot create: " << ec.message());
+  const fs::path temp =
+      parent / std::string(".").append(name.string()).append(".tmp-").append(stamp);
+  DRAPELAB_CHECK_INPUT(fs::create_directory(temp, ec), temp.string()
+                                                           << ": cannot create: " << ec.message());
   TempDirGuard guard(temp);
 
   const StereoRender& r = result.render;
   auto write_png = [&](const std::string& file, const cv::Mat& image) {
-    DRAPELAB_CHECK_INPUT(cv::imwrite((temp / file).string(), image), target.string() << "/" << file << ": cannot write");
+    DRAPELAB_CHECK_INPUT(cv::imwrite((temp / file).string(), image),
+                         target.string() << "/" << file << ": cannot write");
   };
   write_png("left.png", r.left);
   write_png("right.png", r.right);
@@ -434,7 +460,9 @@ void WriteSynthOutput(const std::filesystem::path& dir_in, const SynthResult& re
   file.SetAttribute("/truth", "shear_N_m", m.shear_N_m);
   file.SetAttribute("/truth", "bend_u_Nm", m.bend_u_Nm);
   file.SetAttribute("/truth", "bend_v_Nm", m.bend_v_Nm);
-  file.SetAttribute("/truth", "grid_pitch_m", std::vector<double>{result.pattern.grid.pitch_u_m, result.pattern.grid.pitch_v_m});
+  file.SetAttribute(
+      "/truth", "grid_pitch_m",
+      std::vector<double>{result.pattern.grid.pitch_u_m, result.pattern.grid.pitch_v_m});
   file.Commit();
 
   // Swap the complete folder into place.

@@ -30,14 +30,14 @@ struct SynthOptions {
 
 /// Everything a synthetic dataset consists of.
 struct SynthResult {
-  sim::Scene scene;                   ///< the input scene
-  Pattern pattern;                    ///< parsed `pattern` (defaults: docs/synth.md)
-  RigOptions rig_options;             ///< parsed `cameras`
+  sim::Scene scene;        ///< the input scene
+  Pattern pattern;         ///< parsed `pattern` (defaults: docs/synth.md)
+  RigOptions rig_options;  ///< parsed `cameras`
   StereoRig rig;
-  RenderOptions render_options;       ///< what the images were rendered with
-  ClothMesh drape_world;              ///< the static equilibrium, world frame, m
+  RenderOptions render_options;  ///< what the images were rendered with
+  ClothMesh drape_world;         ///< the static equilibrium, world frame, m
   sim::StaticSolverSummary solve_summary;
-  StereoRender render;                ///< images and truth (mesh_in_left = the drape, left frame)
+  StereoRender render;  ///< images and truth (mesh_in_left = the drape, left frame)
 };
 
 /// The scene's `pattern` JSON (sim::Scene::pattern_json; empty → defaults) for a cloth of the

@@ -16,10 +16,11 @@ void TestSceneOptions::Validate(const std::string& what) const {
                        what << ": cloth size must be positive");
   DRAPELAB_CHECK_INPUT(std::isfinite(spacing_m) && spacing_m > 0 && spacing_m < cloth_width_m,
                        what << ": spacing_m must be positive and below the cloth width");
-  DRAPELAB_CHECK_INPUT(std::isfinite(bend_radius_m) && std::isfinite(fold_angle_deg) &&
-                           std::isfinite(fold_wavelength_m) && fold_wavelength_m > 0 &&
-                           std::isfinite(yaw_deg) && std::isfinite(pitch_deg) && center_m.allFinite(),
-                       what << ": bend, fold and rotation parameters must be finite (wavelength > 0)");
+  DRAPELAB_CHECK_INPUT(
+      std::isfinite(bend_radius_m) && std::isfinite(fold_angle_deg) &&
+          std::isfinite(fold_wavelength_m) && fold_wavelength_m > 0 && std::isfinite(yaw_deg) &&
+          std::isfinite(pitch_deg) && center_m.allFinite(),
+      what << ": bend, fold and rotation parameters must be finite (wavelength > 0)");
 }
 
 ClothMesh MakeTestSheet(const TestSceneOptions& o) {
@@ -35,7 +36,8 @@ ClothMesh MakeTestSheet(const TestSceneOptions& o) {
     return t;
   };
   // Tables for s ≥ 0 and s ≤ 0, from the centre outwards.
-  std::vector<double> xp(steps + 1, 0.0), zp(steps + 1, 0.0), xn(steps + 1, 0.0), zn(steps + 1, 0.0);
+  std::vector<double> xp(steps + 1, 0.0), zp(steps + 1, 0.0), xn(steps + 1, 0.0),
+      zn(steps + 1, 0.0);
   for (int k = 1; k <= steps; ++k) {
     const double s0 = (k - 1) * ds, s1 = k * ds;
     xp[k] = xp[k - 1] + 0.5 * ds * (std::cos(theta(s0)) + std::cos(theta(s1)));

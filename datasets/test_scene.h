@@ -8,8 +8,8 @@
 ///   scene.render.left / .right                     // CV_8UC3 BGR, 1024×768
 ///   scene.render.calibration                       // StereoCalibration (calib.yaml contents)
 ///   scene.render.depth_left / .mask_left           // truth on the left image grid
-///   scene.render.corners                           // ij, uv, xyz (left frame), px/visible per view
-///   scene.render.mesh_in_left                      // the true surface, left camera frame
+///   scene.render.corners                           // ij, uv, xyz (left frame), px/visible per
+///   view scene.render.mesh_in_left                      // the true surface, left camera frame
 ///
 /// The sheet is a developable (isometric) surface, so grid distances along the cloth stay
 /// exactly the printed pitch: a generalised cylinder about the vertical axis whose cross-section
@@ -24,18 +24,18 @@
 namespace drapelab::datasets {
 
 struct TestSceneOptions {
-  double cloth_width_m = 0.42;   ///< rest width (u), m
-  double cloth_height_m = 0.50;  ///< rest height (v), m
-  double spacing_m = 0.005;      ///< mesh spacing, m
-  double bend_radius_m = 0.8;    ///< R, m; 0 = no bend (flat unless folds are set)
-  double fold_angle_deg = 0.0;   ///< α, amplitude of the tangent angle of the folds, degrees
+  double cloth_width_m = 0.42;      ///< rest width (u), m
+  double cloth_height_m = 0.50;     ///< rest height (v), m
+  double spacing_m = 0.005;         ///< mesh spacing, m
+  double bend_radius_m = 0.8;       ///< R, m; 0 = no bend (flat unless folds are set)
+  double fold_angle_deg = 0.0;      ///< α, amplitude of the tangent angle of the folds, degrees
   double fold_wavelength_m = 0.12;  ///< λ, m
-  double yaw_deg = 0.0;          ///< rotation about the vertical (world y) axis, degrees
-  double pitch_deg = 0.0;        ///< rotation about the horizontal (world x) axis, degrees
+  double yaw_deg = 0.0;             ///< rotation about the vertical (world y) axis, degrees
+  double pitch_deg = 0.0;           ///< rotation about the horizontal (world x) axis, degrees
   /// Where the sheet's centre sits in the world (the default rig looks at it from 1 m), m.
   Vector3d center_m = Vector3d(0.21, 0.25, 0.0);
-  Pattern pattern;               ///< default: the 21×25 tea towel at 20 mm
-  RigOptions rig;                ///< default: 1024×768, 12 cm baseline, 1 m from the sheet
+  Pattern pattern;  ///< default: the 21×25 tea towel at 20 mm
+  RigOptions rig;   ///< default: 1024×768, 12 cm baseline, 1 m from the sheet
   RenderOptions render;
 
   /// Throws InputError naming the field unless sizes are positive and angles finite.
@@ -43,8 +43,8 @@ struct TestSceneOptions {
 };
 
 struct TestStereoScene {
-  StereoRender render;   ///< images and truth
-  StereoRig rig;         ///< the cameras (left_from_world maps mesh_world into the left frame)
+  StereoRender render;  ///< images and truth
+  StereoRig rig;        ///< the cameras (left_from_world maps mesh_world into the left frame)
   Pattern pattern;
   ClothMesh mesh_world;  ///< the sheet in the world frame, m
 };

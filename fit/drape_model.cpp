@@ -16,9 +16,12 @@ namespace drapelab::fit {
 
 std::string ToString(PinPlacement placement) {
   switch (placement) {
-    case PinPlacement::kRigidPerPin: return "rigid";
-    case PinPlacement::kMeasuredPerVertex: return "measured";
-    case PinPlacement::kScene: return "scene";
+    case PinPlacement::kRigidPerPin:
+      return "rigid";
+    case PinPlacement::kMeasuredPerVertex:
+      return "measured";
+    case PinPlacement::kScene:
+      return "scene";
   }
   return "unknown";
 }
@@ -104,7 +107,8 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
   sim::Scene range_scene = scene;
   range_scene.pins.clear();
   std::vector<sim::PinSpec> ij_pins;
-  for (const sim::PinSpec& pin : scene.pins) (pin.ij.empty() ? range_scene.pins : ij_pins).push_back(pin);
+  for (const sim::PinSpec& pin : scene.pins)
+    (pin.ij.empty() ? range_scene.pins : ij_pins).push_back(pin);
   m.problem = sim::BuildDrapeProblem(range_scene);
   m.scene_gravity = scene.gravity_m_s2;
   const ClothMesh& sim_mesh = m.problem.mesh;
@@ -127,7 +131,8 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
       if (at_sim_vertices.IsInside(group.pinned_vertices[r])) located.push_back(r);
     if (options.pin_placement == PinPlacement::kScene || located.empty()) {
       if (options.pin_placement != PinPlacement::kScene) num_pins_unmeasured += n;
-      for (int r = 0; r < n; ++r) pins[group.pinned_vertices[r]] = group.pinned_xyz_m.row(r).transpose();
+      for (int r = 0; r < n; ++r)
+        pins[group.pinned_vertices[r]] = group.pinned_xyz_m.row(r).transpose();
       continue;
     }
     if (options.pin_placement == PinPlacement::kRigidPerPin) {
@@ -149,13 +154,15 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
             keep.push_back(static_cast<int>(k));
         if (keep.size() == static_cast<size_t>(a.rows()) || keep.empty()) break;
         MatrixX3d a2(keep.size(), 3), b2(keep.size(), 3);
-        for (size_t k = 0; k < keep.size(); ++k) a2.row(k) = a.row(keep[k]), b2.row(k) = b.row(keep[k]);
+        for (size_t k = 0; k < keep.size(); ++k)
+          a2.row(k) = a.row(keep[k]), b2.row(k) = b.row(keep[k]);
         a = a2;
         b = b2;
         RigidAlign(a, b, &rotation, &translation);
       }
       for (int r = 0; r < n; ++r)
-        pins[group.pinned_vertices[r]] = rotation * group.pinned_xyz_m.row(r).transpose() + translation;
+        pins[group.pinned_vertices[r]] =
+            rotation * group.pinned_xyz_m.row(r).transpose() + translation;
     } else {
       for (int r = 0; r < n; ++r) {
         const int v = group.pinned_vertices[r];
@@ -171,7 +178,8 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
   if (num_pins_unmeasured > 0) {
     std::ostringstream s;
     s << experiment.name << ": " << num_pins_unmeasured
-      << " pinned vertices are not covered by the measurement and are held where the scene puts them";
+      << " pinned vertices are not covered by the measurement and are held where the scene puts "
+         "them";
     m.warnings.push_back(s.str());
   }
   if (!ij_pins.empty()) {
@@ -181,11 +189,13 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
     for (const sim::PinSpec& pin : ij_pins) {
       for (const auto& ij : pin.ij) {
         auto it = by_ij.find(ij[0] * 1000003LL + ij[1]);
-        DRAPELAB_CHECK_INPUT(it != by_ij.end(), experiment.name << ": pins.ij [" << ij[0] << ", "
-                                                   << ij[1] << "] is not a vertex of the measured mesh");
+        DRAPELAB_CHECK_INPUT(it != by_ij.end(), experiment.name
+                                                    << ": pins.ij [" << ij[0] << ", " << ij[1]
+                                                    << "] is not a vertex of the measured mesh");
         const int mv = it->second;
-        DRAPELAB_CHECK_INPUT(measured.valid[mv] != 0, experiment.name << ": pins.ij [" << ij[0] << ", "
-                                                         << ij[1] << "] was not measured (valid = 0)");
+        DRAPELAB_CHECK_INPUT(measured.valid[mv] != 0, experiment.name
+                                                          << ": pins.ij [" << ij[0] << ", " << ij[1]
+                                                          << "] was not measured (valid = 0)");
         int best = -1;
         double best_dist = std::numeric_limits<double>::infinity();
         for (int v = 0; v < num_vertices; ++v) {
@@ -193,10 +203,11 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
           if (d < best_dist) best_dist = d, best = v;
         }
         DRAPELAB_CHECK_INPUT(best_dist <= 0.25 * spacing,
-                             experiment.name << ": pins.ij [" << ij[0] << ", " << ij[1] << "] at uv ("
-                                             << measured.uv(mv, 0) << ", " << measured.uv(mv, 1)
-                                             << ") m has no simulation vertex within a quarter spacing;"
-                                                " choose cloth.spacing_m dividing the grid pitch");
+                             experiment.name
+                                 << ": pins.ij [" << ij[0] << ", " << ij[1] << "] at uv ("
+                                 << measured.uv(mv, 0) << ", " << measured.uv(mv, 1)
+                                 << ") m has no simulation vertex within a quarter spacing;"
+                                    " choose cloth.spacing_m dividing the grid pitch");
         pins[best] = measured.xyz.row(mv).transpose();
       }
     }
@@ -216,7 +227,8 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
     Vector3d shift = Vector3d::Zero();
     int count = 0;
     for (int v = 0; v < num_vertices; ++v)
-      if (at_sim_vertices.IsInside(v)) shift += (measured_at_sim.row(v) - sim_mesh.xyz.row(v)).transpose(), ++count;
+      if (at_sim_vertices.IsInside(v))
+        shift += (measured_at_sim.row(v) - sim_mesh.xyz.row(v)).transpose(), ++count;
     if (count > 0) {
       shift /= count;
       for (int v = 0; v < num_vertices; ++v)
@@ -251,7 +263,8 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
     }
     const SurfaceSample& s = at_measured.samples()[k];
     bool all_pinned = true;
-    for (int c = 0; c < 3; ++c) all_pinned = all_pinned && (std::abs(s.weights[c]) < 1e-12 || is_pinned[s.vertices[c]]);
+    for (int c = 0; c < 3; ++c)
+      all_pinned = all_pinned && (std::abs(s.weights[c]) < 1e-12 || is_pinned[s.vertices[c]]);
     if (all_pinned) continue;
     m.measured_vertices.push_back(valid_index[k]);
     m.samples.push_back(s);
@@ -280,16 +293,33 @@ DrapeModel::~DrapeModel() = default;
 DrapeModel::DrapeModel(DrapeModel&&) noexcept = default;
 DrapeModel& DrapeModel::operator=(DrapeModel&&) noexcept = default;
 
-const std::string& DrapeModel::name() const { return impl_->name; }
-int DrapeModel::num_measurements() const { return static_cast<int>(impl_->measured_vertices.size()); }
-const std::vector<int>& DrapeModel::measured_vertices() const { return impl_->measured_vertices; }
-const MatrixX3d& DrapeModel::measured_xyz() const { return impl_->measured_xyz; }
-const sim::DrapeProblem& DrapeModel::problem() const { return impl_->problem; }
-const Vector3d& DrapeModel::scene_gravity_m_s2() const { return impl_->scene_gravity; }
-const std::vector<std::string>& DrapeModel::warnings() const { return impl_->warnings; }
-int DrapeModel::num_solves() const { return impl_->num_solves; }
+const std::string& DrapeModel::name() const {
+  return impl_->name;
+}
+int DrapeModel::num_measurements() const {
+  return static_cast<int>(impl_->measured_vertices.size());
+}
+const std::vector<int>& DrapeModel::measured_vertices() const {
+  return impl_->measured_vertices;
+}
+const MatrixX3d& DrapeModel::measured_xyz() const {
+  return impl_->measured_xyz;
+}
+const sim::DrapeProblem& DrapeModel::problem() const {
+  return impl_->problem;
+}
+const Vector3d& DrapeModel::scene_gravity_m_s2() const {
+  return impl_->scene_gravity;
+}
+const std::vector<std::string>& DrapeModel::warnings() const {
+  return impl_->warnings;
+}
+int DrapeModel::num_solves() const {
+  return impl_->num_solves;
+}
 
-sim::StaticSolverSummary DrapeModel::PolishedSolve(const Material& material, const Vector3d& gravity_m_s2,
+sim::StaticSolverSummary DrapeModel::PolishedSolve(const Material& material,
+                                                   const Vector3d& gravity_m_s2,
                                                    const MatrixX3d& start_xyz) {
   Impl& m = *impl_;
   sim::DrapeSolver& solver = *m.solver;
@@ -305,11 +335,13 @@ sim::StaticSolverSummary DrapeModel::PolishedSolve(const Material& material, con
     Eigen::VectorXd gradient = Eigen::VectorXd::Zero(solver.num_free_dofs());
     for (int k = 0; k < kNumMaterialParameters; ++k) {
       const auto p = static_cast<MaterialParameter>(k);
-      if (Get(material, p) != 0.0) gradient += Get(material, p) * solver.ParameterGradientDerivative(p);
+      if (Get(material, p) != 0.0)
+        gradient += Get(material, p) * solver.ParameterGradientDerivative(p);
     }
     for (int v : solver.free_vertices())
       for (int a = 0; a < 3; ++a)
-        gradient[solver.FreeDofIndex(v, a)] -= material.density_kg_m2 * m.lumped_mass_kg[v] * gravity_m_s2[a];
+        gradient[solver.FreeDofIndex(v, a)] -=
+            material.density_kg_m2 * m.lumped_mass_kg[v] * gravity_m_s2[a];
     const Eigen::VectorXd step = -solver.SolveWithHessian(gradient);
     if (!step.allFinite()) break;
     MatrixX3d x = solver.xyz();
@@ -317,7 +349,8 @@ sim::StaticSolverSummary DrapeModel::PolishedSolve(const Material& material, con
       for (int a = 0; a < 3; ++a) x(v, a) += step[solver.FreeDofIndex(v, a)];
     const int iterations_so_far = summary.iterations;
     const sim::StaticSolverSummary next = solver.Solve(material, x);
-    if (!next.IsSolutionUsable() && next.final_gradient_norm_N > summary.final_gradient_norm_N && !has_contact) {
+    if (!next.IsSolutionUsable() && next.final_gradient_norm_N > summary.final_gradient_norm_N &&
+        !has_contact) {
       summary = solver.Solve(material, start_xyz);  // restore the unpolished state
       break;
     }
@@ -337,8 +370,8 @@ sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vecto
   }
   m.last_material = material;
   ++m.num_solves;
-  sim::StaticSolverSummary summary =
-      PolishedSolve(material, gravity_m_s2, m.options.warm_start_from_previous ? m.last_good_xyz : m.initial_xyz);
+  sim::StaticSolverSummary summary = PolishedSolve(
+      material, gravity_m_s2, m.options.warm_start_from_previous ? m.last_good_xyz : m.initial_xyz);
   if (!summary.IsSolutionUsable()) {
     ++m.num_solves;
     summary = PolishedSolve(material, gravity_m_s2, m.initial_xyz);
@@ -371,7 +404,8 @@ MatrixX3d DrapeModel::SimulatedAtMeasurements() const {
 
 namespace {
 /// Interpolates a free-DOF vector onto the measurement points (pinned vertices contribute 0).
-Eigen::VectorXd ToMeasurements(const sim::DrapeSolver& solver, const std::vector<SurfaceSample>& samples,
+Eigen::VectorXd ToMeasurements(const sim::DrapeSolver& solver,
+                               const std::vector<SurfaceSample>& samples,
                                const Eigen::VectorXd& free_dofs) {
   Eigen::VectorXd out = Eigen::VectorXd::Zero(3 * static_cast<Eigen::Index>(samples.size()));
   for (size_t p = 0; p < samples.size(); ++p)
@@ -388,7 +422,8 @@ Eigen::VectorXd ToMeasurements(const sim::DrapeSolver& solver, const std::vector
 
 Eigen::VectorXd DrapeModel::MeasurementDerivative(MaterialParameter parameter) const {
   DRAPELAB_CHECK(impl_->solver.has_value(), "DrapeModel: no Solve yet");
-  return ToMeasurements(*impl_->solver, impl_->samples, impl_->solver->EquilibriumDerivative(parameter));
+  return ToMeasurements(*impl_->solver, impl_->samples,
+                        impl_->solver->EquilibriumDerivative(parameter));
 }
 
 Eigen::MatrixXd DrapeModel::MeasurementGravityDerivative() const {
@@ -399,7 +434,8 @@ Eigen::MatrixXd DrapeModel::MeasurementGravityDerivative() const {
   Eigen::MatrixXd out(3 * num_measurements(), 3);
   for (int a = 0; a < 3; ++a) {
     Eigen::VectorXd rhs = Eigen::VectorXd::Zero(solver.num_free_dofs());
-    for (int v : solver.free_vertices()) rhs[solver.FreeDofIndex(v, a)] = density * m.lumped_mass_kg[v];
+    for (int v : solver.free_vertices())
+      rhs[solver.FreeDofIndex(v, a)] = density * m.lumped_mass_kg[v];
     out.col(a) = ToMeasurements(solver, m.samples, solver.SolveWithHessian(rhs));
   }
   return out;

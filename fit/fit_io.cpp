@@ -14,7 +14,9 @@
 namespace drapelab::fit {
 namespace {
 
-nlohmann::json Number(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+nlohmann::json Number(double x) {
+  return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr);
+}
 
 nlohmann::json MaterialJson(const Material& m) {
   nlohmann::json j;
@@ -36,7 +38,8 @@ double ToFastUnits(MaterialParameter p, double si) {
   return units::SIBendingToFast(si);
 }
 bool HasInstrumentUnits(MaterialParameter p) {
-  return p == MaterialParameter::kShear || p == MaterialParameter::kBendU || p == MaterialParameter::kBendV;
+  return p == MaterialParameter::kShear || p == MaterialParameter::kBendU ||
+         p == MaterialParameter::kBendV;
 }
 
 }  // namespace
@@ -64,12 +67,14 @@ std::string FitSummaryToJson(const FitSummary& s, const FitOptions& options) {
   j["determined"] = det;
   // Raw SEs even for undetermined parameters, for people who want them anyway.
   nlohmann::json raw = nlohmann::json::object();
-  for (const ParameterEstimate& e : s.estimates) raw[std::string(KeyWithUnit(e.parameter))] = Number(e.std_error_si);
+  for (const ParameterEstimate& e : s.estimates)
+    raw[std::string(KeyWithUnit(e.parameter))] = Number(e.std_error_si);
   j["std_error_unfiltered"] = raw;
   nlohmann::json corr = nlohmann::json::array();
   for (Eigen::Index a = 0; a < s.correlation.rows(); ++a) {
     nlohmann::json row = nlohmann::json::array();
-    for (Eigen::Index b = 0; b < s.correlation.cols(); ++b) row.push_back(Number(s.correlation(a, b)));
+    for (Eigen::Index b = 0; b < s.correlation.cols(); ++b)
+      row.push_back(Number(s.correlation(a, b)));
     corr.push_back(row);
   }
   j["correlation"] = {{"parameters", names}, {"matrix", corr}};
@@ -106,15 +111,18 @@ std::string FitSummaryToJson(const FitSummary& s, const FitOptions& options) {
   j["kes"] = {{"bend_u_gf_cm2_per_cm", kes.bend_u_gf_cm2_per_cm},
               {"bend_v_gf_cm2_per_cm", kes.bend_v_gf_cm2_per_cm},
               {"shear_gf_per_cm_deg", kes.shear_gf_per_cm_deg}};
-  j["fast"] = {{"bend_u_uNm", fast.bend_u_uNm}, {"bend_v_uNm", fast.bend_v_uNm}, {"shear_N_m", fast.shear_N_m}};
+  j["fast"] = {{"bend_u_uNm", fast.bend_u_uNm},
+               {"bend_v_uNm", fast.bend_v_uNm},
+               {"shear_N_m", fast.shear_N_m}};
   nlohmann::json exps = nlohmann::json::array();
   for (const ExperimentFit& e : s.experiments) {
-    exps.push_back({{"name", e.name},
-                    {"num_measurements", e.num_measurements},
-                    {"rms_residual_m", e.rms_residual_m},
-                    {"max_residual_m", e.max_residual_m},
-                    {"num_outliers", e.num_outliers},
-                    {"gravity_m_s2", {e.gravity_m_s2.x(), e.gravity_m_s2.y(), e.gravity_m_s2.z()}}});
+    exps.push_back(
+        {{"name", e.name},
+         {"num_measurements", e.num_measurements},
+         {"rms_residual_m", e.rms_residual_m},
+         {"max_residual_m", e.max_residual_m},
+         {"num_outliers", e.num_outliers},
+         {"gravity_m_s2", {e.gravity_m_s2.x(), e.gravity_m_s2.y(), e.gravity_m_s2.z()}}});
   }
   j["experiments"] = exps;
   j["num_measurements"] = s.num_measurements;
@@ -129,24 +137,27 @@ std::string FitSummaryToJson(const FitSummary& s, const FitOptions& options) {
   return j.dump(2) + "\n";
 }
 
-void WriteFitJson(const std::filesystem::path& path, const FitSummary& summary, const FitOptions& options) {
+void WriteFitJson(const std::filesystem::path& path, const FitSummary& summary,
+                  const FitOptions& options) {
   WriteTextFileAtomically(path, FitSummaryToJson(summary, options));
 }
 
 std::string FitReportText(const FitSummary& s) {
   std::ostringstream o;
   o << "drapelab fit report\n===================\n";
-  o << "converged: " << (s.converged ? "yes" : "NO") << " (" << s.termination << ", " << s.iterations
-    << " iterations, " << s.num_drape_solves << " drape solves, " << std::fixed << std::setprecision(1)
-    << s.total_time_s << " s)\n";
+  o << "converged: " << (s.converged ? "yes" : "NO") << " (" << s.termination << ", "
+    << s.iterations << " iterations, " << s.num_drape_solves << " drape solves, " << std::fixed
+    << std::setprecision(1) << s.total_time_s << " s)\n";
   o << std::defaultfloat << std::setprecision(4);
   o << "rms residual: " << s.rms_residual_m * 1e3 << " mm over " << s.num_measurements
     << " measured vertices; residual sigma " << s.residual_sigma_m * 1e3 << " mm\n\n";
   o << "Fitted parameters (SI)\n";
   for (const ParameterEstimate& e : s.estimates) {
     o << "  " << std::left << std::setw(10) << ToString(e.parameter) << std::right << " = "
-      << std::setw(11) << e.value_si << " " << (e.parameter == MaterialParameter::kBendU ||
-                                                 e.parameter == MaterialParameter::kBendV ? "N·m" : "N/m");
+      << std::setw(11) << e.value_si << " "
+      << (e.parameter == MaterialParameter::kBendU || e.parameter == MaterialParameter::kBendV
+              ? "N·m"
+              : "N/m");
     if (e.determined)
       o << "  ± " << std::setprecision(2) << e.std_error_si << std::setprecision(4) << "  ("
         << std::setprecision(2) << 100.0 * e.relative_std_error << std::setprecision(4) << "%)";
@@ -155,7 +166,9 @@ std::string FitReportText(const FitSummary& s) {
     o << "   [start " << e.initial_si << "]\n";
   }
   o << "\nInstrument units\n";
-  o << "  " << std::left << std::setw(10) << "" << std::setw(26) << "Kawabata KES-F" << "FAST\n" << std::right;
+  o << "  " << std::left << std::setw(10) << "" << std::setw(26) << "Kawabata KES-F"
+    << "FAST\n"
+    << std::right;
   for (const ParameterEstimate& e : s.estimates) {
     if (!HasInstrumentUnits(e.parameter)) continue;
     const bool bend = e.parameter != MaterialParameter::kShear;
@@ -172,7 +185,8 @@ std::string FitReportText(const FitSummary& s) {
     kes << (bend ? " gf·cm²/cm" : " gf/cm/deg");
     fast << (bend ? " µN·m" : " N/m");
     o << "  " << std::left << std::setw(10) << ToString(e.parameter) << std::setw(26) << kes.str()
-      << fast.str() << "\n" << std::right;
+      << fast.str() << "\n"
+      << std::right;
   }
   if (s.correlation.size() > 0) {
     o << "\nCorrelations (log parameters)\n  " << std::setw(10) << "";
@@ -191,8 +205,9 @@ std::string FitReportText(const FitSummary& s) {
       << " mm, max " << e.max_residual_m * 1e3 << " mm, " << e.num_outliers << " outliers\n";
   o << "\nConvergence (cost m², rms mm)\n";
   for (const FitIteration& it : s.history)
-    o << "  " << std::setw(3) << it.iteration << "  " << std::setw(11) << it.cost << "  " << std::setw(9)
-      << it.rms_residual_m * 1e3 << (it.step_is_successful ? "" : "  (rejected step)") << "\n";
+    o << "  " << std::setw(3) << it.iteration << "  " << std::setw(11) << it.cost << "  "
+      << std::setw(9) << it.rms_residual_m * 1e3
+      << (it.step_is_successful ? "" : "  (rejected step)") << "\n";
   if (!s.warnings.empty()) {
     o << "\nWarnings\n";
     for (const std::string& w : s.warnings) o << "  - " << w << "\n";

@@ -21,7 +21,8 @@ namespace drapelab::fit {
 /// fit.json text of a summary (pretty-printed). NaN values are written as null.
 std::string FitSummaryToJson(const FitSummary& summary, const FitOptions& options);
 /// Writes fit.json atomically (temporary file + rename). Throws InputError if it cannot.
-void WriteFitJson(const std::filesystem::path& path, const FitSummary& summary, const FitOptions& options);
+void WriteFitJson(const std::filesystem::path& path, const FitSummary& summary,
+                  const FitOptions& options);
 
 /// Human-readable report: convergence, parameters in SI, Kawabata KES-F (B gf·cm²/cm,
 /// G gf/cm/deg) and FAST (B µN·m, G N/m) units with standard errors, correlations, residuals per

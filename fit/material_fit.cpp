@@ -18,9 +18,12 @@ namespace drapelab::fit {
 
 std::string ToString(RobustLoss loss) {
   switch (loss) {
-    case RobustLoss::kNone: return "none";
-    case RobustLoss::kHuber: return "huber";
-    case RobustLoss::kCauchy: return "cauchy";
+    case RobustLoss::kNone:
+      return "none";
+    case RobustLoss::kHuber:
+      return "huber";
+    case RobustLoss::kCauchy:
+      return "cauchy";
   }
   return "unknown";
 }
@@ -46,8 +49,9 @@ std::vector<MaterialParameter> ParseParameterList(const std::string& list) {
                          "--params: '" << item << "' is listed twice");
     out.push_back(p);
   }
-  DRAPELAB_CHECK_INPUT(!out.empty(), "--params: empty list (expected names among stretch_u, "
-                                     "stretch_v, shear, bend_u, bend_v)");
+  DRAPELAB_CHECK_INPUT(!out.empty(),
+                       "--params: empty list (expected names among stretch_u, "
+                       "stretch_v, shear, bend_u, bend_v)");
   return out;
 }
 
@@ -59,13 +63,16 @@ bool FitOptions::IsValid(std::string* error) const {
   if (parameters.empty() && !fit_gravity_direction) return fail("no parameter to fit");
   std::set<int> seen;
   for (MaterialParameter p : parameters)
-    if (!seen.insert(static_cast<int>(p)).second) return fail("parameter listed twice: " + std::string(ToString(p)));
-  if (!(loss_scale_m > 0.0) || !std::isfinite(loss_scale_m)) return fail("loss_scale_m must be positive");
+    if (!seen.insert(static_cast<int>(p)).second)
+      return fail("parameter listed twice: " + std::string(ToString(p)));
+  if (!(loss_scale_m > 0.0) || !std::isfinite(loss_scale_m))
+    return fail("loss_scale_m must be positive");
   if (max_iterations < 0) return fail("max_iterations must be ≥ 0");
   if (!(function_tolerance >= 0.0) || !(parameter_tolerance >= 0.0) || !(gradient_tolerance >= 0.0))
     return fail("tolerances must be non-negative");
   if (!(max_relative_std_error > 0.0)) return fail("max_relative_std_error must be positive");
-  if (!(correlation_warning > 0.0 && correlation_warning <= 1.0)) return fail("correlation_warning must be in (0, 1]");
+  if (!(correlation_warning > 0.0 && correlation_warning <= 1.0))
+    return fail("correlation_warning must be in (0, 1]");
   return model.IsValid(error);
 }
 
@@ -91,9 +98,15 @@ class ProgressCallback : public ceres::IterationCallback {
  public:
   ProgressCallback(ResidualEvaluator* evaluator, const std::vector<double>* log_parameters,
                    const std::vector<Eigen::Vector2d>* angles, int num_measurements,
-                   const FitOptions* options, std::vector<FitIteration>* history, Clock::time_point start)
-      : evaluator_(evaluator), log_parameters_(log_parameters), angles_(angles),
-        num_measurements_(num_measurements), options_(options), history_(history), start_(start) {}
+                   const FitOptions* options, std::vector<FitIteration>* history,
+                   Clock::time_point start)
+      : evaluator_(evaluator),
+        log_parameters_(log_parameters),
+        angles_(angles),
+        num_measurements_(num_measurements),
+        options_(options),
+        history_(history),
+        start_(start) {}
 
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
     FitIteration it;
@@ -155,8 +168,9 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     const double v = Get(base, options.parameters[k]);
     DRAPELAB_CHECK_INPUT(v > 0.0 && std::isfinite(v),
                          experiments[0].name << ": material." << KeyWithUnit(options.parameters[k])
-                                             << " = " << v << " cannot start a log-parametrised fit "
-                                                              "(give a positive initial guess)");
+                                             << " = " << v
+                                             << " cannot start a log-parametrised fit "
+                                                "(give a positive initial guess)");
     log_parameters[k] = std::log(v);
   }
 
@@ -199,8 +213,8 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
   solver_options.update_state_every_iteration = true;
-  ProgressCallback callback(&evaluator, &log_parameters, &angles, summary.num_measurements, &options,
-                            &summary.history, start);
+  ProgressCallback callback(&evaluator, &log_parameters, &angles, summary.num_measurements,
+                            &options, &summary.history, start);
   solver_options.callbacks.push_back(&callback);
 
   ceres::Solver::Summary ceres_summary;
@@ -227,9 +241,9 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     ExperimentFit fe;
     fe.name = models[e].name();
     fe.num_measurements = models[e].num_measurements();
-    fe.gravity_m_s2 = options.fit_gravity_direction
-                          ? RotatedGravity(models[e].scene_gravity_m_s2(), angles[e][0], angles[e][1])
-                          : models[e].scene_gravity_m_s2();
+    fe.gravity_m_s2 = options.fit_gravity_direction ? RotatedGravity(models[e].scene_gravity_m_s2(),
+                                                                     angles[e][0], angles[e][1])
+                                                    : models[e].scene_gravity_m_s2();
     const Eigen::VectorXd& r = evaluator.residuals(e);
     fe.residual_m = Eigen::VectorXd::Constant(experiments[e].measured.num_vertices(),
                                               std::numeric_limits<double>::quiet_NaN());
@@ -285,7 +299,8 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
           jtj(crs.cols[a], crs.cols[b]) += crs.values[a] * crs.values[b];
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(jtj);
     const double max_eig = eig.eigenvalues().maxCoeff();
-    summary.reciprocal_condition_number = max_eig > 0.0 ? eig.eigenvalues().minCoeff() / max_eig : 0.0;
+    summary.reciprocal_condition_number =
+        max_eig > 0.0 ? eig.eigenvalues().minCoeff() / max_eig : 0.0;
     const double rank_threshold = 1e-10;
     std::vector<bool> in_null_space(num_unknowns, false);
     for (int i = 0; i < eig.eigenvalues().size(); ++i)
@@ -303,14 +318,16 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     for (const double* a : blocks)
       for (const double* b : blocks) pairs.emplace_back(a, b);
     if (covariance.Compute(pairs, &problem)) {
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> cov(num_unknowns, num_unknowns);
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> cov(num_unknowns,
+                                                                                 num_unknowns);
       covariance.GetCovarianceMatrix(blocks, cov.data());
       cov *= summary.residual_sigma_m * summary.residual_sigma_m;
       summary.covariance_available = true;
       summary.correlation.resize(n, n);
       for (int a = 0; a < n; ++a)
         for (int b = 0; b < n; ++b)
-          summary.correlation(a, b) = cov(a, b) / std::sqrt(std::max(cov(a, a) * cov(b, b), 1e-300));
+          summary.correlation(a, b) =
+              cov(a, b) / std::sqrt(std::max(cov(a, a) * cov(b, b), 1e-300));
       for (int k = 0; k < n; ++k) {
         ParameterEstimate& est = summary.estimates[k];
         const double se_log = std::sqrt(std::max(cov(k, k), 0.0));
@@ -319,16 +336,17 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
         est.determined = !in_null_space[k] && se_log <= options.max_relative_std_error;
         const std::string name(ToString(est.parameter));
         if (in_null_space[k]) {
-          summary.warnings.push_back(name + " is not determined by the data: the covariance is "
-                                            "rank-deficient in its direction (the drape does not "
-                                            "change when it changes); its value is the starting guess "
-                                            "moved arbitrarily, not a measurement");
+          summary.warnings.push_back(name +
+                                     " is not determined by the data: the covariance is "
+                                     "rank-deficient in its direction (the drape does not "
+                                     "change when it changes); its value is the starting guess "
+                                     "moved arbitrarily, not a measurement");
           est.std_error_si = std::numeric_limits<double>::quiet_NaN();
           est.relative_std_error = std::numeric_limits<double>::quiet_NaN();
         } else if (!est.determined) {
-          summary.warnings.push_back(name + " is not determined by the data: relative standard error " +
-                                     FormatPercent(se_log) + " > " +
-                                     FormatPercent(options.max_relative_std_error));
+          summary.warnings.push_back(
+              name + " is not determined by the data: relative standard error " +
+              FormatPercent(se_log) + " > " + FormatPercent(options.max_relative_std_error));
         }
       }
       for (int a = 0; a < n; ++a)
@@ -341,15 +359,18 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
             summary.warnings.push_back(s.str());
           }
     } else {
-      summary.warnings.push_back("the covariance could not be computed (Jacobian rank-deficient); "
-                                 "no parameter is reported as determined");
+      summary.warnings.push_back(
+          "the covariance could not be computed (Jacobian rank-deficient); "
+          "no parameter is reported as determined");
     }
   } else if (options.compute_covariance && n > 0) {
-    summary.warnings.push_back("no covariance: the fit failed or there are not more residuals than unknowns");
+    summary.warnings.push_back(
+        "no covariance: the fit failed or there are not more residuals than unknowns");
   }
   if (!summary.converged)
-    summary.warnings.insert(summary.warnings.begin(), "the fit did not converge (" + summary.termination +
-                                                          "): " + summary.message);
+    summary.warnings.insert(
+        summary.warnings.begin(),
+        "the fit did not converge (" + summary.termination + "): " + summary.message);
   for (const DrapeModel& m : models) summary.num_drape_solves += m.num_solves();
   summary.total_time_s = std::chrono::duration<double>(Clock::now() - start).count();
   return summary;

@@ -40,13 +40,13 @@ std::vector<MaterialParameter> ParseParameterList(const std::string& list);
 /// summary's history).
 struct FitIteration {
   int iteration = 0;
-  double cost = 0.0;               ///< robust cost ½Σρ(‖r‖²), m²
-  double rms_residual_m = 0.0;     ///< √(Σ‖r‖²/#measurements) at the iterate (NaN if unknown)
+  double cost = 0.0;            ///< robust cost ½Σρ(‖r‖²), m²
+  double rms_residual_m = 0.0;  ///< √(Σ‖r‖²/#measurements) at the iterate (NaN if unknown)
   double gradient_max_norm = 0.0;  ///< max |∂cost/∂p|, m²
   double step_norm = 0.0;          ///< ‖Δp‖ in log space
   bool step_is_successful = false;
   std::vector<double> parameters_si;  ///< θ of the fitted parameters, SI, in FitOptions order
-  double time_s = 0.0;             ///< wall time since the start of the fit
+  double time_s = 0.0;                ///< wall time since the start of the fit
 };
 
 struct FitOptions {
@@ -54,11 +54,11 @@ struct FitOptions {
                                                MaterialParameter::kBendV};
   bool fit_gravity_direction = false;  ///< add two angles per experiment (rad)
   RobustLoss loss = RobustLoss::kHuber;
-  double loss_scale_m = 0.005;         ///< residual distance where the robust loss bends, m
-  int max_iterations = 50;             ///< Levenberg–Marquardt iterations
-  double function_tolerance = 1e-8;    ///< relative cost change for convergence
-  double parameter_tolerance = 1e-6;   ///< relative step in log space
-  double gradient_tolerance = 1e-12;   ///< max-norm of the projected gradient
+  double loss_scale_m = 0.005;        ///< residual distance where the robust loss bends, m
+  int max_iterations = 50;            ///< Levenberg–Marquardt iterations
+  double function_tolerance = 1e-8;   ///< relative cost change for convergence
+  double parameter_tolerance = 1e-6;  ///< relative step in log space
+  double gradient_tolerance = 1e-12;  ///< max-norm of the projected gradient
   /// A parameter is reported as not determined when its relative standard error exceeds this
   /// (or the covariance is rank-deficient in its direction).
   double max_relative_std_error = 0.5;
@@ -75,34 +75,34 @@ struct FitOptions {
 /// Estimate of one fitted parameter.
 struct ParameterEstimate {
   MaterialParameter parameter = MaterialParameter::kShear;
-  double initial_si = 0.0;         ///< starting value, SI
-  double value_si = 0.0;           ///< estimate θ̂, SI (N/m or N·m)
-  double std_error_si = 0.0;       ///< θ̂·SE(log θ̂), SI; NaN when not available
-  double relative_std_error = 0.0; ///< SE(log θ̂) ≈ SE(θ)/θ; NaN when not available
-  bool determined = false;         ///< false: the data do not determine it (see warnings)
+  double initial_si = 0.0;          ///< starting value, SI
+  double value_si = 0.0;            ///< estimate θ̂, SI (N/m or N·m)
+  double std_error_si = 0.0;        ///< θ̂·SE(log θ̂), SI; NaN when not available
+  double relative_std_error = 0.0;  ///< SE(log θ̂) ≈ SE(θ)/θ; NaN when not available
+  bool determined = false;          ///< false: the data do not determine it (see warnings)
 };
 
 /// Per-experiment result.
 struct ExperimentFit {
   std::string name;
   int num_measurements = 0;
-  double rms_residual_m = 0.0;       ///< over its measurements, at the estimate
+  double rms_residual_m = 0.0;  ///< over its measurements, at the estimate
   double max_residual_m = 0.0;
-  int num_outliers = 0;              ///< residuals > 3 loss scales (down-weighted by the loss)
+  int num_outliers = 0;  ///< residuals > 3 loss scales (down-weighted by the loss)
   Vector3d gravity_m_s2 = Vector3d::Zero();  ///< used (fitted when fit_gravity_direction)
   /// Per vertex of the measured mesh: residual distance ‖s − y‖ at the estimate, m (NaN where the
   /// vertex was not used).
   Eigen::VectorXd residual_m;
-  ClothMesh equilibrium;             ///< simulated drape at the estimate (simulation mesh)
+  ClothMesh equilibrium;  ///< simulated drape at the estimate (simulation mesh)
 };
 
 struct FitSummary {
   bool converged = false;
   std::string termination;  ///< Ceres termination type, or why the fit stopped
   std::string message;
-  Material material;        ///< full material at the estimate (unfitted fields from the scene)
+  Material material;  ///< full material at the estimate (unfitted fields from the scene)
   std::vector<ParameterEstimate> estimates;  ///< in FitOptions::parameters order
-  Eigen::MatrixXd correlation;               ///< n×n correlations of the log parameters (empty if none)
+  Eigen::MatrixXd correlation;  ///< n×n correlations of the log parameters (empty if none)
   bool covariance_available = false;
   double reciprocal_condition_number = 0.0;  ///< of JᵀJ in log space (smallest/largest eigenvalue)
   double residual_sigma_m = 0.0;             ///< σ̂ per residual component, m

@@ -33,9 +33,12 @@ Vector3d RotatedGravity(const Vector3d& g0_m_s2, double alpha_rad, double beta_r
 }
 
 ResidualEvaluator::ResidualEvaluator(std::vector<DrapeModel>* models,
-                                     std::vector<MaterialParameter> parameters, const Material& base,
-                                     bool fit_gravity_direction)
-    : models_(models), parameters_(std::move(parameters)), base_(base), fit_gravity_(fit_gravity_direction) {
+                                     std::vector<MaterialParameter> parameters,
+                                     const Material& base, bool fit_gravity_direction)
+    : models_(models),
+      parameters_(std::move(parameters)),
+      base_(base),
+      fit_gravity_(fit_gravity_direction) {
   caches_.resize(models_->size());
 }
 
@@ -45,19 +48,22 @@ Material ResidualEvaluator::MaterialAt(const double* log_parameters) const {
   return m;
 }
 
-std::vector<double> ResidualEvaluator::Key(const double* log_parameters, const double* angles) const {
+std::vector<double> ResidualEvaluator::Key(const double* log_parameters,
+                                           const double* angles) const {
   std::vector<double> key(log_parameters, log_parameters + num_parameters());
   if (fit_gravity_) key.insert(key.end(), angles, angles + 2);
   return key;
 }
 
-bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double* angles, bool jacobians) {
+bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double* angles,
+                               bool jacobians) {
   Cache& c = caches_[e];
   const std::vector<double> key = Key(log_parameters, angles);
   DrapeModel& model = (*models_)[e];
   Eigen::Matrix<double, 3, 2> dg_dangles = Eigen::Matrix<double, 3, 2>::Zero();
-  const Vector3d gravity = fit_gravity_ ? RotatedGravity(model.scene_gravity_m_s2(), angles[0], angles[1], &dg_dangles)
-                                        : model.scene_gravity_m_s2();
+  const Vector3d gravity =
+      fit_gravity_ ? RotatedGravity(model.scene_gravity_m_s2(), angles[0], angles[1], &dg_dangles)
+                   : model.scene_gravity_m_s2();
   const Material material = MaterialAt(log_parameters);
   if (key != c.key) {
     c.key = key;
@@ -70,7 +76,8 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
       return false;
     }
     const MatrixX3d r = model.SimulatedAtMeasurements() - model.measured_xyz();
-    c.residuals = Eigen::Map<const Eigen::VectorXd>(r.data(), r.size());  // row-major: x,y,z per point
+    c.residuals =
+        Eigen::Map<const Eigen::VectorXd>(r.data(), r.size());  // row-major: x,y,z per point
     c.recent.emplace_back(key, c.residuals.squaredNorm());
     if (c.recent.size() > 8) c.recent.erase(c.recent.begin());
   }
@@ -79,14 +86,16 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
     const int n = num_parameters();
     c.jacobian.resize(c.residuals.size(), n + (fit_gravity_ ? 2 : 0));
     for (int k = 0; k < n; ++k)
-      c.jacobian.col(k) = Get(material, parameters_[k]) * model.MeasurementDerivative(parameters_[k]);
+      c.jacobian.col(k) =
+          Get(material, parameters_[k]) * model.MeasurementDerivative(parameters_[k]);
     if (fit_gravity_) c.jacobian.rightCols(2) = model.MeasurementGravityDerivative() * dg_dangles;
     c.has_jacobian = true;
   }
   return true;
 }
 
-double ResidualEvaluator::SquaredResidualSumAt(int e, const double* log_parameters, const double* angles) const {
+double ResidualEvaluator::SquaredResidualSumAt(int e, const double* log_parameters,
+                                               const double* angles) const {
   const std::vector<double> key = Key(log_parameters, angles);
   for (const auto& [k, sum] : caches_[e].recent)
     if (k == key) return sum;
@@ -105,9 +114,11 @@ class BlockResidual : public ceres::CostFunction {
     if (evaluator->fit_gravity_direction()) mutable_parameter_block_sizes()->push_back(2);
   }
 
-  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
     const bool gravity = evaluator_->fit_gravity_direction();
-    if (!evaluator_->Ensure(e_, parameters[0], gravity ? parameters[1] : nullptr, jacobians != nullptr))
+    if (!evaluator_->Ensure(e_, parameters[0], gravity ? parameters[1] : nullptr,
+                            jacobians != nullptr))
       return false;
     const int rows = 3 * count_, row0 = 3 * first_;
     Eigen::Map<Eigen::VectorXd>(residuals, rows) = evaluator_->residuals(e_).segment(row0, rows);
@@ -116,7 +127,8 @@ class BlockResidual : public ceres::CostFunction {
       const Eigen::MatrixXd& jac = evaluator_->jacobian(e_);
       const int n = evaluator_->num_parameters();
       if (jacobians[0]) Eigen::Map<RowMajor>(jacobians[0], rows, n) = jac.block(row0, 0, rows, n);
-      if (gravity && jacobians[1]) Eigen::Map<RowMajor>(jacobians[1], rows, 2) = jac.block(row0, n, rows, 2);
+      if (gravity && jacobians[1])
+        Eigen::Map<RowMajor>(jacobians[1], rows, 2) = jac.block(row0, n, rows, 2);
     }
     return true;
   }

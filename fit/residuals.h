@@ -49,7 +49,8 @@ class ResidualEvaluator {
   const Eigen::VectorXd& residuals(int e) const { return caches_[e].residuals; }
   const Eigen::MatrixXd& jacobian(int e) const { return caches_[e].jacobian; }
   /// Σ‖r‖² over experiment e at the given point if it is one of the recently solved, else NaN.
-  double SquaredResidualSumAt(int e, const double* log_parameters, const double* gravity_angles) const;
+  double SquaredResidualSumAt(int e, const double* log_parameters,
+                              const double* gravity_angles) const;
   int num_failed_solves() const { return num_failed_; }
 
  private:

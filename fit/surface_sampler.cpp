@@ -19,8 +19,8 @@ Vector3d Barycentric(const Vector2d& p, const Vector2d& a, const Vector2d& b, co
 }
 
 /// Distance from p to the closest point of the triangle and that point's barycentric weights.
-double ClosestOnTriangle(const Vector2d& p, const Vector2d& a, const Vector2d& b,
-                         const Vector2d& c, Vector3d* weights) {
+double ClosestOnTriangle(const Vector2d& p, const Vector2d& a, const Vector2d& b, const Vector2d& c,
+                         Vector3d* weights) {
   Vector3d w = Barycentric(p, a, b, c);
   if (w.minCoeff() >= 0.0) {
     *weights = w;
@@ -85,14 +85,15 @@ SurfaceSampler::SurfaceSampler(const ClothMesh& mesh, const MatrixX2d& points_uv
     const Vector2d uv = points_uv_m.row(p).transpose();
     if (!uv.allFinite()) continue;
     if ((uv.array() < lo.array()).any() || (uv.array() > hi.array()).any()) continue;
-    const auto& bucket = buckets[static_cast<size_t>(cell_of(uv.y(), 1)) * cells + cell_of(uv.x(), 0)];
+    const auto& bucket =
+        buckets[static_cast<size_t>(cell_of(uv.y(), 1)) * cells + cell_of(uv.x(), 0)];
     double best = std::numeric_limits<double>::infinity();
     for (int t : bucket) {
       const Eigen::Vector3i v = mesh.triangles.row(t).transpose().cast<int>();
       Vector3d w = Vector3d::Zero();
-      const double dist = ClosestOnTriangle(uv, mesh.uv.row(v[0]).transpose(),
-                                            mesh.uv.row(v[1]).transpose(),
-                                            mesh.uv.row(v[2]).transpose(), &w);
+      const double dist =
+          ClosestOnTriangle(uv, mesh.uv.row(v[0]).transpose(), mesh.uv.row(v[1]).transpose(),
+                            mesh.uv.row(v[2]).transpose(), &w);
       if (dist < best) {
         best = dist;
         samples_[p] = SurfaceSample{t, v, w};

@@ -14,9 +14,9 @@ namespace drapelab::fit {
 
 /// Where one rest point lies in the mesh.
 struct SurfaceSample {
-  int triangle = -1;                         ///< containing rest triangle (−1: outside)
-  Eigen::Vector3i vertices = {-1, -1, -1};   ///< its vertex indices
-  Vector3d weights = Vector3d::Zero();       ///< barycentric weights, Σ = 1
+  int triangle = -1;                        ///< containing rest triangle (−1: outside)
+  Eigen::Vector3i vertices = {-1, -1, -1};  ///< its vertex indices
+  Vector3d weights = Vector3d::Zero();      ///< barycentric weights, Σ = 1
 };
 
 /// Locates rest points in a mesh's rest (uv) triangulation.

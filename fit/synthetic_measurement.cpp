@@ -15,13 +15,15 @@ bool SyntheticMeasurementOptions::IsValid(std::string* error) const {
     return false;
   };
   if (!(noise_m >= 0.0)) return fail("noise_m must be ≥ 0");
-  if (!(drop_fraction >= 0.0 && drop_fraction < 1.0)) return fail("drop_fraction must be in [0, 1)");
+  if (!(drop_fraction >= 0.0 && drop_fraction < 1.0))
+    return fail("drop_fraction must be in [0, 1)");
   if (num_outliers < 0) return fail("num_outliers must be ≥ 0");
   if (!(outlier_offset_m >= 0.0)) return fail("outlier_offset_m must be ≥ 0");
   return true;
 }
 
-ClothMesh MakeSyntheticMeasurement(const ClothMesh& drape, const SyntheticMeasurementOptions& options) {
+ClothMesh MakeSyntheticMeasurement(const ClothMesh& drape,
+                                   const SyntheticMeasurementOptions& options) {
   std::string error;
   DRAPELAB_CHECK_INPUT(options.IsValid(&error), "synthetic measurement: " << error);
   options.grid.Validate("synthetic measurement grid");
@@ -33,8 +35,10 @@ ClothMesh MakeSyntheticMeasurement(const ClothMesh& drape, const SyntheticMeasur
   std::vector<int> inside;
   for (int v = 0; v < n; ++v) {
     mesh.valid[v] = sampler.IsInside(v) ? 1 : 0;
-    if (!sampler.IsInside(v)) mesh.xyz.row(v).setZero();
-    else inside.push_back(v);
+    if (!sampler.IsInside(v))
+      mesh.xyz.row(v).setZero();
+    else
+      inside.push_back(v);
   }
   std::mt19937_64 rng(options.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
@@ -42,7 +46,8 @@ ClothMesh MakeSyntheticMeasurement(const ClothMesh& drape, const SyntheticMeasur
     for (int a = 0; a < 3; ++a) mesh.xyz(v, a) += options.noise_m * normal(rng);
   std::shuffle(inside.begin(), inside.end(), rng);
   const int num_drop = static_cast<int>(std::round(options.drop_fraction * inside.size()));
-  const int num_out = std::min<int>(options.num_outliers, static_cast<int>(inside.size()) - num_drop);
+  const int num_out =
+      std::min<int>(options.num_outliers, static_cast<int>(inside.size()) - num_drop);
   for (int k = 0; k < num_drop; ++k) {
     mesh.valid[inside[k]] = 0;
     mesh.xyz.row(inside[k]).setZero();

@@ -23,6 +23,7 @@ struct SyntheticMeasurementOptions {
 /// The measured grid mesh (ClothMesh::FromGrid of options.grid, ij set) with xyz = the drape
 /// (`drape`: rest uv N×2 m, xyz N×3 m) at each intersection (barycentric in the rest triangle),
 /// corrupted as the options say. Intersections outside the drape's rest cloth are invalid.
-ClothMesh MakeSyntheticMeasurement(const ClothMesh& drape, const SyntheticMeasurementOptions& options);
+ClothMesh MakeSyntheticMeasurement(const ClothMesh& drape,
+                                   const SyntheticMeasurementOptions& options);
 
 }  // namespace drapelab::fit

@@ -14,15 +14,19 @@ namespace drapelab::measure {
 
 std::string_view ToString(CornerSource source) {
   switch (source) {
-    case CornerSource::kNone: return "none";
-    case CornerSource::kStereo: return "stereo";
-    case CornerSource::kDepth: return "depth";
+    case CornerSource::kNone:
+      return "none";
+    case CornerSource::kStereo:
+      return "stereo";
+    case CornerSource::kDepth:
+      return "depth";
   }
   return "none";
 }
 
 void Corner3dOptions::Check() const {
-  DRAPELAB_CHECK_INPUT(max_reprojection_error_px > 0, "corners3d.max_reprojection_error_px must be > 0");
+  DRAPELAB_CHECK_INPUT(max_reprojection_error_px > 0,
+                       "corners3d.max_reprojection_error_px must be > 0");
   DRAPELAB_CHECK_INPUT(depth_window_radius_px >= 0, "corners3d.depth_window_radius_px must be ≥ 0");
   DRAPELAB_CHECK_INPUT(min_valid_fraction > 0 && min_valid_fraction <= 1,
                        "corners3d.min_valid_fraction must be in (0, 1]");
@@ -49,8 +53,8 @@ Vector2d Undistort(const CameraIntrinsics& cam, const Vector2d& px) {
 }
 
 // Residuals (left px, right px) − projections of X.
-bool Residual(const StereoCalibration& calib, const Vector2d& pl, const Vector2d& pr, const Vector3d& X,
-              Eigen::Vector4d* r) {
+bool Residual(const StereoCalibration& calib, const Vector2d& pl, const Vector2d& pr,
+              const Vector3d& X, Eigen::Vector4d* r) {
   Vector2d ql, qr;
   if (!ProjectPoint(calib.left, X, &ql)) return false;
   if (!ProjectPoint(calib.right, calib.R * X + calib.T, &qr)) return false;
@@ -66,8 +70,8 @@ double Median(std::vector<double> v) {
 
 }  // namespace
 
-bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left, const Vector2d& px_right,
-                      Vector3d* xyz_m, double* rms_px) {
+bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left,
+                      const Vector2d& px_right, Vector3d* xyz_m, double* rms_px) {
   const Vector2d a = Undistort(calib.left, px_left), b = Undistort(calib.right, px_right);
   Eigen::Matrix<double, 3, 4> P1 = Eigen::Matrix<double, 3, 4>::Zero(), P2;
   P1.leftCols<3>().setIdentity();
@@ -94,7 +98,9 @@ bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left, c
       Xp(k) += step;
       Xm(k) -= step;
       Eigen::Vector4d rp, rm;
-      if (!Residual(calib, px_left, px_right, Xp, &rp) || !Residual(calib, px_left, px_right, Xm, &rm)) return false;
+      if (!Residual(calib, px_left, px_right, Xp, &rp) ||
+          !Residual(calib, px_left, px_right, Xm, &rm))
+        return false;
       J.col(k) = (rp - rm) / (2 * step);
     }
     const Vector3d dx = (J.transpose() * J).ldlt().solve(-J.transpose() * r);
@@ -107,8 +113,8 @@ bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left, c
   return true;
 }
 
-bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib, const Vector2d& px,
-                 const Corner3dOptions& options, Vector3d* xyz_m) {
+bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib,
+                 const Vector2d& px, const Corner3dOptions& options, Vector3d* xyz_m) {
   const int r = options.depth_window_radius_px;
   const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
   const int window = (2 * r + 1) * (2 * r + 1);
@@ -161,7 +167,8 @@ bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib
 
 std::vector<Corner3d> ComputeCorners3d(const std::vector<Corner>& left_corners,
                                        const std::vector<Corner>* right_corners,
-                                       const capture::Capture& capture, const StereoCalibration* calib,
+                                       const capture::Capture& capture,
+                                       const StereoCalibration* calib,
                                        const Corner3dOptions& options, Corner3dSummary* summary) {
   options.Check();
   Corner3dSummary local;

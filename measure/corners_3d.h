@@ -40,10 +40,13 @@ struct Corner3dOptions {
 struct Corner3d {
   int i = 0, j = 0;                     ///< grid index
   Vector2d px_left = Vector2d::Zero();  ///< pixels, original left image
-  Vector2d px_right = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());  ///< pixels (stereo only)
-  Vector3d xyz_m = Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());  ///< left camera frame
+  Vector2d px_right =
+      Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());  ///< pixels (stereo only)
+  Vector3d xyz_m =
+      Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());  ///< left camera frame
   CornerSource source = CornerSource::kNone;
-  double reprojection_error_px = std::numeric_limits<double>::quiet_NaN();  ///< RMS of both views (stereo)
+  double reprojection_error_px =
+      std::numeric_limits<double>::quiet_NaN();  ///< RMS of both views (stereo)
 };
 
 struct Corner3dSummary {
@@ -56,20 +59,21 @@ struct Corner3dSummary {
 /// then Gauss–Newton on the pixel reprojection error in both images (with distortion). px in
 /// the original images; returns xyz in the left camera frame (metres) and the RMS reprojection
 /// error (pixels). Returns false when the point is behind either camera.
-bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left, const Vector2d& px_right,
-                      Vector3d* xyz_m, double* rms_px);
+bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left,
+                      const Vector2d& px_right, Vector3d* xyz_m, double* rms_px);
 
 /// Robust local depth lookup at px (left image): median of the valid depths in the window after
 /// rejecting outliers, back-projected through the left camera (needs `calib`) — or the median
 /// of `capture.points` when there is no calibration. Returns false when too few samples.
-bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib, const Vector2d& px,
-                 const Corner3dOptions& options, Vector3d* xyz_m);
+bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib,
+                 const Vector2d& px, const Corner3dOptions& options, Vector3d* xyz_m);
 
 /// xyz for every left corner: triangulated with the right corner of the same (i,j) when
 /// `right_corners` and `calib` are given and the checks pass, else the depth lookup.
 std::vector<Corner3d> ComputeCorners3d(const std::vector<Corner>& left_corners,
                                        const std::vector<Corner>* right_corners,
-                                       const capture::Capture& capture, const StereoCalibration* calib,
+                                       const capture::Capture& capture,
+                                       const StereoCalibration* calib,
                                        const Corner3dOptions& options = {},
                                        Corner3dSummary* summary = nullptr);
 

@@ -39,9 +39,12 @@ void GridDetectionOptions::Check() const {
 
 std::string_view ToString(CornerSeed seed) {
   switch (seed) {
-    case CornerSeed::kMinimax: return "minimax";
-    case CornerSeed::kExtrapolated: return "extrapolated";
-    case CornerSeed::kCellGeometry: return "cell";
+    case CornerSeed::kMinimax:
+      return "minimax";
+    case CornerSeed::kExtrapolated:
+      return "extrapolated";
+    case CornerSeed::kCellGeometry:
+      return "cell";
   }
   return "minimax";
 }
@@ -51,8 +54,8 @@ namespace {
 using Key = std::pair<int, int>;  // (i, j)
 
 struct Refiner {
-  cv::Mat gx, gy;        // CV_32F gradients of the smoothed channel
-  cv::Mat weight_mask;   // CV_8U, nonzero where gradients may be used
+  cv::Mat gx, gy;       // CV_32F gradients of the smoothed channel
+  cv::Mat weight_mask;  // CV_8U, nonzero where gradients may be used
   const CornerOptions* options = nullptr;
 
   // Förstner/cornerSubPix-style: q = argmin Σ w (g·(p − q))². Returns false when the window
@@ -63,7 +66,8 @@ struct Refiner {
     const int r = static_cast<int>(std::ceil(radius));
     Vector2d q = start;
     for (int it = 0; it < options->max_iterations; ++it) {
-      const int cx = static_cast<int>(std::lround(q.x())), cy = static_cast<int>(std::lround(q.y()));
+      const int cx = static_cast<int>(std::lround(q.x())),
+                cy = static_cast<int>(std::lround(q.y()));
       if (cx - r < 1 || cy - r < 1 || cx + r >= gx.cols - 1 || cy + r >= gx.rows - 1) return false;
       Matrix2d A = Matrix2d::Zero();
       Vector2d b = Vector2d::Zero();
@@ -106,7 +110,8 @@ double Bilinear(const cv::Mat& f, double x, double y) {
   const double ax = x - x0, ay = y - y0;
   const float* r0 = f.ptr<float>(y0);
   const float* r1 = f.ptr<float>(y0 + 1);
-  return (1 - ay) * ((1 - ax) * r0[x0] + ax * r0[x0 + 1]) + ay * ((1 - ax) * r1[x0] + ax * r1[x0 + 1]);
+  return (1 - ay) * ((1 - ax) * r0[x0] + ax * r0[x0 + 1]) +
+         ay * ((1 - ax) * r1[x0] + ax * r1[x0 + 1]);
 }
 
 // Centre of a dark line across the profile at c along the normal n: the midpoint of the
@@ -116,21 +121,22 @@ double Bilinear(const cv::Mat& f, double x, double y) {
 // side = 0: both edges (pair mode, *separation = edge distance). side = ±1: a border line
 // with the squares on the ±n side only: the edge facing the squares, shifted by half the
 // measured line width (`width_px`) away from them — the far edge may touch a printed stripe.
-bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const Vector2d& n, double width_px,
-                double search_px, int side, double* offset, double* separation) {
+bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const Vector2d& n,
+                double width_px, double search_px, int side, double* offset, double* separation) {
   constexpr double kStep = 0.25;
   const int half = static_cast<int>(std::ceil((search_px + width_px) / kStep)) + 2;
   std::vector<double> d(2 * half + 1);
   for (int k = -half; k <= half; ++k) {
     const Vector2d a = c + (k - 0.5) * kStep * n, b = c + (k + 0.5) * kStep * n;
-    if (a.x() < 1 || a.y() < 1 || b.x() < 1 || b.y() < 1 || a.x() > f.cols - 2 || b.x() > f.cols - 2 ||
-        a.y() > f.rows - 2 || b.y() > f.rows - 2)
+    if (a.x() < 1 || a.y() < 1 || b.x() < 1 || b.y() < 1 || a.x() > f.cols - 2 ||
+        b.x() > f.cols - 2 || a.y() > f.rows - 2 || b.y() > f.rows - 2)
       return false;
     const Vector2d m = c + k * kStep * n;
     // Only the line itself must be on the cloth; the profile's ends may reach past the cloth
     // edge (narrow, foreshortened margins) — that edge has no partner at the line's width.
     if (std::abs(k * kStep) <= 0.5 * width_px + 0.5 &&
-        !mask.at<uint8_t>(static_cast<int>(std::lround(m.y())), static_cast<int>(std::lround(m.x()))))
+        !mask.at<uint8_t>(static_cast<int>(std::lround(m.y())),
+                          static_cast<int>(std::lround(m.x()))))
       return false;
     d[k + half] = (Bilinear(f, b.x(), b.y()) - Bilinear(f, a.x(), a.y())) / kStep;
   }
@@ -185,8 +191,9 @@ bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const 
 // Fits one grid line through the corner: offsets o(t) of the line centre along the normal n at
 // arc positions t along d, on the arms that exist; returns the polynomial o(t) = p0 + p1 t
 // [+ p2 t²] (quadratic when both arms have enough samples).
-bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Vector2d& d, bool plus, bool minus,
-             double width_px, double pitch_px, int side, Eigen::Vector3d* poly, std::vector<double>* separations) {
+bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Vector2d& d,
+             bool plus, bool minus, double width_px, double pitch_px, int side,
+             Eigen::Vector3d* poly, std::vector<double>* separations) {
   const Vector2d n(-d.y(), d.x());
   std::vector<double> ts, os;
   const double t0 = std::max(2.0, 1.25 * width_px + 1.5), t1 = 0.4 * pitch_px;
@@ -225,7 +232,8 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
     p.setZero();
     p.head(cols) = x;
     std::vector<double> res;
-    for (size_t k = 0; k < ts.size(); ++k) res.push_back(std::abs(os[k] - (p(0) + p(1) * ts[k] + p(2) * ts[k] * ts[k])));
+    for (size_t k = 0; k < ts.size(); ++k)
+      res.push_back(std::abs(os[k] - (p(0) + p(1) * ts[k] + p(2) * ts[k] * ts[k])));
     std::vector<double> sorted = res;
     std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
     const double limit = std::max(0.3, 3 * 1.4826 * sorted[sorted.size() / 2]);
@@ -236,8 +244,8 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
 }
 
 // Crossing of the two fitted lines (each q0 + t d + o(t) n), by fixed-point iteration.
-Vector2d IntersectLines(const Vector2d& q0, const Vector2d& da, const Eigen::Vector3d& pa, const Vector2d& db,
-                        const Eigen::Vector3d& pb) {
+Vector2d IntersectLines(const Vector2d& q0, const Vector2d& da, const Eigen::Vector3d& pa,
+                        const Vector2d& db, const Eigen::Vector3d& pb) {
   const Vector2d na(-da.y(), da.x()), nb(-db.y(), db.x());
   Matrix2d N;
   N.row(0) = na.transpose();
@@ -256,9 +264,10 @@ Vector2d IntersectLines(const Vector2d& q0, const Vector2d& da, const Eigen::Vec
 bool MinimaxPoint(const cv::Mat& labels, const std::vector<int>& squares, const Vector2d& centre,
                   double radius, Vector2d* point) {
   const int r = static_cast<int>(std::ceil(radius));
-  const cv::Rect crop = cv::Rect(static_cast<int>(std::lround(centre.x())) - r,
-                                 static_cast<int>(std::lround(centre.y())) - r, 2 * r + 1, 2 * r + 1) &
-                        cv::Rect(0, 0, labels.cols, labels.rows);
+  const cv::Rect crop =
+      cv::Rect(static_cast<int>(std::lround(centre.x())) - r,
+               static_cast<int>(std::lround(centre.y())) - r, 2 * r + 1, 2 * r + 1) &
+      cv::Rect(0, 0, labels.cols, labels.rows);
   if (crop.width < 5 || crop.height < 5) return false;
   cv::Mat worst(crop.size(), CV_32F, cv::Scalar(0));
   const cv::Mat lab = labels(crop);
@@ -272,7 +281,8 @@ bool MinimaxPoint(const cv::Mat& labels, const std::vector<int>& squares, const 
   double min_value;
   cv::Point min_loc;
   cv::minMaxLoc(worst, &min_value, nullptr, &min_loc);
-  if (min_loc.x == 0 || min_loc.y == 0 || min_loc.x == crop.width - 1 || min_loc.y == crop.height - 1)
+  if (min_loc.x == 0 || min_loc.y == 0 || min_loc.x == crop.width - 1 ||
+      min_loc.y == crop.height - 1)
     return false;
   // Centre of the (often flat, line-wide) minimum plateau.
   double sx = 0, sy = 0;
@@ -310,7 +320,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   {
     cv::Mat f;
     set.channel.convertTo(f, CV_32F);
-    if (options.smoothing_sigma_px > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), options.smoothing_sigma_px);
+    if (options.smoothing_sigma_px > 0)
+      cv::GaussianBlur(f, f, cv::Size(0, 0), options.smoothing_sigma_px);
     cv::Sobel(f, refiner.gx, CV_32F, 1, 0, 3);
     cv::Sobel(f, refiner.gy, CV_32F, 0, 1, 3);
     if (mask_in.empty()) {
@@ -330,7 +341,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
 
   std::map<Key, Corner> done;
   struct Pending {
-    std::vector<int> around;  // squares around the intersection (−1 missing): (i−1,j−1),(i,j−1),(i−1,j),(i,j)
+    std::vector<int>
+        around;  // squares around the intersection (−1 missing): (i−1,j−1),(i,j−1),(i−1,j),(i,j)
   };
   std::map<Key, Pending> pending;
   for (int j = 0; j < grid.num_v; ++j) {
@@ -346,7 +358,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     Vector2d q;
     const bool border = key.first == 0 || key.second == 0 || key.first == grid.num_u - 1 ||
                         key.second == grid.num_v - 1;
-    if (!refiner.Refine(seed_px, pitch, &q) || (q - seed_px).norm() > options.max_shift_fraction * pitch) {
+    if (!refiner.Refine(seed_px, pitch, &q) ||
+        (q - seed_px).norm() > options.max_shift_fraction * pitch) {
       // Border T/L junctions beside dark print in the margin (stripes): the gradient estimate
       // has no crossing structure or is pulled onto the stripe. Keep the seed: the line-profile
       // fit of the final stage positions border corners from the grid lines themselves (and
@@ -371,8 +384,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     std::vector<int> present;
     for (int s : p.around)
       if (s >= 0) present.push_back(s);
-    const bool diagonal = present.size() == 2 &&
-                          ((p.around[0] >= 0 && p.around[3] >= 0) || (p.around[1] >= 0 && p.around[2] >= 0));
+    const bool diagonal = present.size() == 2 && ((p.around[0] >= 0 && p.around[3] >= 0) ||
+                                                  (p.around[1] >= 0 && p.around[2] >= 0));
     if (present.size() < 3 && !diagonal) continue;
     double pitch = 0;
     Vector2d centre = Vector2d::Zero();
@@ -422,7 +435,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           const double si = a == i ? -0.5 : 0.5, sj = b == j ? -0.5 : 0.5;
           centre += sq[s].centroid_px + si * lattice.axis_i_px[s] + sj * lattice.axis_j_px[s];
         }
-        if (try_refine(key, centre / present.size(), CornerSeed::kCellGeometry, pitch, present.size())) ++added;
+        if (try_refine(key, centre / present.size(), CornerSeed::kCellGeometry, pitch,
+                       present.size()))
+          ++added;
       }
     }
     if (added == 0 && pass < 3) pass = 2;  // jump to the cell-geometry pass
@@ -438,16 +453,19 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
     std::map<Key, Corner> refined = done;
     std::vector<double> separations;
-    const cv::Mat cloth = mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
+    const cv::Mat cloth =
+        mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
     double width = std::max(1.5, set.line_width_px);
     for (int phase = 0; phase < 2; ++phase) {
       if (phase == 1 && separations.size() >= 20) {
-        std::nth_element(separations.begin(), separations.begin() + separations.size() / 2, separations.end());
+        std::nth_element(separations.begin(), separations.begin() + separations.size() / 2,
+                         separations.end());
         width = separations[separations.size() / 2];
       }
       for (auto& [key, c] : refined) {
         const auto [i, j] = key;
-        const bool border_a = j == 0 || j == grid.num_v - 1, border_b = i == 0 || i == grid.num_u - 1;
+        const bool border_a = j == 0 || j == grid.num_v - 1,
+                   border_b = i == 0 || i == grid.num_u - 1;
         if ((phase == 0) == (border_a || border_b)) continue;
         if (phase == 0 && !options.line_fit_interior) continue;
         const Corner& start = done.at(key);
@@ -494,17 +512,23 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
               const Corner* p = at(i + 1, j + sj);
               const Corner* m = at(i - 1, j + sj);
               const Corner* c0 = at(i, j + sj);
-              if (p && m) da = (p->px - m->px).normalized();
-              else if (p && c0) da = (p->px - c0->px).normalized();
-              else if (m && c0) da = (c0->px - m->px).normalized();
+              if (p && m)
+                da = (p->px - m->px).normalized();
+              else if (p && c0)
+                da = (p->px - c0->px).normalized();
+              else if (m && c0)
+                da = (c0->px - m->px).normalized();
             }
             if (si != 0 && sj == 0) {
               const Corner* p = at(i + si, j + 1);
               const Corner* m = at(i + si, j - 1);
               const Corner* c0 = at(i + si, j);
-              if (p && m) db = (p->px - m->px).normalized();
-              else if (p && c0) db = (p->px - c0->px).normalized();
-              else if (m && c0) db = (c0->px - m->px).normalized();
+              if (p && m)
+                db = (p->px - m->px).normalized();
+              else if (p && c0)
+                db = (p->px - c0->px).normalized();
+              else if (m && c0)
+                db = (c0->px - m->px).normalized();
             }
           }
         }
@@ -556,7 +580,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         if (!ok) {
           // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
           // border ones are dropped (see below).
-          if (border_a || border_b) c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+          if (border_a || border_b)
+            c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
           continue;
         }
         // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
@@ -564,7 +589,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // disagree the fit has locked onto the corner of the margin print (stripes).
         const double limit = extrapolated && border_a && border_b
                                  ? options.max_border_disagreement_fraction * pitch
-                                          : options.max_shift_fraction * pitch;
+                                 : options.max_shift_fraction * pitch;
         if (x.allFinite() && (x - x_start).norm() <= limit) {
           c.px = x;
         } else {
@@ -587,7 +612,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   std::vector<char> drop(corners.size(), 0);
   for (size_t a = 0; a < corners.size(); ++a)
     for (size_t b = a + 1; b < corners.size(); ++b)
-      if (std::abs(corners[a].j - corners[b].j) <= 1 && (corners[a].px - corners[b].px).norm() < 0.3 * set.pitch_px)
+      if (std::abs(corners[a].j - corners[b].j) <= 1 &&
+          (corners[a].px - corners[b].px).norm() < 0.3 * set.pitch_px)
         drop[a] = drop[b] = 1;
   std::vector<Corner> kept;
   for (size_t a = 0; a < corners.size(); ++a)
@@ -624,8 +650,10 @@ cv::Mat DrawDetection(const cv::Mat& color_bgr, const GridDetection& det, int la
     max_j = std::max(max_j, c.j);
   }
   for (const auto& c : det.corners) {
-    const cv::Point p(static_cast<int>(std::lround(c.px.x() * scale)), static_cast<int>(std::lround(c.px.y() * scale)));
-    const cv::Scalar colour = c.seed == CornerSeed::kMinimax ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255);
+    const cv::Point p(static_cast<int>(std::lround(c.px.x() * scale)),
+                      static_cast<int>(std::lround(c.px.y() * scale)));
+    const cv::Scalar colour =
+        c.seed == CornerSeed::kMinimax ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255);
     cv::circle(out, p, 3 << shift, colour, 1, cv::LINE_AA, shift);
     cv::drawMarker(out, cv::Point(p.x >> shift, p.y >> shift), colour, cv::MARKER_CROSS, 5, 1);
     const bool border = c.i == 0 || c.j == 0 || c.i == max_i || c.j == max_j;
@@ -651,32 +679,38 @@ LabelOverrides ReadLabelOverrides(const std::filesystem::path& path) {
   }
   DRAPELAB_CHECK_INPUT(json.is_object(), path.string() << ": expected a JSON object");
   auto read_ij = [&](const nlohmann::json& v, const std::string& key) {
-    DRAPELAB_CHECK_INPUT(v.is_array() && v.size() == 2 && v[0].is_number_integer() && v[1].is_number_integer(),
-                         path.string() << ": " << key << ": expected [i, j] integer pairs");
+    DRAPELAB_CHECK_INPUT(
+        v.is_array() && v.size() == 2 && v[0].is_number_integer() && v[1].is_number_integer(),
+        path.string() << ": " << key << ": expected [i, j] integer pairs");
     return Eigen::Vector2i(v[0].get<int>(), v[1].get<int>());
   };
   LabelOverrides out;
   for (const auto& [key, value] : json.items()) {
     if (key == "reject") {
-      DRAPELAB_CHECK_INPUT(value.is_array(), path.string() << ": reject: expected a list of [i, j]");
+      DRAPELAB_CHECK_INPUT(value.is_array(), path.string()
+                                                 << ": reject: expected a list of [i, j]");
       for (const auto& v : value) out.reject.push_back(read_ij(v, "reject"));
     } else if (key == "relabel") {
       DRAPELAB_CHECK_INPUT(value.is_array(), path.string() << ": relabel: expected a list");
       for (const auto& v : value) {
         DRAPELAB_CHECK_INPUT(v.is_object() && v.contains("from") && v.contains("to"),
-                             path.string() << ": relabel: expected {\"from\": [i, j], \"to\": [i, j]}");
-        out.relabel.emplace_back(read_ij(v["from"], "relabel.from"), read_ij(v["to"], "relabel.to"));
+                             path.string()
+                                 << ": relabel: expected {\"from\": [i, j], \"to\": [i, j]}");
+        out.relabel.emplace_back(read_ij(v["from"], "relabel.from"),
+                                 read_ij(v["to"], "relabel.to"));
       }
     } else if (key == "shift") {
       out.shift = read_ij(value, "shift");
     } else {
-      throw InputError(path.string() + ": unknown key '" + key + "' (expected reject, relabel, shift)");
+      throw InputError(path.string() + ": unknown key '" + key +
+                       "' (expected reject, relabel, shift)");
     }
   }
   return out;
 }
 
-int ApplyLabelOverrides(const LabelOverrides& overrides, const GridSpec& grid, std::vector<Corner>* corners) {
+int ApplyLabelOverrides(const LabelOverrides& overrides, const GridSpec& grid,
+                        std::vector<Corner>* corners) {
   int changed = 0;
   std::vector<Corner> result;
   for (Corner c : *corners) {
@@ -689,7 +723,8 @@ int ApplyLabelOverrides(const LabelOverrides& overrides, const GridSpec& grid, s
         break;
       }
     }
-    bool rejected = std::find(overrides.reject.begin(), overrides.reject.end(), ij) != overrides.reject.end();
+    bool rejected =
+        std::find(overrides.reject.begin(), overrides.reject.end(), ij) != overrides.reject.end();
     if (ij.x() < 0 || ij.y() < 0 || ij.x() >= grid.num_u || ij.y() >= grid.num_v) rejected = true;
     if (rejected || ij != original) ++changed;
     if (rejected) continue;

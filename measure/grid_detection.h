@@ -70,20 +70,20 @@ struct Square {
 
 /// Result of DetectSquares.
 struct SquareSet {
-  cv::Mat labels;       ///< CV_32SC1 H×W: 1 + square index on square interiors, 0 elsewhere
-  cv::Mat basins;       ///< CV_32SC1 H×W: watershed basin id (−1 on watershed lines)
-  cv::Mat response;     ///< CV_8UC1 H×W contrast-enhanced line response, 255 = line
-  cv::Mat channel;      ///< CV_8UC1 H×W the channel used (lines dark)
+  cv::Mat labels;    ///< CV_32SC1 H×W: 1 + square index on square interiors, 0 elsewhere
+  cv::Mat basins;    ///< CV_32SC1 H×W: watershed basin id (−1 on watershed lines)
+  cv::Mat response;  ///< CV_8UC1 H×W contrast-enhanced line response, 255 = line
+  cv::Mat channel;   ///< CV_8UC1 H×W the channel used (lines dark)
   std::vector<Square> squares;
   LineChannel channel_used = LineChannel::kRed;
-  double pitch_px = 0.0;         ///< pitch estimate used for the window sizes, pixels
-  double line_width_px = 0.0;    ///< estimated line width, pixels
-  double median_area_px = 0.0;   ///< median accepted interior area, pixels
-  int num_markers = 0;           ///< extended-minima markers of the first pass
+  double pitch_px = 0.0;        ///< pitch estimate used for the window sizes, pixels
+  double line_width_px = 0.0;   ///< estimated line width, pixels
+  double median_area_px = 0.0;  ///< median accepted interior area, pixels
+  int num_markers = 0;          ///< extended-minima markers of the first pass
   int num_rejected_small = 0;
-  int num_rejected_mask = 0;     ///< outside the dilated mask or touching the image border
-  int num_rejected_large = 0;    ///< merged and not splittable, or elongated
-  int num_split = 0;             ///< merged basins split by a retry with a lower h
+  int num_rejected_mask = 0;   ///< outside the dilated mask or touching the image border
+  int num_rejected_large = 0;  ///< merged and not splittable, or elongated
+  int num_split = 0;           ///< merged basins split by a retry with a lower h
   /// One line: counts of the above.
   std::string BriefReport() const;
 };
@@ -124,7 +124,8 @@ struct Neighbourhoods {
 /// Stage 2 (report 3.2.2): residue masks: the squares met by a small dilation of a square are
 /// its 4-neighbours, those met only by the larger dilation its 8-neighbours. Dilations are
 /// distance thresholds on a distance transform of the square's crop.
-Neighbourhoods FindNeighbourhoods(const SquareSet& squares, const NeighbourhoodOptions& options = {});
+Neighbourhoods FindNeighbourhoods(const SquareSet& squares,
+                                  const NeighbourhoodOptions& options = {});
 
 // ---------------------------------------------------------------------------------------------
 // Stage 3: lattice labels.
@@ -139,14 +140,14 @@ struct LatticeOptions {
 /// Lattice cell of every square: cell (a,b) is the grid square whose bottom-left intersection is
 /// (i,j) = (a,b) (after anchoring), a image-right, b image-up.
 struct SquareLattice {
-  std::vector<Eigen::Vector2i> cell;   ///< per square; (INT_MIN, INT_MIN) when unlabelled
-  std::vector<Vector2d> axis_i_px;     ///< per square: image vector of one cell step along +i
-  std::vector<Vector2d> axis_j_px;     ///< per square: image vector of one cell step along +j
+  std::vector<Eigen::Vector2i> cell;  ///< per square; (INT_MIN, INT_MIN) when unlabelled
+  std::vector<Vector2d> axis_i_px;    ///< per square: image vector of one cell step along +i
+  std::vector<Vector2d> axis_j_px;    ///< per square: image vector of one cell step along +j
   int num_labelled = 0;
-  int num_rejected_duplicate = 0;      ///< two squares claimed one cell
-  int num_rejected_inconsistent = 0;   ///< more inconsistent than consistent lattice edges
-  int num_unreached = 0;               ///< not connected to the seed's component
-  std::string anchoring;               ///< how the absolute (i,j) were fixed (human readable)
+  int num_rejected_duplicate = 0;     ///< two squares claimed one cell
+  int num_rejected_inconsistent = 0;  ///< more inconsistent than consistent lattice edges
+  int num_unreached = 0;              ///< not connected to the seed's component
+  std::string anchoring;              ///< how the absolute (i,j) were fixed (human readable)
   bool IsLabelled(int square) const;
 };
 
@@ -188,11 +189,11 @@ enum class CornerSeed { kMinimax, kExtrapolated, kCellGeometry };
 std::string_view ToString(CornerSeed seed);
 
 struct Corner {
-  int i = 0, j = 0;                      ///< grid index
-  Vector2d px = Vector2d::Zero();        ///< refined position, pixels
-  Vector2d seed_px = Vector2d::Zero();   ///< starting point, pixels
+  int i = 0, j = 0;                     ///< grid index
+  Vector2d px = Vector2d::Zero();       ///< refined position, pixels
+  Vector2d seed_px = Vector2d::Zero();  ///< starting point, pixels
   CornerSeed seed = CornerSeed::kMinimax;
-  int num_squares = 0;                   ///< labelled squares around it (1..4)
+  int num_squares = 0;  ///< labelled squares around it (1..4)
 };
 
 /// Stage 4 (report 3.2.3): for every intersection with ≥ 1 labelled square around it, the point
@@ -231,13 +232,14 @@ GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const Gr
 
 /// Debug image: squares tinted, corners (red: minimax seed, orange: extrapolated) and (i,j)
 /// labels every `label_every` intersections (and on the border).
-cv::Mat DrawDetection(const cv::Mat& color_bgr, const GridDetection& detection, int label_every = 2);
+cv::Mat DrawDetection(const cv::Mat& color_bgr, const GridDetection& detection,
+                      int label_every = 2);
 
 // ---------------------------------------------------------------------------------------------
 // Manual corrections.
 
-/// A JSON override file: {"reject": [[i, j], ...], "relabel": [{"from": [i, j], "to": [i, j]}, ...],
-/// "shift": [di, dj]}. "shift" is added to every label first (fixes an anchoring off by whole
+/// A JSON override file: {"reject": [[i, j], ...], "relabel": [{"from": [i, j], "to": [i, j]},
+/// ...], "shift": [di, dj]}. "shift" is added to every label first (fixes an anchoring off by whole
 /// cells), then relabels apply, then rejections (by the final label).
 struct LabelOverrides {
   std::vector<Eigen::Vector2i> reject;

@@ -28,7 +28,8 @@ const Eigen::Vector2i kNone(INT_MIN, INT_MIN);
 
 // Lattice step (±1,0)/(0,±1) of the image vector v in the axes (ei, ej), or (0,0) when v is
 // not close to one step.
-Eigen::Vector2i ClassifyStep(const Vector2d& v, const Vector2d& ei, const Vector2d& ej, double tol) {
+Eigen::Vector2i ClassifyStep(const Vector2d& v, const Vector2d& ei, const Vector2d& ej,
+                             double tol) {
   Matrix2d A;
   A.col(0) = ei;
   A.col(1) = ej;
@@ -51,7 +52,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   out.axis_i_px.assign(n, Vector2d::Zero());
   out.axis_j_px.assign(n, Vector2d::Zero());
   const auto& sq = set.squares;
-  if (n == 0) throw FailureError("no grid found: no grid squares detected (" + set.BriefReport() + ")");
+  if (n == 0)
+    throw FailureError("no grid found: no grid squares detected (" + set.BriefReport() + ")");
 
   // Seed: a square with four 4-neighbours, one each to the right, left, top and bottom, closest
   // to the median centroid.
@@ -73,10 +75,22 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     double mx = -1e300, nx = 1e300, my = -1e300, ny = 1e300;
     for (int m : nb.edge[s]) {
       const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
-      if (v.x() > mx) { mx = v.x(); right = m; }
-      if (v.x() < nx) { nx = v.x(); left = m; }
-      if (v.y() > my) { my = v.y(); down = m; }
-      if (v.y() < ny) { ny = v.y(); up = m; }
+      if (v.x() > mx) {
+        mx = v.x();
+        right = m;
+      }
+      if (v.x() < nx) {
+        nx = v.x();
+        left = m;
+      }
+      if (v.y() > my) {
+        my = v.y();
+        down = m;
+      }
+      if (v.y() < ny) {
+        ny = v.y();
+        up = m;
+      }
     }
     std::vector<int> dirs = {right, left, up, down};
     std::sort(dirs.begin(), dirs.end());
@@ -90,7 +104,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     }
   }
   if (seed < 0) {
-    throw FailureError("no grid found: no square has four neighbouring squares (" + set.BriefReport() + ")");
+    throw FailureError("no grid found: no square has four neighbouring squares (" +
+                       set.BriefReport() + ")");
   }
 
   // Breadth-first walk; each square's axes start from its parent's and adapt to the step taken.
@@ -112,8 +127,14 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       if (!visited[m]) continue;
       const Eigen::Vector2i d = out.cell[m] - out.cell[s];
       const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
-      if (d.y() == 0 && std::abs(d.x()) == 1) { ei += v * d.x(); ++ni; }
-      if (d.x() == 0 && std::abs(d.y()) == 1) { ej += v * d.y(); ++nj; }
+      if (d.y() == 0 && std::abs(d.x()) == 1) {
+        ei += v * d.x();
+        ++ni;
+      }
+      if (d.x() == 0 && std::abs(d.y()) == 1) {
+        ej += v * d.y();
+        ++nj;
+      }
     }
     if (ni > 0) out.axis_i_px[s] = ei / ni;
     if (nj > 0) out.axis_j_px[s] = ej / nj;
@@ -144,7 +165,10 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     for (int m : nb.edge[s]) {
       if (!visited[m]) continue;
       const Eigen::Vector2i d = out.cell[m] - out.cell[s];
-      if (std::abs(d.x()) + std::abs(d.y()) == 1) ++good; else ++bad;
+      if (std::abs(d.x()) + std::abs(d.y()) == 1)
+        ++good;
+      else
+        ++bad;
     }
     if (bad > good) {
       out.cell[s] = kNone;
@@ -174,7 +198,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     b0 = std::min(b0, out.cell[s].y());
     b1 = std::max(b1, out.cell[s].y());
   }
-  if (count == 0) throw FailureError("no grid found: no consistent lattice (" + set.BriefReport() + ")");
+  if (count == 0)
+    throw FailureError("no grid found: no consistent lattice (" + set.BriefReport() + ")");
   const int cells_u = grid.num_u - 1, cells_v = grid.num_v - 1;
   const int span_u = a1 - a0 + 1, span_v = b1 - b0 + 1;
   std::ostringstream found;
@@ -196,18 +221,23 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       const Vector2d step = axis == 0 ? out.axis_i_px[s] : out.axis_j_px[s];
       const Vector2d p = sq[s].centroid_px + sign * 0.75 * step;
       const int x = static_cast<int>(std::lround(p.x())), y = static_cast<int>(std::lround(p.y()));
-      if (x < 0 || y < 0 || x >= set.basins.cols || y >= set.basins.rows) { ++yes; continue; }
+      if (x < 0 || y < 0 || x >= set.basins.cols || y >= set.basins.rows) {
+        ++yes;
+        continue;
+      }
       const int basin = set.basins.at<int>(y, x);
       // Beyond the border line lies the margin: no square there, and no grid line one step on.
       const Vector2d q = sq[s].centroid_px + sign * 1.5 * step;
-      const int qx = static_cast<int>(std::lround(q.x())), qy = static_cast<int>(std::lround(q.y()));
+      const int qx = static_cast<int>(std::lround(q.x())),
+                qy = static_cast<int>(std::lround(q.y()));
       bool line_beyond = false;
       if (qx >= 0 && qy >= 0 && qx < set.basins.cols && qy < set.basins.rows) {
         // A continuing grid would put a line crossing at ±0.5 step around q... sample along
         // the step direction between 1.25 and 1.75 steps for a line response.
         for (double t = 1.3; t <= 1.7; t += 0.05) {
           const Vector2d r = sq[s].centroid_px + sign * t * step;
-          const int rx = static_cast<int>(std::lround(r.x())), ry = static_cast<int>(std::lround(r.y()));
+          const int rx = static_cast<int>(std::lround(r.x())),
+                    ry = static_cast<int>(std::lround(r.y()));
           if (rx < 0 || ry < 0 || rx >= set.basins.cols || ry >= set.basins.rows) break;
           if (set.labels.at<int>(ry, rx) > 0) line_beyond = true;  // an accepted square beyond
         }

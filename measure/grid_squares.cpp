@@ -15,11 +15,16 @@ namespace drapelab::measure {
 
 std::string_view ToString(LineChannel channel) {
   switch (channel) {
-    case LineChannel::kAuto: return "auto";
-    case LineChannel::kRed: return "red";
-    case LineChannel::kGreen: return "green";
-    case LineChannel::kBlue: return "blue";
-    case LineChannel::kGray: return "gray";
+    case LineChannel::kAuto:
+      return "auto";
+    case LineChannel::kRed:
+      return "red";
+    case LineChannel::kGreen:
+      return "green";
+    case LineChannel::kBlue:
+      return "blue";
+    case LineChannel::kGray:
+      return "gray";
   }
   return "auto";
 }
@@ -40,8 +45,10 @@ void SquareDetectionOptions::Check() const {
     DRAPELAB_CHECK_INPUT(h >= 1 && h <= 254, "squares.retry_h_minima must be in [1, 254]");
   DRAPELAB_CHECK_INPUT(line_threshold >= 1 && line_threshold <= 254,
                        "squares.line_threshold must be in [1, 254]");
-  DRAPELAB_CHECK_INPUT(min_contrast >= 0 && min_contrast < 255, "squares.min_contrast out of range");
-  DRAPELAB_CHECK_INPUT(min_area_ratio > 0 && min_area_ratio < 1, "squares.min_area_ratio must be in (0,1)");
+  DRAPELAB_CHECK_INPUT(min_contrast >= 0 && min_contrast < 255,
+                       "squares.min_contrast out of range");
+  DRAPELAB_CHECK_INPUT(min_area_ratio > 0 && min_area_ratio < 1,
+                       "squares.min_area_ratio must be in (0,1)");
   DRAPELAB_CHECK_INPUT(max_area_ratio > 1, "squares.max_area_ratio must be > 1");
   DRAPELAB_CHECK_INPUT(max_elongation > 1, "squares.max_elongation must be > 1");
   DRAPELAB_CHECK_INPUT(mask_dilation_px >= 0, "squares.mask_dilation_px must be ≥ 0");
@@ -77,8 +84,8 @@ cv::Mat ReconstructByErosion(const cv::Mat& marker, const cv::Mat& mask) {
   const int W = J.cols, H = J.rows;
   uint8_t* j = J.ptr<uint8_t>();
   const uint8_t* m = I.ptr<uint8_t>();
-  const int off_prev[4] = {-1, -W - 1, -W, -W + 1};   // raster-scan predecessors
-  const int off_next[4] = {1, W + 1, W, W - 1};        // anti-raster predecessors
+  const int off_prev[4] = {-1, -W - 1, -W, -W + 1};  // raster-scan predecessors
+  const int off_next[4] = {1, W + 1, W, W - 1};      // anti-raster predecessors
   const int off_all[8] = {-W - 1, -W, -W + 1, -1, 1, W - 1, W, W + 1};
   for (int y = 1; y < H - 1; ++y) {
     for (int x = 1; x < W - 1; ++x) {
@@ -136,11 +143,19 @@ cv::Mat ExtendedMinima(const cv::Mat& f, int h) {
 cv::Mat ExtractChannel(const cv::Mat& bgr, LineChannel channel) {
   cv::Mat out;
   switch (channel) {
-    case LineChannel::kBlue: cv::extractChannel(bgr, out, 0); break;
-    case LineChannel::kGreen: cv::extractChannel(bgr, out, 1); break;
-    case LineChannel::kRed: cv::extractChannel(bgr, out, 2); break;
+    case LineChannel::kBlue:
+      cv::extractChannel(bgr, out, 0);
+      break;
+    case LineChannel::kGreen:
+      cv::extractChannel(bgr, out, 1);
+      break;
+    case LineChannel::kRed:
+      cv::extractChannel(bgr, out, 2);
+      break;
     case LineChannel::kGray:
-    case LineChannel::kAuto: cv::cvtColor(bgr, out, cv::COLOR_BGR2GRAY); break;
+    case LineChannel::kAuto:
+      cv::cvtColor(bgr, out, cv::COLOR_BGR2GRAY);
+      break;
   }
   return out;
 }
@@ -245,10 +260,10 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
 
   SquareSet out;
   // Pitch estimate: the grid covers most of the cloth (margins ≈ half a pitch on each side).
-  out.pitch_px = options.pitch_px > 0
-                     ? options.pitch_px
-                     : std::sqrt(0.85 * mask_area /
-                                 (double(grid.num_u - 1) * double(grid.num_v - 1)));
+  out.pitch_px =
+      options.pitch_px > 0
+          ? options.pitch_px
+          : std::sqrt(0.85 * mask_area / (double(grid.num_u - 1) * double(grid.num_v - 1)));
   out.pitch_px = std::clamp(out.pitch_px, 6.0, 0.5 * std::min(color_bgr.cols, color_bgr.rows));
   out.channel_used = options.channel == LineChannel::kAuto
                          ? ChooseChannel(color_bgr, mask, out.pitch_px)
@@ -333,8 +348,8 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
       if (s.area == 0 || s.touches_border || s.inside < options.min_inside_mask * s.area) continue;
       if (s.area <= options.max_area_ratio * median || s.area > 6.0 * median) continue;
       if (s.Elongation() > 2.0 * options.max_elongation) continue;
-      const cv::Rect box = cv::Rect(s.x0, s.y0, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1) &
-                           cv::Rect(0, 0, c.cols, c.rows);
+      const cv::Rect box =
+          cv::Rect(s.x0, s.y0, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1) & cv::Rect(0, 0, c.cols, c.rows);
       const cv::Rect padded = cv::Rect(box.x - 2, box.y - 2, box.width + 4, box.height + 4) &
                               cv::Rect(0, 0, c.cols, c.rows);
       cv::Mat region = basins(padded) == int(b);
@@ -345,7 +360,8 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
         cv::Mat sub_minima = ExtendedMinima(crop, h) & region;
         cv::Mat sub_labels, sub_stats, sub_centroids;
         const int n = cv::connectedComponentsWithStats(sub_minima, sub_labels, sub_stats,
-                                                       sub_centroids, 8, CV_32S) - 1;
+                                                       sub_centroids, 8, CV_32S) -
+                      1;
         int big = 0;
         for (int l = 1; l <= n; ++l)
           if (sub_stats.at<int>(l, cv::CC_STAT_AREA) >= 0.1 * median) ++big;
@@ -368,7 +384,8 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
     if (changed) {
       num_basins = next_label - 1;
       basins = run_watershed(markers.clone());
-      stats = ComputeBasinStats(basins, num_basins, out.response, options.line_threshold, dilated_mask);
+      stats =
+          ComputeBasinStats(basins, num_basins, out.response, options.line_threshold, dilated_mask);
       median = median_area(stats);
     }
   }
@@ -405,7 +422,8 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
     const uint8_t* r = out.response.ptr<uint8_t>(y);
     int* l = out.labels.ptr<int>(y);
     for (int x = 0; x < c.cols; ++x) {
-      if (b[x] > 0 && b[x] <= num_basins && r[x] < options.line_threshold && square_of_basin[b[x]] >= 0)
+      if (b[x] > 0 && b[x] <= num_basins && r[x] < options.line_threshold &&
+          square_of_basin[b[x]] >= 0)
         l[x] = square_of_basin[b[x]] + 1;
     }
   }
@@ -450,7 +468,8 @@ Neighbourhoods FindNeighbourhoods(const SquareSet& squares, const NeighbourhoodO
   for (int s = 0; s < n; ++s) {
     const Square& sq = squares.squares[s];
     const cv::Rect crop = cv::Rect(sq.bbox.x - pad, sq.bbox.y - pad, sq.bbox.width + 2 * pad,
-                                   sq.bbox.height + 2 * pad) & image;
+                                   sq.bbox.height + 2 * pad) &
+                          image;
     const cv::Mat labels = squares.labels(crop);
     cv::Mat not_own = labels != (s + 1);
     cv::Mat dist;
@@ -470,7 +489,8 @@ Neighbourhoods FindNeighbourhoods(const SquareSet& squares, const NeighbourhoodO
     for (size_t a = 0; a < hits.size();) {
       size_t b = a;
       float dmin = 1e30f;
-      while (b < hits.size() && hits[b].first == hits[a].first) dmin = std::min(dmin, hits[b++].second);
+      while (b < hits.size() && hits[b].first == hits[a].first)
+        dmin = std::min(dmin, hits[b++].second);
       // Residue of the small dilation (radius: the gap to this square + a margin): a 4-neighbour
       // fills it along a whole side, a diagonal neighbour only at a tip.
       int near = 0;

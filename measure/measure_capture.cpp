@@ -59,31 +59,37 @@ cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* ca
   DRAPELAB_CHECK_INPUT(!capture.points.empty(),
                        "3D from the depth map needs the calibration (--calib) or /capture/points");
   for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) xyz.at<cv::Vec3f>(y, x) = capture.points.at<cv::Vec3f>(y * step, x * step);
+    for (int x = 0; x < w; ++x)
+      xyz.at<cv::Vec3f>(y, x) = capture.points.at<cv::Vec3f>(y * step, x * step);
   return xyz;
 }
 
 // The cloth mask seen by the right camera: left cloth pixels with depth, projected.
-cv::Mat RightMaskFromLeft(const capture::Capture& capture, const StereoCalibration& calib, cv::Size size) {
+cv::Mat RightMaskFromLeft(const capture::Capture& capture, const StereoCalibration& calib,
+                          cv::Size size) {
   if (capture.depth.empty() || capture.mask.empty()) return {};
   const cv::Mat xyz = BackProject(capture, &calib, 2);
   std::vector<cv::Point3d> points;
   for (int y = 0; y < xyz.rows; ++y)
     for (int x = 0; x < xyz.cols; ++x) {
       const cv::Vec3f p = xyz.at<cv::Vec3f>(y, x);
-      if (std::isfinite(p[2]) && capture.mask.at<uint8_t>(y * 2, x * 2)) points.emplace_back(p[0], p[1], p[2]);
+      if (std::isfinite(p[2]) && capture.mask.at<uint8_t>(y * 2, x * 2))
+        points.emplace_back(p[0], p[1], p[2]);
     }
   if (points.empty()) return {};
-  cv::Mat R = ToCvK(calib.R), rvec, tvec = (cv::Mat_<double>(3, 1) << calib.T.x(), calib.T.y(), calib.T.z());
+  cv::Mat R = ToCvK(calib.R), rvec,
+          tvec = (cv::Mat_<double>(3, 1) << calib.T.x(), calib.T.y(), calib.T.z());
   cv::Rodrigues(R, rvec);
   std::vector<cv::Point2d> projected;
-  cv::projectPoints(points, rvec, tvec, ToCvK(calib.right.K), ToCvD(calib.right.distortion), projected);
+  cv::projectPoints(points, rvec, tvec, ToCvK(calib.right.K), ToCvD(calib.right.distortion),
+                    projected);
   cv::Mat mask = cv::Mat::zeros(size, CV_8U);
   for (const auto& p : projected) {
     const int x = static_cast<int>(std::lround(p.x)), y = static_cast<int>(std::lround(p.y));
     if (x >= 0 && y >= 0 && x < size.width && y < size.height) mask.at<uint8_t>(y, x) = 1;
   }
-  cv::morphologyEx(mask, mask, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(7, 7)));
+  cv::morphologyEx(mask, mask, cv::MORPH_CLOSE,
+                   cv::getStructuringElement(cv::MORPH_RECT, cv::Size(7, 7)));
   return mask;
 }
 
@@ -104,7 +110,8 @@ std::string MeasureResult::BriefReport() const {
 }
 
 ClothMesh BuildClothMesh(const GridSpec& grid, const std::vector<Corner3d>& corners) {
-  ClothMesh mesh = ClothMesh::FromGrid(grid.num_u, grid.num_v, grid.pitch_u_m, grid.pitch_v_m, grid.origin_uv_m);
+  ClothMesh mesh =
+      ClothMesh::FromGrid(grid.num_u, grid.num_v, grid.pitch_u_m, grid.pitch_v_m, grid.origin_uv_m);
   mesh.xyz.setConstant(kNaN);
   mesh.valid.setZero();
   for (const auto& c : corners) {
@@ -117,26 +124,33 @@ ClothMesh BuildClothMesh(const GridSpec& grid, const std::vector<Corner3d>& corn
   return mesh;
 }
 
-cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Size size, const cv::Mat& mask) {
+cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Size size,
+                const cv::Mat& mask) {
   cv::Mat uv(size, CV_32FC2, cv::Scalar::all(kNaN));
   std::map<std::pair<int, int>, Vector2d> at;
   for (const auto& c : corners) at[{c.i, c.j}] = c.px;
   for (int b = 0; b + 1 < grid.num_v; ++b) {
     for (int a = 0; a + 1 < grid.num_u; ++a) {
-      auto f00 = at.find({a, b}), f10 = at.find({a + 1, b}), f01 = at.find({a, b + 1}), f11 = at.find({a + 1, b + 1});
+      auto f00 = at.find({a, b}), f10 = at.find({a + 1, b}), f01 = at.find({a, b + 1}),
+           f11 = at.find({a + 1, b + 1});
       if (f00 == at.end() || f10 == at.end() || f01 == at.end() || f11 == at.end()) continue;
       const Vector2d p00 = f00->second, p10 = f10->second, p01 = f01->second, p11 = f11->second;
-      const double x0 = std::min({p00.x(), p10.x(), p01.x(), p11.x()}), x1 = std::max({p00.x(), p10.x(), p01.x(), p11.x()});
-      const double y0 = std::min({p00.y(), p10.y(), p01.y(), p11.y()}), y1 = std::max({p00.y(), p10.y(), p01.y(), p11.y()});
-      for (int y = std::max(0, int(std::ceil(y0))); y <= std::min(size.height - 1, int(std::floor(y1))); ++y) {
-        for (int x = std::max(0, int(std::ceil(x0))); x <= std::min(size.width - 1, int(std::floor(x1))); ++x) {
+      const double x0 = std::min({p00.x(), p10.x(), p01.x(), p11.x()}),
+                   x1 = std::max({p00.x(), p10.x(), p01.x(), p11.x()});
+      const double y0 = std::min({p00.y(), p10.y(), p01.y(), p11.y()}),
+                   y1 = std::max({p00.y(), p10.y(), p01.y(), p11.y()});
+      for (int y = std::max(0, int(std::ceil(y0)));
+           y <= std::min(size.height - 1, int(std::floor(y1))); ++y) {
+        for (int x = std::max(0, int(std::ceil(x0)));
+             x <= std::min(size.width - 1, int(std::floor(x1))); ++x) {
           if (!mask.empty() && !mask.at<uint8_t>(y, x)) continue;
           // Invert P(s,t) = (1−s)(1−t)p00 + s(1−t)p10 + (1−s)t p01 + st p11 by Newton.
           const Vector2d p(x, y);
           double s = 0.5, t = 0.5;
           bool ok = false;
           for (int it = 0; it < 8; ++it) {
-            const Vector2d P = (1 - s) * (1 - t) * p00 + s * (1 - t) * p10 + (1 - s) * t * p01 + s * t * p11;
+            const Vector2d P =
+                (1 - s) * (1 - t) * p00 + s * (1 - t) * p10 + (1 - s) * t * p01 + s * t * p11;
             const Vector2d Ps = (1 - t) * (p10 - p00) + t * (p11 - p01);
             const Vector2d Pt = (1 - s) * (p01 - p00) + s * (p11 - p10);
             Matrix2d J;
@@ -153,7 +167,8 @@ cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Si
             }
           }
           if (!ok || s < -1e-9 || t < -1e-9 || s > 1 + 1e-9 || t > 1 + 1e-9) continue;
-          const Vector2d r = grid.origin_uv_m + Vector2d((a + s) * grid.pitch_u_m, (b + t) * grid.pitch_v_m);
+          const Vector2d r =
+              grid.origin_uv_m + Vector2d((a + s) * grid.pitch_u_m, (b + t) * grid.pitch_v_m);
           uv.at<cv::Vec2f>(y, x) = cv::Vec2f(float(r.x()), float(r.y()));
         }
       }
@@ -162,19 +177,22 @@ cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Si
   return uv;
 }
 
-MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& grid, const cv::Mat& right_bgr,
-                             const StereoCalibration* calib, const MeasureOptions& options) {
+MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& grid,
+                             const cv::Mat& right_bgr, const StereoCalibration* calib,
+                             const MeasureOptions& options) {
   options.Check();
   grid.Validate("grid");
   DRAPELAB_CHECK_INPUT(!capture.color.empty(), "capture: no colour image (/capture/color)");
   DRAPELAB_CHECK_INPUT(capture.color.type() == CV_8UC3, "capture: colour image must be 8-bit RGB");
   cv::Mat mask = capture.mask;
   if (!mask.empty()) {
-    DRAPELAB_CHECK_INPUT(mask.size() == capture.color.size(), "capture: mask and colour image differ in size");
+    DRAPELAB_CHECK_INPUT(mask.size() == capture.color.size(),
+                         "capture: mask and colour image differ in size");
   }
   if (!capture.depth.empty()) {
-    DRAPELAB_CHECK_INPUT(capture.depth.size() == capture.color.size() && capture.depth.type() == CV_32FC1,
-                         "capture: depth must be float32 and the size of the colour image");
+    DRAPELAB_CHECK_INPUT(
+        capture.depth.size() == capture.color.size() && capture.depth.type() == CV_32FC1,
+        "capture: depth must be float32 and the size of the colour image");
   }
   if (calib) calib->Validate("calibration");
   MeasureResult result;
@@ -183,7 +201,8 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
 
   const std::vector<Corner>* right_corners = nullptr;
   if (!right_bgr.empty()) {
-    DRAPELAB_CHECK_INPUT(calib != nullptr, "a right image needs the calibration (--calib) for triangulation");
+    DRAPELAB_CHECK_INPUT(calib != nullptr,
+                         "a right image needs the calibration (--calib) for triangulation");
     DRAPELAB_CHECK_INPUT(right_bgr.type() == CV_8UC3, "right image must be an 8-bit colour image");
     GridDetectionOptions right_options = options.detection;
     right_options.squares.pitch_px = result.left.squares.pitch_px;
@@ -196,14 +215,15 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
       result.right_failure = std::string("no grid: ") + e.what();
     }
   }
-  result.corners = ComputeCorners3d(result.left.corners, right_corners, capture, calib, options.corners_3d,
-                                    &result.corners_3d_summary);
+  result.corners = ComputeCorners3d(result.left.corners, right_corners, capture, calib,
+                                    options.corners_3d, &result.corners_3d_summary);
   result.mesh = BuildClothMesh(grid, result.corners);
   result.uv = DenseUv(grid, result.left.corners, capture.color.size(), mask);
   return result;
 }
 
-void WriteCornersCsv(const std::filesystem::path& path, const GridSpec& grid, const std::vector<Corner3d>& corners) {
+void WriteCornersCsv(const std::filesystem::path& path, const GridSpec& grid,
+                     const std::vector<Corner3d>& corners) {
   AtomicOutput out(path);
   {
     std::ofstream f(out.temp_path());
@@ -214,11 +234,12 @@ void WriteCornersCsv(const std::filesystem::path& path, const GridSpec& grid, co
       const Vector2d uv = grid.RestUv(c.i, c.j);
       const bool has = c.source != CornerSource::kNone && c.xyz_m.allFinite();
       if (has) {
-        std::snprintf(line, sizeof line, "%d,%d,%.6f,%.6f,%.4f,%.4f,%.7f,%.7f,%.7f\n", c.i, c.j, uv.x(), uv.y(),
-                      c.px_left.x(), c.px_left.y(), c.xyz_m.x(), c.xyz_m.y(), c.xyz_m.z());
+        std::snprintf(line, sizeof line, "%d,%d,%.6f,%.6f,%.4f,%.4f,%.7f,%.7f,%.7f\n", c.i, c.j,
+                      uv.x(), uv.y(), c.px_left.x(), c.px_left.y(), c.xyz_m.x(), c.xyz_m.y(),
+                      c.xyz_m.z());
       } else {
-        std::snprintf(line, sizeof line, "%d,%d,%.6f,%.6f,%.4f,%.4f,nan,nan,nan\n", c.i, c.j, uv.x(), uv.y(),
-                      c.px_left.x(), c.px_left.y());
+        std::snprintf(line, sizeof line, "%d,%d,%.6f,%.6f,%.4f,%.4f,nan,nan,nan\n", c.i, c.j,
+                      uv.x(), uv.y(), c.px_left.x(), c.px_left.y());
       }
       f << line;
     }
@@ -230,9 +251,12 @@ void WriteCornersCsv(const std::filesystem::path& path, const GridSpec& grid, co
 cv::Mat DrawOverlay(const cv::Mat& color_bgr, const MeasureResult& result) {
   cv::Mat out = DrawDetection(color_bgr, result.left);
   for (const auto& c : result.corners) {
-    const cv::Point p(static_cast<int>(std::lround(c.px_left.x())), static_cast<int>(std::lround(c.px_left.y())));
-    if (c.source == CornerSource::kStereo) cv::circle(out, p, 5, cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
-    if (c.source == CornerSource::kDepth) cv::circle(out, p, 5, cv::Scalar(255, 80, 0), 1, cv::LINE_AA);
+    const cv::Point p(static_cast<int>(std::lround(c.px_left.x())),
+                      static_cast<int>(std::lround(c.px_left.y())));
+    if (c.source == CornerSource::kStereo)
+      cv::circle(out, p, 5, cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
+    if (c.source == CornerSource::kDepth)
+      cv::circle(out, p, 5, cv::Scalar(255, 80, 0), 1, cv::LINE_AA);
   }
   return out;
 }
@@ -255,7 +279,8 @@ int WriteHeightfieldMesh(const std::filesystem::path& path, const capture::Captu
       index[size_t(y) * w + x] = static_cast<int>(vertices.size());
       vertices.push_back(p);
       colours.push_back(capture.color.at<cv::Vec3b>(y * step, x * step));
-      tex.emplace_back(float((x * step + 0.5) / capture.color.cols), float(1.0 - (y * step + 0.5) / capture.color.rows));
+      tex.emplace_back(float((x * step + 0.5) / capture.color.cols),
+                       float(1.0 - (y * step + 0.5) / capture.color.rows));
     }
   std::vector<cv::Vec3i> faces;
   auto close = [&](int a, int b) { return std::abs(vertices[a][2] - vertices[b][2]) < max_jump_m; };
@@ -264,8 +289,10 @@ int WriteHeightfieldMesh(const std::filesystem::path& path, const capture::Captu
       const int a = index[size_t(y) * w + x], b = index[size_t(y) * w + x + 1];
       const int c = index[size_t(y + 1) * w + x], d = index[size_t(y + 1) * w + x + 1];
       // Image y down, so (a, c, b) is counter-clockwise as seen from the camera.
-      if (a >= 0 && b >= 0 && c >= 0 && close(a, b) && close(a, c) && close(b, c)) faces.emplace_back(a, c, b);
-      if (b >= 0 && c >= 0 && d >= 0 && close(b, d) && close(c, d) && close(b, c)) faces.emplace_back(b, c, d);
+      if (a >= 0 && b >= 0 && c >= 0 && close(a, b) && close(a, c) && close(b, c))
+        faces.emplace_back(a, c, b);
+      if (b >= 0 && c >= 0 && d >= 0 && close(b, d) && close(c, d) && close(b, c))
+        faces.emplace_back(b, c, d);
     }
   const std::string ext = path.extension().string();
   if (ext == ".ply") {
@@ -273,10 +300,12 @@ int WriteHeightfieldMesh(const std::filesystem::path& path, const capture::Captu
     {
       std::ofstream f(out.temp_path(), std::ios::binary);
       DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": cannot write");
-      f << "ply\nformat binary_little_endian 1.0\ncomment drapelab heightfield of the depth map, left camera "
+      f << "ply\nformat binary_little_endian 1.0\ncomment drapelab heightfield of the depth map, "
+           "left camera "
            "frame, metres\nelement vertex "
         << vertices.size()
-        << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar "
+        << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty "
+           "uchar "
            "green\nproperty uchar blue\nelement face "
         << faces.size() << "\nproperty list uchar int vertex_indices\nend_header\n";
       for (size_t k = 0; k < vertices.size(); ++k) {
@@ -319,8 +348,8 @@ int WriteHeightfieldMesh(const std::filesystem::path& path, const capture::Captu
         f << line;
       }
       for (const auto& t : faces)
-        f << "f " << t[0] + 1 << "/" << t[0] + 1 << " " << t[1] + 1 << "/" << t[1] + 1 << " " << t[2] + 1 << "/"
-          << t[2] + 1 << "\n";
+        f << "f " << t[0] + 1 << "/" << t[0] + 1 << " " << t[1] + 1 << "/" << t[1] + 1 << " "
+          << t[2] + 1 << "/" << t[2] + 1 << "\n";
       DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": write failed");
     }
     out_png.Commit();

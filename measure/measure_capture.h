@@ -19,7 +19,7 @@
 namespace drapelab::measure {
 
 struct MeasureOptions {
-  GridDetectionOptions detection;       ///< left image (and right image, with its own pitch)
+  GridDetectionOptions detection;  ///< left image (and right image, with its own pitch)
   Corner3dOptions corners_3d;
   std::optional<LabelOverrides> overrides;  ///< applied to the left corners
   void Check() const;
@@ -27,12 +27,12 @@ struct MeasureOptions {
 
 struct MeasureResult {
   GridDetection left;
-  std::optional<GridDetection> right;   ///< when a right image was given and a grid found in it
-  std::string right_failure;            ///< why the right image gave no grid (empty otherwise)
-  std::vector<Corner3d> corners;        ///< one per left corner, sorted by (j, i)
+  std::optional<GridDetection> right;  ///< when a right image was given and a grid found in it
+  std::string right_failure;           ///< why the right image gave no grid (empty otherwise)
+  std::vector<Corner3d> corners;       ///< one per left corner, sorted by (j, i)
   Corner3dSummary corners_3d_summary;
-  ClothMesh mesh;                       ///< num_u × num_v vertices, invalid where not measured
-  cv::Mat uv;                           ///< CV_32FC2 H×W dense (u,v), metres, NaN off the grid
+  ClothMesh mesh;  ///< num_u × num_v vertices, invalid where not measured
+  cv::Mat uv;      ///< CV_32FC2 H×W dense (u,v), metres, NaN off the grid
   std::string BriefReport() const;
 };
 
@@ -70,6 +70,7 @@ cv::Mat DrawOverlay(const cv::Mat& color_bgr, const MeasureResult& result);
 /// colours) when it ends in .ply, or as OBJ + MTL + PNG texture when it ends in .obj.
 /// Returns the number of vertices. Throws InputError when neither calib nor points is given.
 int WriteHeightfieldMesh(const std::filesystem::path& path, const capture::Capture& capture,
-                         const StereoCalibration* calib, int step_px = 2, double max_depth_jump_m = 0.02);
+                         const StereoCalibration* calib, int step_px = 2,
+                         double max_depth_jump_m = 0.02);
 
 }  // namespace drapelab::measure

@@ -31,8 +31,8 @@ Eigen::VectorXd SymmetricCsc::Diagonal() const {
   return d;
 }
 
-HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex, const MatrixX3i& triangles,
-                                   const std::vector<Hinge>& hinges) {
+HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex,
+                                   const MatrixX3i& triangles, const std::vector<Hinge>& hinges) {
   int num_slots = 0;
   for (int s : free_slot_of_vertex) num_slots = std::max(num_slots, s + 1);
   // Upper neighbours: for slot J, the slots I < J coupled to it by an element.
@@ -63,7 +63,8 @@ HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex, 
   for (int J = 0; J < num_slots; ++J) {
     for (int beta = 0; beta < 3; ++beta) {
       const int c = 3 * J + beta;
-      matrix_.col_ptr[c + 1] = matrix_.col_ptr[c] + 3 * static_cast<int>(upper[J].size()) + beta + 1;
+      matrix_.col_ptr[c + 1] =
+          matrix_.col_ptr[c] + 3 * static_cast<int>(upper[J].size()) + beta + 1;
     }
   }
   matrix_.row_index.resize(matrix_.col_ptr[n]);
@@ -98,14 +99,16 @@ HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex, 
     const auto it = std::lower_bound(upper[J].begin(), upper[J].end(), I);
     DRAPELAB_CHECK(it != upper[J].end() && *it == I, "assembler pattern is missing a pair");
     const int index = static_cast<int>(it - upper[J].begin());
-    for (int beta = 0; beta < 3; ++beta) s.position[beta] = matrix_.col_ptr[3 * J + beta] + 3 * index;
+    for (int beta = 0; beta < 3; ++beta)
+      s.position[beta] = matrix_.col_ptr[3 * J + beta] + 3 * index;
     return s;
   };
   triangle_slots_.resize(triangles.rows());
   for (int t = 0; t < triangles.rows(); ++t) {
     int p = 0;
     for (int a = 0; a < 3; ++a) {
-      for (int b = a; b < 3; ++b) triangle_slots_[t].pair[p++] = pair_slot(triangles(t, a), triangles(t, b));
+      for (int b = a; b < 3; ++b)
+        triangle_slots_[t].pair[p++] = pair_slot(triangles(t, a), triangles(t, b));
     }
   }
   hinge_slots_.resize(hinges.size());
@@ -118,7 +121,9 @@ HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex, 
   }
 }
 
-void HessianAssembler::SetZero() { std::fill(matrix_.values.begin(), matrix_.values.end(), 0.0); }
+void HessianAssembler::SetZero() {
+  std::fill(matrix_.values.begin(), matrix_.values.end(), 0.0);
+}
 
 void HessianAssembler::AddDiagonalBlock(int slot, const Matrix3d& block) {
   double* v = matrix_.values.data();

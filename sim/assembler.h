@@ -70,7 +70,8 @@ class HessianAssembler {
 
  private:
   template <int K>
-  void AddElement(const ElementSlots<K>& slots, const Eigen::Matrix<double, 3 * K, 3 * K>& H, double* v) {
+  void AddElement(const ElementSlots<K>& slots, const Eigen::Matrix<double, 3 * K, 3 * K>& H,
+                  double* v) {
     int p = 0;
     for (int a = 0; a < K; ++a) {
       for (int b = a; b < K; ++b, ++p) {
@@ -78,16 +79,19 @@ class HessianAssembler {
         if (s.position[0] < 0) continue;
         if (s.diagonal) {
           for (int beta = 0; beta < 3; ++beta) {
-            for (int alpha = 0; alpha <= beta; ++alpha) v[s.position[beta] + alpha] += H(3 * a + alpha, 3 * a + beta);
+            for (int alpha = 0; alpha <= beta; ++alpha)
+              v[s.position[beta] + alpha] += H(3 * a + alpha, 3 * a + beta);
           }
         } else if (!s.transposed) {
           // Block rows = vertex a, columns = vertex b.
           for (int beta = 0; beta < 3; ++beta) {
-            for (int alpha = 0; alpha < 3; ++alpha) v[s.position[beta] + alpha] += H(3 * a + alpha, 3 * b + beta);
+            for (int alpha = 0; alpha < 3; ++alpha)
+              v[s.position[beta] + alpha] += H(3 * a + alpha, 3 * b + beta);
           }
         } else {
           for (int beta = 0; beta < 3; ++beta) {
-            for (int alpha = 0; alpha < 3; ++alpha) v[s.position[beta] + alpha] += H(3 * b + alpha, 3 * a + beta);
+            for (int alpha = 0; alpha < 3; ++alpha)
+              v[s.position[beta] + alpha] += H(3 * b + alpha, 3 * a + beta);
           }
         }
       }

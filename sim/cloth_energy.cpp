@@ -19,7 +19,8 @@ ClothEnergy::ClothEnergy(const DrapeProblem& problem, std::vector<int> free_slot
     const int a = mesh.triangles(t, 0), b = mesh.triangles(t, 1), c = mesh.triangles(t, 2);
     triangle_rest_[t] = ComputeTriangleRest(mesh.uv.row(a).transpose(), mesh.uv.row(b).transpose(),
                                             mesh.uv.row(c).transpose());
-    for (int k = 0; k < 3; ++k) lumped_area_[mesh.triangles(t, k)] += triangle_rest_[t].area_m2 / 3.0;
+    for (int k = 0; k < 3; ++k)
+      lumped_area_[mesh.triangles(t, k)] += triangle_rest_[t].area_m2 / 3.0;
   }
   hinges_ = BuildHinges(mesh);
   hinge_rest_.resize(hinges_.size());
@@ -34,16 +35,19 @@ HessianAssembler ClothEnergy::MakeAssembler() const {
   return HessianAssembler(free_slot_, problem_.mesh.triangles, hinges_);
 }
 
-void ClothEnergy::EvaluateRange(const MatrixX3d& xyz, const Material& material, int tri_begin, int tri_end,
-                                int hinge_begin, int hinge_end, Eigen::VectorXd* gradient, double* values,
-                                HessianAssembler* assembler, HessianMode mode, EnergyTerms& terms) const {
+void ClothEnergy::EvaluateRange(const MatrixX3d& xyz, const Material& material, int tri_begin,
+                                int tri_end, int hinge_begin, int hinge_end,
+                                Eigen::VectorXd* gradient, double* values,
+                                HessianAssembler* assembler, HessianMode mode,
+                                EnergyTerms& terms) const {
   const MatrixX3i& tris = problem_.mesh.triangles;
   const TriangleStiffness k = StiffnessOf(material);
   const HessianMode kernel_mode = assembler ? mode : HessianMode::kNone;
   auto X = [&xyz](int v) { return Vector3d(xyz(v, 0), xyz(v, 1), xyz(v, 2)); };
   for (int t = tri_begin; t < tri_end; ++t) {
     const int a = tris(t, 0), b = tris(t, 1), c = tris(t, 2);
-    const TriangleEnergy e = StretchShearEnergy(triangle_rest_[t], k, X(a), X(b), X(c), kernel_mode);
+    const TriangleEnergy e =
+        StretchShearEnergy(triangle_rest_[t], k, X(a), X(b), X(c), kernel_mode);
     terms.stretch_shear_J += e.energy_J;
     if (gradient) {
       gradient->segment<3>(3 * a) += e.gradient_N.segment<3>(0);
@@ -56,7 +60,8 @@ void ClothEnergy::EvaluateRange(const MatrixX3d& xyz, const Material& material, 
     const Hinge& g = hinges_[h];
     const double B = HingeBendingRigidity(hinge_rest_[h], material);
     if (B == 0.0) continue;
-    const HingeEnergy e = BendEnergy(hinge_rest_[h], B, X(g.v0), X(g.v1), X(g.v2), X(g.v3), kernel_mode);
+    const HingeEnergy e =
+        BendEnergy(hinge_rest_[h], B, X(g.v0), X(g.v1), X(g.v2), X(g.v3), kernel_mode);
     terms.bend_J += e.energy_J;
     if (gradient) {
       const int v[4] = {g.v0, g.v1, g.v2, g.v3};
@@ -66,8 +71,9 @@ void ClothEnergy::EvaluateRange(const MatrixX3d& xyz, const Material& material, 
   }
 }
 
-EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material, Eigen::VectorXd* gradient,
-                                  HessianAssembler* hessian, HessianMode mode, int num_threads) const {
+EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material,
+                                  Eigen::VectorXd* gradient, HessianAssembler* hessian,
+                                  HessianMode mode, int num_threads) const {
   const int n = problem_.mesh.num_vertices();
   if (mode == HessianMode::kNone) hessian = nullptr;
   if (gradient) gradient->setZero(3 * n);
@@ -115,8 +121,8 @@ EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material
       if (gradient) gradient->segment<3>(3 * v) -= f;
     }
     if (!problem_.obstacles.empty()) {
-      const ContactEnergy c = VertexContactEnergy(problem_.obstacles, problem_.contact_stiffness_N_m3,
-                                                  lumped_area_[v], x, projected);
+      const ContactEnergy c = VertexContactEnergy(
+          problem_.obstacles, problem_.contact_stiffness_N_m3, lumped_area_[v], x, projected);
       if (c.energy_J > 0) {
         terms.contact_J += c.energy_J;
         terms.max_penetration_m = std::max(terms.max_penetration_m, c.max_penetration_m);
@@ -128,15 +134,16 @@ EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material
   return terms;
 }
 
-Eigen::VectorXd ClothEnergy::ParameterGradient(const MatrixX3d& xyz, MaterialParameter parameter) const {
+Eigen::VectorXd ClothEnergy::ParameterGradient(const MatrixX3d& xyz,
+                                               MaterialParameter parameter) const {
   Material unit;
   unit.stretch_u_N_m = unit.stretch_v_N_m = unit.shear_N_m = unit.bend_u_Nm = unit.bend_v_Nm = 0.0;
   Set(unit, parameter, 1.0);
   const int n = problem_.mesh.num_vertices();
   Eigen::VectorXd g = Eigen::VectorXd::Zero(3 * n);
   EnergyTerms terms;
-  EvaluateRange(xyz, unit, 0, problem_.mesh.num_triangles(), 0, static_cast<int>(hinges_.size()), &g,
-                nullptr, nullptr, HessianMode::kNone, terms);
+  EvaluateRange(xyz, unit, 0, problem_.mesh.num_triangles(), 0, static_cast<int>(hinges_.size()),
+                &g, nullptr, nullptr, HessianMode::kNone, terms);
   return g;
 }
 

@@ -16,14 +16,18 @@ bool DynamicsOptions::IsValid(std::string* error) const {
     return false;
   };
   if (!(std::isfinite(time_step_s) && time_step_s > 0)) return fail("time_step_s must be > 0");
-  if (!(damping_mass_1_s >= 0) || !std::isfinite(damping_mass_1_s)) return fail("damping_mass_1_s must be ≥ 0");
-  if (!(damping_stiffness_s >= 0) || !std::isfinite(damping_stiffness_s)) return fail("damping_stiffness_s must be ≥ 0");
+  if (!(damping_mass_1_s >= 0) || !std::isfinite(damping_mass_1_s))
+    return fail("damping_mass_1_s must be ≥ 0");
+  if (!(damping_stiffness_s >= 0) || !std::isfinite(damping_stiffness_s))
+    return fail("damping_stiffness_s must be ≥ 0");
   if (newton_iterations < 1) return fail("newton_iterations must be ≥ 1");
-  if (!(cg_relative_tolerance > 0 && cg_relative_tolerance < 1)) return fail("cg_relative_tolerance must be in (0, 1)");
+  if (!(cg_relative_tolerance > 0 && cg_relative_tolerance < 1))
+    return fail("cg_relative_tolerance must be in (0, 1)");
   if (cg_max_iterations < 1) return fail("cg_max_iterations must be ≥ 1");
   if (num_threads < 1) return fail("num_threads must be ≥ 1");
   if (reuse_max_iterations < 1) return fail("reuse_max_iterations must be ≥ 1");
-  if (!(reuse_relative_tolerance > 0 && reuse_relative_tolerance < 1)) return fail("reuse_relative_tolerance must be in (0, 1)");
+  if (!(reuse_relative_tolerance > 0 && reuse_relative_tolerance < 1))
+    return fail("reuse_relative_tolerance must be in (0, 1)");
   return true;
 }
 
@@ -36,8 +40,9 @@ struct PcgWork {
 /// Solves A d = b by conjugate gradients preconditioned with the solver's (older) Cholesky
 /// factorization P ≈ A. True when ‖b − A d‖ ≤ reuse_relative_tolerance · ‖b‖ within
 /// reuse_max_iterations; false (d unusable) otherwise, and the caller refactorizes.
-bool PreconditionedSolve(const SparseSymmetricSolver& P, const DynamicsOptions& options, const SymmetricCsc& A,
-                         const Eigen::VectorXd& b, Eigen::VectorXd& d, PcgWork& m, int* iterations) {
+bool PreconditionedSolve(const SparseSymmetricSolver& P, const DynamicsOptions& options,
+                         const SymmetricCsc& A, const Eigen::VectorXd& b, Eigen::VectorXd& d,
+                         PcgWork& m, int* iterations) {
   const double bnorm = b.norm();
   d.setZero(b.size());
   if (bnorm == 0.0) return true;
@@ -90,7 +95,8 @@ struct ImplicitEulerIntegrator::Impl {
   int steps = 0;
 };
 
-ImplicitEulerIntegrator::ImplicitEulerIntegrator(const DrapeProblem& problem, const DynamicsOptions& options)
+ImplicitEulerIntegrator::ImplicitEulerIntegrator(const DrapeProblem& problem,
+                                                 const DynamicsOptions& options)
     : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;
   std::string error;
@@ -115,7 +121,8 @@ ImplicitEulerIntegrator::ImplicitEulerIntegrator(const DrapeProblem& problem, co
   if (m.assembler->matrix().n > 0) m.solver->Analyze(m.assembler->matrix());
   m.mass = problem.material.density_kg_m2 * m.energy->lumped_area_m2();
   m.x = problem.mesh.xyz;
-  for (size_t k = 0; k < problem.pinned_vertices.size(); ++k) m.x.row(problem.pinned_vertices[k]) = problem.pinned_xyz_m.row(k);
+  for (size_t k = 0; k < problem.pinned_vertices.size(); ++k)
+    m.x.row(problem.pinned_vertices[k]) = problem.pinned_xyz_m.row(k);
   m.v.setZero(n, 3);
   m.last_step.setZero(3 * m.free_vertices.size());
 }
@@ -125,7 +132,8 @@ ImplicitEulerIntegrator::~ImplicitEulerIntegrator() = default;
 StepSummary ImplicitEulerIntegrator::Step() {
   Impl& m = *impl_;
   const auto start = std::chrono::steady_clock::now();
-  const double h = m.options.time_step_s, alpha = m.options.damping_mass_1_s, beta = m.options.damping_stiffness_s;
+  const double h = m.options.time_step_s, alpha = m.options.damping_mass_1_s,
+               beta = m.options.damping_stiffness_s;
   const int nf = static_cast<int>(m.free_vertices.size());
   const MatrixX3d x_n = m.x;
   StepSummary summary;
@@ -135,9 +143,11 @@ StepSummary ImplicitEulerIntegrator::Step() {
     m.energy->Evaluate(x, m.problem.material, &gradient, m.assembler.get(), HessianMode::kProjected,
                        m.options.num_threads);
     SymmetricCsc& A = m.assembler->matrix();
-    // Φ'' = (1 + β/h) K + (1/h² + α/h) M;  Φ' = ∇E + M (x − x_n − h v_n)/h² + α M (x − x_n)/h + β K (x − x_n)/h.
+    // Φ'' = (1 + β/h) K + (1/h² + α/h) M;  Φ' = ∇E + M (x − x_n − h v_n)/h² + α M (x − x_n)/h + β K
+    // (x − x_n)/h.
     Eigen::VectorXd dx(3 * nf);
-    for (int s = 0; s < nf; ++s) dx.segment<3>(3 * s) = (x.row(m.free_vertices[s]) - x_n.row(m.free_vertices[s])).transpose();
+    for (int s = 0; s < nf; ++s)
+      dx.segment<3>(3 * s) = (x.row(m.free_vertices[s]) - x_n.row(m.free_vertices[s])).transpose();
     Eigen::VectorXd Kdx;
     if (beta > 0) A.Multiply(dx, Kdx);
     for (double& value : A.values) value *= 1.0 + beta / h;
@@ -146,26 +156,33 @@ StepSummary ImplicitEulerIntegrator::Step() {
       const double mv = m.mass[vtx];
       m.assembler->AddDiagonalBlock(s, (mv * (1.0 / (h * h) + alpha / h)) * Matrix3d::Identity());
       const Vector3d inertia = (x.row(vtx) - x_n.row(vtx) - h * m.v.row(vtx)).transpose();
-      rhs.segment<3>(3 * s) = -(gradient.segment<3>(3 * vtx) + mv / (h * h) * inertia + alpha * mv / h * dx.segment<3>(3 * s));
+      rhs.segment<3>(3 * s) = -(gradient.segment<3>(3 * vtx) + mv / (h * h) * inertia +
+                                alpha * mv / h * dx.segment<3>(3 * s));
       if (beta > 0) rhs.segment<3>(3 * s) -= beta / h * Kdx.segment<3>(3 * s);
     }
-    const bool reuse = m.options.reuse_factorization && m.solver->type() == LinearSolverType::kCholmod;
+    const bool reuse =
+        m.options.reuse_factorization && m.solver->type() == LinearSolverType::kCholmod;
     bool solved = false;
     if (reuse && m.have_factor) {
       if (m.skip_reuse > 0) {
         --m.skip_reuse;
       } else {
-        solved = PreconditionedSolve(*m.solver, m.options, A, rhs, d, m.work, &summary.linear_iterations);
+        solved = PreconditionedSolve(*m.solver, m.options, A, rhs, d, m.work,
+                                     &summary.linear_iterations);
         // Back off exponentially while the old factorization keeps failing (fast motion).
-        if (solved) m.backoff = 1;
-        else m.skip_reuse = m.backoff, m.backoff = std::min(2 * m.backoff, 32);
+        if (solved)
+          m.backoff = 1;
+        else
+          m.skip_reuse = m.backoff, m.backoff = std::min(2 * m.backoff, 32);
       }
     }
     if (!solved) {
       DRAPELAB_CHECK(m.solver->Factorize(A), "implicit Euler system is not positive definite");
       m.have_factor = true;
-      if (m.solver->type() != LinearSolverType::kConjugateGradient) ++summary.numeric_factorizations;
-      // Warm start: the previous step's displacement (a constant-velocity guess) on the first iteration.
+      if (m.solver->type() != LinearSolverType::kConjugateGradient)
+        ++summary.numeric_factorizations;
+      // Warm start: the previous step's displacement (a constant-velocity guess) on the first
+      // iteration.
       d = it == 0 ? m.last_step : Eigen::VectorXd::Zero(3 * nf);
       m.solver->Solve(rhs, d);
       summary.linear_iterations += m.solver->last_iterations();
@@ -183,26 +200,39 @@ StepSummary ImplicitEulerIntegrator::Step() {
   m.time += h;
   ++m.steps;
   summary.kinetic_energy_J = KineticEnergy_J();
-  const EnergyTerms terms = m.energy->Evaluate(m.x, m.problem.material, nullptr, nullptr, HessianMode::kNone);
+  const EnergyTerms terms =
+      m.energy->Evaluate(m.x, m.problem.material, nullptr, nullptr, HessianMode::kNone);
   summary.potential_energy_J = terms.total_J();
   summary.max_penetration_m = terms.max_penetration_m;
-  summary.wall_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
 
-const MatrixX3d& ImplicitEulerIntegrator::xyz() const { return impl_->x; }
-const MatrixX3d& ImplicitEulerIntegrator::velocity_m_s() const { return impl_->v; }
-double ImplicitEulerIntegrator::time_s() const { return impl_->time; }
-int ImplicitEulerIntegrator::num_steps() const { return impl_->steps; }
+const MatrixX3d& ImplicitEulerIntegrator::xyz() const {
+  return impl_->x;
+}
+const MatrixX3d& ImplicitEulerIntegrator::velocity_m_s() const {
+  return impl_->v;
+}
+double ImplicitEulerIntegrator::time_s() const {
+  return impl_->time;
+}
+int ImplicitEulerIntegrator::num_steps() const {
+  return impl_->steps;
+}
 
 double ImplicitEulerIntegrator::KineticEnergy_J() const {
   double ke = 0.0;
-  for (int i = 0; i < impl_->v.rows(); ++i) ke += 0.5 * impl_->mass[i] * impl_->v.row(i).squaredNorm();
+  for (int i = 0; i < impl_->v.rows(); ++i)
+    ke += 0.5 * impl_->mass[i] * impl_->v.row(i).squaredNorm();
   return ke;
 }
 
 double ImplicitEulerIntegrator::PotentialEnergy_J() const {
-  return impl_->energy->Evaluate(impl_->x, impl_->problem.material, nullptr, nullptr, HessianMode::kNone).total_J();
+  return impl_->energy
+      ->Evaluate(impl_->x, impl_->problem.material, nullptr, nullptr, HessianMode::kNone)
+      .total_J();
 }
 
 }  // namespace drapelab::sim

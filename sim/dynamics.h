@@ -1,10 +1,11 @@
 #pragma once
 /// Implicit (backward) Euler dynamics on the energies of the static solver (Baraff & Witkin
 /// 1998 §4–5), with Rayleigh damping. A step minimises the incremental potential
-///   Φ(x) = ½ h⁻² ‖x − x_n − h v_n‖²_M + ½ α h⁻¹ ‖x − x_n‖²_M + ½ β h⁻¹ (x − x_n)ᵀ K (x − x_n) + E(x)
+///   Φ(x) = ½ h⁻² ‖x − x_n − h v_n‖²_M + ½ α h⁻¹ ‖x − x_n‖²_M + ½ β h⁻¹ (x − x_n)ᵀ K (x − x_n) +
+///   E(x)
 /// (M lumped masses, K the PSD-projected Hessian of E at the current iterate, α = damping_mass_1_s,
-/// β = damping_stiffness_s), whose stationarity is M (v_{n+1} − v_n)/h = f(x_{n+1}) − (αM + βK) v_{n+1}.
-/// One Newton iteration from x_n is exactly Baraff–Witkin's linearised step
+/// β = damping_stiffness_s), whose stationarity is M (v_{n+1} − v_n)/h = f(x_{n+1}) − (αM + βK)
+/// v_{n+1}. One Newton iteration from x_n is exactly Baraff–Witkin's linearised step
 ///   (M + h(αM + βK) + h²K) Δv = h (f_n − (αM + βK + hK) v_n);
 /// more iterations (newton_iterations > 1) solve the backward Euler step fully.
 #include <memory>
@@ -16,10 +17,10 @@
 namespace drapelab::sim {
 
 struct DynamicsOptions {
-  double time_step_s = 1.0 / 30.0;  ///< h, s
-  double damping_mass_1_s = 0.5;    ///< α, 1/s
-  double damping_stiffness_s = 0.0; ///< β, s
-  int newton_iterations = 1;        ///< per step (1 = Baraff–Witkin linearised step)
+  double time_step_s = 1.0 / 30.0;   ///< h, s
+  double damping_mass_1_s = 0.5;     ///< α, 1/s
+  double damping_stiffness_s = 0.0;  ///< β, s
+  int newton_iterations = 1;         ///< per step (1 = Baraff–Witkin linearised step)
   LinearSolverType linear_solver = LinearSolverType::kCholmod;  // measured: bench/results/sim.md
   /// PCG (linear_solver = kConjugateGradient): measured on a 100×100 sheet at 30 Hz, a
   /// Baraff–Witkin-style inexact solve (tolerance 1e-2, 30 iterations) costs 0.07 factorizations
@@ -36,11 +37,11 @@ struct DynamicsOptions {
   /// as refactorizing or more (still no reuse 5 s after release at α = 0.5/s); a sheet settling
   /// to rest (α = 2/s) needs 8 factorizations in 300 steps (tests/sim/dynamics_test).
   bool reuse_factorization = false;  // off by default: not faster on the benchmarked swinging sheet
-  int reuse_max_iterations = 10;            ///< PCG iterations before refactorizing (≥ 1)
+  int reuse_max_iterations = 10;     ///< PCG iterations before refactorizing (≥ 1)
   double reuse_relative_tolerance = 1e-10;  ///< stop when ‖r‖ ≤ this · ‖b‖
-  double cg_relative_tolerance = 1e-6;  ///< PCG stop, relative residual
-  int cg_max_iterations = 2000;         ///< PCG iterations per solve
-  int num_threads = 2;                  ///< assembly threads
+  double cg_relative_tolerance = 1e-6;      ///< PCG stop, relative residual
+  int cg_max_iterations = 2000;             ///< PCG iterations per solve
+  int num_threads = 2;                      ///< assembly threads
 
   bool IsValid(std::string* error = nullptr) const;
 };
@@ -67,8 +68,8 @@ class ImplicitEulerIntegrator {
   /// Advances by one time step.
   StepSummary Step();
 
-  const MatrixX3d& xyz() const;         ///< N×3 positions, m
-  const MatrixX3d& velocity_m_s() const;///< N×3 velocities, m/s
+  const MatrixX3d& xyz() const;           ///< N×3 positions, m
+  const MatrixX3d& velocity_m_s() const;  ///< N×3 velocities, m/s
   double time_s() const;
   int num_steps() const;
   /// ½ vᵀ M v, J.

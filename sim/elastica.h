@@ -10,11 +10,12 @@
 namespace drapelab::sim {
 
 struct ElasticaSolution {
-  double lambda = 0.0;          ///< ρ g L³ / B
-  double slope_at_clamp = 0.0;  ///< θ'(0) · L (dimensionless)
-  double tip_angle_rad = 0.0;   ///< θ(L)
+  double lambda = 0.0;              ///< ρ g L³ / B
+  double slope_at_clamp = 0.0;      ///< θ'(0) · L (dimensionless)
+  double tip_angle_rad = 0.0;       ///< θ(L)
   Vector2d tip = Vector2d::Zero();  ///< (horizontal, downward) tip position / L
-  double chord_angle_rad = 0.0; ///< atan(tip.y / tip.x), the angle of the clamp–tip chord below horizontal
+  double chord_angle_rad =
+      0.0;  ///< atan(tip.y / tip.x), the angle of the clamp–tip chord below horizontal
 };
 
 /// Throws InputError unless lambda ≥ 0 and num_steps ≥ 10.

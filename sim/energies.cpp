@@ -5,8 +5,6 @@
 
 #include <Eigen/Geometry>
 
-
-
 namespace drapelab::sim {
 namespace {
 
@@ -33,7 +31,8 @@ TriangleEnergy StretchShearEnergy(const TriangleRest& rest, const TriangleStiffn
   const Vector3d nv = lv > 1e-300 ? Vector3d(wv / lv) : Vector3d::UnitY();
 
   TriangleEnergy out;
-  out.energy_J = 0.5 * a * (k.stretch_u_N_m * su * su + k.stretch_v_N_m * sv * sv + k.shear_N_m * sh * sh);
+  out.energy_J =
+      0.5 * a * (k.stretch_u_N_m * su * su + k.stretch_v_N_m * sv * sv + k.shear_N_m * sh * sh);
   const Vector3d gu = a * (k.stretch_u_N_m * su * nu + k.shear_N_m * sh * wv);
   const Vector3d gv = a * (k.stretch_v_N_m * sv * nv + k.shear_N_m * sh * wu);
   for (int i = 0; i < 3; ++i) out.gradient_N.segment<3>(3 * i) = al[i] * gu + be[i] * gv;
@@ -50,8 +49,10 @@ TriangleEnergy StretchShearEnergy(const TriangleRest& rest, const TriangleStiffn
   const Matrix3d I = Matrix3d::Identity();
   const Matrix3d Puu = nu * nu.transpose();
   const Matrix3d Pvv = nv * nv.transpose();
-  const Matrix3d Huu = a * (k.stretch_u_N_m * (Puu + cu * (I - Puu)) + k.shear_N_m * wv * wv.transpose());
-  const Matrix3d Hvv = a * (k.stretch_v_N_m * (Pvv + cv * (I - Pvv)) + k.shear_N_m * wu * wu.transpose());
+  const Matrix3d Huu =
+      a * (k.stretch_u_N_m * (Puu + cu * (I - Puu)) + k.shear_N_m * wv * wv.transpose());
+  const Matrix3d Hvv =
+      a * (k.stretch_v_N_m * (Pvv + cv * (I - Pvv)) + k.shear_N_m * wu * wu.transpose());
   Matrix3d Huv = a * k.shear_N_m * wv * wu.transpose();
   if (!projected) Huv += a * k.shear_N_m * sh * I;
   const Matrix3d Hvu = Huv.transpose();
@@ -86,8 +87,8 @@ DihedralAngleDerivatives DihedralAngleWithDerivatives(const Vector3d& x0, const 
   DihedralAngleDerivatives out;
   out.angle_rad = std::atan2(s, c);
 
-  Vector9 gD, gL = Vector9::Zero(), gp = Vector9::Zero(), gq = Vector9::Zero(), gr = Vector9::Zero(),
-              gt = Vector9::Zero();
+  Vector9 gD, gL = Vector9::Zero(), gp = Vector9::Zero(), gq = Vector9::Zero(),
+              gr = Vector9::Zero(), gt = Vector9::Zero();
   gD << a.cross(b), b.cross(e), e.cross(a);
   const Vector3d eh = e / L;
   gL.head<3>() = eh;
@@ -124,7 +125,8 @@ DihedralAngleDerivatives DihedralAngleWithDerivatives(const Vector3d& x0, const 
   Matrix9 hs = L * hD + gL * gD.transpose() + gD * gL.transpose();
   hs.block<3, 3>(0, 0) += D * (I - eh * eh.transpose()) / L;
   // c'' = q p'' + p q'' − t r'' − r t'' + p'q'ᵀ + q'p'ᵀ − r't'ᵀ − t'r'ᵀ.
-  Matrix9 hc = gp * gq.transpose() + gq * gp.transpose() - gr * gt.transpose() - gt * gr.transpose();
+  Matrix9 hc =
+      gp * gq.transpose() + gq * gp.transpose() - gr * gt.transpose() - gt * gr.transpose();
   hc.block<3, 3>(0, 6) += q * I;  // p'' couples e and b
   hc.block<3, 3>(6, 0) += q * I;
   hc.block<3, 3>(0, 3) += p * I;  // q'' couples e and a
@@ -135,13 +137,15 @@ DihedralAngleDerivatives DihedralAngleWithDerivatives(const Vector3d& x0, const 
   // θ'' = (c s'' − s c'')/R + (s'c'ᵀ − c's'ᵀ)/R − θ' (2 s s' + 2 c c')ᵀ/R; the antisymmetric
   // part cancels, so take the symmetric part.
   const Vector9 w = 2.0 * (s * gs + c * gc) / R;
-  const Matrix9 h9 = (c * hs - s * hc) / R - 0.5 * (gtheta * w.transpose() + w * gtheta.transpose());
+  const Matrix9 h9 =
+      (c * hs - s * hc) / R - 0.5 * (gtheta * w.transpose() + w * gtheta.transpose());
 
   // Map with x0 = −(e + a + b) coefficients: H12[k][l] for k,l ≥ 1 is h9[k−1][l−1].
   Matrix12d& H = out.hessian;
   H.block<9, 9>(3, 3) = h9;
   for (int l = 0; l < 3; ++l) {
-    const Matrix3d col = -(h9.block<3, 3>(0, 3 * l) + h9.block<3, 3>(3, 3 * l) + h9.block<3, 3>(6, 3 * l));
+    const Matrix3d col =
+        -(h9.block<3, 3>(0, 3 * l) + h9.block<3, 3>(3, 3 * l) + h9.block<3, 3>(6, 3 * l));
     H.block<3, 3>(0, 3 + 3 * l) = col;
     H.block<3, 3>(3 + 3 * l, 0) = col.transpose();
   }
@@ -149,10 +153,12 @@ DihedralAngleDerivatives DihedralAngleWithDerivatives(const Vector3d& x0, const 
   return out;
 }
 
-HingeEnergy BendEnergy(const HingeRest& rest, double bend_Nm, const Vector3d& x0, const Vector3d& x1,
-                       const Vector3d& x2, const Vector3d& x3, HessianMode mode) {
+HingeEnergy BendEnergy(const HingeRest& rest, double bend_Nm, const Vector3d& x0,
+                       const Vector3d& x1, const Vector3d& x2, const Vector3d& x3,
+                       HessianMode mode) {
   const bool need_theta_hessian = mode == HessianMode::kExact;
-  const DihedralAngleDerivatives d = DihedralAngleWithDerivatives(x0, x1, x2, x3, need_theta_hessian);
+  const DihedralAngleDerivatives d =
+      DihedralAngleWithDerivatives(x0, x1, x2, x3, need_theta_hessian);
   const double K = 0.5 * bend_Nm * rest.edge_length_m * rest.edge_length_m / rest.area_sum_m2;
   HingeEnergy out;
   out.energy_J = K * d.angle_rad * d.angle_rad;

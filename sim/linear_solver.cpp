@@ -1,10 +1,8 @@
 #include "sim/linear_solver.h"
 
-#include <cmath>
-
-#include <dlfcn.h>
-
 #include <cholmod.h>
+#include <cmath>
+#include <dlfcn.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/SparseCholesky>
@@ -21,7 +19,8 @@ namespace {
 void LimitBlasThreads() {
   static const bool done = [] {
     using SetThreads = void (*)(int);
-    if (auto f = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(1);
+    if (auto f = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
+      f(1);
     return true;
   }();
   (void)done;
@@ -173,7 +172,8 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
     r = b - Ap;
     const double bnorm = b.norm();
     auto precondition = [&](const Eigen::VectorXd& in, Eigen::VectorXd& out) {
-      for (size_t s = 0; s < block_inverse_.size(); ++s) out.segment<3>(3 * s) = block_inverse_[s] * in.segment<3>(3 * s);
+      for (size_t s = 0; s < block_inverse_.size(); ++s)
+        out.segment<3>(3 * s) = block_inverse_[s] * in.segment<3>(3 * s);
     };
     precondition(r, z);
     p = z;
@@ -183,7 +183,8 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
       x.setZero();
       return;
     }
-    while (iterations_ < options_.max_iterations && r.norm() > options_.relative_tolerance * bnorm) {
+    while (iterations_ < options_.max_iterations &&
+           r.norm() > options_.relative_tolerance * bnorm) {
       A_->Multiply(p, Ap);
       const double pAp = p.dot(Ap);
       if (!(pAp > 0)) break;  // not positive definite along p
@@ -208,8 +209,8 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
 
 }  // namespace
 
-std::unique_ptr<SparseSymmetricSolver> SparseSymmetricSolver::Create(LinearSolverType type,
-                                                                     const ConjugateGradientOptions& cg) {
+std::unique_ptr<SparseSymmetricSolver> SparseSymmetricSolver::Create(
+    LinearSolverType type, const ConjugateGradientOptions& cg) {
   switch (type) {
     case LinearSolverType::kCholmod:
       return std::make_unique<CholmodSolver>();
@@ -223,9 +224,12 @@ std::unique_ptr<SparseSymmetricSolver> SparseSymmetricSolver::Create(LinearSolve
 
 std::string ToString(LinearSolverType type) {
   switch (type) {
-    case LinearSolverType::kCholmod: return "cholmod";
-    case LinearSolverType::kEigenLdlt: return "eigen_ldlt";
-    case LinearSolverType::kConjugateGradient: return "pcg";
+    case LinearSolverType::kCholmod:
+      return "cholmod";
+    case LinearSolverType::kEigenLdlt:
+      return "eigen_ldlt";
+    case LinearSolverType::kConjugateGradient:
+      return "pcg";
   }
   return "unknown";
 }

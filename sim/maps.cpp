@@ -12,8 +12,12 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 
-Vector3d X(const ClothMesh& m, int v) { return m.xyz.row(v).transpose(); }
-Vector2d Uv(const ClothMesh& m, int v) { return m.uv.row(v).transpose(); }
+Vector3d X(const ClothMesh& m, int v) {
+  return m.xyz.row(v).transpose();
+}
+Vector2d Uv(const ClothMesh& m, int v) {
+  return m.uv.row(v).transpose();
+}
 
 /// Unit normal (in uv) of the rest edge v0→v1.
 Vector2d RestEdgeNormal(const ClothMesh& m, int v0, int v1) {
@@ -61,7 +65,8 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
     const TriangleRest rest = ComputeTriangleRest(Uv(mesh, a), Uv(mesh, b), Uv(mesh, c));
     rest_area[t] = rest.area_m2;
     if (!triangle_valid(t)) continue;
-    const TriangleDeformation d = ComputeTriangleDeformation(rest, X(mesh, a), X(mesh, b), X(mesh, c));
+    const TriangleDeformation d =
+        ComputeTriangleDeformation(rest, X(mesh, a), X(mesh, b), X(mesh, c));
     maps.strain_u_pct[t] = 100.0 * d.stretch_u;
     maps.strain_v_pct[t] = 100.0 * d.stretch_v;
     maps.shear_deg[t] = d.shear_angle_rad * kRadToDeg;
@@ -103,8 +108,8 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
     maps.hinge_curvature_v_1_m[e] = c.curvature_v_1_m;
     const Vector2d normal = RestEdgeNormal(mesh, hinge.v0, hinge.v1);
     const double integrated = c.angle_rad * rest.edge_length_m;  // θ‖ē‖, m
-    const double energy = material ? 0.5 * HingeBendingRigidity(rest, *material) *
-                                         c.curvature_1_m * c.curvature_1_m * rest.area_sum_m2
+    const double energy = material ? 0.5 * HingeBendingRigidity(rest, *material) * c.curvature_1_m *
+                                         c.curvature_1_m * rest.area_sum_m2
                                    : 0.0;
     for (const int t : {hinge.triangle_a, hinge.triangle_b}) {
       k_uu[t] += 0.5 * integrated * normal.x() * normal.x();

@@ -12,8 +12,9 @@
 /// curvature along u (K_uu) and along v (K_vv). On a cylinder of radius R meshed on a regular
 /// grid this is exactly 1/R along the wrapped direction and 0 along the axis. Per vertex: the
 /// rest-area-weighted mean of its triangles' tensors; the reported per-triangle curvature is the
-/// mean of its three vertices' values (a one-ring smoothing; the raw tensor is kept too). Bend energy density per triangle: half of each of
-/// its hinges' energy ½ B_e κ_e² (Ā1+Ā2) divided by Ā_t, J/m².
+/// mean of its three vertices' values (a one-ring smoothing; the raw tensor is kept too). Bend
+/// energy density per triangle: half of each of its hinges' energy ½ B_e κ_e² (Ā1+Ā2) divided by
+/// Ā_t, J/m².
 ///
 /// Missing data leaves holes, never wrong values: a triangle with an invalid vertex, a hinge
 /// with an invalid vertex, and a triangle curvature that needs such a hinge are NaN; so is the
@@ -32,9 +33,9 @@ namespace drapelab::sim {
 
 struct ClothMaps {
   // Per triangle (M entries; NaN where unknown).
-  Eigen::VectorXd strain_u_pct;        ///< (‖w_u‖−1)·100, %
-  Eigen::VectorXd strain_v_pct;        ///< (‖w_v‖−1)·100, %
-  Eigen::VectorXd shear_deg;           ///< 90° − ∠(w_u, w_v), degrees
+  Eigen::VectorXd strain_u_pct;  ///< (‖w_u‖−1)·100, %
+  Eigen::VectorXd strain_v_pct;  ///< (‖w_v‖−1)·100, %
+  Eigen::VectorXd shear_deg;     ///< 90° − ∠(w_u, w_v), degrees
   /// Curvature along u / v per triangle, 1/m: the mean of its three vertices' curvatures (below),
   /// which smooths the mesh-diagonal checkerboard that folds at 45° leave in the raw tensor.
   Eigen::VectorXd curvature_u_1_m;
@@ -47,9 +48,9 @@ struct ClothMaps {
   Eigen::VectorXd vertex_curvature_v_1_m;  ///< 1/m
   // Per hinge (H entries).
   std::vector<Hinge> hinges;
-  Eigen::VectorXd hinge_angle_rad;         ///< signed dihedral angle, rad (NaN if unknown)
-  Eigen::VectorXd hinge_curvature_u_1_m;   ///< κ n̄_u², 1/m
-  Eigen::VectorXd hinge_curvature_v_1_m;   ///< κ n̄_v², 1/m
+  Eigen::VectorXd hinge_angle_rad;        ///< signed dihedral angle, rad (NaN if unknown)
+  Eigen::VectorXd hinge_curvature_u_1_m;  ///< κ n̄_u², 1/m
+  Eigen::VectorXd hinge_curvature_v_1_m;  ///< κ n̄_v², 1/m
   // Energy densities per triangle, J/m² (empty unless a material was given).
   Eigen::VectorXd stretch_energy_J_m2;
   Eigen::VectorXd shear_energy_J_m2;

@@ -20,7 +20,8 @@ SignedDistance ComputeSignedDistance(const Obstacle& o, const Vector3d& x) {
       const double len = r.norm();
       d.gradient = len > 1e-12 ? Vector3d(r / len) : Vector3d::UnitZ();
       d.phi_m = len - o.radius_m;
-      if (len > 1e-12) d.hessian_1_m = (Matrix3d::Identity() - d.gradient * d.gradient.transpose()) / len;
+      if (len > 1e-12)
+        d.hessian_1_m = (Matrix3d::Identity() - d.gradient * d.gradient.transpose()) / len;
       break;
     }
     case ObstacleType::kBox: {
@@ -30,8 +31,14 @@ SignedDistance ComputeSignedDistance(const Obstacle& o, const Vector3d& x) {
         double best = lo.x();
         d.gradient = -Vector3d::UnitX();
         for (int k = 0; k < 3; ++k) {
-          if (lo[k] < best) { best = lo[k]; d.gradient = -Vector3d::Unit(k); }
-          if (hi[k] < best) { best = hi[k]; d.gradient = Vector3d::Unit(k); }
+          if (lo[k] < best) {
+            best = lo[k];
+            d.gradient = -Vector3d::Unit(k);
+          }
+          if (hi[k] < best) {
+            best = hi[k];
+            d.gradient = Vector3d::Unit(k);
+          }
         }
         d.phi_m = -best;
       } else {
@@ -66,7 +73,8 @@ SignedDistance ComputeSignedDistance(const Obstacle& o, const Vector3d& x) {
         const double dr = std::max(rho - o.radius_m, 0.0);
         const double dh = h > 0 ? h : (h < -o.thickness_m ? h + o.thickness_m : 0.0);
         d.phi_m = std::hypot(dr, dh);
-        d.gradient = d.phi_m > 0 ? Vector3d((dr * er + dh * o.normal) / d.phi_m) : Vector3d(o.normal);
+        d.gradient =
+            d.phi_m > 0 ? Vector3d((dr * er + dh * o.normal) / d.phi_m) : Vector3d(o.normal);
       }
       break;
     }
@@ -100,18 +108,22 @@ void ValidateObstacle(const Obstacle& o, const std::string& what) {
       break;
     case ObstacleType::kSphere:
       DRAPELAB_CHECK_INPUT(finite(o.center_m), what << ".center_m: must be finite");
-      DRAPELAB_CHECK_INPUT(std::isfinite(o.radius_m) && o.radius_m > 0, what << ".radius_m: must be > 0");
+      DRAPELAB_CHECK_INPUT(std::isfinite(o.radius_m) && o.radius_m > 0,
+                           what << ".radius_m: must be > 0");
       break;
     case ObstacleType::kBox:
-      DRAPELAB_CHECK_INPUT(finite(o.min_m) && finite(o.max_m) && (o.min_m.array() < o.max_m.array()).all(),
-                           what << ": min_m must be below max_m in every coordinate");
+      DRAPELAB_CHECK_INPUT(
+          finite(o.min_m) && finite(o.max_m) && (o.min_m.array() < o.max_m.array()).all(),
+          what << ": min_m must be below max_m in every coordinate");
       break;
     case ObstacleType::kDisk:
       DRAPELAB_CHECK_INPUT(finite(o.center_m), what << ".center_m: must be finite");
       DRAPELAB_CHECK_INPUT(finite(o.normal) && std::abs(o.normal.norm() - 1.0) < 1e-9,
                            what << ".normal: must be a non-zero finite vector");
-      DRAPELAB_CHECK_INPUT(std::isfinite(o.radius_m) && o.radius_m > 0, what << ".radius_m: must be > 0");
-      DRAPELAB_CHECK_INPUT(std::isfinite(o.thickness_m) && o.thickness_m > 0, what << ".thickness_m: must be > 0");
+      DRAPELAB_CHECK_INPUT(std::isfinite(o.radius_m) && o.radius_m > 0,
+                           what << ".radius_m: must be > 0");
+      DRAPELAB_CHECK_INPUT(std::isfinite(o.thickness_m) && o.thickness_m > 0,
+                           what << ".thickness_m: must be > 0");
       break;
   }
 }

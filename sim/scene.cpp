@@ -23,7 +23,8 @@ int EditDistance(const std::string& a, const std::string& b) {
   for (size_t i = 1; i <= a.size(); ++i) {
     cur[0] = static_cast<int>(i);
     for (size_t j = 1; j <= b.size(); ++j) {
-      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      cur[j] =
+          std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
     }
     std::swap(prev, cur);
   }
@@ -33,7 +34,8 @@ int EditDistance(const std::string& a, const std::string& b) {
 /// Reads one JSON object, tracking which keys were used; unknown keys are errors.
 class ObjectReader {
  public:
-  ObjectReader(const Json& json, std::string path, const std::string& what, std::vector<std::string> allowed)
+  ObjectReader(const Json& json, std::string path, const std::string& what,
+               std::vector<std::string> allowed)
       : json_(json), path_(std::move(path)), what_(what), allowed_(std::move(allowed)) {
     DRAPELAB_CHECK_INPUT(json_.is_object(), what_ << ": " << Name() << ": expected a JSON object");
     for (const auto& [key, value] : json_.items()) {
@@ -43,7 +45,9 @@ class ObjectReader {
       for (const std::string& candidate : allowed_) {
         int d = EditDistance(key, candidate);
         // A key missing or mistyping its unit suffix: compare the part before the unit.
-        if (candidate.rfind(key, 0) == 0 || key.rfind(candidate.substr(0, candidate.find('_')), 0) == 0) d = std::min(d, 2);
+        if (candidate.rfind(key, 0) == 0 ||
+            key.rfind(candidate.substr(0, candidate.find('_')), 0) == 0)
+          d = std::min(d, 2);
         if (d < best_distance) best_distance = d, best = candidate;
       }
       std::ostringstream message;
@@ -63,21 +67,24 @@ class ObjectReader {
   const Json& At(const std::string& key) const { return json_.at(key); }
   std::string Key(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
 
-  void Number(const std::string& key, double& out, double min_value = -INFINITY, bool strict_min = false) const {
+  void Number(const std::string& key, double& out, double min_value = -INFINITY,
+              bool strict_min = false) const {
     if (!Has(key)) return;
     const Json& v = json_.at(key);
-    DRAPELAB_CHECK_INPUT(v.is_number(), what_ << ": " << Key(key) << ": expected a number, got " << v.dump());
+    DRAPELAB_CHECK_INPUT(v.is_number(),
+                         what_ << ": " << Key(key) << ": expected a number, got " << v.dump());
     const double x = v.get<double>();
     DRAPELAB_CHECK_INPUT(std::isfinite(x), what_ << ": " << Key(key) << ": must be finite");
     DRAPELAB_CHECK_INPUT(strict_min ? x > min_value : x >= min_value,
-                         what_ << ": " << Key(key) << ": must be " << (strict_min ? "> " : "≥ ") << min_value
-                               << ", got " << x);
+                         what_ << ": " << Key(key) << ": must be " << (strict_min ? "> " : "≥ ")
+                               << min_value << ", got " << x);
     out = x;
   }
   void Integer(const std::string& key, int& out, int min_value) const {
     if (!Has(key)) return;
     const Json& v = json_.at(key);
-    DRAPELAB_CHECK_INPUT(v.is_number_integer(), what_ << ": " << Key(key) << ": expected an integer, got " << v.dump());
+    DRAPELAB_CHECK_INPUT(v.is_number_integer(),
+                         what_ << ": " << Key(key) << ": expected an integer, got " << v.dump());
     const long long x = v.get<long long>();
     DRAPELAB_CHECK_INPUT(x >= min_value && x <= 1000000000LL,
                          what_ << ": " << Key(key) << ": must be ≥ " << min_value << ", got " << x);
@@ -87,8 +94,9 @@ class ObjectReader {
   void Vector(const std::string& key, Eigen::Matrix<double, N, 1>& out) const {
     if (!Has(key)) return;
     const Json& v = json_.at(key);
-    DRAPELAB_CHECK_INPUT(v.is_array() && v.size() == N,
-                         what_ << ": " << Key(key) << ": expected an array of " << N << " numbers, got " << v.dump());
+    DRAPELAB_CHECK_INPUT(v.is_array() && v.size() == N, what_ << ": " << Key(key)
+                                                              << ": expected an array of " << N
+                                                              << " numbers, got " << v.dump());
     for (int k = 0; k < N; ++k) {
       DRAPELAB_CHECK_INPUT(v[k].is_number() && std::isfinite(v[k].get<double>()),
                            what_ << ": " << Key(key) << "[" << k << "]: expected a finite number");
@@ -117,7 +125,8 @@ class ObjectReader {
   std::vector<std::string> allowed_;
 };
 
-Vector3d UnitVector(const ObjectReader& r, const std::string& key, const Vector3d& value, const std::string& what) {
+Vector3d UnitVector(const ObjectReader& r, const std::string& key, const Vector3d& value,
+                    const std::string& what) {
   const double len = value.norm();
   DRAPELAB_CHECK_INPUT(len > 1e-12, what << ": " << r.Key(key) << ": must be a non-zero vector");
   return value / len;
@@ -127,15 +136,21 @@ Vector3d UnitVector(const ObjectReader& r, const std::string& key, const Vector3
 
 std::string ToString(ObstacleType type) {
   switch (type) {
-    case ObstacleType::kPlane: return "plane";
-    case ObstacleType::kSphere: return "sphere";
-    case ObstacleType::kBox: return "box";
-    case ObstacleType::kDisk: return "disk";
+    case ObstacleType::kPlane:
+      return "plane";
+    case ObstacleType::kSphere:
+      return "sphere";
+    case ObstacleType::kBox:
+      return "box";
+    case ObstacleType::kDisk:
+      return "disk";
   }
   return "unknown";
 }
 
-std::string ToString(SolveMode mode) { return mode == SolveMode::kStatic ? "static" : "dynamic"; }
+std::string ToString(SolveMode mode) {
+  return mode == SolveMode::kStatic ? "static" : "dynamic";
+}
 
 Scene ParseScene(const std::string& text, const std::string& what) {
   Json root;
@@ -146,19 +161,21 @@ Scene ParseScene(const std::string& text, const std::string& what) {
   }
   Scene scene;
   const ObjectReader top(root, "", what,
-                         {"cloth", "material", "placement", "pins", "gravity_m_s2", "obstacles", "solve", "pattern",
-                          "cameras", "name", "description"});
+                         {"cloth", "material", "placement", "pins", "gravity_m_s2", "obstacles",
+                          "solve", "pattern", "cameras", "name", "description"});
   if (top.Has("cloth")) {
     const ObjectReader r(top.At("cloth"), "cloth", what, {"width_m", "height_m", "spacing_m"});
     r.Number("width_m", scene.cloth.width_m, 0.0, true);
     r.Number("height_m", scene.cloth.height_m, 0.0, true);
     r.Number("spacing_m", scene.cloth.spacing_m, 0.0, true);
-    DRAPELAB_CHECK_INPUT(scene.cloth.spacing_m <= std::min(scene.cloth.width_m, scene.cloth.height_m),
-                         what << ": cloth.spacing_m: must not exceed the cloth width and height");
+    DRAPELAB_CHECK_INPUT(
+        scene.cloth.spacing_m <= std::min(scene.cloth.width_m, scene.cloth.height_m),
+        what << ": cloth.spacing_m: must not exceed the cloth width and height");
   }
   if (top.Has("material")) {
-    const ObjectReader r(top.At("material"), "material", what,
-                         {"density_kg_m2", "stretch_u_N_m", "stretch_v_N_m", "shear_N_m", "bend_u_Nm", "bend_v_Nm"});
+    const ObjectReader r(
+        top.At("material"), "material", what,
+        {"density_kg_m2", "stretch_u_N_m", "stretch_v_N_m", "shear_N_m", "bend_u_Nm", "bend_v_Nm"});
     Material& m = scene.material;
     r.Number("density_kg_m2", m.density_kg_m2, 0.0, true);
     r.Number("stretch_u_N_m", m.stretch_u_N_m, 0.0);
@@ -188,21 +205,26 @@ Scene ParseScene(const std::string& text, const std::string& what) {
         if (!r.Has(key)) continue;
         Vector2d range;
         r.Vector<2>(key, range);
-        DRAPELAB_CHECK_INPUT(range[0] <= range[1], what << ": " << r.Key(key) << ": min must be ≤ max");
+        DRAPELAB_CHECK_INPUT(range[0] <= range[1],
+                             what << ": " << r.Key(key) << ": min must be ≤ max");
         (std::string(key) == "u_range_m" ? pin.u_range_m : pin.v_range_m) = range;
       }
       r.Vector<3>("offset_m", pin.offset_m);
       if (r.Has("ij")) {
         const Json& ij = r.At("ij");
-        DRAPELAB_CHECK_INPUT(ij.is_array() && !ij.empty(), what << ": " << r.Key("ij") << ": expected [[i, j], ...]");
+        DRAPELAB_CHECK_INPUT(ij.is_array() && !ij.empty(),
+                             what << ": " << r.Key("ij") << ": expected [[i, j], ...]");
         for (size_t k = 0; k < ij.size(); ++k) {
-          DRAPELAB_CHECK_INPUT(ij[k].is_array() && ij[k].size() == 2 && ij[k][0].is_number_integer() &&
-                                   ij[k][1].is_number_integer() && ij[k][0].get<int>() >= 0 && ij[k][1].get<int>() >= 0,
-                               what << ": " << r.Key("ij") << "[" << k << "]: expected [i, j], non-negative integers");
+          DRAPELAB_CHECK_INPUT(ij[k].is_array() && ij[k].size() == 2 &&
+                                   ij[k][0].is_number_integer() && ij[k][1].is_number_integer() &&
+                                   ij[k][0].get<int>() >= 0 && ij[k][1].get<int>() >= 0,
+                               what << ": " << r.Key("ij") << "[" << k
+                                    << "]: expected [i, j], non-negative integers");
           pin.ij.push_back({ij[k][0].get<int>(), ij[k][1].get<int>()});
         }
-        DRAPELAB_CHECK_INPUT(!pin.u_range_m && !pin.v_range_m,
-                             what << ": " << path << ": give either ij or u_range_m/v_range_m, not both");
+        DRAPELAB_CHECK_INPUT(
+            !pin.u_range_m && !pin.v_range_m,
+            what << ": " << path << ": give either ij or u_range_m/v_range_m, not both");
       }
       scene.pins.push_back(pin);
     }
@@ -210,11 +232,13 @@ Scene ParseScene(const std::string& text, const std::string& what) {
   top.Vector<3>("gravity_m_s2", scene.gravity_m_s2);
   if (top.Has("obstacles")) {
     const Json& obstacles = top.At("obstacles");
-    DRAPELAB_CHECK_INPUT(obstacles.is_array(), what << ": obstacles: expected an array of obstacle objects");
+    DRAPELAB_CHECK_INPUT(obstacles.is_array(),
+                         what << ": obstacles: expected an array of obstacle objects");
     for (size_t k = 0; k < obstacles.size(); ++k) {
       const std::string path = "obstacles[" + std::to_string(k) + "]";
       const Json& o = obstacles[k];
-      DRAPELAB_CHECK_INPUT(o.is_object() && o.contains("type"), what << ": " << path << ".type: missing");
+      DRAPELAB_CHECK_INPUT(o.is_object() && o.contains("type"),
+                           what << ": " << path << ".type: missing");
       Obstacle obstacle;
       const std::string type = o.at("type").is_string() ? o.at("type").get<std::string>() : "";
       std::vector<std::string> keys;
@@ -231,13 +255,15 @@ Scene ParseScene(const std::string& text, const std::string& what) {
         obstacle.type = ObstacleType::kDisk;
         keys = {"type", "center_m", "normal", "radius_m", "thickness_m"};
       } else {
-        throw InputError(what + ": " + path + ".type: unknown obstacle type " + o.at("type").dump() +
-                         " (expected plane, sphere, box or disk)");
+        throw InputError(what + ": " + path + ".type: unknown obstacle type " +
+                         o.at("type").dump() + " (expected plane, sphere, box or disk)");
       }
       const ObjectReader r(o, path, what, keys);
       for (const char* required : {"point_m", "normal", "center_m", "radius_m", "min_m", "max_m"}) {
         const bool needed = std::find(keys.begin(), keys.end(), required) != keys.end();
-        DRAPELAB_CHECK_INPUT(!needed || r.Has(required), what << ": " << r.Key(required) << ": missing (" << type << " needs it)");
+        DRAPELAB_CHECK_INPUT(!needed || r.Has(required), what << ": " << r.Key(required)
+                                                              << ": missing (" << type
+                                                              << " needs it)");
       }
       r.Vector<3>("point_m", obstacle.point_m);
       r.Vector<3>("normal", obstacle.normal);
@@ -252,11 +278,14 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     }
   }
   if (top.Has("solve")) {
-    const ObjectReader r(top.At("solve"), "solve", what,
-                         {"mode", "dt_s", "steps", "frame_every", "damping_mass_1_s", "damping_stiffness_s",
-                          "contact_stiffness_N_m3", "max_iterations", "gradient_tolerance_N"});
+    const ObjectReader r(
+        top.At("solve"), "solve", what,
+        {"mode", "dt_s", "steps", "frame_every", "damping_mass_1_s", "damping_stiffness_s",
+         "contact_stiffness_N_m3", "max_iterations", "gradient_tolerance_N"});
     SolveSpec& s = scene.solve;
-    if (r.Has("mode")) s.mode = r.String("mode", {"static", "dynamic"}) == "static" ? SolveMode::kStatic : SolveMode::kDynamic;
+    if (r.Has("mode"))
+      s.mode = r.String("mode", {"static", "dynamic"}) == "static" ? SolveMode::kStatic
+                                                                   : SolveMode::kDynamic;
     r.Number("dt_s", s.dt_s, 0.0, true);
     r.Integer("steps", s.steps, 1);
     r.Integer("frame_every", s.frame_every, 1);
@@ -294,12 +323,15 @@ std::string SceneToJson(const Scene& s) {
     return a;
   };
   Json j;
-  j["cloth"] = {{"width_m", s.cloth.width_m}, {"height_m", s.cloth.height_m}, {"spacing_m", s.cloth.spacing_m}};
+  j["cloth"] = {{"width_m", s.cloth.width_m},
+                {"height_m", s.cloth.height_m},
+                {"spacing_m", s.cloth.spacing_m}};
   const Material& m = s.material;
   j["material"] = {{"density_kg_m2", m.density_kg_m2}, {"stretch_u_N_m", m.stretch_u_N_m},
                    {"stretch_v_N_m", m.stretch_v_N_m}, {"shear_N_m", m.shear_N_m},
-                   {"bend_u_Nm", m.bend_u_Nm}, {"bend_v_Nm", m.bend_v_Nm}};
-  j["placement"] = {{"origin_m", vec(s.placement.origin_m)}, {"u_axis", vec(s.placement.u_axis)},
+                   {"bend_u_Nm", m.bend_u_Nm},         {"bend_v_Nm", m.bend_v_Nm}};
+  j["placement"] = {{"origin_m", vec(s.placement.origin_m)},
+                    {"u_axis", vec(s.placement.u_axis)},
                     {"v_axis", vec(s.placement.v_axis)}};
   j["pins"] = Json::array();
   for (const PinSpec& p : s.pins) {
@@ -318,9 +350,15 @@ std::string SceneToJson(const Scene& s) {
   for (const Obstacle& o : s.obstacles) {
     Json ob{{"type", ToString(o.type)}};
     switch (o.type) {
-      case ObstacleType::kPlane: ob["point_m"] = vec(o.point_m), ob["normal"] = vec(o.normal); break;
-      case ObstacleType::kSphere: ob["center_m"] = vec(o.center_m), ob["radius_m"] = o.radius_m; break;
-      case ObstacleType::kBox: ob["min_m"] = vec(o.min_m), ob["max_m"] = vec(o.max_m); break;
+      case ObstacleType::kPlane:
+        ob["point_m"] = vec(o.point_m), ob["normal"] = vec(o.normal);
+        break;
+      case ObstacleType::kSphere:
+        ob["center_m"] = vec(o.center_m), ob["radius_m"] = o.radius_m;
+        break;
+      case ObstacleType::kBox:
+        ob["min_m"] = vec(o.min_m), ob["max_m"] = vec(o.max_m);
+        break;
       case ObstacleType::kDisk:
         ob["center_m"] = vec(o.center_m), ob["normal"] = vec(o.normal), ob["radius_m"] = o.radius_m;
         ob["thickness_m"] = o.thickness_m;
@@ -329,9 +367,14 @@ std::string SceneToJson(const Scene& s) {
     j["obstacles"].push_back(ob);
   }
   const SolveSpec& v = s.solve;
-  j["solve"] = {{"mode", ToString(v.mode)}, {"dt_s", v.dt_s}, {"steps", v.steps}, {"frame_every", v.frame_every},
-                {"damping_mass_1_s", v.damping_mass_1_s}, {"damping_stiffness_s", v.damping_stiffness_s},
-                {"contact_stiffness_N_m3", v.contact_stiffness_N_m3}, {"max_iterations", v.max_iterations},
+  j["solve"] = {{"mode", ToString(v.mode)},
+                {"dt_s", v.dt_s},
+                {"steps", v.steps},
+                {"frame_every", v.frame_every},
+                {"damping_mass_1_s", v.damping_mass_1_s},
+                {"damping_stiffness_s", v.damping_stiffness_s},
+                {"contact_stiffness_N_m3", v.contact_stiffness_N_m3},
+                {"max_iterations", v.max_iterations},
                 {"gradient_tolerance_N", v.gradient_tolerance_N}};
   if (!s.pattern_json.empty()) j["pattern"] = Json::parse(s.pattern_json);
   if (!s.cameras_json.empty()) j["cameras"] = Json::parse(s.cameras_json);
@@ -339,10 +382,12 @@ std::string SceneToJson(const Scene& s) {
 }
 
 ClothMesh BuildRestMesh(const Scene& scene) {
-  ClothMesh mesh = ClothMesh::FromRectangle(scene.cloth.width_m, scene.cloth.height_m, scene.cloth.spacing_m);
+  ClothMesh mesh =
+      ClothMesh::FromRectangle(scene.cloth.width_m, scene.cloth.height_m, scene.cloth.spacing_m);
   const Placement& p = scene.placement;
   for (int v = 0; v < mesh.num_vertices(); ++v) {
-    mesh.xyz.row(v) = (p.origin_m + mesh.uv(v, 0) * p.u_axis + mesh.uv(v, 1) * p.v_axis).transpose();
+    mesh.xyz.row(v) =
+        (p.origin_m + mesh.uv(v, 0) * p.u_axis + mesh.uv(v, 1) * p.v_axis).transpose();
   }
   return mesh;
 }

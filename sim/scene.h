@@ -33,10 +33,10 @@ struct Placement {
 /// at its placed rest position + offset_m. An ij pin (for `fit`) holds the mesh vertices with
 /// those grid indices where they are in the mesh given to BuildDrapeProblem (measured).
 struct PinSpec {
-  std::optional<Vector2d> u_range_m;      ///< [u_min, u_max], m
-  std::optional<Vector2d> v_range_m;      ///< [v_min, v_max], m
-  Vector3d offset_m = Vector3d::Zero();   ///< displacement of the pinned vertices, world frame, m
-  std::vector<std::array<int, 2>> ij;     ///< grid intersections (i, j); empty for a range pin
+  std::optional<Vector2d> u_range_m;     ///< [u_min, u_max], m
+  std::optional<Vector2d> v_range_m;     ///< [v_min, v_max], m
+  Vector3d offset_m = Vector3d::Zero();  ///< displacement of the pinned vertices, world frame, m
+  std::vector<std::array<int, 2>> ij;    ///< grid intersections (i, j); empty for a range pin
 };
 
 enum class ObstacleType { kPlane = 0, kSphere, kBox, kDisk };
@@ -76,7 +76,7 @@ struct SolveSpec {
   double damping_mass_1_s = 0.5;     ///< dynamic: Rayleigh mass damping α, 1/s (force −α M v)
   double damping_stiffness_s = 0.0;  ///< dynamic: Rayleigh stiffness damping β, s (force −β K v)
   double contact_stiffness_N_m3 = 1e6;  ///< obstacle penalty stiffness per rest area, N/m³
-  int max_iterations = 200;          ///< static: Newton iterations
+  int max_iterations = 200;             ///< static: Newton iterations
   double gradient_tolerance_N = 1e-9;   ///< static: converged when max |∇E| per DOF ≤ this, N
 };
 

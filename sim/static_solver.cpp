@@ -31,18 +31,21 @@ void AddRangePins(const Scene& scene, const ClothMesh& mesh, std::vector<int>& v
     if (!pin.ij.empty()) continue;
     int count = 0;
     for (int v = 0; v < mesh.num_vertices(); ++v) {
-      if (!InRange(mesh.uv(v, 0), pin.u_range_m, tolerance) || !InRange(mesh.uv(v, 1), pin.v_range_m, tolerance)) {
+      if (!InRange(mesh.uv(v, 0), pin.u_range_m, tolerance) ||
+          !InRange(mesh.uv(v, 1), pin.v_range_m, tolerance)) {
         continue;
       }
       ++count;
       if (taken[v]) continue;
-      DRAPELAB_CHECK_INPUT(mesh.valid.size() == 0 || mesh.valid[v] != 0,
-                           "pins[" << p << "]: pinned vertex " << v << " has no known position (valid = 0)");
+      DRAPELAB_CHECK_INPUT(
+          mesh.valid.size() == 0 || mesh.valid[v] != 0,
+          "pins[" << p << "]: pinned vertex " << v << " has no known position (valid = 0)");
       taken[v] = true;
       vertices.push_back(v);
       positions.push_back(mesh.xyz.row(v).transpose() + pin.offset_m);
     }
-    DRAPELAB_CHECK_INPUT(count > 0, "pins[" << p << "]: the u/v ranges select no vertex of the cloth");
+    DRAPELAB_CHECK_INPUT(count > 0,
+                         "pins[" << p << "]: the u/v ranges select no vertex of the cloth");
   }
 }
 
@@ -73,27 +76,31 @@ void DrapeProblem::Validate(const std::string& what) const {
   const int n = mesh.num_vertices();
   DRAPELAB_CHECK_INPUT(mesh.xyz.allFinite(), what << ": mesh xyz must be finite (initial state)");
   DRAPELAB_CHECK_INPUT(pinned_xyz_m.rows() == static_cast<Eigen::Index>(pinned_vertices.size()),
-                       what << ": " << pinned_vertices.size() << " pinned vertices but " << pinned_xyz_m.rows()
-                            << " pinned positions");
+                       what << ": " << pinned_vertices.size() << " pinned vertices but "
+                            << pinned_xyz_m.rows() << " pinned positions");
   DRAPELAB_CHECK_INPUT(pinned_xyz_m.allFinite(), what << ": pinned positions must be finite");
   std::vector<bool> seen(n, false);
   for (int v : pinned_vertices) {
-    DRAPELAB_CHECK_INPUT(v >= 0 && v < n, what << ": pinned vertex " << v << " out of range [0, " << n << ")");
+    DRAPELAB_CHECK_INPUT(v >= 0 && v < n,
+                         what << ": pinned vertex " << v << " out of range [0, " << n << ")");
     DRAPELAB_CHECK_INPUT(!seen[v], what << ": vertex " << v << " is pinned twice");
     seen[v] = true;
   }
   DRAPELAB_CHECK_INPUT(gravity_m_s2.allFinite(), what << ": gravity must be finite");
   DRAPELAB_CHECK_INPUT(std::isfinite(contact_stiffness_N_m3) && contact_stiffness_N_m3 > 0,
                        what << ": contact stiffness must be positive");
-  DRAPELAB_CHECK_INPUT(external_force_N.rows() == 0 || (external_force_N.rows() == n && external_force_N.allFinite()),
+  DRAPELAB_CHECK_INPUT(external_force_N.rows() == 0 ||
+                           (external_force_N.rows() == n && external_force_N.allFinite()),
                        what << ": external forces must be empty or " << n << "×3 finite values");
-  for (size_t k = 0; k < obstacles.size(); ++k) ValidateObstacle(obstacles[k], what + ": obstacles[" + std::to_string(k) + "]");
+  for (size_t k = 0; k < obstacles.size(); ++k)
+    ValidateObstacle(obstacles[k], what + ": obstacles[" + std::to_string(k) + "]");
 }
 
 DrapeProblem BuildDrapeProblem(const Scene& scene) {
   for (size_t p = 0; p < scene.pins.size(); ++p) {
-    DRAPELAB_CHECK_INPUT(scene.pins[p].ij.empty(),
-                         "pins[" << p << "].ij: grid-intersection pins need a measured mesh (drapelab fit)");
+    DRAPELAB_CHECK_INPUT(
+        scene.pins[p].ij.empty(),
+        "pins[" << p << "].ij: grid-intersection pins need a measured mesh (drapelab fit)");
   }
   ClothMesh mesh = BuildRestMesh(scene);
   std::vector<int> vertices;
@@ -114,9 +121,11 @@ DrapeProblem BuildDrapeProblem(const Scene& scene, const ClothMesh& rest_mesh) {
       for (int v = 0; v < rest_mesh.num_vertices(); ++v) {
         if (rest_mesh.ij(v, 0) == ij[0] && rest_mesh.ij(v, 1) == ij[1]) found = v;
       }
-      DRAPELAB_CHECK_INPUT(found >= 0, "pins[" << p << "].ij [" << ij[0] << ", " << ij[1] << "]: not a vertex of the mesh");
-      DRAPELAB_CHECK_INPUT(rest_mesh.valid[found] != 0,
-                           "pins[" << p << "].ij [" << ij[0] << ", " << ij[1] << "]: vertex was not measured");
+      DRAPELAB_CHECK_INPUT(found >= 0, "pins[" << p << "].ij [" << ij[0] << ", " << ij[1]
+                                               << "]: not a vertex of the mesh");
+      DRAPELAB_CHECK_INPUT(rest_mesh.valid[found] != 0, "pins[" << p << "].ij [" << ij[0] << ", "
+                                                                << ij[1]
+                                                                << "]: vertex was not measured");
       if (taken[found]) continue;
       taken[found] = true;
       vertices.push_back(found);
@@ -130,7 +139,8 @@ DrapeProblem BuildDrapeProblem(const Scene& scene, const ClothMesh& rest_mesh) {
     Vector3d mean = Vector3d::Zero();
     int count = 0;
     for (int v = 0; v < mesh.num_vertices(); ++v) {
-      if (mesh.valid[v] && mesh.xyz.row(v).allFinite()) mean += mesh.xyz.row(v).transpose(), ++count;
+      if (mesh.valid[v] && mesh.xyz.row(v).allFinite())
+        mean += mesh.xyz.row(v).transpose(), ++count;
     }
     if (count > 0) mean /= count;
     for (int v = 0; v < mesh.num_vertices(); ++v) {
@@ -146,21 +156,27 @@ bool StaticSolverOptions::IsValid(std::string* error) const {
     return false;
   };
   if (max_iterations < 1) return fail("max_iterations must be ≥ 1");
-  if (!(gradient_tolerance_N >= 0) || !std::isfinite(gradient_tolerance_N)) return fail("gradient_tolerance_N must be ≥ 0");
+  if (!(gradient_tolerance_N >= 0) || !std::isfinite(gradient_tolerance_N))
+    return fail("gradient_tolerance_N must be ≥ 0");
   if (!(relative_step_tolerance >= 0)) return fail("relative_step_tolerance must be ≥ 0");
   if (max_line_search_steps < 1) return fail("max_line_search_steps must be ≥ 1");
   if (!(armijo_c > 0 && armijo_c < 0.5)) return fail("armijo_c must be in (0, 0.5)");
-  if (!(max_step_fraction > 0) || !std::isfinite(max_step_fraction)) return fail("max_step_fraction must be > 0");
+  if (!(max_step_fraction > 0) || !std::isfinite(max_step_fraction))
+    return fail("max_step_fraction must be > 0");
   if (num_threads < 1) return fail("num_threads must be ≥ 1");
   return true;
 }
 
 std::string ToString(TerminationType type) {
   switch (type) {
-    case TerminationType::kConverged: return "CONVERGENCE";
-    case TerminationType::kNoConvergence: return "NO_CONVERGENCE";
-    case TerminationType::kLineSearchFailed: return "LINE_SEARCH_FAILED";
-    case TerminationType::kLinearSolverFailed: return "LINEAR_SOLVER_FAILED";
+    case TerminationType::kConverged:
+      return "CONVERGENCE";
+    case TerminationType::kNoConvergence:
+      return "NO_CONVERGENCE";
+    case TerminationType::kLineSearchFailed:
+      return "LINE_SEARCH_FAILED";
+    case TerminationType::kLinearSolverFailed:
+      return "LINEAR_SOLVER_FAILED";
   }
   return "UNKNOWN";
 }
@@ -177,8 +193,8 @@ std::string StaticSolverSummary::BriefReport() const {
 struct DrapeSolver::Impl {
   DrapeProblem problem;
   StaticSolverOptions options;
-  std::vector<int> free_slot;       // per vertex, −1 pinned
-  std::vector<int> free_vertices;   // per slot
+  std::vector<int> free_slot;      // per vertex, −1 pinned
+  std::vector<int> free_vertices;  // per slot
   std::unique_ptr<ClothEnergy> energy;
   std::unique_ptr<HessianAssembler> assembler;
   std::unique_ptr<SparseSymmetricSolver> solver;
@@ -189,7 +205,8 @@ struct DrapeSolver::Impl {
 
   Eigen::VectorXd FreeOf(const Eigen::VectorXd& full) const {
     Eigen::VectorXd out(3 * free_vertices.size());
-    for (size_t s = 0; s < free_vertices.size(); ++s) out.segment<3>(3 * s) = full.segment<3>(3 * free_vertices[s]);
+    for (size_t s = 0; s < free_vertices.size(); ++s)
+      out.segment<3>(3 * s) = full.segment<3>(3 * free_vertices[s]);
     return out;
   }
 
@@ -233,7 +250,8 @@ DrapeSolver::DrapeSolver(const DrapeProblem& problem, const StaticSolverOptions&
   if (m.assembler->matrix().n > 0) m.solver->Analyze(m.assembler->matrix());
   m.xyz = problem.mesh.xyz;
   m.material = problem.material;
-  const Eigen::Vector2d extent = problem.mesh.uv.colwise().maxCoeff() - problem.mesh.uv.colwise().minCoeff();
+  const Eigen::Vector2d extent =
+      problem.mesh.uv.colwise().maxCoeff() - problem.mesh.uv.colwise().minCoeff();
   m.cloth_size_m = std::max(extent.maxCoeff(), 1e-9);
 }
 
@@ -241,7 +259,9 @@ DrapeSolver::~DrapeSolver() = default;
 DrapeSolver::DrapeSolver(DrapeSolver&&) noexcept = default;
 DrapeSolver& DrapeSolver::operator=(DrapeSolver&&) noexcept = default;
 
-StaticSolverSummary DrapeSolver::Solve(const Material& material) { return Solve(material, impl_->xyz); }
+StaticSolverSummary DrapeSolver::Solve(const Material& material) {
+  return Solve(material, impl_->xyz);
+}
 
 StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d& warm_start_xyz) {
   Impl& m = *impl_;
@@ -253,15 +273,17 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   m.material = material;
   m.has_factorization = false;
   MatrixX3d x = warm_start_xyz;
-  for (size_t k = 0; k < m.problem.pinned_vertices.size(); ++k) x.row(m.problem.pinned_vertices[k]) = m.problem.pinned_xyz_m.row(k);
+  for (size_t k = 0; k < m.problem.pinned_vertices.size(); ++k)
+    x.row(m.problem.pinned_vertices[k]) = m.problem.pinned_xyz_m.row(k);
 
   StaticSolverSummary summary;
   const int nf = static_cast<int>(m.free_vertices.size());
   Eigen::VectorXd gradient, gradient_trial;
   auto timed_evaluate = [&](const MatrixX3d& at, Eigen::VectorXd* g, HessianMode mode) {
     const auto t0 = std::chrono::steady_clock::now();
-    const EnergyTerms terms = m.energy->Evaluate(at, material, g, mode == HessianMode::kNone ? nullptr : m.assembler.get(),
-                                                 mode, m.options.num_threads);
+    const EnergyTerms terms = m.energy->Evaluate(
+        at, material, g, mode == HessianMode::kNone ? nullptr : m.assembler.get(), mode,
+        m.options.num_threads);
     summary.assembly_time_s += Seconds(t0);
     return terms;
   };
@@ -279,7 +301,8 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   summary.message = "maximum number of iterations reached";
   if (nf == 0 || gnorm <= m.options.gradient_tolerance_N) {
     summary.termination_type = TerminationType::kConverged;
-    summary.message = nf == 0 ? "every vertex is pinned" : "initial state satisfies the gradient tolerance";
+    summary.message =
+        nf == 0 ? "every vertex is pinned" : "initial state satisfies the gradient tolerance";
   }
   Eigen::VectorXd step_free;
   bool need_hessian = false;  // the Hessian of x is already assembled
@@ -288,7 +311,9 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   // convergence), falling back to the projected one whenever it is not positive definite.
   HessianMode hessian_mode = HessianMode::kProjected;
   int full_steps = 0;
-  for (int it = 0; summary.termination_type != TerminationType::kConverged && it < m.options.max_iterations; ++it) {
+  for (int it = 0;
+       summary.termination_type != TerminationType::kConverged && it < m.options.max_iterations;
+       ++it) {
     if (need_hessian) terms = timed_evaluate(x, &gradient, hessian_mode);
     need_hessian = true;
     const auto t0 = std::chrono::steady_clock::now();
@@ -319,7 +344,8 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
       continue;
     }
     if (!(slope < 0)) {  // not a descent direction (inexact solve): fall back to steepest descent
-      step_free = -g_free / std::max(m.assembler->matrix().Diagonal().cwiseAbs().maxCoeff(), 1e-300);
+      step_free =
+          -g_free / std::max(m.assembler->matrix().Diagonal().cwiseAbs().maxCoeff(), 1e-300);
       slope = g_free.dot(step_free);
     }
     // Cap the step: at a flat start the Hessian is (nearly) singular along rigid swings about the
@@ -338,10 +364,12 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
     EnergyTerms trial_terms;
     for (int ls = 0; ls < m.options.max_line_search_steps; ++ls, alpha *= 0.5) {
       trial = x;
-      for (int s = 0; s < nf; ++s) trial.row(m.free_vertices[s]) += alpha * step_free.segment<3>(3 * s).transpose();
+      for (int s = 0; s < nf; ++s)
+        trial.row(m.free_vertices[s]) += alpha * step_free.segment<3>(3 * s).transpose();
       trial_terms = timed_evaluate(trial, &gradient_trial, HessianMode::kNone);
       const double e_trial = trial_terms.total_J();
-      const double roundoff = 1e-12 * (std::abs(energy) + std::abs(terms.stretch_shear_J) + std::abs(terms.gravity_J) + 1e-300);
+      const double roundoff = 1e-12 * (std::abs(energy) + std::abs(terms.stretch_shear_J) +
+                                       std::abs(terms.gravity_J) + 1e-300);
       if (std::isfinite(e_trial) &&
           (e_trial <= energy + m.options.armijo_c * alpha * slope ||
            (std::abs(e_trial - energy) <= roundoff && max_free(gradient_trial) < gnorm))) {
@@ -393,21 +421,32 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   return summary;
 }
 
-const DrapeProblem& DrapeSolver::problem() const { return impl_->problem; }
-const MatrixX3d& DrapeSolver::xyz() const { return impl_->xyz; }
-int DrapeSolver::num_free_dofs() const { return 3 * static_cast<int>(impl_->free_vertices.size()); }
+const DrapeProblem& DrapeSolver::problem() const {
+  return impl_->problem;
+}
+const MatrixX3d& DrapeSolver::xyz() const {
+  return impl_->xyz;
+}
+int DrapeSolver::num_free_dofs() const {
+  return 3 * static_cast<int>(impl_->free_vertices.size());
+}
 int DrapeSolver::FreeDofIndex(int vertex, int axis) const {
-  DRAPELAB_CHECK(vertex >= 0 && vertex < static_cast<int>(impl_->free_slot.size()) && axis >= 0 && axis < 3,
-                 "FreeDofIndex out of range");
+  DRAPELAB_CHECK(
+      vertex >= 0 && vertex < static_cast<int>(impl_->free_slot.size()) && axis >= 0 && axis < 3,
+      "FreeDofIndex out of range");
   const int s = impl_->free_slot[vertex];
   return s < 0 ? -1 : 3 * s + axis;
 }
-const std::vector<int>& DrapeSolver::free_vertices() const { return impl_->free_vertices; }
+const std::vector<int>& DrapeSolver::free_vertices() const {
+  return impl_->free_vertices;
+}
 
 Eigen::VectorXd DrapeSolver::SolveWithHessian(const Eigen::VectorXd& rhs) const {
-  DRAPELAB_CHECK(impl_->has_factorization,
-                 "SolveWithHessian needs a successful Solve with options.factorize_at_solution first");
-  DRAPELAB_CHECK(rhs.size() == num_free_dofs(), "rhs has " << rhs.size() << " entries, expected " << num_free_dofs());
+  DRAPELAB_CHECK(
+      impl_->has_factorization,
+      "SolveWithHessian needs a successful Solve with options.factorize_at_solution first");
+  DRAPELAB_CHECK(rhs.size() == num_free_dofs(),
+                 "rhs has " << rhs.size() << " entries, expected " << num_free_dofs());
   Eigen::VectorXd y = Eigen::VectorXd::Zero(rhs.size());
   if (rhs.size() > 0) impl_->solver->Solve(rhs, y);
   return y;

@@ -22,14 +22,14 @@ namespace drapelab::sim {
 /// Everything a drape needs, independent of the scene file: the rest mesh (uv, and xyz as the
 /// initial state / the pinned positions), which vertices are pinned, loads and obstacles.
 struct DrapeProblem {
-  ClothMesh mesh;                        ///< rest uv (m); xyz = initial state, world frame (m)
+  ClothMesh mesh;  ///< rest uv (m); xyz = initial state, world frame (m)
   Material material;
-  std::vector<int> pinned_vertices;      ///< sorted, unique vertex indices
-  MatrixX3d pinned_xyz_m;                ///< #pinned×3 positions held, world frame, m
+  std::vector<int> pinned_vertices;  ///< sorted, unique vertex indices
+  MatrixX3d pinned_xyz_m;            ///< #pinned×3 positions held, world frame, m
   Vector3d gravity_m_s2 = Vector3d(0.0, -9.81, 0.0);
   std::vector<Obstacle> obstacles;
-  double contact_stiffness_N_m3 = 1e6;   ///< obstacle penalty per rest area, N/m³
-  MatrixX3d external_force_N;            ///< optional N×3 nodal forces, N (empty = none)
+  double contact_stiffness_N_m3 = 1e6;  ///< obstacle penalty per rest area, N/m³
+  MatrixX3d external_force_N;           ///< optional N×3 nodal forces, N (empty = none)
 
   /// Throws InputError naming `what` when shapes, indices or values are invalid.
   void Validate(const std::string& what = "drape problem") const;
@@ -50,14 +50,14 @@ std::string ToString(LinearSolverType type);
 LinearSolverType LinearSolverTypeFromString(const std::string& name);
 
 struct StaticSolverOptions {
-  int max_iterations = 200;              ///< Newton iterations (≥ 1)
-  double gradient_tolerance_N = 1e-9;    ///< converged when max |∂E/∂x| over free DOFs ≤ this, N
+  int max_iterations = 200;            ///< Newton iterations (≥ 1)
+  double gradient_tolerance_N = 1e-9;  ///< converged when max |∂E/∂x| over free DOFs ≤ this, N
   double relative_step_tolerance = 1e-12;  ///< or when max |Δx| ≤ this · cloth size
-  int max_line_search_steps = 40;        ///< halvings before giving up (≥ 1)
-  double armijo_c = 1e-4;                ///< sufficient-decrease constant, (0, 0.5)
-  double max_step_fraction = 0.1;        ///< largest vertex move per iteration / cloth size (> 0)
+  int max_line_search_steps = 40;          ///< halvings before giving up (≥ 1)
+  double armijo_c = 1e-4;                  ///< sufficient-decrease constant, (0, 0.5)
+  double max_step_fraction = 0.1;          ///< largest vertex move per iteration / cloth size (> 0)
   LinearSolverType linear_solver = LinearSolverType::kCholmod;
-  int num_threads = 2;                   ///< assembly threads (≥ 1)
+  int num_threads = 2;  ///< assembly threads (≥ 1)
   /// Factorize the exact Hessian at the result (needed by SolveWithHessian and the derivatives;
   /// the one-off SolveDrape turns it off, saving one factorization).
   bool factorize_at_solution = true;
@@ -77,9 +77,9 @@ std::string ToString(TerminationType type);
 
 struct StaticSolverSummary {
   TerminationType termination_type = TerminationType::kNoConvergence;
-  std::string message;                 ///< why it stopped
-  int iterations = 0;                  ///< Newton iterations taken
-  int num_factorizations = 0;          ///< numeric factorizations (incl. regularised retries)
+  std::string message;         ///< why it stopped
+  int iterations = 0;          ///< Newton iterations taken
+  int num_factorizations = 0;  ///< numeric factorizations (incl. regularised retries)
   double initial_energy_J = 0.0;
   double final_energy_J = 0.0;         ///< total energy at the result, J
   double final_gradient_norm_N = 0.0;  ///< max |∂E/∂x| over free DOFs at the result, N
@@ -94,7 +94,7 @@ struct StaticSolverSummary {
 };
 
 struct DrapeResult {
-  ClothMesh mesh;                ///< rest uv; xyz = equilibrium, world frame, m
+  ClothMesh mesh;  ///< rest uv; xyz = equilibrium, world frame, m
   StaticSolverSummary summary;
 };
 

@@ -2,13 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-
-#include <Eigen/Geometry>
-
-
 #include <map>
 #include <numbers>
 #include <utility>
+
+#include <Eigen/Geometry>
 
 #include "core/error.h"
 
@@ -19,8 +17,9 @@ TriangleRest ComputeTriangleRest(const Vector2d& uv0, const Vector2d& uv1, const
   const double det = d1.x() * d2.y() - d2.x() * d1.y();
   const double longest2 = std::max({d1.squaredNorm(), d2.squaredNorm(), (uv2 - uv1).squaredNorm()});
   DRAPELAB_CHECK_INPUT(std::isfinite(det) && std::abs(det) > 1e-14 * longest2,
-                       "degenerate rest triangle (uv " << uv0.transpose() << " / " << uv1.transpose()
-                                                       << " / " << uv2.transpose() << ")");
+                       "degenerate rest triangle (uv " << uv0.transpose() << " / "
+                                                       << uv1.transpose() << " / "
+                                                       << uv2.transpose() << ")");
   // [w_u w_v] = [x1−x0, x2−x0] · D⁻¹ with D = [d1 d2] (columns (du, dv)); D⁻¹ = adj(D)/det.
   // w_u = ((x1−x0)·d2.y − (x2−x0)·d1.y)/det, w_v = (−(x1−x0)·d2.x + (x2−x0)·d1.x)/det.
   TriangleRest rest;
@@ -40,7 +39,8 @@ TriangleDeformation ComputeTriangleDeformation(const TriangleRest& rest, const V
   d.stretch_u = d.w_u.norm() - 1.0;
   d.stretch_v = d.w_v.norm() - 1.0;
   d.shear_condition = d.w_u.dot(d.w_v);
-  d.shear_angle_rad = std::numbers::pi / 2 - std::atan2(d.w_u.cross(d.w_v).norm(), d.shear_condition);
+  d.shear_angle_rad =
+      std::numbers::pi / 2 - std::atan2(d.w_u.cross(d.w_v).norm(), d.shear_condition);
   return d;
 }
 
@@ -51,7 +51,8 @@ TriangleDeformation ComputeTriangleDeformation(const Vector2d& uv0, const Vector
 }
 
 double StretchEnergyDensity(const TriangleDeformation& d, const Material& m) {
-  return 0.5 * (m.stretch_u_N_m * d.stretch_u * d.stretch_u + m.stretch_v_N_m * d.stretch_v * d.stretch_v);
+  return 0.5 * (m.stretch_u_N_m * d.stretch_u * d.stretch_u +
+                m.stretch_v_N_m * d.stretch_v * d.stretch_v);
 }
 
 double ShearEnergyDensity(const TriangleDeformation& d, const Material& m) {
@@ -104,15 +105,17 @@ HingeRest ComputeHingeRest(const Vector2d& uv0, const Vector2d& uv1, const Vecto
     return 0.5 * std::abs(a.x() * b.y() - a.y() * b.x());
   };
   rest.area_sum_m2 = area(uv0, uv1, uv2) + area(uv1, uv0, uv3);
-  DRAPELAB_CHECK_INPUT(rest.edge_length_m > 0 && rest.area_sum_m2 > 0,
-                       "degenerate rest hinge at uv " << uv0.transpose() << " – " << uv1.transpose());
+  DRAPELAB_CHECK_INPUT(
+      rest.edge_length_m > 0 && rest.area_sum_m2 > 0,
+      "degenerate rest hinge at uv " << uv0.transpose() << " – " << uv1.transpose());
   // The uv-normal of the edge is (−e_v, e_u)/‖e‖: its u component squared is e_v²/‖e‖².
   rest.weight_u = e.y() * e.y() / e.squaredNorm();
   rest.weight_v = 1.0 - rest.weight_u;
   return rest;
 }
 
-double DihedralAngle(const Vector3d& x0, const Vector3d& x1, const Vector3d& x2, const Vector3d& x3) {
+double DihedralAngle(const Vector3d& x0, const Vector3d& x1, const Vector3d& x2,
+                     const Vector3d& x3) {
   const Vector3d e = x1 - x0, a = x2 - x0, b = x3 - x0;
   const double s = e.norm() * e.dot(a.cross(b));
   const double c = e.cross(a).dot(b.cross(e));

@@ -25,14 +25,15 @@ namespace drapelab::sim {
 /// Rest data of one triangle, from its rest uv. The deformation is linear in the positions:
 /// w_u = Σ_k alpha[k]·x_k, w_v = Σ_k beta[k]·x_k.
 struct TriangleRest {
-  double area_m2 = 0.0;                     ///< rest area ā, m²
-  Vector3d alpha_1_m = Vector3d::Zero();    ///< ∂w_u/∂x_k per vertex k, 1/m
-  Vector3d beta_1_m = Vector3d::Zero();     ///< ∂w_v/∂x_k per vertex k, 1/m
+  double area_m2 = 0.0;                   ///< rest area ā, m²
+  Vector3d alpha_1_m = Vector3d::Zero();  ///< ∂w_u/∂x_k per vertex k, 1/m
+  Vector3d beta_1_m = Vector3d::Zero();   ///< ∂w_v/∂x_k per vertex k, 1/m
 };
 
 /// Rest data from the rest uv of vertices 0,1,2 (m). Throws InputError when the rest triangle
 /// is degenerate (area ≤ 1e-14 · squared longest edge).
-TriangleRest ComputeTriangleRest(const Vector2d& uv0_m, const Vector2d& uv1_m, const Vector2d& uv2_m);
+TriangleRest ComputeTriangleRest(const Vector2d& uv0_m, const Vector2d& uv1_m,
+                                 const Vector2d& uv2_m);
 
 /// Deformation of one triangle.
 struct TriangleDeformation {
@@ -88,10 +89,10 @@ double DihedralAngle(const Vector3d& x0_m, const Vector3d& x1_m, const Vector3d&
 
 /// Curvature measures of one hinge.
 struct HingeCurvature {
-  double angle_rad = 0.0;       ///< θ
-  double curvature_1_m = 0.0;   ///< κ = θ ‖ē‖ / (Ā1 + Ā2), 1/m
-  double curvature_u_1_m = 0.0; ///< κ · weight_u, 1/m
-  double curvature_v_1_m = 0.0; ///< κ · weight_v, 1/m
+  double angle_rad = 0.0;        ///< θ
+  double curvature_1_m = 0.0;    ///< κ = θ ‖ē‖ / (Ā1 + Ā2), 1/m
+  double curvature_u_1_m = 0.0;  ///< κ · weight_u, 1/m
+  double curvature_v_1_m = 0.0;  ///< κ · weight_v, 1/m
 };
 HingeCurvature ComputeHingeCurvature(const HingeRest& rest, const Vector3d& x0_m,
                                      const Vector3d& x1_m, const Vector3d& x2_m,

@@ -2,10 +2,9 @@
 // 25 mm squares as assumed by the published left_intrinsics.yml: fx = fy = 535.916 px).
 #include "capture/calibrate.h"
 
+#include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-
-#include <gtest/gtest.h>
 
 #include "capture/calibration_io.h"
 #include "core/error.h"
@@ -14,7 +13,9 @@
 namespace drapelab::capture {
 namespace {
 
-std::filesystem::path DataDir() { return testing::SourceDir() / "datasets/real/opencv_stereo_calib_9x6"; }
+std::filesystem::path DataDir() {
+  return testing::SourceDir() / "datasets/real/opencv_stereo_calib_9x6";
+}
 
 constexpr double kPublishedFx = 535.916;
 
@@ -24,7 +25,8 @@ TEST(Calibrate, PairsByNumberAndRefusesMissingPartner) {
   ASSERT_EQ(pairs.size(), 13u);
   EXPECT_EQ(pairs[9].first.filename(), "left11.jpg");
   EXPECT_EQ(pairs[9].second.filename(), "right11.jpg");
-  EXPECT_THROW(PairFiles({"a/left01.png", "a/left02.png"}, {"b/right01.png", "b/right03.png"}), InputError);
+  EXPECT_THROW(PairFiles({"a/left01.png", "a/left02.png"}, {"b/right01.png", "b/right03.png"}),
+               InputError);
   EXPECT_THROW(ExpandGlob((DataDir() / "nothing*.png").string()), InputError);
 }
 

@@ -3,11 +3,10 @@
 #include <cmath>
 #include <fstream>
 
+#include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
-
-#include <gtest/gtest.h>
 
 #include "capture/calibration_io.h"
 #include "capture/devices.h"
@@ -31,10 +30,10 @@ TEST(CaptureCommand, SyntheticPairToCapH5AndExport) {
   cv::imwrite((dir / "left.png").string(), scene.render.left);
   cv::imwrite((dir / "right.png").string(), scene.render.right);
   WriteCalibrationYaml(dir / "calib.yaml", scene.render.calibration);
-  const auto r = testing::RunDrapelab("capture --left '" + (dir / "left.png").string() + "' --right '" +
-                                      (dir / "right.png").string() + "' --calib '" + (dir / "calib.yaml").string() +
-                                      "' --out '" + (dir / "cap.h5").string() + "' --export '" +
-                                      (dir / "export").string() + "'");
+  const auto r = testing::RunDrapelab(
+      "capture --left '" + (dir / "left.png").string() + "' --right '" +
+      (dir / "right.png").string() + "' --calib '" + (dir / "calib.yaml").string() + "' --out '" +
+      (dir / "cap.h5").string() + "' --export '" + (dir / "export").string() + "'");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const Capture cap = datasets::ReadCapture(datasets::H5File::OpenRead(dir / "cap.h5"));
   ASSERT_EQ(cap.depth.size(), scene.render.left.size());
@@ -76,8 +75,9 @@ TEST(CaptureCommand, SyntheticPairToCapH5AndExport) {
 
 TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
   const auto dir = testing::TempDir();
-  auto r = testing::RunDrapelab("capture --left nope.png --right nope2.png --calib nope.yaml --out '" +
-                                (dir / "cap.h5").string() + "'");
+  auto r =
+      testing::RunDrapelab("capture --left nope.png --right nope2.png --calib nope.yaml --out '" +
+                           (dir / "cap.h5").string() + "'");
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("nope.yaml"), std::string::npos) << r.output;
   r = testing::RunDrapelab("capture --left a.png --right b.png --preset magic --calib x.yaml");
@@ -89,9 +89,9 @@ TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
 TEST(CaptureCommand, RectifiedMiddleburyWritesDisparity) {
   const auto dir = testing::TempDir();
   const auto d = testing::SourceDir() / "datasets/real/middlebury2001_tsukuba";
-  const auto r = testing::RunDrapelab("capture --left '" + (d / "left.png").string() + "' --right '" +
-                                      (d / "right.png").string() + "' --rectified --num-disparities 32 --out '" +
-                                      (dir / "cap.h5").string() + "'");
+  const auto r = testing::RunDrapelab(
+      "capture --left '" + (d / "left.png").string() + "' --right '" + (d / "right.png").string() +
+      "' --rectified --num-disparities 32 --out '" + (dir / "cap.h5").string() + "'");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto file = datasets::H5File::OpenRead(dir / "cap.h5");
   EXPECT_TRUE(file.Exists("/capture/disparity"));
@@ -115,8 +115,9 @@ TEST(CaptureCommand, ImageSequenceIsProcessedFrameByFrameWithProgress) {
     std::filesystem::copy_file(d / "left.png", dir / ("left" + std::to_string(i) + ".png"));
     std::filesystem::copy_file(d / "right.png", dir / ("right" + std::to_string(i) + ".png"));
   }
-  const auto r = testing::RunDrapelab("capture --left '" + (dir / "left*.png").string() + "' --right '" +
-                                      (dir / "right*.png").string() + "' --rectified --num-disparities 32 --out '" +
+  const auto r = testing::RunDrapelab("capture --left '" + (dir / "left*.png").string() +
+                                      "' --right '" + (dir / "right*.png").string() +
+                                      "' --rectified --num-disparities 32 --out '" +
                                       (dir / "cap_{frame}.h5").string() + "'");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("2/2"), std::string::npos) << r.output;  // progress bar
@@ -156,7 +157,8 @@ TEST(Sources, ImagePairsWithThirdView) {
     cv::imwrite((dir / ("R" + std::to_string(i) + ".png")).string(), m);
     cv::imwrite((dir / ("T" + std::to_string(i) + ".png")).string(), m);
   }
-  auto s = OpenImagePairs((dir / "L*.png").string(), (dir / "R*.png").string(), (dir / "T*.png").string());
+  auto s = OpenImagePairs((dir / "L*.png").string(), (dir / "R*.png").string(),
+                          (dir / "T*.png").string());
   EXPECT_EQ(s->FrameCount(), 2);
   StereoFrame f;
   ASSERT_TRUE(s->Next(&f));
@@ -180,7 +182,8 @@ TEST(Devices, CommandReportsAndExitsZero) {
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("V4L2 nodes:"), std::string::npos) << r.output;
   const DeviceReport report = ListVideoDevices();
-  if (!report.any_camera()) EXPECT_NE(r.output.find("no cameras found"), std::string::npos) << r.output;
+  if (!report.any_camera())
+    EXPECT_NE(r.output.find("no cameras found"), std::string::npos) << r.output;
   DeviceReport empty;
   EXPECT_NE(FormatDeviceReport(empty).find("no cameras found"), std::string::npos);
   DeviceReport denied;

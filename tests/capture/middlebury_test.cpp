@@ -4,10 +4,9 @@
 #include <cmath>
 #include <cstdio>
 
+#include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-
-#include <gtest/gtest.h>
 
 #include "capture/stereo.h"
 #include "testing/test_utils.h"
@@ -18,8 +17,8 @@ namespace {
 struct Pair {
   std::string name;
   cv::Mat left, right;
-  cv::Mat truth;    ///< CV_32F px, NaN unknown
-  cv::Mat nonocc;   ///< CV_8U, nonzero = evaluate
+  cv::Mat truth;   ///< CV_32F px, NaN unknown
+  cv::Mat nonocc;  ///< CV_8U, nonzero = evaluate
   int num_disparities = 64;
 };
 
@@ -67,19 +66,23 @@ Pair Load(const std::string& name) {
   if (name == "tsukuba") {
     p.left = ReadImage(dir / "middlebury2001_tsukuba/left.png", cv::IMREAD_COLOR);
     p.right = ReadImage(dir / "middlebury2001_tsukuba/right.png", cv::IMREAD_COLOR);
-    p.truth = TruthFrom(ReadImage(dir / "middlebury2001_tsukuba/groundtruth.png", cv::IMREAD_UNCHANGED), 16.0);
+    p.truth = TruthFrom(
+        ReadImage(dir / "middlebury2001_tsukuba/groundtruth.png", cv::IMREAD_UNCHANGED), 16.0);
     p.nonocc = NonOccludedFromTruth(p.truth);
     p.num_disparities = 32;
   } else if (name == "teddy") {
     p.left = ReadImage(dir / "middlebury2003_teddy/im2.ppm", cv::IMREAD_COLOR);
     p.right = ReadImage(dir / "middlebury2003_teddy/im6.ppm", cv::IMREAD_COLOR);
-    p.truth = TruthFrom(ReadImage(dir / "middlebury2003_teddy/disp2.pgm", cv::IMREAD_UNCHANGED), 4.0);
+    p.truth =
+        TruthFrom(ReadImage(dir / "middlebury2003_teddy/disp2.pgm", cv::IMREAD_UNCHANGED), 4.0);
     p.nonocc = NonOccludedFromTruth(p.truth);
   } else if (name == "cones") {
     p.left = ReadImage(dir / "middlebury2003_cones/im2.png", cv::IMREAD_COLOR);
     p.right = ReadImage(dir / "middlebury2003_cones/im6.png", cv::IMREAD_COLOR);
-    p.truth = TruthFrom(ReadImage(dir / "middlebury2003_cones/disp2.png", cv::IMREAD_UNCHANGED), 4.0);
-    cv::Mat mask = ReadImage(dir / "middlebury2003_cones/nonocc_mask_2b-t.png", cv::IMREAD_GRAYSCALE);
+    p.truth =
+        TruthFrom(ReadImage(dir / "middlebury2003_cones/disp2.png", cv::IMREAD_UNCHANGED), 4.0);
+    cv::Mat mask =
+        ReadImage(dir / "middlebury2003_cones/nonocc_mask_2b-t.png", cv::IMREAD_GRAYSCALE);
     p.nonocc = mask > 127;
   }
   return p;
@@ -99,9 +102,15 @@ Score Evaluate(const cv::Mat& disp, const Pair& p) {
       if (!std::isfinite(gt) || !p.nonocc.at<uchar>(y, x)) continue;
       ++n;
       const float d = disp.at<float>(y, x);
-      if (!std::isfinite(d)) { ++bad; continue; }
+      if (!std::isfinite(d)) {
+        ++bad;
+        continue;
+      }
       ++valid;
-      if (std::abs(d - gt) > 2.0f) { ++bad; ++bad_valid; }
+      if (std::abs(d - gt) > 2.0f) {
+        ++bad;
+        ++bad_valid;
+      }
     }
   }
   Score s;
@@ -126,9 +135,12 @@ TEST_P(MiddleburyTest, DefaultMatcherIsNoWorseThanPlainOpenCvSgbm) {
   const Score s_ours = Evaluate(ComputeDisparityRectified(p.left, p.right, ours), p);
   const Score s_tri = Evaluate(ComputeDisparityRectified(p.left, p.right, triclops), p);
   std::printf("%-8s bad2 (invalid=bad) / bad2 valid-only / density:\n", p.name.c_str());
-  std::printf("  opencv-sgbm %6.2f%% %6.2f%% %6.2f%%\n", 100 * s_plain.bad2_all, 100 * s_plain.bad2_valid, 100 * s_plain.density);
-  std::printf("  sgbm        %6.2f%% %6.2f%% %6.2f%%\n", 100 * s_ours.bad2_all, 100 * s_ours.bad2_valid, 100 * s_ours.density);
-  std::printf("  triclops    %6.2f%% %6.2f%% %6.2f%%\n", 100 * s_tri.bad2_all, 100 * s_tri.bad2_valid, 100 * s_tri.density);
+  std::printf("  opencv-sgbm %6.2f%% %6.2f%% %6.2f%%\n", 100 * s_plain.bad2_all,
+              100 * s_plain.bad2_valid, 100 * s_plain.density);
+  std::printf("  sgbm        %6.2f%% %6.2f%% %6.2f%%\n", 100 * s_ours.bad2_all,
+              100 * s_ours.bad2_valid, 100 * s_ours.density);
+  std::printf("  triclops    %6.2f%% %6.2f%% %6.2f%%\n", 100 * s_tri.bad2_all,
+              100 * s_tri.bad2_valid, 100 * s_tri.density);
   EXPECT_LE(s_ours.bad2_all, s_plain.bad2_all);
   EXPECT_LE(s_ours.bad2_valid, s_plain.bad2_valid);
 }

@@ -7,10 +7,9 @@
 #include <cstdio>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-
-#include <gtest/gtest.h>
 
 #include "capture/stereo.h"
 #include "datasets/test_scene.h"
@@ -22,18 +21,19 @@ constexpr double kOutlierMm = 10.0;
 
 struct DepthStats {
   double median_abs_error_mm = 0;
-  double valid_fraction = 0;   ///< of the truth cloth pixels
+  double valid_fraction = 0;  ///< of the truth cloth pixels
   /// Ridge amplitude: RMS depth error within the stripe-edge band, gross outliers
   /// (|error| > kOutlierMm, counted in outliers_edge) excluded.
   double rms_edge_mm = 0;
-  double rms_flat_mm = 0;      ///< the same away from strong edges
-  double outliers_edge = 0;    ///< share of the edge band with |error| > kOutlierMm
+  double rms_flat_mm = 0;    ///< the same away from strong edges
+  double outliers_edge = 0;  ///< share of the edge band with |error| > kOutlierMm
   double outliers_flat = 0;
   int num_cloth = 0;
 };
 
 /// `edge_band`: CV_8U, nonzero = near a high-contrast edge (may be empty).
-DepthStats Compare(const cv::Mat& depth, const datasets::StereoRender& truth, const cv::Mat& edge_band) {
+DepthStats Compare(const cv::Mat& depth, const datasets::StereoRender& truth,
+                   const cv::Mat& edge_band) {
   std::vector<double> errors;
   double se_edge = 0, se_flat = 0;
   long n_edge = 0, n_flat = 0;
@@ -116,12 +116,13 @@ TEST(SyntheticAccuracy, TeaTowelAtOneMetreMeetsDepthBudget) {
   scene_options.fold_angle_deg = 8.0;
   const datasets::TestStereoScene scene = datasets::MakeTestStereoScene(scene_options);
   StereoSummary summary;
-  const Capture cap = ComputeCapture(scene.render.left, scene.render.right, scene.render.calibration,
-                                     Options(MatcherPreset::kSgbm), &summary);
+  const Capture cap =
+      ComputeCapture(scene.render.left, scene.render.right, scene.render.calibration,
+                     Options(MatcherPreset::kSgbm), &summary);
   const DepthStats s = Compare(cap.depth, scene.render, cv::Mat());
   std::printf("%s\n", summary.BriefReport().c_str());
-  std::printf("tea towel: median |dz| = %.3f mm, %.2f%% of %d cloth pixels valid\n", s.median_abs_error_mm,
-              100 * s.valid_fraction, s.num_cloth);
+  std::printf("tea towel: median |dz| = %.3f mm, %.2f%% of %d cloth pixels valid\n",
+              s.median_abs_error_mm, 100 * s.valid_fraction, s.num_cloth);
   EXPECT_LE(s.median_abs_error_mm, 1.5);
   EXPECT_GE(s.valid_fraction, 0.95);
   // The mask: segmentation ∧ valid depth agrees with the truth mask.
@@ -148,11 +149,12 @@ TEST(SyntheticAccuracy, DistortedConvergingRigIsRegisteredToTheOriginalLeftImage
   scene_options.yaw_deg = -15.0;
   const datasets::TestStereoScene scene = datasets::MakeTestStereoScene(scene_options);
   StereoSummary summary;
-  const Capture cap = ComputeCapture(scene.render.left, scene.render.right, scene.render.calibration,
-                                     Options(MatcherPreset::kSgbm), &summary);
+  const Capture cap =
+      ComputeCapture(scene.render.left, scene.render.right, scene.render.calibration,
+                     Options(MatcherPreset::kSgbm), &summary);
   const DepthStats s = Compare(cap.depth, scene.render, cv::Mat());
-  std::printf("distorted converging rig: median |dz| = %.3f mm, %.2f%% valid\n", s.median_abs_error_mm,
-              100 * s.valid_fraction);
+  std::printf("distorted converging rig: median |dz| = %.3f mm, %.2f%% valid\n",
+              s.median_abs_error_mm, 100 * s.valid_fraction);
   EXPECT_LE(s.median_abs_error_mm, 1.5);
   EXPECT_GE(s.valid_fraction, 0.95);
   // Points are the depth back-projected through the left camera: x/z, y/z are the
@@ -183,7 +185,8 @@ TEST(SyntheticAccuracy, StripeRidgesAreMeasuredAndSuppressed) {
   datasets::Pattern& p = scene_options.pattern;
   p.stripe_direction = 'v';
   p.stripes.clear();
-  for (double u = 0.015; u < scene_options.cloth_width_m; u += 0.030) p.stripes.push_back({u, 0.010});
+  for (double u = 0.015; u < scene_options.cloth_width_m; u += 0.030)
+    p.stripes.push_back({u, 0.010});
   p.line_bgr = Vector3d(0.25, 0.06, 0.02);
   const datasets::TestStereoScene scene = datasets::MakeTestStereoScene(scene_options);
 
@@ -199,7 +202,8 @@ TEST(SyntheticAccuracy, StripeRidgesAreMeasuredAndSuppressed) {
   before.plane_fit_window_px = 0;
   StereoMatcherOptions after = Options(MatcherPreset::kSgbm);
   const auto& r = scene.render;
-  const cv::Mat z_tri = ComputeCapture(r.left, r.right, r.calibration, Options(MatcherPreset::kTriclops)).depth;
+  const cv::Mat z_tri =
+      ComputeCapture(r.left, r.right, r.calibration, Options(MatcherPreset::kTriclops)).depth;
   const cv::Mat z_before = ComputeCapture(r.left, r.right, r.calibration, before).depth;
   const cv::Mat z_after = ComputeCapture(r.left, r.right, r.calibration, after).depth;
   const double ridge_tri = StripeRidgeAmplitudeMm(z_tri, r);
@@ -207,12 +211,15 @@ TEST(SyntheticAccuracy, StripeRidgesAreMeasuredAndSuppressed) {
   const double ridge_after = StripeRidgeAmplitudeMm(z_after, r);
   const DepthStats s_tri = Compare(z_tri, r, band), s_before = Compare(z_before, r, band),
                    s_after = Compare(z_after, r, band);
-  std::printf("stripe ridges: ridge amplitude (RMS of the column-mean depth residual), mm;\n"
-              "  per-pixel RMS at edges / elsewhere, median |dz|, valid, outliers edge / elsewhere\n");
+  std::printf(
+      "stripe ridges: ridge amplitude (RMS of the column-mean depth residual), mm;\n"
+      "  per-pixel RMS at edges / elsewhere, median |dz|, valid, outliers edge / elsewhere\n");
   auto print = [](const char* name, double ridge, const DepthStats& s) {
-    std::printf("  %-18s ridge %.3f mm | %.3f / %.3f mm | median %.3f mm | valid %.1f%% | %.2f%% / %.2f%%\n",
-                name, ridge, s.rms_edge_mm, s.rms_flat_mm, s.median_abs_error_mm, 100 * s.valid_fraction,
-                100 * s.outliers_edge, 100 * s.outliers_flat);
+    std::printf(
+        "  %-18s ridge %.3f mm | %.3f / %.3f mm | median %.3f mm | valid %.1f%% | %.2f%% / "
+        "%.2f%%\n",
+        name, ridge, s.rms_edge_mm, s.rms_flat_mm, s.median_abs_error_mm, 100 * s.valid_fraction,
+        100 * s.outliers_edge, 100 * s.outliers_flat);
   };
   print("triclops", ridge_tri, s_tri);
   print("sgbm, no refine", ridge_before, s_before);

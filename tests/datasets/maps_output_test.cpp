@@ -25,7 +25,8 @@ ClothMesh KnownMesh() {
   const double radius_m = 0.25;
   for (int k = 0; k < mesh.num_vertices(); ++k) {
     const double a = mesh.uv(k, 1) / radius_m;
-    mesh.xyz.row(k) << 1.05 * mesh.uv(k, 0), radius_m * std::sin(a), 0.5 + radius_m * (1 - std::cos(a));
+    mesh.xyz.row(k) << 1.05 * mesh.uv(k, 0), radius_m * std::sin(a),
+        0.5 + radius_m * (1 - std::cos(a));
   }
   return mesh;
 }
@@ -68,7 +69,8 @@ TEST(MapsCommand, WritesPicturesPlyStatsAndH5WithTheKnownNumbers) {
   EXPECT_NEAR(std::abs(std::stod(stats.at("curvature_v_1_m")[6])), 4.0, 0.08);
   EXPECT_NEAR(std::stod(stats.at("curvature_u_1_m")[6]), 0.0, 1e-3);
   ASSERT_TRUE(stats.count("bend_energy_J_m2"));
-  EXPECT_NEAR(std::stod(stats.at("bend_energy_J_m2")[6]), 0.5 * 2e-5 * 16.0, 0.02 * 0.5 * 2e-5 * 16.0);
+  EXPECT_NEAR(std::stod(stats.at("bend_energy_J_m2")[6]), 0.5 * 2e-5 * 16.0,
+              0.02 * 0.5 * 2e-5 * 16.0);
 
   const H5File h5 = H5File::OpenRead(dir / "maps" / "maps.h5");
   const auto strain = h5.ReadMatrixD("/maps/strain_u_pct");
@@ -91,7 +93,8 @@ TEST(MapsCommand, RejectsBadInputWithExitTwoAndWritesNothing) {
     m << R"({"bend_u": 1e-5})";
   }
   r = testing::RunDrapelab("maps --mesh '" + (dir / "mesh.h5").string() + "' --out '" +
-                           (dir / "out").string() + "' --material '" + (dir / "material.json").string() + "'");
+                           (dir / "out").string() + "' --material '" +
+                           (dir / "material.json").string() + "'");
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("bend_u"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(dir / "out" / "stats.csv"));
@@ -118,9 +121,9 @@ capture::Capture PlaneCapture(cv::Size size, const Eigen::Matrix3d& K) {
   for (int r = 0; r < size.height; ++r) {
     for (int c = 0; c < size.width; ++c) {
       const double z = 1.0;
-      cap.points.at<cv::Vec3f>(r, c) = cv::Vec3f(static_cast<float>((c - K(0, 2)) / K(0, 0) * z),
-                                                 static_cast<float>((r - K(1, 2)) / K(1, 1) * z),
-                                                 static_cast<float>(z));
+      cap.points.at<cv::Vec3f>(r, c) =
+          cv::Vec3f(static_cast<float>((c - K(0, 2)) / K(0, 0) * z),
+                    static_cast<float>((r - K(1, 2)) / K(1, 1) * z), static_cast<float>(z));
     }
   }
   return cap;
@@ -157,8 +160,9 @@ TEST(MapsCommand, DrawsTheMapsOverTheCaptureImage) {
     mesh.xyz(k, 2) += 0.5;
   }
   WriteMeshFile(dir / "mesh.h5", mesh);
-  const auto r = testing::RunDrapelab("maps --mesh '" + (dir / "mesh.h5").string() + "' --capture '" +
-                                      (dir / "cap.h5").string() + "' --out '" + (dir / "maps").string() + "'");
+  const auto r =
+      testing::RunDrapelab("maps --mesh '" + (dir / "mesh.h5").string() + "' --capture '" +
+                           (dir / "cap.h5").string() + "' --out '" + (dir / "maps").string() + "'");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const cv::Mat overlay = cv::imread((dir / "maps" / "strain_u_pct_image.png").string());
   ASSERT_FALSE(overlay.empty());

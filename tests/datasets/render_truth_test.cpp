@@ -6,10 +6,8 @@
 #include <iostream>
 #include <vector>
 
-#include <gtest/gtest.h>
-
 #include <Eigen/Core>
-
+#include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
@@ -64,7 +62,8 @@ double MaxProjectionError(const CornerTruth& c, const CameraIntrinsics& intr, co
   cv::projectPoints(points, rvec, tvec, K, D, projected);
   double worst = 0.0;
   for (size_t n = 0; n < points.size(); ++n) {
-    worst = std::max(worst, std::hypot(projected[n].x - px(index[n], 0), projected[n].y - px(index[n], 1)));
+    worst = std::max(
+        worst, std::hypot(projected[n].x - px(index[n], 0), projected[n].y - px(index[n], 1)));
   }
   return worst;
 }
@@ -171,7 +170,8 @@ TEST(RenderTruth, CheckerboardCornersFoundByCornerSubPixAtTheTruePixels) {
   for (int view = 0; view < 2; ++view) {
     const cv::Mat& image = view == 0 ? scene.render.left : scene.render.right;
     const MatrixX2d& px = view == 0 ? scene.render.corners.px_left : scene.render.corners.px_right;
-    const VectorXu8& vis = view == 0 ? scene.render.corners.visible_left : scene.render.corners.visible_right;
+    const VectorXu8& vis =
+        view == 0 ? scene.render.corners.visible_left : scene.render.corners.visible_right;
     cv::Mat gray;
     cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
     std::vector<cv::Point2f> start, truth;
@@ -191,7 +191,8 @@ TEST(RenderTruth, CheckerboardCornersFoundByCornerSubPixAtTheTruePixels) {
     }
     std::sort(err.begin(), err.end());
     std::cout << "view " << view << ": cornerSubPix vs truth median " << err[err.size() / 2]
-              << " px, max " << err.back() << " px, mean offset (" << mean.x << ", " << mean.y << ")\n";
+              << " px, max " << err.back() << " px, mean offset (" << mean.x << ", " << mean.y
+              << ")\n";
     EXPECT_LT(err[err.size() / 2], 0.1) << "view " << view;
     EXPECT_LT(err.back(), 0.2) << "view " << view;
     EXPECT_LT(std::abs(mean.x), 0.02) << "view " << view;
@@ -223,9 +224,9 @@ TEST(RenderTruth, SgbmOnTheRectifiedPairRecoversTheTrueDepth) {
   cv::cvtColor(left_rect, gl, cv::COLOR_BGR2GRAY);
   cv::cvtColor(right_rect, gr, cv::COLOR_BGR2GRAY);
   const int block = 5;
-  cv::Ptr<cv::StereoSGBM> sgbm = cv::StereoSGBM::create(64, 192, block, 8 * block * block,
-                                                        32 * block * block, 1, 0, 10, 0, 0,
-                                                        cv::StereoSGBM::MODE_SGBM);
+  cv::Ptr<cv::StereoSGBM> sgbm =
+      cv::StereoSGBM::create(64, 192, block, 8 * block * block, 32 * block * block, 1, 0, 10, 0, 0,
+                             cv::StereoSGBM::MODE_SGBM);
   cv::Mat disparity16;
   sgbm->compute(gl, gr, disparity16);
   cv::Mat disparity;
@@ -247,7 +248,8 @@ TEST(RenderTruth, SgbmOnTheRectifiedPairRecoversTheTrueDepth) {
       const double z = Bilinear(r.depth_left, px.x(), px.y());
       if (!std::isfinite(z)) continue;
       // Stay off the cloth's silhouette, where SGBM fattens foreground edges.
-      const int ix = static_cast<int>(std::lround(px.x())), iy = static_cast<int>(std::lround(px.y()));
+      const int ix = static_cast<int>(std::lround(px.x())),
+                iy = static_cast<int>(std::lround(px.y()));
       bool interior = true;
       for (int dy = -4; dy <= 4 && interior; dy += 4)
         for (int dx = -4; dx <= 4 && interior; dx += 4)
@@ -260,7 +262,8 @@ TEST(RenderTruth, SgbmOnTheRectifiedPairRecoversTheTrueDepth) {
   ASSERT_GT(err.size(), 40000u);  // ~ half the cloth's pixels at a 2-px stride
   std::nth_element(err.begin(), err.begin() + err.size() / 2, err.end());
   const double median = err[err.size() / 2];
-  std::cout << "SGBM vs truth: median |dZ| " << median * 1e3 << " mm over " << err.size() << " px\n";
+  std::cout << "SGBM vs truth: median |dZ| " << median * 1e3 << " mm over " << err.size()
+            << " px\n";
   EXPECT_LE(median, 3e-3);
 }
 

@@ -4,9 +4,8 @@
 #include <filesystem>
 #include <fstream>
 
-#include <gtest/gtest.h>
-
 #include <Eigen/Core>
+#include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include "capture/calibration_io.h"
@@ -87,8 +86,10 @@ TEST(SynthCameras, DefaultsLookAtTheClothFromOneMetreAndBadKeysAreErrors) {
   EXPECT_THROW(ParseCameras(R"({"focal": 100})", scene, &render), InputError);
   EXPECT_THROW(ParseCameras(R"({"distortion": [0, 0, 0]})", scene, &render), InputError);
   EXPECT_THROW(ParseCameras(R"({"render": {"supersampling": 2}})", scene, &render), InputError);
-  EXPECT_THROW(ParseCameras(R"({"eye_m": [0, 0, 1], "distance_m": 2})", scene, &render), InputError);
-  const RigOptions c = ParseCameras(R"({"render": {"noise_sigma_dn": 0}, "converge": true})", scene, &render);
+  EXPECT_THROW(ParseCameras(R"({"eye_m": [0, 0, 1], "distance_m": 2})", scene, &render),
+               InputError);
+  const RigOptions c =
+      ParseCameras(R"({"render": {"noise_sigma_dn": 0}, "converge": true})", scene, &render);
   EXPECT_TRUE(c.converge);
   EXPECT_EQ(render.noise_sigma_dn, 0.0);
 }
@@ -114,8 +115,9 @@ TEST(SynthDrape, TruthIsConsistentAcrossMeshCornersAndCalibration) {
   for (int k = 0; k < c.size(); ++k) {
     Vector2d l, rr;
     ASSERT_TRUE(ProjectPoint(r.render.calibration.left, c.xyz.row(k).transpose(), &l));
-    ASSERT_TRUE(ProjectPoint(r.render.calibration.right,
-                             r.render.calibration.R * c.xyz.row(k).transpose() + r.render.calibration.T, &rr));
+    ASSERT_TRUE(ProjectPoint(
+        r.render.calibration.right,
+        r.render.calibration.R * c.xyz.row(k).transpose() + r.render.calibration.T, &rr));
     worst_px = std::max({worst_px, (l - c.px_left.row(k).transpose()).norm(),
                          (rr - c.px_right.row(k).transpose()).norm()});
   }
@@ -133,7 +135,8 @@ TEST(SynthOutput, WritesTheDesignLayoutAndReadsBack) {
   }
   // Nothing else (no temporary folder left beside it).
   int siblings = 0;
-  for (const auto& e : fs::directory_iterator(dir.parent_path())) siblings += e.path().filename().string().find("synth_out") != std::string::npos;
+  for (const auto& e : fs::directory_iterator(dir.parent_path()))
+    siblings += e.path().filename().string().find("synth_out") != std::string::npos;
   EXPECT_EQ(siblings, 1);
 
   const cv::Mat left = cv::imread((dir / "left.png").string(), cv::IMREAD_COLOR);
@@ -158,15 +161,22 @@ TEST(SynthOutput, WritesTheDesignLayoutAndReadsBack) {
   EXPECT_EQ(cv::countNonZero(mask), cv::countNonZero(r.render.mask_left));
   const int n = 21 * 25;
   EXPECT_EQ(file.ReadMatrixI("/truth/corners/ij", 2).rows(), n);
-  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/uv", 2), r.render.corners.uv), 1e-15);
-  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/xyz", 3), r.render.corners.xyz), 1e-15);
-  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/px_left", 2), r.render.corners.px_left), 1e-12);
-  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/px_right", 2), r.render.corners.px_right), 1e-12);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/uv", 2), r.render.corners.uv),
+            1e-15);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/xyz", 3), r.render.corners.xyz),
+            1e-15);
+  EXPECT_LT(
+      testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/px_left", 2), r.render.corners.px_left),
+      1e-12);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/px_right", 2),
+                                r.render.corners.px_right),
+            1e-12);
   EXPECT_EQ(file.ReadMatrixU8("/truth/corners/visible_left", 1).rows(), n);
   EXPECT_EQ(file.ReadMatrixU8("/truth/corners/visible_right", 1).rows(), n);
   EXPECT_NEAR(file.GetAttributeDouble("/truth", "bend_u_Nm"), r.scene.material.bend_u_Nm, 1e-20);
   EXPECT_NE(file.GetAttributeString("/truth", "pattern").find("tea_towel"), std::string::npos);
-  EXPECT_NE(file.GetAttributeString("/truth", "cameras").find("R_left_from_world"), std::string::npos);
+  EXPECT_NE(file.GetAttributeString("/truth", "cameras").find("R_left_from_world"),
+            std::string::npos);
 }
 
 TEST(SynthOutput, ReplacesItsOwnOutputButNotForeignFolders) {
@@ -185,24 +195,28 @@ TEST(SynthCli, BadInputExitsWithCode2NamingTheFileAndKey) {
   const fs::path dir = testing::TempDir();
   const fs::path scene = dir / "bad_pattern.json";
   std::ofstream(scene) << R"({"pattern": {"pitch": 0.02}})";
-  const auto bad = testing::RunDrapelab("synth --scene " + scene.string() + " --out " + (dir / "o").string());
+  const auto bad =
+      testing::RunDrapelab("synth --scene " + scene.string() + " --out " + (dir / "o").string());
   EXPECT_EQ(bad.exit_code, 2) << bad.output;
   EXPECT_NE(bad.output.find("bad_pattern.json"), std::string::npos) << bad.output;
   EXPECT_NE(bad.output.find("pattern.pitch"), std::string::npos) << bad.output;
   EXPECT_FALSE(fs::exists(dir / "o"));
-  const auto missing = testing::RunDrapelab("synth --scene " + (dir / "missing.json").string() + " --out " + (dir / "o").string());
+  const auto missing = testing::RunDrapelab("synth --scene " + (dir / "missing.json").string() +
+                                            " --out " + (dir / "o").string());
   EXPECT_EQ(missing.exit_code, 2) << missing.output;
 }
 
 TEST(SynthScenes, BundledScenesParse) {
   for (const char* name : {"seed_top_edge", "two_corner", "corner_fold", "rotated"}) {
-    const fs::path path = testing::SourceDir() / "datasets" / "scenes" / (std::string(name) + ".json");
+    const fs::path path =
+        testing::SourceDir() / "datasets" / "scenes" / (std::string(name) + ".json");
     const sim::Scene scene = sim::LoadScene(path.string());
     RenderOptions render;
     const Pattern p = ParsePattern(scene.pattern_json, scene.cloth, path.string());
     EXPECT_EQ(p.grid.num_u, 21) << name;
     EXPECT_EQ(p.grid.num_v, 25) << name;
-    EXPECT_NO_THROW(MakeStereoRig(ParseCameras(scene.cameras_json, scene, &render, path.string()))) << name;
+    EXPECT_NO_THROW(MakeStereoRig(ParseCameras(scene.cameras_json, scene, &render, path.string())))
+        << name;
   }
 }
 

@@ -18,19 +18,24 @@ TEST(Demo, RunsThePipelineAndRecoversTheWarpBendingFromStereoImages) {
   const fs::path out = testing::TempDir() / "demo";
   const auto r = testing::RunDrapelab("demo --out '" + out.string() + "'");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  for (const char* f : {"synth/left.png", "synth/right.png", "synth/calib.yaml", "synth/truth.h5", "cap.h5",
-                        "mesh.h5", "corners.csv", "overlay.png", "maps/stats.csv", "maps/strain_u_pct_uv.png",
-                        "maps/curvature_u_1_m_image.png", "fit.json", "fit_report.txt", "fit_report.png"}) {
+  for (const char* f :
+       {"synth/left.png", "synth/right.png", "synth/calib.yaml", "synth/truth.h5", "cap.h5",
+        "mesh.h5", "corners.csv", "overlay.png", "maps/stats.csv", "maps/strain_u_pct_uv.png",
+        "maps/curvature_u_1_m_image.png", "fit.json", "fit_report.txt", "fit_report.png"}) {
     EXPECT_TRUE(fs::exists(out / f)) << f;
   }
   // Capture: depth against the rendered truth (issue 5: median ≤ 1.5 mm, ≥ 95 % valid).
   std::smatch m;
-  ASSERT_TRUE(std::regex_search(r.output, m, std::regex(R"(depth valid ([0-9.]+)% of cloth pixels, median \|depth error\| ([0-9.]+) mm)")))
+  ASSERT_TRUE(std::regex_search(
+      r.output, m,
+      std::regex(R"(depth valid ([0-9.]+)% of cloth pixels, median \|depth error\| ([0-9.]+) mm)")))
       << r.output;
   EXPECT_GE(std::stod(m[1]), 95.0);
   EXPECT_LE(std::stod(m[2]), 1.5);
   // Measure: the targets of issue 6 (≥ 98 % of visible intersections, 3D RMS ≤ 1.5 mm at ~1 m).
-  ASSERT_TRUE(std::regex_search(r.output, m, std::regex(R"(measure +([0-9]+) of ([0-9]+) visible intersections, 3D RMS ([0-9.]+) mm)")))
+  ASSERT_TRUE(std::regex_search(
+      r.output, m,
+      std::regex(R"(measure +([0-9]+) of ([0-9]+) visible intersections, 3D RMS ([0-9.]+) mm)")))
       << r.output;
   EXPECT_GE(std::stod(m[1]), 0.98 * std::stod(m[2]));
   EXPECT_LE(std::stod(m[3]), 1.5);

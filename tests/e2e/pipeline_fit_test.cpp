@@ -23,7 +23,8 @@ struct Files {
 Files MakeCantileverFiles() {
   Files f;
   f.dir = testing::TempDir();
-  sim::Scene scene = sim::LoadScene((testing::SourceDir() / "datasets/experiments/cantilever.json").string());
+  sim::Scene scene =
+      sim::LoadScene((testing::SourceDir() / "datasets/experiments/cantilever.json").string());
   const sim::DrapeResult truth = sim::SolveDrape(scene);
   fit::SyntheticMeasurementOptions m;
   m.grid.num_u = 30;
@@ -41,9 +42,10 @@ Files MakeCantileverFiles() {
 TEST(PipelineFit, FitsACantileverAndWritesFitJson) {
   const Files f = MakeCantileverFiles();
   const auto out = f.dir / "fit.json";
-  const auto r = testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " + f.mesh.string() +
-                                      " --params bend_u --out " + out.string() + " --report " +
-                                      (f.dir / "report.txt").string() + " --png " + (f.dir / "report.png").string());
+  const auto r = testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " +
+                                      f.mesh.string() + " --params bend_u --out " + out.string() +
+                                      " --report " + (f.dir / "report.txt").string() + " --png " +
+                                      (f.dir / "report.png").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("fit: iter 1"), std::string::npos) << r.output;  // progress per iteration
   std::ifstream in(out);
@@ -60,15 +62,18 @@ TEST(PipelineFit, FitsACantileverAndWritesFitJson) {
 TEST(PipelineFit, ExitsOneWhenTheFitDoesNotConvergeAndTwoOnBadInput) {
   const Files f = MakeCantileverFiles();
   const auto out = f.dir / "fit1.json";
-  const auto r1 = testing::RunDrapelab("fit --quiet --scene " + f.scene.string() + " --measured " + f.mesh.string() +
+  const auto r1 = testing::RunDrapelab("fit --quiet --scene " + f.scene.string() + " --measured " +
+                                       f.mesh.string() +
                                        " --params bend_u --max-iterations 1 --out " + out.string());
   EXPECT_EQ(r1.exit_code, 1) << r1.output;
   EXPECT_NE(r1.output.find("did not converge"), std::string::npos) << r1.output;
-  const auto r2 = testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " + f.mesh.string() +
-                                       " --params bend --out " + (f.dir / "x.json").string());
+  const auto r2 =
+      testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " + f.mesh.string() +
+                           " --params bend --out " + (f.dir / "x.json").string());
   EXPECT_EQ(r2.exit_code, 2) << r2.output;
   const auto r3 = testing::RunDrapelab("fit --scene " + f.scene.string() + " --measured " +
-                                       (f.dir / "missing.h5").string() + " --out " + (f.dir / "y.json").string());
+                                       (f.dir / "missing.h5").string() + " --out " +
+                                       (f.dir / "y.json").string());
   EXPECT_EQ(r3.exit_code, 2) << r3.output;
   EXPECT_FALSE(std::filesystem::exists(f.dir / "x.json"));
   EXPECT_FALSE(std::filesystem::exists(f.dir / "y.json"));

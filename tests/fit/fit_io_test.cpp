@@ -23,7 +23,8 @@ FitSummary ExampleSummary() {
   s.termination = "CONVERGENCE";
   s.material.shear_N_m = 42.0;
   s.material.bend_u_Nm = 2e-5;
-  s.parameters = {MaterialParameter::kShear, MaterialParameter::kBendU, MaterialParameter::kStretchU};
+  s.parameters = {MaterialParameter::kShear, MaterialParameter::kBendU,
+                  MaterialParameter::kStretchU};
   ParameterEstimate shear{MaterialParameter::kShear, 50.0, 42.0, 2.1, 0.05, true};
   ParameterEstimate bend{MaterialParameter::kBendU, 1e-5, 2e-5, 4e-7, 0.02, true};
   ParameterEstimate stretch{MaterialParameter::kStretchU, 2000.0, 2000.0, 9e5, 450.0, false};

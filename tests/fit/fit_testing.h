@@ -13,14 +13,15 @@
 namespace drapelab::fit::testing_helpers {
 
 inline sim::Scene Template(const std::string& name) {
-  return sim::LoadScene((drapelab::testing::SourceDir() / "datasets" / "experiments" / (name + ".json")).string());
+  return sim::LoadScene(
+      (drapelab::testing::SourceDir() / "datasets" / "experiments" / (name + ".json")).string());
 }
 
 /// Simulates `scene` with `truth`, measures it on `grid` with the corruption of `options` (grid
 /// taken from the argument), and returns the experiment whose scene holds `initial` instead.
-inline FitExperiment MakeExperiment(sim::Scene scene, const Material& truth, const Material& initial,
-                                    const GridSpec& grid, SyntheticMeasurementOptions options,
-                                    const std::string& name) {
+inline FitExperiment MakeExperiment(sim::Scene scene, const Material& truth,
+                                    const Material& initial, const GridSpec& grid,
+                                    SyntheticMeasurementOptions options, const std::string& name) {
   scene.material = truth;
   const sim::DrapeResult drape = sim::SolveDrape(scene);
   if (!drape.summary.IsSolutionUsable())

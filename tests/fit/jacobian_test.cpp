@@ -1,7 +1,5 @@
 // The fit's Jacobians (implicit function theorem through DrapeSolver, chain rule through exp and
 // the barycentric interpolation) against central finite differences with Ceres' GradientChecker.
-#include "fit/residuals.h"
-
 #include <cmath>
 #include <memory>
 
@@ -10,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "fit/drape_model.h"
+#include "fit/residuals.h"
 #include "fit_testing.h"
 
 namespace drapelab::fit {
@@ -37,8 +36,9 @@ FitExperiment SmallHang() {
   return MakeExperiment(scene, truth, initial, Grid(9, 11, 0.02), Clean(), "small two-corner hang");
 }
 
-double MaxJacobianError(const FitExperiment& ex, const std::vector<MaterialParameter>& params, bool gravity,
-                        std::vector<double> log_params, Eigen::Vector2d angles, double* max_entry) {
+double MaxJacobianError(const FitExperiment& ex, const std::vector<MaterialParameter>& params,
+                        bool gravity, std::vector<double> log_params, Eigen::Vector2d angles,
+                        double* max_entry) {
   std::vector<DrapeModel> models;
   models.emplace_back(ex);
   ResidualEvaluator evaluator(&models, params, ex.scene.material, gravity);
@@ -55,7 +55,8 @@ double MaxJacobianError(const FitExperiment& ex, const std::vector<MaterialParam
   double max_error = 0.0;
   *max_entry = 0.0;
   for (size_t b = 0; b < results.jacobians.size(); ++b) {
-    max_error = std::max(max_error, (results.jacobians[b] - results.numeric_jacobians[b]).cwiseAbs().maxCoeff());
+    max_error = std::max(
+        max_error, (results.jacobians[b] - results.numeric_jacobians[b]).cwiseAbs().maxCoeff());
     *max_entry = std::max(*max_entry, results.numeric_jacobians[b].cwiseAbs().maxCoeff());
   }
   return max_error;
@@ -63,14 +64,16 @@ double MaxJacobianError(const FitExperiment& ex, const std::vector<MaterialParam
 
 TEST(FitJacobian, MaterialJacobianMatchesFiniteDifferencesOnAFinerSimulationMesh) {
   const FitExperiment ex = SmallHang();
-  const std::vector<MaterialParameter> params = {MaterialParameter::kShear, MaterialParameter::kBendU,
-                                                 MaterialParameter::kBendV, MaterialParameter::kStretchU};
+  const std::vector<MaterialParameter> params = {
+      MaterialParameter::kShear, MaterialParameter::kBendU, MaterialParameter::kBendV,
+      MaterialParameter::kStretchU};
   std::vector<double> p;
   for (MaterialParameter q : params) p.push_back(std::log(Get(ex.scene.material, q)));
   double max_entry = 0.0;
   const double error = MaxJacobianError(ex, params, false, p, Eigen::Vector2d::Zero(), &max_entry);
   EXPECT_GT(max_entry, 1e-5);  // the drape does respond (m per unit log parameter)
-  EXPECT_LT(error, 1e-4 * max_entry) << "max |J − J_fd| = " << error << " m, max |J| = " << max_entry;
+  EXPECT_LT(error, 1e-4 * max_entry)
+      << "max |J − J_fd| = " << error << " m, max |J| = " << max_entry;
 }
 
 TEST(FitJacobian, GravityDirectionJacobianMatchesFiniteDifferences) {
@@ -78,9 +81,11 @@ TEST(FitJacobian, GravityDirectionJacobianMatchesFiniteDifferences) {
   const std::vector<MaterialParameter> params = {MaterialParameter::kBendU};
   std::vector<double> p = {std::log(ex.scene.material.bend_u_Nm)};
   double max_entry = 0.0;
-  const double error = MaxJacobianError(ex, params, true, p, Eigen::Vector2d(0.05, -0.03), &max_entry);
+  const double error =
+      MaxJacobianError(ex, params, true, p, Eigen::Vector2d(0.05, -0.03), &max_entry);
   EXPECT_GT(max_entry, 1e-3);
-  EXPECT_LT(error, 1e-4 * max_entry) << "max |J − J_fd| = " << error << " m, max |J| = " << max_entry;
+  EXPECT_LT(error, 1e-4 * max_entry)
+      << "max |J − J_fd| = " << error << " m, max |J| = " << max_entry;
 }
 
 TEST(RotatedGravity, KeepsMagnitudeAndItsDerivativeMatchesFiniteDifferences) {
@@ -90,8 +95,10 @@ TEST(RotatedGravity, KeepsMagnitudeAndItsDerivativeMatchesFiniteDifferences) {
   EXPECT_NEAR(g.norm(), g0.norm(), 1e-12);
   EXPECT_LT((RotatedGravity(g0, 0, 0) - g0).norm(), 1e-12);
   const double h = 1e-6;
-  const Vector3d da = (RotatedGravity(g0, 0.2 + h, -0.1) - RotatedGravity(g0, 0.2 - h, -0.1)) / (2 * h);
-  const Vector3d db = (RotatedGravity(g0, 0.2, -0.1 + h) - RotatedGravity(g0, 0.2, -0.1 - h)) / (2 * h);
+  const Vector3d da =
+      (RotatedGravity(g0, 0.2 + h, -0.1) - RotatedGravity(g0, 0.2 - h, -0.1)) / (2 * h);
+  const Vector3d db =
+      (RotatedGravity(g0, 0.2, -0.1 + h) - RotatedGravity(g0, 0.2, -0.1 - h)) / (2 * h);
   EXPECT_LT((da - d.col(0)).norm(), 1e-7);
   EXPECT_LT((db - d.col(1)).norm(), 1e-7);
 }
@@ -106,8 +113,9 @@ TEST(DrapeModel, PinsOnAFinerMeshAreHeldAtTheMeasuredCorners) {
   const Vector3d left = ex.measured.xyz.row(0 + 9 * 10).transpose();
   const Vector3d right = ex.measured.xyz.row(8 + 9 * 10).transpose();
   const MatrixX3d& held = model.problem().pinned_xyz_m;
-  const double d = std::min((held.row(0).transpose() - left).norm() + (held.row(1).transpose() - right).norm(),
-                            (held.row(0).transpose() - right).norm() + (held.row(1).transpose() - left).norm());
+  const double d =
+      std::min((held.row(0).transpose() - left).norm() + (held.row(1).transpose() - right).norm(),
+               (held.row(0).transpose() - right).norm() + (held.row(1).transpose() - left).norm());
   EXPECT_LT(d, 1e-12);
   // Every measured vertex except the two pinned corners is a residual.
   EXPECT_EQ(model.num_measurements(), 99 - 2);

@@ -2,13 +2,12 @@
 // Ground truth → noise → fit → compare (issue 8): measured meshes simulated with a known
 // material, then 1 mm noise per coordinate, 3 % of vertices dropped and 3 gross outliers of 3 cm
 // (fixed seeds), fitted from a wrong start.
-#include "fit/material_fit.h"
-
 #include <cmath>
 
 #include <gtest/gtest.h>
 
 #include "fit/fit_io.h"
+#include "fit/material_fit.h"
 #include "fit_testing.h"
 
 namespace drapelab::fit {
@@ -22,15 +21,17 @@ const ParameterEstimate& Estimate(const FitSummary& s, MaterialParameter p) {
   throw std::logic_error("parameter not fitted");
 }
 
-void ExpectRecovered(const FitSummary& s, MaterialParameter p, double truth, double relative_tolerance) {
+void ExpectRecovered(const FitSummary& s, MaterialParameter p, double truth,
+                     double relative_tolerance) {
   const ParameterEstimate& e = Estimate(s, p);
   const double rel_error = std::abs(e.value_si - truth) / truth;
-  EXPECT_LT(rel_error, relative_tolerance) << ToString(p) << ": " << e.value_si << " vs truth " << truth;
+  EXPECT_LT(rel_error, relative_tolerance)
+      << ToString(p) << ": " << e.value_si << " vs truth " << truth;
   EXPECT_TRUE(e.determined) << ToString(p);
   EXPECT_LT(std::abs(e.value_si - truth), 3.0 * e.std_error_si)
-      << ToString(p) << ": truth " << truth << " not within 3 SE (" << e.value_si << " ± " << e.std_error_si << ")";
+      << ToString(p) << ": truth " << truth << " not within 3 SE (" << e.value_si << " ± "
+      << e.std_error_si << ")";
 }
-
 
 TEST(Recovery, ShearFromATwoCornerHangWithKnownBendingWithin10Percent) {
   // The workflow of docs/fit.md: bending from a cantilever first, then shear from the hang.
@@ -38,7 +39,8 @@ TEST(Recovery, ShearFromATwoCornerHangWithKnownBendingWithin10Percent) {
   const Material truth = scene.material;
   Material initial = truth;
   initial.shear_N_m = 20.0;
-  const FitExperiment ex = MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(12), "two-corner hang");
+  const FitExperiment ex =
+      MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(12), "two-corner hang");
   FitOptions options;
   options.parameters = {MaterialParameter::kShear};
   options.model.warm_start_from_previous = false;  // stay on the measured fold branch
@@ -55,16 +57,19 @@ TEST(Recovery, ShearFromATwoCornerHangWithin10Percent) {
   initial.shear_N_m = 20.0;
   initial.bend_u_Nm = 3e-5;
   initial.bend_v_Nm = 3e-5;
-  const FitExperiment ex = MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(12), "two-corner hang");
+  const FitExperiment ex =
+      MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(12), "two-corner hang");
   FitOptions options;
-  options.parameters = {MaterialParameter::kShear, MaterialParameter::kBendU, MaterialParameter::kBendV};
+  options.parameters = {MaterialParameter::kShear, MaterialParameter::kBendU,
+                        MaterialParameter::kBendV};
   const FitSummary s = FitMaterial({ex}, options);
   SCOPED_TRACE(FitReportText(s));
   ASSERT_TRUE(s.converged) << s.message;
   ExpectRecovered(s, MaterialParameter::kShear, truth.shear_N_m, 0.10);
   for (const ParameterEstimate& e : s.estimates)
     if (e.determined) {
-      EXPECT_LT(std::abs(e.value_si - Get(truth, e.parameter)), 3.0 * e.std_error_si) << ToString(e.parameter);
+      EXPECT_LT(std::abs(e.value_si - Get(truth, e.parameter)), 3.0 * e.std_error_si)
+          << ToString(e.parameter);
     }
 }
 

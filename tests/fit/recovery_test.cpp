@@ -1,13 +1,12 @@
 // Ground truth → noise → fit → compare (issue 8): measured meshes simulated with a known
 // material, then 1 mm noise per coordinate, 3 % of vertices dropped and 3 gross outliers of 3 cm
 // (fixed seeds), fitted from a wrong start.
-#include "fit/material_fit.h"
-
 #include <cmath>
 
 #include <gtest/gtest.h>
 
 #include "fit/fit_io.h"
+#include "fit/material_fit.h"
 #include "fit_testing.h"
 
 namespace drapelab::fit {
@@ -21,13 +20,16 @@ const ParameterEstimate& Estimate(const FitSummary& s, MaterialParameter p) {
   throw std::logic_error("parameter not fitted");
 }
 
-void ExpectRecovered(const FitSummary& s, MaterialParameter p, double truth, double relative_tolerance) {
+void ExpectRecovered(const FitSummary& s, MaterialParameter p, double truth,
+                     double relative_tolerance) {
   const ParameterEstimate& e = Estimate(s, p);
   const double rel_error = std::abs(e.value_si - truth) / truth;
-  EXPECT_LT(rel_error, relative_tolerance) << ToString(p) << ": " << e.value_si << " vs truth " << truth;
+  EXPECT_LT(rel_error, relative_tolerance)
+      << ToString(p) << ": " << e.value_si << " vs truth " << truth;
   EXPECT_TRUE(e.determined) << ToString(p);
   EXPECT_LT(std::abs(e.value_si - truth), 3.0 * e.std_error_si)
-      << ToString(p) << ": truth " << truth << " not within 3 SE (" << e.value_si << " ± " << e.std_error_si << ")";
+      << ToString(p) << ": truth " << truth << " not within 3 SE (" << e.value_si << " ± "
+      << e.std_error_si << ")";
 }
 
 TEST(Recovery, BendingFromACantileverWithin5Percent) {
@@ -35,7 +37,8 @@ TEST(Recovery, BendingFromACantileverWithin5Percent) {
   const Material truth = scene.material;  // B = 5e-5 N·m
   Material initial = truth;
   initial.bend_u_Nm = 2e-5;
-  const FitExperiment ex = MakeExperiment(scene, truth, initial, Grid(30, 5, 0.005), Corrupted(11), "cantilever");
+  const FitExperiment ex =
+      MakeExperiment(scene, truth, initial, Grid(30, 5, 0.005), Corrupted(11), "cantilever");
   FitOptions options;
   options.parameters = {MaterialParameter::kBendU};
   const FitSummary s = FitMaterial({ex}, options);
@@ -52,7 +55,8 @@ TEST(Recovery, StretchFromAGravityDrapeIsReportedAsNotDetermined) {
   Material initial = truth;
   initial.stretch_u_N_m = 500.0;
   initial.stretch_v_N_m = 8000.0;
-  const FitExperiment ex = MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(13), "top-edge hang");
+  const FitExperiment ex =
+      MakeExperiment(scene, truth, initial, Grid(21, 25, 0.02), Corrupted(13), "top-edge hang");
   FitOptions options;
   options.parameters = {MaterialParameter::kStretchU, MaterialParameter::kStretchV};
   const FitSummary s = FitMaterial({ex}, options);
@@ -60,7 +64,8 @@ TEST(Recovery, StretchFromAGravityDrapeIsReportedAsNotDetermined) {
   const ParameterEstimate& v = Estimate(s, MaterialParameter::kStretchV);
   EXPECT_FALSE(v.determined) << "stretch_v = " << v.value_si << " ± " << v.std_error_si;
   bool warned = false;
-  for (const std::string& w : s.warnings) warned = warned || w.find("stretch_v is not determined") != std::string::npos;
+  for (const std::string& w : s.warnings)
+    warned = warned || w.find("stretch_v is not determined") != std::string::npos;
   EXPECT_TRUE(warned);
 }
 
@@ -80,8 +85,10 @@ TEST(Recovery, JointFitOfTwoCantileversSharesBendingAlongUAndV) {
   truth.bend_v_Nm = 2e-5;
   Material initial = truth;
   initial.bend_u_Nm = initial.bend_v_Nm = 1e-5;
-  const FitExperiment eu = MakeExperiment(along_u, truth, initial, Grid(30, 5, 0.005), Corrupted(21), "cantilever warp");
-  const FitExperiment ev = MakeExperiment(along_v, truth, initial, Grid(5, 30, 0.005), Corrupted(22), "cantilever weft");
+  const FitExperiment eu =
+      MakeExperiment(along_u, truth, initial, Grid(30, 5, 0.005), Corrupted(21), "cantilever warp");
+  const FitExperiment ev =
+      MakeExperiment(along_v, truth, initial, Grid(5, 30, 0.005), Corrupted(22), "cantilever weft");
   FitOptions options;
   options.parameters = {MaterialParameter::kBendU, MaterialParameter::kBendV};
   const FitSummary s = FitMaterial({eu, ev}, options);

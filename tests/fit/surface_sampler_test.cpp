@@ -21,7 +21,8 @@ Vector3d Affine(const Vector2d& uv) {
 
 ClothMesh DeformedRectangle(double w, double h, double spacing) {
   ClothMesh mesh = ClothMesh::FromRectangle(w, h, spacing);
-  for (int v = 0; v < mesh.num_vertices(); ++v) mesh.xyz.row(v) = Affine(mesh.uv.row(v).transpose()).transpose();
+  for (int v = 0; v < mesh.num_vertices(); ++v)
+    mesh.xyz.row(v) = Affine(mesh.uv.row(v).transpose()).transpose();
   return mesh;
 }
 
@@ -35,7 +36,8 @@ TEST(SurfaceSampler, ReproducesAffineDeformationAtGridPointsOfACoarserGrid) {
     ASSERT_TRUE(sampler.IsInside(p)) << p;
     EXPECT_NEAR(sampler.samples()[p].weights.sum(), 1.0, 1e-12);
     EXPECT_GE(sampler.samples()[p].weights.minCoeff(), -1e-12);
-    max_error = std::max(max_error, (x.row(p).transpose() - Affine(grid.uv.row(p).transpose())).norm());
+    max_error =
+        std::max(max_error, (x.row(p).transpose() - Affine(grid.uv.row(p).transpose())).norm());
   }
   EXPECT_LT(max_error, 1e-12);
 }
@@ -43,7 +45,9 @@ TEST(SurfaceSampler, ReproducesAffineDeformationAtGridPointsOfACoarserGrid) {
 TEST(SurfaceSampler, ReproducesAffineDeformationAtArbitraryInteriorPoints) {
   const ClothMesh sim = DeformedRectangle(0.30, 0.20, 0.013);
   MatrixX2d pts(200, 2);
-  for (int p = 0; p < 200; ++p) pts.row(p) << 0.30 * std::fmod(0.6180339887 * p, 1.0), 0.20 * std::fmod(0.41421356 * p + 0.1, 1.0);
+  for (int p = 0; p < 200; ++p)
+    pts.row(p) << 0.30 * std::fmod(0.6180339887 * p, 1.0),
+        0.20 * std::fmod(0.41421356 * p + 0.1, 1.0);
   const SurfaceSampler sampler(sim, pts);
   const MatrixX3d x = sampler.Evaluate(sim.xyz);
   for (int p = 0; p < 200; ++p) {
@@ -61,7 +65,8 @@ TEST(SurfaceSampler, RejectsPointsOutsideBeyondToleranceAndClampsWithin) {
   EXPECT_FALSE(sampler.IsInside(1));
   EXPECT_FALSE(sampler.IsInside(2));
   const MatrixX3d x = sampler.Evaluate(sim.xyz);
-  EXPECT_LT((x.row(0).transpose() - Affine(Vector2d(0.05, 0.10))).norm(), 1e-12);  // clamped to the edge
+  EXPECT_LT((x.row(0).transpose() - Affine(Vector2d(0.05, 0.10))).norm(),
+            1e-12);  // clamped to the edge
   EXPECT_TRUE(std::isnan(x(1, 0)));
 }
 

@@ -22,7 +22,9 @@ struct Variant {
   uint64_t seed;
 };
 
-void PrintTo(const Variant& v, std::ostream* os) { *os << v.name; }
+void PrintTo(const Variant& v, std::ostream* os) {
+  *os << v.name;
+}
 
 class MeasureAccuracy : public ::testing::TestWithParam<Variant> {};
 
@@ -45,7 +47,8 @@ TEST_P(MeasureAccuracy, MeetsTheIssueTargets) {
   cap.mask = r.mask_left;
   cap.depth = r.depth_left;
   const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration);
-  cv::imwrite((testing::TempDir() / (std::string(v.name) + "_overlay.png")).string(), DrawOverlay(r.left, m));
+  cv::imwrite((testing::TempDir() / (std::string(v.name) + "_overlay.png")).string(),
+              DrawOverlay(r.left, m));
 
   const auto& t = r.corners;
   int visible = 0;
@@ -68,16 +71,19 @@ TEST_P(MeasureAccuracy, MeetsTheIssueTargets) {
         best = k;
       }
     }
-    if (best_d <= 1.0) ++within_1px;
-    else if (std::getenv("MEASURE_VERBOSE")) std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px\n";
+    if (best_d <= 1.0)
+      ++within_1px;
+    else if (std::getenv("MEASURE_VERBOSE"))
+      std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px\n";
     const int labelled = truth_of.at({c.i, c.j});
     if (best != labelled) ++wrong_label;
     if (t.visible_left(labelled)) ++found_visible;
     const double e = (t.px_left.row(labelled).transpose() - c.px_left).norm();
     sum2_px += e * e;
     if (std::getenv("MEASURE_DUMP"))
-      std::fprintf(stderr, "E %s %d %d %.3f %.3f %.4f %.4f\n", v.name, c.i, c.j, c.px_left.x(), c.px_left.y(),
-                   c.px_left.x() - t.px_left(labelled, 0), c.px_left.y() - t.px_left(labelled, 1));
+      std::fprintf(stderr, "E %s %d %d %.3f %.3f %.4f %.4f\n", v.name, c.i, c.j, c.px_left.x(),
+                   c.px_left.y(), c.px_left.x() - t.px_left(labelled, 0),
+                   c.px_left.y() - t.px_left(labelled, 1));
     const bool border = c.i == 0 || c.j == 0 || c.i == grid.num_u - 1 || c.j == grid.num_v - 1;
     (border ? sum2_border : sum2_interior) += e * e;
     (border ? n_border : n_interior)++;
@@ -92,9 +98,10 @@ TEST_P(MeasureAccuracy, MeetsTheIssueTargets) {
   const double rms_px = std::sqrt(sum2_px / std::max(1, n));
   const double rms_3d = std::sqrt(sum2_3d / std::max(1, n3d));
   std::cout << v.name << ": " << m.BriefReport() << "\n  found " << found_visible << "/" << visible
-            << " visible, within 1 px " << within_1px << "/" << n << ", wrong labels " << wrong_label
-            << ", pixel rms " << rms_px << " (max " << max_px << "), 3D rms " << rms_3d * 1e3 << " mm over "
-            << n3d << " (" << stereo << " stereo); pixel rms interior " << std::sqrt(sum2_interior / std::max(1, n_interior))
+            << " visible, within 1 px " << within_1px << "/" << n << ", wrong labels "
+            << wrong_label << ", pixel rms " << rms_px << " (max " << max_px << "), 3D rms "
+            << rms_3d * 1e3 << " mm over " << n3d << " (" << stereo
+            << " stereo); pixel rms interior " << std::sqrt(sum2_interior / std::max(1, n_interior))
             << " border " << std::sqrt(sum2_border / std::max(1, n_border)) << "\n";
   EXPECT_GE(found_visible, 0.98 * visible);
   EXPECT_GE(within_1px, 0.995 * n);

@@ -6,11 +6,15 @@ namespace {
 
 class MeasureBundledScenes : public ::testing::TestWithParam<std::string> {};
 
-TEST_P(MeasureBundledScenes, MeetsTheIssueTargets) { testing_scenes::ExpectIssueTargetsOnScene(GetParam()); }
+TEST_P(MeasureBundledScenes, MeetsTheIssueTargets) {
+  testing_scenes::ExpectIssueTargetsOnScene(GetParam());
+}
 
 INSTANTIATE_TEST_SUITE_P(Scenes, MeasureBundledScenes,
                          ::testing::Values("corner_fold", "rotated", "two_corner"),
-                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
+                         [](const ::testing::TestParamInfo<std::string>& info) {
+                           return info.param;
+                         });
 
 }  // namespace
 }  // namespace drapelab::measure

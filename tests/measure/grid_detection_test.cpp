@@ -73,8 +73,9 @@ TEST(GridDetection, StagesReportSquaresAndNeighbourhoods) {
   for (size_t k = 0; k < squares.squares.size(); ++k) {
     EXPECT_GE(nb.edge[k].size(), 2u);
     EXPECT_LE(nb.edge[k].size(), 4u);
-    EXPECT_LE(nb.corner[k].size(), 4u) << "square " << k << " at " << squares.squares[k].centroid_px.transpose()
-                                       << " edge " << nb.edge[k].size() << " line width " << squares.line_width_px;
+    EXPECT_LE(nb.corner[k].size(), 4u)
+        << "square " << k << " at " << squares.squares[k].centroid_px.transpose() << " edge "
+        << nb.edge[k].size() << " line width " << squares.line_width_px;
     if (nb.edge[k].size() == 4) ++interior_with_4;
     if (nb.corner[k].size() == 4) ++with_4_diag;
   }
@@ -112,7 +113,8 @@ TEST(GridDetection, OverridesRejectAndRelabel) {
   const auto& s = Scene();
   GridDetection det = DetectGrid(s.left, s.mask, s.grid);
   const auto path = testing::TempDir() / "override.json";
-  std::ofstream(path) << R"({"reject": [[3, 4]], "relabel": [{"from": [0, 0], "to": [0, 0]}], "shift": [0, 0]})";
+  std::ofstream(path)
+      << R"({"reject": [[3, 4]], "relabel": [{"from": [0, 0], "to": [0, 0]}], "shift": [0, 0]})";
   const LabelOverrides ov = ReadLabelOverrides(path);
   const size_t before = det.corners.size();
   ApplyLabelOverrides(ov, s.grid, &det.corners);

@@ -29,7 +29,8 @@ capture::Capture CaptureOf(const testing::SyntheticGrid& s, bool with_depth = tr
   return c;
 }
 
-double Rms3d(const std::vector<Corner3d>& corners, const testing::SyntheticGrid& s, CornerSource source, int* n) {
+double Rms3d(const std::vector<Corner3d>& corners, const testing::SyntheticGrid& s,
+             CornerSource source, int* n) {
   double sum2 = 0;
   *n = 0;
   for (const auto& c : corners) {
@@ -97,7 +98,8 @@ TEST(MeasureCapture, DenseUvMatchesTheTrueRestCoordinates) {
   std::sort(err.begin(), err.end());
   ASSERT_FALSE(err.empty());
   const double p99 = err[err.size() * 99 / 100];
-  std::cout << "dense uv: " << err.size() << "/" << inside_grid << " pixels, p99 error " << p99 * 1e3 << " mm\n";
+  std::cout << "dense uv: " << err.size() << "/" << inside_grid << " pixels, p99 error "
+            << p99 * 1e3 << " mm\n";
   EXPECT_GE(err.size(), 0.99 * inside_grid);
   EXPECT_LE(p99, 0.5e-3);  // a quarter of a pixel's footprint is ≈ 0.2 mm at 1 m
 }
@@ -122,10 +124,12 @@ class MeasureCli : public ::testing::Test {
 TEST_F(MeasureCli, WritesMeshCsvOverlayAndHeightfield) {
   const auto& s = Scene();
   const auto res = testing::RunDrapelab(
-      "measure --capture " + (dir_ / "cap.h5").string() + " --grid 21x25 --pitch-mm 20 --grid-origin-mm 10,10 --out " +
-      (dir_ / "mesh.h5").string() + " --csv " + (dir_ / "corners.csv").string() + " --overlay " +
+      "measure --capture " + (dir_ / "cap.h5").string() +
+      " --grid 21x25 --pitch-mm 20 --grid-origin-mm 10,10 --out " + (dir_ / "mesh.h5").string() +
+      " --csv " + (dir_ / "corners.csv").string() + " --overlay " +
       (dir_ / "overlay.png").string() + " --right " + (dir_ / "right.png").string() + " --calib " +
-      (dir_ / "calib.yaml").string() + " --heightfield " + (dir_ / "heightfield.ply").string() + " --store-uv");
+      (dir_ / "calib.yaml").string() + " --heightfield " + (dir_ / "heightfield.ply").string() +
+      " --store-uv");
   ASSERT_EQ(res.exit_code, 0) << res.output;
   const ClothMesh mesh = datasets::ReadMeshFile(dir_ / "mesh.h5");
   EXPECT_EQ(mesh.num_vertices(), 21 * 25);
@@ -160,31 +164,34 @@ TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
   o.draw_grid = false;
   const auto blank = testing::RenderSyntheticGrid(o);
   WriteCap(dir_ / "blank.h5", CaptureOf(blank));
-  auto res = testing::RunDrapelab("measure --capture " + (dir_ / "blank.h5").string() +
-                                  " --grid 21x25 --pitch-mm 20 --calib " + (dir_ / "calib.yaml").string() +
-                                  " --out " + (dir_ / "m1.h5").string());
+  auto res = testing::RunDrapelab(
+      "measure --capture " + (dir_ / "blank.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
+      (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m1.h5").string());
   EXPECT_EQ(res.exit_code, 1) << res.output;
   EXPECT_NE(res.output.find("squares"), std::string::npos) << res.output;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "m1.h5"));
   // The wrong grid size.
-  res = testing::RunDrapelab("measure --capture " + (dir_ / "cap.h5").string() + " --grid 11x13 --pitch-mm 20 --calib " +
-                             (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m2.h5").string());
+  res = testing::RunDrapelab(
+      "measure --capture " + (dir_ / "cap.h5").string() + " --grid 11x13 --pitch-mm 20 --calib " +
+      (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m2.h5").string());
   EXPECT_EQ(res.exit_code, 1) << res.output;
   EXPECT_NE(res.output.find("wrong grid size"), std::string::npos) << res.output;
   // An empty mask.
   capture::Capture empty = CaptureOf(s);
   empty.mask = cv::Mat::zeros(s.mask.size(), CV_8U);
   WriteCap(dir_ / "empty.h5", empty);
-  res = testing::RunDrapelab("measure --capture " + (dir_ / "empty.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
-                             (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m3.h5").string());
+  res = testing::RunDrapelab(
+      "measure --capture " + (dir_ / "empty.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
+      (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m3.h5").string());
   EXPECT_EQ(res.exit_code, 1) << res.output;
   EXPECT_NE(res.output.find("mask is empty"), std::string::npos) << res.output;
   // Missing file / bad grid text: exit 2.
-  res = testing::RunDrapelab("measure --capture " + (dir_ / "nope.h5").string() + " --grid 21x25 --pitch-mm 20 --out " +
-                             (dir_ / "m4.h5").string());
+  res = testing::RunDrapelab("measure --capture " + (dir_ / "nope.h5").string() +
+                             " --grid 21x25 --pitch-mm 20 --out " + (dir_ / "m4.h5").string());
   EXPECT_EQ(res.exit_code, 2) << res.output;
-  res = testing::RunDrapelab("measure --capture " + (dir_ / "cap.h5").string() + " --grid 21by25 --pitch-mm 20 --calib " +
-                             (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m5.h5").string());
+  res = testing::RunDrapelab(
+      "measure --capture " + (dir_ / "cap.h5").string() + " --grid 21by25 --pitch-mm 20 --calib " +
+      (dir_ / "calib.yaml").string() + " --out " + (dir_ / "m5.h5").string());
   EXPECT_EQ(res.exit_code, 2) << res.output;
 }
 

@@ -20,8 +20,8 @@
 namespace drapelab::measure::testing_scenes {
 
 inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
-  const sim::Scene scene =
-      sim::LoadScene((drapelab::testing::SourceDir() / "datasets" / "scenes" / (scene_name + ".json")).string());
+  const sim::Scene scene = sim::LoadScene(
+      (drapelab::testing::SourceDir() / "datasets" / "scenes" / (scene_name + ".json")).string());
   datasets::SynthOptions o;
   o.seed = 1;
   const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, o);
@@ -54,8 +54,10 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
         best = k;
       }
     }
-    if (best_d <= 1.0) ++within_1px;
-    else if (std::getenv("MEASURE_VERBOSE")) std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px\n";
+    if (best_d <= 1.0)
+      ++within_1px;
+    else if (std::getenv("MEASURE_VERBOSE"))
+      std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px\n";
     const auto it = truth_of.find({c.i, c.j});
     ASSERT_TRUE(it != truth_of.end()) << "corner labelled outside the grid: " << c.i << "," << c.j;
     const int labelled = it->second;
@@ -79,9 +81,10 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
   const int n = static_cast<int>(m.corners.size());
   const double rms_px = std::sqrt(sum2_px / std::max(1, n));
   const double rms_3d = std::sqrt(sum2_3d / std::max(1, n3d));
-  std::cout << scene_name << ": found " << found_visible << "/" << visible << " visible, within 1 px "
-            << within_1px << "/" << n << ", wrong labels " << wrong_label << ", pixel rms " << rms_px
-            << " (max " << max_px << "), 3D rms " << rms_3d * 1e3 << " mm over " << n3d << "\n";
+  std::cout << scene_name << ": found " << found_visible << "/" << visible
+            << " visible, within 1 px " << within_1px << "/" << n << ", wrong labels "
+            << wrong_label << ", pixel rms " << rms_px << " (max " << max_px << "), 3D rms "
+            << rms_3d * 1e3 << " mm over " << n3d << "\n";
   EXPECT_GT(visible, 0);
   EXPECT_GE(found_visible, 0.98 * visible);
   EXPECT_GE(within_1px, 0.995 * n);

@@ -24,20 +24,20 @@ struct SyntheticGridOptions {
   int num_u = 21, num_v = 25;
   double pitch_m = 0.02, line_width_m = 0.002, margin_m = 0.01;
   double distance_m = 1.0;
-  double bump_m = 0.03;       // amplitude of the sheet's curvature
-  double tilt_rad = 0.15;     // rotation of the sheet about the vertical axis
-  double roll_rad = 0.05;     // in-plane rotation
-  double noise_sigma = 2.0;   // grey levels
+  double bump_m = 0.03;      // amplitude of the sheet's curvature
+  double tilt_rad = 0.15;    // rotation of the sheet about the vertical axis
+  double roll_rad = 0.05;    // in-plane rotation
+  double noise_sigma = 2.0;  // grey levels
   double blur_sigma_px = 0.6;
   bool draw_grid = true;
   uint32_t seed = 1;
 };
 
 struct SyntheticGrid {
-  cv::Mat left, right;   // CV_8UC3 BGR
-  cv::Mat depth;         // CV_32F, Z in the left frame, NaN off the cloth
-  cv::Mat mask;          // CV_8U 1 = cloth
-  cv::Mat uv;            // CV_64FC2 true rest (u,v) at every left pixel centre, metres
+  cv::Mat left, right;  // CV_8UC3 BGR
+  cv::Mat depth;        // CV_32F, Z in the left frame, NaN off the cloth
+  cv::Mat mask;         // CV_8U 1 = cloth
+  cv::Mat uv;           // CV_64FC2 true rest (u,v) at every left pixel centre, metres
   StereoCalibration calib;
   GridSpec grid;
   std::vector<Vector2d> px_left, px_right;  // per (i + num_u j)
@@ -92,16 +92,18 @@ inline SyntheticGrid RenderSyntheticGrid(const SyntheticGridOptions& o = {}) {
       const double gu = (u - o.margin_m) / o.pitch_m, gv = (v - o.margin_m) / o.pitch_m;
       const double du = std::abs(gu - std::round(gu)) * o.pitch_m;
       const double dv = std::abs(gv - std::round(gv)) * o.pitch_m;
-      const bool in_u = gu > -0.5 && gu < o.num_u - 0.5, in_v = gv > -0.5 && gv < o.num_v - 0.5;
+      const bool in_u = gu > -0.5 && gu<o.num_u - 0.5, in_v = gv> - 0.5 && gv < o.num_v - 0.5;
       const bool in_grid_u = gu >= -0.05 && gu <= o.num_u - 1 + 0.05;
       const bool in_grid_v = gv >= -0.05 && gv <= o.num_v - 1 + 0.05;
-      if ((du < o.line_width_m / 2 && in_u && in_grid_v) || (dv < o.line_width_m / 2 && in_v && in_grid_u))
+      if ((du < o.line_width_m / 2 && in_u && in_grid_v) ||
+          (dv < o.line_width_m / 2 && in_v && in_grid_u))
         return {0.55f, 0.22f, 0.08f};
     }
     return {0.90f, 0.92f, 0.93f};
   };
   const int ss = 4;
-  auto render = [&](const Vector3d& cam_offset, cv::Mat* image, cv::Mat* depth, cv::Mat* mask, cv::Mat* uv_out) {
+  auto render = [&](const Vector3d& cam_offset, cv::Mat* image, cv::Mat* depth, cv::Mat* mask,
+                    cv::Mat* uv_out) {
     // (u,v) and Z at every pixel centre (one warm-started solve per pixel); sub-pixel samples
     // use the local Jacobian of (u,v) from central differences.
     cv::Mat uvmap(o.height, o.width, CV_64FC2), zmap(o.height, o.width, CV_64F);
@@ -124,11 +126,13 @@ inline SyntheticGrid RenderSyntheticGrid(const SyntheticGridOptions& o = {}) {
     for (int y = 0; y < o.height; ++y) {
       for (int x = 0; x < o.width; ++x) {
         const cv::Vec2d c = uvmap.at<cv::Vec2d>(y, x);
-        const cv::Vec2d dx = 0.5 * (uvmap.at<cv::Vec2d>(y, std::min(x + 1, o.width - 1)) -
-                                    uvmap.at<cv::Vec2d>(y, std::max(x - 1, 0))) *
+        const cv::Vec2d dx = 0.5 *
+                             (uvmap.at<cv::Vec2d>(y, std::min(x + 1, o.width - 1)) -
+                              uvmap.at<cv::Vec2d>(y, std::max(x - 1, 0))) *
                              (x == 0 || x == o.width - 1 ? 2.0 : 1.0);
-        const cv::Vec2d dy = 0.5 * (uvmap.at<cv::Vec2d>(std::min(y + 1, o.height - 1), x) -
-                                    uvmap.at<cv::Vec2d>(std::max(y - 1, 0), x)) *
+        const cv::Vec2d dy = 0.5 *
+                             (uvmap.at<cv::Vec2d>(std::min(y + 1, o.height - 1), x) -
+                              uvmap.at<cv::Vec2d>(std::max(y - 1, 0), x)) *
                              (y == 0 || y == o.height - 1 ? 2.0 : 1.0);
         cv::Vec3f acc(0, 0, 0);
         for (int sy = 0; sy < ss; ++sy)

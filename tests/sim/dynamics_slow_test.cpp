@@ -1,10 +1,9 @@
 // Implicit Euler on a 100×100 sheet at dt = 1/30 s: no blow-up, bounded energy (slow: ~10 s).
-#include "sim/dynamics.h"
-
 #include <cmath>
 
 #include <gtest/gtest.h>
 
+#include "sim/dynamics.h"
 #include "sim/scene.h"
 #include "sim/static_solver.h"
 
@@ -46,8 +45,11 @@ TEST_P(StableAtThirtyHertz, OnAHundredByHundredSheet) {
     max_total = std::max(max_total, s.kinetic_energy_J + s.potential_energy_J);
     max_speed = std::max(max_speed, integrator.velocity_m_s().rowwise().norm().maxCoeff());
   }
-  std::printf("%s 100x100 at dt=1/30 s: total energy start %.4g J, max %.4g J, end %.4g J; max speed %.2f m/s\n", ToString(GetParam()).c_str(), e0,
-              max_total, integrator.KineticEnergy_J() + integrator.PotentialEnergy_J(), max_speed);
+  std::printf(
+      "%s 100x100 at dt=1/30 s: total energy start %.4g J, max %.4g J, end %.4g J; max speed %.2f "
+      "m/s\n",
+      ToString(GetParam()).c_str(), e0, max_total,
+      integrator.KineticEnergy_J() + integrator.PotentialEnergy_J(), max_speed);
   // Backward Euler with damping dissipates: the mechanical energy never exceeds its start.
   EXPECT_LE(max_total, e0 + 1e-9 * std::abs(e0) + 1e-9);
   // No blow-up: nothing moves faster than free fall over the simulated time (g t).

@@ -25,7 +25,9 @@ Scene TwoCornerHang(double size_m, double spacing_m) {
   return s;
 }
 
-double MaxDistance(const MatrixX3d& a, const MatrixX3d& b) { return (a - b).rowwise().norm().maxCoeff(); }
+double MaxDistance(const MatrixX3d& a, const MatrixX3d& b) {
+  return (a - b).rowwise().norm().maxCoeff();
+}
 
 TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
   Scene scene = TwoCornerHang(0.3, 0.015);
@@ -53,11 +55,15 @@ TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
     factorizations += summary.numeric_factorizations;
     if (summary.numeric_factorizations == 0) pcg_iterations += summary.linear_iterations;
   }
-  std::printf("factorization reuse: %d numeric factorizations in 300 steps, %d PCG iterations on reused ones\n",
-              factorizations, pcg_iterations);
+  std::printf(
+      "factorization reuse: %d numeric factorizations in 300 steps, %d PCG iterations on reused "
+      "ones\n",
+      factorizations, pcg_iterations);
   distance = MaxDistance(integrator.xyz(), equilibrium.mesh.xyz);
-  std::printf("two-corner hang: static sag %.2f mm, dynamics after %.0f s differs by %.3g mm (max over vertices)\n",
-              1e3 * sag, integrator.time_s(), 1e3 * distance);
+  std::printf(
+      "two-corner hang: static sag %.2f mm, dynamics after %.0f s differs by %.3g mm (max over "
+      "vertices)\n",
+      1e3 * sag, integrator.time_s(), 1e3 * distance);
   EXPECT_LT(distance, 1e-4);  // 0.1 mm
   // reuse_factorization: as the sheet settles the old Cholesky factor preconditions PCG
   // to the tight tolerance, so most steps need no factorization (measured 8 in 300 steps).

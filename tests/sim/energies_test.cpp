@@ -6,10 +6,9 @@
 #include <numbers>
 #include <random>
 
-#include <gtest/gtest.h>
-
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <gtest/gtest.h>
 
 #include "sim/strain.h"
 
@@ -55,11 +54,11 @@ std::vector<TriCase> TriangleCases() {
   std::normal_distribution<double> n01(0.0, 1.0);
   std::vector<TriCase> cases;
   const double h = 0.01;
-  auto base = [&](const Vector2d (&uv)[3], double noise) {
+  auto base = [&](const Vector2d(&uv)[3], double noise) {
     Vector9d x;
     for (int k = 0; k < 3; ++k) {
-      x.segment<3>(3 * k) = Vector3d(uv[k].x(), uv[k].y(), 0.0) +
-                            noise * h * Vector3d(n01(rng), n01(rng), n01(rng));
+      x.segment<3>(3 * k) =
+          Vector3d(uv[k].x(), uv[k].y(), 0.0) + noise * h * Vector3d(n01(rng), n01(rng), n01(rng));
     }
     return x;
   };
@@ -85,30 +84,37 @@ TEST(StretchShear, GradientAndHessianMatchFiniteDifferences) {
   for (const TriCase& c : TriangleCases()) {
     const TriangleRest rest = ComputeTriangleRest(c.uv[0], c.uv[1], c.uv[2]);
     auto energy = [&](const Vector9d& x) {
-      return StretchShearEnergy(rest, k, x.segment<3>(0), x.segment<3>(3), x.segment<3>(6), HessianMode::kNone)
+      return StretchShearEnergy(rest, k, x.segment<3>(0), x.segment<3>(3), x.segment<3>(6),
+                                HessianMode::kNone)
           .energy_J;
     };
     auto gradient = [&](const Vector9d& x) {
-      return StretchShearEnergy(rest, k, x.segment<3>(0), x.segment<3>(3), x.segment<3>(6), HessianMode::kNone)
+      return StretchShearEnergy(rest, k, x.segment<3>(0), x.segment<3>(3), x.segment<3>(6),
+                                HessianMode::kNone)
           .gradient_N;
     };
-    const TriangleEnergy e = StretchShearEnergy(rest, k, c.x.segment<3>(0), c.x.segment<3>(3), c.x.segment<3>(6));
+    const TriangleEnergy e =
+        StretchShearEnergy(rest, k, c.x.segment<3>(0), c.x.segment<3>(3), c.x.segment<3>(6));
     // FD step relative to the rest triangle's smallest altitude (2ā / longest edge).
-    const double longest = std::max({(c.uv[1] - c.uv[0]).norm(), (c.uv[2] - c.uv[1]).norm(), (c.uv[0] - c.uv[2]).norm()});
+    const double longest = std::max(
+        {(c.uv[1] - c.uv[0]).norm(), (c.uv[2] - c.uv[1]).norm(), (c.uv[0] - c.uv[2]).norm()});
     const double step = 1e-5 * 2.0 * rest.area_m2 / longest;
     EXPECT_LT(RelErr(e.gradient_N, FdGradient<9>(energy, c.x, step)), 1e-6) << c.name;
     EXPECT_LT(RelErr(e.hessian_N_m, FdJacobian<9>(gradient, c.x, step)), 1e-6) << c.name;
-    EXPECT_LT((e.hessian_N_m - e.hessian_N_m.transpose()).norm(), 1e-9 * e.hessian_N_m.norm()) << c.name;
+    EXPECT_LT((e.hessian_N_m - e.hessian_N_m.transpose()).norm(), 1e-9 * e.hessian_N_m.norm())
+        << c.name;
     // The projected Hessian is PSD.
-    const TriangleEnergy p = StretchShearEnergy(rest, k, c.x.segment<3>(0), c.x.segment<3>(3), c.x.segment<3>(6),
-                                                HessianMode::kProjected);
+    const TriangleEnergy p = StretchShearEnergy(rest, k, c.x.segment<3>(0), c.x.segment<3>(3),
+                                                c.x.segment<3>(6), HessianMode::kProjected);
     Eigen::SelfAdjointEigenSolver<Matrix9d> eig(p.hessian_N_m);
-    EXPECT_GT(eig.eigenvalues().minCoeff(), -1e-9 * eig.eigenvalues().cwiseAbs().maxCoeff()) << c.name;
+    EXPECT_GT(eig.eigenvalues().minCoeff(), -1e-9 * eig.eigenvalues().cwiseAbs().maxCoeff())
+        << c.name;
   }
 }
 
 TEST(StretchShear, ParameterDerivativeIsEnergyGradientPerStiffness) {
-  // ∂(∇E)/∂k equals the gradient with unit stiffness in that slot (E is linear in k), checked by FD in k.
+  // ∂(∇E)/∂k equals the gradient with unit stiffness in that slot (E is linear in k), checked by FD
+  // in k.
   const TriCase c = TriangleCases()[1];
   const TriangleRest rest = ComputeTriangleRest(c.uv[0], c.uv[1], c.uv[2]);
   TriangleStiffness k{2000.0, 1500.0, 50.0};
@@ -122,7 +128,8 @@ TEST(StretchShear, ParameterDerivativeIsEnergyGradientPerStiffness) {
     *slots_p[p] += dk;
     *slots_m[p] -= dk;
     auto grad = [&](const TriangleStiffness& s) {
-      return StretchShearEnergy(rest, s, c.x.segment<3>(0), c.x.segment<3>(3), c.x.segment<3>(6), HessianMode::kNone)
+      return StretchShearEnergy(rest, s, c.x.segment<3>(0), c.x.segment<3>(3), c.x.segment<3>(6),
+                                HessianMode::kNone)
           .gradient_N;
     };
     const Vector9d fd = (grad(kp) - grad(km)) / (2 * dk);
@@ -196,15 +203,22 @@ TEST(Bend, GradientAndHessianMatchFiniteDifferences) {
   for (const HingeCase& c : HingeCases()) {
     const Vector12d x = Stack(c.x);
     auto split = [](const Vector12d& v, int k) { return Vector3d(v.segment<3>(3 * k)); };
-    auto theta = [&](const Vector12d& v) { return DihedralAngle(split(v, 0), split(v, 1), split(v, 2), split(v, 3)); };
+    auto theta = [&](const Vector12d& v) {
+      return DihedralAngle(split(v, 0), split(v, 1), split(v, 2), split(v, 3));
+    };
     auto dtheta = [&](const Vector12d& v) {
-      return DihedralAngleWithDerivatives(split(v, 0), split(v, 1), split(v, 2), split(v, 3), false).gradient;
+      return DihedralAngleWithDerivatives(split(v, 0), split(v, 1), split(v, 2), split(v, 3), false)
+          .gradient;
     };
     auto energy = [&](const Vector12d& v) {
-      return BendEnergy(rest, B, split(v, 0), split(v, 1), split(v, 2), split(v, 3), HessianMode::kNone).energy_J;
+      return BendEnergy(rest, B, split(v, 0), split(v, 1), split(v, 2), split(v, 3),
+                        HessianMode::kNone)
+          .energy_J;
     };
     auto gradient = [&](const Vector12d& v) {
-      return BendEnergy(rest, B, split(v, 0), split(v, 1), split(v, 2), split(v, 3), HessianMode::kNone).gradient_N;
+      return BendEnergy(rest, B, split(v, 0), split(v, 1), split(v, 2), split(v, 3),
+                        HessianMode::kNone)
+          .gradient_N;
     };
     const double step = 1e-8;
     const DihedralAngleDerivatives d = DihedralAngleWithDerivatives(c.x[0], c.x[1], c.x[2], c.x[3]);
@@ -215,7 +229,8 @@ TEST(Bend, GradientAndHessianMatchFiniteDifferences) {
     EXPECT_LT(RelErr(e.gradient_N, FdGradient<12>(energy, x, step)), 1e-6) << c.name;
     const Matrix12d fd_h = FdJacobian<12>(gradient, x, step);
     EXPECT_LT(RelErr(e.hessian_N_m, fd_h), 1e-5) << c.name;
-    EXPECT_LT((e.hessian_N_m - e.hessian_N_m.transpose()).norm(), 1e-9 * e.hessian_N_m.norm()) << c.name;
+    EXPECT_LT((e.hessian_N_m - e.hessian_N_m.transpose()).norm(), 1e-9 * e.hessian_N_m.norm())
+        << c.name;
     // Translations leave θ unchanged: the gradient sums to zero per axis.
     Vector3d sum = Vector3d::Zero();
     for (int k = 0; k < 4; ++k) sum += d.gradient.segment<3>(3 * k);
@@ -237,7 +252,8 @@ TEST(Energies, ZeroEnergyAndForceAtRestAndRigidMotionInvariance) {
   EXPECT_LT(std::abs(b0.energy_J), 1e-25);
   EXPECT_LT(b0.gradient_N.norm(), 1e-12);
   // A deformed state under a rotation + translation: same energy, rotated forces.
-  Vector3d y[4] = {x[0], x[1] + Vector3d(0.001, 0, 0.002), x[2] + Vector3d(0, -0.0005, 0.003), x[3] + Vector3d(0, 0, -0.002)};
+  Vector3d y[4] = {x[0], x[1] + Vector3d(0.001, 0, 0.002), x[2] + Vector3d(0, -0.0005, 0.003),
+                   x[3] + Vector3d(0, 0, -0.002)};
   const Matrix3d Rm = Eigen::AngleAxisd(0.7, Vector3d(1, 2, 3).normalized()).toRotationMatrix();
   const Vector3d tr(0.3, -1.0, 2.0);
   Vector3d z[4];
@@ -267,7 +283,8 @@ TEST(Strain, UniformDeformationIsRecoveredExactly) {
   EXPECT_LT((d.w_v - F.col(1)).norm(), 1e-12);
   EXPECT_NEAR(d.stretch_u, F.col(0).norm() - 1, 1e-12);
   EXPECT_NEAR(d.shear_angle_rad,
-              std::numbers::pi / 2 - std::acos(F.col(0).normalized().dot(F.col(1).normalized())), 1e-12);
+              std::numbers::pi / 2 - std::acos(F.col(0).normalized().dot(F.col(1).normalized())),
+              1e-12);
 }
 
 }  // namespace

@@ -55,8 +55,10 @@ TEST(ClothMaps, BorderTrianglesHaveUnknownCurvatureNotABiasedOne) {
     bool has_border_edge = false;
     for (int k = 0; k < 3; ++k) {
       const int a = mesh.triangles(t, k), b = mesh.triangles(t, (k + 1) % 3);
-      const bool same_i_border = mesh.ij(a, 0) == mesh.ij(b, 0) && (mesh.ij(a, 0) == 0 || mesh.ij(a, 0) == 10);
-      const bool same_j_border = mesh.ij(a, 1) == mesh.ij(b, 1) && (mesh.ij(a, 1) == 0 || mesh.ij(a, 1) == 8);
+      const bool same_i_border =
+          mesh.ij(a, 0) == mesh.ij(b, 0) && (mesh.ij(a, 0) == 0 || mesh.ij(a, 0) == 10);
+      const bool same_j_border =
+          mesh.ij(a, 1) == mesh.ij(b, 1) && (mesh.ij(a, 1) == 0 || mesh.ij(a, 1) == 8);
       has_border_edge = has_border_edge || same_i_border || same_j_border;
     }
     EXPECT_EQ(std::isnan(maps.curvature_u_raw_1_m[t]), has_border_edge) << "triangle " << t;
@@ -79,7 +81,8 @@ TEST(ClothMaps, SimpleShearOfTenDegreesReadsTenDegrees) {
   ClothMesh mesh = Sheet();
   const double gamma = 10.0 * std::numbers::pi / 180.0;
   // x = u + tan(γ) v: w_u = (1,0,0), w_v = (tan γ, 1, 0), the angle between them is 90° − γ.
-  for (int k = 0; k < mesh.num_vertices(); ++k) mesh.xyz(k, 0) = mesh.uv(k, 0) + std::tan(gamma) * mesh.uv(k, 1);
+  for (int k = 0; k < mesh.num_vertices(); ++k)
+    mesh.xyz(k, 0) = mesh.uv(k, 0) + std::tan(gamma) * mesh.uv(k, 1);
   const ClothMaps maps = ComputeClothMaps(mesh, std::nullopt);
   for (int t = 0; t < mesh.num_triangles(); ++t) {
     EXPECT_NEAR(maps.shear_deg[t], 10.0, 0.1) << "triangle " << t;

@@ -47,7 +47,8 @@ TEST(Scene, ParsesTheDesignExample) {
 
 TEST(Scene, KeepsPatternAndCamerasVerbatimAndRoundTrips) {
   std::string json = kDesignScene;
-  json.insert(json.size() - 1, R"(, "pattern": {"kind": "grid", "pitch_m": 0.02}, "cameras": {"baseline_m": 0.1})");
+  json.insert(json.size() - 1,
+              R"(, "pattern": {"kind": "grid", "pitch_m": 0.02}, "cameras": {"baseline_m": 0.1})");
   const Scene s = ParseScene(json, "scene.json");
   EXPECT_NE(s.pattern_json.find("pitch_m"), std::string::npos);
   EXPECT_NE(s.cameras_json.find("baseline_m"), std::string::npos);
@@ -60,27 +61,39 @@ TEST(Scene, KeepsPatternAndCamerasVerbatimAndRoundTrips) {
 
 TEST(Scene, UnknownKeysAndWrongUnitsNameTheKeyPath) {
   const std::string e1 = ErrorOf(R"({"material": {"bend_u": 1e-5}})");
-  EXPECT_NE(e1.find("scene.json: material.bend_u: unknown key (did you mean bend_u_Nm?)"), std::string::npos) << e1;
+  EXPECT_NE(e1.find("scene.json: material.bend_u: unknown key (did you mean bend_u_Nm?)"),
+            std::string::npos)
+      << e1;
   const std::string e2 = ErrorOf(R"({"cloth": {"width_mm": 420}})");
-  EXPECT_NE(e2.find("cloth.width_mm: unknown key (did you mean width_m?)"), std::string::npos) << e2;
+  EXPECT_NE(e2.find("cloth.width_mm: unknown key (did you mean width_m?)"), std::string::npos)
+      << e2;
   const std::string e3 = ErrorOf(R"({"pins": [{"u_range": [0, 1]}]})");
-  EXPECT_NE(e3.find("pins[0].u_range: unknown key (did you mean u_range_m?)"), std::string::npos) << e3;
-  const std::string e4 = ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0,0,0], "radius": 1}]})");
-  EXPECT_NE(e4.find("obstacles[0].radius: unknown key (did you mean radius_m?)"), std::string::npos) << e4;
+  EXPECT_NE(e3.find("pins[0].u_range: unknown key (did you mean u_range_m?)"), std::string::npos)
+      << e3;
+  const std::string e4 =
+      ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0,0,0], "radius": 1}]})");
+  EXPECT_NE(e4.find("obstacles[0].radius: unknown key (did you mean radius_m?)"), std::string::npos)
+      << e4;
   const std::string e5 = ErrorOf(R"({"gravity": [0, -9.81, 0]})");
   EXPECT_NE(e5.find("gravity: unknown key (did you mean gravity_m_s2?)"), std::string::npos) << e5;
 }
 
 TEST(Scene, BadValuesAreInputErrors) {
-  EXPECT_NE(ErrorOf(R"({"cloth": {"width_m": -1}})").find("cloth.width_m: must be > 0"), std::string::npos);
-  EXPECT_NE(ErrorOf(R"({"material": {"shear_N_m": "50"}})").find("material.shear_N_m: expected a number"),
+  EXPECT_NE(ErrorOf(R"({"cloth": {"width_m": -1}})").find("cloth.width_m: must be > 0"),
             std::string::npos);
-  EXPECT_NE(ErrorOf(R"({"solve": {"mode": "fast"}})").find("solve.mode: unknown value"), std::string::npos);
-  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "cone"}]})").find("obstacles[0].type: unknown obstacle type"),
+  EXPECT_NE(
+      ErrorOf(R"({"material": {"shear_N_m": "50"}})").find("material.shear_N_m: expected a number"),
+      std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"solve": {"mode": "fast"}})").find("solve.mode: unknown value"),
             std::string::npos);
-  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0, 0, 0]}]})").find("obstacles[0].radius_m: missing"),
+  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "cone"}]})")
+                .find("obstacles[0].type: unknown obstacle type"),
             std::string::npos);
-  EXPECT_NE(ErrorOf(R"({"placement": {"u_axis": [1, 0]}})").find("placement.u_axis: expected an array of 3"),
+  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0, 0, 0]}]})")
+                .find("obstacles[0].radius_m: missing"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"placement": {"u_axis": [1, 0]}})")
+                .find("placement.u_axis: expected an array of 3"),
             std::string::npos);
   EXPECT_NE(ErrorOf("{not json").find("scene.json: invalid JSON"), std::string::npos);
   EXPECT_THROW(LoadScene("/nonexistent/scene.json"), InputError);
@@ -96,7 +109,10 @@ TEST(Scene, RestMeshIsPlacedAndPinsSelectTheTopEdge) {
   ASSERT_EQ(p.mesh.num_vertices(), 43 * 51);
   // Vertex (i, j) sits at origin + u·u_axis + v·v_axis.
   const int v = 5 + 43 * 7;
-  EXPECT_NEAR((p.mesh.xyz.row(v).transpose() - Vector3d(1, 2 - p.mesh.uv(v, 1), 3 + p.mesh.uv(v, 0))).norm(), 0, 1e-12);
+  EXPECT_NEAR(
+      (p.mesh.xyz.row(v).transpose() - Vector3d(1, 2 - p.mesh.uv(v, 1), 3 + p.mesh.uv(v, 0)))
+          .norm(),
+      0, 1e-12);
   ASSERT_EQ(p.pinned_vertices.size(), 43u);  // the whole top edge v = 0.5
   for (size_t k = 0; k < p.pinned_vertices.size(); ++k) {
     const int pv = p.pinned_vertices[k];

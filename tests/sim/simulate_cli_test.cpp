@@ -17,7 +17,8 @@ fs::path WriteScene(const fs::path& dir, const std::string& name, const std::str
   const fs::path path = dir / name;
   std::ofstream(path) << R"({"cloth": {"width_m": 0.2, "height_m": 0.2, "spacing_m": 0.02},
  "material": {"density_kg_m2": 0.2, "stretch_u_N_m": 50, "stretch_v_N_m": 50, "shear_N_m": 5,
-              "bend_u_Nm": 1e-5, "bend_v_Nm": 1e-5)" << material_extra << R"(},
+              "bend_u_Nm": 1e-5, "bend_v_Nm": 1e-5)"
+                      << material_extra << R"(},
  "placement": {"origin_m": [0, 0, 0], "u_axis": [1, 0, 0], "v_axis": [0, 1, 0.3]},
  "pins": [{"u_range_m": [0, 0], "v_range_m": [0.2, 0.2]}, {"u_range_m": [0.2, 0.2], "v_range_m": [0.2, 0.2]}],
  "gravity_m_s2": [0, -9.81, 0],
@@ -28,8 +29,9 @@ fs::path WriteScene(const fs::path& dir, const std::string& name, const std::str
 TEST(SimulateCli, StaticWritesResultCsvAndPly) {
   const fs::path dir = testing::TempDir();
   const fs::path scene = WriteScene(dir, "scene.json", R"({"mode": "static"})");
-  const auto r = testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " --out " + (dir / "r.h5").string() +
-                                      " --csv " + (dir / "v.csv").string() + " --ply " + (dir / "r.ply").string());
+  const auto r = testing::RunDrapelab(
+      "simulate --quiet --scene " + scene.string() + " --out " + (dir / "r.h5").string() +
+      " --csv " + (dir / "v.csv").string() + " --ply " + (dir / "r.ply").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(fs::exists(dir / "r.h5"));
   EXPECT_TRUE(fs::exists(dir / "r.ply"));
@@ -44,9 +46,11 @@ TEST(SimulateCli, StaticWritesResultCsvAndPly) {
 
 TEST(SimulateCli, DynamicWritesFrames) {
   const fs::path dir = testing::TempDir();
-  const fs::path scene = WriteScene(dir, "dyn.json", R"({"mode": "dynamic", "dt_s": 0.0333, "steps": 6, "frame_every": 3})");
-  const auto r = testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " --out " + (dir / "d.h5").string() +
-                                      " --ply-frames " + (dir / "frames").string());
+  const fs::path scene = WriteScene(
+      dir, "dyn.json", R"({"mode": "dynamic", "dt_s": 0.0333, "steps": 6, "frame_every": 3})");
+  const auto r =
+      testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " --out " +
+                           (dir / "d.h5").string() + " --ply-frames " + (dir / "frames").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(fs::exists(dir / "frames" / "frame_00000.ply"));
   EXPECT_TRUE(fs::exists(dir / "frames" / "frame_00002.ply"));  // steps 0, 3, 6
@@ -56,16 +60,20 @@ TEST(SimulateCli, DynamicWritesFrames) {
 TEST(SimulateCli, BadKeyIsExitTwoNamingTheKey) {
   const fs::path dir = testing::TempDir();
   const fs::path scene = WriteScene(dir, "bad.json", R"({"mode": "static"})", R"(, "bend_u": 1)");
-  const auto r = testing::RunDrapelab("simulate --scene " + scene.string() + " --out " + (dir / "b.h5").string());
+  const auto r = testing::RunDrapelab("simulate --scene " + scene.string() + " --out " +
+                                      (dir / "b.h5").string());
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("material.bend_u: unknown key (did you mean bend_u_Nm?)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("material.bend_u: unknown key (did you mean bend_u_Nm?)"),
+            std::string::npos)
+      << r.output;
   EXPECT_FALSE(fs::exists(dir / "b.h5"));
 }
 
 TEST(SimulateCli, NonConvergenceIsExitOneAndWritesNothing) {
   const fs::path dir = testing::TempDir();
   const fs::path scene = WriteScene(dir, "hard.json", R"({"mode": "static", "max_iterations": 1})");
-  const auto r = testing::RunDrapelab("simulate --scene " + scene.string() + " --out " + (dir / "h.h5").string());
+  const auto r = testing::RunDrapelab("simulate --scene " + scene.string() + " --out " +
+                                      (dir / "h.h5").string());
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("did not converge"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(dir / "h.h5"));

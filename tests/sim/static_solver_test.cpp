@@ -124,9 +124,11 @@ TEST_P(Cantilever, TipMatchesElasticaWithinTwoPercentOfOverhang) {
   const CantileverResult r = RunCantilever(along_u, lambda, 0.005);
   const double error = (r.tip_m - r.expected_m).norm() / r.overhang_m;
   RecordProperty("tip_error_fraction_of_overhang", std::to_string(error));
-  std::printf("cantilever %s λ=%.1f chord %.1f°: tip (%.4f, %.4f) m vs elastica (%.4f, %.4f) m, error %.3f%% of overhang\n",
-              along_u ? "u" : "v", lambda, r.chord_deg, r.tip_m.x(), r.tip_m.y(), r.expected_m.x(), r.expected_m.y(),
-              100 * error);
+  std::printf(
+      "cantilever %s λ=%.1f chord %.1f°: tip (%.4f, %.4f) m vs elastica (%.4f, %.4f) m, error "
+      "%.3f%% of overhang\n",
+      along_u ? "u" : "v", lambda, r.chord_deg, r.tip_m.x(), r.tip_m.y(), r.expected_m.x(),
+      r.expected_m.y(), 100 * error);
   EXPECT_LT(error, 0.02);
 }
 INSTANTIATE_TEST_SUITE_P(ChordAngles20To70, Cantilever,
@@ -137,7 +139,8 @@ TEST(Cantilever, TwoResolutionsAgreeWithinOnePercent) {
   const CantileverResult fine = RunCantilever(true, 10.0, 0.0025);
   // Same λ = ρgL³/B, so the same dimensionless problem: compare tips in units of the overhang.
   const double diff = (coarse.tip_m / coarse.overhang_m - fine.tip_m / fine.overhang_m).norm();
-  std::printf("cantilever λ=10: spacing 5 mm vs 2.5 mm tips differ by %.3f%% of the overhang\n", 100 * diff);
+  std::printf("cantilever λ=10: spacing 5 mm vs 2.5 mm tips differ by %.3f%% of the overhang\n",
+              100 * diff);
   EXPECT_LT(diff, 0.01);
 }
 
@@ -172,8 +175,8 @@ TEST(DrapeSolver, EquilibriumDerivativeMatchesFiniteDifferences) {
   const StaticSolverSummary base = solver.Solve(problem.material, problem.mesh.xyz);
   ASSERT_TRUE(base.IsSolutionUsable()) << base.BriefReport();
   const MatrixX3d x0 = solver.xyz();
-  for (MaterialParameter p : {MaterialParameter::kStretchU, MaterialParameter::kShear, MaterialParameter::kBendU,
-                              MaterialParameter::kBendV}) {
+  for (MaterialParameter p : {MaterialParameter::kStretchU, MaterialParameter::kShear,
+                              MaterialParameter::kBendU, MaterialParameter::kBendV}) {
     solver.Solve(problem.material, x0);
     const Eigen::VectorXd analytic = solver.EquilibriumDerivative(p);
     const double theta = Get(problem.material, p), eps = 1e-4 * theta;
@@ -189,7 +192,8 @@ TEST(DrapeSolver, EquilibriumDerivativeMatchesFiniteDifferences) {
     }
     const Eigen::VectorXd fd = (side[0] - side[1]) / (2 * eps);
     const double rel = (analytic - fd).norm() / fd.norm();
-    std::printf("dx*/d%s: |FD| = %.3g, relative mismatch %.2e\n", std::string(ToString(p)).c_str(), fd.norm(), rel);
+    std::printf("dx*/d%s: |FD| = %.3g, relative mismatch %.2e\n", std::string(ToString(p)).c_str(),
+                fd.norm(), rel);
     EXPECT_LT(rel, 1e-4) << ToString(p);
   }
 }
@@ -208,11 +212,13 @@ TEST(DrapeSolver, ParameterGradientDerivativeIsGradientPerUnitStiffness) {
   Eigen::VectorXd weight = Eigen::VectorXd::Zero(solver.num_free_dofs());
   MatrixX3d areas = MatrixX3d::Zero(problem.mesh.num_vertices(), 3);
   for (int t = 0; t < problem.mesh.num_triangles(); ++t) {
-    for (int c = 0; c < 3; ++c) areas(problem.mesh.triangles(t, c), 0) += problem.mesh.RestArea(t) / 3;
+    for (int c = 0; c < 3; ++c)
+      areas(problem.mesh.triangles(t, c), 0) += problem.mesh.RestArea(t) / 3;
   }
   for (int v : solver.free_vertices()) {
     for (int a = 0; a < 3; ++a) {
-      weight[solver.FreeDofIndex(v, a)] = problem.material.density_kg_m2 * areas(v, 0) * problem.gravity_m_s2[a];
+      weight[solver.FreeDofIndex(v, a)] =
+          problem.material.density_kg_m2 * areas(v, 0) * problem.gravity_m_s2[a];
     }
   }
   EXPECT_LT((elastic - weight).norm(), 1e-6 * weight.norm());
@@ -240,10 +246,19 @@ TEST_P(ObstacleContact, ClothRestsOnTheObstacleWithinOneMillimetre) {
   o.type = GetParam();
   const Vector3d c(0.15, 0.15, 0.0);
   switch (o.type) {
-    case ObstacleType::kSphere: o.center_m = c + Vector3d(0, 0, -0.05), o.radius_m = 0.08; break;
-    case ObstacleType::kBox: o.min_m = c + Vector3d(-0.05, -0.05, -0.2), o.max_m = c + Vector3d(0.05, 0.05, 0.03); break;
-    case ObstacleType::kDisk: o.center_m = c + Vector3d(0, 0, 0.03), o.normal = Vector3d::UnitZ(), o.radius_m = 0.06, o.thickness_m = 0.1; break;
-    case ObstacleType::kPlane: o.point_m = c + Vector3d(0, 0, 0.03), o.normal = Vector3d::UnitZ(); break;
+    case ObstacleType::kSphere:
+      o.center_m = c + Vector3d(0, 0, -0.05), o.radius_m = 0.08;
+      break;
+    case ObstacleType::kBox:
+      o.min_m = c + Vector3d(-0.05, -0.05, -0.2), o.max_m = c + Vector3d(0.05, 0.05, 0.03);
+      break;
+    case ObstacleType::kDisk:
+      o.center_m = c + Vector3d(0, 0, 0.03), o.normal = Vector3d::UnitZ(), o.radius_m = 0.06,
+      o.thickness_m = 0.1;
+      break;
+    case ObstacleType::kPlane:
+      o.point_m = c + Vector3d(0, 0, 0.03), o.normal = Vector3d::UnitZ();
+      break;
   }
   s.obstacles = {o};
   if (o.type == ObstacleType::kPlane) {
@@ -256,15 +271,16 @@ TEST_P(ObstacleContact, ClothRestsOnTheObstacleWithinOneMillimetre) {
   options.max_iterations = 400;
   const DrapeResult r = SolveDrape(problem, options);
   ASSERT_TRUE(r.summary.IsSolutionUsable()) << r.summary.BriefReport();
-  std::printf("%s: %d Newton iterations, max penetration %.4f mm, highest vertex z = %.2f mm\n", ToString(o.type).c_str(),
-              r.summary.iterations, 1e3 * r.summary.max_penetration_m, 1e3 * r.mesh.xyz.col(2).maxCoeff());
+  std::printf("%s: %d Newton iterations, max penetration %.4f mm, highest vertex z = %.2f mm\n",
+              ToString(o.type).c_str(), r.summary.iterations, 1e3 * r.summary.max_penetration_m,
+              1e3 * r.mesh.xyz.col(2).maxCoeff());
   EXPECT_GT(r.summary.max_penetration_m, 0.0);  // the obstacle carries the cloth
   EXPECT_LE(r.summary.max_penetration_m, 1e-3);
   EXPECT_GT(r.mesh.xyz.col(2).maxCoeff(), 0.029);
 }
 INSTANTIATE_TEST_SUITE_P(EveryType, ObstacleContact,
-                         ::testing::Values(ObstacleType::kPlane, ObstacleType::kSphere, ObstacleType::kBox,
-                                           ObstacleType::kDisk),
+                         ::testing::Values(ObstacleType::kPlane, ObstacleType::kSphere,
+                                           ObstacleType::kBox, ObstacleType::kDisk),
                          [](const auto& info) { return ToString(info.param); });
 
 }  // namespace

@@ -1,15 +1,19 @@
 #include "testing/test_utils.h"
 
-#include <unistd.h>
-
 #include <array>
 #include <cstdio>
+#include <unistd.h>
+
 #include <sys/wait.h>
 
 namespace drapelab::testing {
 
-std::filesystem::path SourceDir() { return DRAPELAB_SOURCE_DIR; }
-std::filesystem::path Executable() { return DRAPELAB_EXECUTABLE; }
+std::filesystem::path SourceDir() {
+  return DRAPELAB_SOURCE_DIR;
+}
+std::filesystem::path Executable() {
+  return DRAPELAB_EXECUTABLE;
+}
 
 std::filesystem::path TempDir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
@@ -31,7 +35,8 @@ CommandResult RunDrapelab(const std::string& args) {
   if (!pipe) return result;
   std::array<char, 4096> buffer{};
   size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
+    result.output.append(buffer.data(), n);
   const int status = ::pclose(pipe);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return result;

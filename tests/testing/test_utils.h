@@ -3,9 +3,8 @@
 #include <filesystem>
 #include <string>
 
-#include <gtest/gtest.h>
-
 #include <Eigen/Core>
+#include <gtest/gtest.h>
 
 namespace drapelab::testing {
 
