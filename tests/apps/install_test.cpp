@@ -1,11 +1,7 @@
 // The exported CMake package works: install drapelab to a temporary prefix, then configure, build
 // and run a consumer project (tests/install/consumer) that does find_package(drapelab).
-#include <array>
-#include <cstdio>
-
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include "testing/test_utils.h"
 
@@ -15,30 +11,9 @@ namespace {
 using drapelab::testing::SourceDir;
 using drapelab::testing::TempDir;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;
-};
-
-Result RunShell(const std::string& command) {
-  Result result;
-  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
-  if (!pipe) return result;
-  std::array<char, 4096> buffer{};
-  size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
-    result.output.append(buffer.data(), n);
-  const int status = ::pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
-}
-
-std::string Quote(const std::filesystem::path& path) {
-  std::string quoted = "'";
-  quoted += path.string();
-  quoted += '\'';
-  return quoted;
-}
+using Result = drapelab::testing::CommandResult;
+using drapelab::testing::RunShell;
+const auto Quote = drapelab::testing::ShellQuote;
 
 TEST(Install, FindPackageWorksFromAConsumerProject) {
   const auto dir = TempDir();

@@ -1,14 +1,12 @@
 // drapelab's HDF5 files and h5py agree (datasets/SCHEMA.md): files written by drapelab read in
 // Python with the documented layout, and files written by h5py as documented read in drapelab.
 // Skipped only when /usr/bin/python3 lacks h5py.
-#include <array>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include "core/error.h"
 #include "datasets/h5_store.h"
@@ -19,34 +17,11 @@ namespace {
 
 using drapelab::testing::TempDir;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;
-};
+using Result = drapelab::testing::CommandResult;
+const auto Quote = drapelab::testing::ShellQuote;
 
 Result RunPython(const std::filesystem::path& script, const std::string& args) {
-  Result result;
-  std::string command = "/usr/bin/python3 '";
-  command += script.string();
-  command += "' ";
-  command += args;
-  command += " 2>&1";
-  FILE* pipe = ::popen(command.c_str(), "r");
-  if (!pipe) return result;
-  std::array<char, 4096> buffer{};
-  size_t n = 0;
-  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
-    result.output.append(buffer.data(), n);
-  const int status = ::pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
-}
-
-std::string Quote(const std::filesystem::path& path) {
-  std::string quoted = "'";
-  quoted += path.string();
-  quoted += '\'';
-  return quoted;
+  return drapelab::testing::RunShell("/usr/bin/python3 " + Quote(script) + " " + args);
 }
 
 bool PythonHasH5py() {

@@ -18,18 +18,7 @@ using drapelab::testing::MaxAbsDiff;
 using drapelab::testing::TempDir;
 using ::testing::HasSubstr;
 
-// Runs `fn`, expects an InputError, and returns its message.
-template <typename Fn>
-std::string InputErrorMessage(Fn&& fn) {
-  try {
-    fn();
-  } catch (const InputError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("unexpected exception type: ") + e.what();
-  }
-  return "no exception";
-}
+using drapelab::testing::InputErrorMessage;
 
 // Files in `dir` (to check that failed writes leave nothing, not even temporaries).
 std::vector<std::string> FilesIn(const std::filesystem::path& dir) {

@@ -28,10 +28,9 @@ std::filesystem::path TempDir() {
   return dir;
 }
 
-CommandResult RunDrapelab(const std::string& args) {
+CommandResult RunShell(const std::string& command) {
   CommandResult result;
-  const std::string command = "'" + Executable().string() + "' " + args + " 2>&1";
-  FILE* pipe = ::popen(command.c_str(), "r");
+  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
   if (!pipe) return result;
   std::array<char, 4096> buffer{};
   size_t n = 0;
@@ -40,6 +39,14 @@ CommandResult RunDrapelab(const std::string& args) {
   const int status = ::pclose(pipe);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return result;
+}
+
+CommandResult RunDrapelab(const std::string& args) {
+  return RunShell(ShellQuote(Executable()) + " " + args);
+}
+
+std::string ShellQuote(const std::filesystem::path& path) {
+  return "'" + path.string() + "'";
 }
 
 }  // namespace drapelab::testing

@@ -1,10 +1,13 @@
 #pragma once
 /// Shared test helpers: data paths, temporary folders, Eigen comparisons, running the CLI.
+#include <exception>
 #include <filesystem>
 #include <string>
 
 #include <Eigen/Core>
 #include <gtest/gtest.h>
+
+#include "core/error.h"
 
 namespace drapelab::testing {
 
@@ -20,8 +23,27 @@ struct CommandResult {
   int exit_code = -1;
   std::string output;  ///< stdout and stderr, merged
 };
+/// Runs `command` through /bin/sh and captures its merged stdout and stderr; exit_code is -1
+/// when the command could not be started or did not exit normally.
+CommandResult RunShell(const std::string& command);
 /// Runs `drapelab <args>` through the shell (args are passed verbatim) and captures its output.
 CommandResult RunDrapelab(const std::string& args);
+/// `path` in single quotes for the shell (paths here never contain a single quote).
+std::string ShellQuote(const std::filesystem::path& path);
+
+/// Runs `fn` and returns the message of the InputError it throws, "no exception" when it throws
+/// nothing, and "unexpected exception type: ..." for any other exception.
+template <typename Fn>
+std::string InputErrorMessage(Fn&& fn) {
+  try {
+    fn();
+  } catch (const InputError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("unexpected exception type: ") + e.what();
+  }
+  return "no exception";
+}
 
 /// Max absolute difference between two matrices of equal shape (∞ when shapes differ).
 template <typename A, typename B>
