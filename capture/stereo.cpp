@@ -4,10 +4,14 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <sstream>
+#include <utility>
+#include <vector>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -108,55 +112,99 @@ void ParallelRows(int rows, const Body& body) {
       std::max(1, rows / 64));
 }
 
+/// Comparators (i < j: min → i, max → j) of a network that sorts n ≤ 32 values: Batcher's
+/// odd–even merge sort for 32 inputs with every comparator that touches an index ≥ n dropped
+/// (those indices hold +∞ padding, so such comparators never move anything).
+std::vector<std::pair<int, int>> SortingNetwork(int n) {
+  std::vector<std::pair<int, int>> net;
+  constexpr int kN = 32;
+  for (int p = 1; p < kN; p <<= 1)
+    for (int k = p; k >= 1; k >>= 1)
+      for (int j = k % p; j + k < kN; j += 2 * k)
+        for (int i = 0; i < std::min(k, kN - j - k); ++i)
+          if ((i + j) / (2 * p) == (i + j + k) / (2 * p) && i + j + k < n)
+            net.emplace_back(i + j, i + j + k);
+  return net;
+}
+
 /// k×k median (k = 3 or 5) over the valid neighbours of every valid pixel (invalid pixels
-/// stay invalid; fewer than a majority of valid neighbours → unchanged). Fast path: where
-/// the whole window is valid, cv::medianBlur on 1/16-px fixed point; elsewhere an explicit
-/// median of the valid neighbours.
+/// stay invalid; fewer than a majority of valid neighbours → unchanged). `disp` holds SGBM
+/// output, i.e. multiples of 1/16 px, handled exactly in 1/16-px fixed point. Fast path:
+/// where the whole window is valid, cv::medianBlur. Elsewhere (near invalid pixels and the
+/// image border) 8 pixels at a time: their k² window values (0 = invalid or outside) are
+/// sorted by a sorting network on 8 lanes (vectorised min/max), and with n valid values
+/// the median of the valid ones, rank ⌊n/2⌋ among them, is rank k² − n + ⌊n/2⌋ of all.
 cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
+  DRAPELAB_CHECK(k == 3 || k == 5, "median window must be 3 or 5");
   // Reused per-thread buffers (fresh multi-MB allocations cost more in page faults than the
   // filter). (Local references: the worker threads below must see this thread's buffers.)
   thread_local cv::Mat buffers[4];
-  cv::Mat &fixed = buffers[0], &invalid = buffers[1], &med = buffers[2], &any_invalid = buffers[3];
-  fixed.create(disp.size(), CV_16U);
+  cv::Mat &padded = buffers[0], &invalid = buffers[1], &med = buffers[2], &any_invalid = buffers[3];
+  constexpr int kLanes = 8;
+  const int r = k / 2, H = disp.rows, W = disp.cols;
+  // Zero border of r px (r + kLanes on the right, so a chunk may read past the last column).
+  padded.create(H + 2 * r, W + 2 * r + kLanes, CV_16S);
+  padded.setTo(cv::Scalar(0));
+  cv::Mat fixed = padded(cv::Rect(r, r, W, H));
   invalid.create(disp.size(), CV_8U);
+  // Valid values are ≥ 16 (d ≥ min_disparity = offset + 1) and < 2¹⁵ (num_disparities ≤ 1024).
   const float offset = static_cast<float>(min_disparity - 1);
-  for (int y = 0; y < disp.rows; ++y) {
+  for (int y = 0; y < H; ++y) {
     const float* d = disp.ptr<float>(y);
-    uint16_t* f = fixed.ptr<uint16_t>(y);
+    int16_t* f = fixed.ptr<int16_t>(y);
     uchar* inv = invalid.ptr<uchar>(y);
-    for (int x = 0; x < disp.cols; ++x) {
+    for (int x = 0; x < W; ++x) {
       inv[x] = !std::isfinite(d[x]);
-      f[x] = inv[x] ? 0 : cv::saturate_cast<uint16_t>((d[x] - offset) * 16.0f + 0.5f);
+      f[x] = inv[x] ? 0 : cv::saturate_cast<int16_t>((d[x] - offset) * 16.0f);  // exact
     }
   }
   cv::medianBlur(fixed, med, k);
   cv::dilate(invalid, any_invalid, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k)));
+  static const std::vector<std::pair<int, int>> net9 = SortingNetwork(9);
+  static const std::vector<std::pair<int, int>> net25 = SortingNetwork(25);
+  const std::vector<std::pair<int, int>>& net = k == 3 ? net9 : net25;
+  const int kk = k * k;
   cv::Mat out = disp.clone();
-  const int r = k / 2;
-  ParallelRows(disp.rows, [&](int y0, int y1) {
-    std::vector<float> v;
-    v.reserve(k * k);
+  ParallelRows(H, [&](int y0, int y1) {
+    cv::v_int16x8 v[25];
+    int16_t sorted[25][kLanes];
     for (int y = y0; y < y1; ++y) {
       float* o = out.ptr<float>(y);
-      const uint16_t* m = med.ptr<uint16_t>(y);
+      const int16_t* m = med.ptr<int16_t>(y);
       const uchar* ai = any_invalid.ptr<uchar>(y);
-      for (int x = 0; x < disp.cols; ++x) {
-        if (!std::isfinite(o[x])) continue;
-        if (!ai[x] && y >= r && y < disp.rows - r && x >= r && x < disp.cols - r) {
-          o[x] = m[x] / 16.0f + offset;
+      const bool border_row = y < r || y >= H - r;
+      for (int x0 = 0; x0 < W; x0 += kLanes) {
+        const int n_lanes = std::min(kLanes, W - x0);
+        bool slow = border_row || x0 < r || x0 + n_lanes > W - r;
+        for (int l = 0; l < n_lanes && !slow; ++l) slow = ai[x0 + l] && std::isfinite(o[x0 + l]);
+        if (!slow) {
+          for (int l = 0; l < n_lanes; ++l)
+            if (std::isfinite(o[x0 + l])) o[x0 + l] = m[x0 + l] / 16.0f + offset;
           continue;
         }
-        v.clear();
-        for (int dy = -r; dy <= r; ++dy) {
-          if (y + dy < 0 || y + dy >= disp.rows) continue;
-          const float* row = disp.ptr<float>(y + dy);
-          for (int dx = -r; dx <= r; ++dx)
-            if (x + dx >= 0 && x + dx < disp.cols && std::isfinite(row[x + dx]))
-              v.push_back(row[x + dx]);
+        // Window rows y−r..y+r, columns x−r..x+r: rows y..y+2r, columns x..x+2r of `padded`.
+        const cv::v_int16x8 zero = cv::v_setzero_s16();
+        cv::v_int16x8 count = zero;
+        int i = 0;
+        for (int dy = 0; dy < k; ++dy) {
+          const int16_t* row = padded.ptr<int16_t>(y + dy) + x0;
+          for (int dx = 0; dx < k; ++dx, ++i) {
+            v[i] = cv::v_load(row + dx);
+            count = count - (v[i] != zero);  // the mask is −1 where valid
+          }
         }
-        if (static_cast<int>(v.size()) * 2 <= k * k) continue;
-        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-        o[x] = v[v.size() / 2];
+        for (const auto& [a, b] : net) {
+          const cv::v_int16x8 lo = cv::v_min(v[a], v[b]);
+          v[b] = cv::v_max(v[a], v[b]);
+          v[a] = lo;
+        }
+        for (int j = 0; j < kk; ++j) cv::v_store(sorted[j], v[j]);
+        int16_t n[kLanes];
+        cv::v_store(n, count);
+        for (int l = 0; l < n_lanes; ++l) {
+          if (!std::isfinite(o[x0 + l]) || n[l] * 2 <= kk) continue;
+          o[x0 + l] = sorted[kk - n[l] + n[l] / 2][l] / 16.0f + offset;
+        }
       }
     }
   });
