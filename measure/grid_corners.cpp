@@ -26,6 +26,8 @@ void CornerOptions::Check() const {
                        "corners.max_shift_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(max_border_disagreement_fraction > 0 && max_border_disagreement_fraction < 1,
                        "corners.max_border_disagreement_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(min_squares_inside >= 1 && min_squares_inside <= 4,
+                       "corners.min_squares_inside must be in [1, 4]");
   DRAPELAB_CHECK_INPUT(min_eigen_ratio >= 0 && min_eigen_ratio < 1,
                        "corners.min_eigen_ratio must be in [0, 1)");
 }
@@ -604,8 +606,16 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       if (c.seed_px.allFinite()) done[key] = c;
   }
 
+  // Intersections inside the grid with squares on one side only lie on the edge of a fold or an
+  // occlusion: the cloth beyond is hidden or too foreshortened to be detected, and the estimate
+  // (extrapolated, refined on one-sided lines) is unreliable there. Dropped.
   std::vector<Corner> corners;
-  for (auto& [key, c] : done) corners.push_back(c);
+  for (auto& [key, c] : done) {
+    const bool border = key.first == 0 || key.second == 0 || key.first == grid.num_u - 1 ||
+                        key.second == grid.num_v - 1;
+    if (!border && c.num_squares < options.min_squares_inside) continue;
+    corners.push_back(c);
+  }
   std::sort(corners.begin(), corners.end(),
             [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
   // Duplicate positions (two labels refined onto one crossing) are inconsistent: drop both.
@@ -629,12 +639,22 @@ std::string GridDetection::BriefReport() const {
 }
 
 GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const GridSpec& grid,
-                         const GridDetectionOptions& options) {
+                         const GridDetectionOptions& options, const PointLookup& xyz_at) {
   options.Check();
   GridDetection out;
   out.squares = DetectSquares(color_bgr, mask, grid, options.squares);
   out.neighbourhoods = FindNeighbourhoods(out.squares, options.neighbourhoods);
-  out.lattice = LabelSquares(out.squares, out.neighbourhoods, grid, options.lattice);
+  std::vector<Vector3d> square_xyz;
+  if (xyz_at) {
+    square_xyz.assign(out.squares.squares.size(),
+                      Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+    for (size_t s = 0; s < square_xyz.size(); ++s) {
+      Vector3d p;
+      if (xyz_at(out.squares.squares[s].centroid_px, &p) && p.allFinite()) square_xyz[s] = p;
+    }
+  }
+  out.lattice = LabelSquares(out.squares, out.neighbourhoods, grid, options.lattice,
+                             xyz_at ? &square_xyz : nullptr);
   out.corners = DetectCorners(out.squares, out.lattice, grid, mask, options.corners);
   if (out.corners.empty()) throw FailureError("no grid corners found: " + out.BriefReport());
   return out;

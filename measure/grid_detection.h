@@ -11,6 +11,7 @@
 /// coordinates, x right, y down). Grid index (i,j): (0,0) bottom-left intersection as seen by the
 /// camera, i image-right, j image-up (DESIGN.md).
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -134,6 +135,12 @@ struct LatticeOptions {
   /// A neighbour vector must be within this (in units of the local cell step) of a lattice
   /// step to be followed.
   double step_tolerance = 0.4;
+  /// With 3D per square: a lattice step between squares whose centres are further apart than
+  /// this × the larger pitch on the cloth is not followed (a fold between them).
+  double max_step_3d_fraction = 1.25;
+  /// Parts of the lattice not reached from the central square (cut off by a fold) are labelled
+  /// on their own when they have at least this many squares and can be anchored on their own.
+  int min_component_squares = 12;
   void Check() const;
 };
 
@@ -146,20 +153,29 @@ struct SquareLattice {
   int num_labelled = 0;
   int num_rejected_duplicate = 0;     ///< two squares claimed one cell
   int num_rejected_inconsistent = 0;  ///< more inconsistent than consistent lattice edges
-  int num_unreached = 0;              ///< not connected to the seed's component
+  int num_unreached = 0;              ///< not in any component
+  int num_cut_3d = 0;                 ///< 4-adjacencies not followed: too far apart in 3D
+  int num_components = 1;             ///< labelled parts (the central one + anchored others)
+  int num_rejected_component = 0;     ///< squares of other parts that could not be anchored
   std::string anchoring;              ///< how the absolute (i,j) were fixed (human readable)
   bool IsLabelled(int square) const;
 };
 
 /// Stage 3 (report 3.2.4, automatic): breadth-first walk over the 4-adjacency from a central
 /// square, each step classified as ±i/±j in the local (perspective-adapted) cell axes; duplicate
-/// and inconsistent squares rejected. Anchoring: when the detected cells span exactly
-/// (num_u−1)×(num_v−1), the outermost detected lines are the grid's border; otherwise a side is
-/// the border where the cloth beyond its outer line carries no grid square (margin, mask edge).
+/// and inconsistent squares rejected. With `square_xyz_m` (per square: its centre in 3D, any
+/// metric frame, NaN unknown) a step is followed only between squares at most
+/// max_step_3d_fraction × pitch apart (a fold can put squares side by side in the image that
+/// are several rows apart on the cloth). Parts not reached from the central square are labelled
+/// on their own and kept when they can be anchored on their own. Anchoring: when the detected
+/// cells span exactly (num_u−1)×(num_v−1), the outermost detected lines are the grid's border;
+/// otherwise a side is the border where the cloth beyond its outer line carries no grid square
+/// (margin, mask edge) and no other labelled part lies up to 3 steps beyond.
 /// Throws FailureError (with what was found) when nothing can be labelled, the detected lattice is
 /// larger than the grid (wrong --grid), or the labels cannot be anchored.
 SquareLattice LabelSquares(const SquareSet& squares, const Neighbourhoods& neighbourhoods,
-                           const GridSpec& grid, const LatticeOptions& options = {});
+                           const GridSpec& grid, const LatticeOptions& options = {},
+                           const std::vector<Vector3d>* square_xyz_m = nullptr);
 
 // ---------------------------------------------------------------------------------------------
 // Stage 4: corners.
@@ -181,6 +197,9 @@ struct CornerOptions {
   /// Also refit interior crossings with the line-profile fit (always done on the grid border,
   /// where the gradient estimate is biased by print beyond the border line).
   bool line_fit_interior = false;
+  /// Intersections inside the grid (not on its border) with fewer labelled squares around them
+  /// than this are dropped: squares on one side only mean the edge of a fold or an occlusion.
+  int min_squares_inside = 3;
   void Check() const;
 };
 
@@ -226,9 +245,13 @@ struct GridDetection {
   std::string BriefReport() const;
 };
 
-/// Runs the four stages. Throws FailureError (message: what was found) when no grid is found.
+/// 3D point seen at a pixel of the image (metres, any fixed frame); false when unknown.
+using PointLookup = std::function<bool(const Vector2d& px, Vector3d* xyz_m)>;
+
+/// Runs the four stages. With `xyz_at` the labelling checks every lattice step in 3D (see
+/// LabelSquares). Throws FailureError (message: what was found) when no grid is found.
 GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const GridSpec& grid,
-                         const GridDetectionOptions& options = {});
+                         const GridDetectionOptions& options = {}, const PointLookup& xyz_at = {});
 
 /// Debug image: squares tinted, corners (red: minimax seed, orange: extrapolated) and (i,j)
 /// labels every `label_every` intersections (and on the border).

@@ -16,6 +16,8 @@ namespace drapelab::measure {
 void LatticeOptions::Check() const {
   DRAPELAB_CHECK_INPUT(step_tolerance > 0 && step_tolerance < 0.5,
                        "lattice.step_tolerance must be in (0, 0.5)");
+  DRAPELAB_CHECK_INPUT(max_step_3d_fraction > 1, "lattice.max_step_3d_fraction must be > 1");
+  DRAPELAB_CHECK_INPUT(min_component_squares >= 1, "lattice.min_component_squares must be ≥ 1");
 }
 
 bool SquareLattice::IsLabelled(int square) const {
@@ -44,7 +46,8 @@ Eigen::Vector2i ClassifyStep(const Vector2d& v, const Vector2d& ei, const Vector
 }  // namespace
 
 SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const GridSpec& grid,
-                           const LatticeOptions& options) {
+                           const LatticeOptions& options,
+                           const std::vector<Vector3d>* square_xyz_m) {
   options.Check();
   const int n = static_cast<int>(set.squares.size());
   SquareLattice out;
@@ -54,9 +57,78 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   const auto& sq = set.squares;
   if (n == 0)
     throw FailureError("no grid found: no grid squares detected (" + set.BriefReport() + ")");
+  DRAPELAB_CHECK(square_xyz_m == nullptr || static_cast<int>(square_xyz_m->size()) == n,
+                 "one 3D point per square");
 
-  // Seed: a square with four 4-neighbours, one each to the right, left, top and bottom, closest
-  // to the median centroid.
+  // A lattice step between 4-neighbours in the image must also be one pitch on the cloth: where
+  // both squares have 3D, their centres may be at most max_step_3d_fraction × pitch apart (a
+  // chord is never longer than the arc). Squares next to each other in the image but far apart
+  // in depth are not neighbours on the cloth: a fold hides or foreshortens the rows between them.
+  const double max_step_m = options.max_step_3d_fraction * std::max(grid.pitch_u_m, grid.pitch_v_m);
+  auto step_ok_3d = [&](int a, int b) {
+    if (!square_xyz_m) return true;
+    const Vector3d& pa = (*square_xyz_m)[a];
+    const Vector3d& pb = (*square_xyz_m)[b];
+    if (!pa.allFinite() || !pb.allFinite()) return true;
+    if ((pa - pb).norm() <= max_step_m) return true;
+    ++out.num_cut_3d;
+    return false;
+  };
+  // 4-adjacency without the steps that fail the 3D check (symmetric).
+  std::vector<std::vector<int>> edge(n);
+  for (int s = 0; s < n; ++s)
+    for (int m : nb.edge[s])
+      if (step_ok_3d(s, m)) edge[s].push_back(m);
+  out.num_cut_3d /= 2;
+
+  // Seed of a component: a square with four 4-neighbours, one each to the right, left, top and
+  // bottom (among the allowed squares), closest to `middle`. Returns −1 when there is none.
+  auto find_seed = [&](const std::vector<char>& allowed, const Vector2d& middle, Vector2d* ei,
+                       Vector2d* ej) {
+    int seed = -1;
+    double best = 1e300;
+    for (int s = 0; s < n; ++s) {
+      if (!allowed[s]) continue;
+      int num = 0;
+      for (int m : edge[s]) num += allowed[m] ? 1 : 0;
+      if (num != 4) continue;
+      // right = max x, left = min x, up = min y, down = max y; must be four distinct neighbours.
+      int right = -1, left = -1, up = -1, down = -1;
+      double mx = -1e300, nx = 1e300, my = -1e300, ny = 1e300;
+      for (int m : edge[s]) {
+        if (!allowed[m]) continue;
+        const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
+        if (v.x() > mx) {
+          mx = v.x();
+          right = m;
+        }
+        if (v.x() < nx) {
+          nx = v.x();
+          left = m;
+        }
+        if (v.y() > my) {
+          my = v.y();
+          down = m;
+        }
+        if (v.y() < ny) {
+          ny = v.y();
+          up = m;
+        }
+      }
+      std::vector<int> dirs = {right, left, up, down};
+      std::sort(dirs.begin(), dirs.end());
+      if (std::unique(dirs.begin(), dirs.end()) != dirs.end()) continue;
+      const double d = (sq[s].centroid_px - middle).squaredNorm();
+      if (d < best) {
+        best = d;
+        seed = s;
+        *ei = 0.5 * (sq[right].centroid_px - sq[left].centroid_px);
+        *ej = 0.5 * (sq[up].centroid_px - sq[down].centroid_px);
+      }
+    }
+    return seed;
+  };
+
   std::vector<double> xs, ys;
   for (const auto& s : sq) {
     xs.push_back(s.centroid_px.x());
@@ -65,160 +137,189 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   std::nth_element(xs.begin(), xs.begin() + n / 2, xs.end());
   std::nth_element(ys.begin(), ys.begin() + n / 2, ys.end());
   const Vector2d middle(xs[n / 2], ys[n / 2]);
-  int seed = -1;
-  double best = 1e300;
+  std::vector<char> allowed(n, 1);
   Vector2d seed_ei, seed_ej;
-  for (int s = 0; s < n; ++s) {
-    if (nb.edge[s].size() != 4) continue;
-    // right = max x, left = min x, up = min y, down = max y; must be four distinct neighbours.
-    int right = -1, left = -1, up = -1, down = -1;
-    double mx = -1e300, nx = 1e300, my = -1e300, ny = 1e300;
-    for (int m : nb.edge[s]) {
-      const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
-      if (v.x() > mx) {
-        mx = v.x();
-        right = m;
-      }
-      if (v.x() < nx) {
-        nx = v.x();
-        left = m;
-      }
-      if (v.y() > my) {
-        my = v.y();
-        down = m;
-      }
-      if (v.y() < ny) {
-        ny = v.y();
-        up = m;
-      }
-    }
-    std::vector<int> dirs = {right, left, up, down};
-    std::sort(dirs.begin(), dirs.end());
-    if (std::unique(dirs.begin(), dirs.end()) != dirs.end()) continue;
-    const double d = (sq[s].centroid_px - middle).squaredNorm();
-    if (d < best) {
-      best = d;
-      seed = s;
-      seed_ei = 0.5 * (sq[right].centroid_px - sq[left].centroid_px);
-      seed_ej = 0.5 * (sq[up].centroid_px - sq[down].centroid_px);
-    }
-  }
+  const int seed = find_seed(allowed, middle, &seed_ei, &seed_ej);
   if (seed < 0) {
     throw FailureError("no grid found: no square has four neighbouring squares (" +
                        set.BriefReport() + ")");
   }
 
-  // Breadth-first walk; each square's axes start from its parent's and adapt to the step taken.
-  std::vector<std::vector<Eigen::Vector2i>> claims(n);
+  // Breadth-first walk from a seed over the not yet visited squares; each square's axes start
+  // from its parent's and adapt to the step taken. Returns the squares reached.
   std::vector<char> visited(n, 0);
-  std::deque<int> queue;
-  out.cell[seed] = {0, 0};
-  out.axis_i_px[seed] = seed_ei;
-  out.axis_j_px[seed] = seed_ej;
-  visited[seed] = 1;
-  queue.push_back(seed);
-  while (!queue.empty()) {
-    const int s = queue.front();
-    queue.pop_front();
-    // Re-estimate the axes from the already labelled neighbours.
-    Vector2d ei = Vector2d::Zero(), ej = Vector2d::Zero();
-    int ni = 0, nj = 0;
-    for (int m : nb.edge[s]) {
-      if (!visited[m]) continue;
-      const Eigen::Vector2i d = out.cell[m] - out.cell[s];
-      const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
-      if (d.y() == 0 && std::abs(d.x()) == 1) {
-        ei += v * d.x();
-        ++ni;
+  auto walk = [&](int start, const Vector2d& ei0, const Vector2d& ej0) {
+    std::vector<int> reached;
+    std::deque<int> queue;
+    out.cell[start] = {0, 0};
+    out.axis_i_px[start] = ei0;
+    out.axis_j_px[start] = ej0;
+    visited[start] = 1;
+    queue.push_back(start);
+    std::vector<char> in_walk(n, 0);
+    in_walk[start] = 1;
+    while (!queue.empty()) {
+      const int s = queue.front();
+      queue.pop_front();
+      reached.push_back(s);
+      // Re-estimate the axes from the already labelled neighbours.
+      Vector2d ei = Vector2d::Zero(), ej = Vector2d::Zero();
+      int ni = 0, nj = 0;
+      for (int m : edge[s]) {
+        if (!in_walk[m]) continue;
+        const Eigen::Vector2i d = out.cell[m] - out.cell[s];
+        const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
+        if (d.y() == 0 && std::abs(d.x()) == 1) {
+          ei += v * d.x();
+          ++ni;
+        }
+        if (d.x() == 0 && std::abs(d.y()) == 1) {
+          ej += v * d.y();
+          ++nj;
+        }
       }
-      if (d.x() == 0 && std::abs(d.y()) == 1) {
-        ej += v * d.y();
-        ++nj;
+      if (ni > 0) out.axis_i_px[s] = ei / ni;
+      if (nj > 0) out.axis_j_px[s] = ej / nj;
+      for (int m : edge[s]) {
+        if (visited[m] && !in_walk[m]) continue;  // another component's square
+        const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
+        const Eigen::Vector2i step =
+            ClassifyStep(v, out.axis_i_px[s], out.axis_j_px[s], options.step_tolerance);
+        if (step == Eigen::Vector2i(0, 0)) continue;
+        const Eigen::Vector2i c = out.cell[s] + step;
+        if (in_walk[m]) continue;
+        visited[m] = 1;
+        in_walk[m] = 1;
+        out.cell[m] = c;
+        out.axis_i_px[m] = out.axis_i_px[s];
+        out.axis_j_px[m] = out.axis_j_px[s];
+        if (step.x() != 0) out.axis_i_px[m] = v * step.x();
+        if (step.y() != 0) out.axis_j_px[m] = v * step.y();
+        queue.push_back(m);
       }
     }
-    if (ni > 0) out.axis_i_px[s] = ei / ni;
-    if (nj > 0) out.axis_j_px[s] = ej / nj;
-    for (int m : nb.edge[s]) {
-      const Vector2d v = sq[m].centroid_px - sq[s].centroid_px;
-      const Eigen::Vector2i step =
-          ClassifyStep(v, out.axis_i_px[s], out.axis_j_px[s], options.step_tolerance);
-      if (step == Eigen::Vector2i(0, 0)) continue;
-      const Eigen::Vector2i c = out.cell[s] + step;
-      if (visited[m]) {
-        if (out.cell[m] != c) claims[m].push_back(c);
-        continue;
-      }
-      visited[m] = 1;
-      out.cell[m] = c;
-      out.axis_i_px[m] = out.axis_i_px[s];
-      out.axis_j_px[m] = out.axis_j_px[s];
-      if (step.x() != 0) out.axis_i_px[m] = v * step.x();
-      if (step.y() != 0) out.axis_j_px[m] = v * step.y();
-      queue.push_back(m);
-    }
-  }
+    return reached;
+  };
 
-  // Consistency: each square's lattice edges must be unit steps; two squares may not share a cell.
-  for (int s = 0; s < n; ++s) {
-    if (!visited[s]) continue;
-    int good = 0, bad = 0;
-    for (int m : nb.edge[s]) {
-      if (!visited[m]) continue;
-      const Eigen::Vector2i d = out.cell[m] - out.cell[s];
-      if (std::abs(d.x()) + std::abs(d.y()) == 1)
-        ++good;
-      else
-        ++bad;
+  // Consistency: each square's lattice edges must be unit steps; two squares may not share a
+  // cell. Rejected squares get kNone; returns the squares kept.
+  auto make_consistent = [&](const std::vector<int>& comp) {
+    std::vector<char> member(n, 0);
+    for (int s : comp) member[s] = 1;
+    std::vector<int> kept, inconsistent;
+    for (int s : comp) {
+      int good = 0, bad = 0;
+      for (int m : edge[s]) {
+        if (!member[m]) continue;
+        const Eigen::Vector2i d = out.cell[m] - out.cell[s];
+        if (std::abs(d.x()) + std::abs(d.y()) == 1)
+          ++good;
+        else
+          ++bad;
+      }
+      if (bad > good) inconsistent.push_back(s);
     }
-    if (bad > good) {
+    for (int s : inconsistent) {
       out.cell[s] = kNone;
       ++out.num_rejected_inconsistent;
     }
-  }
-  std::map<std::pair<int, int>, std::vector<int>> by_cell;
-  for (int s = 0; s < n; ++s)
-    if (out.cell[s] != kNone) by_cell[{out.cell[s].x(), out.cell[s].y()}].push_back(s);
-  for (auto& [c, list] : by_cell) {
-    if (list.size() < 2) continue;
-    for (int s : list) {
-      out.cell[s] = kNone;
-      ++out.num_rejected_duplicate;
+    std::map<std::pair<int, int>, std::vector<int>> by_cell;
+    for (int s : comp)
+      if (out.cell[s] != kNone) by_cell[{out.cell[s].x(), out.cell[s].y()}].push_back(s);
+    for (auto& [c, list] : by_cell) {
+      if (list.size() < 2) {
+        kept.push_back(list[0]);
+        continue;
+      }
+      for (int s : list) {
+        out.cell[s] = kNone;
+        ++out.num_rejected_duplicate;
+      }
     }
+    return kept;
+  };
+
+  std::vector<std::vector<int>> components;
+  components.push_back(make_consistent(walk(seed, seed_ei, seed_ej)));
+  // Further components: parts of the grid the walk cannot reach (cut off by a fold); each is
+  // labelled on its own and kept only if it can be anchored on its own (below).
+  for (;;) {
+    std::vector<char> free(n, 0);
+    int num_free = 0;
+    for (int s = 0; s < n; ++s)
+      if (!visited[s]) {
+        free[s] = 1;
+        ++num_free;
+      }
+    if (num_free < options.min_component_squares) break;
+    Vector2d ei, ej;
+    const int s0 = find_seed(free, middle, &ei, &ej);
+    if (s0 < 0) break;
+    std::vector<int> comp = walk(s0, ei, ej);
+    if (static_cast<int>(comp.size()) < options.min_component_squares) {
+      for (int s : comp) out.cell[s] = kNone;
+      continue;
+    }
+    components.push_back(make_consistent(comp));
   }
   for (int s = 0; s < n; ++s)
     if (!visited[s]) ++out.num_unreached;
 
-  // Extent of the labelled cells.
-  int a0 = INT_MAX, a1 = INT_MIN, b0 = INT_MAX, b1 = INT_MIN, count = 0;
-  for (int s = 0; s < n; ++s) {
-    if (out.cell[s] == kNone) continue;
-    ++count;
-    a0 = std::min(a0, out.cell[s].x());
-    a1 = std::max(a1, out.cell[s].x());
-    b0 = std::min(b0, out.cell[s].y());
-    b1 = std::max(b1, out.cell[s].y());
-  }
-  if (count == 0)
+  // Which component each labelled square belongs to (−1: none).
+  std::vector<int> component_of(n, -1);
+  for (size_t k = 0; k < components.size(); ++k)
+    for (int s : components[k]) component_of[s] = static_cast<int>(k);
+
+  struct Extent {
+    int lo[2] = {INT_MAX, INT_MAX}, hi[2] = {INT_MIN, INT_MIN};
+    int count = 0;
+  };
+  auto extent_of = [&](const std::vector<int>& comp) {
+    Extent e;
+    for (int s : comp) {
+      ++e.count;
+      for (int axis = 0; axis < 2; ++axis) {
+        e.lo[axis] = std::min(e.lo[axis], out.cell[s][axis]);
+        e.hi[axis] = std::max(e.hi[axis], out.cell[s][axis]);
+      }
+    }
+    return e;
+  };
+  const int cells[2] = {grid.num_u - 1, grid.num_v - 1};
+  const Extent main_extent = extent_of(components[0]);
+  if (main_extent.count == 0)
     throw FailureError("no grid found: no consistent lattice (" + set.BriefReport() + ")");
-  const int cells_u = grid.num_u - 1, cells_v = grid.num_v - 1;
-  const int span_u = a1 - a0 + 1, span_v = b1 - b0 + 1;
+  const int span_u = main_extent.hi[0] - main_extent.lo[0] + 1,
+            span_v = main_extent.hi[1] - main_extent.lo[1] + 1;
   std::ostringstream found;
-  found << "detected a lattice of " << span_u << "×" << span_v << " squares (" << count
+  found << "detected a lattice of " << span_u << "×" << span_v << " squares (" << main_extent.count
         << " labelled; " << set.BriefReport() << "), the grid " << grid.num_u << "x" << grid.num_v
-        << " has " << cells_u << "×" << cells_v << " squares";
-  if (span_u > cells_u || span_v > cells_v) {
+        << " has " << cells[0] << "×" << cells[1] << " squares";
+  if (span_u > cells[0] || span_v > cells[1]) {
     throw FailureError("wrong grid size: " + found.str());
   }
 
-  // Border evidence for a side: the cloth one step beyond the outer squares carries no accepted
-  // square (margin, stripe, mask edge or image edge) for most squares of that side.
-  auto is_border = [&](int axis, int sign) {
-    const int extreme = axis == 0 ? (sign < 0 ? a0 : a1) : (sign < 0 ? b0 : b1);
-    int yes = 0, total = 0;
-    for (int s = 0; s < n; ++s) {
-      if (out.cell[s] == kNone || out.cell[s][axis] != extreme) continue;
+  // Border evidence for a side of component k: the cloth one step beyond its outer squares
+  // carries no accepted square (margin, stripe, mask edge or image edge) for most squares of that
+  // side — and no square of another labelled component lies up to 3 steps beyond (the far side
+  // of a fold is grid, not border).
+  auto is_border = [&](int k, int axis, int sign, int extreme) {
+    int yes = 0, total = 0, other = 0;
+    for (int s : components[k]) {
+      if (out.cell[s][axis] != extreme) continue;
       ++total;
       const Vector2d step = axis == 0 ? out.axis_i_px[s] : out.axis_j_px[s];
+      for (double t = 1.0; t <= 3.0; t += 0.1) {
+        const Vector2d r = sq[s].centroid_px + sign * t * step;
+        const int rx = static_cast<int>(std::lround(r.x())),
+                  ry = static_cast<int>(std::lround(r.y()));
+        if (rx < 0 || ry < 0 || rx >= set.labels.cols || ry >= set.labels.rows) break;
+        const int l = set.labels.at<int>(ry, rx) - 1;
+        if (l >= 0 && component_of[l] >= 0 && component_of[l] != k) {
+          ++other;
+          break;
+        }
+      }
       const Vector2d p = sq[s].centroid_px + sign * 0.75 * step;
       const int x = static_cast<int>(std::lround(p.x())), y = static_cast<int>(std::lround(p.y()));
       if (x < 0 || y < 0 || x >= set.basins.cols || y >= set.basins.rows) {
@@ -227,54 +328,118 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       }
       const int basin = set.basins.at<int>(y, x);
       // Beyond the border line lies the margin: no square there, and no grid line one step on.
-      const Vector2d q = sq[s].centroid_px + sign * 1.5 * step;
-      const int qx = static_cast<int>(std::lround(q.x())),
-                qy = static_cast<int>(std::lround(q.y()));
       bool line_beyond = false;
-      if (qx >= 0 && qy >= 0 && qx < set.basins.cols && qy < set.basins.rows) {
-        // A continuing grid would put a line crossing at ±0.5 step around q... sample along
-        // the step direction between 1.25 and 1.75 steps for a line response.
-        for (double t = 1.3; t <= 1.7; t += 0.05) {
-          const Vector2d r = sq[s].centroid_px + sign * t * step;
-          const int rx = static_cast<int>(std::lround(r.x())),
-                    ry = static_cast<int>(std::lround(r.y()));
-          if (rx < 0 || ry < 0 || rx >= set.basins.cols || ry >= set.basins.rows) break;
-          if (set.labels.at<int>(ry, rx) > 0) line_beyond = true;  // an accepted square beyond
-        }
+      // A continuing grid would put a square between 1.25 and 1.75 steps out: sample there.
+      for (double t = 1.3; t <= 1.7; t += 0.05) {
+        const Vector2d r = sq[s].centroid_px + sign * t * step;
+        const int rx = static_cast<int>(std::lround(r.x())),
+                  ry = static_cast<int>(std::lround(r.y()));
+        if (rx < 0 || ry < 0 || rx >= set.basins.cols || ry >= set.basins.rows) break;
+        if (set.labels.at<int>(ry, rx) > 0) line_beyond = true;  // an accepted square beyond
       }
       if ((basin <= 0 || set.labels.at<int>(y, x) == 0) && !line_beyond) ++yes;
     }
-    return total > 0 && yes >= 0.6 * total;
+    return total > 0 && yes >= 0.6 * total && other <= 0.2 * total;
   };
 
-  auto anchor = [&](int axis, int lo, int hi, int cells, std::string* how) {
+  // Shift of component k along an axis; returns false (with `why`) when it cannot be anchored.
+  // `prefer_low`: when both sides look like the border, take the low one (the main component,
+  // as before); other components are then ambiguous and dropped.
+  auto anchor = [&](int k, const Extent& e, int axis, bool prefer_low, int* shift,
+                    std::string* how) {
     const char* name = axis == 0 ? "i" : "j";
-    if (hi - lo + 1 == cells) {
+    const int lo = e.lo[axis], hi = e.hi[axis];
+    if (hi - lo + 1 == cells[axis]) {
       *how += std::string(name) + ": the outermost detected lines are the grid border; ";
-      return -lo;
+      *shift = -lo;
+      return true;
     }
-    const bool low = is_border(axis, -1), high = is_border(axis, +1);
-    if (low) {
+    const bool low = is_border(k, axis, -1, lo), high = is_border(k, axis, +1, hi);
+    if (low && (prefer_low || !high)) {
       *how += std::string(name) + ": border found on the low side; ";
-      return -lo;
+      *shift = -lo;
+      return true;
     }
-    if (high) {
+    if (high && !low) {
       *how += std::string(name) + ": border found on the high side; ";
-      return (cells - 1) - hi;
+      *shift = (cells[axis] - 1) - hi;
+      return true;
     }
-    throw FailureError(std::string("cannot anchor the grid labels along ") + name + ": " +
-                       found.str() +
-                       " and neither outer line of the detected part is the grid border "
-                       "(use a label override file with \"shift\")");
+    *how += std::string(name) +
+            (low ? ": both sides look like the border; " : ": neither side is the border; ");
+    return false;
   };
+
   std::string how;
-  const int da = anchor(0, a0, a1, cells_u, &how);
-  const int db = anchor(1, b0, b1, cells_v, &how);
-  for (int s = 0; s < n; ++s) {
-    if (out.cell[s] == kNone) continue;
-    out.cell[s] += Eigen::Vector2i(da, db);
-    ++out.num_labelled;
+  int shift_main[2];
+  for (int axis = 0; axis < 2; ++axis) {
+    if (!anchor(0, main_extent, axis, true, &shift_main[axis], &how)) {
+      throw FailureError(std::string("cannot anchor the grid labels along ") +
+                         (axis == 0 ? "i" : "j") + ": " + found.str() +
+                         " and neither outer line of the detected part is the grid border "
+                         "(use a label override file with \"shift\")");
+    }
   }
+  std::map<std::pair<int, int>, int> owner;  // final cell → component
+  for (int s : components[0]) {
+    out.cell[s] += Eigen::Vector2i(shift_main[0], shift_main[1]);
+    owner[{out.cell[s].x(), out.cell[s].y()}] = 0;
+  }
+  // Mean image axes and centre of the main component, for the order check below.
+  Vector2d main_axis[2] = {Vector2d::Zero(), Vector2d::Zero()}, main_centre = Vector2d::Zero();
+  Vector2d main_cell_mean = Vector2d::Zero();
+  for (int s : components[0]) {
+    main_axis[0] += out.axis_i_px[s];
+    main_axis[1] += out.axis_j_px[s];
+    main_centre += sq[s].centroid_px;
+    main_cell_mean += out.cell[s].cast<double>();
+  }
+  main_centre /= components[0].size();
+  main_cell_mean /= components[0].size();
+
+  // Other components: anchored on their own; kept when both axes anchor, the cells are free and
+  // inside the grid, and the component lies on the same side of the main one in the image as in
+  // the grid.
+  for (size_t k = 1; k < components.size(); ++k) {
+    auto& comp = components[k];
+    const Extent e = extent_of(comp);
+    std::string comp_how;
+    int shift[2];
+    bool ok = e.count >= options.min_component_squares && e.hi[0] - e.lo[0] + 1 <= cells[0] &&
+              e.hi[1] - e.lo[1] + 1 <= cells[1] &&
+              anchor(static_cast<int>(k), e, 0, false, &shift[0], &comp_how) &&
+              anchor(static_cast<int>(k), e, 1, false, &shift[1], &comp_how);
+    if (ok) {
+      Vector2d centre = Vector2d::Zero(), cell_mean = Vector2d::Zero();
+      for (int s : comp) {
+        const Eigen::Vector2i c = out.cell[s] + Eigen::Vector2i(shift[0], shift[1]);
+        if (owner.count({c.x(), c.y()})) ok = false;
+        centre += sq[s].centroid_px;
+        cell_mean += c.cast<double>();
+      }
+      centre /= comp.size();
+      cell_mean /= comp.size();
+      for (int axis = 0; axis < 2 && ok; ++axis) {
+        const double cell_diff = cell_mean[axis] - main_cell_mean[axis];
+        if (std::abs(cell_diff) < 1) continue;
+        const double image_diff = (centre - main_centre).dot(main_axis[axis]);
+        if ((cell_diff > 0) != (image_diff > 0)) ok = false;
+      }
+    }
+    if (!ok) {
+      for (int s : comp) out.cell[s] = kNone;
+      out.num_rejected_component += static_cast<int>(comp.size());
+      continue;
+    }
+    for (int s : comp) {
+      out.cell[s] += Eigen::Vector2i(shift[0], shift[1]);
+      owner[{out.cell[s].x(), out.cell[s].y()}] = static_cast<int>(k);
+    }
+    ++out.num_components;
+    how += "another part (" + std::to_string(comp.size()) + " squares): " + comp_how;
+  }
+  for (int s = 0; s < n; ++s)
+    if (out.cell[s] != kNone) ++out.num_labelled;
   out.anchoring = how;
   return out;
 }

@@ -196,7 +196,14 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   }
   if (calib) calib->Validate("calibration");
   MeasureResult result;
-  result.left = DetectGrid(capture.color, mask, grid, options.detection);
+  // 3D per square for the labelling (folds): the robust depth lookup of the 3D stage.
+  PointLookup xyz_at;
+  if ((calib && !capture.depth.empty()) || !capture.points.empty()) {
+    xyz_at = [&](const Vector2d& px, Vector3d* xyz) {
+      return LookupDepth(capture, calib, px, options.corners_3d, xyz);
+    };
+  }
+  result.left = DetectGrid(capture.color, mask, grid, options.detection, xyz_at);
   if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
 
   const std::vector<Corner>* right_corners = nullptr;
