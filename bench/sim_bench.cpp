@@ -10,9 +10,11 @@
 
 #include "sim/cloth_energy.h"
 #include "sim/dynamics.h"
+#include "sim/energies.h"
 #include "sim/linear_solver.h"
 #include "sim/scene.h"
 #include "sim/static_solver.h"
+#include "sim/strain.h"
 
 namespace drapelab::sim {
 namespace {
@@ -122,6 +124,59 @@ void BM_Assembly(benchmark::State& state) {
   state.counters["hinges"] = s.energy->hinges().size();
 }
 
+/// The same energy, gradient and projected Hessian through the dense per-element kernels
+/// (StretchShearEnergy / BendEnergy → 9×9 / 12×12 matrices → AddTriangle / AddHinge), i.e. the
+/// assembly before the fused path: a same-run reference for BM_Assembly's speed-up.
+void BM_AssemblyDenseKernels(benchmark::State& state) {
+  System s = MakeSystem(static_cast<int>(state.range(0)));
+  const ClothMesh& mesh = s.problem.mesh;
+  MatrixX3d x = mesh.xyz;
+  x.col(2).array() += 0.001 * x.col(0).array().sin();
+  std::vector<TriangleRest> tri_rest(mesh.num_triangles());
+  for (int t = 0; t < mesh.num_triangles(); ++t)
+    tri_rest[t] = ComputeTriangleRest(mesh.uv.row(mesh.triangles(t, 0)).transpose(),
+                                      mesh.uv.row(mesh.triangles(t, 1)).transpose(),
+                                      mesh.uv.row(mesh.triangles(t, 2)).transpose());
+  const std::vector<Hinge>& hinges = s.energy->hinges();
+  std::vector<HingeRest> hinge_rest(hinges.size());
+  for (size_t h = 0; h < hinges.size(); ++h)
+    hinge_rest[h] = ComputeHingeRest(
+        mesh.uv.row(hinges[h].v0).transpose(), mesh.uv.row(hinges[h].v1).transpose(),
+        mesh.uv.row(hinges[h].v2).transpose(), mesh.uv.row(hinges[h].v3).transpose());
+  const Material& material = s.problem.material;
+  auto X = [&x](int v) { return Vector3d(x(v, 0), x(v, 1), x(v, 2)); };
+  Eigen::VectorXd g(3 * mesh.num_vertices());
+  double cpu = 0.0;
+  int runs = 0;
+  for (auto _ : state) {
+    const double t0 = CpuNow();
+    g.setZero();
+    s.assembler->SetZero();
+    double energy = 0.0;
+    for (int t = 0; t < mesh.num_triangles(); ++t) {
+      const int v[3] = {mesh.triangles(t, 0), mesh.triangles(t, 1), mesh.triangles(t, 2)};
+      const TriangleEnergy e = StretchShearEnergy(tri_rest[t], StiffnessOf(material), X(v[0]),
+                                                  X(v[1]), X(v[2]), HessianMode::kProjected);
+      energy += e.energy_J;
+      for (int k = 0; k < 3; ++k) g.segment<3>(3 * v[k]) += e.gradient_N.segment<3>(3 * k);
+      s.assembler->AddTriangle(t, e.hessian_N_m);
+    }
+    for (size_t h = 0; h < hinges.size(); ++h) {
+      const int v[4] = {hinges[h].v0, hinges[h].v1, hinges[h].v2, hinges[h].v3};
+      const HingeEnergy e = BendEnergy(hinge_rest[h], HingeBendingRigidity(hinge_rest[h], material),
+                                       X(v[0]), X(v[1]), X(v[2]), X(v[3]), HessianMode::kProjected);
+      energy += e.energy_J;
+      for (int k = 0; k < 4; ++k) g.segment<3>(3 * v[k]) += e.gradient_N.segment<3>(3 * k);
+      s.assembler->AddHinge(static_cast<int>(h), e.hessian_N_m);
+    }
+    benchmark::DoNotOptimize(energy);
+    benchmark::ClobberMemory();
+    cpu += CpuNow() - t0;
+    ++runs;
+  }
+  state.counters["triangles_per_s_per_core"] = mesh.num_triangles() * runs / cpu;
+}
+
 void BM_StaticTwoCornerHang(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   System s = MakeSystem(n, 0.01 * state.range(1));
@@ -209,6 +264,7 @@ BENCHMARK(BM_Assembly)
     ->Args({100, 2})
     ->Args({200, 1})
     ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_AssemblyDenseKernels)->Arg(100)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StaticTwoCornerHang)
     ->Args({50, 0})
     ->Args({101, 0})

@@ -57,6 +57,9 @@ HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex,
     std::sort(list.begin(), list.end());
     list.erase(std::unique(list.begin(), list.end()), list.end());
   }
+  for (const auto& list : upper) {
+    DRAPELAB_CHECK(3 * list.size() + 1 <= 32767, "a vertex has too many neighbours");
+  }
   const int n = 3 * num_slots;
   matrix_.n = n;
   matrix_.col_ptr.assign(n + 1, 0);
@@ -87,9 +90,8 @@ HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex,
     if (I < 0 || J < 0) return s;
     if (I == J) {
       s.diagonal = true;
-      for (int beta = 0; beta < 3; ++beta) {
-        s.position[beta] = matrix_.col_ptr[3 * J + beta] + 3 * static_cast<int>(upper[J].size());
-      }
+      s.position = matrix_.col_ptr[3 * J] + 3 * static_cast<int>(upper[J].size());
+      s.stride = static_cast<short>(matrix_.col_ptr[3 * J + 1] - matrix_.col_ptr[3 * J]);
       return s;
     }
     if (I > J) {
@@ -99,8 +101,8 @@ HessianAssembler::HessianAssembler(const std::vector<int>& free_slot_of_vertex,
     const auto it = std::lower_bound(upper[J].begin(), upper[J].end(), I);
     DRAPELAB_CHECK(it != upper[J].end() && *it == I, "assembler pattern is missing a pair");
     const int index = static_cast<int>(it - upper[J].begin());
-    for (int beta = 0; beta < 3; ++beta)
-      s.position[beta] = matrix_.col_ptr[3 * J + beta] + 3 * index;
+    s.position = matrix_.col_ptr[3 * J] + 3 * index;
+    s.stride = static_cast<short>(matrix_.col_ptr[3 * J + 1] - matrix_.col_ptr[3 * J]);
     return s;
   };
   triangle_slots_.resize(triangles.rows());

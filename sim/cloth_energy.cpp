@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "core/error.h"
+#include "sim/element_kernels.h"
 #include "sim/obstacles.h"
 
 namespace drapelab::sim {
@@ -28,6 +29,7 @@ ClothEnergy::ClothEnergy(const DrapeProblem& problem, std::vector<int> free_slot
     const Hinge& e = hinges_[h];
     hinge_rest_[h] = ComputeHingeRest(mesh.uv.row(e.v0).transpose(), mesh.uv.row(e.v1).transpose(),
                                       mesh.uv.row(e.v2).transpose(), mesh.uv.row(e.v3).transpose());
+    hinge_factor_.push_back(detail::HingeGeometricFactor(hinge_rest_[h]));
   }
 }
 
@@ -40,34 +42,92 @@ void ClothEnergy::EvaluateRange(const MatrixX3d& xyz, const Material& material, 
                                 Eigen::VectorXd* gradient, double* values,
                                 HessianAssembler* assembler, HessianMode mode,
                                 EnergyTerms& terms) const {
+  // Fused assembly: the factored kernels of sim/element_kernels.h (the same math as
+  // StretchShearEnergy / BendEnergy, which the finite-difference tests check) scattered block by
+  // block into the CSC values, with no dense 9×9 / 12×12 element matrices.
   const MatrixX3i& tris = problem_.mesh.triangles;
   const TriangleStiffness k = StiffnessOf(material);
   const HessianMode kernel_mode = assembler ? mode : HessianMode::kNone;
-  auto X = [&xyz](int v) { return Vector3d(xyz(v, 0), xyz(v, 1), xyz(v, 2)); };
-  for (int t = tri_begin; t < tri_end; ++t) {
-    const int a = tris(t, 0), b = tris(t, 1), c = tris(t, 2);
-    const TriangleEnergy e =
-        StretchShearEnergy(triangle_rest_[t], k, X(a), X(b), X(c), kernel_mode);
-    terms.stretch_shear_J += e.energy_J;
-    if (gradient) {
-      gradient->segment<3>(3 * a) += e.gradient_N.segment<3>(0);
-      gradient->segment<3>(3 * b) += e.gradient_N.segment<3>(3);
-      gradient->segment<3>(3 * c) += e.gradient_N.segment<3>(6);
+  double* v = assembler ? (values ? values : assembler->matrix().values.data()) : nullptr;
+  double* g = gradient ? gradient->data() : nullptr;
+  auto X = [&xyz](int i) { return Vector3d(xyz(i, 0), xyz(i, 1), xyz(i, 2)); };
+  const bool has_stretch_shear =
+      k.stretch_u_N_m != 0.0 || k.stretch_v_N_m != 0.0 || k.shear_N_m != 0.0;
+  for (int t = tri_begin; t < tri_end && has_stretch_shear; ++t) {
+    const int vt[3] = {tris(t, 0), tris(t, 1), tris(t, 2)};
+    const TriangleRest& rest = triangle_rest_[t];
+    const Vector3d& al = rest.alpha_1_m;
+    const Vector3d& be = rest.beta_1_m;
+    const detail::StretchShearFactors f =
+        detail::ComputeStretchShear(rest, k, X(vt[0]), X(vt[1]), X(vt[2]), kernel_mode);
+    terms.stretch_shear_J += f.energy_J;
+    if (g) {
+      for (int i = 0; i < 3; ++i) {
+        Eigen::Map<Vector3d>(g + 3 * vt[i]) += al[i] * f.gu + be[i] * f.gv;
+      }
     }
-    if (assembler) assembler->AddTriangle(t, e.hessian_N_m, values);
+    if (!v) continue;
+    const HessianAssembler::ElementSlots<3>& slots = assembler->triangle_slots(t);
+    Vector3d sg[3];
+    for (int i = 0; i < 3; ++i) sg[i] = al[i] * f.wv + be[i] * f.wu;
+    int p = 0;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = i; j < 3; ++j, ++p) {
+        if (slots.pair[p].position < 0) continue;
+        // H_ij of sim/element_kernels.h, entry by entry (no 3×3 temporary).
+        const double aa = al[i] * al[j], bb = be[i] * be[j];
+        const double diagonal = f.iu * aa + f.iv * bb + f.iuv * (al[i] * be[j] + be[i] * al[j]);
+        const Vector3d si = f.shear_a * sg[i];
+        const Vector3d& sj = sg[j];
+        HessianAssembler::AddBlock(
+            slots.pair[p],
+            [&](int r, int c) {
+              return aa * f.U(r, c) + bb * f.V(r, c) + si[r] * sj[c] + (r == c ? diagonal : 0.0);
+            },
+            v);
+      }
+    }
   }
   for (int h = hinge_begin; h < hinge_end; ++h) {
-    const Hinge& g = hinges_[h];
-    const double B = HingeBendingRigidity(hinge_rest_[h], material);
+    const Hinge& hg = hinges_[h];
+    const HingeRest& rest = hinge_rest_[h];
+    // HingeBendingRigidity, inline.
+    const double B = material.bend_u_Nm * rest.weight_u + material.bend_v_Nm * rest.weight_v;
     if (B == 0.0) continue;
-    const HingeEnergy e =
-        BendEnergy(hinge_rest_[h], B, X(g.v0), X(g.v1), X(g.v2), X(g.v3), kernel_mode);
-    terms.bend_J += e.energy_J;
-    if (gradient) {
-      const int v[4] = {g.v0, g.v1, g.v2, g.v3};
-      for (int q = 0; q < 4; ++q) gradient->segment<3>(3 * v[q]) += e.gradient_N.segment<3>(3 * q);
+    if (v && mode == HessianMode::kExact) {  // needs ∂²θ: the dense kernel
+      const HingeEnergy e =
+          BendEnergy(hinge_rest_[h], B, X(hg.v0), X(hg.v1), X(hg.v2), X(hg.v3), kernel_mode);
+      terms.bend_J += e.energy_J;
+      if (g) {
+        const int vh[4] = {hg.v0, hg.v1, hg.v2, hg.v3};
+        for (int q = 0; q < 4; ++q)
+          Eigen::Map<Vector3d>(g + 3 * vh[q]) += e.gradient_N.segment<3>(3 * q);
+      }
+      assembler->AddHinge(h, e.hessian_N_m, v);
+      continue;
     }
-    if (assembler) assembler->AddHinge(h, e.hessian_N_m, values);
+    const int vh[4] = {hg.v0, hg.v1, hg.v2, hg.v3};
+    const detail::DihedralGradient d =
+        detail::ComputeDihedralGradient(X(vh[0]), X(vh[1]), X(vh[2]), X(vh[3]));
+    const double K = B * hinge_factor_[h];
+    terms.bend_J += K * d.angle_rad * d.angle_rad;
+    if (g) {
+      const double c = 2.0 * K * d.angle_rad;
+      for (int q = 0; q < 4; ++q) Eigen::Map<Vector3d>(g + 3 * vh[q]) += c * d.g[q];
+    }
+    if (!v) continue;
+    // Gauss–Newton: 2K ∇θ ∇θᵀ, block (a, b) = 2K g_a g_bᵀ.
+    const HessianAssembler::ElementSlots<4>& slots = assembler->hinge_slots(h);
+    int p = 0;
+    for (int a = 0; a < 4; ++a) {
+      const Vector3d ga = (2.0 * K) * d.g[a];
+      for (int b = a; b < 4; ++b, ++p) {
+        if (slots.pair[p].position < 0) continue;
+        const Vector3d& gb = d.g[b];
+        HessianAssembler::AddBlock(
+            slots.pair[p], [&](int r, int c) { return ga[r] * gb[c]; }, v);
+      }
+    }
   }
 }
 

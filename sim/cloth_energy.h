@@ -62,6 +62,7 @@ class ClothEnergy {
   std::vector<TriangleRest> triangle_rest_;
   std::vector<Hinge> hinges_;
   std::vector<HingeRest> hinge_rest_;
+  std::vector<double> hinge_factor_;  ///< ½‖ē‖²/(Ā1+Ā2) per hinge, m⁰ (energy = B·this·θ²)
   Eigen::VectorXd lumped_area_;
 };
 

@@ -5,6 +5,8 @@
 
 #include <Eigen/Geometry>
 
+#include "sim/element_kernels.h"
+
 namespace drapelab::sim {
 namespace {
 
@@ -19,47 +21,19 @@ Matrix3d Skew(const Vector3d& v) {
 TriangleEnergy StretchShearEnergy(const TriangleRest& rest, const TriangleStiffness& k,
                                   const Vector3d& x0, const Vector3d& x1, const Vector3d& x2,
                                   HessianMode mode) {
+  // The factored form of sim/element_kernels.h, expanded into the dense 9-vector / 9×9 matrix.
   const Vector3d& al = rest.alpha_1_m;
   const Vector3d& be = rest.beta_1_m;
-  const Vector3d wu = al[0] * x0 + al[1] * x1 + al[2] * x2;
-  const Vector3d wv = be[0] * x0 + be[1] * x1 + be[2] * x2;
-  const double a = rest.area_m2;
-  const double lu = wu.norm(), lv = wv.norm();
-  const double su = lu - 1.0, sv = lv - 1.0, sh = wu.dot(wv);
-  // A collapsed direction has no defined unit vector; any unit vector gives a valid subgradient.
-  const Vector3d nu = lu > 1e-300 ? Vector3d(wu / lu) : Vector3d::UnitX();
-  const Vector3d nv = lv > 1e-300 ? Vector3d(wv / lv) : Vector3d::UnitY();
-
+  const detail::StretchShearFactors f = detail::ComputeStretchShear(rest, k, x0, x1, x2, mode);
   TriangleEnergy out;
-  out.energy_J =
-      0.5 * a * (k.stretch_u_N_m * su * su + k.stretch_v_N_m * sv * sv + k.shear_N_m * sh * sh);
-  const Vector3d gu = a * (k.stretch_u_N_m * su * nu + k.shear_N_m * sh * wv);
-  const Vector3d gv = a * (k.stretch_v_N_m * sv * nv + k.shear_N_m * sh * wu);
-  for (int i = 0; i < 3; ++i) out.gradient_N.segment<3>(3 * i) = al[i] * gu + be[i] * gv;
+  out.energy_J = f.energy_J;
+  for (int i = 0; i < 3; ++i) out.gradient_N.segment<3>(3 * i) = al[i] * f.gu + be[i] * f.gv;
   if (mode == HessianMode::kNone) return out;
-
-  // Hessian in (w_u, w_v): ∂²/∂w² of ½(‖w‖−1)² = ŵŵᵀ + (1 − 1/‖w‖)(I − ŵŵᵀ).
-  double cu = lu > 1e-300 ? 1.0 - 1.0 / lu : 0.0;
-  double cv = lv > 1e-300 ? 1.0 - 1.0 / lv : 0.0;
-  const bool projected = mode == HessianMode::kProjected;
-  if (projected) {
-    cu = std::max(cu, 0.0);
-    cv = std::max(cv, 0.0);
-  }
-  const Matrix3d I = Matrix3d::Identity();
-  const Matrix3d Puu = nu * nu.transpose();
-  const Matrix3d Pvv = nv * nv.transpose();
-  const Matrix3d Huu =
-      a * (k.stretch_u_N_m * (Puu + cu * (I - Puu)) + k.shear_N_m * wv * wv.transpose());
-  const Matrix3d Hvv =
-      a * (k.stretch_v_N_m * (Pvv + cv * (I - Pvv)) + k.shear_N_m * wu * wu.transpose());
-  Matrix3d Huv = a * k.shear_N_m * wv * wu.transpose();
-  if (!projected) Huv += a * k.shear_N_m * sh * I;
-  const Matrix3d Hvu = Huv.transpose();
+  Vector3d s[3];
+  for (int i = 0; i < 3; ++i) s[i] = al[i] * f.wv + be[i] * f.wu;
   for (int i = 0; i < 3; ++i) {
     for (int j = i; j < 3; ++j) {
-      const Matrix3d block = (al[i] * al[j]) * Huu + (al[i] * be[j]) * Huv + (be[i] * al[j]) * Hvu +
-                             (be[i] * be[j]) * Hvv;
+      const Matrix3d block = detail::StretchShearBlock(f, al[i], be[i], s[i], al[j], be[j], s[j]);
       out.hessian_N_m.block<3, 3>(3 * i, 3 * j) = block;
       if (j != i) out.hessian_N_m.block<3, 3>(3 * j, 3 * i) = block.transpose();
     }
@@ -74,6 +48,13 @@ DihedralAngleDerivatives DihedralAngleWithDerivatives(const Vector3d& x0, const 
   //   s = ‖e‖ D, D = e·(a×b)   (since (e×a)×(b×e) = −D e, s = −((e×a)×(b×e))·ê),
   //   c = (e×a)·(b×e) = (e·b)(a·e) − (e·e)(a·b).
   // Derivatives are taken in the 9 variables (e, a, b) and mapped to x0..x3.
+  if (!with_hessian) {  // closed form (sim/element_kernels.h), much cheaper
+    const detail::DihedralGradient g = detail::ComputeDihedralGradient(x0, x1, x2, x3);
+    DihedralAngleDerivatives out;
+    out.angle_rad = g.angle_rad;
+    for (int k = 0; k < 4; ++k) out.gradient.segment<3>(3 * k) = g.g[k];
+    return out;
+  }
   using Vector9 = Eigen::Matrix<double, 9, 1>;
   using Matrix9 = Eigen::Matrix<double, 9, 9>;
   const Vector3d e = x1 - x0, a = x2 - x0, b = x3 - x0;
@@ -112,7 +93,6 @@ DihedralAngleDerivatives DihedralAngleWithDerivatives(const Vector3d& x0, const 
     return g;
   };
   out.gradient = map_gradient(gtheta);
-  if (!with_hessian) return out;
 
   const Matrix3d I = Matrix3d::Identity();
   Matrix9 hD = Matrix9::Zero();
@@ -159,7 +139,7 @@ HingeEnergy BendEnergy(const HingeRest& rest, double bend_Nm, const Vector3d& x0
   const bool need_theta_hessian = mode == HessianMode::kExact;
   const DihedralAngleDerivatives d =
       DihedralAngleWithDerivatives(x0, x1, x2, x3, need_theta_hessian);
-  const double K = 0.5 * bend_Nm * rest.edge_length_m * rest.edge_length_m / rest.area_sum_m2;
+  const double K = bend_Nm * detail::HingeGeometricFactor(rest);
   HingeEnergy out;
   out.energy_J = K * d.angle_rad * d.angle_rad;
   out.gradient_N = 2.0 * K * d.angle_rad * d.gradient;
