@@ -34,6 +34,10 @@ PinPlacement PinPlacementFromString(const std::string& name) {
 }
 
 bool DrapeModelOptions::IsValid(std::string* error) const {
+  if (!(initial_state_outlier_edge_error_m > 0.0)) {
+    if (error) *error = "initial_state_outlier_edge_error_m must be positive";
+    return false;
+  }
   return static_solver.IsValid(error);
 }
 
@@ -51,6 +55,77 @@ ClothMesh ValidTriangleMesh(const ClothMesh& measured) {
   }
   out.triangles.resize(static_cast<Eigen::Index>(keep.size()), 3);
   for (size_t r = 0; r < keep.size(); ++r) out.triangles.row(r) = measured.triangles.row(keep[r]);
+  return out;
+}
+
+/// Valid measured vertices that are gross outliers (false corners): cloth hardly stretches, so a
+/// measured edge between two valid vertices should keep its rest (uv) length; a vertex is flagged
+/// when more than half of its (at least two) measured edges are off by more than `threshold_m`.
+std::vector<bool> EdgeLengthOutliers(const ClothMesh& measured, double threshold_m) {
+  const int n = measured.num_vertices();
+  std::vector<int> num_edges(n, 0), num_bad(n, 0);
+  std::vector<std::pair<int, int>> edges;
+  for (int t = 0; t < measured.num_triangles(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      const int a = measured.triangles(t, k), b = measured.triangles(t, (k + 1) % 3);
+      edges.emplace_back(std::min(a, b), std::max(a, b));
+    }
+  std::sort(edges.begin(), edges.end());
+  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+  for (const auto& [a, b] : edges) {
+    if (!measured.valid[a] || !measured.valid[b]) continue;
+    const double rest = (measured.uv.row(a) - measured.uv.row(b)).norm();
+    const double length = (measured.xyz.row(a) - measured.xyz.row(b)).norm();
+    const bool bad = std::abs(length - rest) > threshold_m;
+    ++num_edges[a], ++num_edges[b];
+    num_bad[a] += bad, num_bad[b] += bad;
+  }
+  std::vector<bool> out(n, false);
+  for (int v = 0; v < n; ++v) out[v] = num_edges[v] >= 2 && 2 * num_bad[v] > num_edges[v];
+  return out;
+}
+
+/// Positions at `points_uv_m` (P×2) extrapolated from scattered measured points (uv, xyz): the
+/// weighted least-squares affine map uv → xyz of the `k` nearest points in uv (weights
+/// 1/(d² + h²), h the distance to the nearest one, ridge-regularised). Rows whose nearest point is
+/// farther than `max_distance_m` are NaN.
+MatrixX3d AffineExtrapolation(const MatrixX2d& known_uv, const MatrixX3d& known_xyz,
+                              const MatrixX2d& points_uv_m, int k, double max_distance_m) {
+  MatrixX3d out(points_uv_m.rows(), 3);
+  out.setConstant(std::numeric_limits<double>::quiet_NaN());
+  const Eigen::Index num_known = known_uv.rows();
+  if (num_known == 0) return out;
+  std::vector<std::pair<double, int>> by_distance(num_known);
+  for (Eigen::Index p = 0; p < points_uv_m.rows(); ++p) {
+    for (Eigen::Index q = 0; q < num_known; ++q)
+      by_distance[q] = {(known_uv.row(q) - points_uv_m.row(p)).squaredNorm(), static_cast<int>(q)};
+    const int m = std::min<int>(k, static_cast<int>(num_known));
+    std::partial_sort(by_distance.begin(), by_distance.begin() + m, by_distance.end());
+    const double nearest2 = by_distance[0].first;
+    if (std::sqrt(nearest2) > max_distance_m) continue;
+    const double h2 = std::max(nearest2, 1e-12);
+    Matrix3d ata = Matrix3d::Zero();
+    Matrix3d atb = Matrix3d::Zero();
+    Vector3d mean = Vector3d::Zero();
+    double weight_sum = 0.0;
+    for (int r = 0; r < m; ++r) {
+      const int q = by_distance[r].second;
+      const double w = 1.0 / (by_distance[r].first + h2);
+      // Local coordinates relative to the point: the constant term is the value there.
+      const Vector3d a(1.0, known_uv(q, 0) - points_uv_m(p, 0), known_uv(q, 1) - points_uv_m(p, 1));
+      ata += w * a * a.transpose();
+      atb += w * a * known_xyz.row(q);
+      mean += w * known_xyz.row(q).transpose();
+      weight_sum += w;
+    }
+    ata(1, 1) += 1e-9 * ata(0, 0);
+    ata(2, 2) += 1e-9 * ata(0, 0);
+    const Eigen::FullPivLU<Matrix3d> lu(ata);
+    if (lu.rank() == 3)
+      out.row(p) = lu.solve(atb).row(0);
+    else
+      out.row(p) = (mean / weight_sum).transpose();
+  }
   return out;
 }
 
@@ -85,10 +160,15 @@ struct DrapeModel::Impl {
   std::vector<int> measured_vertices;
   MatrixX3d measured_xyz;
   std::vector<SurfaceSample> samples;
+  std::vector<Matrix3d> weights;
   Eigen::VectorXd lumped_mass_kg;
   std::vector<std::string> warnings;
   Material last_material;
   int num_solves = 0;
+  int num_initial_outliers = 0;
+  int num_branch_jumps = 0;
+  int num_branch_switches = 0;
+  bool solver_at_last_good = false;  ///< the solver's state and factorization are last_good_xyz's
 };
 
 DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions& options)
@@ -114,8 +194,15 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
   const ClothMesh& sim_mesh = m.problem.mesh;
   const int num_vertices = sim_mesh.num_vertices();
 
-  // Measured surface sampled at every simulation vertex (valid measured triangles only).
-  const ClothMesh measured_valid = ValidTriangleMesh(measured);
+  // Measured surface sampled at every simulation vertex (measured triangles whose vertices are
+  // valid and not gross outliers only).
+  ClothMesh measured_clean = measured;
+  const std::vector<bool> outliers =
+      EdgeLengthOutliers(measured, options.initial_state_outlier_edge_error_m);
+  int num_initial_outliers = 0;
+  for (int v = 0; v < measured.num_vertices(); ++v)
+    if (measured.valid[v] && outliers[v]) measured_clean.valid[v] = 0, ++num_initial_outliers;
+  const ClothMesh measured_valid = ValidTriangleMesh(measured_clean);
   const SurfaceSampler at_sim_vertices(measured_valid, sim_mesh.uv, 0.25 * spacing);
   const MatrixX3d measured_at_sim = at_sim_vertices.Evaluate(measured.xyz);
 
@@ -220,8 +307,10 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
     m.problem.pinned_xyz_m.row(row++) = x.transpose();
   }
 
-  // Initial state: the measured surface where it covers the cloth, elsewhere the rest placement
-  // moved by the mean measured displacement.
+  // Initial state: the measured surface (gross outliers removed) interpolated where it covers the
+  // cloth; where it does not (dropped vertices, margins outside the grid) the local affine fit of
+  // the nearest measured points; farther than a few grid pitches from any measurement, the rest
+  // placement moved by the mean measured displacement.
   m.initial_xyz = sim_mesh.xyz;
   if (options.initial_state_from_measurement) {
     Vector3d shift = Vector3d::Zero();
@@ -231,13 +320,44 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
         shift += (measured_at_sim.row(v) - sim_mesh.xyz.row(v)).transpose(), ++count;
     if (count > 0) {
       shift /= count;
+      std::vector<int> known;
+      for (int v = 0; v < measured_clean.num_vertices(); ++v)
+        if (measured_clean.valid[v]) known.push_back(v);
+      MatrixX2d known_uv(known.size(), 2);
+      MatrixX3d known_xyz(known.size(), 3);
+      for (size_t r = 0; r < known.size(); ++r)
+        known_uv.row(r) = measured.uv.row(known[r]), known_xyz.row(r) = measured.xyz.row(known[r]);
+      // Typical measured pitch: median distance to the nearest other known vertex.
+      std::vector<double> nearest;
+      for (Eigen::Index r = 0; r < known_uv.rows(); ++r) {
+        double best = std::numeric_limits<double>::infinity();
+        for (Eigen::Index q = 0; q < known_uv.rows(); ++q)
+          if (q != r) best = std::min(best, (known_uv.row(q) - known_uv.row(r)).norm());
+        nearest.push_back(best);
+      }
+      double pitch = spacing;
+      if (!nearest.empty()) {
+        std::nth_element(nearest.begin(), nearest.begin() + nearest.size() / 2, nearest.end());
+        pitch = std::max(spacing, nearest[nearest.size() / 2]);
+      }
+      std::vector<int> outside;
       for (int v = 0; v < num_vertices; ++v)
-        if (at_sim_vertices.IsInside(v))
-          m.initial_xyz.row(v) = measured_at_sim.row(v);
+        if (!at_sim_vertices.IsInside(v)) outside.push_back(v);
+      MatrixX2d outside_uv(outside.size(), 2);
+      for (size_t r = 0; r < outside.size(); ++r) outside_uv.row(r) = sim_mesh.uv.row(outside[r]);
+      const MatrixX3d extrapolated =
+          AffineExtrapolation(known_uv, known_xyz, outside_uv, 8, 3.0 * pitch);
+      for (int v = 0; v < num_vertices; ++v)
+        if (at_sim_vertices.IsInside(v)) m.initial_xyz.row(v) = measured_at_sim.row(v);
+      for (size_t r = 0; r < outside.size(); ++r) {
+        if (extrapolated.row(r).allFinite())
+          m.initial_xyz.row(outside[r]) = extrapolated.row(r);
         else
-          m.initial_xyz.row(v) = sim_mesh.xyz.row(v) + shift.transpose();
+          m.initial_xyz.row(outside[r]) = sim_mesh.xyz.row(outside[r]) + shift.transpose();
+      }
     }
   }
+  m.num_initial_outliers = num_initial_outliers;
   for (size_t r = 0; r < m.problem.pinned_vertices.size(); ++r)
     m.initial_xyz.row(m.problem.pinned_vertices[r]) = m.problem.pinned_xyz_m.row(r);
   m.problem.mesh.xyz = m.initial_xyz;
@@ -282,6 +402,19 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
   for (size_t k = 0; k < m.measured_vertices.size(); ++k)
     m.measured_xyz.row(k) = measured.xyz.row(m.measured_vertices[k]);
 
+  DRAPELAB_CHECK_INPUT(
+      experiment.across_over_along_noise > 0.0 && experiment.across_over_along_noise <= 1.0,
+      experiment.name << ": across_over_along_noise must be in (0, 1]");
+  m.weights.assign(m.measured_vertices.size(), Matrix3d::Identity());
+  if (experiment.camera_center_m) {
+    for (size_t k = 0; k < m.measured_vertices.size(); ++k) {
+      const Vector3d ray = m.measured_xyz.row(k).transpose() - *experiment.camera_center_m;
+      if (!(ray.norm() > 0.0)) continue;
+      const Vector3d n = ray.normalized();
+      m.weights[k] -= (1.0 - experiment.across_over_along_noise) * n * n.transpose();
+    }
+  }
+
   m.lumped_mass_kg = Eigen::VectorXd::Zero(num_vertices);
   for (int t = 0; t < sim_mesh.num_triangles(); ++t)
     for (int k = 0; k < 3; ++k)
@@ -316,6 +449,18 @@ const std::vector<std::string>& DrapeModel::warnings() const {
 }
 int DrapeModel::num_solves() const {
   return impl_->num_solves;
+}
+int DrapeModel::num_initial_outliers() const {
+  return impl_->num_initial_outliers;
+}
+const std::vector<Matrix3d>& DrapeModel::measurement_weights() const {
+  return impl_->weights;
+}
+int DrapeModel::num_branch_jumps() const {
+  return impl_->num_branch_jumps;
+}
+int DrapeModel::num_branch_switches() const {
+  return impl_->num_branch_switches;
 }
 
 sim::StaticSolverSummary DrapeModel::PolishedSolve(const Material& material,
@@ -360,6 +505,15 @@ sim::StaticSolverSummary DrapeModel::PolishedSolve(const Material& material,
   return summary;
 }
 
+double DrapeModel::MeasurementMisfit() const {
+  const Impl& m = *impl_;
+  const double scale2 = m.options.branch_misfit_scale_m * m.options.branch_misfit_scale_m;
+  const MatrixX3d r = SimulatedAtMeasurements() - m.measured_xyz;
+  double sum = 0.0;
+  for (Eigen::Index p = 0; p < r.rows(); ++p) sum += std::min(r.row(p).squaredNorm(), scale2);
+  return sum;
+}
+
 sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vector3d& gravity_m_s2) {
   Impl& m = *impl_;
   if (!m.solver || gravity_m_s2 != m.solver_gravity) {
@@ -367,15 +521,56 @@ sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vecto
     m.problem.material = material;
     m.solver.emplace(m.problem, m.options.static_solver);
     m.solver_gravity = gravity_m_s2;
+    m.solver_at_last_good = false;
+  }
+  const bool warm = m.options.warm_start_from_previous;
+  // Branch tracking: the equilibrium predicted to first order from the previous one (implicit
+  // function theorem, the factorization of the previous solve), x̂ = x₀ + Σ_θ dx*/dθ Δθ.
+  std::optional<MatrixX3d> predicted;
+  if (warm && m.solver_at_last_good && m.options.branch_jump_threshold_m > 0.0) {
+    MatrixX3d x = m.last_good_xyz;
+    const sim::DrapeSolver& solver = *m.solver;
+    for (int k = 0; k < kNumMaterialParameters; ++k) {
+      const auto p = static_cast<MaterialParameter>(k);
+      const double delta = Get(material, p) - Get(m.last_material, p);
+      if (delta == 0.0) continue;
+      const Eigen::VectorXd dx = solver.EquilibriumDerivative(p);
+      for (int v : solver.free_vertices())
+        for (int a = 0; a < 3; ++a) x(v, a) += delta * dx[solver.FreeDofIndex(v, a)];
+    }
+    if (x.allFinite()) predicted = std::move(x);
   }
   m.last_material = material;
   ++m.num_solves;
-  sim::StaticSolverSummary summary = PolishedSolve(
-      material, gravity_m_s2, m.options.warm_start_from_previous ? m.last_good_xyz : m.initial_xyz);
+  sim::StaticSolverSummary summary =
+      PolishedSolve(material, gravity_m_s2, warm ? m.last_good_xyz : m.initial_xyz);
   if (!summary.IsSolutionUsable()) {
     ++m.num_solves;
     summary = PolishedSolve(material, gravity_m_s2, m.initial_xyz);
+  } else if (predicted) {
+    // A jump: the warm-started solve moved far from the first-order prediction (a fold appeared
+    // or vanished). Solve again from the initial state (the measured surface) and keep the
+    // equilibrium that matches the measurement better (robust misfit).
+    double jump = 0.0;
+    const MatrixX3d& x = m.solver->xyz();
+    for (Eigen::Index v = 0; v < x.rows(); ++v)
+      jump = std::max(jump, (x.row(v) - predicted->row(v)).norm());
+    if (jump > m.options.branch_jump_threshold_m) {
+      ++m.num_branch_jumps;
+      const MatrixX3d warm_xyz = x;
+      const double warm_misfit = MeasurementMisfit();
+      ++m.num_solves;
+      const sim::StaticSolverSummary other = PolishedSolve(material, gravity_m_s2, m.initial_xyz);
+      if (!other.IsSolutionUsable() || MeasurementMisfit() >= warm_misfit) {
+        ++m.num_solves;
+        summary = PolishedSolve(material, gravity_m_s2, warm_xyz);  // back (converged: 0 steps)
+      } else {
+        summary = other;
+        ++m.num_branch_switches;
+      }
+    }
   }
+  m.solver_at_last_good = summary.IsSolutionUsable();
   if (summary.IsSolutionUsable()) m.last_good_xyz = m.solver->xyz();
   return summary;
 }

@@ -7,6 +7,7 @@
 /// where s_p is the simulated point at the rest (u,v) of measured vertex p, interpolated with
 /// the barycentric weights w_pk of the rest simulation triangle that contains it.
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,13 @@ struct FitExperiment {
   std::string name = "experiment";  ///< used in messages and reports (e.g. the file name)
   sim::Scene scene;
   ClothMesh measured;
+  /// Stereo noise model (optional): the centre of the camera that measured the mesh, in the same
+  /// frame (the origin when the mesh is in the left camera frame). Stereo depth errors lie along
+  /// the line of sight and are several times the errors across it (the demo's render: 0.91 mm
+  /// along, 0.23 mm across); with a camera centre each residual's component along the line of
+  /// sight is multiplied by `across_over_along_noise`, the components across it are kept (m).
+  std::optional<Vector3d> camera_center_m;
+  double across_over_along_noise = 0.25;
 };
 
 /// Where the pins of the simulation are held.
@@ -54,9 +62,20 @@ struct DrapeModelOptions {
   /// the initial state (the measured surface), which keeps the solves on the measured branch when
   /// the drape has several equilibria (folds: a two-corner hang), at more Newton iterations.
   bool warm_start_from_previous = true;
+  /// Branch tracking of warm-started solves: when the equilibrium lands farther than this (max over
+  /// vertices, m) from its first-order prediction x₀ + Σ dx*/dθ Δθ, the drape is solved again from
+  /// the initial state and the equilibrium with the smaller robust misfit to the measurement
+  /// (Σ min(‖s − y‖², scale²)) is kept. 0 turns it off.
+  double branch_jump_threshold_m = 0.003;
+  double branch_misfit_scale_m = 0.005;
   /// Start the first drape from the measured surface (interpolated onto the simulation vertices
   /// where the measurement covers them) instead of the flat rest placement.
   bool initial_state_from_measurement = true;
+  /// Gross outliers among the measured vertices are left out of the initial state and the pin
+  /// placement: a valid vertex more than half of whose measured edges differ from their rest (uv)
+  /// length by more than this, m (cloth hardly stretches; 1 mm noise per coordinate gives
+  /// σ ≈ 1.4 mm per edge).
+  double initial_state_outlier_edge_error_m = 0.006;
   /// Static solver settings of every drape of the fit (sim's tolerance 1e-9 N; 100 iterations,
   /// after which the polish below takes over: sim's Newton converges linearly in its last
   /// iterations while per-element Hessians are projected).
@@ -125,6 +144,16 @@ class DrapeModel {
   Eigen::MatrixXd MeasurementGravityDerivative() const;
 
   int num_solves() const;
+  /// Per measurement, the 3×3 weight applied to its residual (identity without a camera centre).
+  const std::vector<Matrix3d>& measurement_weights() const;
+  /// Warm-started solves that jumped (see branch_jump_threshold_m), and how many of them were
+  /// replaced by the solve from the initial state.
+  int num_branch_jumps() const;
+  int num_branch_switches() const;
+  /// Σ_p min(‖s_p − y_p‖², branch_misfit_scale²) after the last Solve, m².
+  double MeasurementMisfit() const;
+  /// Measured vertices flagged as gross outliers (left out of the initial state and the pins).
+  int num_initial_outliers() const;
 
  private:
   sim::StaticSolverSummary PolishedSolve(const Material& material, const Vector3d& gravity_m_s2,

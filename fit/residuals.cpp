@@ -75,7 +75,10 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
       c.key.clear();  // retry next time
       return false;
     }
-    const MatrixX3d r = model.SimulatedAtMeasurements() - model.measured_xyz();
+    MatrixX3d r = model.SimulatedAtMeasurements() - model.measured_xyz();
+    const std::vector<Matrix3d>& w = model.measurement_weights();
+    for (Eigen::Index p = 0; p < r.rows(); ++p)
+      r.row(p) = (w[p] * r.row(p).transpose()).transpose();
     c.residuals =
         Eigen::Map<const Eigen::VectorXd>(r.data(), r.size());  // row-major: x,y,z per point
     c.recent.emplace_back(key, c.residuals.squaredNorm());
@@ -89,6 +92,10 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
       c.jacobian.col(k) =
           Get(material, parameters_[k]) * model.MeasurementDerivative(parameters_[k]);
     if (fit_gravity_) c.jacobian.rightCols(2) = model.MeasurementGravityDerivative() * dg_dangles;
+    const std::vector<Matrix3d>& w = model.measurement_weights();
+    for (size_t p = 0; p < w.size(); ++p)
+      c.jacobian.middleRows(3 * static_cast<Eigen::Index>(p), 3) =
+          w[p] * c.jacobian.middleRows(3 * static_cast<Eigen::Index>(p), 3);
     c.has_jacobian = true;
   }
   return true;

@@ -76,6 +76,44 @@ TEST(FitJacobian, MaterialJacobianMatchesFiniteDifferencesOnAFinerSimulationMesh
       << "max |J − J_fd| = " << error << " m, max |J| = " << max_entry;
 }
 
+TEST(FitJacobian, StereoNoiseModelWeightsResidualsAndJacobianAlike) {
+  FitExperiment ex = SmallHang();
+  ex.camera_center_m = Vector3d(0.05, 0.1, -1.0);  // a camera 1 m in front
+  ex.across_over_along_noise = 0.25;
+  const std::vector<MaterialParameter> params = {MaterialParameter::kShear,
+                                                 MaterialParameter::kBendU};
+  std::vector<double> p;
+  for (MaterialParameter q : params) p.push_back(std::log(Get(ex.scene.material, q)));
+  double max_entry = 0.0;
+  const double error = MaxJacobianError(ex, params, false, p, Eigen::Vector2d::Zero(), &max_entry);
+  EXPECT_GT(max_entry, 1e-5);
+  EXPECT_LT(error, 1e-4 * max_entry)
+      << "max |J − J_fd| = " << error << " m, max |J| = " << max_entry;
+  // The weight keeps components across the line of sight and scales the one along it.
+  const DrapeModel model(ex);
+  const Matrix3d& w = model.measurement_weights()[0];
+  const Vector3d ray = (model.measured_xyz().row(0).transpose() - *ex.camera_center_m).normalized();
+  EXPECT_NEAR((w * ray).norm(), 0.25, 1e-12);
+  EXPECT_NEAR((w * ray.cross(Vector3d::UnitX()).normalized()).norm(), 1.0, 1e-12);
+}
+
+TEST(DrapeModel, InitialStateIgnoresGrossOutliersAndFillsDroppedVertices) {
+  // 3 % dropped and 3 outliers of 3 cm: the outliers are found by their edge lengths and the
+  // initial state lies within a few noise levels of the true drape everywhere.
+  sim::Scene scene = Template("two_corner_hang");
+  const sim::DrapeResult truth = sim::SolveDrape(scene);
+  ASSERT_TRUE(truth.summary.IsSolutionUsable());
+  const FitExperiment ex = MakeExperiment(scene, scene.material, scene.material, Grid(21, 25, 0.02),
+                                          Corrupted(12), "two-corner hang");
+  const DrapeModel model(ex);
+  EXPECT_EQ(model.num_initial_outliers(), 3);
+  const MatrixX3d& initial = model.problem().mesh.xyz;
+  double max_error = 0.0;
+  for (Eigen::Index v = 0; v < initial.rows(); ++v)
+    max_error = std::max(max_error, (initial.row(v) - truth.mesh.xyz.row(v)).norm());
+  EXPECT_LT(max_error, 0.006) << "m";  // 1 mm noise per coordinate: ~5σ of a 3D error
+}
+
 TEST(FitJacobian, GravityDirectionJacobianMatchesFiniteDifferences) {
   const FitExperiment ex = SmallHang();
   const std::vector<MaterialParameter> params = {MaterialParameter::kBendU};
