@@ -219,9 +219,8 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
 /// pages per frame (page faults were ~5× the arithmetic). cv::Mat::create is a no-op when the
 /// size and type are unchanged, so repeated frames reuse the same memory.
 struct RidgeWorkspace {
-  cv::Mat f, low, L, R, Rx, Lx, d0, valid, ej, jj, ee, sum_ej, sum_jj, ssd0, ssd1;
-  cv::Mat hi, lo, dmax, dmin, smooth, nan_mask;
-  cv::Mat moments[10], boxed[10];
+  cv::Mat f, low, L, R, Rx, Lx, d0, d_iter[2], ssd0;
+  cv::Mat hi, lo, dmax, dmin, smooth;
 };
 
 RidgeWorkspace& Workspace() {
@@ -248,16 +247,126 @@ void HorizontalGradient(const cv::Mat& f, cv::Mat& g) {
 
 /// ws.smooth = 255 where the window around a pixel is all valid and its disparity range ≤ range_px.
 void SmoothWindows(const cv::Mat& d, int window_px, double range_px, RidgeWorkspace& ws) {
-  cv::compare(d, d, ws.nan_mask, cv::CMP_NE);
-  d.copyTo(ws.hi);
-  d.copyTo(ws.lo);
-  ws.hi.setTo(cv::Scalar(1e9), ws.nan_mask);
-  ws.lo.setTo(cv::Scalar(-1e9), ws.nan_mask);
+  ws.hi.create(d.size(), CV_32F);
+  ws.lo.create(d.size(), CV_32F);
+  ws.smooth.create(d.size(), CV_8U);
+  ParallelRows(d.rows, [&](int y0, int y1) {
+    for (int y = y0; y < y1; ++y) {
+      const float* p = d.ptr<float>(y);
+      float* hi = ws.hi.ptr<float>(y);
+      float* lo = ws.lo.ptr<float>(y);
+      for (int x = 0; x < d.cols; ++x) {
+        const bool nan = p[x] != p[x];
+        hi[x] = nan ? -1e9f : p[x];
+        lo[x] = nan ? 1e9f : p[x];
+      }
+    }
+  });
   const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(window_px, window_px));
   cv::dilate(ws.hi, ws.dmax, se);
   cv::erode(ws.lo, ws.dmin, se);
-  cv::subtract(ws.dmax, ws.dmin, ws.dmax);
-  cv::compare(ws.dmax, cv::Scalar(range_px), ws.smooth, cv::CMP_LE);
+  const float range = static_cast<float>(range_px);
+  ParallelRows(d.rows, [&](int y0, int y1) {
+    for (int y = y0; y < y1; ++y) {
+      const float* hi = ws.dmax.ptr<float>(y);
+      const float* lo = ws.dmin.ptr<float>(y);
+      uchar* sm = ws.smooth.ptr<uchar>(y);
+      for (int x = 0; x < d.cols; ++x) sm[x] = hi[x] - lo[x] <= range ? 255 : 0;
+    }
+  });
+}
+
+/// Runs body(y0, y1) over row strips of at least min_rows rows (a few per thread), for
+/// streaming passes whose halo rows are recomputed by every strip.
+template <typename Body>
+void ParallelStrips(int rows, int min_rows, const Body& body) {
+  const int strips = std::max(1, std::min(2 * cv::getNumThreads(), rows / std::max(1, min_rows)));
+  cv::parallel_for_(
+      cv::Range(0, strips),
+      [&](const cv::Range& r) {
+        for (int k = r.start; k < r.end; ++k)
+          body(static_cast<int>(static_cast<long>(rows) * k / strips),
+               static_cast<int>(static_cast<long>(rows) * (k + 1) / strips));
+      },
+      strips);
+}
+
+/// Window sums streamed row by row (the same sums as cv::boxFilter(normalize = false,
+/// BORDER_CONSTANT), accumulated in double, without full-frame intermediate images):
+/// produce(yy, vals) fills kChannels rows of W per-pixel values of image row yy;
+/// consume(y, sums) receives their window_px × window_px sums (float) for every row y in
+/// [y0, y1). Rows and columns outside the image count as zero.
+template <int kChannels, typename Produce, typename Consume>
+void StreamWindowSums(int H, int W, int window_px, int y0, int y1, const Produce& produce,
+                      const Consume& consume) {
+  const int rad = window_px / 2;
+  thread_local std::vector<double> ring, column, horizontal;
+  thread_local std::vector<float> values, sums;
+  ring.resize(static_cast<size_t>(window_px) * kChannels * W);
+  column.assign(static_cast<size_t>(kChannels) * W, 0.0);
+  horizontal.resize(static_cast<size_t>(kChannels) * W);
+  values.resize(static_cast<size_t>(kChannels) * W);
+  sums.resize(static_cast<size_t>(kChannels) * W);
+  float* vals[kChannels];
+  float* out[kChannels];
+  for (int c = 0; c < kChannels; ++c) {
+    vals[c] = values.data() + static_cast<size_t>(c) * W;
+    out[c] = sums.data() + static_cast<size_t>(c) * W;
+  }
+  const int first = y0 - rad;
+  for (int yy = first; yy < y1 + rad; ++yy) {
+    const int age = yy - first;
+    // The slot of row yy − window_px (if any) is replaced by row yy.
+    double* slot = ring.data() + static_cast<size_t>(age % window_px) * kChannels * W;
+    const bool had_old = age >= window_px;
+    const bool inside = yy >= 0 && yy < H;
+    if (inside) {
+      produce(yy, vals);
+      // Running sums along the row, the channels interleaved (independent dependency
+      // chains); zero outside the row.
+      double sum[kChannels] = {};
+      double* h[kChannels];
+      for (int c = 0; c < kChannels; ++c) h[c] = horizontal.data() + static_cast<size_t>(c) * W;
+      const int lead = std::min(rad, W);
+      for (int x = 0; x < lead; ++x)
+        for (int c = 0; c < kChannels; ++c) sum[c] += vals[c][x];
+      for (int x = 0; x < W; ++x) {
+        if (x + rad < W)
+          for (int c = 0; c < kChannels; ++c) sum[c] += vals[c][x + rad];
+        for (int c = 0; c < kChannels; ++c) h[c][x] = sum[c];
+        if (x - rad >= 0)
+          for (int c = 0; c < kChannels; ++c) sum[c] -= vals[c][x - rad];
+      }
+    }
+    const int y = yy - rad;
+    const bool emit = y >= y0;
+    for (int c = 0; c < kChannels; ++c) {
+      double* col = column.data() + static_cast<size_t>(c) * W;
+      double* sl = slot + static_cast<size_t>(c) * W;
+      const double* h = horizontal.data() + static_cast<size_t>(c) * W;
+      if (inside && had_old) {
+        for (int x = 0; x < W; ++x) {
+          col[x] += h[x] - sl[x];
+          sl[x] = h[x];
+        }
+      } else if (inside) {
+        for (int x = 0; x < W; ++x) {
+          col[x] += h[x];
+          sl[x] = h[x];
+        }
+      } else {
+        for (int x = 0; x < W; ++x) {
+          if (had_old) col[x] -= sl[x];
+          sl[x] = 0.0;
+        }
+      }
+      if (emit) {
+        float* o = out[c];
+        for (int x = 0; x < W; ++x) o[x] = static_cast<float>(col[x]);
+      }
+    }
+    if (emit) consume(y, static_cast<const float* const*>(out));
+  }
 }
 
 }  // namespace
@@ -413,98 +522,92 @@ cv::Mat RectifyImage(const Rectification& r, const cv::Mat& image, bool right) {
 
 namespace {
 
-/// Gauss–Newton refinement on band-passed images (see RefineDisparitySubpixel).
+/// Gauss–Newton refinement on band-passed images (see RefineDisparitySubpixel). Every
+/// iteration is one streamed pass (StreamWindowSums): per row, the residual e = L(x) − R(x − d)
+/// and its Jacobian R_x(x − d), then the window sums Σ e R_x, Σ R_x², Σ e² and the update
+/// of the row — all from the previous iterate (Jacobi), double-buffered.
 int RefineOnBandPassed(const cv::Mat& L, const cv::Mat& R, const cv::Mat& Rx, cv::Mat* disparity,
                        int window_px, int iterations, double max_step_px, double smooth_range_px,
                        RidgeWorkspace& ws) {
+  if (iterations == 0) return 0;
   const int H = L.rows, W = L.cols;
   cv::Mat& d = *disparity;
   d.copyTo(ws.d0);
   const cv::Mat& d0 = ws.d0;
-  ws.valid.create(H, W, CV_8U);
-  ws.ej.create(H, W, CV_32F);
-  ws.jj.create(H, W, CV_32F);
-  ws.ee.create(H, W, CV_32F);
-  const cv::Size win(window_px, window_px);
-  for (int it = 0; it <= iterations; ++it) {
-    const bool last = it == iterations;  // the last pass only evaluates the cost
-    // Residual e = L(x) − R(x − d) and its Jacobian R_x(x − d), sampled by exact linear
-    // interpolation along the (horizontal) epipolar line. Fused into one pass: no remap maps
-    // (cv::remap would also quantise the subpixel shift to 1/32 px).
-    ParallelRows(H, [&](int y0, int y1) {
-      for (int y = y0; y < y1; ++y) {
-        const float* dp = d.ptr<float>(y);
-        const float* l = L.ptr<float>(y);
-        const float* r = R.ptr<float>(y);
-        const float* rxp = Rx.ptr<float>(y);
-        uchar* v = ws.valid.ptr<uchar>(y);
-        float* a = ws.ej.ptr<float>(y);
-        float* b = ws.jj.ptr<float>(y);
-        float* c = ws.ee.ptr<float>(y);
-        for (int x = 0; x < W; ++x) {
-          const float xr = x - dp[x];
-          const bool ok = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
-          v[x] = ok;
-          if (!ok) {
-            c[x] = 0.0f;
-            if (!last) a[x] = b[x] = 0.0f;
-            continue;
-          }
-          const int x0 = static_cast<int>(xr);  // xr ≥ 1, so truncation = floor
-          const float t = xr - x0;
-          const float rw = r[x0] + t * (r[x0 + 1] - r[x0]);
-          const float e = l[x] - rw;
-          c[x] = e * e;
-          if (!last) {
-            const float rx = rxp[x0] + t * (rxp[x0 + 1] - rxp[x0]);
-            a[x] = e * rx;
-            b[x] = rx * rx;
-          }
-        }
-      }
-    });
-    // The window sums are independent; cv::boxFilter is single-threaded, so run them side by side.
-    cv::Mat* const src[3] = {&ws.ee, &ws.ej, &ws.jj};
-    cv::Mat* const dst[3] = {it == 0 ? &ws.ssd0 : &ws.ssd1, &ws.sum_ej, &ws.sum_jj};
-    cv::parallel_for_(cv::Range(0, last ? 1 : 3), [&](const cv::Range& r) {
-      for (int k = r.start; k < r.end; ++k)
-        cv::boxFilter(*src[k], *dst[k], CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-    });
-    if (last) break;
-    ParallelRows(H, [&](int y0, int y1) {
-      for (int y = y0; y < y1; ++y) {
-        float* dp = d.ptr<float>(y);
-        const float* a = ws.sum_ej.ptr<float>(y);
-        const float* b = ws.sum_jj.ptr<float>(y);
-        const uchar* v = ws.valid.ptr<uchar>(y);
-        for (int x = 0; x < W; ++x) {
-          // r(d) = L(x) − R(x − d), ∂r/∂d = R_x(x − d): δ = −Σ r R_x / Σ R_x².
-          if (v[x] && b[x] > 1e-3f) dp[x] -= a[x] / b[x];
-        }
-      }
-    });
-  }
-  if (iterations == 0) return 0;
+  ws.ssd0.create(H, W, CV_32F);
+  for (cv::Mat& m : ws.d_iter) m.create(H, W, CV_32F);
   // Keep a refined value only where it lowered the windowed SSD, moved ≤ max_step_px and the
   // window is a smooth surface (the box-filtered step mixes both sides of a depth edge).
   SmoothWindows(d0, window_px, smooth_range_px, ws);
-  std::atomic<int> kept{0};
-  ParallelRows(H, [&](int y0, int y1) {
-    int k = 0;
-    for (int y = y0; y < y1; ++y) {
-      float* dp = d.ptr<float>(y);
-      const float* p0 = d0.ptr<float>(y);
-      const float* s0 = ws.ssd0.ptr<float>(y);
-      const float* s1 = ws.ssd1.ptr<float>(y);
-      const uchar* sm = ws.smooth.ptr<uchar>(y);
-      for (int x = 0; x < W; ++x) {
-        if (std::isfinite(p0[x]) &&
-            !(std::abs(dp[x] - p0[x]) <= max_step_px && s1[x] <= s0[x] && sm[x])) {
-          dp[x] = p0[x];
-          ++k;
-        }
+  // Residual (and Jacobian) of row y for the disparity `src`, sampled by exact linear
+  // interpolation along the (horizontal) epipolar line; 0 where not valid.
+  auto residual_row = [&](const cv::Mat& src, int y, float* ee, float* ej, float* jj) {
+    const float* dp = src.ptr<float>(y);
+    const float* l = L.ptr<float>(y);
+    const float* r = R.ptr<float>(y);
+    const float* rxp = Rx.ptr<float>(y);
+    for (int x = 0; x < W; ++x) {
+      const float xr = x - dp[x];
+      if (!(std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2)) {
+        ee[x] = 0.0f;
+        if (ej) ej[x] = jj[x] = 0.0f;
+        continue;
+      }
+      const int x0 = static_cast<int>(xr);  // xr ≥ 1, so truncation = floor
+      const float t = xr - x0;
+      const float e = l[x] - (r[x0] + t * (r[x0 + 1] - r[x0]));
+      ee[x] = e * e;
+      if (ej) {
+        const float rx = rxp[x0] + t * (rxp[x0 + 1] - rxp[x0]);
+        ej[x] = e * rx;
+        jj[x] = rx * rx;
       }
     }
+  };
+  for (int it = 0; it < iterations; ++it) {
+    const cv::Mat& src = it == 0 ? d0 : ws.d_iter[(it - 1) & 1];
+    cv::Mat& dst = ws.d_iter[it & 1];
+    ParallelStrips(H, 8 * window_px, [&](int ya, int yb) {
+      StreamWindowSums<3>(
+          H, W, window_px, ya, yb,
+          [&](int yy, float* const* v) { residual_row(src, yy, v[0], v[1], v[2]); },
+          [&](int y, const float* const* sum) {
+            const float* dp = src.ptr<float>(y);
+            float* out = dst.ptr<float>(y);
+            if (it == 0) std::copy(sum[0], sum[0] + W, ws.ssd0.ptr<float>(y));
+            for (int x = 0; x < W; ++x) {
+              // r(d) = L(x) − R(x − d), ∂r/∂d = R_x(x − d): δ = −Σ r R_x / Σ R_x².
+              const float xr = x - dp[x];
+              const bool ok = std::isfinite(dp[x]) && xr >= 1 && xr <= W - 2;
+              out[x] = ok && sum[2][x] > 1e-3f ? dp[x] - sum[1][x] / sum[2][x] : dp[x];
+            }
+          });
+    });
+  }
+  // The last pass evaluates the windowed SSD of the final iterate and keeps or undoes it.
+  const cv::Mat& fin = ws.d_iter[(iterations - 1) & 1];
+  std::atomic<int> kept{0};
+  ParallelStrips(H, 8 * window_px, [&](int ya, int yb) {
+    int k = 0;
+    StreamWindowSums<1>(
+        H, W, window_px, ya, yb,
+        [&](int yy, float* const* v) { residual_row(fin, yy, v[0], nullptr, nullptr); },
+        [&](int y, const float* const* sum) {
+          const float* df = fin.ptr<float>(y);
+          const float* p0 = d0.ptr<float>(y);
+          const float* s0 = ws.ssd0.ptr<float>(y);
+          const uchar* sm = ws.smooth.ptr<uchar>(y);
+          float* out = d.ptr<float>(y);
+          for (int x = 0; x < W; ++x) {
+            if (std::isfinite(p0[x]) &&
+                !(std::abs(df[x] - p0[x]) <= max_step_px && sum[0][x] <= s0[x] && sm[x])) {
+              out[x] = p0[x];
+              ++k;
+            } else {
+              out[x] = df[x];
+            }
+          }
+        });
     kept += k;
   });
   return kept.load();
@@ -535,79 +638,71 @@ int PlanesOnGradient(const cv::Mat& Lx, cv::Mat* disparity, int window_px, doubl
   const double w_scale = mean_w > 0 ? n / mean_w : 1.0;
   const float cx = 0.5f * W, cy = 0.5f * H;
   constexpr int kMoments = 10;  // w, wx, wy, wxx, wxy, wyy, wd, wdx, wdy, wdd
-  cv::Mat* m = ws.moments;
-  for (int k = 0; k < kMoments; ++k) m[k].create(H, W, CV_32F);
-  ParallelRows(H, [&](int ya, int yb) {
-    for (int y = ya; y < yb; ++y) {
-      const float* dp = d.ptr<float>(y);
-      const float* g = Lx.ptr<float>(y);
-      float* p[kMoments];
-      for (int k = 0; k < kMoments; ++k) p[k] = m[k].ptr<float>(y);
-      const float yy = y - cy;
-      for (int x = 0; x < W; ++x) {
-        const bool ok = std::isfinite(dp[x]);
-        const float wi = ok ? static_cast<float>(g[x] * g[x] * w_scale + 1e-3) : 0.0f;
-        const float di = ok ? static_cast<float>(dp[x] - mean_d) : 0.0f;
-        const float xx = x - cx;
-        p[0][x] = wi;
-        p[1][x] = wi * xx;
-        p[2][x] = wi * yy;
-        p[3][x] = wi * xx * xx;
-        p[4][x] = wi * xx * yy;
-        p[5][x] = wi * yy * yy;
-        p[6][x] = wi * di;
-        p[7][x] = wi * di * xx;
-        p[8][x] = wi * di * yy;
-        p[9][x] = wi * di * di;
-      }
-    }
-  });
-  const cv::Size win(window_px, window_px);
-  // The ten box filters are independent: run them on the thread pool (cv::boxFilter itself
-  // is single-threaded).
-  cv::parallel_for_(cv::Range(0, kMoments), [&](const cv::Range& r) {
-    for (int k = r.start; k < r.end; ++k)
-      cv::boxFilter(m[k], ws.boxed[k], CV_32F, win, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
-  });
+  // The window sums of the ten moments are streamed (StreamWindowSums) from a copy of the
+  // input, so that rows already fitted do not feed the moments of their neighbours.
   SmoothWindows(d, window_px, smooth_range_px, ws);
+  d.copyTo(ws.d_iter[0]);
+  const cv::Mat& src = ws.d_iter[0];
   const double max_res2 = max_residual_px * max_residual_px;
   std::atomic<int> changed{0};
-  ParallelRows(H, [&](int ya, int yb) {
+  ParallelStrips(H, 4 * window_px, [&](int ya, int yb) {
     int ch = 0;
-    for (int y = ya; y < yb; ++y) {
-      float* dp = d.ptr<float>(y);
-      const uchar* sm = ws.smooth.ptr<uchar>(y);
-      const float* p[kMoments];
-      for (int k = 0; k < kMoments; ++k) p[k] = ws.boxed[k].ptr<float>(y);
-      const double y0 = y - cy;
-      for (int x = 0; x < W; ++x) {
-        if (!sm[x] || !std::isfinite(dp[x])) continue;
-        const double x0 = x - cx;
-        // Weighted least squares of δ = a + b (X − x) + c (Y − y): moments about (x, y).
-        const double s0 = p[0][x], wx = p[1][x], wy = p[2][x];
-        const double sx = wx - x0 * s0, sy = wy - y0 * s0;
-        const double sxx = p[3][x] - 2 * x0 * wx + x0 * x0 * s0;
-        const double syy = p[5][x] - 2 * y0 * wy + y0 * y0 * s0;
-        const double sxy = p[4][x] - x0 * wy - y0 * wx + x0 * y0 * s0;
-        const double sd = p[6][x], sdx = p[7][x] - x0 * sd, sdy = p[8][x] - y0 * sd;
-        // Symmetric 3×3 solve by cofactors.
-        const double c00 = sxx * syy - sxy * sxy, c01 = sxy * sy - sx * syy,
-                     c02 = sx * sxy - sxx * sy;
-        const double det = s0 * c00 + sx * c01 + sy * c02;
-        if (!(std::abs(det) > 1e-9 * s0 * s0 * s0)) continue;
-        const double c11 = s0 * syy - sy * sy, c12 = sx * sy - s0 * sxy, c22 = s0 * sxx - sx * sx;
-        const double a = (c00 * sd + c01 * sdx + c02 * sdy) / det;
-        const double b = (c01 * sd + c11 * sdx + c12 * sdy) / det;
-        const double c = (c02 * sd + c12 * sdx + c22 * sdy) / det;
-        const double fitted = a + mean_d;
-        if (!std::isfinite(fitted) || std::abs(fitted - dp[x]) > smooth_range_px) continue;
-        // Weighted mean squared residual: (Σw δ² − θᵀ(sd, sdx, sdy)) / Σw at the optimum θ.
-        const double residual = (p[9][x] - (a * sd + b * sdx + c * sdy)) / s0;
-        if (!(residual <= max_res2)) continue;
-        dp[x] = static_cast<float>(fitted);
-        ++ch;
-      }
-    }
+    StreamWindowSums<kMoments>(
+        H, W, window_px, ya, yb,
+        [&](int y, float* const* p) {
+          const float* dp = src.ptr<float>(y);
+          const float* g = Lx.ptr<float>(y);
+          const float yy = y - cy;
+          for (int x = 0; x < W; ++x) {
+            const bool ok = std::isfinite(dp[x]);
+            const float wi = ok ? static_cast<float>(g[x] * g[x] * w_scale + 1e-3) : 0.0f;
+            const float di = ok ? static_cast<float>(dp[x] - mean_d) : 0.0f;
+            const float xx = x - cx;
+            p[0][x] = wi;
+            p[1][x] = wi * xx;
+            p[2][x] = wi * yy;
+            p[3][x] = wi * xx * xx;
+            p[4][x] = wi * xx * yy;
+            p[5][x] = wi * yy * yy;
+            p[6][x] = wi * di;
+            p[7][x] = wi * di * xx;
+            p[8][x] = wi * di * yy;
+            p[9][x] = wi * di * di;
+          }
+        },
+        [&](int y, const float* const* p) {
+          float* dp = d.ptr<float>(y);
+          const uchar* sm = ws.smooth.ptr<uchar>(y);
+          const double y0 = y - cy;
+          for (int x = 0; x < W; ++x) {
+            if (!sm[x] || !std::isfinite(dp[x])) continue;
+            const double x0 = x - cx;
+            // Weighted least squares of δ = a + b (X − x) + c (Y − y): moments about (x, y).
+            const double s0 = p[0][x], wx = p[1][x], wy = p[2][x];
+            const double sx = wx - x0 * s0, sy = wy - y0 * s0;
+            const double sxx = p[3][x] - 2 * x0 * wx + x0 * x0 * s0;
+            const double syy = p[5][x] - 2 * y0 * wy + y0 * y0 * s0;
+            const double sxy = p[4][x] - x0 * wy - y0 * wx + x0 * y0 * s0;
+            const double sd = p[6][x], sdx = p[7][x] - x0 * sd, sdy = p[8][x] - y0 * sd;
+            // Symmetric 3×3 solve by cofactors.
+            const double c00 = sxx * syy - sxy * sxy, c01 = sxy * sy - sx * syy,
+                         c02 = sx * sxy - sxx * sy;
+            const double det = s0 * c00 + sx * c01 + sy * c02;
+            if (!(std::abs(det) > 1e-9 * s0 * s0 * s0)) continue;
+            const double c11 = s0 * syy - sy * sy, c12 = sx * sy - s0 * sxy,
+                         c22 = s0 * sxx - sx * sx;
+            const double a = (c00 * sd + c01 * sdx + c02 * sdy) / det;
+            const double b = (c01 * sd + c11 * sdx + c12 * sdy) / det;
+            const double c = (c02 * sd + c12 * sdx + c22 * sdy) / det;
+            const double fitted = a + mean_d;
+            if (!std::isfinite(fitted) || std::abs(fitted - dp[x]) > smooth_range_px) continue;
+            // Weighted mean squared residual: (Σw δ² − θᵀ(sd, sdx, sdy)) / Σw at the optimum θ.
+            const double residual = (p[9][x] - (a * sd + b * sdx + c * sdy)) / s0;
+            if (!(residual <= max_res2)) continue;
+            dp[x] = static_cast<float>(fitted);
+            ++ch;
+          }
+        });
     changed += ch;
   });
   return changed.load();

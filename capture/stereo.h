@@ -80,8 +80,8 @@ struct StereoMatcherOptions {
   /// Ridge suppression: Gauss–Newton refinement of the subpixel disparity on the
   /// (lightly smoothed) intensities over a window (Lucas–Kanade 1981, 1-D).
   bool refine_subpixel = true;
-  int refine_window_px = 7;  ///< refinement window side, px (odd)
-  int refine_iterations = 3;
+  int refine_window_px = 7;         ///< refinement window side, px (odd)
+  int refine_iterations = 2;        ///< Gauss–Newton steps (3 gave the same ridge amplitude as 2)
   double refine_max_step_px = 0.5;  ///< larger total corrections are undone, px
   double refine_smooth_range_px =
       2.0;  ///< refine only where the window's disparity range ≤ this, px
