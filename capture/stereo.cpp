@@ -128,58 +128,66 @@ std::vector<std::pair<int, int>> SortingNetwork(int n) {
 }
 
 /// k×k median (k = 3 or 5) over the valid neighbours of every valid pixel (invalid pixels
-/// stay invalid; fewer than a majority of valid neighbours → unchanged). `disp` holds SGBM
-/// output, i.e. multiples of 1/16 px, handled exactly in 1/16-px fixed point. Fast path:
+/// stay invalid; fewer than a majority of valid neighbours → unchanged), straight from the
+/// SGBM output `sgbm16` (CV_16S, 16 × disparity, < 16 · min_disparity = invalid), exactly in
+/// its 1/16-px fixed point. Returns CV_32F px, NaN invalid; `num_valid` ← valid pixels. Fast path:
 /// where the whole window is valid, cv::medianBlur. Elsewhere (near invalid pixels and the
 /// image border) 8 pixels at a time: their k² window values (0 = invalid or outside) are
 /// sorted by a sorting network on 8 lanes (vectorised min/max), and with n valid values
 /// the median of the valid ones, rank ⌊n/2⌋ among them, is rank k² − n + ⌊n/2⌋ of all.
-cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
+cv::Mat MedianOfValid(const cv::Mat& sgbm16, int k, int min_disparity, int* num_valid) {
   DRAPELAB_CHECK(k == 3 || k == 5, "median window must be 3 or 5");
   // Reused per-thread buffers (fresh multi-MB allocations cost more in page faults than the
   // filter). (Local references: the worker threads below must see this thread's buffers.)
   thread_local cv::Mat buffers[4];
   cv::Mat &padded = buffers[0], &invalid = buffers[1], &med = buffers[2], &any_invalid = buffers[3];
   constexpr int kLanes = 8;
-  const int r = k / 2, H = disp.rows, W = disp.cols;
+  const int r = k / 2, H = sgbm16.rows, W = sgbm16.cols;
   // Zero border of r px (r + kLanes on the right, so a chunk may read past the last column).
   padded.create(H + 2 * r, W + 2 * r + kLanes, CV_16S);
   padded.setTo(cv::Scalar(0));
   cv::Mat fixed = padded(cv::Rect(r, r, W, H));
-  invalid.create(disp.size(), CV_8U);
-  // Valid values are ≥ 16 (d ≥ min_disparity = offset + 1) and < 2¹⁵ (num_disparities ≤ 1024).
+  invalid.create(sgbm16.size(), CV_8U);
+  // Fixed point relative to offset = min_disparity − 1: valid values are ≥ 16 and < 2¹⁵
+  // (num_disparities ≤ 1024), 0 = invalid.
   const float offset = static_cast<float>(min_disparity - 1);
+  const int invalid_below = 16 * min_disparity, shift = 16 * (min_disparity - 1);
+  int valid = 0;
   for (int y = 0; y < H; ++y) {
-    const float* d = disp.ptr<float>(y);
+    const short* s = sgbm16.ptr<short>(y);
     int16_t* f = fixed.ptr<int16_t>(y);
     uchar* inv = invalid.ptr<uchar>(y);
     for (int x = 0; x < W; ++x) {
-      inv[x] = !std::isfinite(d[x]);
-      f[x] = inv[x] ? 0 : cv::saturate_cast<int16_t>((d[x] - offset) * 16.0f);  // exact
+      inv[x] = s[x] < invalid_below;
+      f[x] = inv[x] ? 0 : static_cast<int16_t>(s[x] - shift);
+      valid += !inv[x];
     }
   }
+  if (num_valid) *num_valid = valid;
   cv::medianBlur(fixed, med, k);
   cv::dilate(invalid, any_invalid, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k)));
   static const std::vector<std::pair<int, int>> net9 = SortingNetwork(9);
   static const std::vector<std::pair<int, int>> net25 = SortingNetwork(25);
   const std::vector<std::pair<int, int>>& net = k == 3 ? net9 : net25;
   const int kk = k * k;
-  cv::Mat out = disp.clone();
+  cv::Mat out(H, W, CV_32F);
   ParallelRows(H, [&](int y0, int y1) {
     cv::v_int16x8 v[25];
     int16_t sorted[25][kLanes];
     for (int y = y0; y < y1; ++y) {
       float* o = out.ptr<float>(y);
       const int16_t* m = med.ptr<int16_t>(y);
+      const int16_t* own = fixed.ptr<int16_t>(y);
+      const uchar* inv = invalid.ptr<uchar>(y);
       const uchar* ai = any_invalid.ptr<uchar>(y);
       const bool border_row = y < r || y >= H - r;
       for (int x0 = 0; x0 < W; x0 += kLanes) {
         const int n_lanes = std::min(kLanes, W - x0);
         bool slow = border_row || x0 < r || x0 + n_lanes > W - r;
-        for (int l = 0; l < n_lanes && !slow; ++l) slow = ai[x0 + l] && std::isfinite(o[x0 + l]);
+        for (int l = 0; l < n_lanes && !slow; ++l) slow = ai[x0 + l] && !inv[x0 + l];
         if (!slow) {
           for (int l = 0; l < n_lanes; ++l)
-            if (std::isfinite(o[x0 + l])) o[x0 + l] = m[x0 + l] / 16.0f + offset;
+            o[x0 + l] = inv[x0 + l] ? kNaN : m[x0 + l] / 16.0f + offset;
           continue;
         }
         // Window rows y−r..y+r, columns x−r..x+r: rows y..y+2r, columns x..x+2r of `padded`.
@@ -202,8 +210,13 @@ cv::Mat MedianOfValid(const cv::Mat& disp, int k, int min_disparity) {
         int16_t n[kLanes];
         cv::v_store(n, count);
         for (int l = 0; l < n_lanes; ++l) {
-          if (!std::isfinite(o[x0 + l]) || n[l] * 2 <= kk) continue;
-          o[x0 + l] = sorted[kk - n[l] + n[l] / 2][l] / 16.0f + offset;
+          const int x = x0 + l;
+          if (inv[x])
+            o[x] = kNaN;
+          else if (n[l] * 2 <= kk)
+            o[x] = own[x] / 16.0f + offset;
+          else
+            o[x] = sorted[kk - n[l] + n[l] / 2][l] / 16.0f + offset;
         }
       }
     }
@@ -776,7 +789,9 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     RidgeWorkspace& ws = Workspace();
     // cv::StereoSGBM (MODE_SGBM) runs on one thread: prepare the band-passed images of the
     // ridge suppression on a second one meanwhile (they do not depend on the disparity).
-    cv::Mat fixed;
+    // SGBM's output buffer, reused (a reference: the lambda below may run on another thread).
+    thread_local cv::Mat fixed_buffer;
+    cv::Mat& fixed = fixed_buffer;
     cv::parallel_for_(
         cv::Range(0, 2),
         [&](const cv::Range& task) {
@@ -794,10 +809,13 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
           }
         },
         2);
-    disparity = FixedToFloat(fixed, options.min_disparity);
-    s.num_matched = CountFinite(disparity);
-    if (options.median_filter_px >= 3)
-      disparity = MedianOfValid(disparity, options.median_filter_px, options.min_disparity);
+    if (options.median_filter_px >= 3) {
+      disparity =
+          MedianOfValid(fixed, options.median_filter_px, options.min_disparity, &s.num_matched);
+    } else {
+      disparity = FixedToFloat(fixed, options.min_disparity);
+      s.num_matched = CountFinite(disparity);
+    }
     if (options.left_right_check == LeftRightCheck::kRightMatcher) {
       // Right disparity: match the mirrored pair with the roles swapped.
       cv::Mat lf, rf, fixed_r;
