@@ -83,42 +83,52 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
     }
     // Geodesic growth, one pixel ring per pass: a pixel joins when its depth is finite and
     // within grow_depth_step_m of the nearest-depth range of its cloth neighbours (3×3).
-    const cv::Mat se = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3));
+    // Pixels joining in a pass are marked 2 and count as cloth only from the next pass on.
+    // A pixel can newly join only beside one that joined in the previous pass (nothing else
+    // in its neighbourhood changed), so after the first pass only the bounding box of the
+    // previous pass's additions, grown by 1 px, is scanned.
     const float step = static_cast<float>(options.grow_depth_step_m);
+    const int H = depth.rows, W = depth.cols;
+    cv::Rect roi(0, 0, W, H);
     for (int pass = 0; pass < options.grow_into_depth_px; ++pass) {
-      cv::Mat lo(depth.size(), CV_32F), hi(depth.size(), CV_32F);
-      for (int y = 0; y < depth.rows; ++y) {
-        const uchar* m = mask.ptr<uchar>(y);
-        const float* d = depth.ptr<float>(y);
-        float* l = lo.ptr<float>(y);
-        float* h = hi.ptr<float>(y);
-        for (int x = 0; x < depth.cols; ++x) {
-          const bool cloth = m[x] && std::isfinite(d[x]);
-          l[x] = cloth ? d[x] : 1e30f;
-          h[x] = cloth ? d[x] : -1e30f;
-        }
-      }
-      cv::erode(lo, lo, se);   // smallest cloth depth among the 3×3 neighbours
-      cv::dilate(hi, hi, se);  // largest
-      int added = 0;
-      for (int y = 0; y < depth.rows; ++y) {
+      int added = 0, bx0 = W, by0 = H, bx1 = -1, by1 = -1;
+      for (int y = roi.y; y < roi.y + roi.height; ++y) {
         uchar* m = mask.ptr<uchar>(y);
         const float* d = depth.ptr<float>(y);
-        const float* l = lo.ptr<float>(y);
-        const float* h = hi.ptr<float>(y);
-        for (int x = 0; x < depth.cols; ++x) {
-          if (m[x] || !std::isfinite(d[x]) || h[x] < -1e29f) continue;
+        const uchar* c = chroma.ptr<uchar>(y);
+        const uchar* g = gray.ptr<uchar>(y);
+        for (int x = roi.x; x < roi.x + roi.width; ++x) {
+          if (m[x] || !std::isfinite(d[x])) continue;
           // Cloth-like: bright (thin white gaps the opening removed) or coloured print.
-          if (chroma.at<uchar>(y, x) < options.grow_min_chroma &&
-              gray.at<uchar>(y, x) <= threshold_used)
-            continue;
-          if (d[x] >= l[x] - step && d[x] <= h[x] + step) {
-            m[x] = 1;
+          if (c[x] < options.grow_min_chroma && g[x] <= threshold_used) continue;
+          float lo = 1e30f, hi = -1e30f;  // depth range of the cloth neighbours
+          for (int yy = std::max(0, y - 1); yy <= std::min(H - 1, y + 1); ++yy) {
+            const uchar* mm = mask.ptr<uchar>(yy);
+            const float* dd = depth.ptr<float>(yy);
+            for (int xx = std::max(0, x - 1); xx <= std::min(W - 1, x + 1); ++xx) {
+              if (mm[xx] != 1 || !std::isfinite(dd[xx])) continue;
+              lo = std::min(lo, dd[xx]);
+              hi = std::max(hi, dd[xx]);
+            }
+          }
+          if (hi < -1e29f) continue;  // no cloth neighbour
+          if (d[x] >= lo - step && d[x] <= hi + step) {
+            m[x] = 2;
             ++added;
+            bx0 = std::min(bx0, x);
+            bx1 = std::max(bx1, x);
+            by0 = std::min(by0, y);
+            by1 = std::max(by1, y);
           }
         }
       }
       if (added == 0) break;
+      for (int y = by0; y <= by1; ++y) {
+        uchar* m = mask.ptr<uchar>(y);
+        for (int x = bx0; x <= bx1; ++x)
+          if (m[x] == 2) m[x] = 1;
+      }
+      roi = cv::Rect(bx0 - 1, by0 - 1, bx1 - bx0 + 3, by1 - by0 + 3) & cv::Rect(0, 0, W, H);
     }
   }
   if (options.require_valid_depth && !depth.empty()) {

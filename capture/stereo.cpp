@@ -925,6 +925,41 @@ void RegisterDisparityToLeft(const Rectification& r, const cv::Mat& disp, cv::Ma
   }
 }
 
+namespace {
+
+bool SameIntrinsics(const CameraIntrinsics& a, const CameraIntrinsics& b) {
+  return a.K == b.K && a.distortion.size() == b.distortion.size() && a.distortion == b.distortion;
+}
+
+/// ComputeRectification, cached per thread for the last calibration and alpha seen: a
+/// sequence (or repeated captures with one rig) reuses the maps, which cost about as much as
+/// a tenth of the matching (the inverse map is an undistortPoints of every pixel).
+const Rectification& CachedRectification(const StereoCalibration& c, double alpha) {
+  struct Cache {
+    bool valid = false;
+    StereoCalibration calibration;
+    double alpha = 0;
+    Rectification rectification;
+  };
+  thread_local Cache cache;
+  const bool same = cache.valid && cache.alpha == alpha &&
+                    cache.calibration.image_width == c.image_width &&
+                    cache.calibration.image_height == c.image_height &&
+                    SameIntrinsics(cache.calibration.left, c.left) &&
+                    SameIntrinsics(cache.calibration.right, c.right) &&
+                    cache.calibration.R == c.R && cache.calibration.T == c.T;
+  if (!same) {
+    cache.valid = false;
+    cache.rectification = ComputeRectification(c, alpha);
+    cache.calibration = c;
+    cache.alpha = alpha;
+    cache.valid = true;
+  }
+  return cache.rectification;
+}
+
+}  // namespace
+
 Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
                        const StereoCalibration& calibration, const StereoMatcherOptions& options,
                        StereoSummary* summary, const cv::Mat& manual_mask) {
@@ -936,7 +971,7 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
   DRAPELAB_CHECK_INPUT(right.size() == left.size(),
                        "right image is " << right.cols << "×" << right.rows << ", left "
                                          << left.cols << "×" << left.rows);
-  const Rectification rect = ComputeRectification(calibration, options.rectify_alpha);
+  const Rectification& rect = CachedRectification(calibration, options.rectify_alpha);
   StereoMatcherOptions o = options;
   if (o.min_depth_m > 0 && o.max_depth_m > 0) {
     const double fb = rect.focal_px * rect.baseline_m;
