@@ -160,6 +160,7 @@ bool StaticSolverOptions::IsValid(std::string* error) const {
     return fail("gradient_tolerance_N must be ≥ 0");
   if (!(relative_step_tolerance >= 0)) return fail("relative_step_tolerance must be ≥ 0");
   if (max_line_search_steps < 1) return fail("max_line_search_steps must be ≥ 1");
+  if (max_step_expansions < 0) return fail("max_step_expansions must be ≥ 0");
   if (!(armijo_c > 0 && armijo_c < 0.5)) return fail("armijo_c must be in (0, 0.5)");
   if (!(max_step_fraction > 0) || !std::isfinite(max_step_fraction))
     return fail("max_step_fraction must be > 0");
@@ -308,9 +309,11 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   bool need_hessian = false;  // the Hessian of x is already assembled
   // Projected (PSD) Hessians are robust far from the solution but converge only linearly; once
   // two full Newton steps in a row were accepted, the exact Hessian is used (quadratic
-  // convergence), falling back to the projected one whenever it is not positive definite.
+  // convergence). Where it is not positive definite it is shifted (shift_indefinite_hessian),
+  // and only when even a large shift fails does the solver fall back to the projected one.
   HessianMode hessian_mode = HessianMode::kProjected;
   int full_steps = 0;
+  double shift = 0.0;  // relative diagonal shift of the exact Hessian in the last iteration
   for (int it = 0;
        summary.termination_type != TerminationType::kConverged && it < m.options.max_iterations;
        ++it) {
@@ -319,8 +322,29 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
     const auto t0 = std::chrono::steady_clock::now();
     bool factorized = false;
     if (hessian_mode == HessianMode::kExact) {
-      ++summary.num_factorizations;
-      factorized = m.solver->Factorize(m.assembler->matrix());
+      SymmetricCsc& A = m.assembler->matrix();
+      const bool use_shift = m.options.shift_indefinite_hessian;
+      if (!use_shift || shift <= 1e-9) {
+        ++summary.num_factorizations;
+        factorized = m.solver->Factorize(A);
+      }
+      if (!factorized && use_shift) {
+        // Indefinite exact Hessian (compression, buckling): shift it by μ·d̄·I with the smallest
+        // μ (×10 steps, remembered between iterations) that makes it positive definite, so that
+        // the step still follows the soft and negative-curvature directions.
+        const double mean_diagonal = std::max(A.Diagonal().cwiseAbs().mean(), 1e-300);
+        double added = 0.0;
+        for (double mu = std::max(shift, 1e-8); mu <= 1e-2 && !factorized; mu *= 10.0) {
+          m.assembler->AddToDiagonal(mu * mean_diagonal - added);
+          added = mu * mean_diagonal;
+          ++summary.num_factorizations;
+          factorized = m.solver->Factorize(A);
+          if (factorized) shift = mu;
+        }
+        if (!factorized) shift = 0.0;
+      } else if (factorized) {
+        shift = 0.0;
+      }
       if (!factorized) {
         hessian_mode = HessianMode::kProjected;
         full_steps = 0;
@@ -377,13 +401,37 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
         break;
       }
     }
+    // Expansion: a full step that was accepted may be far short of the minimum along the
+    // direction (the projected Hessian overestimates the curvature of soft modes).
+    if (accepted && alpha == 1.0) {
+      double e_best = trial_terms.total_J();
+      for (int ex = 0; ex < m.options.max_step_expansions; ++ex) {
+        const double a2 = 2.0 * alpha;
+        if (a2 * step_free.cwiseAbs().maxCoeff() > step_cap) break;
+        MatrixX3d trial2 = x;
+        for (int s = 0; s < nf; ++s)
+          trial2.row(m.free_vertices[s]) += a2 * step_free.segment<3>(3 * s).transpose();
+        Eigen::VectorXd g2;
+        const EnergyTerms t2 = timed_evaluate(trial2, &g2, HessianMode::kNone);
+        if (!(t2.total_J() < e_best + m.options.armijo_c * (a2 - alpha) * slope)) break;
+        e_best = t2.total_J();
+        alpha = a2;
+        trial = std::move(trial2);
+        trial_terms = t2;
+        gradient_trial = std::move(g2);
+      }
+    }
     summary.iterations = it + 1;
     if (!accepted) {
       summary.termination_type = TerminationType::kLineSearchFailed;
       summary.message = "no decrease of the energy along the Newton direction";
       break;
     }
-    full_steps = alpha == 1.0 ? full_steps + 1 : 0;
+    // A full step lowers the shift for the next iteration, a shortened one raises it (the
+    // Levenberg–Marquardt rule).
+    if (hessian_mode == HessianMode::kExact && shift > 0)
+      shift = alpha >= 1.0 ? 0.1 * shift : 10.0 * shift;
+    full_steps = alpha >= 1.0 ? full_steps + 1 : 0;
     if (full_steps >= 2) hessian_mode = HessianMode::kExact;
     x = trial;
     terms = trial_terms;
