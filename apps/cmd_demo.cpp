@@ -7,7 +7,9 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
+#include <optional>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -40,6 +42,11 @@ namespace fs = std::filesystem;
 struct DemoOptions {
   std::string out_dir = "out/demo";
   std::string scene_path = std::string(DRAPELAB_DATASETS_DIR) + "/scenes/seed_top_edge.json";
+  /// A second specimen of the same fabric, fitted jointly ("" = the first one alone): the seed's
+  /// hang determines bend_u (vertical folds bend the cloth along u) but not bend_v; the same hang
+  /// with the specimen turned (v horizontal) determines bend_v (docs/fit.md).
+  std::string second_scene_path =
+      std::string(DRAPELAB_DATASETS_DIR) + "/scenes/seed_top_edge_weft.json";
   std::string params = "shear,bend_u,bend_v";
   double start_factor = 2.0;  ///< fitted parameters start at truth × f or truth / f (alternating)
   uint64_t seed = 1;
@@ -74,24 +81,51 @@ void Stage(const char* name) {
   std::cerr << "\n== " << name << "\n";
 }
 
-int RunDemo(const DemoOptions& o) {
-  const auto t0 = Clock::now();
-  const fs::path out = o.out_dir;
-  std::error_code ec;
-  fs::create_directories(out, ec);
-  DRAPELAB_CHECK_INPUT(fs::is_directory(out), out.string() << ": cannot create the output folder");
-  const sim::Scene scene = sim::LoadScene(o.scene_path);
+/// One specimen through synth → capture → measure, with its accuracy against the render's truth.
+struct SpecimenRun {
+  sim::Scene scene;      ///< as loaded (world frame)
+  sim::Scene fit_scene;  ///< in the left camera frame, material still the truth
+  GridSpec grid;         ///< the printed grid in the cloth's (u,v)
+  capture::Capture cap;
+  StereoCalibration calibration;
+  measure::MeasureResult measured;  ///< mesh in the cloth's (u,v) (relabelled when turned)
+  double depth_valid_pct = 0.0, median_depth_error_mm = NAN;
+  int visible = 0, found = 0;
+  double rms_3d_mm = NAN;
+};
+
+/// The measure stage labels intersections i image-right and j image-up. A specimen hung turned
+/// (its u axis vertical, v horizontal: cut along the other thread) is seen as a transposed grid;
+/// the experimenter knows how it hangs, so the labels are mapped back to the cloth's own (i,j)
+/// and (u,v) here. Returns false when the cloth is not turned (u within 45° of image-right).
+bool TurnedSpecimen(const sim::Scene& scene, const datasets::StereoRig& rig, int* sign_u,
+                    int* sign_v) {
+  const Matrix3d& R = rig.left_from_world.R;  // camera x right, y down
+  const Vector3d right = R.transpose() * Vector3d::UnitX();
+  const Vector3d up = -(R.transpose() * Vector3d::UnitY());
+  const Vector3d u = scene.placement.u_axis.normalized(), v = scene.placement.v_axis.normalized();
+  if (std::abs(u.dot(right)) >= std::abs(v.dot(right))) return false;
+  *sign_v = v.dot(right) >= 0.0 ? 1 : -1;  // measured i runs along ±v
+  *sign_u = u.dot(up) >= 0.0 ? 1 : -1;     // measured j runs along ±u
+  return true;
+}
+
+SpecimenRun RunSpecimen(const fs::path& dir, const std::string& scene_path, uint64_t seed) {
+  SpecimenRun run;
+  run.scene = sim::LoadScene(scene_path);
+  const sim::Scene& scene = run.scene;
 
   // 1. Synthetic ground truth: drape and stereo render.
   Stage("synth: static drape + stereo render");
   datasets::SynthOptions synth_options;
-  synth_options.seed = o.seed;
+  synth_options.seed = seed;
   const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, synth_options);
-  datasets::WriteSynthOutput(out / "synth", synth);
+  datasets::WriteSynthOutput(dir / "synth", synth);
   std::cerr << "drape: " << synth.solve_summary.BriefReport() << "\n"
-            << "wrote " << (out / "synth").string()
+            << "wrote " << (dir / "synth").string()
             << "/{left.png, right.png, calib.yaml, truth.h5}\n";
-  const StereoCalibration calibration = synth.rig.Calibration();
+  run.calibration = synth.rig.Calibration();
+  const StereoCalibration& calibration = run.calibration;
 
   // 2. Capture: rectify, match, validate, register depth to the left image, segment.
   Stage("capture: stereo matching → depth and cloth mask");
@@ -99,14 +133,13 @@ int RunDemo(const DemoOptions& o) {
   matcher.min_depth_m = 0.5;  // the working range of the bundled rig
   matcher.max_depth_m = 2.0;
   capture::StereoSummary stereo_summary;
-  const cv::Mat left = cv::imread((out / "synth" / "left.png").string(), cv::IMREAD_COLOR);
-  const cv::Mat right = cv::imread((out / "synth" / "right.png").string(), cv::IMREAD_COLOR);
+  const cv::Mat left = cv::imread((dir / "synth" / "left.png").string(), cv::IMREAD_COLOR);
+  const cv::Mat right = cv::imread((dir / "synth" / "right.png").string(), cv::IMREAD_COLOR);
   DRAPELAB_CHECK_INPUT(!left.empty() && !right.empty(), "demo: cannot read the rendered pair back");
-  const capture::Capture cap =
-      capture::ComputeCapture(left, right, calibration, matcher, &stereo_summary);
+  run.cap = capture::ComputeCapture(left, right, calibration, matcher, &stereo_summary);
   {
-    datasets::H5File file = datasets::H5File::Create(out / "cap.h5");
-    datasets::WriteCapture(file, cap);
+    datasets::H5File file = datasets::H5File::Create(dir / "cap.h5");
+    datasets::WriteCapture(file, run.cap);
     file.Commit();
   }
   // Depth accuracy against the truth.
@@ -118,90 +151,153 @@ int RunDemo(const DemoOptions& o) {
       const float z = true_depth.at<float>(r, c);
       if (!std::isfinite(z)) continue;
       ++cloth_pixels;
-      const float d = cap.depth.at<float>(r, c);
+      const float d = run.cap.depth.at<float>(r, c);
       if (std::isfinite(d)) depth_errors.push_back(std::abs(d - z));
     }
   }
   std::sort(depth_errors.begin(), depth_errors.end());
-  const double median_depth_error_mm =
+  run.median_depth_error_mm =
       depth_errors.empty() ? NAN : 1e3 * depth_errors[depth_errors.size() / 2];
-  const double depth_valid_pct = cloth_pixels ? 100.0 * depth_errors.size() / cloth_pixels : 0.0;
-  std::cerr << "depth valid on " << depth_valid_pct << "% of cloth pixels, median |error| "
-            << median_depth_error_mm << " mm\n";
+  run.depth_valid_pct = cloth_pixels ? 100.0 * depth_errors.size() / cloth_pixels : 0.0;
+  std::cerr << "depth valid on " << run.depth_valid_pct << "% of cloth pixels, median |error| "
+            << run.median_depth_error_mm << " mm\n";
 
   // 3. Measure: grid squares → corners → (i,j) → 3D → uv-xyz mesh.
   Stage("measure: grid detection → labelled corners → uv-xyz mesh");
-  const GridSpec grid = synth.pattern.grid;
-  const measure::MeasureResult measured = measure::MeasureCapture(cap, grid, right, &calibration);
-  datasets::WriteMeshFile(out / "mesh.h5", measured.mesh);
-  measure::WriteCornersCsv(out / "corners.csv", grid, measured.corners);
-  cv::imwrite((out / "overlay.png").string(), measure::DrawOverlay(cap.color, measured));
-  std::cerr << measured.BriefReport() << "\n";
+  run.grid = synth.pattern.grid;
+  const GridSpec& grid = run.grid;
+  int sign_u = 1, sign_v = 1;
+  const bool turned = TurnedSpecimen(scene, synth.rig, &sign_u, &sign_v);
+  GridSpec seen = grid;
+  if (turned) {
+    std::swap(seen.num_u, seen.num_v);
+    std::swap(seen.pitch_u_m, seen.pitch_v_m);
+    seen.origin_uv_m = Vector2d::Zero();
+  }
+  run.measured = measure::MeasureCapture(run.cap, seen, right, &calibration);
+  measure::WriteCornersCsv(dir / "corners.csv", seen, run.measured.corners);
+  cv::imwrite((dir / "overlay.png").string(), measure::DrawOverlay(run.cap.color, run.measured));
+  std::cerr << run.measured.BriefReport() << "\n";
+  ClothMesh& mesh = run.measured.mesh;
+  if (turned) {
+    std::cerr
+        << "the specimen hangs turned (u vertical): grid labels mapped back to its own (i,j)\n";
+    for (int v = 0; v < mesh.num_vertices(); ++v) {
+      if (mesh.ij(v, 0) < 0) continue;
+      const int i_seen = mesh.ij(v, 0), j_seen = mesh.ij(v, 1);
+      const int i = sign_u > 0 ? j_seen : grid.num_u - 1 - j_seen;
+      const int j = sign_v > 0 ? i_seen : grid.num_v - 1 - i_seen;
+      mesh.ij(v, 0) = i;
+      mesh.ij(v, 1) = j;
+      mesh.uv.row(v) = grid.RestUv(i, j).transpose();
+    }
+  }
+  datasets::WriteMeshFile(dir / "mesh.h5", mesh);
   // 3D accuracy of the measured intersections against the truth.
+  std::map<std::pair<int, int>, int> by_ij;
+  for (int v = 0; v < mesh.num_vertices(); ++v) by_ij[{mesh.ij(v, 0), mesh.ij(v, 1)}] = v;
   const datasets::CornerTruth& truth = synth.render.corners;
   double ss3 = 0.0;
-  int n3 = 0, visible = 0, found = 0;
+  int n3 = 0;
   for (int k = 0; k < truth.size(); ++k) {
     if (!truth.visible_left[k]) continue;
-    ++visible;
-    const int i = truth.ij(k, 0), j = truth.ij(k, 1);
-    if (i < 0 || j < 0 || i >= grid.num_u || j >= grid.num_v) continue;
-    const int v = i + grid.num_u * j;
-    if (!measured.mesh.valid(v)) continue;
-    ++found;
-    ss3 += (measured.mesh.xyz.row(v) - truth.xyz.row(k)).squaredNorm();
+    ++run.visible;
+    const auto it = by_ij.find({truth.ij(k, 0), truth.ij(k, 1)});
+    if (it == by_ij.end() || !mesh.valid(it->second)) continue;
+    ++run.found;
+    ss3 += (mesh.xyz.row(it->second) - truth.xyz.row(k)).squaredNorm();
     ++n3;
   }
-  const double rms_3d_mm = n3 ? 1e3 * std::sqrt(ss3 / n3) : NAN;
-  std::cerr << "found " << found << " of " << visible << " visible intersections, 3D RMS "
-            << rms_3d_mm << " mm\n";
+  run.rms_3d_mm = n3 ? 1e3 * std::sqrt(ss3 / n3) : NAN;
+  std::cerr << "found " << run.found << " of " << run.visible << " visible intersections, 3D RMS "
+            << run.rms_3d_mm << " mm\n";
+  const datasets::RigidTransform& left_from_world = synth.rig.left_from_world;
+  run.fit_scene = TransformScene(scene, left_from_world.R, left_from_world.t);
+  return run;
+}
+
+int RunDemo(const DemoOptions& o) {
+  const auto t0 = Clock::now();
+  const fs::path out = o.out_dir;
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  DRAPELAB_CHECK_INPUT(fs::is_directory(out), out.string() << ": cannot create the output folder");
+  const SpecimenRun main_run = RunSpecimen(out, o.scene_path, o.seed);
+  const sim::Scene& scene = main_run.scene;
+  std::optional<SpecimenRun> second;
+  if (!o.second_scene_path.empty()) {
+    std::cerr << "\n==== second specimen: " << o.second_scene_path << "\n";
+    fs::create_directories(out / "second", ec);
+    second = RunSpecimen(out / "second", o.second_scene_path, o.seed + 1);
+  }
 
   // 4. Maps of the measured cloth, drawn over the left image too.
   Stage("maps: stretch, shear and bend of the measured cloth");
-  const sim::ClothMaps maps = sim::ComputeClothMaps(measured.mesh, scene.material, "measured mesh");
+  const sim::ClothMaps maps =
+      sim::ComputeClothMaps(main_run.measured.mesh, scene.material, "measured mesh");
   datasets::MapsOutputOptions map_options;
-  map_options.image = cap.color;
-  map_options.camera = calibration.left;
+  map_options.image = main_run.cap.color;
+  map_options.camera = main_run.calibration.left;
   map_options.source = (out / "mesh.h5").string();
   const auto map_summary =
-      datasets::WriteMapsOutput(out / "maps", measured.mesh, maps, map_options);
+      datasets::WriteMapsOutput(out / "maps", main_run.measured.mesh, maps, map_options);
   std::cerr << "wrote " << map_summary.files.size() << " files to " << (out / "maps").string()
             << "\n";
 
-  // 5. Fit the material to the measured drape, starting away from the truth.
+  // 5. Fit the material to the measured drape(s), starting away from the truth.
   Stage("fit: Ceres adjusts the stiffness until the simulated drape matches the measured one");
-  const datasets::RigidTransform& left_from_world = synth.rig.left_from_world;
-  sim::Scene fit_scene = TransformScene(scene, left_from_world.R, left_from_world.t);
   fit::FitOptions fit_options;
   fit_options.parameters = fit::ParseParameterList(o.params);
+  Material start = scene.material;
   double factor = o.start_factor;
   for (const MaterialParameter p : fit_options.parameters) {
-    Set(fit_scene.material, p, Get(scene.material, p) * factor);
+    Set(start, p, Get(scene.material, p) * factor);
     factor = 1.0 / factor;
   }
-  WriteTextFileAtomically(out / "fit_scene.json", sim::SceneToJson(fit_scene));
   fit_options.progress = [](const fit::FitIteration& it) {
     std::fprintf(stderr, "  iteration %2d  cost %.4e  rms %.3f mm  (%.1f s)\n", it.iteration,
                  it.cost, 1e3 * it.rms_residual_m, it.time_s);
   };
-  fit::FitExperiment experiment;
-  experiment.name = "demo drape";
-  experiment.scene = fit_scene;
-  experiment.measured = measured.mesh;
-  const fit::FitSummary fit_summary = fit::FitMaterial({experiment}, fit_options);
+  std::vector<fit::FitExperiment> experiments;
+  std::vector<ClothMesh> measured_meshes;
+  for (const SpecimenRun* run :
+       std::vector<const SpecimenRun*>{&main_run, second ? &*second : nullptr}) {
+    if (!run) continue;
+    fit::FitExperiment experiment;
+    experiment.name = run == &main_run ? "demo drape" : "second specimen";
+    experiment.scene = run->fit_scene;
+    experiment.scene.material = start;
+    experiment.measured = run->measured.mesh;
+    // Stereo noise model: the mesh is in the left camera frame, so the camera centre is the
+    // origin; depth errors along the line of sight are ~4× those across it (0.91 vs 0.23 mm on
+    // the seed's render).
+    experiment.camera_center_m = Vector3d::Zero();
+    experiment.across_over_along_noise = 0.25;
+    WriteTextFileAtomically((run == &main_run ? out : out / "second") / "fit_scene.json",
+                            sim::SceneToJson(experiment.scene));
+    experiments.push_back(experiment);
+    measured_meshes.push_back(run->measured.mesh);
+  }
+  const fit::FitSummary fit_summary = fit::FitMaterial(experiments, fit_options);
   fit::WriteFitJson(out / "fit.json", fit_summary, fit_options);
-  datasets::WriteFitReportPng(out / "fit_report.png", fit_summary, {measured.mesh});
+  datasets::WriteFitReportPng(out / "fit_report.png", fit_summary, measured_meshes);
   WriteTextFileAtomically(out / "fit_report.txt", fit::FitReportText(fit_summary));
 
   // The table.
-  std::printf("\ndrapelab demo — %s (%.1f s)\n\n", o.scene_path.c_str(), Seconds(t0));
-  std::printf("capture   depth valid %.1f%% of cloth pixels, median |depth error| %.2f mm\n",
-              depth_valid_pct, median_depth_error_mm);
-  std::printf("measure   %d of %d visible intersections, 3D RMS %.2f mm\n", found, visible,
-              rms_3d_mm);
-  std::printf("fit       %s after %d iterations, rms residual %.2f mm\n\n",
+  std::printf("\ndrapelab demo — %s%s%s (%.1f s)\n\n", o.scene_path.c_str(), second ? " + " : "",
+              second ? o.second_scene_path.c_str() : "", Seconds(t0));
+  for (const SpecimenRun* run :
+       std::vector<const SpecimenRun*>{&main_run, second ? &*second : nullptr}) {
+    if (!run) continue;
+    if (second) std::printf("%s\n", run == &main_run ? "specimen 1" : "specimen 2");
+    std::printf("capture   depth valid %.1f%% of cloth pixels, median |depth error| %.2f mm\n",
+                run->depth_valid_pct, run->median_depth_error_mm);
+    std::printf("measure   %d of %d visible intersections, 3D RMS %.2f mm\n", run->found,
+                run->visible, run->rms_3d_mm);
+  }
+  std::printf("fit       %s after %d iterations, rms residual %.2f mm%s\n\n",
               fit_summary.converged ? "converged" : "NOT converged", fit_summary.iterations,
-              1e3 * fit_summary.rms_residual_m);
+              1e3 * fit_summary.rms_residual_m, second ? " (joint fit of both specimens)" : "");
   std::printf("%-12s %-6s %12s %12s %12s %12s %9s\n", "parameter", "unit", "true", "start",
               "estimated", "std. error", "error");
   for (const fit::ParameterEstimate& e : fit_summary.estimates) {
@@ -218,8 +314,8 @@ int RunDemo(const DemoOptions& o) {
   for (const std::string& w : fit_summary.warnings) std::printf("warning: %s\n", w.c_str());
   std::printf(
       "\noutputs in %s: synth/, cap.h5, mesh.h5, corners.csv, overlay.png, maps/, fit.json, "
-      "fit_report.{txt,png}\n",
-      out.string().c_str());
+      "fit_report.{txt,png}%s\n",
+      out.string().c_str(), second ? ", second/ (the second specimen)" : "");
   return fit_summary.converged ? 0 : 1;
 }
 
@@ -232,6 +328,9 @@ void RegisterDemo(CLI::App& app, Action& action) {
       "The whole pipeline on a bundled synthetic drape (synth → capture → measure → maps → fit)");
   sub->add_option("--out", o->out_dir, "output folder")->capture_default_str();
   sub->add_option("--scene", o->scene_path, "scene.json with pattern and cameras")
+      ->capture_default_str();
+  sub->add_option("--second-scene", o->second_scene_path,
+                  "a second specimen of the same fabric, fitted jointly (\"\" for none)")
       ->capture_default_str();
   sub->add_option("--params", o->params,
                   "parameters to fit (stretch_u, stretch_v, shear, bend_u, bend_v)")
