@@ -148,31 +148,41 @@ class SideBySideSource : public FrameSource {
 
 cv::VideoCapture OpenCameraOrThrow(int index, int width, int height) {
   const std::string node = "/dev/video" + std::to_string(index);
+  std::error_code ec;
+  DRAPELAB_CHECK_INPUT(std::filesystem::exists(node, ec),
+                       "no camera at " << node
+                                       << " (no such device node; 'drapelab devices' lists the "
+                                          "cameras found)");
   cv::VideoCapture cap;
   cap.open(index, cv::CAP_V4L2);
   DRAPELAB_CHECK_INPUT(cap.isOpened(),
-                       node << ": cannot open camera (not present, busy, or no permission — "
-                               "see 'drapelab devices')");
+                       node << ": cannot open camera (busy, not a capture device, or no "
+                               "permission — see 'drapelab devices')");
   if (width > 0) cap.set(cv::CAP_PROP_FRAME_WIDTH, width);
   if (height > 0) cap.set(cv::CAP_PROP_FRAME_HEIGHT, height);
   return cap;
 }
 
-class CameraPairSource : public FrameSource {
+/// Two live captures read as a pair (the camera path; see OpenCapturePair).
+class CapturePairSource : public FrameSource {
  public:
-  explicit CameraPairSource(const CameraSourceOptions& o)
-      : o_(o),
-        left_(OpenCameraOrThrow(o.left_index, o.width_px, o.height_px)),
-        right_(OpenCameraOrThrow(o.right_index, o.width_px, o.height_px)) {}
+  CapturePairSource(cv::VideoCapture left, cv::VideoCapture right, std::string left_name,
+                    std::string right_name, int max_frames)
+      : left_(std::move(left)),
+        right_(std::move(right)),
+        left_name_(std::move(left_name)),
+        right_name_(std::move(right_name)),
+        max_frames_(max_frames) {}
   bool Next(StereoFrame* f) override {
-    if (o_.max_frames > 0 && index_ >= o_.max_frames) return false;
+    if (max_frames_ > 0 && index_ >= max_frames_) return false;
     // grab() both first, then retrieve(): the two exposures are as close in time as V4L2 allows.
     if (!left_.grab() || !right_.grab()) return false;
     cv::Mat l, r;
     if (!left_.retrieve(l) || !right_.retrieve(r) || l.empty() || r.empty()) return false;
-    DRAPELAB_CHECK_INPUT(l.size() == r.size(), "/dev/video" << o_.left_index << " and /dev/video"
-                                                            << o_.right_index
-                                                            << " deliver different frame sizes");
+    DRAPELAB_CHECK_INPUT(l.size() == r.size(), left_name_ << " (" << l.cols << "×" << l.rows
+                                                          << ") and " << right_name_ << " ("
+                                                          << r.cols << "×" << r.rows
+                                                          << ") deliver different frame sizes");
     f->left = ToBgr(l);
     f->right = ToBgr(r);
     f->third.release();
@@ -181,15 +191,13 @@ class CameraPairSource : public FrameSource {
     ++index_;
     return true;
   }
-  int FrameCount() const override { return o_.max_frames > 0 ? o_.max_frames : -1; }
-  std::string Describe() const override {
-    return "cameras /dev/video" + std::to_string(o_.left_index) + " + /dev/video" +
-           std::to_string(o_.right_index);
-  }
+  int FrameCount() const override { return max_frames_ > 0 ? max_frames_ : -1; }
+  std::string Describe() const override { return "cameras " + left_name_ + " + " + right_name_; }
 
  private:
-  CameraSourceOptions o_;
   cv::VideoCapture left_, right_;
+  std::string left_name_, right_name_;
+  int max_frames_ = 0;
   int index_ = 0;
 };
 
@@ -222,14 +230,32 @@ std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video) {
 std::unique_ptr<FrameSource> OpenCameras(const CameraSourceOptions& o) {
   DRAPELAB_CHECK_INPUT(o.left_index >= 0, "camera index must be ≥ 0, got " << o.left_index);
   if (o.right_index < 0) {
-    cv::VideoCapture cap = OpenCameraOrThrow(o.left_index, o.width_px, o.height_px);
-    return std::make_unique<SideBySideSource>(
-        std::move(cap), "side-by-side camera /dev/video" + std::to_string(o.left_index), -1,
-        o.max_frames);
+    return OpenCaptureSideBySide(OpenCameraOrThrow(o.left_index, o.width_px, o.height_px),
+                                 "/dev/video" + std::to_string(o.left_index), o.max_frames);
   }
   DRAPELAB_CHECK_INPUT(o.right_index != o.left_index,
                        "left and right camera indices are both " << o.left_index);
-  return std::make_unique<CameraPairSource>(o);
+  cv::VideoCapture left = OpenCameraOrThrow(o.left_index, o.width_px, o.height_px);
+  cv::VideoCapture right = OpenCameraOrThrow(o.right_index, o.width_px, o.height_px);
+  return OpenCapturePair(std::move(left), std::move(right),
+                         "/dev/video" + std::to_string(o.left_index),
+                         "/dev/video" + std::to_string(o.right_index), o.max_frames);
+}
+
+std::unique_ptr<FrameSource> OpenCapturePair(cv::VideoCapture left, cv::VideoCapture right,
+                                             const std::string& left_name,
+                                             const std::string& right_name, int max_frames) {
+  DRAPELAB_CHECK_INPUT(left.isOpened(), left_name << ": capture is not open");
+  DRAPELAB_CHECK_INPUT(right.isOpened(), right_name << ": capture is not open");
+  return std::make_unique<CapturePairSource>(std::move(left), std::move(right), left_name,
+                                             right_name, max_frames);
+}
+
+std::unique_ptr<FrameSource> OpenCaptureSideBySide(cv::VideoCapture capture,
+                                                   const std::string& name, int max_frames) {
+  DRAPELAB_CHECK_INPUT(capture.isOpened(), name << ": capture is not open");
+  return std::make_unique<SideBySideSource>(std::move(capture), "side-by-side camera " + name, -1,
+                                            max_frames);
 }
 
 }  // namespace drapelab::capture

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
+#include <opencv2/videoio.hpp>
 
 namespace drapelab::capture {
 
@@ -48,7 +49,8 @@ std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video);
 /// Live UVC cameras (cv::VideoCapture with CAP_V4L2). With right_index < 0 a single device
 /// delivering side-by-side frames is opened. `max_frames` ≤ 0: until the camera stops.
 /// Width/height request a mode (0: the camera's default). Throws InputError when a device
-/// cannot be opened (naming /dev/video<N>).
+/// cannot be opened: "no camera at /dev/video<N>" when the node does not exist, otherwise
+/// "/dev/video<N>: cannot open camera (busy, ... no permission)".
 struct CameraSourceOptions {
   int left_index = 0;
   int right_index = 1;  ///< < 0: side-by-side single device
@@ -57,6 +59,19 @@ struct CameraSourceOptions {
   int max_frames = 1;   ///< frames to grab (≤ 0: unlimited)
 };
 std::unique_ptr<FrameSource> OpenCameras(const CameraSourceOptions& options);
+
+/// The live-camera sources on captures that are already open — what OpenCameras returns after
+/// opening the /dev/video nodes; usable with any cv::VideoCapture (e.g. video files, which is
+/// how the camera path is tested without hardware). A pair grabs both frames first, then
+/// retrieves them; frames of different sizes throw InputError naming both. `max_frames` ≤ 0:
+/// until a capture stops; FrameCount() is max_frames or −1. Throws InputError if a capture
+/// is not open.
+std::unique_ptr<FrameSource> OpenCapturePair(cv::VideoCapture left, cv::VideoCapture right,
+                                             const std::string& left_name,
+                                             const std::string& right_name, int max_frames);
+/// One capture delivering side-by-side frames (ZED-style), the same way.
+std::unique_ptr<FrameSource> OpenCaptureSideBySide(cv::VideoCapture capture,
+                                                   const std::string& name, int max_frames);
 
 /// Splits a side-by-side frame into its halves (copies). Throws InputError for odd widths.
 void SplitSideBySide(const cv::Mat& frame, cv::Mat* left, cv::Mat* right);

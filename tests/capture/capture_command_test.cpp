@@ -1,6 +1,7 @@
 // `drapelab capture` and `drapelab devices` end to end on a synthetic render written to disk,
 // plus the sources, export and device helpers.
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -169,6 +170,115 @@ TEST(Sources, ImagePairsWithThirdView) {
   EXPECT_FALSE(s->Next(&f));
 }
 
+/// Writes a `frames`-frame MJPG video of constant grey `level`, w×h px.
+std::string WriteGreyVideo(const std::filesystem::path& path, int frames, int w, int h, int level) {
+  cv::VideoWriter writer(path.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10,
+                         cv::Size(w, h));
+  EXPECT_TRUE(writer.isOpened());
+  for (int i = 0; i < frames; ++i) writer.write(cv::Mat(h, w, CV_8UC3, cv::Scalar::all(level)));
+  return path.string();
+}
+
+/// A /dev/video index with no device node, and the next one also free.
+int AbsentCameraIndex() {
+  for (int i = 60;; ++i)
+    if (!std::filesystem::exists("/dev/video" + std::to_string(i)) &&
+        !std::filesystem::exists("/dev/video" + std::to_string(i + 1)))
+      return i;
+}
+
+// There is no camera on the build machine: the live-camera source (grab both, then
+// retrieve; size check; frame limit) is exercised on video files through OpenCapturePair,
+// the function OpenCameras hands its opened /dev/video captures to.
+TEST(Sources, CameraPathGrabsPairsFromAnyCapture) {
+  const auto dir = testing::TempDir();
+  const std::string l = WriteGreyVideo(dir / "l.avi", 4, 64, 48, 40);
+  const std::string r = WriteGreyVideo(dir / "r.avi", 4, 64, 48, 200);
+  auto limited = OpenCapturePair(cv::VideoCapture(l), cv::VideoCapture(r), "l.avi", "r.avi", 3);
+  EXPECT_EQ(limited->FrameCount(), 3);
+  EXPECT_NE(limited->Describe().find("l.avi"), std::string::npos);
+  StereoFrame f;
+  int n = 0;
+  while (limited->Next(&f)) {
+    EXPECT_EQ(f.index, n);
+    EXPECT_EQ(f.left.type(), CV_8UC3);
+    EXPECT_EQ(f.left.size(), cv::Size(64, 48));
+    EXPECT_NEAR(cv::mean(f.left)[0], 40, 8);
+    EXPECT_NEAR(cv::mean(f.right)[0], 200, 8);
+    ++n;
+  }
+  EXPECT_EQ(n, 3);  // stopped by max_frames, one frame left in the files
+  auto unlimited = OpenCapturePair(cv::VideoCapture(l), cv::VideoCapture(r), "l", "r", 0);
+  EXPECT_EQ(unlimited->FrameCount(), -1);
+  n = 0;
+  while (unlimited->Next(&f)) ++n;
+  EXPECT_EQ(n, 4);  // until a capture stops
+
+  const std::string small = WriteGreyVideo(dir / "small.avi", 2, 32, 48, 90);
+  auto mismatched =
+      OpenCapturePair(cv::VideoCapture(l), cv::VideoCapture(small), "l.avi", "small.avi", 0);
+  try {
+    mismatched->Next(&f);
+    ADD_FAILURE() << "different frame sizes accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("small.avi (32×48)"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(OpenCapturePair(cv::VideoCapture(), cv::VideoCapture(r), "a", "b", 1), InputError);
+
+  // Side-by-side camera path: halves of each frame.
+  const std::string sbs = WriteGreyVideo(dir / "sbs.avi", 3, 128, 48, 120);
+  auto side = OpenCaptureSideBySide(cv::VideoCapture(sbs), "sbs.avi", 2);
+  n = 0;
+  while (side->Next(&f)) {
+    EXPECT_EQ(f.left.size(), cv::Size(64, 48));
+    EXPECT_EQ(f.right.size(), cv::Size(64, 48));
+    ++n;
+  }
+  EXPECT_EQ(n, 2);
+  EXPECT_THROW(OpenCaptureSideBySide(cv::VideoCapture(), "none", 1), InputError);
+}
+
+TEST(Sources, MissingCameraIsAnInputErrorNamingTheNode) {
+  const int i = AbsentCameraIndex();
+  const std::string node = "no camera at /dev/video" + std::to_string(i);
+  CameraSourceOptions o;
+  o.left_index = i;
+  o.right_index = i + 1;
+  for (int right : {i + 1, -1}) {  // a pair, then one side-by-side device
+    o.right_index = right;
+    try {
+      OpenCameras(o);
+      ADD_FAILURE() << "opened a camera that does not exist";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(node), std::string::npos) << e.what();
+    }
+  }
+  o.right_index = o.left_index;
+  EXPECT_THROW(OpenCameras(o), InputError);
+}
+
+TEST(CaptureCommand, MissingCameraExitsTwoNamingTheNode) {
+  const auto dir = testing::TempDir();
+  StereoCalibration c;
+  c.image_width = 64;
+  c.image_height = 48;
+  c.left.K << 50, 0, 32, 0, 50, 24, 0, 0, 1;
+  c.right.K = c.left.K;
+  c.T = Vector3d(-0.1, 0, 0);
+  WriteCalibrationYaml(dir / "calib.yaml", c);
+  const int i = AbsentCameraIndex();
+  for (const std::string& cams :
+       {std::to_string(i) + "," + std::to_string(i + 1), std::to_string(i)}) {
+    const auto r = testing::RunDrapelab("capture --camera " + cams + " --frames 1 --calib '" +
+                                        (dir / "calib.yaml").string() + "' --out '" +
+                                        (dir / "cap.h5").string() + "'");
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_NE(r.output.find("no camera at /dev/video" + std::to_string(i)), std::string::npos)
+        << r.output;
+    EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
+  }
+}
+
 TEST(Devices, KnownStereoCamerasAreNamed) {
   EXPECT_NE(KnownStereoCameraName(0x2b03, 0xf780).find("ZED 2"), std::string::npos);
   EXPECT_NE(KnownStereoCameraName(0x8086, 0x0b07).find("D435"), std::string::npos);
@@ -182,8 +292,9 @@ TEST(Devices, CommandReportsAndExitsZero) {
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("V4L2 nodes:"), std::string::npos) << r.output;
   const DeviceReport report = ListVideoDevices();
-  if (!report.any_camera())
+  if (!report.any_camera()) {
     EXPECT_NE(r.output.find("no cameras found"), std::string::npos) << r.output;
+  }
   DeviceReport empty;
   EXPECT_NE(FormatDeviceReport(empty).find("no cameras found"), std::string::npos);
   DeviceReport denied;
