@@ -187,12 +187,17 @@ void BM_StaticTwoCornerHang(benchmark::State& state) {
     const double t0 = CpuNow();
     StaticSolverOptions options;
     options.factorize_at_solution = false;  // as SolveDrape: equilibrium only, no IFT factorization
+    if (state.range(2) == 1) {              // range(2) = 1: with the (opt-in) globalisation options
+      options.shift_indefinite_hessian = true;
+      options.max_step_expansions = 10;
+    }
     DrapeSolver solver(s.problem, options);
     last = solver.Solve(s.problem.material, s.problem.mesh.xyz);
     total += CpuNow() - t0;
     ++runs;
     state.PauseTiming();
-    if (!last.IsSolutionUsable()) {
+    // A run that hits max_iterations is still reported (counter converged = 0).
+    if (!last.IsSolutionUsable() && last.termination_type != TerminationType::kNoConvergence) {
       state.SkipWithError(last.BriefReport().c_str());
       break;
     }
@@ -202,6 +207,7 @@ void BM_StaticTwoCornerHang(benchmark::State& state) {
     state.ResumeTiming();
   }
   state.counters["newton_iterations"] = last.iterations;
+  state.counters["converged"] = last.IsSolutionUsable();
   state.counters["numeric_factorizations"] = last.num_factorizations;
   state.counters["assembly_s"] = last.assembly_time_s;
   state.counters["linear_s"] = last.linear_solver_time_s;
@@ -265,13 +271,16 @@ BENCHMARK(BM_Assembly)
     ->Args({200, 1})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_AssemblyDenseKernels)->Arg(100)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_StaticTwoCornerHang)
-    ->Args({50, 0})
-    ->Args({101, 0})
-    ->Args({150, 0})
-    ->Args({200, 0})
-    ->Args({50, 20})
-    ->Args({101, 20})
+BENCHMARK(BM_StaticTwoCornerHang)  // args: n, tilt ×100, globalisation (0 = default off, 1 = on)
+    ->Args({50, 0, 0})
+    ->Args({101, 0, 0})
+    ->Args({150, 0, 0})
+    ->Args({200, 0, 0})
+    ->Args({101, 0, 1})
+    ->Args({50, 20, 0})
+    ->Args({50, 20, 1})
+    ->Args({101, 20, 0})
+    ->Args({101, 20, 1})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 BENCHMARK(BM_ImplicitStep)

@@ -309,8 +309,8 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   bool need_hessian = false;  // the Hessian of x is already assembled
   // Projected (PSD) Hessians are robust far from the solution but converge only linearly; once
   // two full Newton steps in a row were accepted, the exact Hessian is used (quadratic
-  // convergence). Where it is not positive definite it is shifted (shift_indefinite_hessian),
-  // and only when even a large shift fails does the solver fall back to the projected one.
+  // convergence), falling back to the projected one whenever it is not positive definite (or,
+  // with shift_indefinite_hessian, only when even a large shift does not make it so).
   HessianMode hessian_mode = HessianMode::kProjected;
   int full_steps = 0;
   double shift = 0.0;  // relative diagonal shift of the exact Hessian in the last iteration

@@ -56,15 +56,17 @@ struct StaticSolverOptions {
   int max_line_search_steps = 40;          ///< halvings before giving up (≥ 1)
   double armijo_c = 1e-4;                  ///< sufficient-decrease constant, (0, 0.5)
   double max_step_fraction = 0.1;          ///< largest vertex move per iteration / cloth size (> 0)
-  /// Globalisation (bench/results/sim.md, "tilt 20"): where the exact Hessian is indefinite
-  /// (compression, folds forming), factorize H + μ·d̄·I (d̄ the mean |diagonal|) with the smallest
-  /// μ ∈ {1e-8, …, 1e-2} that is positive definite, remembered and lowered ×10 after a full
-  /// step / raised after a shortened one (Levenberg–Marquardt), instead of dropping to the
-  /// projected Hessian, which only converges linearly along soft modes. Off: the old behaviour.
-  bool shift_indefinite_hessian = true;
+  /// Globalisation options, both off by default because neither is a net win (measured in
+  /// bench/results/sim.md): where the exact Hessian is indefinite (compression, folds forming),
+  /// factorize H + μ·d̄·I (d̄ the mean |diagonal|) with the smallest μ ∈ {1e-8, …, 1e-2} that is
+  /// positive definite, remembered and lowered ×10 after a full step / raised after a shortened
+  /// one (Levenberg–Marquardt), instead of dropping to the projected Hessian. Two-corner hang
+  /// 50²: tilt 20 183 → 99 Newton iterations, but tilt 0 5 → 148.
+  bool shift_indefinite_hessian = false;
   /// After a full step is accepted, try 2, 4, … times it while the energy keeps decreasing
-  /// (Armijo) and the step stays within max_step_fraction: this many doublings at most (≥ 0).
-  int max_step_expansions = 10;
+  /// (Armijo) and the step stays within max_step_fraction, at most this many doublings (≥ 0).
+  /// 10: tilt-20 hang 50² 183 → 127 iterations, tilt 0 101² 7 → 10.
+  int max_step_expansions = 0;
   LinearSolverType linear_solver = LinearSolverType::kCholmod;
   int num_threads = 2;  ///< assembly threads (≥ 1)
   /// Factorize the exact Hessian at the result (needed by SolveWithHessian and the derivatives;
