@@ -35,6 +35,7 @@ struct FitArgs {
   bool fit_gravity = false;
   int max_iterations = 50;
   double max_relative_se = 0.5;
+  double stereo_noise_ratio = 0.0;  ///< σ⊥/σ∥ of the stereo noise model (0 = isotropic residuals)
   bool quiet = false;
 };
 
@@ -44,6 +45,8 @@ int RunFit(const FitArgs& a) {
                        "give one --measured mesh per --scene (" << a.scenes.size() << " scenes, "
                                                                 << a.measured.size() << " meshes)");
   DRAPELAB_CHECK_INPUT(a.loss_scale_mm > 0.0, "--loss-scale-mm must be positive");
+  DRAPELAB_CHECK_INPUT(a.stereo_noise_ratio >= 0.0 && a.stereo_noise_ratio <= 1.0,
+                       "--stereo-noise-ratio must be in [0, 1] (0 = off)");
   fit::FitOptions options;
   options.parameters = fit::ParseParameterList(a.params);
   options.loss = fit::RobustLossFromString(a.loss);
@@ -60,6 +63,10 @@ int RunFit(const FitArgs& a) {
     ex.name = std::filesystem::path(a.measured[e]).filename().string();
     ex.scene = sim::LoadScene(a.scenes[e]);
     ex.measured = datasets::ReadMeshFile(a.measured[e]);
+    if (a.stereo_noise_ratio > 0.0) {
+      ex.camera_center_m = Vector3d::Zero();  // a captured mesh is in the left camera frame
+      ex.across_over_along_noise = a.stereo_noise_ratio;
+    }
     meshes.push_back(ex.measured);
     experiments.push_back(std::move(ex));
   }
@@ -126,6 +133,10 @@ void RegisterFit(CLI::App& app, Action& action) {
       ->capture_default_str();
   sub->add_option("--max-relative-se", args->max_relative_se,
                   "relative standard error above which a parameter is reported as not determined")
+      ->capture_default_str();
+  sub->add_option("--stereo-noise-ratio", args->stereo_noise_ratio,
+                  "stereo noise model for meshes in the left camera frame: residual components "
+                  "along the line of sight scaled by this σ⊥/σ∥ (e.g. 0.25; 0 = off)")
       ->capture_default_str();
   sub->add_flag("--quiet", args->quiet, "no per-iteration progress on stderr");
   sub->callback([&action, args] { action = [args]() -> int { return RunFit(*args); }; });
