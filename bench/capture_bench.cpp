@@ -1,6 +1,9 @@
 // Capture stage speed: 1024×768 pair, 64 disparities, drapelab's default matcher with full
 // validation vs plain OpenCV SGBM on the same pair (target: ≤ 1.5× plain SGBM).
-// The pair is Middlebury Aloe (datasets/real/middlebury2006_aloe_opencv) resized to 1024×768.
+// The pair is Middlebury Aloe (datasets/real/middlebury2006_aloe_opencv) resized to 1024×768,
+// and the synthetic tea towel (datasets::MakeTestStereoScene: 1024×768, ~1 m, f = 1250 px,
+// B = 12 cm), both the rectified matching alone and the whole ComputeCapture (rectify, match,
+// validate, register to the original left image, segment).
 #include <filesystem>
 
 #include <benchmark/benchmark.h>
@@ -8,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "capture/stereo.h"
+#include "datasets/test_scene.h"
 
 namespace {
 
@@ -15,6 +19,7 @@ using drapelab::capture::ComputeDisparityRectified;
 using drapelab::capture::LeftRightCheck;
 using drapelab::capture::MatcherPreset;
 using drapelab::capture::StereoMatcherOptions;
+namespace datasets = drapelab::datasets;
 
 struct Pair {
   cv::Mat left, right;
@@ -32,6 +37,54 @@ const Pair& AloePair() {
     return p;
   }();
   return pair;
+}
+
+/// The synthetic tea towel render and its rectified pair.
+struct Synthetic {
+  datasets::TestStereoScene scene;
+  cv::Mat left_rect, right_rect;
+};
+
+const Synthetic& TowelPair() {
+  static const Synthetic s = [] {
+    datasets::TestSceneOptions options;
+    options.render.seed = 11;
+    options.yaw_deg = 12.0;
+    options.fold_angle_deg = 8.0;
+    Synthetic t{datasets::MakeTestStereoScene(options), {}, {}};
+    const drapelab::capture::Rectification r =
+        drapelab::capture::ComputeRectification(t.scene.render.calibration);
+    t.left_rect = drapelab::capture::RectifyImage(r, t.scene.render.left, false);
+    t.right_rect = drapelab::capture::RectifyImage(r, t.scene.render.right, true);
+    return t;
+  }();
+  return s;
+}
+
+// 64 disparities from 112 px: 0.86–1.34 m at f·B = 150 px·m (the cloth spans ≈ 0.9–1.1 m).
+constexpr int kTowelMinDisparity = 112;
+
+void RunTowel(benchmark::State& state, StereoMatcherOptions o) {
+  const Synthetic& t = TowelPair();
+  o.num_disparities = 64;
+  o.min_disparity = kTowelMinDisparity;
+  for (auto _ : state) {
+    cv::Mat d = ComputeDisparityRectified(t.left_rect, t.right_rect, o);
+    benchmark::DoNotOptimize(d.data);
+  }
+  state.SetLabel("synthetic 1024x768, 64 disparities");
+}
+
+void RunTowelCapture(benchmark::State& state, StereoMatcherOptions o) {
+  const Synthetic& t = TowelPair();
+  o.num_disparities = 64;
+  o.min_disparity = kTowelMinDisparity;
+  for (auto _ : state) {
+    drapelab::capture::Capture c = drapelab::capture::ComputeCapture(
+        t.scene.render.left, t.scene.render.right, t.scene.render.calibration, o);
+    benchmark::DoNotOptimize(c.depth.data);
+  }
+  state.SetLabel("synthetic 1024x768, 64 disparities, whole capture");
 }
 
 void Run(benchmark::State& state, StereoMatcherOptions o) {
@@ -85,6 +138,16 @@ void BM_Triclops(benchmark::State& state) {
   Run(state, StereoMatcherOptions::FromPreset(MatcherPreset::kTriclops));
 }
 
+void BM_TowelPlainOpenCvSgbm(benchmark::State& state) {
+  RunTowel(state, StereoMatcherOptions::FromPreset(MatcherPreset::kOpenCvSgbm));
+}
+void BM_TowelDrapelabDefault(benchmark::State& state) {
+  RunTowel(state, StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm));
+}
+void BM_TowelCaptureDefault(benchmark::State& state) {
+  RunTowelCapture(state, StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm));
+}
+
 BENCHMARK(BM_PlainOpenCvSgbm)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabDefault)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabFullValidation)->Unit(benchmark::kMillisecond)->MinTime(2.0);
@@ -109,6 +172,26 @@ BENCHMARK(BM_DrapelabDefault)
     ->UseRealTime();
 BENCHMARK(BM_DrapelabNoRidgeSuppression)
     ->Name("BM_DrapelabNoRidgeSuppression_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+// Synthetic tea towel: plain SGBM and the default on the rectified pair, and the whole
+// capture with the default (whole-process CPU).
+BENCHMARK(BM_TowelPlainOpenCvSgbm)
+    ->Name("BM_TowelPlainOpenCvSgbm_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_TowelDrapelabDefault)
+    ->Name("BM_TowelDrapelabDefault_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_TowelCaptureDefault)
+    ->Name("BM_TowelCaptureDefault_ProcessCpu")
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0)
     ->MeasureProcessCPUTime()

@@ -201,14 +201,20 @@ cv::Mat MedianOfValid(const cv::Mat& sgbm16, int k, int min_disparity, int* num_
             count = count - (v[i] != zero);  // the mask is −1 where valid
           }
         }
-        for (const auto& [a, b] : net) {
-          const cv::v_int16x8 lo = cv::v_min(v[a], v[b]);
-          v[b] = cv::v_max(v[a], v[b]);
-          v[a] = lo;
-        }
-        for (int j = 0; j < kk; ++j) cv::v_store(sorted[j], v[j]);
         int16_t n[kLanes];
         cv::v_store(n, count);
+        // The sort is needed only for valid pixels with a valid majority (the others keep
+        // their value), e.g. not in sparse noise of the background.
+        bool need_sort = false;
+        for (int l = 0; l < n_lanes; ++l) need_sort |= !inv[x0 + l] && n[l] * 2 > kk;
+        if (need_sort) {
+          for (const auto& [a, b] : net) {
+            const cv::v_int16x8 lo = cv::v_min(v[a], v[b]);
+            v[b] = cv::v_max(v[a], v[b]);
+            v[a] = lo;
+          }
+          for (int j = 0; j < kk; ++j) cv::v_store(sorted[j], v[j]);
+        }
         for (int l = 0; l < n_lanes; ++l) {
           const int x = x0 + l;
           if (inv[x])
