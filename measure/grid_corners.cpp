@@ -26,6 +26,10 @@ void CornerOptions::Check() const {
                        "corners.max_shift_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(max_border_disagreement_fraction > 0 && max_border_disagreement_fraction < 1,
                        "corners.max_border_disagreement_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(max_border_curvature_deviation_px > 0,
+                       "corners.max_border_curvature_deviation_px must be > 0");
+  DRAPELAB_CHECK_INPUT(line_fit_rounds >= 1 && line_fit_rounds <= 5,
+                       "corners.line_fit_rounds must be in [1, 5]");
   DRAPELAB_CHECK_INPUT(min_squares_inside >= 1 && min_squares_inside <= 4,
                        "corners.min_squares_inside must be in [1, 4]");
   DRAPELAB_CHECK_INPUT(min_eigen_ratio >= 0 && min_eigen_ratio < 1,
@@ -469,7 +473,6 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const bool border_a = j == 0 || j == grid.num_v - 1,
                    border_b = i == 0 || i == grid.num_u - 1;
         if ((phase == 0) == (border_a || border_b)) continue;
-        if (phase == 0 && !options.line_fit_interior) continue;
         const Corner& start = done.at(key);
         auto direction = [&](int di, int dj) -> Vector2d {
           auto p = done.find({i + di, j + dj}), m = done.find({i - di, j - dj});
@@ -572,7 +575,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         Eigen::Vector3d pa, pb;
         Vector2d x = x_start;
         bool ok = true;
-        for (int round = 0; round < 1 && ok; ++round) {
+        for (int round = 0; round < options.line_fit_rounds && ok; ++round) {
           ok = FitLine(f, cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a, &pa,
                        round == 0 ? &separations : nullptr) &&
                FitLine(f, cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b, &pb,
@@ -592,6 +595,20 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const double limit = extrapolated && border_a && border_b
                                  ? options.max_border_disagreement_fraction * pitch
                                  : options.max_shift_fraction * pitch;
+        // Inside, the gradient estimate is less noisy; it is replaced only where the fit
+        // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
+        // square beside the crossing).
+        if (phase == 0 && !options.line_fit_interior) {
+          bool foreshortened = false;
+          for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+            const int s = cell(a, b);
+            if (s >= 0 && sq[s].area_px < options.foreshortened_area_ratio * set.median_area_px)
+              foreshortened = true;
+          }
+          if (!foreshortened || !x.allFinite() ||
+              (x - x_start).norm() <= options.interior_line_fit_switch_px)
+            continue;
+        }
         if (x.allFinite() && (x - x_start).norm() <= limit) {
           c.px = x;
         } else {
@@ -606,14 +623,64 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       if (c.seed_px.allFinite()) done[key] = c;
   }
 
-  // Intersections inside the grid with squares on one side only lie on the edge of a fold or an
-  // occlusion: the cloth beyond is hidden or too foreshortened to be detected, and the estimate
-  // (extrapolated, refined on one-sided lines) is unreliable there. Dropped.
+  // Border lines bend like the grid line next to them (the cloth is smooth): the second
+  // difference of the border polyline at a border intersection, c₋ − 2c + c₊, must match that of
+  // the parallel line one step inside. Where it does not, the fit locked onto other print
+  // (measured up to 6.5 px next to the pinned corners of a sagging top edge). The worst
+  // intersection is dropped first (an outlier also disturbs its two neighbours), repeatedly.
+  for (;;) {
+    double worst = options.max_border_curvature_deviation_px;
+    Key worst_key{-1, -1};
+    for (const auto& [key, c] : done) {
+      const auto [i, j] = key;
+      // (direction along the border, direction inwards) for each side the intersection is on.
+      std::vector<std::pair<Eigen::Vector2i, Eigen::Vector2i>> sides;
+      if (i > 0 && i < grid.num_u - 1) {
+        if (j == 0) sides.push_back({{1, 0}, {0, 1}});
+        if (j == grid.num_v - 1) sides.push_back({{1, 0}, {0, -1}});
+      }
+      if (j > 0 && j < grid.num_v - 1) {
+        if (i == 0) sides.push_back({{0, 1}, {1, 0}});
+        if (i == grid.num_u - 1) sides.push_back({{0, 1}, {-1, 0}});
+      }
+      for (const auto& [along, in] : sides) {
+        auto px = [&](int a, int b) -> const Vector2d* {
+          auto it = done.find({i + a, j + b});
+          return it == done.end() ? nullptr : &it->second.px;
+        };
+        const Vector2d *p = px(-along.x(), -along.y()), *n = px(along.x(), along.y());
+        if (!p || !n) continue;
+        // The parallel line one step inside, or two steps where the first is incomplete.
+        const Vector2d *pi = nullptr, *ci = nullptr, *ni = nullptr;
+        for (int k = 1; k <= 2 && !(pi && ci && ni); ++k) {
+          pi = px(k * in.x() - along.x(), k * in.y() - along.y());
+          ci = px(k * in.x(), k * in.y());
+          ni = px(k * in.x() + along.x(), k * in.y() + along.y());
+        }
+        if (!pi || !ci || !ni) continue;
+        const double deviation = ((*p - 2 * c.px + *n) - (*pi - 2 * *ci + *ni)).norm();
+        if (deviation > worst) {
+          worst = deviation;
+          worst_key = key;
+        }
+      }
+    }
+    if (worst_key.first < 0) break;
+    done.erase(worst_key);
+  }
+
+  // Intersections with squares on one side only (inside the grid), or a missing square beside a
+  // border intersection, lie on the edge of a fold or an occlusion: the cloth beyond is hidden or
+  // too foreshortened to be detected, and the estimate (extrapolated, refined on one-sided
+  // lines) is unreliable there. Dropped.
   std::vector<Corner> corners;
   for (auto& [key, c] : done) {
-    const bool border = key.first == 0 || key.second == 0 || key.first == grid.num_u - 1 ||
-                        key.second == grid.num_v - 1;
-    if (!border && c.num_squares < options.min_squares_inside) continue;
+    const auto [i, j] = key;
+    // Grid cells around the intersection: 4 inside, 2 on a side of the border, 1 at a corner.
+    const int expected =
+        (i > 0 && i < grid.num_u - 1 ? 2 : 1) * (j > 0 && j < grid.num_v - 1 ? 2 : 1);
+    const int needed = expected == 4 ? options.min_squares_inside : expected;
+    if (c.num_squares < needed) continue;
     corners.push_back(c);
   }
   std::sort(corners.begin(), corners.end(),

@@ -197,9 +197,22 @@ struct CornerOptions {
   /// Also refit interior crossings with the line-profile fit (always done on the grid border,
   /// where the gradient estimate is biased by print beyond the border line).
   bool line_fit_interior = false;
+  /// Line-profile fits per corner, each started from the previous crossing (the extrapolated
+  /// start of a border corner can be a few pixels off where the grid lines bend).
+  int line_fit_rounds = 2;
+  /// Otherwise inside the grid the gradient estimate is kept unless the line-profile fit lands
+  /// further than this from it, pixels (where asymmetric surroundings bias the gradient estimate:
+  /// a fold's shading, a foreshortened square beside the crossing).
+  double interior_line_fit_switch_px = 0.5;
+  /// ... only beside a foreshortened square: interior area below this × the median.
+  double foreshortened_area_ratio = 0.7;
   /// Intersections inside the grid (not on its border) with fewer labelled squares around them
   /// than this are dropped: squares on one side only mean the edge of a fold or an occlusion.
   int min_squares_inside = 3;
+  /// Border intersections whose border line bends differently from the parallel grid line one
+  /// step inside (second differences of the two polylines differ by more than this, pixels) are
+  /// dropped, worst first.
+  double max_border_curvature_deviation_px = 1.5;
   void Check() const;
 };
 
