@@ -168,7 +168,9 @@ struct DrapeModel::Impl {
   int num_initial_outliers = 0;
   int num_branch_jumps = 0;
   int num_branch_switches = 0;
-  bool solver_at_last_good = false;  ///< the solver's state and factorization are last_good_xyz's
+  bool solver_at_last_good = false;
+  bool on_jumped_branch = false;  ///< a jump was kept: compare with the initial state every solve
+                                  ///< ///< the solver's state and factorization are last_good_xyz's
 };
 
 DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions& options)
@@ -550,13 +552,17 @@ sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vecto
   } else if (predicted) {
     // A jump: the warm-started solve moved far from the first-order prediction (a fold appeared
     // or vanished). Solve again from the initial state (the measured surface) and keep the
-    // equilibrium that matches the measurement better (robust misfit).
+    // equilibrium that matches the measurement better (robust misfit). After a jump the check is
+    // repeated at every solve until the initial state's branch wins again: the branch entered by
+    // a jump can be followed smoothly back to parameters where the measured branch exists.
     double jump = 0.0;
     const MatrixX3d& x = m.solver->xyz();
     for (Eigen::Index v = 0; v < x.rows(); ++v)
       jump = std::max(jump, (x.row(v) - predicted->row(v)).norm());
-    if (jump > m.options.branch_jump_threshold_m) {
-      ++m.num_branch_jumps;
+    const bool jumped = jump > m.options.branch_jump_threshold_m;
+    if (jumped) ++m.num_branch_jumps;
+    if (jumped || m.on_jumped_branch) {
+      m.on_jumped_branch = true;
       const MatrixX3d warm_xyz = x;
       const double warm_misfit = MeasurementMisfit();
       ++m.num_solves;
@@ -567,6 +573,7 @@ sim::StaticSolverSummary DrapeModel::Solve(const Material& material, const Vecto
       } else {
         summary = other;
         ++m.num_branch_switches;
+        m.on_jumped_branch = false;
       }
     }
   }

@@ -114,6 +114,32 @@ TEST(DrapeModel, InitialStateIgnoresGrossOutliersAndFillsDroppedVertices) {
   EXPECT_LT(max_error, 0.006) << "m";  // 1 mm noise per coordinate: ~5σ of a 3D error
 }
 
+TEST(DrapeModel, BranchTrackingReturnsToTheMeasuredFoldAfterAJump) {
+  // Clean measurement of the two-corner hang: at shear 45 N/m (truth 50) the drape warm-started
+  // from the truth jumps to another fold (1.7 mm rms off the measurement). Back at 50 N/m the
+  // warm start would follow that fold (1.6 mm); branch tracking compares with the solve from the
+  // measured surface and returns to the measured drape.
+  sim::Scene scene = Template("two_corner_hang");
+  const Material truth = scene.material;
+  const FitExperiment ex =
+      MakeExperiment(scene, truth, truth, Grid(21, 25, 0.02), Clean(), "two-corner hang");
+  DrapeModel model(ex);
+  auto rms = [&model] {
+    const MatrixX3d r = model.SimulatedAtMeasurements() - model.measured_xyz();
+    return std::sqrt(r.squaredNorm() / r.rows());
+  };
+  ASSERT_TRUE(model.Solve(truth, scene.gravity_m_s2).IsSolutionUsable());
+  EXPECT_LT(rms(), 1e-6);
+  Material other = truth;
+  other.shear_N_m = 45.0;
+  ASSERT_TRUE(model.Solve(other, scene.gravity_m_s2).IsSolutionUsable());
+  EXPECT_GE(model.num_branch_jumps(), 1);
+  EXPECT_GT(rms(), 1e-3);  // another fold: no equilibrium near the measured one at 45 N/m
+  ASSERT_TRUE(model.Solve(truth, scene.gravity_m_s2).IsSolutionUsable());
+  EXPECT_GE(model.num_branch_switches(), 1);
+  EXPECT_LT(rms(), 1e-5) << "m";
+}
+
 TEST(FitJacobian, GravityDirectionJacobianMatchesFiniteDifferences) {
   const FitExperiment ex = SmallHang();
   const std::vector<MaterialParameter> params = {MaterialParameter::kBendU};
