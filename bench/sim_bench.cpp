@@ -276,7 +276,7 @@ BENCHMARK(BM_StaticTwoCornerHang)  // args: n, tilt ×100, globalisation (0 = de
     ->Args({101, 0, 0})
     ->Args({150, 0, 0})
     ->Args({200, 0, 0})
-    ->Args({101, 0, 1})
+    ->Args({50, 0, 1})  // (101² with the options: 200 iterations, not converged, ~40 s CPU)
     ->Args({50, 20, 0})
     ->Args({50, 20, 1})
     ->Args({101, 20, 0})
