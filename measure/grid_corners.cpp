@@ -473,6 +473,16 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const bool border_a = j == 0 || j == grid.num_v - 1,
                    border_b = i == 0 || i == grid.num_u - 1;
         if ((phase == 0) == (border_a || border_b)) continue;
+        // Inside, the line fit is needed beside a foreshortened square (below); elsewhere a
+        // quarter of the crossings are fitted only to measure the line width for the border.
+        bool foreshortened = false;
+        for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+          const int s = cell(a, b);
+          if (s >= 0 && sq[s].area_px < options.foreshortened_area_ratio * set.median_area_px)
+            foreshortened = true;
+        }
+        if (phase == 0 && !options.line_fit_interior && !foreshortened && (i + j) % 4 != 0)
+          continue;
         const Corner& start = done.at(key);
         auto direction = [&](int di, int dj) -> Vector2d {
           auto p = done.find({i + di, j + dj}), m = done.find({i - di, j - dj});
@@ -580,7 +590,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
                        round == 0 ? &separations : nullptr) &&
                FitLine(f, cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b, &pb,
                        round == 0 ? &separations : nullptr);
-          if (ok) x = IntersectLines(x, da, pa, db, pb);
+          if (!ok) break;
+          const Vector2d next = IntersectLines(x, da, pa, db, pb);
+          const double moved = (next - x).norm();
+          x = next;
+          if (moved < 0.1) break;  // converged: a further round would refit the same samples
         }
         if (!ok) {
           // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
@@ -598,17 +612,10 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // Inside, the gradient estimate is less noisy; it is replaced only where the fit
         // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
         // square beside the crossing).
-        if (phase == 0 && !options.line_fit_interior) {
-          bool foreshortened = false;
-          for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
-            const int s = cell(a, b);
-            if (s >= 0 && sq[s].area_px < options.foreshortened_area_ratio * set.median_area_px)
-              foreshortened = true;
-          }
-          if (!foreshortened || !x.allFinite() ||
-              (x - x_start).norm() <= options.interior_line_fit_switch_px)
-            continue;
-        }
+        if (phase == 0 && !options.line_fit_interior &&
+            (!foreshortened || !x.allFinite() ||
+             (x - x_start).norm() <= options.interior_line_fit_switch_px))
+          continue;
         if (x.allFinite() && (x - x_start).norm() <= limit) {
           c.px = x;
         } else {
