@@ -473,15 +473,15 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const bool border_a = j == 0 || j == grid.num_v - 1,
                    border_b = i == 0 || i == grid.num_u - 1;
         if ((phase == 0) == (border_a || border_b)) continue;
-        // Inside, the line fit is needed beside a foreshortened square (below); elsewhere a
-        // quarter of the crossings are fitted only to measure the line width for the border.
+        // Inside, the line fit is needed beside a foreshortened square (below); elsewhere one
+        // crossing in eight is fitted only to measure the line width for the border.
         bool foreshortened = false;
         for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
           const int s = cell(a, b);
           if (s >= 0 && sq[s].area_px < options.foreshortened_area_ratio * set.median_area_px)
             foreshortened = true;
         }
-        if (phase == 0 && !options.line_fit_interior && !foreshortened && (i + j) % 4 != 0)
+        if (phase == 0 && !options.line_fit_interior && !foreshortened && (i + 2 * j) % 8 != 0)
           continue;
         const Corner& start = done.at(key);
         auto direction = [&](int di, int dj) -> Vector2d {
