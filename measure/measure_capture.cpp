@@ -20,6 +20,32 @@ namespace drapelab::measure {
 namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
+// True when the depth map around px has an occlusion edge: more than max_fraction of the valid
+// depths in the (2r+1)² window deviate from their least-squares plane by more than step_m.
+bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, int r, double step_m,
+                     double max_fraction) {
+  const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
+  std::vector<Vector3d> samples;
+  for (int y = cy - r; y <= cy + r; ++y)
+    for (int x = cx - r; x <= cx + r; ++x) {
+      if (x < 0 || y < 0 || x >= depth.cols || y >= depth.rows) continue;
+      const float z = depth.at<float>(y, x);
+      if (std::isfinite(z) && z > 0) samples.emplace_back(x - cx, y - cy, z);
+    }
+  if (samples.size() < 10) return false;
+  Eigen::MatrixXd A(samples.size(), 3);
+  Eigen::VectorXd b(samples.size());
+  for (size_t k = 0; k < samples.size(); ++k) {
+    A.row(k) << 1.0, samples[k].x(), samples[k].y();
+    b(k) = samples[k].z();
+  }
+  const Eigen::Vector3d plane = A.colPivHouseholderQr().solve(b);
+  const Eigen::VectorXd residual = b - A * plane;
+  int outliers = 0;
+  for (int k = 0; k < residual.size(); ++k) outliers += std::abs(residual(k)) > step_m ? 1 : 0;
+  return outliers > max_fraction * residual.size();
+}
+
 cv::Mat ToCvK(const Matrix3d& K) {
   cv::Mat m(3, 3, CV_64F);
   for (int r = 0; r < 3; ++r)
@@ -98,6 +124,9 @@ cv::Mat RightMaskFromLeft(const capture::Capture& capture, const StereoCalibrati
 void MeasureOptions::Check() const {
   detection.Check();
   corners_3d.Check();
+  DRAPELAB_CHECK_INPUT(max_occluded_fraction > 0 && max_occluded_fraction < 1,
+                       "max_occluded_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(occlusion_window_radius_px >= 1, "occlusion_window_radius_px must be ≥ 1");
 }
 
 std::string MeasureResult::BriefReport() const {
@@ -205,6 +234,17 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   }
   result.left = DetectGrid(capture.color, mask, grid, options.detection, xyz_at);
   if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
+  // Corners at an occlusion edge of the depth map: the intersection may be hidden by the cloth
+  // in front (measured on the bundled corner_fold scene: the two mislabelled corners beside the
+  // folded tip have 8 % and 68 % of such depths, no corner of the other bundled scenes > 2 %).
+  if (options.occlusion_depth_step_m > 0 && !capture.depth.empty()) {
+    std::vector<Corner> kept;
+    for (const auto& c : result.left.corners)
+      if (!AtOcclusionEdge(capture.depth, c.px, options.occlusion_window_radius_px,
+                           options.occlusion_depth_step_m, options.max_occluded_fraction))
+        kept.push_back(c);
+    result.left.corners = std::move(kept);
+  }
 
   const std::vector<Corner>* right_corners = nullptr;
   if (!right_bgr.empty()) {

@@ -22,6 +22,13 @@ struct MeasureOptions {
   GridDetectionOptions detection;  ///< left image (and right image, with its own pitch)
   Corner3dOptions corners_3d;
   std::optional<LabelOverrides> overrides;  ///< applied to the left corners
+  /// Occlusion edges in the depth map: a left corner is dropped when more than
+  /// `max_occluded_fraction` of the valid depths within `occlusion_window_radius_px` deviate by
+  /// more than `occlusion_depth_step_m` from the plane fitted to them (another part of the cloth
+  /// in front of or behind it; a fold's tip poking through). ≤ 0 disables the check.
+  double occlusion_depth_step_m = 0.004;
+  double max_occluded_fraction = 0.05;
+  int occlusion_window_radius_px = 5;
   void Check() const;
 };
 
