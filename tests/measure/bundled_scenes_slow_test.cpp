@@ -1,4 +1,5 @@
-// Issue 6 targets on the remaining bundled scenes (seed_top_edge is in bundled_scene_test.cpp).
+// Issue 6 targets on the bundled scenes that still miss one (seed_top_edge is in
+// bundled_scene_test.cpp, two_corner in bundled_two_corner_slow_test.cpp).
 #include "scene_accuracy.h"
 
 namespace drapelab::measure {
@@ -10,8 +11,7 @@ TEST_P(MeasureBundledScenes, MeetsTheIssueTargets) {
   testing_scenes::ExpectIssueTargetsOnScene(GetParam());
 }
 
-INSTANTIATE_TEST_SUITE_P(Scenes, MeasureBundledScenes,
-                         ::testing::Values("corner_fold", "rotated", "two_corner"),
+INSTANTIATE_TEST_SUITE_P(Scenes, MeasureBundledScenes, ::testing::Values("corner_fold", "rotated"),
                          [](const ::testing::TestParamInfo<std::string>& info) {
                            return info.param;
                          });
