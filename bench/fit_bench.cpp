@@ -1,6 +1,17 @@
 // Speed of the material fit (issue 8): a 3-parameter fit (shear, bend_u, bend_v) of the
 // top-edge hang (the seed's setup) measured on a 21×25 grid, against one static drape solve of the
 // same scene from its rest state. Target: fit ≤ 30 × one solve. Run: build-*/bench/bench_fit
+//
+// BM_Fit3Parameters is the seed's hang alone: the data hardly determine shear and bend_v there,
+// so Levenberg–Marquardt stops after one iteration (an easy case). BM_Fit3ParametersWarpWeft is
+// the case that determines all three, as in the demo: a joint fit of the seed's folded hang
+// (datasets/scenes/seed_top_edge.json, 43×51 vertices) and the same fabric cut the other way
+// (seed_top_edge_weft.json), measured on 21×25 grids with 1 mm noise, started 2× off the truth,
+// timed against one static solve of each scene in the same run (counter fit_over_solves), with the
+// estimates' errors as counters.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include <benchmark/benchmark.h>
@@ -51,6 +62,7 @@ void BM_Fit3Parameters(benchmark::State& state) {
   for (auto _ : state) {
     const fit::FitSummary s = fit::FitMaterial({ex}, options);
     if (!s.converged) state.SkipWithError("fit did not converge");
+    std::fprintf(stderr, "%s\n", s.BriefReport().c_str());
     solves = s.num_drape_solves;
     iterations = s.iterations;
   }
@@ -58,6 +70,57 @@ void BM_Fit3Parameters(benchmark::State& state) {
   state.counters["lm_iterations"] = iterations;
 }
 BENCHMARK(BM_Fit3Parameters)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+sim::Scene BundledScene(const std::string& name) {
+  return sim::LoadScene((std::filesystem::path(__FILE__).parent_path().parent_path() /
+                         "datasets/scenes" / (name + ".json"))
+                            .string());
+}
+
+void BM_Fit3ParametersWarpWeft(benchmark::State& state) {
+  const sim::Scene hang = BundledScene("seed_top_edge");
+  const sim::Scene turned = BundledScene("seed_top_edge_weft");
+  const Material truth = hang.material;
+  double solve_s = 0.0;
+  std::vector<fit::FitExperiment> experiments;
+  for (const sim::Scene* scene : {&hang, &turned}) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const sim::DrapeResult drape = sim::SolveDrape(*scene);
+    solve_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!drape.summary.IsSolutionUsable()) {
+      state.SkipWithError("truth drape did not converge");
+      return;
+    }
+    fit::SyntheticMeasurementOptions m;
+    m.grid.num_u = static_cast<int>(std::floor(scene->cloth.width_m / 0.02 + 1e-6));
+    m.grid.num_v = static_cast<int>(std::floor(scene->cloth.height_m / 0.02 + 1e-6));
+    m.grid.pitch_u_m = m.grid.pitch_v_m = 0.02;
+    m.seed = 5 + experiments.size();
+    fit::FitExperiment ex;
+    ex.name = experiments.empty() ? "top-edge hang" : "turned hang";
+    ex.scene = *scene;
+    ex.scene.material.shear_N_m = 2.0 * truth.shear_N_m;
+    ex.scene.material.bend_u_Nm = 0.5 * truth.bend_u_Nm;
+    ex.scene.material.bend_v_Nm = 2.0 * truth.bend_v_Nm;
+    ex.measured = fit::MakeSyntheticMeasurement(drape.mesh, m);
+    experiments.push_back(std::move(ex));
+  }
+  fit::FitOptions options;  // shear, bend_u, bend_v
+  fit::FitSummary s;
+  for (auto _ : state) {
+    s = fit::FitMaterial(experiments, options);
+    if (!s.converged) state.SkipWithError("fit did not converge");
+  }
+  std::fprintf(stderr, "%s\n", s.BriefReport().c_str());
+  const double fit_s = s.total_time_s;
+  state.counters["drape_solves"] = s.num_drape_solves;
+  state.counters["lm_iterations"] = s.iterations;
+  state.counters["fit_over_solves"] = fit_s / solve_s;  // both static solves from rest, same run
+  state.counters["shear_err_pct"] = 100.0 * (s.material.shear_N_m / truth.shear_N_m - 1.0);
+  state.counters["bend_u_err_pct"] = 100.0 * (s.material.bend_u_Nm / truth.bend_u_Nm - 1.0);
+  state.counters["bend_v_err_pct"] = 100.0 * (s.material.bend_v_Nm / truth.bend_v_Nm - 1.0);
+}
+BENCHMARK(BM_Fit3ParametersWarpWeft)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 
 }  // namespace
 
