@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include <Eigen/Dense>
@@ -174,11 +176,12 @@ std::vector<Corner3d> ComputeCorners3d(const std::vector<Corner>& left_corners,
   Corner3dSummary local;
   Corner3dSummary& sum = summary ? *summary : local;
   sum = Corner3dSummary();
-  std::map<std::pair<int, int>, Vector2d> right;
+  std::map<std::pair<int, int>, const Corner*> right;
   if (right_corners)
-    for (const auto& c : *right_corners) right[{c.i, c.j}] = c.px;
+    for (const auto& c : *right_corners) right[{c.i, c.j}] = &c;
   std::vector<Corner3d> out;
   out.reserve(left_corners.size());
+  std::vector<std::optional<Vector3d>> depth_of;  // per output corner: the depth lookup
   for (const auto& c : left_corners) {
     Corner3d p;
     p.i = c.i;
@@ -187,17 +190,26 @@ std::vector<Corner3d> ComputeCorners3d(const std::vector<Corner>& left_corners,
     auto it = right.find({c.i, c.j});
     Vector3d depth_xyz;
     const bool have_depth = LookupDepth(capture, calib, c.px, options, &depth_xyz);
+    depth_of.push_back(have_depth ? std::optional<Vector3d>(depth_xyz) : std::nullopt);
     if (calib && it != right.end()) {
+      const Corner& r = *it->second;
+      // The pair to triangulate: the same estimator in both images (see Corner3dOptions).
+      Vector2d tl = c.px, tr = r.px;
+      if (options.same_estimator_in_both && c.line_fit != r.line_fit && c.px_gradient.allFinite() &&
+          r.px_gradient.allFinite()) {
+        tl = c.px_gradient;
+        tr = r.px_gradient;
+      }
       Vector3d X;
       double rms;
-      bool ok = TriangulatePoint(*calib, c.px, it->second, &X, &rms) &&
-                rms <= options.max_reprojection_error_px;
+      bool ok =
+          TriangulatePoint(*calib, tl, tr, &X, &rms) && rms <= options.max_reprojection_error_px;
       if (ok && have_depth && options.max_depth_disagreement_m > 0 &&
           std::abs(X.z() - depth_xyz.z()) > options.max_depth_disagreement_m)
         ok = false;
       if (ok) {
         p.xyz_m = X;
-        p.px_right = it->second;
+        p.px_right = tr;
         p.reprojection_error_px = rms;
         p.source = CornerSource::kStereo;
         ++sum.num_stereo;
@@ -214,6 +226,50 @@ std::vector<Corner3d> ComputeCorners3d(const std::vector<Corner>& left_corners,
       ++sum.num_none;
     }
     out.push_back(p);
+  }
+  // Depth along the grid lines is smooth: a stereo depth far from every prediction by its stereo
+  // neighbours (the midpoint of the two neighbours along a line, or 2 z₁ − z₂ from the two
+  // inwards) is a corner misplaced in one image along the epipolar line (the reprojection error
+  // cannot see that; seed_top_edge: 18 mm at (0,23), 2.6 px off in the right image only). It
+  // falls back to the depth lookup.
+  if (options.max_depth_roughness_m > 0) {
+    std::map<std::pair<int, int>, double> z;
+    for (const auto& p : out)
+      if (p.source == CornerSource::kStereo) z[{p.i, p.j}] = p.xyz_m.z();
+    auto at = [&](int i, int j, double* v) {
+      const auto it = z.find({i, j});
+      if (it == z.end()) return false;
+      *v = it->second;
+      return true;
+    };
+    for (size_t k = 0; k < out.size(); ++k) {
+      Corner3d& p = out[k];
+      if (p.source != CornerSource::kStereo) continue;
+      double best = std::numeric_limits<double>::infinity();
+      for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
+        double zm, zp, z1, z2;
+        if (at(p.i - di, p.j - dj, &zm) && at(p.i + di, p.j + dj, &zp))
+          best = std::min(best, std::abs(p.xyz_m.z() - 0.5 * (zm + zp)));
+        for (int sgn : {1, -1})
+          if (at(p.i + sgn * di, p.j + sgn * dj, &z1) &&
+              at(p.i + 2 * sgn * di, p.j + 2 * sgn * dj, &z2))
+            best = std::min(best, std::abs(p.xyz_m.z() - (2 * z1 - z2)));
+      }
+      if (!std::isfinite(best) || best <= options.max_depth_roughness_m) continue;
+      --sum.num_stereo;
+      ++sum.num_stereo_rejected;
+      p.px_right = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+      p.reprojection_error_px = std::numeric_limits<double>::quiet_NaN();
+      if (depth_of[k]) {
+        p.xyz_m = *depth_of[k];
+        p.source = CornerSource::kDepth;
+        ++sum.num_depth;
+      } else {
+        p.xyz_m = Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+        p.source = CornerSource::kNone;
+        ++sum.num_none;
+      }
+    }
   }
   return out;
 }

@@ -34,6 +34,16 @@ struct Corner3dOptions {
   /// If the stereo depth disagrees with the depth map by more than this, the stereo match is
   /// discarded (a wrong match), metres. ≤ 0 disables the check.
   double max_depth_disagreement_m = 0.03;
+  /// Triangulate inside the grid with the same estimator in both images: the gradient estimates
+  /// (`Corner::px_gradient`) unless both images took the line-profile fit. The gradient
+  /// estimate's bias (a fold's shading) is nearly the same in both images and cancels in the
+  /// disparity; a line fit in one image and the gradient estimate in the other does not
+  /// (seed_top_edge: 3D RMS 1.28 → see docs/measure.md). `Corner3d::px_left` stays `Corner::px`.
+  bool same_estimator_in_both = true;
+  /// A stereo depth further than this from every prediction by its stereo neighbours along the
+  /// grid lines (midpoint of the two neighbours, or linear from the two inwards) falls back to
+  /// the depth lookup, metres. ≤ 0 disables the check.
+  double max_depth_roughness_m = 0.006;
   void Check() const;
 };
 

@@ -377,6 +377,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     c.i = key.first;
     c.j = key.second;
     c.px = q;
+    if (!border) c.px_gradient = q;
     c.seed_px = seed_px;
     c.seed = how;
     c.num_squares = num_squares;
@@ -618,6 +619,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           continue;
         if (x.allFinite() && (x - x_start).norm() <= limit) {
           c.px = x;
+          c.line_fit = true;
         } else {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
         }

@@ -12,6 +12,7 @@
 /// camera, i image-right, j image-up (DESIGN.md).
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -226,6 +227,12 @@ struct Corner {
   Vector2d seed_px = Vector2d::Zero();  ///< starting point, pixels
   CornerSeed seed = CornerSeed::kMinimax;
   int num_squares = 0;  ///< labelled squares around it (1..4)
+  /// Inside the grid: the gradient (Förstner) estimate, pixels; `px` too unless the line-profile
+  /// fit replaced it (`line_fit`). NaN on the grid border (always the line fit there). The
+  /// gradient estimate's bias is the same in both stereo images and cancels in the disparity;
+  /// stereo uses it in both images unless both took the line fit (corners_3d.h).
+  Vector2d px_gradient = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+  bool line_fit = false;  ///< px is the line-profile fit (always on the border)
 };
 
 /// Stage 4 (report 3.2.3): for every intersection with ≥ 1 labelled square around it, the point

@@ -78,6 +78,52 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
       if (t.visible_left(k) && !found.count({t.ij(k, 0), t.ij(k, 1)}))
         std::cout << "  missing: (" << t.ij(k, 0) << "," << t.ij(k, 1) << ")\n";
   }
+  if (std::getenv("MEASURE_VERBOSE") && m.right) {
+    // 3D error by which estimator each image used (Corner::line_fit), with the joint choice
+    // (Corner3dOptions::same_estimator_in_both) and without it.
+    std::map<std::pair<int, int>, const Corner*> right_of;
+    for (const auto& c : m.right->corners) right_of[{c.i, c.j}] = &c;
+    for (int variant : {0, 1, 2}) {
+      const bool joint = variant >= 1;
+      Corner3dOptions o3;
+      o3.same_estimator_in_both = joint;
+      if (variant < 2) o3.max_depth_roughness_m = 0;
+      Corner3dSummary s3;
+      const std::vector<Corner3d> c3 =
+          ComputeCorners3d(m.left.corners, &m.right->corners, cap, &r.calibration, o3, &s3);
+      std::map<std::string, std::pair<double, int>> by;  // sum of squares, count
+      for (size_t q = 0; q < c3.size(); ++q) {
+        const Corner& lc = m.left.corners[q];
+        const auto rt = right_of.find({lc.i, lc.j});
+        if (c3[q].source == CornerSource::kNone || rt == right_of.end()) continue;
+        const bool border = !lc.px_gradient.allFinite();
+        const std::string k = border ? "border"
+                                     : std::string(lc.line_fit ? "L" : "G") + "/" +
+                                           (rt->second->line_fit ? "L" : "G");
+        const double e2 =
+            (t.xyz.row(truth_of.at({lc.i, lc.j})).transpose() - c3[q].xyz_m).squaredNorm();
+        if (variant == 2 && e2 > 4e-6 && std::getenv("MEASURE_VERBOSE_3D")) {
+          const int tk = truth_of.at({lc.i, lc.j});
+          const Vector2d el = lc.px - t.px_left.row(tk).transpose();
+          const Vector2d er = rt->second->px - t.px_right.row(tk).transpose();
+          std::cout << "  3D " << std::sqrt(e2) * 1e3 << " mm at (" << lc.i << "," << lc.j << ") "
+                    << k << ": left err " << el.transpose() << ", right err " << er.transpose()
+                    << ", disparity-x err " << (el - er).x() << "\n";
+        }
+        by[k].first += e2;
+        by[k].second += 1;
+        by["all"].first += e2;
+        by["all"].second += 1;
+      }
+      std::cout << "  3D by estimator (left/right), same_estimator_in_both=" << joint
+                << ", max_depth_roughness_m=" << o3.max_depth_roughness_m << " (stereo rejected "
+                << s3.num_stereo_rejected << "):";
+      for (const auto& [k, v] : by)
+        std::cout << " " << k << " " << std::sqrt(v.first / v.second) * 1e3 << " mm (" << v.second
+                  << ")";
+      std::cout << "\n";
+    }
+  }
   const int n = static_cast<int>(m.corners.size());
   const double rms_px = std::sqrt(sum2_px / std::max(1, n));
   const double rms_3d = std::sqrt(sum2_3d / std::max(1, n3d));
