@@ -34,6 +34,10 @@ PinPlacement PinPlacementFromString(const std::string& name) {
 }
 
 bool DrapeModelOptions::IsValid(std::string* error) const {
+  if (!(pin_scene_tolerance_m >= 0.0)) {
+    if (error) *error = "pin_scene_tolerance_m must be >= 0";
+    return false;
+  }
   if (!(initial_state_outlier_edge_error_m > 0.0)) {
     if (error) *error = "initial_state_outlier_edge_error_m must be positive";
     return false;
@@ -166,6 +170,7 @@ struct DrapeModel::Impl {
   Material last_material;
   int num_solves = 0;
   int num_initial_outliers = 0;
+  bool pins_at_scene = false;
   int num_branch_jumps = 0;
   int num_branch_switches = 0;
   bool solver_at_last_good = false;
@@ -210,6 +215,25 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
 
   std::map<int, Vector3d> pins;  // vertex → held position
   int num_pins_unmeasured = 0;
+  PinPlacement placement = options.pin_placement;
+  if (placement == PinPlacement::kRigidPerPin && options.pin_scene_tolerance_m > 0.0 &&
+      !range_scene.pins.empty()) {
+    // Is the scene already in the measurement's frame? (median over the measured pinned vertices)
+    std::vector<double> distance_m;
+    for (size_t r = 0; r < m.problem.pinned_vertices.size(); ++r) {
+      const int v = m.problem.pinned_vertices[r];
+      if (at_sim_vertices.IsInside(v))
+        distance_m.push_back((measured_at_sim.row(v) - m.problem.pinned_xyz_m.row(r)).norm());
+    }
+    if (!distance_m.empty()) {
+      std::nth_element(distance_m.begin(), distance_m.begin() + distance_m.size() / 2,
+                       distance_m.end());
+      if (distance_m[distance_m.size() / 2] <= options.pin_scene_tolerance_m) {
+        placement = PinPlacement::kScene;
+        m.pins_at_scene = true;
+      }
+    }
+  }
   for (size_t g = 0; g < range_scene.pins.size(); ++g) {
     sim::Scene one = range_scene;
     one.pins = {range_scene.pins[g]};
@@ -218,13 +242,13 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
     std::vector<int> located;
     for (int r = 0; r < n; ++r)
       if (at_sim_vertices.IsInside(group.pinned_vertices[r])) located.push_back(r);
-    if (options.pin_placement == PinPlacement::kScene || located.empty()) {
-      if (options.pin_placement != PinPlacement::kScene) num_pins_unmeasured += n;
+    if (placement == PinPlacement::kScene || located.empty()) {
+      if (placement != PinPlacement::kScene) num_pins_unmeasured += n;
       for (int r = 0; r < n; ++r)
         pins[group.pinned_vertices[r]] = group.pinned_xyz_m.row(r).transpose();
       continue;
     }
-    if (options.pin_placement == PinPlacement::kRigidPerPin) {
+    if (placement == PinPlacement::kRigidPerPin) {
       MatrixX3d a(located.size(), 3), b(located.size(), 3);
       for (size_t k = 0; k < located.size(); ++k) {
         a.row(k) = group.pinned_xyz_m.row(located[k]);
@@ -451,6 +475,9 @@ const std::vector<std::string>& DrapeModel::warnings() const {
 }
 int DrapeModel::num_solves() const {
   return impl_->num_solves;
+}
+bool DrapeModel::pins_at_scene() const {
+  return impl_->pins_at_scene;
 }
 int DrapeModel::num_initial_outliers() const {
   return impl_->num_initial_outliers;

@@ -58,6 +58,14 @@ struct DrapeModelOptions {
   /// kRigidPerPin: measured pin vertices farther than this from the aligned pin shape are
   /// dropped from the alignment (false corners), m.
   double pin_outlier_threshold_m = 0.004;
+  /// kRigidPerPin: when the median distance between the measured surface
+  /// at the pinned (u,v) (where it covers them) and the scene's pin positions is at most this,
+  /// the scene is taken to be in the measurement's frame already and every pin is held where the
+  /// scene puts it: a clip's known position is more accurate than the measurement of the
+  /// crumpled cloth next to it (noise, and interpolation between grid nodes across the gathers
+  /// at the clip, 1.6 mm in the turned seed hang), and a few mm of error in the clips' spacing can
+  /// put the model's equilibrium at the true material on another fold branch. 0 disables, m.
+  double pin_scene_tolerance_m = 0.004;
   /// Warm-start each drape from the previous equilibrium (fast). False: start every drape from
   /// the initial state (the measured surface), which keeps the solves on the measured branch when
   /// the drape has several equilibria (folds: a two-corner hang), at more Newton iterations.
@@ -154,6 +162,9 @@ class DrapeModel {
   double MeasurementMisfit() const;
   /// Measured vertices flagged as gross outliers (left out of the initial state and the pins).
   int num_initial_outliers() const;
+  /// True when the measured pins agreed with the scene's within pin_scene_tolerance_m, so the
+  /// pins are held where the scene puts them (pin_placement kRigidPerPin only).
+  bool pins_at_scene() const;
 
  private:
   sim::StaticSolverSummary PolishedSolve(const Material& material, const Vector3d& gravity_m_s2,

@@ -68,6 +68,7 @@ bool FitOptions::IsValid(std::string* error) const {
   if (!(loss_scale_m > 0.0) || !std::isfinite(loss_scale_m))
     return fail("loss_scale_m must be positive");
   if (max_iterations < 0) return fail("max_iterations must be ≥ 0");
+  if (!(max_factor_from_start > 1.0)) return fail("max_factor_from_start must be > 1");
   if (!(function_tolerance >= 0.0) || !(parameter_tolerance >= 0.0) || !(gradient_tolerance >= 0.0))
     return fail("tolerances must be non-negative");
   if (!(max_relative_std_error > 0.0)) return fail("max_relative_std_error must be positive");
@@ -201,6 +202,13 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     }
   }
   if (n == 0) problem.AddParameterBlock(log_parameters.data(), 0);
+  const double log_bound = std::log(options.max_factor_from_start);
+  std::vector<double> log_start = log_parameters;
+  if (n > 0 && std::isfinite(log_bound))
+    for (int k = 0; k < n; ++k) {
+      problem.SetParameterLowerBound(log_parameters.data(), k, log_start[k] - log_bound);
+      problem.SetParameterUpperBound(log_parameters.data(), k, log_start[k] + log_bound);
+    }
 
   ceres::Solver::Options solver_options;
   solver_options.minimizer_type = ceres::TRUST_REGION;
@@ -340,7 +348,8 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
                                      " is not determined by the data: the covariance is "
                                      "rank-deficient in its direction (the drape does not "
                                      "change when it changes); its value is the starting guess "
-                                     "moved arbitrarily, not a measurement");
+                                     "moved arbitrarily (within max_factor_from_start), not a "
+                                     "measurement");
           est.std_error_si = std::numeric_limits<double>::quiet_NaN();
           est.relative_std_error = std::numeric_limits<double>::quiet_NaN();
         } else if (!est.determined) {
@@ -367,6 +376,16 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     summary.warnings.push_back(
         "no covariance: the fit failed or there are not more residuals than unknowns");
   }
+  if (std::isfinite(log_bound))
+    for (int k = 0; k < n; ++k)
+      if (std::abs(log_parameters[k] - log_start[k]) >= log_bound * (1.0 - 1e-9)) {
+        std::ostringstream s;
+        s << ToString(options.parameters[k]) << " ended on its bound, a factor "
+          << options.max_factor_from_start << " from the start (" << std::exp(log_start[k])
+          << " -> " << std::exp(log_parameters[k])
+          << "): if it is determined, restart from there or raise max_factor_from_start";
+        summary.warnings.push_back(s.str());
+      }
   if (!summary.converged)
     summary.warnings.insert(
         summary.warnings.begin(),

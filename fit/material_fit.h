@@ -59,6 +59,12 @@ struct FitOptions {
   double function_tolerance = 1e-8;   ///< relative cost change for convergence
   double parameter_tolerance = 1e-6;  ///< relative step in log space
   double gradient_tolerance = 1e-12;  ///< max-norm of the projected gradient
+  /// Each fitted parameter is kept within this factor of its starting value (bounds on the log
+  /// parameters, log θ₀ ± ln f): Levenberg–Marquardt otherwise sends a parameter the drape does
+  /// not depend on to e^-50 in one step, since its regularised step along a near-zero Jacobian
+  /// column is unbounded. An estimate that ends on a bound is reported in the warnings (restart
+  /// from there if it is determined). > 1; infinity disables.
+  double max_factor_from_start = 10.0;
   /// A parameter is reported as not determined when its relative standard error exceeds this
   /// (or the covariance is rank-deficient in its direction).
   double max_relative_std_error = 0.5;
