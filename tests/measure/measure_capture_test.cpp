@@ -80,6 +80,76 @@ TEST(MeasureCapture, FallsBackToTheDepthMapWithoutARightImage) {
   EXPECT_LE(rms, 3e-3);
 }
 
+// Corners at the true pixels of the synthetic sheet (left and right), for ComputeCorners3d.
+std::vector<Corner> TrueCorners(const testing::SyntheticGrid& s, bool right) {
+  std::vector<Corner> out;
+  for (int j = 0; j < s.grid.num_v; ++j)
+    for (int i = 0; i < s.grid.num_u; ++i) {
+      Corner c;
+      c.i = i;
+      c.j = j;
+      c.px = (right ? s.px_right : s.px_left)[i + s.grid.num_u * j];
+      const bool border = i == 0 || j == 0 || i == s.grid.num_u - 1 || j == s.grid.num_v - 1;
+      if (!border) c.px_gradient = c.px;
+      c.line_fit = border;
+      out.push_back(c);
+    }
+  return out;
+}
+
+TEST(MeasureCapture, TriangulatesWithTheSameEstimatorInBothImages) {
+  // (10,12): the line fit in the left image (true position), the gradient estimate in both
+  // images biased alike by 1.5 px (a fold's shading): the left line fit with the right gradient
+  // estimate is 1.5 px off in disparity (≈ 1 cm at 1 m), the two gradient estimates are not.
+  const auto& s = Scene();
+  std::vector<Corner> left = TrueCorners(s, false), right = TrueCorners(s, true);
+  const int k = 10 + s.grid.num_u * 12;
+  const Vector2d bias(1.5, 0.0);
+  left[k].px_gradient += bias;
+  left[k].line_fit = true;
+  right[k].px += bias;
+  right[k].px_gradient = right[k].px;
+  const capture::Capture cap = CaptureOf(s);
+  for (bool joint : {true, false}) {
+    Corner3dOptions o;
+    o.same_estimator_in_both = joint;
+    o.max_depth_roughness_m = 0;
+    const std::vector<Corner3d> c3 = ComputeCorners3d(left, &right, cap, &s.calib, o);
+    ASSERT_EQ(c3[k].source, CornerSource::kStereo);
+    const double err = (c3[k].xyz_m - s.xyz[k]).norm();
+    std::cout << "same_estimator_in_both " << joint << ": 3D error " << err * 1e3 << " mm\n";
+    if (joint) {
+      EXPECT_LE(err, 2e-3);
+      EXPECT_EQ(c3[k].px_left, left[k].px);  // the reported left pixel stays the best one
+    } else {
+      EXPECT_GE(err, 5e-3);
+    }
+  }
+}
+
+TEST(MeasureCapture, StereoDepthOffItsNeighboursFallsBackToTheDepthMap) {
+  // The right corner at (0,12) 2.6 px off along x (the epipolar direction: the reprojection
+  // check cannot see it; seed_top_edge had such an 18 mm outlier).
+  const auto& s = Scene();
+  const std::vector<Corner> left = TrueCorners(s, false);
+  std::vector<Corner> right = TrueCorners(s, true);
+  const int k = 0 + s.grid.num_u * 12;
+  right[k].px.x() += 2.6;
+  const capture::Capture cap = CaptureOf(s);
+  Corner3dOptions off;
+  off.max_depth_roughness_m = 0;
+  Corner3dSummary sum_off, sum_on;
+  const auto c_off = ComputeCorners3d(left, &right, cap, &s.calib, off, &sum_off);
+  const auto c_on = ComputeCorners3d(left, &right, cap, &s.calib, {}, &sum_on);
+  EXPECT_EQ(c_off[k].source, CornerSource::kStereo);
+  EXPECT_GE((c_off[k].xyz_m - s.xyz[k]).norm(), 1e-2);
+  EXPECT_EQ(c_on[k].source, CornerSource::kDepth);
+  EXPECT_LE((c_on[k].xyz_m - s.xyz[k]).norm(), 3e-3);
+  // Only that corner: every other one stays triangulated.
+  EXPECT_EQ(sum_on.num_stereo, sum_off.num_stereo - 1);
+  EXPECT_EQ(sum_on.num_stereo_rejected, sum_off.num_stereo_rejected + 1);
+}
+
 TEST(MeasureCapture, DenseUvMatchesTheTrueRestCoordinates) {
   const auto& s = Scene();
   const MeasureResult r = MeasureCapture(CaptureOf(s), s.grid, cv::Mat(), &s.calib);
