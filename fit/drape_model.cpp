@@ -231,6 +231,12 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
       if (distance_m[distance_m.size() / 2] <= options.pin_scene_tolerance_m) {
         placement = PinPlacement::kScene;
         m.pins_at_scene = true;
+        std::ostringstream s;
+        s << experiment.name << ": the measured pins agree with the scene's (median "
+          << 1e3 * distance_m[distance_m.size() / 2]
+          << " mm <= " << 1e3 * options.pin_scene_tolerance_m
+          << " mm), so the pins are held where the scene puts them";
+        m.warnings.push_back(s.str());
       }
     }
   }
