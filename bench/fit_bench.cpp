@@ -2,8 +2,10 @@
 // top-edge hang (the seed's setup) measured on a 21×25 grid, against one static drape solve of the
 // same scene from its rest state. Target: fit ≤ 30 × one solve. Run: build-*/bench/bench_fit
 //
-// BM_Fit3Parameters is the seed's hang alone: the data hardly determine shear and bend_v there,
-// so Levenberg–Marquardt stops after one iteration (an easy case). BM_Fit3ParametersWarpWeft is
+// BM_Fit3Parameters is the flat top-edge hang (datasets/experiments/top_edge_hang.json): the data
+// do not determine shear at all and hardly the bending there, so Levenberg–Marquardt stops after
+// two iterations with them on their bounds, a factor 10 from the start (counter shear_N_m; before
+// the bounds, shear went to 6.6e-22 N/m in one step). An easy case. BM_Fit3ParametersWarpWeft is
 // the case that determines all three, as in the demo: a joint fit of the seed's folded hang
 // (datasets/scenes/seed_top_edge.json, 43×51 vertices) and the same fabric cut the other way
 // (seed_top_edge_weft.json), measured on 21×25 grids with 1 mm noise, started 2× off the truth,
@@ -59,13 +61,16 @@ void BM_Fit3Parameters(benchmark::State& state) {
   ex.measured = fit::MakeSyntheticMeasurement(truth.mesh, m);
   fit::FitOptions options;  // shear, bend_u, bend_v
   int solves = 0, iterations = 0;
+  double shear_N_m = 0.0;
   for (auto _ : state) {
     const fit::FitSummary s = fit::FitMaterial({ex}, options);
     if (!s.converged) state.SkipWithError("fit did not converge");
     std::fprintf(stderr, "%s\n", s.BriefReport().c_str());
     solves = s.num_drape_solves;
     iterations = s.iterations;
+    shear_N_m = s.material.shear_N_m;
   }
+  state.counters["shear_N_m"] = shear_N_m;  // not determined: stays within ×/÷10 of the start (20)
   state.counters["drape_solves"] = solves;
   state.counters["lm_iterations"] = iterations;
 }
