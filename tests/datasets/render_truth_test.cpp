@@ -32,12 +32,6 @@ const TestStereoScene& DistortedScene() {
   return scene;
 }
 
-std::vector<cv::Point3d> ToCv(const MatrixX3d& xyz) {
-  std::vector<cv::Point3d> out;
-  for (int k = 0; k < xyz.rows(); ++k) out.emplace_back(xyz(k, 0), xyz(k, 1), xyz(k, 2));
-  return out;
-}
-
 /// Max |stored − cv::projectPoints| over the visible corners of one view.
 double MaxProjectionError(const CornerTruth& c, const CameraIntrinsics& intr, const Matrix3d& R,
                           const Vector3d& T, const MatrixX2d& px, const VectorXu8& visible,
