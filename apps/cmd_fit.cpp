@@ -124,8 +124,9 @@ void RegisterFit(CLI::App& app, Action& action) {
       ->capture_default_str();
   sub->add_option(
          "--pins", args->pins,
-         "where pins are held: rigid (scene pin shape aligned to the measurement), measured "
-         "(each pinned vertex at its measured position) or scene")
+         "where pins are held: rigid (at the scene's positions when the measurement agrees "
+         "within 4 mm, else the scene pin shape aligned to the measurement), measured (each "
+         "pinned vertex at its measured position) or scene")
       ->capture_default_str();
   sub->add_flag("--fit-gravity", args->fit_gravity,
                 "also fit the gravity direction (2 angles per experiment)");
