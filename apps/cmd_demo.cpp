@@ -230,6 +230,8 @@ int RunDemo(const DemoOptions& o) {
     fs::create_directories(out / "second", ec);
     second = RunSpecimen(out / "second", o.second_scene_path, o.seed + 1);
   }
+  std::vector<const SpecimenRun*> runs = {&main_run};
+  if (second) runs.push_back(&*second);
 
   // 4. Maps of the measured cloth, drawn over the left image too.
   Stage("maps: stretch, shear and bend of the measured cloth");
@@ -260,9 +262,7 @@ int RunDemo(const DemoOptions& o) {
   };
   std::vector<fit::FitExperiment> experiments;
   std::vector<ClothMesh> measured_meshes;
-  for (const SpecimenRun* run :
-       std::vector<const SpecimenRun*>{&main_run, second ? &*second : nullptr}) {
-    if (!run) continue;
+  for (const SpecimenRun* run : runs) {
     fit::FitExperiment experiment;
     experiment.name = run == &main_run ? "demo drape" : "second specimen";
     experiment.scene = run->fit_scene;
@@ -286,9 +286,7 @@ int RunDemo(const DemoOptions& o) {
   // The table.
   std::printf("\ndrapelab demo — %s%s%s (%.1f s)\n\n", o.scene_path.c_str(), second ? " + " : "",
               second ? o.second_scene_path.c_str() : "", Seconds(t0));
-  for (const SpecimenRun* run :
-       std::vector<const SpecimenRun*>{&main_run, second ? &*second : nullptr}) {
-    if (!run) continue;
+  for (const SpecimenRun* run : runs) {
     if (second) std::printf("%s\n", run == &main_run ? "specimen 1" : "specimen 2");
     std::printf("capture   depth valid %.1f%% of cloth pixels, median |depth error| %.2f mm\n",
                 run->depth_valid_pct, run->median_depth_error_mm);

@@ -937,6 +937,24 @@ bool SameIntrinsics(const CameraIntrinsics& a, const CameraIntrinsics& b) {
   return a.K == b.K && a.distortion.size() == b.distortion.size() && a.distortion == b.distortion;
 }
 
+/// capture->color = the left image as BGR; capture->mask = the manual mask when one is given
+/// (8-bit, the left image's size; InputError otherwise), else SegmentCloth on `depth_or_disparity`.
+void SetColorAndMask(const cv::Mat& left, const cv::Mat& depth_or_disparity,
+                     const cv::Mat& manual_mask, Capture* capture) {
+  if (left.channels() == 3)
+    capture->color = left.clone();
+  else
+    cv::cvtColor(left, capture->color, cv::COLOR_GRAY2BGR);
+  if (!manual_mask.empty()) {
+    DRAPELAB_CHECK_INPUT(
+        manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
+        "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
+    capture->mask = (manual_mask != 0) / 255;
+  } else {
+    capture->mask = SegmentCloth(left, depth_or_disparity);
+  }
+}
+
 /// ComputeRectification, cached per thread for the last calibration and alpha seen: a
 /// sequence (or repeated captures with one rig) reuses the maps, which cost about as much as
 /// a tenth of the matching (the inverse map is an undistortPoints of every pixel).
@@ -991,19 +1009,10 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
   StereoSummary& s = summary ? *summary : local;
   const cv::Mat disparity = ComputeDisparityRectified(left_rect, right_rect, o, &s);
   Capture capture;
-  capture.color = left.channels() == 3 ? left.clone() : cv::Mat();
-  if (capture.color.empty()) cv::cvtColor(left, capture.color, cv::COLOR_GRAY2BGR);
   RegisterDisparityToLeft(rect, disparity, &capture.depth, &capture.points);
   s.depth_valid_fraction =
       static_cast<double>(CountFinite(capture.depth)) / (left.rows * left.cols);
-  if (!manual_mask.empty()) {
-    DRAPELAB_CHECK_INPUT(
-        manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
-        "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
-    capture.mask = (manual_mask != 0) / 255;
-  } else {
-    capture.mask = SegmentCloth(left, capture.depth);
-  }
+  SetColorAndMask(left, capture.depth, manual_mask, &capture);
   return capture;
 }
 
@@ -1012,18 +1021,7 @@ Capture ComputeCaptureRectified(const cv::Mat& left, const cv::Mat& right,
                                 const cv::Mat& manual_mask) {
   Capture capture;
   capture.disparity = ComputeDisparityRectified(left, right, options, summary);
-  if (left.channels() == 3)
-    capture.color = left.clone();
-  else
-    cv::cvtColor(left, capture.color, cv::COLOR_GRAY2BGR);
-  if (!manual_mask.empty()) {
-    DRAPELAB_CHECK_INPUT(
-        manual_mask.size() == left.size() && manual_mask.type() == CV_8UC1,
-        "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
-    capture.mask = (manual_mask != 0) / 255;
-  } else {
-    capture.mask = SegmentCloth(left, capture.disparity);
-  }
+  SetColorAndMask(left, capture.disparity, manual_mask, &capture);
   return capture;
 }
 

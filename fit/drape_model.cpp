@@ -173,9 +173,8 @@ struct DrapeModel::Impl {
   bool pins_at_scene = false;
   int num_branch_jumps = 0;
   int num_branch_switches = 0;
-  bool solver_at_last_good = false;
+  bool solver_at_last_good = false;  ///< the solver's state and factorization are last_good_xyz's
   bool on_jumped_branch = false;  ///< a jump was kept: compare with the initial state every solve
-                                  ///< ///< the solver's state and factorization are last_good_xyz's
 };
 
 DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions& options)

@@ -57,6 +57,18 @@ std::string_view ToString(CornerSeed seed) {
 
 namespace {
 
+/// Unit direction of a grid line through c0 from its neighbours p (next) and m (previous) along
+/// it: p − m when both exist, else p − c0 or c0 − m; `direction` is left as it is when fewer than
+/// two of the three exist.
+void LineDirection(const Corner* p, const Corner* m, const Corner* c0, Vector2d* direction) {
+  if (p && m)
+    *direction = (p->px - m->px).normalized();
+  else if (p && c0)
+    *direction = (p->px - c0->px).normalized();
+  else if (m && c0)
+    *direction = (c0->px - m->px).normalized();
+}
+
 using Key = std::pair<int, int>;  // (i, j)
 
 struct Refiner {
@@ -524,28 +536,10 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
               if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
             }
             // A border line along a side: the direction of the row/column inside.
-            if (sj != 0 && si == 0) {
-              const Corner* p = at(i + 1, j + sj);
-              const Corner* m = at(i - 1, j + sj);
-              const Corner* c0 = at(i, j + sj);
-              if (p && m)
-                da = (p->px - m->px).normalized();
-              else if (p && c0)
-                da = (p->px - c0->px).normalized();
-              else if (m && c0)
-                da = (c0->px - m->px).normalized();
-            }
-            if (si != 0 && sj == 0) {
-              const Corner* p = at(i + si, j + 1);
-              const Corner* m = at(i + si, j - 1);
-              const Corner* c0 = at(i + si, j);
-              if (p && m)
-                db = (p->px - m->px).normalized();
-              else if (p && c0)
-                db = (p->px - c0->px).normalized();
-              else if (m && c0)
-                db = (c0->px - m->px).normalized();
-            }
+            if (sj != 0 && si == 0)
+              LineDirection(at(i + 1, j + sj), at(i - 1, j + sj), at(i, j + sj), &da);
+            if (si != 0 && sj == 0)
+              LineDirection(at(i + si, j + 1), at(i + si, j - 1), at(i + si, j), &db);
           }
         }
         if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) continue;

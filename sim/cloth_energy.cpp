@@ -91,8 +91,7 @@ void ClothEnergy::EvaluateRange(const MatrixX3d& xyz, const Material& material, 
   for (int h = hinge_begin; h < hinge_end; ++h) {
     const Hinge& hg = hinges_[h];
     const HingeRest& rest = hinge_rest_[h];
-    // HingeBendingRigidity, inline.
-    const double B = material.bend_u_Nm * rest.weight_u + material.bend_v_Nm * rest.weight_v;
+    const double B = HingeBendingRigidity(rest, material);
     if (B == 0.0) continue;
     if (v && mode == HessianMode::kExact) {  // needs ∂²θ: the dense kernel
       const HingeEnergy e =

@@ -132,10 +132,6 @@ HingeCurvature ComputeHingeCurvature(const HingeRest& rest, const Vector3d& x0, 
   return c;
 }
 
-double HingeBendingRigidity(const HingeRest& rest, const Material& m) {
-  return m.bend_u_Nm * rest.weight_u + m.bend_v_Nm * rest.weight_v;
-}
-
 double BendEnergyDensity(const HingeRest& rest, const HingeCurvature& c, const Material& m) {
   return 1.5 * HingeBendingRigidity(rest, m) * c.curvature_1_m * c.curvature_1_m;
 }

@@ -98,8 +98,11 @@ HingeCurvature ComputeHingeCurvature(const HingeRest& rest, const Vector3d& x0_m
                                      const Vector3d& x1_m, const Vector3d& x2_m,
                                      const Vector3d& x3_m);
 
-/// Flexural rigidity of the hinge, B_u weight_u + B_v weight_v, N·m.
-double HingeBendingRigidity(const HingeRest& rest, const Material& material);
+/// Flexural rigidity of the hinge, B_u weight_u + B_v weight_v, N·m (inline: the assembly's
+/// hot loop calls it per hinge).
+inline double HingeBendingRigidity(const HingeRest& rest, const Material& material) {
+  return material.bend_u_Nm * rest.weight_u + material.bend_v_Nm * rest.weight_v;
+}
 
 /// The hinge's bending energy is E_e = ½ B_e θ² ‖ē‖²/(Ā1+Ā2) = ½ B_e κ² (Ā1+Ā2) (energies.h);
 /// this returns it per unit rest area attributed to the hinge, 3 E_e/(Ā1+Ā2) = 3/2 B_e κ², J/m²
