@@ -40,6 +40,9 @@ void CornerOptions::Check() const {
                        "corners.min_eigen_ratio must be in [0, 1)");
   DRAPELAB_CHECK_INPUT(trace_agreement_px > 0, "corners.trace_agreement_px must be > 0");
   DRAPELAB_CHECK_INPUT(trace_min_prominence > 0, "corners.trace_min_prominence must be > 0");
+  DRAPELAB_CHECK_INPUT(trace_bridge_min_prominence > 0,
+                       "corners.trace_bridge_min_prominence must be > 0");
+  DRAPELAB_CHECK_INPUT(trace_bridge_min_ratio >= 1, "corners.trace_bridge_min_ratio must be ≥ 1");
 }
 
 void GridDetectionOptions::Check() const {
@@ -382,10 +385,25 @@ struct TraceHit {
 // plus a pixel (a crossing flattens it briefly). Crossing lines are the minima of the channel
 // sampled on both sides of the traced line; they are counted in order (spacing checks against
 // `spacing_px`, the step to the previous intersection). Returns the hits, at most `max_hits`.
+// The samples of a trace: centre points every 0.5 px, directions, and the crossing profile g (the
+// channel summed on both sides of the line; crossing lines are its minima); the first n_valid
+// samples are evidence (trailing samples where the line's profile was lost are not).
+// With `across` set (input: the crossing lines' direction, unit), g is sampled along it instead
+// of across the traced line: both samples then lie on a crossing line where the traced line meets
+// it, also where the lines cross obliquely (a row climbing through a fold seen edge-on crosses the
+// columns at 30–50°, and the two perpendicular samples meet a column a pixel or more apart).
+struct TracePath {
+  Vector2d across = Vector2d::Zero();
+  std::vector<Vector2d> pts, dirs;
+  std::vector<double> g;
+  int n_valid = 0;
+};
+
 std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Vector2d& c0,
                                 const Vector2d& d0, double spacing_px, double width_px,
                                 double max_len_px, int max_hits, double min_prominence,
-                                std::vector<Vector2d>* centres = nullptr) {
+                                std::vector<Vector2d>* centres = nullptr,
+                                TracePath* path = nullptr) {
   constexpr double kStep = 0.5, kProfileStep = 0.25;
   const double R = std::max(2.0, 0.75 * width_px + 1.0);
   const double side = 0.5 * width_px + 1.0;
@@ -393,13 +411,25 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
     return q.x() >= 2 && q.y() >= 2 && q.x() < f.cols - 3 && q.y() < f.rows - 3;
   };
   std::vector<Vector2d> pts{c0}, dirs{d0};
-  std::vector<double> g{};
+  std::vector<double> g{}, ga{};
   Vector2d p = c0, d = d0;
+  const bool along_across = path && path->across.squaredNorm() > 0.5;
+  // Sample of the crossing profile along the crossing direction, far enough off the traced line.
+  auto across_sample = [&](const Vector2d& q, const Vector2d& dq) {
+    const Vector2d n(-dq.y(), dq.x());
+    const double s = side / std::max(0.5, std::abs(n.dot(path->across)));
+    const Vector2d a = path->across * s;
+    return Bilinear(f, (q + a).x(), (q + a).y()) + Bilinear(f, (q - a).x(), (q - a).y());
+  };
   {
     const Vector2d n(-d.y(), d.x());
     if (!inside(p + R * n) || !inside(p - R * n)) return {};
+    if (along_across &&
+        (!inside(p + 2 * side * path->across) || !inside(p - 2 * side * path->across)))
+      return {};
     g.push_back(Bilinear(f, (p + side * n).x(), (p + side * n).y()) +
                 Bilinear(f, (p - side * n).x(), (p - side * n).y()));
+    if (along_across) ga.push_back(across_sample(p, d));
   }
   int lost = 0;
   const int max_lost = static_cast<int>(std::ceil((width_px + 1.0) / kStep));
@@ -408,6 +438,9 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
     Vector2d q = p + kStep * d;
     const Vector2d n(-d.y(), d.x());
     if (!inside(q + R * n) || !inside(q - R * n)) break;
+    if (along_across &&
+        (!inside(q + 2 * side * path->across) || !inside(q - 2 * side * path->across)))
+      break;
     if (!cloth.at<uint8_t>(static_cast<int>(std::lround(q.y())),
                            static_cast<int>(std::lround(q.x()))))
       break;
@@ -456,9 +489,16 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
     const Vector2d n2(-d.y(), d.x());
     g.push_back(Bilinear(f, (p + side * n2).x(), (p + side * n2).y()) +
                 Bilinear(f, (p - side * n2).x(), (p - side * n2).y()));
+    if (along_across) ga.push_back(across_sample(p, d));
   }
   // Trailing samples where the profile was lost are not evidence.
   const int n_keep = static_cast<int>(g.size()) - lost;
+  if (path) {
+    path->pts = pts;
+    path->dirs = dirs;
+    path->g = along_across ? ga : g;
+    path->n_valid = n_keep;
+  }
   std::vector<TraceHit> hits;
   const int win = static_cast<int>(std::lround(2.0 / kStep));
   const int prom = static_cast<int>(std::lround(3.0 / kStep));
@@ -490,6 +530,81 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
     hits.push_back(h);
     last_gap = gap;
     last_t = t;
+  }
+  return hits;
+}
+
+// Bridging: a traced line that passes through the known intersection `end` (within `tol_px`) has
+// exactly n crossings between its start and `end`. They are the n most prominent minima of the
+// crossing profile there, taken only when clearly so: each at least `min_prominence` deep and at
+// least `min_ratio` times as deep as the next candidate (a threshold relative to this line's own
+// crossings, not an absolute one: the crossing lines squeezed into a fold seen edge-on are 2–10
+// grey levels deep against 50–120 elsewhere). Returns the n hits in order, or nothing.
+std::vector<TraceHit> BridgeHits(const TracePath& tp, const Vector2d& end, int n, double tol_px,
+                                 double min_prominence, double min_ratio) {
+  constexpr double kStep = 0.5;
+  if (n < 1 || tp.n_valid < 4) return {};
+  int m_end = -1;
+  double d_end = tol_px;
+  for (int m = 0; m < tp.n_valid; ++m) {
+    const double d = (tp.pts[m] - end).norm();
+    if (d <= d_end) {
+      d_end = d;
+      m_end = m;
+    }
+  }
+  if (m_end < 0) return {};
+  const int win = static_cast<int>(std::lround(1.0 / kStep));
+  const int prom = static_cast<int>(std::lround(2.5 / kStep));
+  struct Min {
+    int m;
+    double depth;
+  };
+  std::vector<Min> mins;
+  const auto& g = tp.g;
+  // The two known crossings: the minimum nearest each end within 2.5 px (a known intersection
+  // may itself be 1–2 px off its crossing beside a fold), else 1.5 px around the end.
+  auto end_min = [&](int m_at) {
+    int best = -1;
+    for (int m = std::max(1, m_at - prom); m <= std::min(m_end - 1, m_at + prom); ++m) {
+      bool is_min = true;
+      for (int k = std::max(0, m - win); k <= std::min(m_end, m + win) && is_min; ++k)
+        if (k != m && g[k] < g[m]) is_min = false;
+      if (is_min && (best < 0 || std::abs(m - m_at) < std::abs(best - m_at))) best = m;
+    }
+    return best;
+  };
+  const int excl = static_cast<int>(std::lround(1.5 / kStep));
+  const int m_a = end_min(0), m_b = end_min(m_end);
+  const int lo = std::max(m_a < 0 ? 0 : m_a, 0) + excl, hi = (m_b < 0 ? m_end : m_b) - excl;
+  for (int m = std::max(1, lo); m <= std::min(m_end - 1, hi); ++m) {
+    bool is_min = true;
+    for (int k = std::max(0, m - win); k <= std::min(m_end, m + win) && is_min; ++k)
+      if (k != m && (g[k] < g[m] || (g[k] == g[m] && k < m))) is_min = false;
+    if (!is_min) continue;
+    double lmax = g[m], rmax = g[m];
+    for (int k = std::max(0, m - prom); k < m; ++k) lmax = std::max(lmax, g[k]);
+    for (int k = m + 1; k <= std::min(m_end, m + prom); ++k) rmax = std::max(rmax, g[k]);
+    mins.push_back({m, std::min(lmax, rmax) - g[m]});
+  }
+  std::sort(mins.begin(), mins.end(), [](const Min& a, const Min& b) { return a.depth > b.depth; });
+  if (static_cast<int>(mins.size()) < n) return {};
+  if (mins[n - 1].depth < min_prominence) return {};
+  if (static_cast<int>(mins.size()) > n && mins[n - 1].depth < min_ratio * mins[n].depth) return {};
+  mins.resize(n);
+  std::sort(mins.begin(), mins.end(), [](const Min& a, const Min& b) { return a.m < b.m; });
+  std::vector<TraceHit> hits;
+  for (int k = 0; k < n; ++k) {
+    const int m = mins[k].m;
+    const double l = g[m - 1], c = g[m], r = g[m + 1], den = l - 2 * c + r;
+    const double frac = std::abs(den) < 1e-12 ? 0.0 : std::clamp(0.5 * (l - r) / den, -0.5, 0.5);
+    const int m0 = frac >= 0 ? m : m - 1;
+    const double a = frac >= 0 ? frac : 1.0 + frac;
+    TraceHit h;
+    h.k = k + 1;
+    h.p = (1 - a) * tp.pts[m0] + a * tp.pts[m0 + 1];
+    h.d = tp.dirs[m].normalized();
+    hits.push_back(h);
   }
   return hits;
 }
@@ -1004,6 +1119,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     for (int pass = 0; pass < 3; ++pass) {
       // Per missing key: hits of traced rows (along i) and columns (along j).
       std::map<Key, std::vector<TraceHit>> row_hits, col_hits;
+      // Hits of lines traced between two known intersections (exact counts, BridgeHits).
+      std::map<Key, std::vector<TraceHit>> bridge_row, bridge_col;
       for (const auto& [key, c0] : known) {
         const auto [i, j] = key;
         for (int axis = 0; axis < 2; ++axis) {
@@ -1032,6 +1149,30 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
             }
             const int max_hits =
                 axis == 0 ? (sgn > 0 ? grid.num_u - 1 - i : i) : (sgn > 0 ? grid.num_v - 1 - j : j);
+            if (options.trace_bridge_max_gap >= 2) {
+              int gap = 0;
+              for (int k = 2; k <= std::min(max_hits, options.trace_bridge_max_gap); ++k)
+                if (known.count({i + k * di, j + k * dj})) {
+                  gap = k;
+                  break;
+                }
+              if (gap >= 2) {
+                const Vector2d end = known.at({i + gap * di, j + gap * dj});
+                TracePath tp;
+                tp.across = across;
+                TraceLine(f, cloth, c0, step / spacing, spacing, width,
+                          1.5 * (end - c0).norm() + 5.0, 0, options.trace_min_prominence, nullptr,
+                          &tp);
+                std::vector<TraceHit> bh =
+                    BridgeHits(tp, end, gap - 1, 2 * options.trace_agreement_px,
+                               options.trace_bridge_min_prominence, options.trace_bridge_min_ratio);
+                for (TraceHit& h : bh) {
+                  h.across = across;
+                  h.from = sgn;
+                  (axis == 0 ? bridge_row : bridge_col)[{i + h.k * di, j + h.k * dj}].push_back(h);
+                }
+              }
+            }
             const std::vector<TraceHit> hits =
                 TraceLine(f, cloth, c0, step / spacing, spacing, width, 3.0 * set.pitch_px,
                           max_hits, options.trace_min_prominence);
@@ -1062,6 +1203,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       std::set<Key> keys;
       for (const auto& [key, h] : row_hits) keys.insert(key);
       for (const auto& [key, h] : col_hits) keys.insert(key);
+      for (const auto& [key, h] : bridge_row) keys.insert(key);
+      for (const auto& [key, h] : bridge_col) keys.insert(key);
       // The crossing line through a hit: traced a little either way from it, its centre points
       // (off the crossing itself, where the traced line darkens the profile) fitted by a line.
       auto refine_across = [&](const TraceHit& h, Vector2d* x) {
@@ -1096,8 +1239,29 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       for (const Key& key : keys) {
         const auto rit = row_hits.find(key), cit = col_hits.find(key);
         const std::vector<TraceHit> none;
-        const std::vector<TraceHit>& rows = rit == row_hits.end() ? none : rit->second;
-        const std::vector<TraceHit>& cols = cit == col_hits.end() ? none : cit->second;
+        std::vector<TraceHit> rows = rit == row_hits.end() ? none : rit->second;
+        std::vector<TraceHit> cols = cit == col_hits.end() ? none : cit->second;
+        // A line bridged between two known intersections is evidence enough (its count is fixed
+        // at both ends); one-sided traces of the other axis are used only where they agree.
+        const auto brit = bridge_row.find(key), bcit = bridge_col.find(key);
+        const bool bridged = brit != bridge_row.end() || bcit != bridge_col.end();
+        if (bridged) {
+          auto pick = [&](const auto& it, const auto& map, std::vector<TraceHit>* one_sided,
+                          const Vector2d& ref) {
+            if (it != map.end()) {
+              *one_sided = it->second;
+              return;
+            }
+            std::vector<TraceHit> near;
+            for (const auto& h : *one_sided)
+              if ((h.p - ref).norm() <= 2 * options.trace_agreement_px) near.push_back(h);
+            *one_sided = near;
+          };
+          const Vector2d ref =
+              brit != bridge_row.end() ? brit->second.front().p : bcit->second.front().p;
+          pick(brit, bridge_row, &rows, ref);
+          pick(bcit, bridge_col, &cols, ref);
+        }
         // Evidence from both directions: a traced row and a traced column, or one line traced
         // from known intersections on both sides (the counts from either end agree).
         auto both_sides = [](const std::vector<TraceHit>& hs) {
@@ -1132,7 +1296,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           }
           return false;
         };
-        if (!((!rows.empty() && !cols.empty()) || both_sides(rows) || both_sides(cols) ||
+        if (!(bridged || (!rows.empty() && !cols.empty()) || both_sides(rows) || both_sides(cols) ||
               corroborated(rows, 0) || corroborated(cols, 1)))
           continue;
         // Every trace reaching the key must agree.
@@ -1156,6 +1320,44 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           }
         } else {
           ok = refine_across(all.front(), &x);
+        }
+        if (bridged && (rows.empty() || cols.empty())) {
+          // One axis bridged: its crossing line through the two neighbours along the other axis
+          // (known, or bridged on their own lines) must pass the hit within trace_agreement_px
+          // (a wrong count puts it a line off, 3–10 px); without the local trace of the crossing
+          // line the crossing is taken on the line through the neighbours.
+          const bool on_row = !rows.empty();
+          const TraceHit& h = all.front();
+          auto neighbour = [&](int sgn, Vector2d* q) {
+            const Key nb =
+                on_row ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
+            if (auto k = known.find(nb); k != known.end()) {
+              *q = k->second;
+              return true;
+            }
+            const auto& bmap = on_row ? bridge_row : bridge_col;
+            if (auto b = bmap.find(nb); b != bmap.end()) {
+              *q = b->second.front().p;
+              return true;
+            }
+            return false;
+          };
+          Vector2d qm, qp;
+          if (neighbour(-1, &qm) && neighbour(1, &qp) && (qp - qm).norm() > 4.0) {
+            const Vector2d dl = (qp - qm).normalized();
+            const Vector2d nl(-dl.y(), dl.x());
+            if (std::abs((h.p - qm).dot(nl)) > options.trace_agreement_px) {
+              ok = false;
+            } else if (!ok) {
+              Matrix2d A;
+              A.col(0) = h.d;
+              A.col(1) = -dl;
+              if (std::abs(A.determinant()) >= 0.3) {
+                x = h.p + (A.inverse() * (qm - h.p)).x() * h.d;
+                ok = true;
+              }
+            }
+          }
         }
         if (!ok) continue;
         bool near_all = true;

@@ -246,6 +246,14 @@ struct CornerOptions {
   /// its sides must be twice as deep. Measured (rotated / corner_fold found): 1.25 → 442 (1 wrong
   /// label) / 429, 2 → 453 / 430, 3 → 460 / 431, 4 → 460 / 433, all with 0 wrong labels.
   double trace_min_prominence = 4.0;
+  /// Bridging: a grid line traced from a known intersection through the next known one along it,
+  /// at most this many steps away (≥ 2; < 2 = off), has exactly gap − 1 crossings in between:
+  /// the most prominent minima of its crossing profile, taken only when the weakest of them is at
+  /// least trace_bridge_min_prominence deep (grey levels, both sides summed) and
+  /// trace_bridge_min_ratio times as deep as the strongest other minimum there.
+  int trace_bridge_max_gap = 6;
+  double trace_bridge_min_prominence = 4.0;
+  double trace_bridge_min_ratio = 2.0;
   void Check() const;
 };
 

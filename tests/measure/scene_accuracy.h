@@ -85,7 +85,13 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
     const auto it = truth_of.find({c.i, c.j});
     ASSERT_TRUE(it != truth_of.end()) << "corner labelled outside the grid: " << c.i << "," << c.j;
     const int labelled = it->second;
-    if (best != labelled) ++wrong_label;
+    if (best != labelled) {
+      ++wrong_label;
+      if (std::getenv("MEASURE_VERBOSE"))
+        std::cout << "  wrong label: (" << c.i << "," << c.j << ") at " << c.px_left.transpose()
+                  << " is nearest to (" << t.ij(best, 0) << "," << t.ij(best, 1)
+                  << ") (cloth frame), " << best_d << " px\n";
+    }
     if (t.visible_left(labelled)) ++found_visible;
     const double e = (t.px_left.row(labelled).transpose() - c.px_left).norm();
     sum2_px += e * e;
