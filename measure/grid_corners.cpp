@@ -252,7 +252,11 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
              Eigen::Vector3d* poly, std::vector<double>* separations, int prefer = 0) {
   const Vector2d n(-d.y(), d.x());
   std::vector<double> ts, os;
-  const double t0 = std::max(2.0, 1.25 * width_px + 1.5), t1 = 0.4 * pitch_px;
+  // Samples from t0 (off the crossing line) to 0.4 of the spacing; where the spacing is squeezed
+  // (beside a fold seen edge-on) so that this leaves under three samples per arm, up to a pixel
+  // beyond t0, as long as t0 stays between the samples and the next crossing.
+  const double t0 = std::max(2.0, 1.25 * width_px + 1.5);
+  const double t1 = std::max(0.4 * pitch_px, std::min(pitch_px - t0, t0 + 1.0));
   for (int s : {+1, -1}) {
     if ((s > 0 && !plus) || (s < 0 && !minus)) continue;
     const double t_step = 0.5;
