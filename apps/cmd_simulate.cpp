@@ -19,6 +19,7 @@ namespace {
 
 struct SimulateArgs {
   std::string scene_path, out_path, csv_path, ply_path, ply_frames_dir, linear_solver = "cholmod";
+  std::string step = "inexact";
   int threads = 2;
   bool quiet = false;
 };
@@ -63,6 +64,7 @@ int RunSimulate(const SimulateArgs& a) {
     options.damping_stiffness_s = scene.solve.damping_stiffness_s;
     options.linear_solver = solver_type;
     options.num_threads = a.threads;
+    options.inexact_step = a.step == "inexact";
     sim::ImplicitEulerIntegrator integrator(problem, options);
     frames.push_back(integrator.xyz());
     frame_times.push_back(0.0);
@@ -138,6 +140,11 @@ void RegisterSimulate(CLI::App& app, Action& action) {
   sub->add_option("--ply-frames", args->ply_frames_dir,
                   "dynamics: also write every frame as DIR/frame_NNNNN.ply");
   sub->add_option("--linear-solver", args->linear_solver, "cholmod | eigen_ldlt | pcg")
+      ->capture_default_str();
+  sub->add_option("--step", args->step,
+                  "dynamics: inexact (multigrid PCG to 1/10 of backward Euler's local error, "
+                  "CHOLMOD where it does not get there) | exact (a CHOLMOD solve every step)")
+      ->check(CLI::IsMember({"inexact", "exact"}))
       ->capture_default_str();
   sub->add_option("--threads", args->threads, "assembly threads")->capture_default_str();
   sub->add_flag("--quiet", args->quiet, "no progress or report");

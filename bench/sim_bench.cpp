@@ -3,6 +3,7 @@
 // so the figures survive a noisy machine. Scenes: a square sheet of n×n vertices (spacing 1 cm),
 // vertical in the xy plane, hung from its two top corners under gravity −y.
 #include <algorithm>
+#include <cstdlib>
 #include <ctime>
 #include <vector>
 
@@ -213,6 +214,18 @@ void BM_ImplicitStep(benchmark::State& state) {
   // CHOLMOD when it does not converge), 2 = the same with plain (unsmoothed) aggregation.
   options.multigrid_pcg = state.range(5) > 0;
   options.multigrid.smooth_prolongator = state.range(5) != 2;
+  // range(6): inexact step (DynamicsOptions::inexact_step; 0 off, 1 block-Jacobi PCG, 2 plain-
+  // aggregation multigrid PCG, 3 smoothed-aggregation multigrid PCG), range(7): η in percent.
+  options.inexact_step = state.range(6) > 0;
+  if (state.range(6) > 0) {
+    options.inexact_preconditioner = state.range(6) == 1
+                                         ? DynamicsOptions::StepPreconditioner::kBlockJacobi
+                                         : DynamicsOptions::StepPreconditioner::kMultigrid;
+    options.inexact_multigrid.smooth_prolongator = state.range(6) == 3;
+    options.inexact_fraction = 0.01 * static_cast<double>(state.range(7));
+    if (const char* k = std::getenv("DRAPELAB_BENCH_SETUP_INTERVAL"))
+      options.inexact_setup_interval = std::atoi(k);
+  }
   ImplicitEulerIntegrator integrator(s.problem, options);
   // range(4): warm-up steps (5: swinging fast just after release; 150: 5 s later, settling).
   const int warm_up = state.range(4) > 0 ? static_cast<int>(state.range(4)) : 5;
@@ -245,6 +258,13 @@ void BM_ImplicitStep(benchmark::State& state) {
       (options.multigrid_pcg
            ? (options.multigrid.smooth_prolongator ? " + SA-AMG PCG" : " + plain-AMG PCG")
            : "") +
+      (options.inexact_step
+           ? std::string(" + inexact step (") +
+                 (state.range(6) == 1   ? "block-Jacobi"
+                  : state.range(6) == 2 ? "plain-aggregation multigrid"
+                                        : "smoothed-aggregation multigrid") +
+                 ", eta " + std::to_string(state.range(7)) + " %)"
+           : "") +
       " after " + std::to_string(warm_up) + " steps");
 }
 
@@ -275,22 +295,32 @@ BENCHMARK(BM_StaticTwoCornerHang)  // args: n, tilt ×100, globalisation (0 = de
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 BENCHMARK(BM_ImplicitStep)
-    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0, 0, 5, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30, 0, 5, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 30, 5, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 100, 5, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 150, 0})
-    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0})
-    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0})
-    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 1})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 2})
-    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150, 1})
-    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0})
-    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 1})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 0, 0, 5, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kConjugateGradient), 30, 0, 5, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 30, 5, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 100, 5, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 150, 0, 0, 0})
+    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0, 0, 0})
+    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0, 0, 0})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 10, 5, 0, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 1, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 2, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150, 1, 0, 0})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 0, 0})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 1, 0, 0})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 2, 10})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150, 0, 2, 10})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 3, 10})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150, 0, 3, 10})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 1, 10})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 2, 25})
+    ->Args({100, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 150, 0, 2, 25})
+    ->Args({50, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 2, 10})
+    ->Args({150, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 2, 10})
+    ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 2, 10})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(10);
 

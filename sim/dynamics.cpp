@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include "core/error.h"
 #include "sim/cloth_energy.h"
@@ -31,8 +33,13 @@ bool DynamicsOptions::IsValid(std::string* error) const {
   if (!(multigrid_relative_tolerance > 0 && multigrid_relative_tolerance < 1))
     return fail("multigrid_relative_tolerance must be in (0, 1)");
   if (multigrid_max_iterations < 1) return fail("multigrid_max_iterations must be ≥ 1");
+  if (!(inexact_fraction > 0 && inexact_fraction < 1))
+    return fail("inexact_fraction must be in (0, 1)");
+  if (inexact_max_iterations < 1) return fail("inexact_max_iterations must be ≥ 1");
+  if (inexact_setup_interval < 1) return fail("inexact_setup_interval must be ≥ 1");
   std::string mg_error;
   if (!multigrid.IsValid(&mg_error)) return fail("multigrid: " + mg_error);
+  if (!inexact_multigrid.IsValid(&mg_error)) return fail("inexact_multigrid: " + mg_error);
   return true;
 }
 
@@ -80,6 +87,87 @@ bool PreconditionedSolve(const SparseSymmetricSolver& P, const DynamicsOptions& 
   return false;
 }
 
+/// The stopping test of DynamicsOptions::inexact_step for the first Newton iteration of a step
+/// (d = x_{n+1} − x_n on the free DOFs), see dynamics.h.
+struct InexactStepTest {
+  double h = 0, alpha = 0, beta = 0, eta = 0;
+  const Eigen::VectorXd* dof_mass = nullptr;  // kg per free DOF
+  const Eigen::VectorXd* v_n = nullptr;       // m/s per free DOF
+
+  /// True when the iterate d with residual r = b − A d and error estimate ‖e‖²_A ≈ error_a2
+  /// (J·2; +inf when there is none yet) passes both bounds.
+  bool Passes(const Eigen::VectorXd& b, const Eigen::VectorXd& d, const Eigen::VectorXd& r,
+              double error_a2) const {
+    const auto& m = dof_mass->array();
+    const double d_m2 = (d.array().square() * m).sum();                        // ‖d‖²_M, kg m²
+    const double dv_m2 = ((d.array() / h - v_n->array()).square() * m).sum();  // ‖Δv‖²_M
+    // Accuracy: ‖e‖_M ≤ h/√(1 + αh) ‖e‖_A (A ≥ (1/h² + α/h) M) at most η of backward Euler's
+    // own local error ½ h ‖Δv‖_M. ‖e‖²_A is bounded by ‖r‖²_{M⁻¹} h²/(1 + αh) (rigorous, loose
+    // where r lies in stiff modes) and estimated by CG (tight, from the iterations after d).
+    const double limit_a2 = eta * eta * (1 + alpha * h) / 4 * dv_m2;
+    const double bound_a2 = (r.array().square() / m).sum() * h * h / (1 + alpha * h);
+    if (!(std::min(bound_a2, error_a2) <= limit_a2)) return false;
+
+    // Energy: the work of the residual force, r·d, at most η of the step's dissipation in its
+    // quadratic model, hα‖v_{n+1}‖²_M + ½‖Δv‖²_M + ½ dᵀKd (dᵀKd from dᵀA d = dᵀ(b − r)).
+    const double dKd =
+        std::max(0.0, (d.dot(b - r) - (1 / (h * h) + alpha / h) * d_m2) / (1 + beta / h));
+    const double dissipation = alpha * d_m2 / h + 0.5 * dv_m2 + 0.5 * dKd;
+    return std::abs(r.dot(d)) <= eta * dissipation;
+  }
+};
+
+/// PCG on A d = b (A SPD, b and d: 3n; d holds the warm start) until `test` passes or the
+/// residual reaches round-off. `precondition(r, z)` applies z ≈ A⁻¹ r. The A-norm of the error of
+/// iterate k is estimated from the next `delay` iterations, ‖e_k‖²_A ≈ Σ_{j=k}^{k+delay−1} α_j
+/// r_jᵀz_j (Hestenes & Stiefel 1952; Strakoš & Tichý 2002, a lower bound that is tight once CG
+/// converges), and tested with the current iterate (whose error is smaller). True when it passed
+/// within max_iterations (d is then the step), false otherwise.
+template <class Precondition>
+bool InexactPcg(const SymmetricCsc& A, const Eigen::VectorXd& b, const InexactStepTest& test,
+                int max_iterations, Precondition&& precondition, Eigen::VectorXd& d, PcgWork& m,
+                int* iterations) {
+  constexpr int kWindow = 4;
+  if (d.size() != b.size()) d.setZero(b.size());
+  A.Multiply(d, m.Ap);
+  m.r = b - m.Ap;
+  const double floor2 = 1e-28 * b.squaredNorm();  // round-off level of the right-hand side
+  const double inf = std::numeric_limits<double>::infinity();
+  auto reached = [&](double error_a2) {
+    return m.r.squaredNorm() <= floor2 || test.Passes(b, d, m.r, error_a2);
+  };
+  if (reached(inf)) return true;
+  precondition(m.r, m.z);
+  m.p = m.z;
+  double rz = m.r.dot(m.z);
+  std::vector<double> energy_steps;  // α_j r_jᵀz_j of each iteration j
+  for (int k = 0; k < max_iterations; ++k) {
+    A.Multiply(m.p, m.Ap);
+    const double pAp = m.p.dot(m.Ap);
+    if (!(pAp > 0) || !(rz > 0)) return false;  // A (or the preconditioner) not SPD along p
+    const double step = rz / pAp;
+    energy_steps.push_back(step * rz);
+    d += step * m.p;
+    m.r -= step * m.Ap;
+    ++*iterations;
+    // ‖e_{k+1}‖²_A = Σ_{j>k} α_j r_jᵀz_j, extrapolated geometrically from the slowest ratio of
+    // successive terms over the last kWindow iterations (stagnation: ratio → 1, no estimate).
+    double error_a2 = inf;
+    if (k >= kWindow) {
+      double q = 0.0;
+      for (int j = k - kWindow + 1; j <= k; ++j)
+        q = std::max(q, energy_steps[j] / energy_steps[j - 1]);
+      if (q < 1.0) error_a2 = energy_steps[k] * q / (1.0 - q);
+    }
+    if (reached(error_a2)) return true;
+    precondition(m.r, m.z);
+    const double rz_new = m.r.dot(m.z);
+    m.p = m.z + (rz_new / rz) * m.p;
+    rz = rz_new;
+  }
+  return false;
+}
+
 }  // namespace
 
 struct ImplicitEulerIntegrator::Impl {
@@ -94,10 +182,14 @@ struct ImplicitEulerIntegrator::Impl {
   Eigen::VectorXd mass;                                     // per vertex, kg
   MatrixX3d x, v;
   Eigen::VectorXd last_step;  // free DOFs, warm start of the next solve
+  Eigen::VectorXd step_before_last;  // the step before (inexact_step's warm start)
   bool have_factor = false;   // solver holds a factorization of some earlier step's matrix
   int skip_reuse = 0;  // solves left before the next reuse attempt (back-off after a failed one)
   int backoff = 1;
   PcgWork work;
+  Eigen::VectorXd dof_mass;                 // inexact_step: lumped mass of each free DOF, kg
+  std::vector<Matrix3d> block_inverse;      // inexact_step, block-Jacobi preconditioner
+  int preconditioner_age = -1;  // inexact_step: steps since its set-up (−1: none yet)
   double time = 0.0;
   int steps = 0;
 };
@@ -126,7 +218,11 @@ ImplicitEulerIntegrator::ImplicitEulerIntegrator(const DrapeProblem& problem,
   cg.max_iterations = options.cg_max_iterations;
   m.solver = SparseSymmetricSolver::Create(options.linear_solver, cg);
   if (m.assembler->matrix().n > 0) m.solver->Analyze(m.assembler->matrix());
-  if (options.multigrid_pcg && options.linear_solver == LinearSolverType::kCholmod) {
+  const bool inexact_multigrid =
+      options.inexact_step && options.newton_iterations == 1 &&
+      options.inexact_preconditioner == DynamicsOptions::StepPreconditioner::kMultigrid;
+  if ((options.multigrid_pcg || inexact_multigrid) &&
+      options.linear_solver == LinearSolverType::kCholmod) {
     // Vertex adjacency of the free vertices through the mesh edges (pinned ones eliminated).
     std::vector<std::vector<int>> adjacency(m.free_vertices.size());
     const MatrixX3i& tri = problem.mesh.triangles;
@@ -137,15 +233,20 @@ ImplicitEulerIntegrator::ImplicitEulerIntegrator(const DrapeProblem& problem,
         adjacency[a].push_back(b);
         adjacency[b].push_back(a);
       }
-    m.multigrid = std::make_unique<SmoothedAggregationMultigrid>(adjacency, options.multigrid);
+    m.multigrid = std::make_unique<SmoothedAggregationMultigrid>(
+        adjacency, inexact_multigrid ? options.inexact_multigrid : options.multigrid);
     m.free_xyz.resize(m.free_vertices.size(), 3);
   }
   m.mass = problem.material.density_kg_m2 * m.energy->lumped_area_m2();
+  m.dof_mass.resize(3 * m.free_vertices.size());
+  for (size_t s = 0; s < m.free_vertices.size(); ++s)
+    m.dof_mass.segment<3>(3 * s).setConstant(m.mass[m.free_vertices[s]]);
   m.x = problem.mesh.xyz;
   for (size_t k = 0; k < problem.pinned_vertices.size(); ++k)
     m.x.row(problem.pinned_vertices[k]) = problem.pinned_xyz_m.row(k);
   m.v.setZero(n, 3);
   m.last_step.setZero(3 * m.free_vertices.size());
+  m.step_before_last = m.last_step;
 }
 
 ImplicitEulerIntegrator::~ImplicitEulerIntegrator() = default;
@@ -184,7 +285,45 @@ StepSummary ImplicitEulerIntegrator::Step() {
     const bool reuse =
         m.options.reuse_factorization && m.solver->type() == LinearSolverType::kCholmod;
     bool solved = false;
-    if (m.multigrid) {
+    if (m.options.inexact_step && m.options.newton_iterations == 1 &&
+        m.solver->type() == LinearSolverType::kCholmod) {
+      using Pre = DynamicsOptions::StepPreconditioner;
+      Eigen::VectorXd v_n(3 * nf);
+      for (int s = 0; s < nf; ++s) v_n.segment<3>(3 * s) = m.v.row(m.free_vertices[s]).transpose();
+      InexactStepTest test;
+      test.h = h, test.alpha = alpha, test.beta = beta, test.eta = m.options.inexact_fraction;
+      test.dof_mass = &m.dof_mass, test.v_n = &v_n;
+      // Warm start: constant acceleration, x_{n+1} − x_n ≈ 2 (x_n − x_{n−1}) − (x_{n−1} − x_{n−2}).
+      d = 2 * m.last_step - m.step_before_last;
+      switch (m.options.inexact_preconditioner) {
+        case Pre::kBlockJacobi:
+          if (InvertDiagonalBlocks(A, &m.block_inverse)) {
+            auto jacobi = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
+              z.resize(r.size());
+              for (int s = 0; s < nf; ++s)
+                z.segment<3>(3 * s) = m.block_inverse[s] * r.segment<3>(3 * s);
+            };
+            solved = InexactPcg(A, rhs, test, m.options.inexact_max_iterations, jacobi, d, m.work,
+                                           &summary.linear_iterations);
+          }
+          break;
+        case Pre::kMultigrid:
+          if (m.preconditioner_age < 0 || m.preconditioner_age >= m.options.inexact_setup_interval) {
+            for (int s = 0; s < nf; ++s) m.free_xyz.row(s) = x.row(m.free_vertices[s]);
+            m.preconditioner_age = m.multigrid->Setup(A, m.free_xyz) ? 0 : -1;
+          }
+          if (m.preconditioner_age >= 0) {
+            ++m.preconditioner_age;
+            auto vcycle = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
+              m.multigrid->Apply(r, z);
+            };
+            solved = InexactPcg(A, rhs, test, m.options.inexact_max_iterations, vcycle, d, m.work,
+                                           &summary.linear_iterations);
+          }
+          break;
+      }
+    }
+    if (!solved && m.multigrid && m.options.multigrid_pcg) {
       // PCG with a multigrid V-cycle built for this matrix at the current positions; warm start
       // as the direct solve's. Not converged (or a non-positive-definite block): CHOLMOD below.
       for (int s = 0; s < nf; ++s) m.free_xyz.row(s) = x.row(m.free_vertices[s]);
@@ -224,6 +363,7 @@ StepSummary ImplicitEulerIntegrator::Step() {
     for (int s = 0; s < nf; ++s) x.row(m.free_vertices[s]) += d.segment<3>(3 * s).transpose();
     summary.newton_iterations = it + 1;
   }
+  m.step_before_last = m.last_step;
   for (int s = 0; s < nf; ++s) {
     const int vtx = m.free_vertices[s];
     m.last_step.segment<3>(3 * s) = (x.row(vtx) - x_n.row(vtx)).transpose();
@@ -243,6 +383,27 @@ StepSummary ImplicitEulerIntegrator::Step() {
   return summary;
 }
 
+void ImplicitEulerIntegrator::SetState(const MatrixX3d& xyz_m, const MatrixX3d& velocity_m_s) {
+  Impl& m = *impl_;
+  const int n = m.problem.mesh.num_vertices();
+  DRAPELAB_CHECK_INPUT(xyz_m.rows() == n && velocity_m_s.rows() == n,
+                       "dynamics SetState: " << xyz_m.rows() << " positions and "
+                                             << velocity_m_s.rows() << " velocities for " << n
+                                             << " vertices");
+  DRAPELAB_CHECK_INPUT(xyz_m.allFinite() && velocity_m_s.allFinite(),
+                       "dynamics SetState: non-finite position or velocity");
+  m.x = xyz_m;
+  m.v = velocity_m_s;
+  for (size_t k = 0; k < m.problem.pinned_vertices.size(); ++k) {
+    m.x.row(m.problem.pinned_vertices[k]) = m.problem.pinned_xyz_m.row(k);
+    m.v.row(m.problem.pinned_vertices[k]).setZero();
+  }
+  const double h = m.options.time_step_s;
+  for (size_t s = 0; s < m.free_vertices.size(); ++s)
+    m.last_step.segment<3>(3 * s) = h * m.v.row(m.free_vertices[s]).transpose();
+  m.step_before_last = m.last_step;
+}
+
 const MatrixX3d& ImplicitEulerIntegrator::xyz() const {
   return impl_->x;
 }
@@ -254,6 +415,10 @@ double ImplicitEulerIntegrator::time_s() const {
 }
 int ImplicitEulerIntegrator::num_steps() const {
   return impl_->steps;
+}
+
+const Eigen::VectorXd& ImplicitEulerIntegrator::lumped_mass_kg() const {
+  return impl_->mass;
 }
 
 double ImplicitEulerIntegrator::KineticEnergy_J() const {

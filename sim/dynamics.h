@@ -57,6 +57,36 @@ struct DynamicsOptions {
   double multigrid_relative_tolerance = 1e-8;  ///< stop when ‖r‖ ≤ this · ‖b‖
   int multigrid_max_iterations = 100;          ///< before falling back to CHOLMOD (≥ 1)
   MultigridOptions multigrid;                  ///< hierarchy options
+  /// Inexact step (the default; used with linear_solver = kCholmod and newton_iterations = 1 —
+  /// with more Newton iterations, the full backward Euler step, every solve is exact): the step's linear
+  /// system A d = b is solved by PCG (preconditioner below) only as far as the step's own accuracy
+  /// and energy balance need. The residual r = b − A d is a force (N) the truncated solve leaves
+  /// unbalanced; PCG stops at the first iterate with, for η = inexact_fraction,
+  ///   accuracy: ‖r‖_{M⁻¹} ≤ η (1 + αh)/(2h) ‖Δv‖_M — the solve's position error, at most
+  ///     h²/(1 + αh) ‖r‖_{M⁻¹} in the M-norm (A ≥ (1/h² + α/h) M), is at most η of backward
+  ///     Euler's own local error ≈ ½ h ‖Δv‖_M (Δv = v_{n+1} − v_n; as ODE codes tie the linear
+  ///     tolerance to the local error test, e.g. SUNDIALS CVODE's 0.05);
+  ///   energy: |r·d| ≤ η D, D = hα‖v_{n+1}‖²_M + ½‖Δv‖²_M + ½ dᵀKd, the energy the step
+  ///     dissipates in its quadratic model; r·d is the work of the residual force, so the step
+  ///     keeps at least (1 − η) of that dissipation (for CG from d = 0 the work is zero by
+  ///     Galerkin orthogonality; the warm start is what makes it non-zero).
+  /// A step that does not pass within inexact_max_iterations falls back to the CHOLMOD
+  /// factorization. Measured: bench/results/sim.md.
+  bool inexact_step = true;
+  double inexact_fraction = 0.1;     ///< η in (0, 1)
+  int inexact_max_iterations = 60;  ///< PCG iterations before falling back (≥ 1)
+  /// Steps between set-ups of the multigrid / local-frame preconditioner (≥ 1); in between PCG
+  /// uses the older one (still symmetric positive definite, so PCG stays valid).
+  int inexact_setup_interval = 1;
+  enum class StepPreconditioner { kBlockJacobi, kMultigrid };
+  StepPreconditioner inexact_preconditioner = StepPreconditioner::kMultigrid;
+  /// The inexact step's multigrid: plain (unsmoothed) aggregation, measured cheaper per step than
+  /// smoothed aggregation at this loose accuracy (bench/results/sim.md).
+  MultigridOptions inexact_multigrid = [] {
+    MultigridOptions o;
+    o.smooth_prolongator = false;
+    return o;
+  }();
   double cg_relative_tolerance = 1e-6;         ///< PCG stop, relative residual
   int cg_max_iterations = 2000;                ///< PCG iterations per solve
   int num_threads = 2;                         ///< assembly threads
@@ -86,10 +116,18 @@ class ImplicitEulerIntegrator {
   /// Advances by one time step.
   StepSummary Step();
 
+  /// Restarts from positions xyz_m (N×3, m) and velocities velocity_m_s (N×3, m/s); the pinned
+  /// rows are set to their pins and zero velocity. The solvers' warm start becomes the constant-
+  /// velocity guess h v. Throws InputError for wrong shapes or non-finite values.
+  void SetState(const MatrixX3d& xyz_m, const MatrixX3d& velocity_m_s);
+
   const MatrixX3d& xyz() const;           ///< N×3 positions, m
   const MatrixX3d& velocity_m_s() const;  ///< N×3 velocities, m/s
   double time_s() const;
   int num_steps() const;
+  /// Lumped mass of each vertex, kg (N; the areal density times a third of the incident
+  /// triangles' rest area).
+  const Eigen::VectorXd& lumped_mass_kg() const;
   /// ½ vᵀ M v, J.
   double KineticEnergy_J() const;
   /// E(x), J (gravity measured from the problem's initial xyz).

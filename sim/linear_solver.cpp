@@ -146,22 +146,7 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
   void Analyze(const SymmetricCsc&) override {}
   bool Factorize(const SymmetricCsc& A) override {
     A_ = &A;
-    const int nb = A.n / 3;
-    block_inverse_.resize(nb);
-    for (int s = 0; s < nb; ++s) {
-      Matrix3d B;
-      for (int beta = 0; beta < 3; ++beta) {
-        const int c = 3 * s + beta;
-        const int last = A.col_ptr[c + 1] - 1;  // diagonal entry
-        for (int alpha = 0; alpha <= beta; ++alpha) {
-          B(alpha, beta) = B(beta, alpha) = A.values[last - beta + alpha];
-        }
-      }
-      Eigen::LLT<Matrix3d> llt(B);
-      if (llt.info() != Eigen::Success) return false;
-      block_inverse_[s] = llt.solve(Matrix3d::Identity());
-    }
-    return true;
+    return InvertDiagonalBlocks(A, &block_inverse_);
   }
   void Solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) const override {
     DRAPELAB_CHECK(A_ != nullptr, "CG Solve without a matrix");
@@ -208,6 +193,24 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
 };
 
 }  // namespace
+
+bool InvertDiagonalBlocks(const SymmetricCsc& A, std::vector<Matrix3d>* inverse) {
+  const int nb = A.n / 3;
+  inverse->resize(nb);
+  for (int s = 0; s < nb; ++s) {
+    Matrix3d B;
+    for (int beta = 0; beta < 3; ++beta) {
+      const int c = 3 * s + beta;
+      const int last = A.col_ptr[c + 1] - 1;  // diagonal entry (rows sorted, upper triangle)
+      for (int alpha = 0; alpha <= beta; ++alpha)
+        B(alpha, beta) = B(beta, alpha) = A.values[last - beta + alpha];
+    }
+    Eigen::LLT<Matrix3d> llt(B);
+    if (llt.info() != Eigen::Success) return false;
+    (*inverse)[s] = llt.solve(Matrix3d::Identity());
+  }
+  return true;
+}
 
 std::unique_ptr<SparseSymmetricSolver> SparseSymmetricSolver::Create(
     LinearSolverType type, const ConjugateGradientOptions& cg) {

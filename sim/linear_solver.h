@@ -6,6 +6,7 @@
 /// (block-Jacobi, warm-startable; Baraff & Witkin 1998 §5.3 use CG on the same system).
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -38,5 +39,9 @@ class SparseSymmetricSolver {
   /// Iterations of the last Solve (iterative solvers; 1 for direct ones).
   virtual int last_iterations() const { return 1; }
 };
+
+/// Inverts the 3×3 diagonal blocks of A (3n×3n, upper triangle; block s = DOFs 3s..3s+2) into
+/// `inverse` (n blocks). False when a block is not positive definite.
+bool InvertDiagonalBlocks(const SymmetricCsc& A, std::vector<Matrix3d>* inverse);
 
 }  // namespace drapelab::sim

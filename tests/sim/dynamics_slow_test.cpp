@@ -45,15 +45,24 @@ class StableAtThirtyHertz : public ::testing::TestWithParam<LinearSolverType> {}
 TEST_P(StableAtThirtyHertz, OnAHundredByHundredSheet) {
   DynamicsOptions options;
   options.time_step_s = 1.0 / 30.0;
-  options.linear_solver = GetParam();  // CHOLMOD exact step, or inexact PCG (defaults)
+  options.linear_solver = GetParam();  // CHOLMOD exact step
+  options.inexact_step = false;
   ExpectStableOnAHundredByHundredSheet(options, ToString(GetParam()));
 }
 
 TEST(StableAtThirtyHertzMultigrid, OnAHundredByHundredSheet) {
   DynamicsOptions options;
   options.time_step_s = 1.0 / 30.0;
+  options.inexact_step = false;
   options.multigrid_pcg = true;  // multigrid PCG to 1e-8 (CHOLMOD only where it fails)
   ExpectStableOnAHundredByHundredSheet(options, "multigrid pcg");
+}
+
+TEST(StableAtThirtyHertzInexactStep, OnAHundredByHundredSheet) {
+  DynamicsOptions options;
+  options.time_step_s = 1.0 / 30.0;
+  options.inexact_step = true;  // multigrid PCG to η = 0.1 of the local error (dynamics.h)
+  ExpectStableOnAHundredByHundredSheet(options, "inexact step");
 }
 
 INSTANTIATE_TEST_SUITE_P(Solvers, StableAtThirtyHertz,

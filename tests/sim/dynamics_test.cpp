@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -35,6 +36,7 @@ TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
   options.time_step_s = 1.0 / 30.0;
   options.damping_mass_1_s = 2.0;
   options.cg_relative_tolerance = 1e-8;
+  options.inexact_step = false;  // the exact step with factorization reuse
   options.reuse_factorization = true;
   ImplicitEulerIntegrator integrator(problem, options);
   double distance = 0.0;
@@ -67,6 +69,7 @@ TEST(Dynamics, MultigridPcgFollowsTheCholmodTrajectory) {
   scene.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
   const DrapeProblem problem = BuildDrapeProblem(scene);
   DynamicsOptions direct;
+  direct.inexact_step = false;  // the exact CHOLMOD step
   DynamicsOptions multigrid = direct;
   multigrid.multigrid_pcg = true;  // relative residual 1e-8
   ImplicitEulerIntegrator a(problem, direct), b(problem, multigrid);
@@ -90,6 +93,136 @@ TEST(Dynamics, MultigridPcgFollowsTheCholmodTrajectory) {
   EXPECT_LT(max_difference, 1e-8);  // 10 nm over the whole second (measured 2.6e-10 m)
   EXPECT_EQ(fallbacks, 0);          // every step solved by PCG
   EXPECT_LE(max_total, e0 + 1e-9 * std::abs(e0) + 1e-9);  // dissipative, as the direct step
+}
+
+/// ‖a − b‖_M over the vertices (N×3 each, masses in kg), kg^½·(units of a).
+double MassNorm(const MatrixX3d& a, const MatrixX3d& b, const Eigen::VectorXd& mass) {
+  return std::sqrt(((a - b).rowwise().squaredNorm().transpose().array() * mass.transpose().array())
+                       .sum());
+}
+
+TEST(Dynamics, InexactStepErrorIsAFractionOfBackwardEulersLocalError) {
+  // The 40×40 sheet swinging out of plane (as above). At every step the inexact integrator
+  // restarts from the exact one's state, both take one step, and the difference (the inexact
+  // solve's error) is compared with backward Euler's local error ½ h ‖Δv‖_M: inexact_step
+  // promises at most inexact_fraction of it.
+  Scene scene = testing::TwoCornerHang(0.39, 0.01);
+  scene.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
+  const DrapeProblem problem = BuildDrapeProblem(scene);
+  DynamicsOptions exact;
+  exact.inexact_step = false;
+  DynamicsOptions inexact = exact;
+  inexact.inexact_step = true;
+  ASSERT_EQ(inexact.inexact_preconditioner, DynamicsOptions::StepPreconditioner::kMultigrid);
+  ImplicitEulerIntegrator a(problem, exact), b(problem, inexact);
+  const Eigen::VectorXd& mass = a.lumped_mass_kg();
+  const double h = exact.time_step_s;
+  double worst = 0.0, travel = 0.0;
+  int fallbacks = 0, iterations = 0;
+  for (int step = 0; step < 30; ++step) {
+    const MatrixX3d v_n = a.velocity_m_s();
+    b.SetState(a.xyz(), v_n);
+    a.Step();
+    const StepSummary s = b.Step();
+    fallbacks += s.numeric_factorizations;
+    iterations += s.linear_iterations;
+    const double local_error = 0.5 * h * MassNorm(a.velocity_m_s(), v_n, mass);
+    const double solve_error = MassNorm(a.xyz(), b.xyz(), mass);
+    worst = std::max(worst, solve_error / local_error);
+    travel = std::max(travel, MaxDistance(a.xyz(), problem.mesh.xyz));
+  }
+  std::printf(
+      "inexact step, 40x40, 30 steps: solve error up to %.3g of backward Euler's local error "
+      "(bound %.2g), %.1f PCG iterations/step, %d CHOLMOD fallbacks\n",
+      worst, inexact.inexact_fraction, iterations / 30.0, fallbacks);
+  ASSERT_GT(travel, 0.05);  // it really swings (> 5 cm)
+  EXPECT_EQ(fallbacks, 0);  // every step solved by PCG
+  EXPECT_LE(worst, inexact.inexact_fraction);
+}
+
+TEST(Dynamics, InexactStepIsDissipativeAndSettlesToTheStaticEquilibrium) {
+  // The 40×40 swinging sheet for 1 s, inexact against exact: energy never above its start; then
+  // the soft sheet of the settling test above, whose end state must be the static equilibrium.
+  {
+    Scene scene = testing::TwoCornerHang(0.39, 0.01);
+    scene.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
+    const DrapeProblem problem = BuildDrapeProblem(scene);
+    DynamicsOptions exact, inexact;
+    exact.inexact_step = false;
+    inexact.inexact_step = true;
+    ImplicitEulerIntegrator a(problem, exact), b(problem, inexact);
+    const double e0 = b.PotentialEnergy_J();
+    double max_total = e0, max_difference = 0.0, max_travel = 0.0;
+    for (int step = 0; step < 30; ++step) {
+      a.Step();
+      const StepSummary s = b.Step();
+      max_total = std::max(max_total, s.kinetic_energy_J + s.potential_energy_J);
+      max_difference = std::max(max_difference, MaxDistance(a.xyz(), b.xyz()));
+      max_travel = std::max(max_travel, MaxDistance(a.xyz(), problem.mesh.xyz));
+    }
+    std::printf(
+        "inexact vs exact step, 40x40, 30 steps: max position difference %.3g mm (sheet moved up "
+        "to %.1f mm); energy start %.6g J, max %.6g J\n",
+        1e3 * max_difference, 1e3 * max_travel, e0, max_total);
+    EXPECT_LE(max_total, e0 + 1e-9 * std::abs(e0) + 1e-9);
+    EXPECT_LT(max_difference, 0.01 * max_travel);  // the trajectories agree to 1 % of the swing
+  }
+  // Settling: the soft knit of the first test, leaned out of the vertical so that it has one
+  // way to fall (hung exactly vertical, it has a planar equilibrium that is a saddle, which the
+  // exact step leaves through round-off and the inexact step need not), 10 s at α = 2/s, exact
+  // and inexact: the same resting state, and a static equilibrium.
+  Scene scene = testing::TwoCornerHang(0.3, 0.015, 0.2);
+  scene.material.stretch_u_N_m = scene.material.stretch_v_N_m = 20.0;
+  scene.material.shear_N_m = 2.0;
+  const DrapeProblem problem = BuildDrapeProblem(scene);
+  DynamicsOptions exact;
+  exact.damping_mass_1_s = 2.0;
+  exact.inexact_step = false;
+  DynamicsOptions inexact = exact;
+  inexact.inexact_step = true;
+  ImplicitEulerIntegrator a(problem, exact), b(problem, inexact);
+  int fallbacks = 0, iterations = 0;
+  for (int step = 0; step < 300; ++step) {
+    a.Step();
+    const StepSummary s = b.Step();
+    fallbacks += s.numeric_factorizations;
+    iterations += s.linear_iterations;
+  }
+  DrapeProblem from_rest = problem;
+  from_rest.mesh.xyz = b.xyz();
+  StaticSolverOptions static_options;
+  static_options.gradient_tolerance_N = 1e-10;
+  const DrapeResult polished = SolveDrape(from_rest, static_options);
+  ASSERT_TRUE(polished.summary.IsSolutionUsable()) << polished.summary.BriefReport();
+  const double difference = MaxDistance(a.xyz(), b.xyz());
+  const double off_equilibrium = MaxDistance(polished.mesh.xyz, b.xyz());
+  std::printf(
+      "inexact step settling, 10 s: %.3g mm from the exact step's resting state, %.3g mm from a "
+      "static equilibrium (sag %.1f mm); %.1f PCG iterations/step, %d CHOLMOD fallbacks in 300 "
+      "steps\n",
+      1e3 * difference, 1e3 * off_equilibrium, 1e3 * MaxDistance(a.xyz(), problem.mesh.xyz),
+      iterations / 300.0, fallbacks);
+  EXPECT_LT(difference, 1e-4);       // 0.1 mm
+  EXPECT_LT(off_equilibrium, 1e-4);  // at rest at an equilibrium, as the exact step
+  EXPECT_LT(b.KineticEnergy_J(), 1e-10);
+}
+
+TEST(Dynamics, InexactStepOptionsAreChecked) {
+  DynamicsOptions options;
+  std::string error;
+  options.inexact_fraction = 1.5;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("inexact_fraction"), std::string::npos) << error;
+  options.inexact_fraction = 0.1;
+  options.inexact_max_iterations = 0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("inexact_max_iterations"), std::string::npos) << error;
+  options.inexact_max_iterations = 60;
+  options.inexact_setup_interval = 0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("inexact_setup_interval"), std::string::npos) << error;
+  options.inexact_setup_interval = 1;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
 }
 
 }  // namespace

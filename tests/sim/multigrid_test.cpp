@@ -36,7 +36,9 @@ StepSystem MakeStepSystem(int n, int steps) {
   s.problem = BuildDrapeProblem(testing::TwoCornerHangGrid(n, 0.2));
   MatrixX3d xyz = s.problem.mesh.xyz;
   if (steps > 0) {
-    ImplicitEulerIntegrator integrator(s.problem);
+    DynamicsOptions exact;
+    exact.inexact_step = false;  // the exact CHOLMOD steps (a reproducible state)
+    ImplicitEulerIntegrator integrator(s.problem, exact);
     for (int k = 0; k < steps; ++k) integrator.Step();
     xyz = integrator.xyz();
   }
