@@ -142,8 +142,9 @@ void RegisterSimulate(CLI::App& app, Action& action) {
   sub->add_option("--linear-solver", args->linear_solver, "cholmod | eigen_ldlt | pcg")
       ->capture_default_str();
   sub->add_option("--step", args->step,
-                  "dynamics: inexact (multigrid PCG to 1/10 of backward Euler's local error, "
-                  "CHOLMOD where it does not get there) | exact (a CHOLMOD solve every step)")
+                  "dynamics with --linear-solver cholmod: inexact (multigrid PCG to 1/10 of "
+                  "backward Euler's local error, CHOLMOD where it does not get there; "
+                  "docs/scene.md) | exact (a CHOLMOD solve every step)")
       ->check(CLI::IsMember({"inexact", "exact"}))
       ->capture_default_str();
   sub->add_option("--threads", args->threads, "assembly threads")->capture_default_str();

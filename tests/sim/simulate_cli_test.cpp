@@ -1,6 +1,9 @@
 // `drapelab simulate`: outputs, exit codes and error messages (DESIGN.md CLI contract).
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -55,6 +58,39 @@ TEST(SimulateCli, DynamicWritesFrames) {
   EXPECT_TRUE(fs::exists(dir / "frames" / "frame_00000.ply"));
   EXPECT_TRUE(fs::exists(dir / "frames" / "frame_00002.ply"));  // steps 0, 3, 6
   EXPECT_FALSE(fs::exists(dir / "frames" / "frame_00003.ply"));
+}
+
+TEST(SimulateCli, ExactAndInexactStepsAgree) {
+  const fs::path dir = testing::TempDir();
+  const fs::path scene = WriteScene(
+      dir, "dyn.json", R"({"mode": "dynamic", "dt_s": 0.0333, "steps": 6, "frame_every": 6})");
+  for (const char* step : {"exact", "inexact"}) {
+    const auto r = testing::RunDrapelab("simulate --quiet --step " + std::string(step) +
+                                        " --scene " + scene.string() + " --out " +
+                                        (dir / (std::string(step) + ".h5")).string() +
+                                        " --csv " + (dir / (std::string(step) + ".csv")).string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  // Same final vertices to well under a millimetre (6 steps of the swinging sheet).
+  std::ifstream a(dir / "exact.csv"), b(dir / "inexact.csv");
+  std::string la, lb;
+  std::getline(a, la), std::getline(b, lb);  // headers
+  double worst = 0.0;
+  int rows = 0;
+  while (std::getline(a, la) && std::getline(b, lb)) {
+    std::stringstream sa(la), sb(lb);
+    std::string fa, fb;
+    for (int c = 0; c < 5 && std::getline(sa, fa, ',') && std::getline(sb, fb, ','); ++c)
+      if (c >= 2) worst = std::max(worst, std::abs(std::stod(fa) - std::stod(fb)));
+    ++rows;
+  }
+  EXPECT_GT(rows, 100);
+  EXPECT_LT(worst, 1e-4) << "largest coordinate difference " << worst << " m";
+  const auto bad = testing::RunDrapelab("simulate --step fast --scene " + scene.string() +
+                                        " --out " + (dir / "bad.h5").string());
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_NE(bad.output.find("--step"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(dir / "bad.h5"));
 }
 
 TEST(SimulateCli, BadKeyIsExitTwoNamingTheKey) {
