@@ -258,13 +258,12 @@ void BM_ImplicitStep(benchmark::State& state) {
       (options.multigrid_pcg
            ? (options.multigrid.smooth_prolongator ? " + SA-AMG PCG" : " + plain-AMG PCG")
            : "") +
-      (options.inexact_step
-           ? std::string(" + inexact step (") +
-                 (state.range(6) == 1   ? "block-Jacobi"
-                  : state.range(6) == 2 ? "plain-aggregation multigrid"
-                                        : "smoothed-aggregation multigrid") +
-                 ", eta " + std::to_string(state.range(7)) + " %)"
-           : "") +
+      (options.inexact_step ? std::string(" + inexact step (") +
+                                  (state.range(6) == 1   ? "block-Jacobi"
+                                   : state.range(6) == 2 ? "plain-aggregation multigrid"
+                                                         : "smoothed-aggregation multigrid") +
+                                  ", eta " + std::to_string(state.range(7)) + " %)"
+                            : "") +
       " after " + std::to_string(warm_up) + " steps");
 }
 

@@ -99,7 +99,7 @@ struct InexactStepTest {
   bool Passes(const Eigen::VectorXd& b, const Eigen::VectorXd& d, const Eigen::VectorXd& r,
               double error_a2) const {
     const auto& m = dof_mass->array();
-    const double d_m2 = (d.array().square() * m).sum();                        // ‖d‖²_M, kg m²
+    const double d_m2 = (d.array().square() * m).sum();  // ‖d‖²_M, kg m²
     const double dv_m2 = ((d.array() / h - v_n->array()).square() * m).sum();  // ‖Δv‖²_M
     // Accuracy: ‖e‖_M ≤ h/√(1 + αh) ‖e‖_A (A ≥ (1/h² + α/h) M) at most η of backward Euler's
     // own local error ½ h ‖Δv‖_M. ‖e‖²_A is bounded by ‖r‖²_{M⁻¹} h²/(1 + αh) (rigorous, loose
@@ -181,15 +181,15 @@ struct ImplicitEulerIntegrator::Impl {
   MatrixX3d free_xyz;                                       // free vertices' positions, m
   Eigen::VectorXd mass;                                     // per vertex, kg
   MatrixX3d x, v;
-  Eigen::VectorXd last_step;  // free DOFs, warm start of the next solve
+  Eigen::VectorXd last_step;         // free DOFs, warm start of the next solve
   Eigen::VectorXd step_before_last;  // the step before (inexact_step's warm start)
-  bool have_factor = false;   // solver holds a factorization of some earlier step's matrix
+  bool have_factor = false;          // solver holds a factorization of some earlier step's matrix
   int skip_reuse = 0;  // solves left before the next reuse attempt (back-off after a failed one)
   int backoff = 1;
   PcgWork work;
-  Eigen::VectorXd dof_mass;                 // inexact_step: lumped mass of each free DOF, kg
-  std::vector<Matrix3d> block_inverse;      // inexact_step, block-Jacobi preconditioner
-  int preconditioner_age = -1;  // inexact_step: steps since its set-up (−1: none yet)
+  Eigen::VectorXd dof_mass;             // inexact_step: lumped mass of each free DOF, kg
+  std::vector<Matrix3d> block_inverse;  // inexact_step, block-Jacobi preconditioner
+  int preconditioner_age = -1;          // inexact_step: steps since its set-up (−1: none yet)
   double time = 0.0;
   int steps = 0;
 };
@@ -304,11 +304,12 @@ StepSummary ImplicitEulerIntegrator::Step() {
                 z.segment<3>(3 * s) = m.block_inverse[s] * r.segment<3>(3 * s);
             };
             solved = InexactPcg(A, rhs, test, m.options.inexact_max_iterations, jacobi, d, m.work,
-                                           &summary.linear_iterations);
+                                &summary.linear_iterations);
           }
           break;
         case Pre::kMultigrid:
-          if (m.preconditioner_age < 0 || m.preconditioner_age >= m.options.inexact_setup_interval) {
+          if (m.preconditioner_age < 0 ||
+              m.preconditioner_age >= m.options.inexact_setup_interval) {
             for (int s = 0; s < nf; ++s) m.free_xyz.row(s) = x.row(m.free_vertices[s]);
             m.preconditioner_age = m.multigrid->Setup(A, m.free_xyz) ? 0 : -1;
           }
@@ -318,7 +319,7 @@ StepSummary ImplicitEulerIntegrator::Step() {
               m.multigrid->Apply(r, z);
             };
             solved = InexactPcg(A, rhs, test, m.options.inexact_max_iterations, vcycle, d, m.work,
-                                           &summary.linear_iterations);
+                                &summary.linear_iterations);
           }
           break;
       }

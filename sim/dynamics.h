@@ -23,20 +23,23 @@ struct DynamicsOptions {
   double damping_stiffness_s = 0.0;  ///< β, s
   int newton_iterations = 1;         ///< per step (1 = Baraff–Witkin linearised step)
   LinearSolverType linear_solver = LinearSolverType::kCholmod;  // measured: bench/results/sim.md
-  /// PCG (linear_solver = kConjugateGradient): measured on a 100×100 sheet at 30 Hz, a
-  /// Baraff–Witkin-style inexact solve (tolerance 1e-2, 30 iterations) costs 0.07 factorizations
-  /// per step but gains energy (tests/sim/dynamics_slow_test.cpp), and an accurate one needs > 500
-  /// iterations (> 1 factorization), so CHOLMOD is the default (bench/results/sim.md).
-  /// With linear_solver = kCholmod: keep the last Cholesky factorization and use it as the
-  /// preconditioner of a PCG on the current step's exact system (the matrix changes slowly
-  /// between steps); refactorize only when PCG does not reach reuse_relative_tolerance within
-  /// reuse_max_iterations (or, after 3 iterations, its convergence rate shows it will not). The
-  /// tolerance is tight, so the step is as accurate as the direct solve (the energy tests pass
-  /// unchanged). After a failed attempt the next 1, 2, 4, … 32 solves skip straight to a
-  /// factorization (back-off). Measured (bench/results/sim.md): a fast-swinging sheet changes
-  /// its matrix too much per step (PCG reaches only ~7e-2 in 30 iterations), so it costs the same
-  /// as refactorizing or more (still no reuse 5 s after release at α = 0.5/s); a sheet settling
-  /// to rest (α = 2/s) needs 8 factorizations in 300 steps (tests/sim/dynamics_test).
+  /// PCG (linear_solver = kConjugateGradient, block-Jacobi, relative tolerance): measured on a
+  /// 100×100 sheet at 30 Hz, a Baraff–Witkin-style loose solve (tolerance 1e-2, 30 iterations)
+  /// costs 0.07 factorizations per step but gained energy (its warm start does work, see
+  /// inexact_step), and an accurate one needs > 500 iterations (> 1 factorization). The default is
+  /// kCholmod with inexact_step below: PCG with a multigrid preconditioner, stopped by the step's
+  /// own error and energy bounds, and CHOLMOD where PCG does not get there (bench/results/sim.md).
+  /// With linear_solver = kCholmod, for every step the inexact step does not solve: keep the
+  /// last Cholesky factorization and use it as the preconditioner of a PCG on the current step's
+  /// exact system (the matrix changes slowly between steps); refactorize only when PCG does not
+  /// reach reuse_relative_tolerance within reuse_max_iterations (or, after 3 iterations, its
+  /// convergence rate shows it will not). The tolerance is tight, so the step is as accurate as the
+  /// direct solve (the energy tests pass unchanged). After a failed attempt the next 1, 2, 4, … 32
+  /// solves skip straight to a factorization (back-off). Measured (bench/results/sim.md): a
+  /// fast-swinging sheet changes its matrix too much per step (PCG reaches only ~7e-2 in 30
+  /// iterations), so it costs the same as refactorizing or more (still no reuse 5 s after release
+  /// at α = 0.5/s); a sheet settling to rest (α = 2/s) needs 8 factorizations in 300 steps
+  /// (tests/sim/dynamics_test).
   bool reuse_factorization = false;  // off by default: not faster on the benchmarked swinging sheet
   int reuse_max_iterations = 10;     ///< PCG iterations before refactorizing (≥ 1)
   double reuse_relative_tolerance = 1e-10;  ///< stop when ‖r‖ ≤ this · ‖b‖
@@ -58,10 +61,10 @@ struct DynamicsOptions {
   int multigrid_max_iterations = 100;          ///< before falling back to CHOLMOD (≥ 1)
   MultigridOptions multigrid;                  ///< hierarchy options
   /// Inexact step (the default; used with linear_solver = kCholmod and newton_iterations = 1 —
-  /// with more Newton iterations, the full backward Euler step, every solve is exact): the step's linear
-  /// system A d = b is solved by PCG (preconditioner below) only as far as the step's own accuracy
-  /// and energy balance need. The residual r = b − A d is a force (N) the truncated solve leaves
-  /// unbalanced; PCG stops at the first iterate with, for η = inexact_fraction,
+  /// with more Newton iterations, the full backward Euler step, every solve is exact): the step's
+  /// linear system A d = b is solved by PCG (preconditioner below) only as far as the step's own
+  /// accuracy and energy balance need. The residual r = b − A d is a force (N) the truncated solve
+  /// leaves unbalanced; PCG stops at the first iterate with, for η = inexact_fraction,
   ///   accuracy: ‖r‖_{M⁻¹} ≤ η (1 + αh)/(2h) ‖Δv‖_M — the solve's position error, at most
   ///     h²/(1 + αh) ‖r‖_{M⁻¹} in the M-norm (A ≥ (1/h² + α/h) M), is at most η of backward
   ///     Euler's own local error ≈ ½ h ‖Δv‖_M (Δv = v_{n+1} − v_n; as ODE codes tie the linear
@@ -73,7 +76,7 @@ struct DynamicsOptions {
   /// A step that does not pass within inexact_max_iterations falls back to the CHOLMOD
   /// factorization. Measured: bench/results/sim.md.
   bool inexact_step = true;
-  double inexact_fraction = 0.1;     ///< η in (0, 1)
+  double inexact_fraction = 0.1;    ///< η in (0, 1)
   int inexact_max_iterations = 60;  ///< PCG iterations before falling back (≥ 1)
   /// Steps between set-ups of the multigrid / local-frame preconditioner (≥ 1); in between PCG
   /// uses the older one (still symmetric positive definite, so PCG stays valid).
@@ -87,9 +90,9 @@ struct DynamicsOptions {
     o.smooth_prolongator = false;
     return o;
   }();
-  double cg_relative_tolerance = 1e-6;         ///< PCG stop, relative residual
-  int cg_max_iterations = 2000;                ///< PCG iterations per solve
-  int num_threads = 2;                         ///< assembly threads
+  double cg_relative_tolerance = 1e-6;  ///< PCG stop, relative residual
+  int cg_max_iterations = 2000;         ///< PCG iterations per solve
+  int num_threads = 2;                  ///< assembly threads
 
   bool IsValid(std::string* error = nullptr) const;
 };

@@ -97,8 +97,8 @@ TEST(Dynamics, MultigridPcgFollowsTheCholmodTrajectory) {
 
 /// ‖a − b‖_M over the vertices (N×3 each, masses in kg), kg^½·(units of a).
 double MassNorm(const MatrixX3d& a, const MatrixX3d& b, const Eigen::VectorXd& mass) {
-  return std::sqrt(((a - b).rowwise().squaredNorm().transpose().array() * mass.transpose().array())
-                       .sum());
+  return std::sqrt(
+      ((a - b).rowwise().squaredNorm().transpose().array() * mass.transpose().array()).sum());
 }
 
 TEST(Dynamics, InexactStepErrorIsAFractionOfBackwardEulersLocalError) {

@@ -67,8 +67,8 @@ TEST(SimulateCli, ExactAndInexactStepsAgree) {
   for (const char* step : {"exact", "inexact"}) {
     const auto r = testing::RunDrapelab("simulate --quiet --step " + std::string(step) +
                                         " --scene " + scene.string() + " --out " +
-                                        (dir / (std::string(step) + ".h5")).string() +
-                                        " --csv " + (dir / (std::string(step) + ".csv")).string());
+                                        (dir / (std::string(step) + ".h5")).string() + " --csv " +
+                                        (dir / (std::string(step) + ".csv")).string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
   }
   // Same final vertices to well under a millimetre (6 steps of the swinging sheet).
