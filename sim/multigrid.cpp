@@ -158,6 +158,34 @@ void GaussSeidel(const Level<B>& L, const Eigen::VectorXd& b, Eigen::VectorXd& x
   }
 }
 
+/// The first forward Gauss–Seidel sweep from x = 0: only the strictly lower blocks (rows sorted,
+/// diag[i] the diagonal) meet values already set, so the upper ones are skipped.
+template <int B>
+void ForwardSweepFromZero(const Level<B>& L, const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+  const BlockMatrix<B>& A = L.A;
+  x.resize(B * A.n);
+  for (int i = 0; i < A.n; ++i) {
+    Mat<B, 1> res = b.segment<B>(B * i);
+    for (int k = A.row_ptr[i]; k < A.diag[i]; ++k)
+      res.noalias() -= A.val[k] * x.segment<B>(B * A.col[k]);
+    x.segment<B>(B * i) = L.diag_inverse[i] * res;
+  }
+}
+
+/// r = b − A x right after ForwardSweepFromZero: row i's lower blocks and diagonal were balanced
+/// by the sweep itself, so r_i = −Σ_{j>i} A_ij x_j (half a product).
+template <int B>
+void ResidualAfterFirstSweep(const Level<B>& L, const Eigen::VectorXd& x, Eigen::VectorXd& r) {
+  const BlockMatrix<B>& A = L.A;
+  r.resize(B * A.n);
+  for (int i = 0; i < A.n; ++i) {
+    Mat<B, 1> acc = Mat<B, 1>::Zero();
+    for (int k = A.diag[i] + 1; k < A.row_ptr[i + 1]; ++k)
+      acc.noalias() -= A.val[k] * x.segment<B>(B * A.col[k]);
+    r.segment<B>(B * i) = acc;
+  }
+}
+
 /// Symbolic transfer set-up for a level whose aggregates are known: P's pattern (smoothed:
 /// the aggregates of a node and of its neighbours), the pattern of A P, the coarse pattern, and
 /// every scatter index. Returns the coarse operator's pattern (values zero).
@@ -507,10 +535,14 @@ void SmoothedAggregationMultigrid::Impl::Cycle(const Level<B>& L, int level,
     return;
   }
   const int sweeps = options.smoothing_sweeps;
-  x.setZero(b.size());
-  for (int s = 0; s < sweeps; ++s) GaussSeidel(L, b, x, true);
-  L.A.Multiply(x, L.r);
-  L.r = b - L.r;
+  ForwardSweepFromZero(L, b, x);
+  if (sweeps == 1) {
+    ResidualAfterFirstSweep(L, x, L.r);
+  } else {
+    for (int s = 1; s < sweeps; ++s) GaussSeidel(L, b, x, true);
+    L.A.Multiply(x, L.r);
+    L.r = b - L.r;
+  }
   Eigen::VectorXd bc = Eigen::VectorXd::Zero(kModes * L.num_aggs), xc;
   for (int i = 0; i < L.A.n; ++i)
     for (int p = L.p_ptr[i]; p < L.p_ptr[i + 1]; ++p)
