@@ -43,6 +43,7 @@ void CornerOptions::Check() const {
   DRAPELAB_CHECK_INPUT(trace_bridge_min_prominence > 0,
                        "corners.trace_bridge_min_prominence must be > 0");
   DRAPELAB_CHECK_INPUT(trace_bridge_min_ratio >= 1, "corners.trace_bridge_min_ratio must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(flatten_max_shift_px >= 0, "corners.flatten_max_shift_px must be ≥ 0");
 }
 
 void GridDetectionOptions::Check() const {
@@ -629,11 +630,41 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     return it == square_at.end() ? -1 : it->second;
   };
 
-  Refiner refiner;
+  // refiner: on the flattened channel (inside the grid); raw_refiner: on the channel itself, for
+  // border and rim intersections, where the background beside the border line is margin print.
+  Refiner refiner, raw_refiner;
   refiner.options = &options;
+  raw_refiner.options = &options;
   {
     cv::Mat f;
     set.channel.convertTo(f, CV_32F);
+    if (options.flatten_shading) {
+      cv::Mat fr;
+      if (options.smoothing_sigma_px > 0)
+        cv::GaussianBlur(f, fr, cv::Size(0, 0), options.smoothing_sigma_px);
+      else
+        fr = f.clone();
+      cv::Sobel(fr, raw_refiner.gx, CV_32F, 1, 0, 3);
+      cv::Sobel(fr, raw_refiner.gy, CV_32F, 0, 1, 3);
+      // Shading is a multiplicative ramp across the lines (a fold's flank); its gradient adds to
+      // one edge of a line and subtracts from the other, pulling the crossing sideways. Divide by
+      // the background: the local maximum over cloth pixels (the dark lines removed), blurred
+      // with the mask's normalisation (the dark surroundings would darken it near the outline).
+      const int k = 2 * static_cast<int>(std::ceil(std::max(1.5, set.line_width_px))) + 3;
+      cv::Mat m;
+      if (mask_in.empty())
+        m = cv::Mat(f.size(), CV_32F, cv::Scalar(1));
+      else
+        cv::Mat(mask_in != 0).convertTo(m, CV_32F, 1.0 / 255);
+      cv::Mat bg, wsum;
+      cv::dilate(f.mul(m), bg, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+      cv::GaussianBlur(bg.mul(m), bg, cv::Size(0, 0), 0.5 * k);
+      cv::GaussianBlur(m, wsum, cv::Size(0, 0), 0.5 * k);
+      cv::max(wsum, 1e-3, wsum);
+      cv::divide(bg, wsum, bg);
+      cv::max(bg, 1.0, bg);
+      cv::divide(f, bg, f, 128.0);
+    }
     if (options.smoothing_sigma_px > 0)
       cv::GaussianBlur(f, f, cv::Size(0, 0), options.smoothing_sigma_px);
     cv::Sobel(f, refiner.gx, CV_32F, 1, 0, 3);
@@ -644,6 +675,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       // Keep the cloth outline's own edge out of the refinement.
       cv::erode(mask_in != 0, refiner.weight_mask,
                 cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
+    }
+    raw_refiner.weight_mask = refiner.weight_mask;
+    if (raw_refiner.gx.empty()) {
+      raw_refiner.gx = refiner.gx;
+      raw_refiner.gy = refiner.gy;
     }
   }
 
@@ -711,8 +747,18 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
                         rim_dirs(key, &rim_si, &rim_sj) && near_outline(seed_px, pitch);
     if (at_rim) rim.insert(key);
     const bool border = is_grid_border(key) || at_rim;
-    if (!refiner.Refine(seed_px, pitch, &q) ||
-        (q - seed_px).norm() > options.max_shift_fraction * pitch) {
+    // Inside: the flattened estimate where it stays within flatten_max_shift_px of the raw one
+    // (elsewhere the raw one: a background estimate across a crease or an occluding edge can
+    // pull the flattened one onto other print).
+    auto refine = [&](Vector2d* out) {
+      if (!raw_refiner.Refine(seed_px, pitch, out)) return false;
+      if (border || !options.flatten_shading) return true;
+      Vector2d qf;
+      if (refiner.Refine(seed_px, pitch, &qf) && (qf - *out).norm() <= options.flatten_max_shift_px)
+        *out = qf;
+      return true;
+    };
+    if (!refine(&q) || (q - seed_px).norm() > options.max_shift_fraction * pitch) {
       // Border T/L junctions beside dark print in the margin (stripes): the gradient estimate
       // has no crossing structure or is pulled onto the stripe. Keep the seed: the line-profile
       // fit of the final stage positions border corners from the grid lines themselves (and
@@ -984,10 +1030,28 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
             arm_chord(1, 0, a_plus, a_minus, &da);
             arm_chord(0, 1, b_plus, b_minus, &db);
           }
-          ok = FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
-                       &pa, round == 0 ? &separations : nullptr, prefer_a) &&
-               FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
-                       &pb, round == 0 ? &separations : nullptr, prefer_b);
+          auto fit_a = [&](std::vector<double>* seps) {
+            return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
+                           &pa, seps, prefer_a);
+          };
+          auto fit_b = [&](std::vector<double>* seps) {
+            return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
+                           &pb, seps, prefer_b);
+          };
+          const bool ok_a = fit_a(round == 0 ? &separations : nullptr);
+          const bool ok_b = fit_b(round == 0 ? &separations : nullptr);
+          ok = ok_a && ok_b;
+          if (!ok && round == 0 && ok_a != ok_b && options.line_fit_recentre) {
+            // A start several pixels off along one line (extrapolated where foreshortening
+            // shrinks the spacing towards the border) puts the other line's samples onto the
+            // crossing line, which flattens their profile. Re-centred on the line that did fit,
+            // both are fitted again.
+            if (ok_a)
+              x += pa(0) * Vector2d(-da.y(), da.x());
+            else
+              x += pb(0) * Vector2d(-db.y(), db.x());
+            ok = fit_a(nullptr) && fit_b(nullptr);
+          }
           if (!ok) break;
           const Vector2d next = IntersectLines(x, da, pa, db, pb);
           const double moved = (next - x).norm();

@@ -187,6 +187,16 @@ struct CornerOptions {
   /// Refinement window radius as a fraction of the local pitch (kept off the next line).
   double window_fraction = 0.3;
   int max_iterations = 20;
+  /// Inside the grid, refine on the channel divided by its background (the local maximum over
+  /// cloth pixels within a line width + 1.5 px, blurred with the mask's normalisation): a shading
+  /// ramp across a line (a fold's flank) adds its gradient to one edge of the line and subtracts
+  /// it from the other, which pulls the gradient estimate sideways by 0.3–0.6 px (rotated). The
+  /// estimate on the channel itself decides whether a crossing is found; the flattened one
+  /// replaces it where it lands within flatten_max_shift_px (a background taken across a crease
+  /// or an occluding edge can pull it onto other print: corner_fold's folded tip). Border and rim
+  /// intersections keep the channel (margin print beside the border line).
+  bool flatten_shading = true;
+  double flatten_max_shift_px = 1.0;
   /// Corners whose refinement moves them further than this × pitch are rejected.
   double max_shift_fraction = 0.25;
   /// Minimum ratio of the structure tensor's eigenvalues (a crossing, not a single line).
@@ -201,6 +211,9 @@ struct CornerOptions {
   /// Line-profile fits per corner, each started from the previous crossing (the extrapolated
   /// start of a border corner can be a few pixels off where the grid lines bend).
   int line_fit_rounds = 2;
+  /// When only one of the two lines fits from the start, re-centre the start on it and fit both
+  /// again (a start several pixels off along one line leaves the other's samples on the crossing).
+  bool line_fit_recentre = true;
   /// Otherwise inside the grid the gradient estimate is kept unless the line-profile fit lands
   /// further than this from it, pixels (where asymmetric surroundings bias the gradient estimate:
   /// a fold's shading, a foreshortened square beside the crossing).
