@@ -42,6 +42,24 @@ void BM_DetectGridNoTrace(benchmark::State& state) {
 }
 BENCHMARK(BM_DetectGridNoTrace)->Unit(benchmark::kMillisecond);
 
+// The same without the shading-flattened gradient refinement (CornerOptions::flatten_shading)
+// and without bridging (trace_bridge_max_gap = 0): their cost as a same-run ratio.
+void BM_DetectGridNoFlattenNoBridge(benchmark::State& state) {
+  const auto& r = Scene().render;
+  const auto grid = Scene().pattern.grid;
+  drapelab::measure::GridDetectionOptions o;
+  o.corners.flatten_shading = false;
+  o.corners.trace_bridge_max_gap = 0;
+  size_t corners = 0;
+  for (auto _ : state) {
+    const auto det = drapelab::measure::DetectGrid(r.left, r.mask_left, grid, o);
+    corners = det.corners.size();
+    benchmark::DoNotOptimize(corners);
+  }
+  state.counters["corners"] = static_cast<double>(corners);
+}
+BENCHMARK(BM_DetectGridNoFlattenNoBridge)->Unit(benchmark::kMillisecond);
+
 void BM_DetectSquares(benchmark::State& state) {
   const auto& r = Scene().render;
   const auto grid = Scene().pattern.grid;

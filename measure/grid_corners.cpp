@@ -638,48 +638,64 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   {
     cv::Mat f;
     set.channel.convertTo(f, CV_32F);
+    cv::Mat fs;
+    if (options.smoothing_sigma_px > 0)
+      cv::GaussianBlur(f, fs, cv::Size(0, 0), options.smoothing_sigma_px);
+    else
+      fs = f;
+    cv::Sobel(fs, raw_refiner.gx, CV_32F, 1, 0, 3);
+    cv::Sobel(fs, raw_refiner.gy, CV_32F, 0, 1, 3);
+    if (mask_in.empty()) {
+      raw_refiner.weight_mask = cv::Mat(f.size(), CV_8U, cv::Scalar(1));
+    } else {
+      // Keep the cloth outline's own edge out of the refinement.
+      cv::erode(mask_in != 0, raw_refiner.weight_mask,
+                cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
+    }
+    refiner.weight_mask = raw_refiner.weight_mask;
+    refiner.gx = raw_refiner.gx;
+    refiner.gy = raw_refiner.gy;
     if (options.flatten_shading) {
-      cv::Mat fr;
-      if (options.smoothing_sigma_px > 0)
-        cv::GaussianBlur(f, fr, cv::Size(0, 0), options.smoothing_sigma_px);
-      else
-        fr = f.clone();
-      cv::Sobel(fr, raw_refiner.gx, CV_32F, 1, 0, 3);
-      cv::Sobel(fr, raw_refiner.gy, CV_32F, 0, 1, 3);
       // Shading is a multiplicative ramp across the lines (a fold's flank); its gradient adds to
       // one edge of a line and subtracts from the other, pulling the crossing sideways. Divide by
       // the background: the local maximum over cloth pixels (the dark lines removed), blurred
       // with the mask's normalisation (the dark surroundings would darken it near the outline).
+      // Computed on the cloth's bounding box only.
       const int k = 2 * static_cast<int>(std::ceil(std::max(1.5, set.line_width_px))) + 3;
-      cv::Mat m;
-      if (mask_in.empty())
-        m = cv::Mat(f.size(), CV_32F, cv::Scalar(1));
-      else
-        cv::Mat(mask_in != 0).convertTo(m, CV_32F, 1.0 / 255);
-      cv::Mat bg, wsum;
-      cv::dilate(f.mul(m), bg, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
-      cv::GaussianBlur(bg.mul(m), bg, cv::Size(0, 0), 0.5 * k);
-      cv::GaussianBlur(m, wsum, cv::Size(0, 0), 0.5 * k);
-      cv::max(wsum, 1e-3, wsum);
-      cv::divide(bg, wsum, bg);
-      cv::max(bg, 1.0, bg);
-      cv::divide(f, bg, f, 128.0);
-    }
-    if (options.smoothing_sigma_px > 0)
-      cv::GaussianBlur(f, f, cv::Size(0, 0), options.smoothing_sigma_px);
-    cv::Sobel(f, refiner.gx, CV_32F, 1, 0, 3);
-    cv::Sobel(f, refiner.gy, CV_32F, 0, 1, 3);
-    if (mask_in.empty()) {
-      refiner.weight_mask = cv::Mat(f.size(), CV_8U, cv::Scalar(1));
-    } else {
-      // Keep the cloth outline's own edge out of the refinement.
-      cv::erode(mask_in != 0, refiner.weight_mask,
-                cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
-    }
-    raw_refiner.weight_mask = refiner.weight_mask;
-    if (raw_refiner.gx.empty()) {
-      raw_refiner.gx = refiner.gx;
-      raw_refiner.gy = refiner.gy;
+      const cv::Rect full(0, 0, f.cols, f.rows);
+      cv::Rect roi = full;
+      if (!mask_in.empty()) {
+        const cv::Rect box = cv::boundingRect(mask_in);
+        roi = cv::Rect(box.x - 4 * k, box.y - 4 * k, box.width + 8 * k, box.height + 8 * k) & full;
+      }
+      if (roi.area() > 0) {
+        const cv::Mat fr = f(roi);
+        cv::Mat m;
+        if (mask_in.empty())
+          m = cv::Mat(fr.size(), CV_32F, cv::Scalar(1));
+        else
+          cv::Mat(mask_in(roi) != 0).convertTo(m, CV_32F, 1.0 / 255);
+        cv::Mat bg, wsum, flat;
+        cv::dilate(fr.mul(m), bg, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+        // Two box filters of the width k (≈ a Gaussian of σ = 0.4 k, cheaper).
+        cv::boxFilter(bg.mul(m), bg, -1, cv::Size(k, k));
+        cv::boxFilter(bg, bg, -1, cv::Size(k, k));
+        cv::boxFilter(m, wsum, -1, cv::Size(k, k));
+        cv::boxFilter(wsum, wsum, -1, cv::Size(k, k));
+        cv::max(wsum, 1e-3, wsum);
+        cv::divide(bg, wsum, bg);
+        cv::max(bg, 1.0, bg);
+        cv::divide(fr, bg, flat, 128.0);
+        if (options.smoothing_sigma_px > 0)
+          cv::GaussianBlur(flat, flat, cv::Size(0, 0), options.smoothing_sigma_px);
+        cv::Mat gx, gy;
+        cv::Sobel(flat, gx, CV_32F, 1, 0, 3);
+        cv::Sobel(flat, gy, CV_32F, 0, 1, 3);
+        refiner.gx = cv::Mat::zeros(f.size(), CV_32F);
+        refiner.gy = cv::Mat::zeros(f.size(), CV_32F);
+        gx.copyTo(refiner.gx(roi));
+        gy.copyTo(refiner.gy(roi));
+      }
     }
   }
 
@@ -751,10 +767,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     // (elsewhere the raw one: a background estimate across a crease or an occluding edge can
     // pull the flattened one onto other print).
     auto refine = [&](Vector2d* out) {
+      if (border || !options.flatten_shading) return raw_refiner.Refine(seed_px, pitch, out);
+      // The raw estimate decides; the flattened one is started from it (a few iterations).
       if (!raw_refiner.Refine(seed_px, pitch, out)) return false;
-      if (border || !options.flatten_shading) return true;
       Vector2d qf;
-      if (refiner.Refine(seed_px, pitch, &qf) && (qf - *out).norm() <= options.flatten_max_shift_px)
+      if (refiner.Refine(*out, pitch, &qf) && (qf - *out).norm() <= options.flatten_max_shift_px)
         *out = qf;
       return true;
     };
