@@ -113,6 +113,10 @@ int Find(const std::vector<int>& v, int first, int last, int value) {
 template <int B>
 struct Level {
   BlockMatrix<B> A;
+  // A's off-diagonal blocks in single precision, for the smoother (half the memory traffic of
+  // the sweeps, which dominate a V-cycle; symmetric, as A). The diagonal blocks stay double.
+  std::vector<Eigen::Matrix<float, B, B>, Eigen::aligned_allocator<Eigen::Matrix<float, B, B>>>
+      val_f;
   MatVector<B, B> diag_inverse;
   MatVector<B, kModes> nullspace;  // per node: the near-null-space rows
   bool coarsest = false;
@@ -137,6 +141,8 @@ struct Level {
 /// Inverts the diagonal blocks; false when one is not positive definite.
 template <int B>
 bool InvertDiagonal(Level<B>& L) {
+  L.val_f.resize(L.A.val.size());
+  for (size_t k = 0; k < L.A.val.size(); ++k) L.val_f[k] = L.A.val[k].template cast<float>();
   L.diag_inverse.resize(L.A.n);
   for (int i = 0; i < L.A.n; ++i) {
     Eigen::LLT<Mat<B, B>> llt(L.A.val[L.A.diag[i]]);
@@ -151,9 +157,10 @@ void GaussSeidel(const Level<B>& L, const Eigen::VectorXd& b, Eigen::VectorXd& x
   const BlockMatrix<B>& A = L.A;
   for (int t = 0; t < A.n; ++t) {
     const int i = forward ? t : A.n - 1 - t;
-    Mat<B, 1> res = b.segment<B>(B * i);
+    Mat<B, 1> res = b.segment<B>(B * i) - A.val[A.diag[i]] * x.segment<B>(B * i);
     for (int k = A.row_ptr[i]; k < A.row_ptr[i + 1]; ++k)
-      res.noalias() -= A.val[k] * x.segment<B>(B * A.col[k]);
+      if (k != A.diag[i])
+        res.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
     x.segment<B>(B * i) += L.diag_inverse[i] * res;
   }
 }
@@ -167,7 +174,7 @@ void ForwardSweepFromZero(const Level<B>& L, const Eigen::VectorXd& b, Eigen::Ve
   for (int i = 0; i < A.n; ++i) {
     Mat<B, 1> res = b.segment<B>(B * i);
     for (int k = A.row_ptr[i]; k < A.diag[i]; ++k)
-      res.noalias() -= A.val[k] * x.segment<B>(B * A.col[k]);
+      res.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
     x.segment<B>(B * i) = L.diag_inverse[i] * res;
   }
 }
@@ -181,8 +188,23 @@ void ResidualAfterFirstSweep(const Level<B>& L, const Eigen::VectorXd& x, Eigen:
   for (int i = 0; i < A.n; ++i) {
     Mat<B, 1> acc = Mat<B, 1>::Zero();
     for (int k = A.diag[i] + 1; k < A.row_ptr[i + 1]; ++k)
-      acc.noalias() -= A.val[k] * x.segment<B>(B * A.col[k]);
+      acc.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
     r.segment<B>(B * i) = acc;
+  }
+}
+
+/// r = b − Ã x with the smoother's matrix Ã (double diagonal blocks, single off-diagonal ones).
+template <int B>
+void SmootherResidual(const Level<B>& L, const Eigen::VectorXd& b, const Eigen::VectorXd& x,
+                      Eigen::VectorXd& r) {
+  const BlockMatrix<B>& A = L.A;
+  r.resize(B * A.n);
+  for (int i = 0; i < A.n; ++i) {
+    Mat<B, 1> res = b.segment<B>(B * i) - A.val[A.diag[i]] * x.segment<B>(B * i);
+    for (int k = A.row_ptr[i]; k < A.row_ptr[i + 1]; ++k)
+      if (k != A.diag[i])
+        res.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
+    r.segment<B>(B * i) = res;
   }
 }
 
@@ -540,8 +562,7 @@ void SmoothedAggregationMultigrid::Impl::Cycle(const Level<B>& L, int level,
     ResidualAfterFirstSweep(L, x, L.r);
   } else {
     for (int s = 1; s < sweeps; ++s) GaussSeidel(L, b, x, true);
-    L.A.Multiply(x, L.r);
-    L.r = b - L.r;
+    SmootherResidual(L, b, x, L.r);
   }
   Eigen::VectorXd bc = Eigen::VectorXd::Zero(kModes * L.num_aggs), xc;
   for (int i = 0; i < L.A.n; ++i)
