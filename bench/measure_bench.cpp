@@ -81,6 +81,24 @@ void BM_MeasureCaptureStereo(benchmark::State& state) {
 }
 BENCHMARK(BM_MeasureCaptureStereo)->Unit(benchmark::kMillisecond);
 
+// The same without flattening and bridging (see BM_DetectGridNoFlattenNoBridge).
+void BM_MeasureCaptureStereoNoFlattenNoBridge(benchmark::State& state) {
+  const auto& r = Scene().render;
+  const auto grid = Scene().pattern.grid;
+  drapelab::capture::Capture cap;
+  cap.color = r.left;
+  cap.mask = r.mask_left;
+  cap.depth = r.depth_left;
+  drapelab::measure::MeasureOptions o;
+  o.detection.corners.flatten_shading = false;
+  o.detection.corners.trace_bridge_max_gap = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(
+        drapelab::measure::MeasureCapture(cap, grid, r.right, &r.calibration, o));
+  }
+}
+BENCHMARK(BM_MeasureCaptureStereoNoFlattenNoBridge)->Unit(benchmark::kMillisecond);
+
 }  // namespace
 
 BENCHMARK_MAIN();
