@@ -13,50 +13,40 @@ const drapelab::datasets::TestStereoScene& Scene() {
   return scene;
 }
 
-void BM_DetectGrid(benchmark::State& state) {
+/// Times DetectGrid on the scene's left image with `options`.
+void RunDetectGrid(benchmark::State& state,
+                   const drapelab::measure::GridDetectionOptions& options) {
   const auto& r = Scene().render;
   const auto grid = Scene().pattern.grid;
   size_t corners = 0;
   for (auto _ : state) {
-    const auto det = drapelab::measure::DetectGrid(r.left, r.mask_left, grid);
+    const auto det = drapelab::measure::DetectGrid(r.left, r.mask_left, grid, options);
     corners = det.corners.size();
     benchmark::DoNotOptimize(corners);
   }
   state.counters["corners"] = static_cast<double>(corners);
 }
+
+void BM_DetectGrid(benchmark::State& state) {
+  RunDetectGrid(state, {});
+}
 BENCHMARK(BM_DetectGrid)->Unit(benchmark::kMillisecond);
 
 // The same without fold tracing (CornerOptions::trace_fold_lines): its cost as a same-run ratio.
 void BM_DetectGridNoTrace(benchmark::State& state) {
-  const auto& r = Scene().render;
-  const auto grid = Scene().pattern.grid;
   drapelab::measure::GridDetectionOptions o;
   o.corners.trace_fold_lines = false;
-  size_t corners = 0;
-  for (auto _ : state) {
-    const auto det = drapelab::measure::DetectGrid(r.left, r.mask_left, grid, o);
-    corners = det.corners.size();
-    benchmark::DoNotOptimize(corners);
-  }
-  state.counters["corners"] = static_cast<double>(corners);
+  RunDetectGrid(state, o);
 }
 BENCHMARK(BM_DetectGridNoTrace)->Unit(benchmark::kMillisecond);
 
 // The same without the shading-flattened gradient refinement (CornerOptions::flatten_shading)
 // and without bridging (trace_bridge_max_gap = 0): their cost as a same-run ratio.
 void BM_DetectGridNoFlattenNoBridge(benchmark::State& state) {
-  const auto& r = Scene().render;
-  const auto grid = Scene().pattern.grid;
   drapelab::measure::GridDetectionOptions o;
   o.corners.flatten_shading = false;
   o.corners.trace_bridge_max_gap = 0;
-  size_t corners = 0;
-  for (auto _ : state) {
-    const auto det = drapelab::measure::DetectGrid(r.left, r.mask_left, grid, o);
-    corners = det.corners.size();
-    benchmark::DoNotOptimize(corners);
-  }
-  state.counters["corners"] = static_cast<double>(corners);
+  RunDetectGrid(state, o);
 }
 BENCHMARK(BM_DetectGridNoFlattenNoBridge)->Unit(benchmark::kMillisecond);
 

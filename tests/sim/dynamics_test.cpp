@@ -19,6 +19,40 @@ double MaxDistance(const MatrixX3d& a, const MatrixX3d& b) {
   return (a - b).rowwise().norm().maxCoeff();
 }
 
+/// The 40×40 sheet leaned out of the vertical and released: it swings out of plane (the hard
+/// case for iterative solvers).
+DrapeProblem SwingingSheet() {
+  Scene scene = testing::TwoCornerHang(0.39, 0.01);
+  scene.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
+  return BuildDrapeProblem(scene);
+}
+
+/// `steps` steps of `problem` with `reference` and `other` side by side.
+struct Comparison {
+  double e0 = 0.0;              ///< other's initial total energy, J
+  double max_total = 0.0;       ///< other's largest total energy, J
+  double max_difference = 0.0;  ///< largest vertex distance between the two, m
+  double max_travel = 0.0;      ///< reference's largest vertex displacement, m
+  int fallbacks = 0;            ///< other's CHOLMOD factorizations
+  int iterations = 0;           ///< other's PCG iterations
+};
+Comparison CompareTrajectories(const DrapeProblem& problem, const DynamicsOptions& reference,
+                               const DynamicsOptions& other, int steps) {
+  ImplicitEulerIntegrator a(problem, reference), b(problem, other);
+  Comparison c;
+  c.e0 = c.max_total = b.PotentialEnergy_J();
+  for (int step = 0; step < steps; ++step) {
+    a.Step();
+    const StepSummary s = b.Step();
+    c.fallbacks += s.numeric_factorizations;
+    c.iterations += s.linear_iterations;
+    c.max_total = std::max(c.max_total, s.kinetic_energy_J + s.potential_energy_J);
+    c.max_difference = std::max(c.max_difference, MaxDistance(a.xyz(), b.xyz()));
+    c.max_travel = std::max(c.max_travel, MaxDistance(a.xyz(), problem.mesh.xyz));
+  }
+  return c;
+}
+
 TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
   Scene scene = testing::TwoCornerHang(0.3, 0.015);
   // A soft knit, so that the sheet sags well out of its rest shape.
@@ -63,36 +97,20 @@ TEST(Dynamics, LongDampedDynamicsReachesTheStaticEquilibrium) {
 }
 
 TEST(Dynamics, MultigridPcgFollowsTheCholmodTrajectory) {
-  // A 40×40 sheet leaned out of the vertical, released: it swings out of plane (the hard case
-  // for iterative solvers), 1 s at 30 Hz with the direct solve and with multigrid PCG.
-  Scene scene = testing::TwoCornerHang(0.39, 0.01);
-  scene.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
-  const DrapeProblem problem = BuildDrapeProblem(scene);
+  // The swinging sheet, 1 s at 30 Hz with the direct solve and with multigrid PCG.
   DynamicsOptions direct;
   direct.inexact_step = false;  // the exact CHOLMOD step
   DynamicsOptions multigrid = direct;
   multigrid.multigrid_pcg = true;  // relative residual 1e-8
-  ImplicitEulerIntegrator a(problem, direct), b(problem, multigrid);
-  const double e0 = b.PotentialEnergy_J();
-  double max_total = e0, max_difference = 0.0, max_travel = 0.0;
-  int fallbacks = 0, iterations = 0;
-  for (int step = 0; step < 30; ++step) {
-    a.Step();
-    const StepSummary s = b.Step();
-    fallbacks += s.numeric_factorizations;
-    iterations += s.linear_iterations;
-    max_total = std::max(max_total, s.kinetic_energy_J + s.potential_energy_J);
-    max_difference = std::max(max_difference, MaxDistance(a.xyz(), b.xyz()));
-    max_travel = std::max(max_travel, MaxDistance(a.xyz(), problem.mesh.xyz));
-  }
+  const Comparison c = CompareTrajectories(SwingingSheet(), direct, multigrid, 30);
   std::printf(
       "multigrid PCG vs CHOLMOD, 40x40, 30 steps: max position difference %.3g mm (sheet moved "
       "up to %.1f mm), %.1f PCG iterations/step, %d CHOLMOD fallbacks\n",
-      1e3 * max_difference, 1e3 * max_travel, iterations / 30.0, fallbacks);
-  ASSERT_GT(max_travel, 0.05);      // it really swings (> 5 cm)
-  EXPECT_LT(max_difference, 1e-8);  // 10 nm over the whole second (measured 2.6e-10 m)
-  EXPECT_EQ(fallbacks, 0);          // every step solved by PCG
-  EXPECT_LE(max_total, e0 + 1e-9 * std::abs(e0) + 1e-9);  // dissipative, as the direct step
+      1e3 * c.max_difference, 1e3 * c.max_travel, c.iterations / 30.0, c.fallbacks);
+  ASSERT_GT(c.max_travel, 0.05);      // it really swings (> 5 cm)
+  EXPECT_LT(c.max_difference, 1e-8);  // 10 nm over the whole second (measured 2.6e-10 m)
+  EXPECT_EQ(c.fallbacks, 0);          // every step solved by PCG
+  EXPECT_LE(c.max_total, c.e0 + 1e-9 * std::abs(c.e0) + 1e-9);  // dissipative, as the direct step
 }
 
 /// ‖a − b‖_M over the vertices (N×3 each, masses in kg), kg^½·(units of a).
@@ -106,9 +124,7 @@ TEST(Dynamics, InexactStepErrorIsAFractionOfBackwardEulersLocalError) {
   // restarts from the exact one's state, both take one step, and the difference (the inexact
   // solve's error) is compared with backward Euler's local error ½ h ‖Δv‖_M: inexact_step
   // promises at most inexact_fraction of it.
-  Scene scene = testing::TwoCornerHang(0.39, 0.01);
-  scene.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
-  const DrapeProblem problem = BuildDrapeProblem(scene);
+  const DrapeProblem problem = SwingingSheet();
   DynamicsOptions exact;
   exact.inexact_step = false;
   DynamicsOptions inexact = exact;
@@ -144,28 +160,16 @@ TEST(Dynamics, InexactStepIsDissipativeAndSettlesToTheStaticEquilibrium) {
   // The 40×40 swinging sheet for 1 s, inexact against exact: energy never above its start; then
   // the soft sheet of the settling test above, whose end state must be the static equilibrium.
   {
-    Scene scene = testing::TwoCornerHang(0.39, 0.01);
-    scene.placement.v_axis = Vector3d(0, 1, 0.2).normalized();
-    const DrapeProblem problem = BuildDrapeProblem(scene);
     DynamicsOptions exact, inexact;
     exact.inexact_step = false;
     inexact.inexact_step = true;
-    ImplicitEulerIntegrator a(problem, exact), b(problem, inexact);
-    const double e0 = b.PotentialEnergy_J();
-    double max_total = e0, max_difference = 0.0, max_travel = 0.0;
-    for (int step = 0; step < 30; ++step) {
-      a.Step();
-      const StepSummary s = b.Step();
-      max_total = std::max(max_total, s.kinetic_energy_J + s.potential_energy_J);
-      max_difference = std::max(max_difference, MaxDistance(a.xyz(), b.xyz()));
-      max_travel = std::max(max_travel, MaxDistance(a.xyz(), problem.mesh.xyz));
-    }
+    const Comparison c = CompareTrajectories(SwingingSheet(), exact, inexact, 30);
     std::printf(
         "inexact vs exact step, 40x40, 30 steps: max position difference %.3g mm (sheet moved up "
         "to %.1f mm); energy start %.6g J, max %.6g J\n",
-        1e3 * max_difference, 1e3 * max_travel, e0, max_total);
-    EXPECT_LE(max_total, e0 + 1e-9 * std::abs(e0) + 1e-9);
-    EXPECT_LT(max_difference, 0.01 * max_travel);  // the trajectories agree to 1 % of the swing
+        1e3 * c.max_difference, 1e3 * c.max_travel, c.e0, c.max_total);
+    EXPECT_LE(c.max_total, c.e0 + 1e-9 * std::abs(c.e0) + 1e-9);
+    EXPECT_LT(c.max_difference, 0.01 * c.max_travel);  // the trajectories agree to 1 % of the swing
   }
   // Settling: the soft knit of the first test, leaned out of the vertical so that it has one
   // way to fall (hung exactly vertical, it has a planar equilibrium that is a saddle, which the
