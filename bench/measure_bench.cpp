@@ -58,7 +58,9 @@ void BM_DetectSquares(benchmark::State& state) {
 }
 BENCHMARK(BM_DetectSquares)->Unit(benchmark::kMillisecond);
 
-void BM_MeasureCaptureStereo(benchmark::State& state) {
+/// Times the whole stereo MeasureCapture of the scene with `options`.
+void RunMeasureCaptureStereo(benchmark::State& state,
+                             const drapelab::measure::MeasureOptions& options) {
   const auto& r = Scene().render;
   const auto grid = Scene().pattern.grid;
   drapelab::capture::Capture cap;
@@ -66,26 +68,22 @@ void BM_MeasureCaptureStereo(benchmark::State& state) {
   cap.mask = r.mask_left;
   cap.depth = r.depth_left;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(drapelab::measure::MeasureCapture(cap, grid, r.right, &r.calibration));
+    benchmark::DoNotOptimize(
+        drapelab::measure::MeasureCapture(cap, grid, r.right, &r.calibration, options));
   }
+}
+
+void BM_MeasureCaptureStereo(benchmark::State& state) {
+  RunMeasureCaptureStereo(state, {});
 }
 BENCHMARK(BM_MeasureCaptureStereo)->Unit(benchmark::kMillisecond);
 
 // The same without flattening and bridging (see BM_DetectGridNoFlattenNoBridge).
 void BM_MeasureCaptureStereoNoFlattenNoBridge(benchmark::State& state) {
-  const auto& r = Scene().render;
-  const auto grid = Scene().pattern.grid;
-  drapelab::capture::Capture cap;
-  cap.color = r.left;
-  cap.mask = r.mask_left;
-  cap.depth = r.depth_left;
   drapelab::measure::MeasureOptions o;
   o.detection.corners.flatten_shading = false;
   o.detection.corners.trace_bridge_max_gap = 0;
-  for (auto _ : state) {
-    benchmark::DoNotOptimize(
-        drapelab::measure::MeasureCapture(cap, grid, r.right, &r.calibration, o));
-  }
+  RunMeasureCaptureStereo(state, o);
 }
 BENCHMARK(BM_MeasureCaptureStereoNoFlattenNoBridge)->Unit(benchmark::kMillisecond);
 
