@@ -69,8 +69,11 @@ int RunSimulate(const SimulateArgs& a) {
     frames.push_back(integrator.xyz());
     frame_times.push_back(0.0);
     sim::StepSummary last;
+    long linear_iterations = 0, factorizations = 0;
     for (int step = 1; step <= scene.solve.steps; ++step) {
       last = integrator.Step();
+      linear_iterations += last.linear_iterations;
+      factorizations += last.numeric_factorizations;
       if (!integrator.xyz().allFinite()) {
         throw FailureError(a.scene_path + ": dynamics blew up at step " + std::to_string(step) +
                            " (non-finite positions); reduce solve.dt_s or raise damping");
@@ -87,9 +90,10 @@ int RunSimulate(const SimulateArgs& a) {
     }
     if (progress) std::fprintf(stderr, "\n");
     std::ostringstream s;
-    s << "implicit Euler: " << scene.solve.steps << " steps of " << scene.solve.dt_s
-      << " s, final kinetic energy " << last.kinetic_energy_J << " J, potential "
-      << last.potential_energy_J << " J";
+    s << "implicit Euler (" << a.step << " step): " << scene.solve.steps << " steps of "
+      << scene.solve.dt_s << " s, " << factorizations << " CHOLMOD factorizations, "
+      << linear_iterations << " PCG iterations, final kinetic energy " << last.kinetic_energy_J
+      << " J, potential " << last.potential_energy_J << " J";
     report = s.str();
     result.xyz = integrator.xyz();
   }

@@ -65,11 +65,16 @@ TEST(SimulateCli, ExactAndInexactStepsAgree) {
   const fs::path scene = WriteScene(
       dir, "dyn.json", R"({"mode": "dynamic", "dt_s": 0.0333, "steps": 6, "frame_every": 6})");
   for (const char* step : {"exact", "inexact"}) {
-    const auto r = testing::RunDrapelab("simulate --quiet --step " + std::string(step) +
-                                        " --scene " + scene.string() + " --out " +
-                                        (dir / (std::string(step) + ".h5")).string() + " --csv " +
-                                        (dir / (std::string(step) + ".csv")).string());
+    const auto r =
+        testing::RunDrapelab("simulate --step " + std::string(step) + " --scene " + scene.string() +
+                             " --out " + (dir / (std::string(step) + ".h5")).string() + " --csv " +
+                             (dir / (std::string(step) + ".csv")).string());
     ASSERT_EQ(r.exit_code, 0) << r.output;
+    // The report says how the steps were solved (exact: a factorization each).
+    const std::string mode = "implicit Euler (" + std::string(step) + " step): 6 steps";
+    EXPECT_NE(r.output.find(mode), std::string::npos) << r.output;
+    if (std::string(step) == "exact")
+      EXPECT_NE(r.output.find("6 CHOLMOD factorizations"), std::string::npos) << r.output;
   }
   // Same final vertices to well under a millimetre (6 steps of the swinging sheet).
   std::ifstream a(dir / "exact.csv"), b(dir / "inexact.csv");
