@@ -73,8 +73,9 @@ TEST(SimulateCli, ExactAndInexactStepsAgree) {
     // The report says how the steps were solved (exact: a factorization each).
     const std::string mode = "implicit Euler (" + std::string(step) + " step): 6 steps";
     EXPECT_NE(r.output.find(mode), std::string::npos) << r.output;
-    if (std::string(step) == "exact")
+    if (std::string(step) == "exact") {
       EXPECT_NE(r.output.find("6 CHOLMOD factorizations"), std::string::npos) << r.output;
+    }
   }
   // Same final vertices to well under a millimetre (6 steps of the swinging sheet).
   std::ifstream a(dir / "exact.csv"), b(dir / "inexact.csv");
