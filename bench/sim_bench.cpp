@@ -3,7 +3,6 @@
 // so the figures survive a noisy machine. Scenes: a square sheet of n×n vertices (spacing 1 cm),
 // vertical in the xy plane, hung from its two top corners under gravity −y.
 #include <algorithm>
-#include <cstdlib>
 #include <ctime>
 #include <vector>
 
@@ -223,8 +222,6 @@ void BM_ImplicitStep(benchmark::State& state) {
                                          : DynamicsOptions::StepPreconditioner::kMultigrid;
     options.inexact_multigrid.smooth_prolongator = state.range(6) == 3;
     options.inexact_fraction = 0.01 * static_cast<double>(state.range(7));
-    if (const char* k = std::getenv("DRAPELAB_BENCH_SETUP_INTERVAL"))
-      options.inexact_setup_interval = std::atoi(k);
   }
   ImplicitEulerIntegrator integrator(s.problem, options);
   // range(4): warm-up steps (5: swinging fast just after release; 150: 5 s later, settling).

@@ -36,7 +36,6 @@ bool DynamicsOptions::IsValid(std::string* error) const {
   if (!(inexact_fraction > 0 && inexact_fraction < 1))
     return fail("inexact_fraction must be in (0, 1)");
   if (inexact_max_iterations < 1) return fail("inexact_max_iterations must be ≥ 1");
-  if (inexact_setup_interval < 1) return fail("inexact_setup_interval must be ≥ 1");
   std::string mg_error;
   if (!multigrid.IsValid(&mg_error)) return fail("multigrid: " + mg_error);
   if (!inexact_multigrid.IsValid(&mg_error)) return fail("inexact_multigrid: " + mg_error);
@@ -118,11 +117,10 @@ struct InexactStepTest {
 };
 
 /// PCG on A d = b (A SPD, b and d: 3n; d holds the warm start) until `test` passes or the
-/// residual reaches round-off. `precondition(r, z)` applies z ≈ A⁻¹ r. The A-norm of the error of
-/// iterate k is estimated from the next `delay` iterations, ‖e_k‖²_A ≈ Σ_{j=k}^{k+delay−1} α_j
-/// r_jᵀz_j (Hestenes & Stiefel 1952; Strakoš & Tichý 2002, a lower bound that is tight once CG
-/// converges), and tested with the current iterate (whose error is smaller). True when it passed
-/// within max_iterations (d is then the step), false otherwise.
+/// residual reaches round-off. `precondition(r, z)` applies z ≈ A⁻¹ r. The A-norm of the current
+/// iterate's error, Σ_{j>k} α_j r_jᵀz_j (Hestenes & Stiefel 1952; Strakoš & Tichý 2002), is
+/// extrapolated from the terms so far (see the loop). True when it passed within max_iterations
+/// (d is then the step), false otherwise.
 template <class Precondition>
 bool InexactPcg(const SymmetricCsc& A, const Eigen::VectorXd& b, const InexactStepTest& test,
                 int max_iterations, Precondition&& precondition, Eigen::VectorXd& d, PcgWork& m,
@@ -189,7 +187,7 @@ struct ImplicitEulerIntegrator::Impl {
   PcgWork work;
   Eigen::VectorXd dof_mass;             // inexact_step: lumped mass of each free DOF, kg
   std::vector<Matrix3d> block_inverse;  // inexact_step, block-Jacobi preconditioner
-  int preconditioner_age = -1;          // inexact_step: steps since its set-up (−1: none yet)
+  bool inexact = false;  // options.inexact_step applies (CHOLMOD, one Newton iteration)
   double time = 0.0;
   int steps = 0;
 };
@@ -218,11 +216,12 @@ ImplicitEulerIntegrator::ImplicitEulerIntegrator(const DrapeProblem& problem,
   cg.max_iterations = options.cg_max_iterations;
   m.solver = SparseSymmetricSolver::Create(options.linear_solver, cg);
   if (m.assembler->matrix().n > 0) m.solver->Analyze(m.assembler->matrix());
-  const bool inexact_multigrid =
-      options.inexact_step && options.newton_iterations == 1 &&
-      options.inexact_preconditioner == DynamicsOptions::StepPreconditioner::kMultigrid;
-  if ((options.multigrid_pcg || inexact_multigrid) &&
-      options.linear_solver == LinearSolverType::kCholmod) {
+  m.inexact = options.inexact_step && options.newton_iterations == 1 &&
+              options.linear_solver == LinearSolverType::kCholmod;
+  const bool inexact_multigrid = m.inexact && options.inexact_preconditioner ==
+                                                  DynamicsOptions::StepPreconditioner::kMultigrid;
+  if ((options.multigrid_pcg && options.linear_solver == LinearSolverType::kCholmod) ||
+      inexact_multigrid) {
     // Vertex adjacency of the free vertices through the mesh edges (pinned ones eliminated).
     std::vector<std::vector<int>> adjacency(m.free_vertices.size());
     const MatrixX3i& tri = problem.mesh.triangles;
@@ -285,8 +284,7 @@ StepSummary ImplicitEulerIntegrator::Step() {
     const bool reuse =
         m.options.reuse_factorization && m.solver->type() == LinearSolverType::kCholmod;
     bool solved = false;
-    if (m.options.inexact_step && m.options.newton_iterations == 1 &&
-        m.solver->type() == LinearSolverType::kCholmod) {
+    if (m.inexact) {
       using Pre = DynamicsOptions::StepPreconditioner;
       Eigen::VectorXd v_n(3 * nf);
       for (int s = 0; s < nf; ++s) v_n.segment<3>(3 * s) = m.v.row(m.free_vertices[s]).transpose();
@@ -299,22 +297,15 @@ StepSummary ImplicitEulerIntegrator::Step() {
         case Pre::kBlockJacobi:
           if (InvertDiagonalBlocks(A, &m.block_inverse)) {
             auto jacobi = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
-              z.resize(r.size());
-              for (int s = 0; s < nf; ++s)
-                z.segment<3>(3 * s) = m.block_inverse[s] * r.segment<3>(3 * s);
+              ApplyDiagonalBlocks(m.block_inverse, r, z);
             };
             solved = InexactPcg(A, rhs, test, m.options.inexact_max_iterations, jacobi, d, m.work,
                                 &summary.linear_iterations);
           }
           break;
         case Pre::kMultigrid:
-          if (m.preconditioner_age < 0 ||
-              m.preconditioner_age >= m.options.inexact_setup_interval) {
-            for (int s = 0; s < nf; ++s) m.free_xyz.row(s) = x.row(m.free_vertices[s]);
-            m.preconditioner_age = m.multigrid->Setup(A, m.free_xyz) ? 0 : -1;
-          }
-          if (m.preconditioner_age >= 0) {
-            ++m.preconditioner_age;
+          for (int s = 0; s < nf; ++s) m.free_xyz.row(s) = x.row(m.free_vertices[s]);
+          if (m.multigrid->Setup(A, m.free_xyz)) {
             auto vcycle = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
               m.multigrid->Apply(r, z);
             };

@@ -65,22 +65,24 @@ struct DynamicsOptions {
   /// linear system A d = b is solved by PCG (preconditioner below) only as far as the step's own
   /// accuracy and energy balance need. The residual r = b − A d is a force (N) the truncated solve
   /// leaves unbalanced; PCG stops at the first iterate with, for η = inexact_fraction,
-  ///   accuracy: ‖r‖_{M⁻¹} ≤ η (1 + αh)/(2h) ‖Δv‖_M — the solve's position error, at most
-  ///     h²/(1 + αh) ‖r‖_{M⁻¹} in the M-norm (A ≥ (1/h² + α/h) M), is at most η of backward
-  ///     Euler's own local error ≈ ½ h ‖Δv‖_M (Δv = v_{n+1} − v_n; as ODE codes tie the linear
-  ///     tolerance to the local error test, e.g. SUNDIALS CVODE's 0.05);
+  ///   accuracy: the solve's error e in the mass norm, ‖e‖_M ≤ h/√(1 + αh) ‖e‖_A
+  ///     (A ≥ (1/h² + α/h) M), at most η of backward Euler's own local error ≈ ½ h ‖Δv‖_M
+  ///     (Δv = v_{n+1} − v_n; as ODE codes tie the linear tolerance to the local error test, e.g.
+  ///     SUNDIALS CVODE's 0.05). ‖e‖²_A is the smaller of the rigorous bound
+  ///     h²/(1 + αh) ‖r‖²_{M⁻¹} and CG's estimate, the tail of its energy decrements α_j r_jᵀz_j
+  ///     extrapolated geometrically from the slowest ratio of the last four (none while CG
+  ///     stagnates; Hestenes & Stiefel 1952, Strakoš & Tichý 2002);
   ///   energy: |r·d| ≤ η D, D = hα‖v_{n+1}‖²_M + ½‖Δv‖²_M + ½ dᵀKd, the energy the step
   ///     dissipates in its quadratic model; r·d is the work of the residual force, so the step
   ///     keeps at least (1 − η) of that dissipation (for CG from d = 0 the work is zero by
   ///     Galerkin orthogonality; the warm start is what makes it non-zero).
-  /// A step that does not pass within inexact_max_iterations falls back to the CHOLMOD
-  /// factorization. Measured: bench/results/sim.md.
+  /// The multigrid is set up anew every step (reusing it for k > 1 steps was measured slower: the
+  /// swinging sheet's matrix changes too much). A step that does not pass within
+  /// inexact_max_iterations falls back to the CHOLMOD factorization. Measured:
+  /// bench/results/sim.md.
   bool inexact_step = true;
   double inexact_fraction = 0.1;    ///< η in (0, 1)
   int inexact_max_iterations = 60;  ///< PCG iterations before falling back (≥ 1)
-  /// Steps between set-ups of the multigrid / local-frame preconditioner (≥ 1); in between PCG
-  /// uses the older one (still symmetric positive definite, so PCG stays valid).
-  int inexact_setup_interval = 1;
   enum class StepPreconditioner { kBlockJacobi, kMultigrid };
   StepPreconditioner inexact_preconditioner = StepPreconditioner::kMultigrid;
   /// The inexact step's multigrid: plain (unsmoothed) aggregation, measured cheaper per step than

@@ -157,8 +157,7 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
     r = b - Ap;
     const double bnorm = b.norm();
     auto precondition = [&](const Eigen::VectorXd& in, Eigen::VectorXd& out) {
-      for (size_t s = 0; s < block_inverse_.size(); ++s)
-        out.segment<3>(3 * s) = block_inverse_[s] * in.segment<3>(3 * s);
+      ApplyDiagonalBlocks(block_inverse_, in, out);
     };
     precondition(r, z);
     p = z;
@@ -210,6 +209,12 @@ bool InvertDiagonalBlocks(const SymmetricCsc& A, std::vector<Matrix3d>* inverse)
     (*inverse)[s] = llt.solve(Matrix3d::Identity());
   }
   return true;
+}
+
+void ApplyDiagonalBlocks(const std::vector<Matrix3d>& blocks, const Eigen::VectorXd& r,
+                         Eigen::VectorXd& z) {
+  z.resize(r.size());
+  for (size_t s = 0; s < blocks.size(); ++s) z.segment<3>(3 * s) = blocks[s] * r.segment<3>(3 * s);
 }
 
 std::unique_ptr<SparseSymmetricSolver> SparseSymmetricSolver::Create(

@@ -43,5 +43,8 @@ class SparseSymmetricSolver {
 /// Inverts the 3×3 diagonal blocks of A (3n×3n, upper triangle; block s = DOFs 3s..3s+2) into
 /// `inverse` (n blocks). False when a block is not positive definite.
 bool InvertDiagonalBlocks(const SymmetricCsc& A, std::vector<Matrix3d>* inverse);
+/// z = blockdiag(blocks) r (r: 3n, blocks: n; z resized): the block-Jacobi preconditioner.
+void ApplyDiagonalBlocks(const std::vector<Matrix3d>& blocks, const Eigen::VectorXd& r,
+                         Eigen::VectorXd& z);
 
 }  // namespace drapelab::sim

@@ -138,9 +138,10 @@ struct Level {
   mutable Eigen::VectorXd x, r;
 };
 
-/// Inverts the diagonal blocks; false when one is not positive definite.
+/// The smoother's data: the single-precision copy of A's blocks and the inverted diagonal blocks;
+/// false when a diagonal block is not positive definite.
 template <int B>
-bool InvertDiagonal(Level<B>& L) {
+bool PrepareSmoother(Level<B>& L) {
   L.val_f.resize(L.A.val.size());
   for (size_t k = 0; k < L.A.val.size(); ++k) L.val_f[k] = L.A.val[k].template cast<float>();
   L.diag_inverse.resize(L.A.n);
@@ -152,16 +153,34 @@ bool InvertDiagonal(Level<B>& L) {
   return true;
 }
 
+/// Σ_k Ã_ik x_col(k) over the blocks k ∈ [first, last) of row i except the diagonal one, with the
+/// smoother's single-precision copy of A's off-diagonal blocks.
+template <int B>
+Mat<B, 1> OffDiagonalProduct(const Level<B>& L, const Eigen::VectorXd& x, int i, int first,
+                             int last) {
+  const BlockMatrix<B>& A = L.A;
+  Mat<B, 1> acc = Mat<B, 1>::Zero();
+  for (int k = first; k < last; ++k)
+    if (k != A.diag[i])
+      acc.noalias() += L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
+  return acc;
+}
+
+/// Row i of b − Ã x, Ã the smoother's matrix (double diagonal blocks, single off-diagonal ones).
+template <int B>
+Mat<B, 1> SmootherRowResidual(const Level<B>& L, const Eigen::VectorXd& b, const Eigen::VectorXd& x,
+                              int i) {
+  const BlockMatrix<B>& A = L.A;
+  return b.segment<B>(B * i) - A.val[A.diag[i]] * x.segment<B>(B * i) -
+         OffDiagonalProduct(L, x, i, A.row_ptr[i], A.row_ptr[i + 1]);
+}
+
 template <int B>
 void GaussSeidel(const Level<B>& L, const Eigen::VectorXd& b, Eigen::VectorXd& x, bool forward) {
-  const BlockMatrix<B>& A = L.A;
-  for (int t = 0; t < A.n; ++t) {
-    const int i = forward ? t : A.n - 1 - t;
-    Mat<B, 1> res = b.segment<B>(B * i) - A.val[A.diag[i]] * x.segment<B>(B * i);
-    for (int k = A.row_ptr[i]; k < A.row_ptr[i + 1]; ++k)
-      if (k != A.diag[i])
-        res.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
-    x.segment<B>(B * i) += L.diag_inverse[i] * res;
+  const int n = L.A.n;
+  for (int t = 0; t < n; ++t) {
+    const int i = forward ? t : n - 1 - t;
+    x.segment<B>(B * i) += L.diag_inverse[i] * SmootherRowResidual(L, b, x, i);
   }
 }
 
@@ -171,41 +190,28 @@ template <int B>
 void ForwardSweepFromZero(const Level<B>& L, const Eigen::VectorXd& b, Eigen::VectorXd& x) {
   const BlockMatrix<B>& A = L.A;
   x.resize(B * A.n);
-  for (int i = 0; i < A.n; ++i) {
-    Mat<B, 1> res = b.segment<B>(B * i);
-    for (int k = A.row_ptr[i]; k < A.diag[i]; ++k)
-      res.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
-    x.segment<B>(B * i) = L.diag_inverse[i] * res;
-  }
+  for (int i = 0; i < A.n; ++i)
+    x.segment<B>(B * i) =
+        L.diag_inverse[i] *
+        (b.segment<B>(B * i) - OffDiagonalProduct(L, x, i, A.row_ptr[i], A.diag[i]));
 }
 
-/// r = b − A x right after ForwardSweepFromZero: row i's lower blocks and diagonal were balanced
-/// by the sweep itself, so r_i = −Σ_{j>i} A_ij x_j (half a product).
+/// r = b − Ã x right after ForwardSweepFromZero: row i's lower blocks and diagonal were balanced
+/// by the sweep itself, so r_i = −Σ_{j>i} Ã_ij x_j (half a product).
 template <int B>
 void ResidualAfterFirstSweep(const Level<B>& L, const Eigen::VectorXd& x, Eigen::VectorXd& r) {
   const BlockMatrix<B>& A = L.A;
   r.resize(B * A.n);
-  for (int i = 0; i < A.n; ++i) {
-    Mat<B, 1> acc = Mat<B, 1>::Zero();
-    for (int k = A.diag[i] + 1; k < A.row_ptr[i + 1]; ++k)
-      acc.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
-    r.segment<B>(B * i) = acc;
-  }
+  for (int i = 0; i < A.n; ++i)
+    r.segment<B>(B * i) = -OffDiagonalProduct(L, x, i, A.diag[i] + 1, A.row_ptr[i + 1]);
 }
 
-/// r = b − Ã x with the smoother's matrix Ã (double diagonal blocks, single off-diagonal ones).
+/// r = b − Ã x.
 template <int B>
 void SmootherResidual(const Level<B>& L, const Eigen::VectorXd& b, const Eigen::VectorXd& x,
                       Eigen::VectorXd& r) {
-  const BlockMatrix<B>& A = L.A;
-  r.resize(B * A.n);
-  for (int i = 0; i < A.n; ++i) {
-    Mat<B, 1> res = b.segment<B>(B * i) - A.val[A.diag[i]] * x.segment<B>(B * i);
-    for (int k = A.row_ptr[i]; k < A.row_ptr[i + 1]; ++k)
-      if (k != A.diag[i])
-        res.noalias() -= L.val_f[k].template cast<double>() * x.segment<B>(B * A.col[k]);
-    r.segment<B>(B * i) = res;
-  }
+  r.resize(B * L.A.n);
+  for (int i = 0; i < L.A.n; ++i) r.segment<B>(B * i) = SmootherRowResidual(L, b, x, i);
 }
 
 /// Symbolic transfer set-up for a level whose aggregates are known: P's pattern (smoothed:
@@ -515,7 +521,7 @@ bool SmoothedAggregationMultigrid::Setup(const SymmetricCsc& A, const MatrixX3d&
     F.val[m.csc_block[k]].data()[m.csc_offset[k]] = a;
     if (m.mirror_block[k] >= 0) F.val[m.mirror_block[k]].data()[m.mirror_offset[k]] = a;
   }
-  if (!InvertDiagonal(m.fine)) return false;
+  if (!PrepareSmoother(m.fine)) return false;
   if (m.fine.coarsest) return FactorizeDense(m.fine);
   // Near-null space: rigid modes about each aggregate's centroid at the current positions.
   m.fine.nullspace.resize(n);
@@ -539,7 +545,7 @@ bool SmoothedAggregationMultigrid::Setup(const SymmetricCsc& A, const MatrixX3d&
   NumericTransfer(m.fine, smooth, m.coarse[0].A);
   for (size_t l = 0; l < m.coarse.size(); ++l) {
     Level<kModes>& L = m.coarse[l];
-    if (!InvertDiagonal(L)) return false;
+    if (!PrepareSmoother(L)) return false;
     if (L.coarsest) return FactorizeDense(L);
     // Near-null space of level l+1: the R factors of level l's aggregates.
     const auto& R = l == 0 ? m.fine.coarse_nullspace : m.coarse[l - 1].coarse_nullspace;

@@ -222,10 +222,6 @@ TEST(Dynamics, InexactStepOptionsAreChecked) {
   EXPECT_FALSE(options.IsValid(&error));
   EXPECT_NE(error.find("inexact_max_iterations"), std::string::npos) << error;
   options.inexact_max_iterations = 60;
-  options.inexact_setup_interval = 0;
-  EXPECT_FALSE(options.IsValid(&error));
-  EXPECT_NE(error.find("inexact_setup_interval"), std::string::npos) << error;
-  options.inexact_setup_interval = 1;
   EXPECT_TRUE(options.IsValid(&error)) << error;
 }
 
