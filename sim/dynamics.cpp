@@ -44,13 +44,10 @@ bool DynamicsOptions::IsValid(std::string* error) const {
 
 namespace {
 
-struct PcgWork {
-  Eigen::VectorXd r, z, p, Ap;
-};
-
 /// Solves A d = b by conjugate gradients preconditioned with the solver's (older) Cholesky
 /// factorization P ≈ A. True when ‖b − A d‖ ≤ reuse_relative_tolerance · ‖b‖ within
-/// reuse_max_iterations; false (d unusable) otherwise, and the caller refactorizes.
+/// reuse_max_iterations; false (d unusable) otherwise, and the caller refactorizes. Adds the PCG
+/// iterations to *iterations.
 bool PreconditionedSolve(const SparseSymmetricSolver& P, const DynamicsOptions& options,
                          const SymmetricCsc& A, const Eigen::VectorXd& b, Eigen::VectorXd& d,
                          PcgWork& m, int* iterations) {
@@ -58,32 +55,25 @@ bool PreconditionedSolve(const SparseSymmetricSolver& P, const DynamicsOptions& 
   d.setZero(b.size());
   if (bnorm == 0.0) return true;
   const double target = options.reuse_relative_tolerance * bnorm;
+  const int max_iterations = options.reuse_max_iterations;
   m.r = b;
-  P.Solve(m.r, m.z);
-  m.p = m.z;
-  double rz = m.r.dot(m.z);
-  for (int k = 0; k < options.reuse_max_iterations; ++k) {
-    A.Multiply(m.p, m.Ap);
-    const double pAp = m.p.dot(m.Ap);
-    if (!(pAp > 0) || !(rz > 0)) return false;  // A (or P) not positive definite along p
-    const double alpha = rz / pAp;
-    d += alpha * m.p;
-    m.r -= alpha * m.Ap;
-    ++*iterations;
-    const double residual = m.r.norm();
-    if (residual <= target) return true;
+  auto stop = [&](const PcgIteration& it) {
+    const double residual = it.r.norm();
+    if (residual <= target) return PcgStop::kConverged;
     // After three iterations, extrapolate the mean convergence rate so far; give up early when
     // it cannot reach the target within the budget (a fast-moving sheet: P is a poor fit of A).
-    if (k == 2) {
+    if (it.k == 3) {
       const double rate = std::cbrt(residual / bnorm);
-      if (!(residual * std::pow(rate, options.reuse_max_iterations - 3) <= target)) return false;
+      if (!(residual * std::pow(rate, max_iterations - 3) <= target)) return PcgStop::kGiveUp;
     }
-    P.Solve(m.r, m.z);
-    const double rz_new = m.r.dot(m.z);
-    m.p = m.z + (rz_new / rz) * m.p;
-    rz = rz_new;
-  }
-  return false;
+    return PcgStop::kContinue;
+  };
+  const PcgOutcome pcg = RunPcg(
+      MultiplyBy(A),
+      [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { P.Solve(r, z); }, stop, max_iterations,
+      d, m);
+  *iterations += pcg.iterations;
+  return pcg.converged;
 }
 
 /// The stopping test of DynamicsOptions::inexact_step for the first Newton iteration of a step

@@ -151,36 +151,23 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
   void Solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) const override {
     DRAPELAB_CHECK(A_ != nullptr, "CG Solve without a matrix");
     const int n = A_->n;
-    if (x.size() != n) x.setZero(n);
-    Eigen::VectorXd r(n), z(n), p(n), Ap(n);
-    A_->Multiply(x, Ap);
-    r = b - Ap;
-    const double bnorm = b.norm();
-    auto precondition = [&](const Eigen::VectorXd& in, Eigen::VectorXd& out) {
-      ApplyDiagonalBlocks(block_inverse_, in, out);
-    };
-    precondition(r, z);
-    p = z;
-    double rz = r.dot(z);
     iterations_ = 0;
+    const double bnorm = b.norm();
     if (bnorm == 0.0) {
-      x.setZero();
+      x.setZero(n);
       return;
     }
-    while (iterations_ < options_.max_iterations &&
-           r.norm() > options_.relative_tolerance * bnorm) {
-      A_->Multiply(p, Ap);
-      const double pAp = p.dot(Ap);
-      if (!(pAp > 0)) break;  // not positive definite along p
-      const double alpha = rz / pAp;
-      x += alpha * p;
-      r -= alpha * Ap;
-      precondition(r, z);
-      const double rz_new = r.dot(z);
-      p = z + (rz_new / rz) * p;
-      rz = rz_new;
-      ++iterations_;
-    }
+    if (x.size() != n) x.setZero(n);
+    A_->Multiply(x, work_.Ap);
+    work_.r = b - work_.Ap;
+    iterations_ = RunPcg(
+                      MultiplyBy(*A_),
+                      [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
+                        ApplyDiagonalBlocks(block_inverse_, r, z);
+                      },
+                      ResidualAtMost(options_.relative_tolerance * bnorm),
+                      options_.max_iterations, x, work_)
+                      .iterations;
   }
   int last_iterations() const override { return iterations_; }
 
@@ -188,6 +175,7 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
   ConjugateGradientOptions options_;
   const SymmetricCsc* A_ = nullptr;
   std::vector<Matrix3d> block_inverse_;
+  mutable PcgWork work_;  // Solve's vectors, kept between solves
   mutable int iterations_ = 0;
 };
 

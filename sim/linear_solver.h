@@ -40,6 +40,82 @@ class SparseSymmetricSolver {
   virtual int last_iterations() const { return 1; }
 };
 
+/// Work vectors of RunPcg (resized on use, so one set serves solves of any size without
+/// allocating again): residual r, preconditioned residual z, search direction p and A p.
+struct PcgWork {
+  Eigen::VectorXd r, z, p, Ap;
+};
+
+/// What RunPcg's stop test sees after iteration k of conjugate gradients on A x = b.
+struct PcgIteration {
+  int k;                     ///< iterations done (0: the initial iterate, before the first)
+  const Eigen::VectorXd& x;  ///< the iterate x_k
+  const Eigen::VectorXd& r;  ///< its residual r_k = b − A x_k (by recurrence; in b's units)
+  const Eigen::VectorXd& p;  ///< search direction p_{k−1} of iteration k (unset for k = 0)
+  double alpha;              ///< step length α_{k−1}, x_k = x_{k−1} + α p_{k−1} (0 for k = 0)
+  double rz;                 ///< r_{k−1}ᵀ z_{k−1} (z = preconditioned r) of that step (0 for k = 0)
+};
+
+/// A stop test's verdict: go on, stop with x_k accepted, or stop and give up (not converged).
+enum class PcgStop { kContinue, kConverged, kGiveUp };
+
+struct PcgOutcome {
+  int iterations = 0;          ///< CG iterations done
+  bool converged = false;      ///< the stop test accepted the returned x
+  double residual_norm = 0.0;  ///< ‖r‖ of the returned x (recurrence residual, b's units)
+};
+
+/// Preconditioned conjugate gradients on A x = b (A symmetric positive definite, n×n), the one
+/// loop behind every PCG of sim/: the caller sets x (n, the initial iterate) and work.r = b − A x
+/// (n); `multiply(p, Ap)` sets Ap = A p, `precondition(r, z)` sets z ≈ A⁻¹ r (symmetric positive
+/// definite), `stop(const PcgIteration&)` returns a PcgStop for the initial iterate (k = 0) and
+/// after each iteration. Stops when `stop` does not return kContinue, after max_iterations (≥ 0)
+/// iterations (not converged), or at a breakdown (pᵀAp ≤ 0 or rᵀz ≤ 0: A or the preconditioner
+/// not positive definite along p; not converged). x is then the last iterate. No allocation
+/// beyond resizing `work` to n.
+template <class Multiply, class Precondition, class Stop>
+PcgOutcome RunPcg(Multiply&& multiply, Precondition&& precondition, Stop&& stop,
+                  int max_iterations, Eigen::VectorXd& x, PcgWork& work) {
+  PcgOutcome outcome;
+  Eigen::VectorXd &r = work.r, &z = work.z, &p = work.p, &Ap = work.Ap;
+  PcgStop verdict = stop(PcgIteration{0, x, r, p, 0.0, 0.0});
+  if (verdict == PcgStop::kContinue && max_iterations > 0) {
+    precondition(r, z);
+    p = z;
+    double rz = r.dot(z);
+    for (;;) {
+      multiply(p, Ap);
+      const double pAp = p.dot(Ap);
+      if (!(pAp > 0) || !(rz > 0)) break;  // not positive definite along p
+      const double alpha = rz / pAp;
+      x += alpha * p;
+      r -= alpha * Ap;
+      ++outcome.iterations;
+      verdict = stop(PcgIteration{outcome.iterations, x, r, p, alpha, rz});
+      if (verdict != PcgStop::kContinue || outcome.iterations == max_iterations) break;
+      precondition(r, z);
+      const double rz_new = r.dot(z);
+      p = z + (rz_new / rz) * p;
+      rz = rz_new;
+    }
+  }
+  outcome.converged = verdict == PcgStop::kConverged;
+  outcome.residual_norm = r.norm();
+  return outcome;
+}
+
+/// RunPcg's operator product for A (SymmetricCsc, upper triangle; kept by reference): Ap = A p.
+inline auto MultiplyBy(const SymmetricCsc& A) {
+  return [&A](const Eigen::VectorXd& p, Eigen::VectorXd& Ap) { A.Multiply(p, Ap); };
+}
+
+/// RunPcg's residual stop test: x_k converged once ‖r_k‖ ≤ target (b's units).
+inline auto ResidualAtMost(double target) {
+  return [target](const PcgIteration& it) {
+    return it.r.norm() <= target ? PcgStop::kConverged : PcgStop::kContinue;
+  };
+}
+
 /// Inverts the 3×3 diagonal blocks of A (3n×3n, upper triangle; block s = DOFs 3s..3s+2) into
 /// `inverse` (n blocks). False when a block is not positive definite.
 bool InvertDiagonalBlocks(const SymmetricCsc& A, std::vector<Matrix3d>* inverse);
