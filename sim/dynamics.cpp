@@ -106,54 +106,45 @@ struct InexactStepTest {
   }
 };
 
-/// PCG on A d = b (A SPD, b and d: 3n; d holds the warm start) until `test` passes or the
-/// residual reaches round-off. `precondition(r, z)` applies z ≈ A⁻¹ r. The A-norm of the current
-/// iterate's error, Σ_{j>k} α_j r_jᵀz_j (Hestenes & Stiefel 1952; Strakoš & Tichý 2002), is
-/// extrapolated from the terms so far (see the loop). True when it passed within max_iterations
-/// (d is then the step), false otherwise.
+/// PCG (RunPcg) on A d = b (A SPD, b and d: 3n; d holds the warm start, zero when its size is not
+/// 3n) until `test` passes or the residual reaches round-off. `precondition(r, z)` applies
+/// z ≈ A⁻¹ r. The A-norm of the current iterate's error, Σ_{j>k} α_j r_jᵀz_j (Hestenes & Stiefel
+/// 1952; Strakoš & Tichý 2002), is extrapolated from the terms so far (see the stop test), kept in
+/// `energy_steps` (cleared here; its capacity is reused). True when it passed within
+/// max_iterations (d is then the step), false otherwise. Adds the PCG iterations to *iterations.
 template <class Precondition>
 bool InexactPcg(const SymmetricCsc& A, const Eigen::VectorXd& b, const InexactStepTest& test,
                 int max_iterations, Precondition&& precondition, Eigen::VectorXd& d, PcgWork& m,
-                int* iterations) {
+                std::vector<double>& energy_steps, int* iterations) {
   constexpr int kWindow = 4;
   if (d.size() != b.size()) d.setZero(b.size());
   A.Multiply(d, m.Ap);
   m.r = b - m.Ap;
   const double floor2 = 1e-28 * b.squaredNorm();  // round-off level of the right-hand side
-  const double inf = std::numeric_limits<double>::infinity();
-  auto reached = [&](double error_a2) {
-    return m.r.squaredNorm() <= floor2 || test.Passes(b, d, m.r, error_a2);
-  };
-  if (reached(inf)) return true;
-  precondition(m.r, m.z);
-  m.p = m.z;
-  double rz = m.r.dot(m.z);
-  std::vector<double> energy_steps;  // α_j r_jᵀz_j of each iteration j
-  for (int k = 0; k < max_iterations; ++k) {
-    A.Multiply(m.p, m.Ap);
-    const double pAp = m.p.dot(m.Ap);
-    if (!(pAp > 0) || !(rz > 0)) return false;  // A (or the preconditioner) not SPD along p
-    const double step = rz / pAp;
-    energy_steps.push_back(step * rz);
-    d += step * m.p;
-    m.r -= step * m.Ap;
-    ++*iterations;
-    // ‖e_{k+1}‖²_A = Σ_{j>k} α_j r_jᵀz_j, extrapolated geometrically from the slowest ratio of
-    // successive terms over the last kWindow iterations (stagnation: ratio → 1, no estimate).
-    double error_a2 = inf;
-    if (k >= kWindow) {
-      double q = 0.0;
-      for (int j = k - kWindow + 1; j <= k; ++j)
-        q = std::max(q, energy_steps[j] / energy_steps[j - 1]);
-      if (q < 1.0) error_a2 = energy_steps[k] * q / (1.0 - q);
+  energy_steps.clear();                           // α_j r_jᵀz_j of each iteration j
+  auto stop = [&](const PcgIteration& it) {
+    double error_a2 = std::numeric_limits<double>::infinity();
+    if (it.k > 0) {
+      const int k = it.k - 1;  // this iteration's index j
+      energy_steps.push_back(it.alpha * it.rz);
+      // ‖e_{k+1}‖²_A = Σ_{j>k} α_j r_jᵀz_j, extrapolated geometrically from the slowest ratio of
+      // successive terms over the last kWindow iterations (stagnation: ratio → 1, no estimate).
+      if (k >= kWindow) {
+        double q = 0.0;
+        for (int j = k - kWindow + 1; j <= k; ++j)
+          q = std::max(q, energy_steps[j] / energy_steps[j - 1]);
+        if (q < 1.0) error_a2 = energy_steps[k] * q / (1.0 - q);
+      }
     }
-    if (reached(error_a2)) return true;
-    precondition(m.r, m.z);
-    const double rz_new = m.r.dot(m.z);
-    m.p = m.z + (rz_new / rz) * m.p;
-    rz = rz_new;
-  }
-  return false;
+    return it.r.squaredNorm() <= floor2 || test.Passes(b, it.x, it.r, error_a2)
+               ? PcgStop::kConverged
+               : PcgStop::kContinue;
+  };
+  const PcgOutcome pcg = RunPcg(
+      MultiplyBy(A), precondition,
+      stop, max_iterations, d, m);
+  *iterations += pcg.iterations;
+  return pcg.converged;
 }
 
 }  // namespace
@@ -175,6 +166,7 @@ struct ImplicitEulerIntegrator::Impl {
   int skip_reuse = 0;  // solves left before the next reuse attempt (back-off after a failed one)
   int backoff = 1;
   PcgWork work;
+  std::vector<double> energy_steps;     // inexact_step: InexactPcg's energy decrements
   Eigen::VectorXd dof_mass;             // inexact_step: lumped mass of each free DOF, kg
   std::vector<Matrix3d> block_inverse;  // inexact_step, block-Jacobi preconditioner
   bool inexact = false;  // options.inexact_step applies (CHOLMOD, one Newton iteration)
@@ -290,7 +282,7 @@ StepSummary ImplicitEulerIntegrator::Step() {
               ApplyDiagonalBlocks(m.block_inverse, r, z);
             };
             solved = InexactPcg(A, rhs, test, m.options.inexact_max_iterations, jacobi, d, m.work,
-                                &summary.linear_iterations);
+                                m.energy_steps, &summary.linear_iterations);
           }
           break;
         case Pre::kMultigrid:
@@ -300,7 +292,7 @@ StepSummary ImplicitEulerIntegrator::Step() {
               m.multigrid->Apply(r, z);
             };
             solved = InexactPcg(A, rhs, test, m.options.inexact_max_iterations, vcycle, d, m.work,
-                                &summary.linear_iterations);
+                                m.energy_steps, &summary.linear_iterations);
           }
           break;
       }
