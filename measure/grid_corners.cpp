@@ -257,7 +257,9 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
   // (beside a fold seen edge-on) so that this leaves under three samples per arm, up to a pixel
   // beyond t0, as long as t0 stays between the samples and the next crossing.
   const double t0 = std::max(2.0, 1.25 * width_px + 1.5);
-  const double t1 = std::max(0.4 * pitch_px, std::min(pitch_px - t0, t0 + 1.0));
+  // One arm only (the stem of a T or L junction) needs four samples from it alone.
+  const double t1 =
+      std::max(0.4 * pitch_px, std::min(pitch_px - t0, t0 + (plus && minus ? 1.0 : 1.5)));
   for (int s : {+1, -1}) {
     if ((s > 0 && !plus) || (s < 0 && !minus)) continue;
     const double t_step = 0.5;
@@ -1141,17 +1143,28 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           auto it = done.find({i + a, j + b});
           return it == done.end() ? nullptr : &it->second.px;
         };
-        const Vector2d *p = px(-along.x(), -along.y()), *n = px(along.x(), along.y());
-        if (!p || !n) continue;
-        // The parallel line one step inside, or two steps where the first is incomplete.
-        const Vector2d *pi = nullptr, *ci = nullptr, *ni = nullptr;
-        for (int k = 1; k <= 2 && !(pi && ci && ni); ++k) {
-          pi = px(k * in.x() - along.x(), k * in.y() - along.y());
-          ci = px(k * in.x(), k * in.y());
-          ni = px(k * in.x() + along.x(), k * in.y() + along.y());
+        // The second difference over three consecutive border intersections that include this
+        // one (centred on it, or ending on it from either side) against that of the parallel
+        // line one step inside (two steps where the first is incomplete). The smallest counts:
+        // an outlier is in every triple, a good intersection next to it has a triple without it
+        // (the centred difference alone blames both equally, and cannot judge an intersection
+        // with a neighbour on one side only: rotated's (15,24), 10 px off, beside a gap).
+        double deviation = std::numeric_limits<double>::infinity();
+        for (int first : {-1, 0, -2}) {
+          const Vector2d* b[3];
+          for (int k = 0; k < 3; ++k) b[k] = px((first + k) * along.x(), (first + k) * along.y());
+          if (!b[0] || !b[1] || !b[2]) continue;
+          // The parallel line one step inside, or two steps where the first is incomplete.
+          const Vector2d* q[3] = {nullptr, nullptr, nullptr};
+          for (int step = 1; step <= 2 && !(q[0] && q[1] && q[2]); ++step)
+            for (int k = 0; k < 3; ++k)
+              q[k] = px(step * in.x() + (first + k) * along.x(),
+                        step * in.y() + (first + k) * along.y());
+          if (!q[0] || !q[1] || !q[2]) continue;
+          deviation = std::min(deviation,
+                               ((*b[0] - 2 * *b[1] + *b[2]) - (*q[0] - 2 * *q[1] + *q[2])).norm());
         }
-        if (!pi || !ci || !ni) continue;
-        const double deviation = ((*p - 2 * c.px + *n) - (*pi - 2 * *ci + *ni)).norm();
+        if (!std::isfinite(deviation)) continue;
         if (deviation > worst) {
           worst = deviation;
           worst_key = key;

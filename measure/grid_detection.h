@@ -42,6 +42,11 @@ struct SquareDetectionOptions {
   double pitch_px = 0.0;
   /// Depth h of the extended minima (h-minima markers) on the 0..255 line response.
   int h_minima = 90;
+  /// A basin whose interior (response below line_threshold) falls apart into several pieces of
+  /// at least min_area_ratio × the median square area is split, each piece a marker: a square
+  /// without a minimum of its own (squeezed beside a fold or the cloth's edge) is flooded from
+  /// its neighbour's marker across the grid line between them (rotated: the right border column).
+  bool split_disconnected_interiors = true;
   /// Lower depths tried inside merged basins (prefer splitting to merging), 0..255.
   std::vector<int> retry_h_minima = {50, 25};
   /// Line response (0..255) at and above which a pixel is grid line, not square interior.

@@ -339,12 +339,59 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
   };
   double median = median_area(stats);
 
+  // Prefer splitting to merging. A square without a marker of its own (its minimum shallower
+  // than h: squeezed beside a fold or the cloth's edge, in shadow) is flooded from a neighbour's
+  // marker across the grid line between them, which stays in the basin as line pixels: the
+  // basin's interior falls apart into pieces. Every piece of square size becomes a marker.
+  int next_label = num_basins + 1;
+  bool changed = false;
+  std::vector<char> split(num_basins + 1, 0);
+  if (median > 0 && options.split_disconnected_interiors) {
+    const cv::Mat interior = (out.response < options.line_threshold) & (basins > 0);
+    cv::Mat piece, piece_stats, piece_centroids;
+    const int num_pieces =
+        cv::connectedComponentsWithStats(interior, piece, piece_stats, piece_centroids, 8, CV_32S);
+    // Basin of every piece of square size (pieces never cross a watershed line), and the count
+    // per basin.
+    std::vector<int> basin_of(num_pieces, 0);
+    std::vector<int> pieces_in(num_basins + 1, 0);
+    for (int l = 1; l < num_pieces; ++l) {
+      if (piece_stats.at<int>(l, cv::CC_STAT_AREA) < options.min_area_ratio * median) continue;
+      const int x0 = piece_stats.at<int>(l, cv::CC_STAT_LEFT),
+                y0 = piece_stats.at<int>(l, cv::CC_STAT_TOP);
+      // The piece's topmost row holds one of its pixels.
+      for (int x = x0; x < x0 + piece_stats.at<int>(l, cv::CC_STAT_WIDTH); ++x)
+        if (piece.at<int>(y0, x) == l) {
+          basin_of[l] = basins.at<int>(y0, x);
+          break;
+        }
+      if (basin_of[l] > 0 && basin_of[l] <= num_basins) ++pieces_in[basin_of[l]];
+    }
+    for (int b = 1; b <= num_basins; ++b) {
+      const auto& s = stats[b];
+      if (pieces_in[b] < 2 || s.touches_border || s.inside < options.min_inside_mask * s.area)
+        continue;
+      const cv::Rect box(s.x0, s.y0, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1);
+      cv::Mat roi = markers(box);
+      roi.setTo(0, roi == b);
+      const cv::Mat piece_roi = piece(box);
+      for (int y = 0; y < box.height; ++y)
+        for (int x = 0; x < box.width; ++x) {
+          const int l = piece_roi.at<int>(y, x);
+          if (l > 0 && basin_of[l] == b) roi.at<int>(y, x) = next_label + l;
+        }
+      split[b] = 1;
+      ++out.num_split;
+      changed = true;
+    }
+    if (changed) next_label += num_pieces;
+  }
+
   // Retry with lower h inside merged basins: split where the lower depth separates them.
   if (median > 0 && !options.retry_h_minima.empty()) {
-    int next_label = num_basins + 1;
-    bool changed = false;
     for (size_t b = 1; b < stats.size(); ++b) {
       const auto& s = stats[b];
+      if (split[b]) continue;
       if (s.area == 0 || s.touches_border || s.inside < options.min_inside_mask * s.area) continue;
       if (s.area <= options.max_area_ratio * median || s.area > 6.0 * median) continue;
       if (s.Elongation() > 2.0 * options.max_elongation) continue;
@@ -381,13 +428,13 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
         break;
       }
     }
-    if (changed) {
-      num_basins = next_label - 1;
-      basins = run_watershed(markers.clone());
-      stats =
-          ComputeBasinStats(basins, num_basins, out.response, options.line_threshold, dilated_mask);
-      median = median_area(stats);
-    }
+  }
+  if (changed) {
+    num_basins = next_label - 1;
+    basins = run_watershed(markers.clone());
+    stats =
+        ComputeBasinStats(basins, num_basins, out.response, options.line_threshold, dilated_mask);
+    median = median_area(stats);
   }
   out.basins = basins;
   out.median_area_px = median;

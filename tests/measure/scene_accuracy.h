@@ -8,11 +8,14 @@
 // TurnedSpecimen) and compared in that seen frame: the truth's cloth (i,j) are mapped to it.
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <map>
 #include <string>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "datasets/synth.h"
 #include "measure/measure_capture.h"
@@ -106,7 +109,22 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
     for (const auto& c : m.corners) found[{c.i, c.j}] = 1;
     for (int k = 0; k < t.size(); ++k)
       if (t.visible_left(k) && !found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))))
-        std::cout << "  missing: (" << t.ij(k, 0) << "," << t.ij(k, 1) << ") (cloth frame)\n";
+        std::cout << "  missing: (" << t.ij(k, 0) << "," << t.ij(k, 1) << ") (cloth frame) at "
+                  << t.px_left.row(k) << " px\n";
+  }
+  if (const char* dir = std::getenv("MEASURE_OVERLAY_DIR")) {
+    // The measure overlay with every missed visible intersection ringed in magenta.
+    cv::Mat overlay = DrawOverlay(cap.color, m);
+    std::map<std::pair<int, int>, int> found;
+    for (const auto& c : m.corners) found[{c.i, c.j}] = 1;
+    for (int k = 0; k < t.size(); ++k)
+      if (t.visible_left(k) && !found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))))
+        cv::circle(overlay, cv::Point2d(t.px_left(k, 0), t.px_left(k, 1)), 5,
+                   cv::Scalar(255, 0, 255), 1, cv::LINE_AA);
+    cv::imwrite((std::filesystem::path(dir) / (scene_name + "_overlay.png")).string(), overlay);
+    cv::imwrite((std::filesystem::path(dir) / (scene_name + "_left.png")).string(), cap.color);
+    cv::imwrite((std::filesystem::path(dir) / (scene_name + "_response.png")).string(),
+                m.left.squares.response);
   }
   if (std::getenv("MEASURE_VERBOSE") && m.right) {
     // 3D error by which estimator each image used (Corner::line_fit), with the joint choice
