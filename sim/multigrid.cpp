@@ -8,6 +8,7 @@
 #include <Eigen/StdVector>
 
 #include "core/error.h"
+#include "sim/linear_solver.h"
 
 namespace drapelab::sim {
 
@@ -612,36 +613,20 @@ PcgResult SolveMultigridPcg(const SymmetricCsc& A, const SmoothedAggregationMult
     result.converged = true;
     return result;
   }
-  Eigen::VectorXd r, z, p, Ap;
-  A.Multiply(x, Ap);
-  r = b - Ap;
-  double rnorm = r.norm();
-  if (rnorm > bnorm) {  // a warm start worse than zero
+  PcgWork work;
+  A.Multiply(x, work.Ap);
+  work.r = b - work.Ap;
+  if (work.r.norm() > bnorm) {  // a warm start worse than zero
     x.setZero();
-    r = b;
-    rnorm = bnorm;
+    work.r = b;
   }
-  const double target = relative_tolerance * bnorm;
-  M.Apply(r, z);
-  p = z;
-  double rz = r.dot(z);
-  while (rnorm > target && result.iterations < max_iterations) {
-    A.Multiply(p, Ap);
-    const double pAp = p.dot(Ap);
-    if (!(pAp > 0) || !(rz > 0)) break;  // not positive definite along p
-    const double alpha = rz / pAp;
-    x += alpha * p;
-    r -= alpha * Ap;
-    rnorm = r.norm();
-    ++result.iterations;
-    if (rnorm <= target) break;
-    M.Apply(r, z);
-    const double rz_new = r.dot(z);
-    p = z + (rz_new / rz) * p;
-    rz = rz_new;
-  }
-  result.relative_residual = rnorm / bnorm;
-  result.converged = rnorm <= target;
+  const PcgOutcome pcg = RunPcg(
+      MultiplyBy(A),
+      [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { M.Apply(r, z); },
+      ResidualAtMost(relative_tolerance * bnorm), max_iterations, x, work);
+  result.iterations = pcg.iterations;
+  result.relative_residual = pcg.residual_norm / bnorm;
+  result.converged = pcg.converged;
   return result;
 }
 
