@@ -600,9 +600,10 @@ class BoxGrid {
 };
 
 /// Positions of grid intersections on the mesh, from their rest uv (world frame; NaN when the
-/// intersection is not on a valid triangle).
-MatrixX3d LocateOnMesh(const ClothMesh& mesh, const MatrixX2d& uv) {
+/// intersection is not on a valid triangle), and the triangle each lies on (−1 when none).
+MatrixX3d LocateOnMesh(const ClothMesh& mesh, const MatrixX2d& uv, std::vector<int>* triangle_of) {
   MatrixX3d xyz = MatrixX3d::Constant(uv.rows(), 3, kNaN);
+  triangle_of->assign(uv.rows(), -1);
   if (mesh.num_triangles() == 0) return xyz;
   const Vector2d lo = mesh.uv.colwise().minCoeff(), hi = mesh.uv.colwise().maxCoeff();
   const int cells = std::clamp(static_cast<int>(std::sqrt(mesh.num_triangles() / 2.0)), 1, 512);
@@ -628,21 +629,56 @@ MatrixX3d LocateOnMesh(const ClothMesh& mesh, const MatrixX2d& uv) {
       if (l0 < -1e-9 || l1 < -1e-9 || l2 < -1e-9) continue;
       if (!mesh.valid[v0] || !mesh.valid[v1] || !mesh.valid[v2]) break;
       xyz.row(k) = l0 * mesh.xyz.row(v0) + l1 * mesh.xyz.row(v1) + l2 * mesh.xyz.row(v2);
+      (*triangle_of)[k] = t;
       break;
     }
   }
   return xyz;
 }
 
-/// Pixels and visibility of world points in one camera (see CornerTruth).
+/// Pixels, visibility and foreshortening of world points in one camera (see CornerTruth);
+/// triangle_of: the mesh triangle each point lies on (−1 none).
 void ProjectAndTestVisibility(const MatrixX3d& xyz_world, const ClothMesh& mesh,
+                              const std::vector<int>& triangle_of,
                               const RigidTransform& camera_from_world, const CameraIntrinsics& intr,
-                              int width, int height, MatrixX2d* px, VectorXu8* visible) {
+                              int width, int height, MatrixX2d* px, VectorXu8* visible,
+                              MatrixX2d* across_px_per_m) {
   const Lens lens(intr);
   const ViewGeometry view = SetUpView(mesh, camera_from_world, lens);
   const int n = static_cast<int>(xyz_world.rows());
   px->setConstant(n, 2, kNaN);
   visible->setZero(n);
+  across_px_per_m->setConstant(n, 2, kNaN);
+  // Image Jacobian of the rest (u,v) → pixel map on each point's triangle (central differences
+  // of the projection, lens distortion included), and from it the image width across a line of
+  // constant u (of constant v) per metre of u (of v): |det J| / |∂px/∂v| (|det J| / |∂px/∂u|).
+  for (int k = 0; k < n; ++k) {
+    const int t = triangle_of[k];
+    if (t < 0 || !xyz_world.row(k).allFinite()) continue;
+    const int a = mesh.triangles(t, 0), b = mesh.triangles(t, 1), c = mesh.triangles(t, 2);
+    Matrix2d duv;
+    duv.col(0) = (mesh.uv.row(b) - mesh.uv.row(a)).transpose();
+    duv.col(1) = (mesh.uv.row(c) - mesh.uv.row(a)).transpose();
+    if (std::abs(duv.determinant()) < 1e-18) continue;
+    Eigen::Matrix<double, 3, 2> dxyz;
+    dxyz.col(0) = (mesh.xyz.row(b) - mesh.xyz.row(a)).transpose();
+    dxyz.col(1) = (mesh.xyz.row(c) - mesh.xyz.row(a)).transpose();
+    const Eigen::Matrix<double, 3, 2> d_xyz_d_uv = dxyz * duv.inverse();
+    const Vector3d p = Vector3d(xyz_world.row(k).transpose());
+    constexpr double kStep_m = 1e-4;
+    Matrix2d J;
+    bool ok = true;
+    for (int axis = 0; axis < 2 && ok; ++axis) {
+      Vector2d hi, lo;
+      ok = ProjectPoint(intr, camera_from_world * (p + kStep_m * d_xyz_d_uv.col(axis)), &hi) &&
+           ProjectPoint(intr, camera_from_world * (p - kStep_m * d_xyz_d_uv.col(axis)), &lo);
+      J.col(axis) = (hi - lo) / (2 * kStep_m);
+    }
+    if (!ok) continue;
+    const double det = std::abs(J.determinant());
+    if (J.col(1).norm() > 0) (*across_px_per_m)(k, 0) = det / J.col(1).norm();
+    if (J.col(0).norm() > 0) (*across_px_per_m)(k, 1) = det / J.col(0).norm();
+  }
   // Bucket the triangles by their normalised-coordinate boxes for the occlusion ray casts.
   double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
   std::vector<Eigen::Vector4d> boxes(view.triangles.size());
@@ -747,7 +783,8 @@ CornerTruth ComputeCornerTruth(const ClothMesh& mesh, const GridSpec& grid, cons
       truth.uv.row(k) = grid.RestUv(i, j).transpose();
     }
   }
-  const MatrixX3d xyz_world = LocateOnMesh(mesh, truth.uv);
+  std::vector<int> triangle_of;
+  const MatrixX3d xyz_world = LocateOnMesh(mesh, truth.uv, &triangle_of);
   truth.xyz.resize(n, 3);
   for (int k = 0; k < n; ++k) {
     if (xyz_world.row(k).allFinite()) {
@@ -756,15 +793,16 @@ CornerTruth ComputeCornerTruth(const ClothMesh& mesh, const GridSpec& grid, cons
       truth.xyz.row(k).setConstant(kNaN);
     }
   }
-  ProjectAndTestVisibility(xyz_world, mesh, rig.CameraFromWorld(0), rig.left.intrinsics,
-                           rig.image_width, rig.image_height, &truth.px_left, &truth.visible_left);
-  ProjectAndTestVisibility(xyz_world, mesh, rig.CameraFromWorld(1), rig.right.intrinsics,
-                           rig.image_width, rig.image_height, &truth.px_right,
-                           &truth.visible_right);
+  ProjectAndTestVisibility(xyz_world, mesh, triangle_of, rig.CameraFromWorld(0),
+                           rig.left.intrinsics, rig.image_width, rig.image_height, &truth.px_left,
+                           &truth.visible_left, &truth.across_px_per_m_left);
+  ProjectAndTestVisibility(xyz_world, mesh, triangle_of, rig.CameraFromWorld(1),
+                           rig.right.intrinsics, rig.image_width, rig.image_height, &truth.px_right,
+                           &truth.visible_right, &truth.across_px_per_m_right);
   if (rig.third) {
-    ProjectAndTestVisibility(xyz_world, mesh, rig.CameraFromWorld(2), rig.third->intrinsics,
-                             rig.image_width, rig.image_height, &truth.px_third,
-                             &truth.visible_third);
+    ProjectAndTestVisibility(xyz_world, mesh, triangle_of, rig.CameraFromWorld(2),
+                             rig.third->intrinsics, rig.image_width, rig.image_height,
+                             &truth.px_third, &truth.visible_third, &truth.across_px_per_m_third);
   }
   return truth;
 }

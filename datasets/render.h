@@ -67,6 +67,14 @@ struct CornerTruth {
   VectorXu8 visible_right;  ///< N
   MatrixX2d px_third;       ///< N×2 pixels in the third image (empty without a third camera)
   VectorXu8 visible_third;  ///< N (empty without a third camera)
+  /// N×2 foreshortening at each intersection: image width, in pixels per metre of cloth, across
+  /// the grid line of constant u (column 0) and of constant v (column 1), from the Jacobian of
+  /// the rest-uv → pixel map on the rendered triangle the intersection lies on. Times the printed
+  /// line width it is the line's width in the image; near 0 where the cloth is seen edge-on.
+  /// NaN off the cloth. Not stored in truth.h5.
+  MatrixX2d across_px_per_m_left;
+  MatrixX2d across_px_per_m_right;
+  MatrixX2d across_px_per_m_third;  ///< empty without a third camera
 
   int size() const { return static_cast<int>(ij.rows()); }
 };

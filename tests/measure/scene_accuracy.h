@@ -172,6 +172,37 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
       std::cout << "\n";
     }
   }
+  {
+    // Found / visible by foreshortening: the printed pitch's image width across the more
+    // foreshortened of the two grid lines at the intersection (informational; the target counts
+    // every visible intersection).
+    std::map<std::pair<int, int>, int> found;
+    for (const auto& c : m.corners) found[{c.i, c.j}] = 1;
+    const double edges_px[] = {0, 3, 6, 10, 1e300};
+    int bin_visible[4] = {0, 0, 0, 0}, bin_found[4] = {0, 0, 0, 0};
+    for (int k = 0; k < t.size(); ++k) {
+      if (!t.visible_left(k)) continue;
+      const double across_px = std::min(t.across_px_per_m_left(k, 0) * cloth_grid.pitch_u_m,
+                                        t.across_px_per_m_left(k, 1) * cloth_grid.pitch_v_m);
+      for (int b = 0; b < 4; ++b)
+        if (across_px >= edges_px[b] && across_px < edges_px[b + 1]) {
+          ++bin_visible[b];
+          bin_found[b] += found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))) ? 1 : 0;
+        }
+      if (std::getenv("MEASURE_VERBOSE") && !found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))))
+        std::cout << "  missed (" << t.ij(k, 0) << "," << t.ij(k, 1) << "): pitch across its lines "
+                  << t.across_px_per_m_left(k, 0) * cloth_grid.pitch_u_m << " / "
+                  << t.across_px_per_m_left(k, 1) * cloth_grid.pitch_v_m << " px, line width "
+                  << t.across_px_per_m_left(k, 0) * synth.pattern.line_width_m << " / "
+                  << t.across_px_per_m_left(k, 1) * synth.pattern.line_width_m << " px\n";
+    }
+    std::cout << scene_name
+              << ": found/visible by the pitch's image width across the more "
+                 "foreshortened line: < 3 px "
+              << bin_found[0] << "/" << bin_visible[0] << ", 3-6 px " << bin_found[1] << "/"
+              << bin_visible[1] << ", 6-10 px " << bin_found[2] << "/" << bin_visible[2]
+              << ", >= 10 px " << bin_found[3] << "/" << bin_visible[3] << "\n";
+  }
   const int n = static_cast<int>(m.corners.size());
   const double rms_px = std::sqrt(sum2_px / std::max(1, n));
   const double rms_3d = std::sqrt(sum2_3d / std::max(1, n3d));
