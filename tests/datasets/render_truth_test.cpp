@@ -7,6 +7,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/LU>
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
@@ -103,6 +104,43 @@ TEST(RenderTruth, CornerPositionsLieOnTheMeshAtTheirRestUv) {
     EXPECT_EQ(c.ij(up, 0), c.ij(k, 0));
   }
   EXPECT_LT(worst, 1e-9);
+}
+
+TEST(RenderTruth, ForeshorteningMatchesTheSpacingOfNeighbouringCornerPixels) {
+  // Independent reference: the uv → pixel Jacobian by central differences of the stored pixels of
+  // the four neighbouring intersections (one pitch, 0.02 m, away), J = [∂px/∂u ∂px/∂v]; the image
+  // width across the line of constant u is |det J| / |∂px/∂v| per metre (constant v: / |∂px/∂u|).
+  const TestStereoScene& scene = DistortedScene();
+  const CornerTruth& c = scene.render.corners;
+  const int nu = 21, nv = 25;
+  ASSERT_EQ(c.across_px_per_m_left.rows(), c.size());
+  ASSERT_EQ(c.across_px_per_m_right.rows(), c.size());
+  std::vector<double> rel;
+  for (const auto* side : {&c.px_left, &c.px_right}) {
+    const MatrixX2d& px = *side;
+    const MatrixX2d& across = side == &c.px_left ? c.across_px_per_m_left : c.across_px_per_m_right;
+    for (int j = 1; j + 1 < nv; ++j)
+      for (int i = 1; i + 1 < nu; ++i) {
+        const int k = i + nu * j;
+        Matrix2d J;
+        J.col(0) = (px.row(k + 1) - px.row(k - 1)).transpose() / (2 * 0.02);
+        J.col(1) = (px.row(k + nu) - px.row(k - nu)).transpose() / (2 * 0.02);
+        if (!J.allFinite()) continue;
+        const double det = std::abs(J.determinant());
+        rel.push_back(std::abs(across(k, 0) - det / J.col(1).norm()) / (det / J.col(1).norm()));
+        rel.push_back(std::abs(across(k, 1) - det / J.col(0).norm()) / (det / J.col(0).norm()));
+      }
+  }
+  ASSERT_GT(rel.size(), 1500u);
+  std::sort(rel.begin(), rel.end());
+  const double median = rel[rel.size() / 2], worst = rel.back();
+  std::cout << "foreshortening vs central differences of the corner pixels: median relative "
+               "difference "
+            << median << ", max " << worst << " over " << rel.size() << "\n";
+  // The central difference over ±1 pitch carries the surface's curvature (second order in the
+  // pitch): small, not zero, on this gently bent sheet.
+  EXPECT_LT(median, 0.01);
+  EXPECT_LT(worst, 0.05);
 }
 
 TEST(RenderTruth, DepthAtCornerPixelsMatchesTheCornerDepth) {
