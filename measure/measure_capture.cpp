@@ -22,10 +22,9 @@ namespace drapelab::measure {
 namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-// True when the depth map around px has an occlusion edge: more than max_fraction of the valid
-// depths in the (2r+1)² window deviate from their least-squares plane by more than step_m.
-bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, int r, double step_m,
-                     double max_fraction) {
+// True when more than max_fraction of the valid depths in the (2r+1)² window around px deviate
+// from their least-squares plane by more than step_m.
+bool OffPlane(const cv::Mat& depth, const Vector2d& px, int r, double step_m, double max_fraction) {
   const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
   std::vector<Vector3d> samples;
   for (int y = cy - r; y <= cy + r; ++y)
@@ -46,6 +45,33 @@ bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, int r, double ste
   int outliers = 0;
   for (int k = 0; k < residual.size(); ++k) outliers += std::abs(residual(k)) > step_m ? 1 : 0;
   return outliers > max_fraction * residual.size();
+}
+
+// True when the depth map has a discontinuity within r pixels of px: two 4-adjacent valid pixels
+// whose depths differ by more than step_m and by more than jump_ratio times the differences
+// beside them along the same row or column (a steep, continuous surface — a fold seen nearly
+// edge-on — changes depth by similar amounts from pixel to pixel; an occluding edge jumps).
+bool AtDepthJump(const cv::Mat& depth, const Vector2d& px, int r, double step_m,
+                 double jump_ratio) {
+  const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
+  auto z = [&](int x, int y) {
+    if (x < 0 || y < 0 || x >= depth.cols || y >= depth.rows) return kNaN;
+    const float v = depth.at<float>(y, x);
+    return std::isfinite(v) && v > 0 ? double(v) : kNaN;
+  };
+  for (int y = cy - r; y <= cy + r; ++y)
+    for (int x = cx - r; x <= cx + r; ++x)
+      for (const auto& [dx, dy] : {std::pair{1, 0}, std::pair{0, 1}}) {
+        const double a = z(x, y), b = z(x + dx, y + dy);
+        if (!std::isfinite(a) || !std::isfinite(b) || std::abs(b - a) <= step_m) continue;
+        const double before = z(x, y) - z(x - dx, y - dy);
+        const double after = z(x + 2 * dx, y + 2 * dy) - z(x + dx, y + dy);
+        // Beside the step: the surface's own slope on both sides (a step at a hole or the depth
+        // map's edge is not judged: stereo matching leaves holes and speckle at edges).
+        if (!std::isfinite(before) || !std::isfinite(after)) continue;
+        if (std::abs(b - a) > jump_ratio * std::max(std::abs(before), std::abs(after))) return true;
+      }
+  return false;
 }
 
 cv::Mat ToCvK(const Matrix3d& K) {
@@ -122,6 +148,16 @@ cv::Mat RightMaskFromLeft(const capture::Capture& capture, const StereoCalibrati
 }
 
 }  // namespace
+
+bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options) {
+  DRAPELAB_CHECK_INPUT(depth.empty() || depth.type() == CV_32FC1,
+                       "depth map must be CV_32FC1 (metres)");
+  if (options.occlusion_depth_step_m <= 0 || depth.empty()) return false;
+  return OffPlane(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
+                  options.max_occluded_fraction) &&
+         AtDepthJump(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
+                     options.occlusion_jump_ratio);
+}
 
 namespace {
 const char* DirectionName(ImageDirection d) {
@@ -216,6 +252,7 @@ void MeasureOptions::Check() const {
   corners_3d.Check();
   DRAPELAB_CHECK_INPUT(max_occluded_fraction > 0 && max_occluded_fraction < 1,
                        "max_occluded_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(occlusion_jump_ratio > 1, "occlusion_jump_ratio must be > 1");
   DRAPELAB_CHECK_INPUT(occlusion_window_radius_px >= 1, "occlusion_window_radius_px must be ≥ 1");
 }
 
@@ -329,13 +366,14 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
   // Corners at an occlusion edge of the depth map: the intersection may be hidden by the cloth
   // in front (measured on the bundled corner_fold scene: the two mislabelled corners beside the
-  // folded tip have 8 % and 68 % of such depths, no corner of the other bundled scenes > 2 %).
+  // folded tip have 8 % and 68 % of their depths off the plane, no corner of the other bundled
+  // scenes > 2 %). A fold seen edge-on is off the plane too (rotated: 2 corners) but continuous:
+  // a corner is dropped only where the depths also step. The step test alone drops corners beside
+  // the stripes stereo matching leaves along grid lines (demo: 2 of 522).
   if (options.occlusion_depth_step_m > 0 && !capture.depth.empty()) {
     std::vector<Corner> kept;
     for (const auto& c : result.left.corners)
-      if (!AtOcclusionEdge(capture.depth, c.px, options.occlusion_window_radius_px,
-                           options.occlusion_depth_step_m, options.max_occluded_fraction))
-        kept.push_back(c);
+      if (!AtOcclusionEdge(capture.depth, c.px, options)) kept.push_back(c);
     result.left.corners = std::move(kept);
   }
 

@@ -57,10 +57,15 @@ struct MeasureOptions {
   std::optional<LabelOverrides> overrides;
   /// Occlusion edges in the depth map: a left corner is dropped when more than
   /// `max_occluded_fraction` of the valid depths within `occlusion_window_radius_px` deviate by
-  /// more than `occlusion_depth_step_m` from the plane fitted to them (another part of the cloth
-  /// in front of or behind it; a fold's tip poking through). ≤ 0 disables the check.
+  /// more than `occlusion_depth_step_m` from the plane fitted to them, and the window holds a
+  /// step: two 4-adjacent pixels whose depths differ by more than `occlusion_depth_step_m` and by
+  /// more than `occlusion_jump_ratio` times the differences beside them along the same row or
+  /// column (another part of the cloth in front of or behind it: a fold's tip poking through).
+  /// A fold seen nearly edge-on is off the plane but steep and continuous, and is kept.
+  /// ≤ 0 disables the check.
   double occlusion_depth_step_m = 0.004;
   double max_occluded_fraction = 0.05;
+  double occlusion_jump_ratio = 3.0;
   int occlusion_window_radius_px = 5;
   void Check() const;
 };
@@ -75,6 +80,11 @@ struct MeasureResult {
   cv::Mat uv;      ///< CV_32FC2 H×W dense (u,v), metres, NaN off the grid
   std::string BriefReport() const;
 };
+
+/// The occlusion test MeasureCapture drops left corners by (MeasureOptions::occlusion_*): true when
+/// the depth map (CV_32FC1 H×W, metres, NaN or ≤ 0 unknown) around pixel px is off its fitted plane
+/// and steps. False when the check is disabled or the depth map is empty.
+bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options);
 
 /// ClothMesh::FromGrid(num_u, num_v, pitch, origin) with xyz = the corners' xyz (left camera
 /// frame, metres) and valid = 1 where a corner has 3D, 0 elsewhere (xyz NaN there).

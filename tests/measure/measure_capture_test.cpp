@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <functional>
+#include <limits>
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
@@ -320,6 +322,49 @@ TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
   EXPECT_EQ(res.exit_code, 2) << res.output;
   EXPECT_NE(res.output.find("--cloth-axes"), std::string::npos) << res.output;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "m6.h5"));
+}
+
+}  // namespace
+}  // namespace drapelab::measure
+
+namespace drapelab::measure {
+namespace {
+
+// Depth maps (metres) around pixel (32, 32) for the occlusion test MeasureCapture drops corners by.
+cv::Mat DepthMap(const std::function<double(int x, int y)>& z_m) {
+  cv::Mat depth(64, 64, CV_32FC1);
+  for (int y = 0; y < depth.rows; ++y)
+    for (int x = 0; x < depth.cols; ++x) depth.at<float>(y, x) = static_cast<float>(z_m(x, y));
+  return depth;
+}
+
+TEST(OcclusionEdge, AnOccludingStepIsAnEdgeASteepContinuousFoldIsNot) {
+  const MeasureOptions o;
+  const Vector2d px(32, 32);
+  // A tilted plane: 1 mm per pixel.
+  EXPECT_FALSE(AtOcclusionEdge(DepthMap([](int x, int) { return 1.0 + 0.001 * x; }), px, o));
+  // Another part of the cloth 3 cm in front, from column 34 on.
+  EXPECT_TRUE(AtOcclusionEdge(DepthMap([](int x, int) { return x < 34 ? 1.0 : 0.97; }), px, o));
+  // A fold seen nearly edge-on: flat, then turning away at 6 mm per pixel (off any plane by more
+  // than 4 mm, but continuous).
+  EXPECT_FALSE(AtOcclusionEdge(
+      DepthMap([](int x, int) { return 1.0 + 0.006 * std::max(0, x - 30); }), px, o));
+  // ... and the same fold with its far part hidden behind a nearer layer 2 cm in front.
+  EXPECT_TRUE(AtOcclusionEdge(
+      DepthMap([](int x, int) { return x < 35 ? 1.0 + 0.006 * std::max(0, x - 30) : 0.98; }), px,
+      o));
+  // Holes (unknown depth) on a plane are not an edge.
+  EXPECT_FALSE(AtOcclusionEdge(DepthMap([](int x, int y) {
+                                 return (x + y) % 7 == 0 ? std::numeric_limits<double>::quiet_NaN()
+                                                         : 1.0 + 0.001 * y;
+                               }),
+                               px, o));
+  // Disabled.
+  MeasureOptions off;
+  off.occlusion_depth_step_m = 0;
+  EXPECT_FALSE(AtOcclusionEdge(DepthMap([](int x, int) { return x < 34 ? 1.0 : 0.97; }), px, off));
+  // Wrong type.
+  EXPECT_THROW(AtOcclusionEdge(cv::Mat(8, 8, CV_8UC1, cv::Scalar(1)), px, o), InputError);
 }
 
 }  // namespace
