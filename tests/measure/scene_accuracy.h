@@ -24,7 +24,11 @@
 
 namespace drapelab::measure::testing_scenes {
 
-inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
+/// Which of the issue's targets to assert (all are measured and printed).
+enum class Targets { kAll, kAllButFound, kFoundOnly };
+
+inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
+                                      Targets targets = Targets::kAll) {
   const sim::Scene scene = sim::LoadScene(
       (drapelab::testing::SourceDir() / "datasets" / "scenes" / (scene_name + ".json")).string());
   datasets::SynthOptions o;
@@ -211,7 +215,10 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
             << wrong_label << ", pixel rms " << rms_px << " (max " << max_px << "), 3D rms "
             << rms_3d * 1e3 << " mm over " << n3d << "\n";
   EXPECT_GT(visible, 0);
-  EXPECT_GE(found_visible, 0.98 * visible);
+  if (targets != Targets::kAllButFound) {
+    EXPECT_GE(found_visible, 0.98 * visible);
+  }
+  if (targets == Targets::kFoundOnly) return;
   EXPECT_GE(within_1px, 0.995 * n);
   EXPECT_EQ(wrong_label, 0);
   EXPECT_LE(rms_px, 0.3);
