@@ -281,6 +281,8 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
   for (double t : ts) (t > 0 ? pos : neg)++;
   // One arm only (the stem of a T or L junction): extrapolating a fitted slope to the crossing
   // amplifies noise, so keep the direction from the neighbouring corners and fit the offset.
+  // (Measured: fitting the slope too where it is significant, |slope| > 3 or 5 standard errors,
+  // raised the pixel RMS on every bundled scene and lost corners on four of them.)
   const int cols = (pos >= 4 && neg >= 4) ? 3 : 1;
   // Robust: two rounds, dropping samples more than 3 robust sigmas (≥ 0.3 px) away.
   std::vector<char> use(ts.size(), 1);
