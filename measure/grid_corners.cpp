@@ -39,6 +39,8 @@ void CornerOptions::Check() const {
   DRAPELAB_CHECK_INPUT(min_eigen_ratio >= 0 && min_eigen_ratio < 1,
                        "corners.min_eigen_ratio must be in [0, 1)");
   DRAPELAB_CHECK_INPUT(trace_agreement_px > 0, "corners.trace_agreement_px must be > 0");
+  DRAPELAB_CHECK_INPUT(trace_agreement_along_px > 0,
+                       "corners.trace_agreement_along_px must be > 0");
   DRAPELAB_CHECK_INPUT(trace_min_prominence > 0, "corners.trace_min_prominence must be > 0");
   DRAPELAB_CHECK_INPUT(trace_bridge_min_prominence > 0,
                        "corners.trace_bridge_min_prominence must be > 0");
@@ -1462,7 +1464,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         if (!ok) continue;
         bool near_all = true;
         for (const auto& h : all)
-          if ((x - h.p).norm() > options.trace_agreement_px) near_all = false;
+          if (std::abs((x - h.p).dot(Vector2d(-h.d.y(), h.d.x()))) > options.trace_agreement_px ||
+              std::abs((x - h.p).dot(h.d)) > options.trace_agreement_along_px)
+            near_all = false;
         if (!near_all || !OnCloth(cloth, x, 0)) continue;
         bool clash = false;
         for (const auto& [k2, p2] : known)

@@ -260,6 +260,13 @@ struct CornerOptions {
   /// position than its count says is discarded.
   bool trace_fold_lines = true;
   double trace_agreement_px = 1.0;
+  /// The crossing placed from the traces must lie within trace_agreement_px of every hit across
+  /// the hit's traced line and within this along it: a hit is a minimum of the crossing profile,
+  /// whose position along the traced line is uncertain by about a line width over the sine of the
+  /// crossing angle (rows climbing through a fold seen edge-on cross the columns at 30–50°).
+  /// Measured (2.0 against the isotropic 1.0 px): rotated 494 → 496 found, two_corner 522 → 523
+  /// (the new one 1.1 px off), the other scenes unchanged, 0 wrong labels.
+  double trace_agreement_along_px = 2.0;
   /// Minimum depth of the traced line across it, grey levels (0..255); a crossing line's minimum on
   /// its sides must be twice as deep. Measured (rotated / corner_fold found): 1.25 → 442 (1 wrong
   /// label) / 429, 2 → 453 / 430, 3 → 460 / 431, 4 → 460 / 433, all with 0 wrong labels.
