@@ -3,7 +3,9 @@
 /// (Ceres' SparseCholesky::Create): CHOLMOD supernodal Cholesky (symbolic analysis once per
 /// pattern, numeric factorization per matrix; CHOLMOD stays private to the .cpp), Eigen's
 /// SimplicialLDLT as a dependency-free fallback, and preconditioned conjugate gradients
-/// (block-Jacobi, warm-startable; Baraff & Witkin 1998 §5.3 use CG on the same system).
+/// (block-Jacobi, warm-startable; Baraff & Witkin 1998 §5.3 use CG on the same system). RunPcg
+/// is the one preconditioned-CG loop of sim/ (this solver, the dynamics' reuse and inexact steps,
+/// SolveMultigridPcg): each of them passes its preconditioner and stopping test.
 #include <memory>
 #include <string>
 #include <vector>
@@ -59,6 +61,7 @@ struct PcgIteration {
 /// A stop test's verdict: go on, stop with x_k accepted, or stop and give up (not converged).
 enum class PcgStop { kContinue, kConverged, kGiveUp };
 
+/// What RunPcg returns.
 struct PcgOutcome {
   int iterations = 0;          ///< CG iterations done
   bool converged = false;      ///< the stop test accepted the returned x
@@ -71,8 +74,9 @@ struct PcgOutcome {
 /// definite), `stop(const PcgIteration&)` returns a PcgStop for the initial iterate (k = 0) and
 /// after each iteration. Stops when `stop` does not return kContinue, after max_iterations (≥ 0)
 /// iterations (not converged), or at a breakdown (pᵀAp ≤ 0 or rᵀz ≤ 0: A or the preconditioner
-/// not positive definite along p; not converged). x is then the last iterate. No allocation
-/// beyond resizing `work` to n.
+/// not positive definite along p; not converged). x is then the last iterate. The callables are
+/// template parameters (inlined, no std::function in the loop); no allocation beyond resizing
+/// `work` to n, so a `work` kept between solves makes the loop allocation-free.
 template <class Multiply, class Precondition, class Stop>
 PcgOutcome RunPcg(Multiply&& multiply, Precondition&& precondition, Stop&& stop,
                   int max_iterations, Eigen::VectorXd& x, PcgWork& work) {
