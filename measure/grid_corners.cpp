@@ -514,7 +514,13 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
   const int win = static_cast<int>(std::lround(2.0 / kStep));
   const int prom = static_cast<int>(std::lround(3.0 / kStep));
   double last_t = 0, last_gap = spacing_px;
-  for (int m = win; m + win < n_keep && static_cast<int>(hits.size()) < max_hits; ++m) {
+  // A crossing may be where the trace loses its line (the crossing line darkens the profile, or
+  // the traced line fades beyond it: rotated's column 13 below row 8): its minimum must lie on
+  // the valid part, but the samples after it, taken straight on along the last direction, still
+  // show the crossing's far side (rotated 496 → 498 found, 0 wrong labels).
+  const int n_look = static_cast<int>(g.size());
+  for (int m = win; m < n_keep && m + win < n_look && static_cast<int>(hits.size()) < max_hits;
+       ++m) {
     const double tm = m * kStep;
     if (tm < 2.5) continue;
     bool is_min = true;
@@ -523,7 +529,7 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
     if (!is_min) continue;
     double lmax = g[m], rmax = g[m];
     for (int k = std::max(0, m - prom); k < m; ++k) lmax = std::max(lmax, g[k]);
-    for (int k = m + 1; k <= std::min(n_keep - 1, m + prom); ++k) rmax = std::max(rmax, g[k]);
+    for (int k = m + 1; k <= std::min(n_look - 1, m + prom); ++k) rmax = std::max(rmax, g[k]);
     if (std::min(lmax, rmax) - g[m] < 2 * min_prominence) continue;
     const double l = g[m - 1], c = g[m], r = g[m + 1], den = l - 2 * c + r;
     const double frac = std::abs(den) < 1e-12 ? 0.0 : std::clamp(0.5 * (l - r) / den, -0.5, 0.5);
