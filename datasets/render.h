@@ -71,7 +71,7 @@ struct CornerTruth {
   /// the grid line of constant u (column 0) and of constant v (column 1), from the Jacobian of
   /// the rest-uv → pixel map on the rendered triangle the intersection lies on. Times the printed
   /// line width it is the line's width in the image; near 0 where the cloth is seen edge-on.
-  /// NaN off the cloth. Not stored in truth.h5.
+  /// NaN off the cloth. truth.h5: /truth/corners/across_px_per_m_{left,right,third}.
   MatrixX2d across_px_per_m_left;
   MatrixX2d across_px_per_m_right;
   MatrixX2d across_px_per_m_third;  ///< empty without a third camera

@@ -173,6 +173,12 @@ TEST(SynthOutput, WritesTheDesignLayoutAndReadsBack) {
             1e-12);
   EXPECT_EQ(file.ReadMatrixU8("/truth/corners/visible_left", 1).rows(), n);
   EXPECT_EQ(file.ReadMatrixU8("/truth/corners/visible_right", 1).rows(), n);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/across_px_per_m_left", 2),
+                                r.render.corners.across_px_per_m_left),
+            1e-9);
+  EXPECT_LT(testing::MaxAbsDiff(file.ReadMatrixD("/truth/corners/across_px_per_m_right", 2),
+                                r.render.corners.across_px_per_m_right),
+            1e-9);
   EXPECT_NEAR(file.GetAttributeDouble("/truth", "bend_u_Nm"), r.scene.material.bend_u_Nm, 1e-20);
   EXPECT_NE(file.GetAttributeString("/truth", "pattern").find("tea_towel"), std::string::npos);
   EXPECT_NE(file.GetAttributeString("/truth", "cameras").find("R_left_from_world"),
