@@ -1,8 +1,11 @@
 // Grid detection stages on the stand-alone synthetic grid (tests/measure/synthetic_grid.h).
 #include "measure/grid_detection.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <iostream>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -122,6 +125,86 @@ TEST(GridDetection, OverridesRejectAndRelabel) {
   for (const auto& c : det.corners) EXPECT_FALSE(c.i == 3 && c.j == 4);
   std::ofstream(path) << R"({"rejekt": []})";
   EXPECT_THROW(ReadLabelOverrides(path), InputError);
+}
+
+}  // namespace
+}  // namespace drapelab::measure
+
+namespace drapelab::measure {
+namespace {
+
+// Squares in the cell whose corners are intersections (a,b), (a+1,b), (a,b+1), (a+1,b+1).
+int SquaresInCell(const SquareSet& set, const testing::SyntheticGrid& s, int a, int b) {
+  const int nu = s.grid.num_u;
+  const Vector2d p00 = s.px_left[a + nu * b], p11 = s.px_left[a + 1 + nu * (b + 1)];
+  const Vector2d p10 = s.px_left[a + 1 + nu * b], p01 = s.px_left[a + nu * (b + 1)];
+  const Vector2d lo = p00.cwiseMin(p11).cwiseMin(p10).cwiseMin(p01),
+                 hi = p00.cwiseMax(p11).cwiseMax(p10).cwiseMax(p01);
+  int n = 0;
+  for (const Square& q : set.squares)
+    if ((q.centroid_px.array() > lo.array()).all() && (q.centroid_px.array() < hi.array()).all())
+      ++n;
+  return n;
+}
+
+TEST(GridDetection, SplitsABasinWhoseInteriorFallsApart) {
+  // A shaded square beside a faint grid line (as beside a fold seen edge-on): its minimum is
+  // shallower than h below the faint line, so the h-minima give it no marker and the watershed
+  // floods it from its neighbour's across the line. The line stays line pixels, so the basin's
+  // interior is in two pieces; split, they are two squares again. The line is blended 25 % towards
+  // white (its response stays ≥ line_threshold, ≈ 150–180) and the square darkened to 65 % (its
+  // interior response ≈ 100, less than h_minima = 90 below the line).
+  constexpr double kFaint = 0.25, kShade = 0.65;
+  testing::SyntheticGrid s = Scene();
+  const int nu = s.grid.num_u, a = 10, b = 12;  // cells (a,b) and (a+1,b); the line i = a+1
+  const Vector2d p = s.px_left[a + 1 + nu * b], q = s.px_left[a + 1 + nu * (b + 1)];
+  cv::Mat img = s.left.clone();
+  // The quad of cell (a+1, b), the shaded one.
+  cv::Mat quad = cv::Mat::zeros(img.size(), CV_8U);
+  {
+    std::vector<cv::Point> pts;
+    for (const auto& [di, dj] :
+         {std::pair{1, 0}, std::pair{2, 0}, std::pair{2, 1}, std::pair{1, 1}}) {
+      const Vector2d c = s.px_left[a + di + nu * (b + dj)];
+      pts.emplace_back(static_cast<int>(std::lround(c.x())), static_cast<int>(std::lround(c.y())));
+    }
+    cv::fillConvexPoly(quad, pts, cv::Scalar(1));
+  }
+  for (int y = 0; y < img.rows; ++y)
+    for (int x = 0; x < img.cols; ++x) {
+      const Vector2d r(x, y);
+      const double t = std::clamp((r - p).dot(q - p) / (q - p).squaredNorm(), 0.0, 1.0);
+      const double d_line = (r - p - t * (q - p)).norm();
+      cv::Vec3b& v = img.at<cv::Vec3b>(y, x);
+      auto blend = [&](double f) {
+        for (int k = 0; k < 3; ++k) v[k] = cv::saturate_cast<uint8_t>(v[k] + f * (255 - v[k]));
+      };
+      auto shade = [&](double f) {
+        for (int k = 0; k < 3; ++k) v[k] = cv::saturate_cast<uint8_t>(v[k] * f);
+      };
+      const double along = t * (q - p).norm();
+      if (d_line < 2.0 && along > 3.0 && along < (q - p).norm() - 3.0) blend(kFaint);
+      if (quad.at<uint8_t>(y, x)) shade(kShade);
+    }
+  SquareDetectionOptions on, off;
+  on.retry_h_minima.clear();  // only the interior split may separate them
+  off = on;
+  off.split_disconnected_interiors = false;
+  const SquareSet with = DetectSquares(img, s.mask, s.grid, on);
+  const SquareSet without = DetectSquares(img, s.mask, s.grid, off);
+  std::cout << "cells (a,b), (a+1,b): " << SquaresInCell(with, s, a, b) << ", "
+            << SquaresInCell(with, s, a + 1, b) << " squares split (" << with.num_split
+            << " split), " << SquaresInCell(without, s, a, b) << ", "
+            << SquaresInCell(without, s, a + 1, b) << " without; squares " << with.squares.size()
+            << " / " << without.squares.size() << "\n";
+  // Without the split the shaded square is lost (flooded into its neighbour's basin) ...
+  EXPECT_EQ(SquaresInCell(without, s, a + 1, b), 0);
+  EXPECT_EQ(SquaresInCell(without, s, a, b), 1);
+  // ... with it both are found, each once, and nothing else changes.
+  EXPECT_EQ(SquaresInCell(with, s, a, b), 1);
+  EXPECT_EQ(SquaresInCell(with, s, a + 1, b), 1);
+  EXPECT_EQ(with.num_split, 1);
+  EXPECT_EQ(with.squares.size(), 20u * 24u);
 }
 
 }  // namespace
