@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "sim/strain.h"
 
 namespace drapelab::datasets {
 
@@ -599,11 +600,14 @@ class BoxGrid {
   std::vector<std::vector<int>> buckets_;
 };
 
-/// Positions of grid intersections on the mesh, from their rest uv (world frame; NaN when the
-/// intersection is not on a valid triangle), and the triangle each lies on (−1 when none).
-MatrixX3d LocateOnMesh(const ClothMesh& mesh, const MatrixX2d& uv, std::vector<int>* triangle_of) {
+/// Positions of grid intersections on the mesh (validated), from their rest uv (world frame; NaN
+/// when the intersection is not on a valid triangle), and the mesh's tangents there, ∂xyz/∂u and
+/// ∂xyz/∂v of the triangle it lies on (N×3, dimensionless; NaN likewise).
+MatrixX3d LocateOnMesh(const ClothMesh& mesh, const MatrixX2d& uv, MatrixX3d* d_xyz_du,
+                       MatrixX3d* d_xyz_dv) {
   MatrixX3d xyz = MatrixX3d::Constant(uv.rows(), 3, kNaN);
-  triangle_of->assign(uv.rows(), -1);
+  d_xyz_du->setConstant(uv.rows(), 3, kNaN);
+  d_xyz_dv->setConstant(uv.rows(), 3, kNaN);
   if (mesh.num_triangles() == 0) return xyz;
   const Vector2d lo = mesh.uv.colwise().minCoeff(), hi = mesh.uv.colwise().maxCoeff();
   const int cells = std::clamp(static_cast<int>(std::sqrt(mesh.num_triangles() / 2.0)), 1, 512);
@@ -629,17 +633,21 @@ MatrixX3d LocateOnMesh(const ClothMesh& mesh, const MatrixX2d& uv, std::vector<i
       if (l0 < -1e-9 || l1 < -1e-9 || l2 < -1e-9) continue;
       if (!mesh.valid[v0] || !mesh.valid[v1] || !mesh.valid[v2]) break;
       xyz.row(k) = l0 * mesh.xyz.row(v0) + l1 * mesh.xyz.row(v1) + l2 * mesh.xyz.row(v2);
-      (*triangle_of)[k] = t;
+      const sim::TriangleDeformation def = sim::ComputeTriangleDeformation(
+          a, b, c, mesh.xyz.row(v0).transpose(), mesh.xyz.row(v1).transpose(),
+          mesh.xyz.row(v2).transpose());
+      d_xyz_du->row(k) = def.w_u.transpose();
+      d_xyz_dv->row(k) = def.w_v.transpose();
       break;
     }
   }
   return xyz;
 }
 
-/// Pixels, visibility and foreshortening of world points in one camera (see CornerTruth);
-/// triangle_of: the mesh triangle each point lies on (−1 none).
+/// Pixels, visibility and foreshortening of world points in one camera (see CornerTruth), with
+/// the mesh's tangents at the points (LocateOnMesh).
 void ProjectAndTestVisibility(const MatrixX3d& xyz_world, const ClothMesh& mesh,
-                              const std::vector<int>& triangle_of,
+                              const MatrixX3d& d_xyz_du, const MatrixX3d& d_xyz_dv,
                               const RigidTransform& camera_from_world, const CameraIntrinsics& intr,
                               int width, int height, MatrixX2d* px, VectorXu8* visible,
                               MatrixX2d* across_px_per_m) {
@@ -653,25 +661,16 @@ void ProjectAndTestVisibility(const MatrixX3d& xyz_world, const ClothMesh& mesh,
   // of the projection, lens distortion included), and from it the image width across a line of
   // constant u (of constant v) per metre of u (of v): |det J| / |∂px/∂v| (|det J| / |∂px/∂u|).
   for (int k = 0; k < n; ++k) {
-    const int t = triangle_of[k];
-    if (t < 0 || !xyz_world.row(k).allFinite()) continue;
-    const int a = mesh.triangles(t, 0), b = mesh.triangles(t, 1), c = mesh.triangles(t, 2);
-    Matrix2d duv;
-    duv.col(0) = (mesh.uv.row(b) - mesh.uv.row(a)).transpose();
-    duv.col(1) = (mesh.uv.row(c) - mesh.uv.row(a)).transpose();
-    if (std::abs(duv.determinant()) < 1e-18) continue;
-    Eigen::Matrix<double, 3, 2> dxyz;
-    dxyz.col(0) = (mesh.xyz.row(b) - mesh.xyz.row(a)).transpose();
-    dxyz.col(1) = (mesh.xyz.row(c) - mesh.xyz.row(a)).transpose();
-    const Eigen::Matrix<double, 3, 2> d_xyz_d_uv = dxyz * duv.inverse();
+    if (!xyz_world.row(k).allFinite() || !d_xyz_du.row(k).allFinite()) continue;
+    const Vector3d d_xyz_d_uv[2] = {d_xyz_du.row(k).transpose(), d_xyz_dv.row(k).transpose()};
     const Vector3d p = Vector3d(xyz_world.row(k).transpose());
     constexpr double kStep_m = 1e-4;
     Matrix2d J;
     bool ok = true;
     for (int axis = 0; axis < 2 && ok; ++axis) {
       Vector2d hi, lo;
-      ok = ProjectPoint(intr, camera_from_world * (p + kStep_m * d_xyz_d_uv.col(axis)), &hi) &&
-           ProjectPoint(intr, camera_from_world * (p - kStep_m * d_xyz_d_uv.col(axis)), &lo);
+      ok = ProjectPoint(intr, camera_from_world * (p + kStep_m * d_xyz_d_uv[axis]), &hi) &&
+           ProjectPoint(intr, camera_from_world * (p - kStep_m * d_xyz_d_uv[axis]), &lo);
       J.col(axis) = (hi - lo) / (2 * kStep_m);
     }
     if (!ok) continue;
@@ -771,6 +770,7 @@ void RenderOptions::Check(const std::string& what) const {
 }
 
 CornerTruth ComputeCornerTruth(const ClothMesh& mesh, const GridSpec& grid, const StereoRig& rig) {
+  mesh.Validate("corner truth mesh");  // no degenerate rest triangle (LocateOnMesh's tangents)
   grid.Validate("pattern grid");
   CornerTruth truth;
   const int n = grid.num_intersections();
@@ -783,8 +783,8 @@ CornerTruth ComputeCornerTruth(const ClothMesh& mesh, const GridSpec& grid, cons
       truth.uv.row(k) = grid.RestUv(i, j).transpose();
     }
   }
-  std::vector<int> triangle_of;
-  const MatrixX3d xyz_world = LocateOnMesh(mesh, truth.uv, &triangle_of);
+  MatrixX3d d_xyz_du, d_xyz_dv;
+  const MatrixX3d xyz_world = LocateOnMesh(mesh, truth.uv, &d_xyz_du, &d_xyz_dv);
   truth.xyz.resize(n, 3);
   for (int k = 0; k < n; ++k) {
     if (xyz_world.row(k).allFinite()) {
@@ -793,14 +793,14 @@ CornerTruth ComputeCornerTruth(const ClothMesh& mesh, const GridSpec& grid, cons
       truth.xyz.row(k).setConstant(kNaN);
     }
   }
-  ProjectAndTestVisibility(xyz_world, mesh, triangle_of, rig.CameraFromWorld(0),
+  ProjectAndTestVisibility(xyz_world, mesh, d_xyz_du, d_xyz_dv, rig.CameraFromWorld(0),
                            rig.left.intrinsics, rig.image_width, rig.image_height, &truth.px_left,
                            &truth.visible_left, &truth.across_px_per_m_left);
-  ProjectAndTestVisibility(xyz_world, mesh, triangle_of, rig.CameraFromWorld(1),
+  ProjectAndTestVisibility(xyz_world, mesh, d_xyz_du, d_xyz_dv, rig.CameraFromWorld(1),
                            rig.right.intrinsics, rig.image_width, rig.image_height, &truth.px_right,
                            &truth.visible_right, &truth.across_px_per_m_right);
   if (rig.third) {
-    ProjectAndTestVisibility(xyz_world, mesh, triangle_of, rig.CameraFromWorld(2),
+    ProjectAndTestVisibility(xyz_world, mesh, d_xyz_du, d_xyz_dv, rig.CameraFromWorld(2),
                              rig.third->intrinsics, rig.image_width, rig.image_height,
                              &truth.px_third, &truth.visible_third, &truth.across_px_per_m_third);
   }

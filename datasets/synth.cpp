@@ -450,8 +450,8 @@ void WriteSynthOutput(const std::filesystem::path& dir_in, const SynthResult& re
   if (c.px_third.rows() > 0) {
     file.WriteMatrix("/truth/corners/px_third", MatrixXdRow(c.px_third), "px");
     file.WriteVector("/truth/corners/visible_third", c.visible_third, "1");
-    file.WriteMatrix("/truth/corners/across_px_per_m_third",
-                     MatrixXdRow(c.across_px_per_m_third), "px/m");
+    file.WriteMatrix("/truth/corners/across_px_per_m_third", MatrixXdRow(c.across_px_per_m_third),
+                     "px/m");
   }
   const Material& m = result.scene.material;
   file.SetAttribute("/truth", "material", MaterialJson(m).dump());

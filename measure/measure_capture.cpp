@@ -64,8 +64,8 @@ bool AtDepthJump(const cv::Mat& depth, const Vector2d& px, int r, double step_m,
       for (const auto& [dx, dy] : {std::pair{1, 0}, std::pair{0, 1}}) {
         const double a = z(x, y), b = z(x + dx, y + dy);
         if (!std::isfinite(a) || !std::isfinite(b) || std::abs(b - a) <= step_m) continue;
-        const double before = z(x, y) - z(x - dx, y - dy);
-        const double after = z(x + 2 * dx, y + 2 * dy) - z(x + dx, y + dy);
+        const double before = a - z(x - dx, y - dy);
+        const double after = z(x + 2 * dx, y + 2 * dy) - b;
         // Beside the step: the surface's own slope on both sides (a step at a hole or the depth
         // map's edge is not judged: stereo matching leaves holes and speckle at edges).
         if (!std::isfinite(before) || !std::isfinite(after)) continue;
@@ -153,10 +153,11 @@ bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOpti
   DRAPELAB_CHECK_INPUT(depth.empty() || depth.type() == CV_32FC1,
                        "depth map must be CV_32FC1 (metres)");
   if (options.occlusion_depth_step_m <= 0 || depth.empty()) return false;
-  return OffPlane(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
-                  options.max_occluded_fraction) &&
-         AtDepthJump(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
-                     options.occlusion_jump_ratio);
+  // The step test first: it is cheaper than the plane fit and false on most of the cloth.
+  return AtDepthJump(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
+                     options.occlusion_jump_ratio) &&
+         OffPlane(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
+                  options.max_occluded_fraction);
 }
 
 namespace {
@@ -370,7 +371,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // scenes > 2 %). A fold seen edge-on is off the plane too (rotated: 2 corners) but continuous:
   // a corner is dropped only where the depths also step. The step test alone drops corners beside
   // the stripes stereo matching leaves along grid lines (demo: 2 of 522).
-  if (options.occlusion_depth_step_m > 0 && !capture.depth.empty()) {
+  {
     std::vector<Corner> kept;
     for (const auto& c : result.left.corners)
       if (!AtOcclusionEdge(capture.depth, c.px, options)) kept.push_back(c);

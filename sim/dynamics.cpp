@@ -69,9 +69,8 @@ bool PreconditionedSolve(const SparseSymmetricSolver& P, const DynamicsOptions& 
     return PcgStop::kContinue;
   };
   const PcgOutcome pcg = RunPcg(
-      MultiplyBy(A),
-      [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { P.Solve(r, z); }, stop, max_iterations,
-      d, m);
+      MultiplyBy(A), [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { P.Solve(r, z); }, stop,
+      max_iterations, d, m);
   *iterations += pcg.iterations;
   return pcg.converged;
 }
@@ -140,9 +139,7 @@ bool InexactPcg(const SymmetricCsc& A, const Eigen::VectorXd& b, const InexactSt
                ? PcgStop::kConverged
                : PcgStop::kContinue;
   };
-  const PcgOutcome pcg = RunPcg(
-      MultiplyBy(A), precondition,
-      stop, max_iterations, d, m);
+  const PcgOutcome pcg = RunPcg(MultiplyBy(A), precondition, stop, max_iterations, d, m);
   *iterations += pcg.iterations;
   return pcg.converged;
 }

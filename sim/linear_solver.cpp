@@ -160,14 +160,14 @@ class ConjugateGradientSolver final : public SparseSymmetricSolver {
     if (x.size() != n) x.setZero(n);
     A_->Multiply(x, work_.Ap);
     work_.r = b - work_.Ap;
-    iterations_ = RunPcg(
-                      MultiplyBy(*A_),
-                      [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
-                        ApplyDiagonalBlocks(block_inverse_, r, z);
-                      },
-                      ResidualAtMost(options_.relative_tolerance * bnorm),
-                      options_.max_iterations, x, work_)
-                      .iterations;
+    iterations_ =
+        RunPcg(
+            MultiplyBy(*A_),
+            [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
+              ApplyDiagonalBlocks(block_inverse_, r, z);
+            },
+            ResidualAtMost(options_.relative_tolerance * bnorm), options_.max_iterations, x, work_)
+            .iterations;
   }
   int last_iterations() const override { return iterations_; }
 

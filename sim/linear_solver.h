@@ -54,8 +54,8 @@ struct PcgIteration {
   const Eigen::VectorXd& x;  ///< the iterate x_k
   const Eigen::VectorXd& r;  ///< its residual r_k = b − A x_k (by recurrence; in b's units)
   const Eigen::VectorXd& p;  ///< search direction p_{k−1} of iteration k (unset for k = 0)
-  double alpha;              ///< step length α_{k−1}, x_k = x_{k−1} + α p_{k−1} (0 for k = 0)
-  double rz;                 ///< r_{k−1}ᵀ z_{k−1} (z = preconditioned r) of that step (0 for k = 0)
+  double alpha;  ///< step length α_{k−1}, x_k = x_{k−1} + α p_{k−1} (0 for k = 0)
+  double rz;     ///< r_{k−1}ᵀ z_{k−1} (z = preconditioned r) of that step (0 for k = 0)
 };
 
 /// A stop test's verdict: go on, stop with x_k accepted, or stop and give up (not converged).
@@ -78,8 +78,8 @@ struct PcgOutcome {
 /// template parameters (inlined, no std::function in the loop); no allocation beyond resizing
 /// `work` to n, so a `work` kept between solves makes the loop allocation-free.
 template <class Multiply, class Precondition, class Stop>
-PcgOutcome RunPcg(Multiply&& multiply, Precondition&& precondition, Stop&& stop,
-                  int max_iterations, Eigen::VectorXd& x, PcgWork& work) {
+PcgOutcome RunPcg(Multiply&& multiply, Precondition&& precondition, Stop&& stop, int max_iterations,
+                  Eigen::VectorXd& x, PcgWork& work) {
   PcgOutcome outcome;
   Eigen::VectorXd &r = work.r, &z = work.z, &p = work.p, &Ap = work.Ap;
   PcgStop verdict = stop(PcgIteration{0, x, r, p, 0.0, 0.0});

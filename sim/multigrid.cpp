@@ -621,8 +621,7 @@ PcgResult SolveMultigridPcg(const SymmetricCsc& A, const SmoothedAggregationMult
     work.r = b;
   }
   const PcgOutcome pcg = RunPcg(
-      MultiplyBy(A),
-      [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { M.Apply(r, z); },
+      MultiplyBy(A), [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) { M.Apply(r, z); },
       ResidualAtMost(relative_tolerance * bnorm), max_iterations, x, work);
   result.iterations = pcg.iterations;
   result.relative_residual = pcg.residual_norm / bnorm;

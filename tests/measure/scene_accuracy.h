@@ -11,7 +11,9 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <set>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -108,21 +110,35 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
       ++n3d;
     }
   }
-  if (std::getenv("MEASURE_VERBOSE")) {
-    std::map<std::pair<int, int>, int> found;
-    for (const auto& c : m.corners) found[{c.i, c.j}] = 1;
+  // Visible intersections without a corner of their label, and the printed pitch's image width
+  // across each grid line there (CornerTruth::across_px_per_m_left; axis 0: the line of constant
+  // u).
+  std::vector<char> missed(t.size(), 0);
+  {
+    std::set<std::pair<int, int>> found;
+    for (const auto& c : m.corners) found.insert({c.i, c.j});
     for (int k = 0; k < t.size(); ++k)
-      if (t.visible_left(k) && !found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))))
+      missed[k] = t.visible_left(k) && !found.count(seen_ij(t.ij(k, 0), t.ij(k, 1)));
+  }
+  auto pitch_across_px = [&](int k, int axis) {
+    return t.across_px_per_m_left(k, axis) *
+           (axis == 0 ? cloth_grid.pitch_u_m : cloth_grid.pitch_v_m);
+  };
+  if (std::getenv("MEASURE_VERBOSE")) {
+    const double w_m = synth.pattern.line_width_m;
+    for (int k = 0; k < t.size(); ++k)
+      if (missed[k])
         std::cout << "  missing: (" << t.ij(k, 0) << "," << t.ij(k, 1) << ") (cloth frame) at "
-                  << t.px_left.row(k) << " px\n";
+                  << t.px_left.row(k) << " px; pitch across its lines " << pitch_across_px(k, 0)
+                  << " / " << pitch_across_px(k, 1) << " px, line width "
+                  << t.across_px_per_m_left(k, 0) * w_m << " / "
+                  << t.across_px_per_m_left(k, 1) * w_m << " px\n";
   }
   if (const char* dir = std::getenv("MEASURE_OVERLAY_DIR")) {
     // The measure overlay with every missed visible intersection ringed in magenta.
     cv::Mat overlay = DrawOverlay(cap.color, m);
-    std::map<std::pair<int, int>, int> found;
-    for (const auto& c : m.corners) found[{c.i, c.j}] = 1;
     for (int k = 0; k < t.size(); ++k)
-      if (t.visible_left(k) && !found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))))
+      if (missed[k])
         cv::circle(overlay, cv::Point2d(t.px_left(k, 0), t.px_left(k, 1)), 5,
                    cv::Scalar(255, 0, 255), 1, cv::LINE_AA);
     cv::imwrite((std::filesystem::path(dir) / (scene_name + "_overlay.png")).string(), overlay);
@@ -180,25 +196,16 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
     // Found / visible by foreshortening: the printed pitch's image width across the more
     // foreshortened of the two grid lines at the intersection (informational; the target counts
     // every visible intersection).
-    std::map<std::pair<int, int>, int> found;
-    for (const auto& c : m.corners) found[{c.i, c.j}] = 1;
     const double edges_px[] = {0, 3, 6, 10, 1e300};
     int bin_visible[4] = {0, 0, 0, 0}, bin_found[4] = {0, 0, 0, 0};
     for (int k = 0; k < t.size(); ++k) {
       if (!t.visible_left(k)) continue;
-      const double across_px = std::min(t.across_px_per_m_left(k, 0) * cloth_grid.pitch_u_m,
-                                        t.across_px_per_m_left(k, 1) * cloth_grid.pitch_v_m);
+      const double across_px = std::min(pitch_across_px(k, 0), pitch_across_px(k, 1));
       for (int b = 0; b < 4; ++b)
         if (across_px >= edges_px[b] && across_px < edges_px[b + 1]) {
           ++bin_visible[b];
-          bin_found[b] += found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))) ? 1 : 0;
+          bin_found[b] += missed[k] ? 0 : 1;
         }
-      if (std::getenv("MEASURE_VERBOSE") && !found.count(seen_ij(t.ij(k, 0), t.ij(k, 1))))
-        std::cout << "  missed (" << t.ij(k, 0) << "," << t.ij(k, 1) << "): pitch across its lines "
-                  << t.across_px_per_m_left(k, 0) * cloth_grid.pitch_u_m << " / "
-                  << t.across_px_per_m_left(k, 1) * cloth_grid.pitch_v_m << " px, line width "
-                  << t.across_px_per_m_left(k, 0) * synth.pattern.line_width_m << " / "
-                  << t.across_px_per_m_left(k, 1) * synth.pattern.line_width_m << " px\n";
     }
     std::cout << scene_name
               << ": found/visible by the pitch's image width across the more "
