@@ -87,6 +87,35 @@ void BM_MeasureCaptureStereoNoFlattenNoBridge(benchmark::State& state) {
 }
 BENCHMARK(BM_MeasureCaptureStereoNoFlattenNoBridge)->Unit(benchmark::kMillisecond);
 
+// The same without placing right-only intersections in the left image
+// (MeasureOptions::transfer_right_only): its cost as a same-run ratio (this scene has none to
+// place, so this is the cost of looking).
+void BM_MeasureCaptureStereoNoTransfer(benchmark::State& state) {
+  drapelab::measure::MeasureOptions o;
+  o.transfer_right_only = false;
+  RunMeasureCaptureStereo(state, o);
+}
+BENCHMARK(BM_MeasureCaptureStereoNoTransfer)->Unit(benchmark::kMillisecond);
+
+// One right-to-left transfer (TransferRightCornerToLeft): the right camera's ray through a right
+// corner against the left depth map, for every true right corner of the scene in turn.
+void BM_TransferRightCornerToLeft(benchmark::State& state) {
+  const auto& r = Scene().render;
+  const drapelab::measure::MeasureOptions o;
+  size_t k = 0, placed = 0, tried = 0;
+  for (auto _ : state) {
+    const drapelab::Vector2d px_right = r.corners.px_right.row(k).transpose();
+    k = (k + 1) % r.corners.px_right.rows();
+    drapelab::Vector3d xyz;
+    drapelab::Vector2d px_left;
+    placed += drapelab::measure::TransferRightCornerToLeft(r.depth_left, r.calibration, px_right, o,
+                                                           &xyz, &px_left);
+    ++tried;
+  }
+  state.counters["placed_fraction"] = tried ? double(placed) / double(tried) : 0.0;
+}
+BENCHMARK(BM_TransferRightCornerToLeft)->Unit(benchmark::kMicrosecond);
+
 }  // namespace
 
 BENCHMARK_MAIN();

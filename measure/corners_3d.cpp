@@ -22,6 +22,8 @@ std::string_view ToString(CornerSource source) {
       return "stereo";
     case CornerSource::kDepth:
       return "depth";
+    case CornerSource::kRightDepth:
+      return "right_depth";
   }
   return "none";
 }
@@ -39,6 +41,8 @@ std::string Corner3dSummary::BriefReport() const {
   std::ostringstream s;
   s << num_stereo << " triangulated, " << num_depth << " from the depth map, " << num_none
     << " without 3D (" << num_stereo_rejected << " stereo matches rejected)";
+  if (num_right_only > 0)
+    s << "; " << num_right_only << " seen only in the right image, placed through the depth map";
   return s.str();
 }
 

@@ -16,9 +16,12 @@
 
 namespace drapelab::measure {
 
-/// Where a corner's xyz came from.
-enum class CornerSource { kNone, kStereo, kDepth };
-/// "none", "stereo", "depth".
+/// Where a corner's xyz came from: triangulated from both images (kStereo), the depth map at the
+/// left corner (kDepth), or — an intersection only the right image shows — where the right
+/// camera's ray through the right corner meets the depth map's surface, which also gives its left
+/// pixel (kRightDepth, TransferRightCornerToLeft in measure_capture.h).
+enum class CornerSource { kNone, kStereo, kDepth, kRightDepth };
+/// "none", "stereo", "depth", "right_depth".
 std::string_view ToString(CornerSource source);
 
 struct Corner3dOptions {
@@ -62,6 +65,8 @@ struct Corner3d {
 struct Corner3dSummary {
   int num_stereo = 0, num_depth = 0, num_none = 0;
   int num_stereo_rejected = 0;  ///< matched by (i,j) but failed the reprojection/depth checks
+  /// Seen only in the right image and placed in the left through the depth map (kRightDepth).
+  int num_right_only = 0;
   std::string BriefReport() const;
 };
 

@@ -7,7 +7,9 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <set>
 #include <sstream>
+#include <tuple>
 
 #include <Eigen/Dense>
 #include <opencv2/calib3d.hpp>
@@ -161,6 +163,191 @@ bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOpti
 }
 
 namespace {
+// Bilinear depth at px (metres) from the four pixels around it, NaN unless all four are valid.
+double DepthBilinear(const cv::Mat& depth, const Vector2d& px) {
+  const int x0 = static_cast<int>(std::floor(px.x())), y0 = static_cast<int>(std::floor(px.y()));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= depth.cols || y0 + 1 >= depth.rows) return kNaN;
+  const double fx = px.x() - x0, fy = px.y() - y0;
+  double z[4];
+  for (int k = 0; k < 4; ++k) {
+    const float v = depth.at<float>(y0 + k / 2, x0 + k % 2);
+    if (!std::isfinite(v) || v <= 0) return kNaN;
+    z[k] = v;
+  }
+  return (1 - fy) * ((1 - fx) * z[0] + fx * z[1]) + fy * ((1 - fx) * z[2] + fx * z[3]);
+}
+}  // namespace
+
+bool TransferRightCornerToLeft(const cv::Mat& depth, const StereoCalibration& calib,
+                               const Vector2d& px_right, const MeasureOptions& options,
+                               Vector3d* xyz_m, Vector2d* px_left) {
+  DRAPELAB_CHECK_INPUT(depth.empty() || depth.type() == CV_32FC1,
+                       "depth map must be CV_32FC1 (metres)");
+  if (depth.empty() || !px_right.allFinite()) return false;
+  // The right camera's ray in the left frame: X(w) = C + d / w, w = 1 / (depth in the right
+  // camera), C = −Rᵀ T its centre, d = Rᵀ (x, y, 1) through the undistorted right corner.
+  std::vector<cv::Point2d> in{{px_right.x(), px_right.y()}}, n;
+  cv::undistortPoints(in, n, ToCvK(calib.right.K), ToCvD(calib.right.distortion));
+  const Vector3d C = -calib.R.transpose() * calib.T;
+  const Vector3d d = calib.R.transpose() * Vector3d(n[0].x, n[0].y, 1.0);
+  auto point = [&](double w) -> Vector3d { return C + d / w; };
+  // g(w) = depth map at X's left pixel − X's left depth: > 0 while X is in front of the surface
+  // the left camera sees, ≤ 0 behind it.
+  auto g = [&](double w, Vector2d* q) {
+    const Vector3d X = point(w);
+    if (!ProjectPoint(calib.left, X, q)) return kNaN;
+    return DepthBilinear(depth, *q) - X.z();
+  };
+  // From 0.1 m in front of the right camera outwards, in steps of about half a left pixel along
+  // the epipolar line; the first crossing from in front to behind where the depth map is
+  // continuous (a crossing at an occluding edge of the left view is a jump, not the surface).
+  constexpr double kNearM = 0.1, kFarM = 100.0, kStepPx = 0.5;
+  double w = 1.0 / kNearM;
+  Vector2d q_prev;
+  double g_prev = g(w, &q_prev);
+  while (w > 1.0 / kFarM) {
+    // The step in w that moves the left pixel by kStepPx (numerical derivative).
+    Vector2d qa, qb;
+    const double h = 1e-4 * w;
+    double dw = 0.01 * w;
+    if (ProjectPoint(calib.left, point(w), &qa) && ProjectPoint(calib.left, point(w - h), &qb)) {
+      const double px_per_w = (qb - qa).norm() / h;
+      if (px_per_w > 0) dw = std::min(dw * 10, kStepPx / px_per_w);
+    }
+    const double w_next = std::max(w - dw, 1.0 / kFarM);
+    Vector2d q;
+    const double g_next = g(w_next, &q);
+    if (std::isfinite(g_prev) && std::isfinite(g_next) && g_prev > 0 && g_next <= 0) {
+      double a = w, b = w_next;  // g(a) > 0 ≥ g(b)
+      for (int it = 0; it < 40; ++it) {
+        const double m = 0.5 * (a + b);
+        Vector2d qm;
+        const double gm = g(m, &qm);
+        if (!std::isfinite(gm)) break;
+        (gm > 0 ? a : b) = m;
+      }
+      const double root = 0.5 * (a + b);
+      Vector2d q_root;
+      if (std::isfinite(g(root, &q_root)) &&
+          !(options.occlusion_depth_step_m > 0 &&
+            AtDepthJump(depth, q_root, 1, options.occlusion_depth_step_m,
+                        options.occlusion_jump_ratio))) {
+        *xyz_m = point(root);
+        *px_left = q_root;
+        return true;
+      }
+    }
+    w = w_next;
+    g_prev = g_next;
+  }
+  return false;
+}
+
+namespace {
+// Intersections the right image shows and the left does not (MeasureOptions::transfer_right_only),
+// added to result->corners (kRightDepth), except the grid's four corners. Candidates are accepted
+// in rounds: one whose transfer
+// lands on the cloth at least the occlusion window's radius inside the left mask, away from
+// occlusion edges, and between the pitch ratios from every measured 4-neighbour in 3D (left
+// corners and those accepted in earlier rounds; at least one) is kept, until a round adds none.
+// Labels the overrides name are not transferred (the overrides correct the left image's labels);
+// neither is anything when they shift the labels.
+void AddRightOnlyCorners(const capture::Capture& capture, const GridSpec& grid,
+                         const std::vector<Corner>& right_corners, const StereoCalibration& calib,
+                         const MeasureOptions& options, MeasureResult* result) {
+  std::set<std::pair<int, int>> skip;
+  if (options.overrides) {
+    if (options.overrides->shift != Eigen::Vector2i::Zero()) return;
+    for (const auto& r : options.overrides->reject) skip.insert({r.x(), r.y()});
+    for (const auto& [from, to] : options.overrides->relabel) {
+      skip.insert({from.x(), from.y()});
+      skip.insert({to.x(), to.y()});
+    }
+  }
+  std::map<std::pair<int, int>, Vector3d> measured_xyz;
+  for (const auto& c : result->corners) {
+    skip.insert({c.i, c.j});
+    if (c.source != CornerSource::kNone && c.xyz_m.allFinite()) measured_xyz[{c.i, c.j}] = c.xyz_m;
+  }
+  // The transfer rests on the depth map alone: it needs the depths all round the point (the
+  // occlusion test's window), so it is not made within that radius of the mask's edge, where
+  // stereo depth is least reliable and a silhouette's crease cuts the grid lines (bundled
+  // corner_fold: (9,0), 3.6 px inside, is 1.3 px off in the right image).
+  cv::Mat inside_px;  // distance to the nearest pixel off the cloth, pixels (made when needed)
+  auto inside_mask_px = [&](int x, int y) {
+    if (capture.mask.empty()) return std::numeric_limits<float>::infinity();
+    if (inside_px.empty()) {
+      cv::Mat on_cloth = capture.mask != 0;
+      cv::copyMakeBorder(on_cloth, on_cloth, 1, 1, 1, 1, cv::BORDER_CONSTANT, 0);
+      cv::distanceTransform(on_cloth, inside_px, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+      inside_px = inside_px(cv::Rect(1, 1, capture.mask.cols, capture.mask.rows));
+    }
+    return inside_px.at<float>(y, x);
+  };
+  struct Candidate {
+    const Corner* right;
+    Vector3d xyz;
+    Vector2d px;
+  };
+  std::vector<Candidate> candidates;
+  for (const auto& rc : right_corners) {
+    if (skip.count({rc.i, rc.j})) continue;
+    // The four grid corners: both lines end there, and the right image's corner is where two
+    // one-armed line fits are extrapolated to meet, with no crossing seen and no second image to
+    // check it (bundled two_corner: (0,24) 1.3 px off).
+    if ((rc.i == 0 || rc.i == grid.num_u - 1) && (rc.j == 0 || rc.j == grid.num_v - 1)) continue;
+    Candidate c{&rc, Vector3d::Zero(), Vector2d::Zero()};
+    if (!TransferRightCornerToLeft(capture.depth, calib, rc.px, options, &c.xyz, &c.px)) continue;
+    const int x = static_cast<int>(std::lround(c.px.x())),
+              y = static_cast<int>(std::lround(c.px.y()));
+    if (x < 0 || y < 0 || x >= capture.color.cols || y >= capture.color.rows) continue;
+    if (inside_mask_px(x, y) < options.occlusion_window_radius_px) continue;
+    if (AtOcclusionEdge(capture.depth, c.px, options)) continue;
+    candidates.push_back(c);
+  }
+  for (bool added = true; added;) {
+    added = false;
+    std::vector<Candidate> waiting;
+    std::vector<std::pair<std::pair<int, int>, Vector3d>> accepted;
+    for (const auto& c : candidates) {
+      const int i = c.right->i, j = c.right->j;
+      int neighbours = 0;
+      bool consistent = true;
+      for (const auto& [di, dj] :
+           {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
+        const auto it = measured_xyz.find({i + di, j + dj});
+        if (it == measured_xyz.end()) continue;
+        ++neighbours;
+        const double ratio =
+            (it->second - c.xyz).norm() / (di != 0 ? grid.pitch_u_m : grid.pitch_v_m);
+        consistent = consistent && ratio >= options.transfer_min_pitch_ratio &&
+                     ratio <= options.transfer_max_pitch_ratio;
+      }
+      if (neighbours == 0) {
+        waiting.push_back(c);
+        continue;
+      }
+      if (!consistent) continue;
+      Corner3d p;
+      p.i = i;
+      p.j = j;
+      p.px_left = c.px;
+      p.px_right = c.right->px;
+      p.xyz_m = c.xyz;
+      p.source = CornerSource::kRightDepth;
+      result->corners.push_back(p);
+      ++result->corners_3d_summary.num_right_only;
+      accepted.push_back({{i, j}, c.xyz});
+      added = true;
+    }
+    for (const auto& [ij, xyz] : accepted) measured_xyz[ij] = xyz;
+    candidates = std::move(waiting);
+  }
+  std::sort(
+      result->corners.begin(), result->corners.end(),
+      [](const Corner3d& a, const Corner3d& b) { return std::tie(a.j, a.i) < std::tie(b.j, b.i); });
+}
+
 const char* DirectionName(ImageDirection d) {
   switch (d) {
     case ImageDirection::kRight:
@@ -255,6 +442,9 @@ void MeasureOptions::Check() const {
                        "max_occluded_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(occlusion_jump_ratio > 1, "occlusion_jump_ratio must be > 1");
   DRAPELAB_CHECK_INPUT(occlusion_window_radius_px >= 1, "occlusion_window_radius_px must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(
+      transfer_min_pitch_ratio >= 0 && transfer_max_pitch_ratio > transfer_min_pitch_ratio,
+      "transfer pitch ratios must satisfy 0 ≤ min < max");
 }
 
 std::string MeasureResult::BriefReport() const {
@@ -397,8 +587,18 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   }
   result.corners = ComputeCorners3d(result.left.corners, right_corners, capture, calib,
                                     options.corners_3d, &result.corners_3d_summary);
+  if (right_corners && options.transfer_right_only && !capture.depth.empty())
+    AddRightOnlyCorners(capture, grid, *right_corners, *calib, options, &result);
   result.mesh = BuildClothMesh(grid, result.corners);
-  result.uv = DenseUv(grid, result.left.corners, capture.color.size(), mask);
+  std::vector<Corner> placed;  // every corner with a left pixel, for the dense (u,v)
+  for (const auto& c : result.corners) {
+    Corner p;
+    p.i = c.i;
+    p.j = c.j;
+    p.px = c.px_left;
+    placed.push_back(p);
+  }
+  result.uv = DenseUv(grid, placed, capture.color.size(), mask);
   return result;
 }
 
@@ -437,6 +637,10 @@ cv::Mat DrawOverlay(const cv::Mat& color_bgr, const MeasureResult& result) {
       cv::circle(out, p, 5, cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
     if (c.source == CornerSource::kDepth)
       cv::circle(out, p, 5, cv::Scalar(255, 80, 0), 1, cv::LINE_AA);
+    if (c.source == CornerSource::kRightDepth) {  // seen only in the right image: yellow
+      cv::circle(out, p, 5, cv::Scalar(0, 220, 255), 1, cv::LINE_AA);
+      cv::drawMarker(out, p, cv::Scalar(0, 220, 255), cv::MARKER_CROSS, 6, 1, cv::LINE_AA);
+    }
   }
   return out;
 }

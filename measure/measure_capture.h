@@ -67,6 +67,19 @@ struct MeasureOptions {
   double max_occluded_fraction = 0.05;
   double occlusion_jump_ratio = 3.0;
   int occlusion_window_radius_px = 5;
+  /// Intersections the right image shows and the left does not — a fold the left camera sees
+  /// more obliquely than the right, its lines too thin to resolve (bundled rotated scene: columns
+  /// 12–13 of the fold 2–5 px apart in the left image, 7–9 px in the right) — are placed in the
+  /// left image where the right camera's ray through the right corner meets the depth map's
+  /// surface (TransferRightCornerToLeft; source kRightDepth). One is kept where it lands on the
+  /// cloth away from occlusion edges and every 4-neighbour measured from the left image is
+  /// between transfer_min_pitch_ratio and transfer_max_pitch_ratio pitches from it in 3D (at
+  /// least one such neighbour: a label off by one lands on a neighbour, 0 or 2 pitches away).
+  /// Labels named by the override file are not transferred. Needs the right image, the
+  /// calibration and the depth map.
+  bool transfer_right_only = true;
+  double transfer_min_pitch_ratio = 0.5;
+  double transfer_max_pitch_ratio = 1.5;
   void Check() const;
 };
 
@@ -85,6 +98,19 @@ struct MeasureResult {
 /// the depth map (CV_32FC1 H×W, metres, NaN or ≤ 0 unknown) around pixel px is off its fitted plane
 /// and steps. False when the check is disabled or the depth map is empty.
 bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options);
+
+/// The point where the right camera's ray through px_right (original right image, pixels) first
+/// meets, going out from the right camera, the surface the left camera sees: the depth map
+/// (CV_32FC1 H×W on the original left image, metres along the optical axis, NaN or ≤ 0 unknown,
+/// bilinear between pixels). Returns xyz in the left camera frame (metres) and its left pixel.
+/// A crossing where the depth map jumps (an occluding edge of the left view, the test of
+/// AtOcclusionEdge with a radius of 1 px) is not the surface and the search goes on. Where the
+/// left camera sees the surface obliquely its left pixel is well determined: a depth error δz
+/// moves it by δz over the difference of the surface's and the ray's depth slopes per pixel.
+/// Returns false when the ray meets no continuous part of the map (or the map is empty).
+bool TransferRightCornerToLeft(const cv::Mat& depth, const StereoCalibration& calib,
+                               const Vector2d& px_right, const MeasureOptions& options,
+                               Vector3d* xyz_m, Vector2d* px_left);
 
 /// ClothMesh::FromGrid(num_u, num_v, pitch, origin) with xyz = the corners' xyz (left camera
 /// frame, metres) and valid = 1 where a corner has 3D, 0 elsewhere (xyz NaN there).

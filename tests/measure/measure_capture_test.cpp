@@ -5,9 +5,12 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <iostream>
 #include <limits>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -365,6 +368,116 @@ TEST(OcclusionEdge, AnOccludingStepIsAnEdgeASteepContinuousFoldIsNot) {
   EXPECT_FALSE(AtOcclusionEdge(DepthMap([](int x, int) { return x < 34 ? 1.0 : 0.97; }), px, off));
   // Wrong type.
   EXPECT_THROW(AtOcclusionEdge(cv::Mat(8, 8, CV_8UC1, cv::Scalar(1)), px, o), InputError);
+}
+
+// A rig for the right-to-left transfer: 640×480, f = 1250 px, 12 cm baseline; toed in by 3° with
+// some distortion, or rectified (R = I, no distortion) where the test reasons in disparities.
+StereoCalibration TransferRig(bool rectified) {
+  StereoCalibration c;
+  c.image_width = 640;
+  c.image_height = 480;
+  c.left.K << 1250, 0, 320, 0, 1250, 240, 0, 0, 1;
+  c.right.K = c.left.K;
+  if (!rectified) {
+    c.left.distortion << -0.05, 0.01, 0, 0, 0;
+    c.right.distortion << -0.04, 0.01, 0, 0, 0;
+    c.R = Eigen::AngleAxisd(-3.0 * M_PI / 180, Vector3d::UnitY()).toRotationMatrix();
+  }
+  c.T = Vector3d(-0.12, 0, 0);
+  return c;
+}
+
+// The left depth map (metres along the optical axis) of a surface given as the depth along each
+// left pixel's undistorted ray (x, y, 1).
+cv::Mat LeftDepthOf(const StereoCalibration& c,
+                    const std::function<double(const Vector3d& ray, int x, int y)>& z_of) {
+  cv::Mat depth(c.image_height, c.image_width, CV_32FC1);
+  std::vector<cv::Point2d> px, n;
+  for (int y = 0; y < depth.rows; ++y)
+    for (int x = 0; x < depth.cols; ++x) px.emplace_back(x, y);
+  cv::Mat K(3, 3, CV_64F), D(1, 5, CV_64F);
+  for (int r = 0; r < 3; ++r)
+    for (int q = 0; q < 3; ++q) K.at<double>(r, q) = c.left.K(r, q);
+  for (int k = 0; k < 5; ++k) D.at<double>(0, k) = c.left.distortion(k);
+  cv::undistortPoints(px, n, K, D);
+  for (int y = 0; y < depth.rows; ++y)
+    for (int x = 0; x < depth.cols; ++x) {
+      const cv::Point2d& q = n[size_t(y) * depth.cols + x];
+      depth.at<float>(y, x) = static_cast<float>(z_of(Vector3d(q.x, q.y, 1), x, y));
+    }
+  return depth;
+}
+
+TEST(RightCornerTransfer, LandsWhereTheRightRayMeetsAnObliqueSurface) {
+  // A plane the left camera sees at 70° from its normal (the right one at 63°): the cloth of a
+  // fold turning away from the left camera.
+  const StereoCalibration c = TransferRig(false);
+  const double a = 70 * M_PI / 180;
+  const Vector3d p0(0, 0, 1), normal(std::sin(a), 0, -std::cos(a));
+  const Vector3d along(std::cos(a), 0, std::sin(a)), up = Vector3d::UnitY();
+  const cv::Mat depth = LeftDepthOf(
+      c, [&](const Vector3d& ray, int, int) { return normal.dot(p0) / normal.dot(ray); });
+  double max_px = 0, max_mm = 0;
+  int n = 0;
+  for (double s = -0.04; s <= 0.04; s += 0.01)
+    for (double r = -0.08; r <= 0.08; r += 0.04) {
+      const Vector3d X = p0 + s * along + r * up;
+      Vector2d pl, pr;
+      ASSERT_TRUE(ProjectPoint(c.left, X, &pl));
+      ASSERT_TRUE(ProjectPoint(c.right, c.R * X + c.T, &pr));
+      if (pl.x() < 2 || pl.y() < 2 || pl.x() > 637 || pl.y() > 477) continue;
+      Vector3d xyz;
+      Vector2d q;
+      ASSERT_TRUE(TransferRightCornerToLeft(depth, c, pr, MeasureOptions(), &xyz, &q))
+          << "at s = " << s << ", r = " << r;
+      max_px = std::max(max_px, (q - pl).norm());
+      max_mm = std::max(max_mm, (xyz - X).norm() * 1e3);
+      ++n;
+    }
+  // Only the depth map's bilinear interpolation (depth is not linear in pixels on a plane) and
+  // its float precision stand between the transfer and the truth.
+  std::cout << n << " points: max " << max_px << " px, " << max_mm << " mm\n";
+  EXPECT_GE(n, 30);
+  EXPECT_LT(max_px, 0.01);
+  EXPECT_LT(max_mm, 0.05);
+}
+
+TEST(RightCornerTransfer, PassesBehindAnOccluderAndFindsNothingWhereTheLeftIsHidden) {
+  // Rectified: a point at 1 m is 150 px of disparity; the right ray through it, seen from the
+  // left, runs along the row from large disparities (near) to small ones (far).
+  const StereoCalibration c = TransferRig(true);
+  const Vector3d X = 1.0 * c.left.K.inverse() * Vector3d(250, 240, 1);
+  Vector2d pr;
+  ASSERT_TRUE(ProjectPoint(c.right, c.R * X + c.T, &pr));
+  EXPECT_NEAR(pr.x(), 100, 1e-9);
+  // A layer 0.8 m away covers left columns 262–278, where the ray is 0.84–0.93 m away: behind
+  // the layer, so the ray "crosses" the depth map at the layer's edges, which are jumps.
+  const cv::Mat strip =
+      LeftDepthOf(c, [](const Vector3d&, int x, int) { return x >= 262 && x <= 278 ? 0.8 : 1.0; });
+  Vector3d xyz;
+  Vector2d q;
+  ASSERT_TRUE(TransferRightCornerToLeft(strip, c, pr, MeasureOptions(), &xyz, &q));
+  EXPECT_NEAR(q.x(), 250, 1e-3);
+  EXPECT_NEAR(q.y(), 240, 1e-3);
+  EXPECT_NEAR((xyz - X).norm(), 0, 1e-5);
+  // Without the jump test (occlusion tests disabled) the layer's near edge is taken for the
+  // surface.
+  MeasureOptions no_jump_test;
+  no_jump_test.occlusion_depth_step_m = 0;
+  ASSERT_TRUE(TransferRightCornerToLeft(strip, c, pr, no_jump_test, &xyz, &q));
+  EXPECT_NEAR(q.x(), 278.5, 0.5);
+  // The same layer over columns 242–258 hides the point from the left camera: no surface there.
+  const cv::Mat hidden =
+      LeftDepthOf(c, [](const Vector3d&, int x, int) { return x >= 242 && x <= 258 ? 0.8 : 1.0; });
+  EXPECT_FALSE(TransferRightCornerToLeft(hidden, c, pr, MeasureOptions(), &xyz, &q));
+  // Nothing to meet: no depth map, or no valid depth.
+  EXPECT_FALSE(TransferRightCornerToLeft(cv::Mat(), c, pr, MeasureOptions(), &xyz, &q));
+  EXPECT_FALSE(TransferRightCornerToLeft(
+      cv::Mat(480, 640, CV_32FC1, cv::Scalar(std::numeric_limits<float>::quiet_NaN())), c, pr,
+      MeasureOptions(), &xyz, &q));
+  EXPECT_THROW(TransferRightCornerToLeft(cv::Mat(480, 640, CV_8UC1, cv::Scalar(1)), c, pr,
+                                         MeasureOptions(), &xyz, &q),
+               InputError);
 }
 
 }  // namespace

@@ -90,7 +90,11 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
     if (best_d <= 1.0)
       ++within_1px;
     else if (std::getenv("MEASURE_VERBOSE"))
-      std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px\n";
+      std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px ("
+                << ToString(c.source) << ")\n";
+    if (c.source == CornerSource::kRightDepth && std::getenv("MEASURE_VERBOSE"))
+      std::cout << "  seen only in the right image: (" << c.i << "," << c.j << "), " << best_d
+                << " px from the nearest truth\n";
     const auto it = truth_of.find({c.i, c.j});
     ASSERT_TRUE(it != truth_of.end()) << "corner labelled outside the grid: " << c.i << "," << c.j;
     const int labelled = it->second;
@@ -132,7 +136,18 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
                   << t.px_left.row(k) << " px; pitch across its lines " << pitch_across_px(k, 0)
                   << " / " << pitch_across_px(k, 1) << " px, line width "
                   << t.across_px_per_m_left(k, 0) * w_m << " / "
-                  << t.across_px_per_m_left(k, 1) * w_m << " px\n";
+                  << t.across_px_per_m_left(k, 1) * w_m << " px; in the right image "
+                  << t.across_px_per_m_right(k, 0) * cloth_grid.pitch_u_m << " / "
+                  << t.across_px_per_m_right(k, 1) * cloth_grid.pitch_v_m << " px"
+                  << (t.visible_right(k) ? "" : " (hidden there)") << [&]() -> std::string {
+          if (!m.right) return "";
+          for (const auto& rc : m.right->corners)
+            if (std::make_pair(rc.i, rc.j) == seen_ij(t.ij(k, 0), t.ij(k, 1)))
+              return "; found there, " +
+                     std::to_string((rc.px - t.px_right.row(k).transpose()).norm()) +
+                     " px from its truth";
+          return "; not found there";
+        }() << "\n";
   }
   if (const char* dir = std::getenv("MEASURE_OVERLAY_DIR")) {
     // The measure overlay with every missed visible intersection ringed in magenta.
@@ -220,7 +235,8 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
   std::cout << scene_name << ": found " << found_visible << "/" << visible
             << " visible, within 1 px " << within_1px << "/" << n << ", wrong labels "
             << wrong_label << ", pixel rms " << rms_px << " (max " << max_px << "), 3D rms "
-            << rms_3d * 1e3 << " mm over " << n3d << "\n";
+            << rms_3d * 1e3 << " mm over " << n3d << "; " << m.corners_3d_summary.num_right_only
+            << " seen only in the right image\n";
   EXPECT_GT(visible, 0);
   if (targets != Targets::kAllButFound) {
     EXPECT_GE(found_visible, 0.98 * visible);
