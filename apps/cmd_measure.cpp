@@ -25,6 +25,7 @@ struct MeasureArgs {
   double pitch_mm = 20.0, pitch_v_mm = 0.0;
   std::vector<double> origin_mm = {0.0, 0.0};
   bool store_uv = false;
+  bool left_only = false;
   int heightfield_step_px = 2;
 };
 
@@ -72,6 +73,7 @@ int RunMeasure(const MeasureArgs& a) {
   options.detection.squares.channel = measure::LineChannelFromString(a.channel, "--channel");
   options.cloth_axes = measure::ClothAxes::Parse(a.cloth_axes, "--cloth-axes");
   if (!a.overrides_path.empty()) options.overrides = measure::ReadLabelOverrides(a.overrides_path);
+  options.transfer_right_only = !a.left_only;
 
   const measure::MeasureResult result =
       measure::MeasureCapture(cap, grid, right, calib ? &*calib : nullptr, options);
@@ -159,6 +161,9 @@ void RegisterMeasure(CLI::App& app, Action& action) {
   sub->add_flag(
       "--store-uv", args->store_uv,
       "store the dense (u,v) image in the capture file (/capture/uv/{u,v}; rewrites cap.h5)");
+  sub->add_flag("--no-right-only", args->left_only,
+                "do not place intersections only the right image shows in the left image (through "
+                "the depth map); by default they are, with --right");
   sub->add_option("--debug-dir", args->debug_dir, "write each stage's debug image here");
   sub->callback([&action, args] { action = [args]() -> int { return RunMeasure(*args); }; });
 }

@@ -157,6 +157,48 @@ TEST(MeasureCapture, StereoDepthOffItsNeighboursFallsBackToTheDepthMap) {
   EXPECT_EQ(sum_on.num_stereo_rejected, sum_off.num_stereo_rejected + 1);
 }
 
+TEST(MeasureCapture, PlacesAnIntersectionOnlyTheRightImageShows) {
+  // Intersection (10,12) rubbed out of the left image (a patch of plain cloth over the crossing
+  // and its four arms), intact in the right one.
+  const auto& s = Scene();
+  capture::Capture cap = CaptureOf(s);
+  cap.color = s.left.clone();
+  const int k = 10 + s.grid.num_u * 12;
+  const cv::Point centre(static_cast<int>(std::lround(s.px_left[k].x())),
+                         static_cast<int>(std::lround(s.px_left[k].y())));
+  const cv::Vec3b cloth = s.left.at<cv::Vec3b>(centre + cv::Point(6, 6));  // inside a square
+  cv::circle(cap.color, centre, 7, cv::Scalar(cloth[0], cloth[1], cloth[2]), cv::FILLED);
+  auto find = [](const MeasureResult& r) -> const Corner3d* {
+    for (const auto& c : r.corners)
+      if (c.i == 10 && c.j == 12) return &c;
+    return nullptr;
+  };
+  MeasureOptions left_only;
+  left_only.transfer_right_only = false;
+  const MeasureResult without = MeasureCapture(cap, s.grid, s.right, &s.calib, left_only);
+  ASSERT_EQ(find(without), nullptr) << "the rubbed-out intersection is still found in the left";
+  EXPECT_EQ(without.corners_3d_summary.num_right_only, 0);
+  const MeasureResult with = MeasureCapture(cap, s.grid, s.right, &s.calib);
+  const Corner3d* c = find(with);
+  ASSERT_NE(c, nullptr);
+  EXPECT_EQ(c->source, CornerSource::kRightDepth);
+  EXPECT_EQ(with.corners_3d_summary.num_right_only, 1);
+  EXPECT_EQ(with.corners.size(), without.corners.size() + 1);
+  const double px_error = (c->px_left - s.px_left[k]).norm();
+  const double xyz_error_mm = (c->xyz_m - s.xyz[k]).norm() * 1e3;
+  std::cout << "(10,12) placed from the right image: " << px_error << " px, " << xyz_error_mm
+            << " mm from the truth\n";
+  // The right corner's own error (about 0.1–0.2 px on this render) carried through the depth map.
+  EXPECT_LT(px_error, 0.5);
+  EXPECT_LT(xyz_error_mm, 1.0);
+  // The mesh and the dense (u,v) include it.
+  EXPECT_TRUE(with.mesh.valid(k));
+  EXPECT_FALSE(without.mesh.valid(k));
+  const cv::Point in_cell = centre + cv::Point(6, 6);  // the cell below-right of (10,12)
+  EXPECT_TRUE(std::isfinite(with.uv.at<cv::Vec2f>(in_cell)[0]));
+  EXPECT_FALSE(std::isfinite(without.uv.at<cv::Vec2f>(in_cell)[0]));
+}
+
 TEST(MeasureCapture, DenseUvMatchesTheTrueRestCoordinates) {
   const auto& s = Scene();
   const MeasureResult r = MeasureCapture(CaptureOf(s), s.grid, cv::Mat(), &s.calib);
