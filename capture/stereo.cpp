@@ -63,6 +63,61 @@ int CountFinite(const cv::Mat& m) {
   return n;
 }
 
+/// Columns added on each side of both rectified images before matching (see
+/// StereoMatcherOptions::pad_borders).
+struct MatchingPad {
+  int left = 0, right = 0;
+};
+
+/// OpenCV's SGBM computes disparities only for left columns x ≥ maxD = min_disparity +
+/// num_disparities (calcPixelCostBT / computeDisparitySGBM: minX1 = max(maxD, 0), so that every
+/// candidate x − d stays inside the right image) and, for a negative min_disparity, only for
+/// x < W + min_disparity; StereoBM's valid ROI is the same band narrowed by half a block.
+/// Padding both images by num_disparities (+ a block) on the left and by −min_disparity (+ a
+/// block) on the right moves that band into the padding: every left pixel x ≥ min_disparity,
+/// the first that can match at all, gets a disparity.
+MatchingPad PadFor(const StereoMatcherOptions& o) {
+  if (!o.pad_borders) return {};
+  return {RoundUp16(o.num_disparities) + o.block_size,
+          std::max(0, -o.min_disparity) + o.block_size};
+}
+
+cv::Mat PadImage(const cv::Mat& image, MatchingPad pad) {
+  if (pad.left == 0 && pad.right == 0) return image;
+  cv::Mat out;
+  cv::copyMakeBorder(image, out, 0, 0, pad.left, pad.right, cv::BORDER_CONSTANT,
+                     cv::Scalar::all(0));
+  return out;
+}
+
+/// The matcher's fixed-point output (×16) on the padded grid → a view of the original columns,
+/// in place. Matches whose right pixel x − d lies in the padding (left of the right image's
+/// first column, or right of its last) are set invalid (16 · (min_disparity − 1)): they found
+/// the constant border, not the scene.
+cv::Mat CropMatched(const cv::Mat& fixed_padded, MatchingPad pad, int width, int min_disparity) {
+  if (pad.left == 0 && pad.right == 0) return fixed_padded;
+  cv::Mat fixed = fixed_padded(cv::Rect(pad.left, 0, width, fixed_padded.rows));
+  const short invalid_below = static_cast<short>(16 * min_disparity),
+              invalid = static_cast<short>(16 * (min_disparity - 1));
+  for (int y = 0; y < fixed.rows; ++y) {
+    short* s = fixed.ptr<short>(y);
+    for (int x = 0; x < width; ++x) {
+      if (s[x] < invalid_below) continue;
+      const int xr16 = 16 * x - s[x];  // 16 · (x − d)
+      if (xr16 < 0 || xr16 > 16 * (width - 1)) s[x] = invalid;
+    }
+  }
+  return fixed;
+}
+
+/// matcher->compute on the padded pair, cropped (CropMatched) into `fixed` (CV_16S ×16).
+void ComputePadded(cv::StereoMatcher& matcher, const cv::Mat& left, const cv::Mat& right,
+                   const StereoMatcherOptions& o, cv::Mat& padded_buffer, cv::Mat* fixed) {
+  const MatchingPad pad = PadFor(o);
+  matcher.compute(PadImage(left, pad), PadImage(right, pad), padded_buffer);
+  *fixed = CropMatched(padded_buffer, pad, left.cols, o.min_disparity);
+}
+
 cv::Ptr<cv::StereoSGBM> MakeSgbm(const StereoMatcherOptions& o, int block, int channels,
                                  int speckle_window, int speckle_range_16, int disp12) {
   const int area = channels * block * block;
@@ -79,8 +134,8 @@ cv::Mat MatchOpenCvSgbm(const cv::Mat& left, const cv::Mat& right, const StereoM
   auto sgbm = cv::StereoSGBM::create(o.min_disparity, RoundUp16(o.num_disparities), block,
                                      8 * cn * block * block, 32 * cn * block * block, 1, 63, 10,
                                      100, 32, cv::StereoSGBM::MODE_SGBM);
-  cv::Mat fixed;
-  sgbm->compute(left, right, fixed);
+  cv::Mat padded, fixed;
+  ComputePadded(*sgbm, left, right, o, padded, &fixed);
   return FixedToFloat(fixed, o.min_disparity);
 }
 
@@ -99,8 +154,8 @@ cv::Mat MatchTriclops(const cv::Mat& left, const cv::Mat& right, const StereoMat
   bm->setSpeckleWindowSize(o.speckle_window_px);
   bm->setSpeckleRange(static_cast<int>(std::lround(o.speckle_range_px)));  // BM: already ×16 inside
   bm->setDisp12MaxDiff(-1);
-  cv::Mat fixed;
-  bm->compute(l, r, fixed);
+  cv::Mat padded, fixed;
+  ComputePadded(*bm, l, r, o, padded, &fixed);
   return FixedToFloat(fixed, o.min_disparity);
 }
 
@@ -428,6 +483,7 @@ StereoMatcherOptions StereoMatcherOptions::FromPreset(MatcherPreset preset) {
     o.speckle_window_px = 100;
     o.speckle_range_px = 2;  // 32/16
     o.refine_subpixel = false;
+    o.pad_borders = false;  // the plain reference leaves OpenCV's invalid left band
   }
   return o;
 }
@@ -500,12 +556,16 @@ Rectification ComputeRectification(const StereoCalibration& calibration, double 
   const cv::Mat D1 = ToCvMat(calibration.left.distortion),
                 D2 = ToCvMat(calibration.right.distortion);
   const cv::Mat R = ToCvMat(calibration.R), T = ToCvMat(calibration.T);
-  cv::stereoRectify(K1, D1, K2, D2, r.size, R, T, r.R1, r.R2, r.P1, r.P2, r.Q,
-                    cv::CALIB_ZERO_DISPARITY, alpha, r.size);
+  // Without CALIB_ZERO_DISPARITY: each rectified camera keeps its own principal point, so a
+  // converging rig's images are not shifted towards each other by the convergence disparity
+  // (which alpha then had to zoom into, cropping the original image: 1.37× and half of the
+  // left image lost on datasets/scenes/rotated.json). The shift is in disparity_offset_px and Q.
+  cv::stereoRectify(K1, D1, K2, D2, r.size, R, T, r.R1, r.R2, r.P1, r.P2, r.Q, 0, alpha, r.size);
   cv::initUndistortRectifyMap(K1, D1, r.R1, r.P1, r.size, CV_32FC1, r.left_map_x, r.left_map_y);
   cv::initUndistortRectifyMap(K2, D2, r.R2, r.P2, r.size, CV_32FC1, r.right_map_x, r.right_map_y);
   r.focal_px = r.P1.at<double>(0, 0);
   r.baseline_m = std::abs(r.P2.at<double>(0, 3) / r.P2.at<double>(0, 0));
+  r.disparity_offset_px = r.P1.at<double>(0, 2) - r.P2.at<double>(0, 2);
   // Original left pixel → rectified left pixel.
   std::vector<cv::Point2f> pixels;
   pixels.reserve(static_cast<size_t>(r.size.area()));
@@ -797,13 +857,15 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     // ridge suppression on a second one meanwhile (they do not depend on the disparity).
     // SGBM's output buffer, reused (a reference: the lambda below may run on another thread).
     thread_local cv::Mat fixed_buffer;
-    cv::Mat& fixed = fixed_buffer;
+    cv::Mat& padded_fixed = fixed_buffer;
+    cv::Mat fixed;
     cv::parallel_for_(
         cv::Range(0, 2),
         [&](const cv::Range& task) {
           for (int k = task.start; k < task.end; ++k) {
             if (k == 0) {
-              sgbm->compute(color ? left : l, color ? right : r, fixed);
+              ComputePadded(*sgbm, color ? left : l, color ? right : r, options, padded_fixed,
+                            &fixed);
             } else if (ridge) {
               BandPass(l, ws.L, ws);
               if (options.plane_fit_window_px > 0) HorizontalGradient(ws.L, ws.Lx);
@@ -824,10 +886,10 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
     }
     if (options.left_right_check == LeftRightCheck::kRightMatcher) {
       // Right disparity: match the mirrored pair with the roles swapped.
-      cv::Mat lf, rf, fixed_r;
+      cv::Mat lf, rf, padded_r, fixed_r;
       cv::flip(color ? right : r, lf, 1);
       cv::flip(color ? left : l, rf, 1);
-      sgbm->compute(lf, rf, fixed_r);
+      ComputePadded(*sgbm, lf, rf, options, padded_r, &fixed_r);
       cv::flip(fixed_r, fixed_r, 1);
       const cv::Mat disp_r = FixedToFloat(fixed_r, options.min_disparity);
       for (int y = 0; y < disparity.rows; ++y) {
@@ -917,7 +979,8 @@ void RegisterDisparityToLeft(const Rectification& r, const cv::Mat& disp, cv::Ma
       } else {
         d = at(static_cast<int>(std::lround(xr)), static_cast<int>(std::lround(yr)));
       }
-      if (!std::isfinite(d) || d <= 0) continue;
+      // In front of the rig: d beyond the principal points' offset (d = f·B/Z + offset).
+      if (!std::isfinite(d) || !(d > r.disparity_offset_px)) continue;
       const cv::Vec4d h = Q * cv::Vec4d(xr, yr, d, 1.0);
       if (!(h[3] != 0)) continue;
       const cv::Vec3d p_rect(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
@@ -999,9 +1062,10 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
   StereoMatcherOptions o = options;
   if (o.min_depth_m > 0 && o.max_depth_m > 0) {
     const double fb = rect.focal_px * rect.baseline_m;
-    o.min_disparity = static_cast<int>(std::floor(fb / o.max_depth_m));
+    const double offset = rect.disparity_offset_px;
+    o.min_disparity = static_cast<int>(std::floor(fb / o.max_depth_m + offset));
     o.num_disparities =
-        RoundUp16(static_cast<int>(std::ceil(fb / o.min_depth_m)) - o.min_disparity + 1);
+        RoundUp16(static_cast<int>(std::ceil(fb / o.min_depth_m + offset)) - o.min_disparity + 1);
   }
   const cv::Mat left_rect = RectifyImage(rect, left, false),
                 right_rect = RectifyImage(rect, right, true);

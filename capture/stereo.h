@@ -95,6 +95,15 @@ struct StereoMatcherOptions {
   /// (a depth edge inside the window leaves a large residual), px.
   double plane_fit_max_residual_px = 0.3;
   double rectify_alpha = 0.0;  ///< cv::stereoRectify alpha (0: only valid pixels)
+  /// Pad both rectified images on the left by num_disparities (and on the right by
+  /// −min_disparity when it is negative), plus a block, before matching, and crop the result.
+  /// OpenCV's SGBM and BM leave the leftmost min_disparity + num_disparities columns of the
+  /// left image invalid (every candidate must lie inside the right image); with a converging
+  /// rig min_disparity is large (hundreds of px) and that band covers the scene. Padded, every
+  /// left pixel x ≥ min_disparity can match; matches landing in the padding are invalid.
+  /// Costs matching time ∝ (W − min_disparity) / (W − min_disparity − num_disparities).
+  /// kOpenCvSgbm (the plain reference) leaves it off.
+  bool pad_borders = true;
 
   /// Settings of `preset` with everything else default.
   static StereoMatcherOptions FromPreset(MatcherPreset preset);
@@ -120,7 +129,7 @@ struct StereoSummary {
   std::string BriefReport() const;
 };
 
-/// Rectification of a calibrated pair (cv::stereoRectify with CALIB_ZERO_DISPARITY +
+/// Rectification of a calibrated pair (cv::stereoRectify, without CALIB_ZERO_DISPARITY, +
 /// cv::initUndistortRectifyMap).
 struct Rectification {
   cv::Mat R1, R2;  ///< 3×3 CV_64F, rectified_from_original rotations (left, right)
@@ -131,6 +140,9 @@ struct Rectification {
   cv::Size size;                     ///< image size, px (same for original and rectified)
   double focal_px = 0;               ///< rectified focal length, px
   double baseline_m = 0;             ///< rectified baseline, metres
+  /// cx1 − cx2 of P1, P2, px: the disparity of a point at depth Z is f·B/Z + this (0 for a
+  /// parallel rig; a converging rig's rectified cameras keep their own principal points).
+  double disparity_offset_px = 0;
   /// CV_32F H×W: original left pixel → rectified left pixel (inverse of left_map_*),
   /// used to register depth to the original left image.
   cv::Mat left_inverse_x, left_inverse_y;
