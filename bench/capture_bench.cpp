@@ -11,7 +11,9 @@
 #include <opencv2/imgproc.hpp>
 
 #include "capture/stereo.h"
+#include "datasets/synth.h"
 #include "datasets/test_scene.h"
+#include "sim/scene.h"
 
 namespace {
 
@@ -87,6 +89,31 @@ void RunTowelCapture(benchmark::State& state, StereoMatcherOptions o) {
   state.SetLabel("synthetic 1024x768, 64 disparities, whole capture");
 }
 
+/// datasets/scenes/rotated.json rendered (converging rig, 20 cm baseline, toed in 11.4°).
+const drapelab::datasets::SynthResult& RotatedScene() {
+  static const drapelab::datasets::SynthResult s = [] {
+    const std::string path = (std::filesystem::path(__FILE__).parent_path().parent_path() /
+                              "datasets/scenes/rotated.json")
+                                 .string();
+    return datasets::SynthesizeDrape(drapelab::sim::LoadScene(path));
+  }();
+  return s;
+}
+
+/// The whole ComputeCapture on the rotated scene with the capture command's default depth range
+/// (0.6–2.0 m: disparities −165..138 px after rectification, 304 wide).
+void RunRotatedCapture(benchmark::State& state, StereoMatcherOptions o) {
+  const auto& r = RotatedScene().render;
+  o.min_depth_m = 0.6;
+  o.max_depth_m = 2.0;
+  for (auto _ : state) {
+    drapelab::capture::Capture c =
+        drapelab::capture::ComputeCapture(r.left, r.right, r.calibration, o);
+    benchmark::DoNotOptimize(c.depth.data);
+  }
+  state.SetLabel("rotated scene 1024x768, 0.6-2.0 m, whole capture");
+}
+
 void Run(benchmark::State& state, StereoMatcherOptions o) {
   const Pair& p = AloePair();
   if (p.left.empty()) {
@@ -147,6 +174,24 @@ void BM_TowelDrapelabDefault(benchmark::State& state) {
 void BM_TowelCaptureDefault(benchmark::State& state) {
   RunTowelCapture(state, StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm));
 }
+// Without the border padding (pad_borders, on by default since 13 Dec 2026): what it costs.
+StereoMatcherOptions Unpadded() {
+  StereoMatcherOptions o = StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm);
+  o.pad_borders = false;
+  return o;
+}
+void BM_DrapelabDefaultUnpadded(benchmark::State& state) {
+  Run(state, Unpadded());
+}
+void BM_TowelDrapelabDefaultUnpadded(benchmark::State& state) {
+  RunTowel(state, Unpadded());
+}
+void BM_RotatedCaptureDefault(benchmark::State& state) {
+  RunRotatedCapture(state, StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm));
+}
+void BM_RotatedCaptureDefaultUnpadded(benchmark::State& state) {
+  RunRotatedCapture(state, Unpadded());
+}
 
 BENCHMARK(BM_PlainOpenCvSgbm)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_DrapelabDefault)->Unit(benchmark::kMillisecond)->MinTime(2.0);
@@ -192,6 +237,32 @@ BENCHMARK(BM_TowelDrapelabDefault)
     ->UseRealTime();
 BENCHMARK(BM_TowelCaptureDefault)
     ->Name("BM_TowelCaptureDefault_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+
+// The border padding's cost: the same with pad_borders off (Aloe, towel, rotated capture).
+BENCHMARK(BM_DrapelabDefaultUnpadded)
+    ->Name("BM_DrapelabDefaultUnpadded_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_TowelDrapelabDefaultUnpadded)
+    ->Name("BM_TowelDrapelabDefaultUnpadded_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_RotatedCaptureDefault)
+    ->Name("BM_RotatedCaptureDefault_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_RotatedCaptureDefaultUnpadded)
+    ->Name("BM_RotatedCaptureDefaultUnpadded_ProcessCpu")
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0)
     ->MeasureProcessCPUTime()
