@@ -176,7 +176,9 @@ struct SquareLattice {
 /// on their own and kept when they can be anchored on their own. Anchoring: when the detected
 /// cells span exactly (num_u−1)×(num_v−1), the outermost detected lines are the grid's border;
 /// otherwise a side is the border where the cloth beyond its outer line carries no grid square
-/// (margin, mask edge) and no other labelled part lies up to 3 steps beyond.
+/// (margin, mask edge) — not even a square-sized basin rejected for lying off the mask (a mask
+/// that cuts through the grid is not its border) — and no other labelled part lies up to 3 steps
+/// beyond.
 /// Throws FailureError (with what was found) when nothing can be labelled, the detected lattice is
 /// larger than the grid (wrong --grid), or the labels cannot be anchored.
 SquareLattice LabelSquares(const SquareSet& squares, const Neighbourhoods& neighbourhoods,

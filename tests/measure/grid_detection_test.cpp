@@ -86,6 +86,63 @@ TEST(GridDetection, StagesReportSquaresAndNeighbourhoods) {
   EXPECT_GE(with_4_diag, 0.9 * 18 * 22);
 }
 
+// A mask that stops short of the cloth — stereo depth missing on part of it (converging cameras
+// with SGBM's left band, a shadow) — cuts the grid: the cut side has no accepted squares beyond
+// it, like the margin beyond the grid's border, but the image shows the grid going on (square
+// basins rejected for lying off the mask). The labels must come from the real border opposite.
+TEST(GridDetection, AMaskCuttingThroughTheGridIsNotTakenForItsBorder) {
+  const auto& s = Scene();
+  const int u = s.grid.num_u;
+  // Cut between columns 6 and 7 (keep the right part), or between rows 8 and 9 (keep the top).
+  struct Cut {
+    const char* name;
+    bool keep(int i, int j) const { return vertical ? i >= 7 : j >= 9; }
+    bool vertical;
+  };
+  for (const Cut cut : {Cut{"left part cut off", true}, Cut{"bottom part cut off", false}}) {
+    cv::Mat mask = s.mask.clone();
+    for (int y = 0; y < mask.rows; ++y)
+      for (int x = 0; x < mask.cols; ++x) {
+        // The cut runs midway between the two grid lines, row by row (or column by column).
+        if (cut.vertical) {
+          const int j = std::clamp(
+              static_cast<int>(
+                  std::lround((s.px_left[6].y() - y) /
+                              (s.px_left[6].y() - s.px_left[6 + u * (s.grid.num_v - 1)].y()) *
+                              (s.grid.num_v - 1))),
+              0, s.grid.num_v - 1);
+          const double x_cut = 0.5 * (s.px_left[6 + u * j].x() + s.px_left[7 + u * j].x());
+          if (x < x_cut) mask.at<uint8_t>(y, x) = 0;
+        } else {
+          const int i = std::clamp(
+              static_cast<int>(std::lround((x - s.px_left[u * 8].x()) /
+                                           (s.px_left[u * 8 + u - 1].x() - s.px_left[u * 8].x()) *
+                                           (u - 1))),
+              0, u - 1);
+          const double y_cut = 0.5 * (s.px_left[i + u * 8].y() + s.px_left[i + u * 9].y());
+          if (y > y_cut) mask.at<uint8_t>(y, x) = 0;
+        }
+      }
+    // Fold tracing off: from the first line inside a straight cut it can count a noise minimum
+    // as a crossing (1–2 intersections labelled a line off here; docs/measure.md, pass 7).
+    GridDetectionOptions o;
+    o.corners.trace_fold_lines = false;
+    const GridDetection det = DetectGrid(s.left, mask, s.grid, o);
+    const Accuracy a = Evaluate(det.corners, s);
+    // The intersections of the first line inside the cut have squares on one side only and are
+    // dropped (CornerOptions::min_squares_inside); those beyond it are expected.
+    int two_sided = 0;
+    for (int j = 0; j < s.grid.num_v; ++j)
+      for (int i = 0; i < u; ++i) two_sided += cut.keep(i - 1, j - 1) ? 1 : 0;
+    std::cout << cut.name << ": " << det.lattice.anchoring << "found " << a.found << " of the "
+              << two_sided << " intersections with squares on both sides, wrong labels "
+              << a.wrong_label << "\n";
+    EXPECT_EQ(a.wrong_label, 0) << cut.name;
+    EXPECT_GE(a.found, 0.98 * two_sided) << cut.name;
+    EXPECT_GE(a.within_1px, 0.995 * a.found) << cut.name;
+  }
+}
+
 TEST(GridDetection, ImageWithoutGridFailsWithWhatWasFound) {
   testing::SyntheticGridOptions o;
   o.draw_grid = false;
