@@ -219,16 +219,19 @@ bool TransferRightCornerToLeft(const cv::Mat& depth, const StereoCalibration& ca
     const double g_next = g(w_next, &q);
     if (std::isfinite(g_prev) && std::isfinite(g_next) && g_prev > 0 && g_next <= 0) {
       double a = w, b = w_next;  // g(a) > 0 ≥ g(b)
-      for (int it = 0; it < 40; ++it) {
+      bool converged = true;     // a hole in the depth map inside the bracket: no crossing here
+      for (int it = 0; it < 40 && converged; ++it) {
         const double m = 0.5 * (a + b);
         Vector2d qm;
         const double gm = g(m, &qm);
-        if (!std::isfinite(gm)) break;
-        (gm > 0 ? a : b) = m;
+        if (!std::isfinite(gm))
+          converged = false;
+        else
+          (gm > 0 ? a : b) = m;
       }
       const double root = 0.5 * (a + b);
       Vector2d q_root;
-      if (std::isfinite(g(root, &q_root)) &&
+      if (converged && std::isfinite(g(root, &q_root)) &&
           !(options.occlusion_depth_step_m > 0 &&
             AtDepthJump(depth, q_root, 1, options.occlusion_depth_step_m,
                         options.occlusion_jump_ratio))) {
