@@ -48,16 +48,6 @@ std::string Corner3dSummary::BriefReport() const {
 
 namespace {
 
-Vector2d Undistort(const CameraIntrinsics& cam, const Vector2d& px) {
-  cv::Mat K(3, 3, CV_64F), D(1, static_cast<int>(cam.distortion.size()), CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) K.at<double>(r, c) = cam.K(r, c);
-  for (int k = 0; k < cam.distortion.size(); ++k) D.at<double>(0, k) = cam.distortion(k);
-  std::vector<cv::Point2d> in{{px.x(), px.y()}}, out;
-  cv::undistortPoints(in, out, K, D);
-  return Vector2d(out[0].x, out[0].y);
-}
-
 // Residuals (left px, right px) − projections of X.
 bool Residual(const StereoCalibration& calib, const Vector2d& pl, const Vector2d& pr,
               const Vector3d& X, Eigen::Vector4d* r) {
@@ -76,9 +66,19 @@ double Median(std::vector<double> v) {
 
 }  // namespace
 
+Vector2d UndistortPixel(const CameraIntrinsics& cam, const Vector2d& px) {
+  cv::Mat K(3, 3, CV_64F), D(1, static_cast<int>(cam.distortion.size()), CV_64F);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) K.at<double>(r, c) = cam.K(r, c);
+  for (int k = 0; k < cam.distortion.size(); ++k) D.at<double>(0, k) = cam.distortion(k);
+  std::vector<cv::Point2d> in{{px.x(), px.y()}}, out;
+  cv::undistortPoints(in, out, K, D);
+  return Vector2d(out[0].x, out[0].y);
+}
+
 bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left,
                       const Vector2d& px_right, Vector3d* xyz_m, double* rms_px) {
-  const Vector2d a = Undistort(calib.left, px_left), b = Undistort(calib.right, px_right);
+  const Vector2d a = UndistortPixel(calib.left, px_left), b = UndistortPixel(calib.right, px_right);
   Eigen::Matrix<double, 3, 4> P1 = Eigen::Matrix<double, 3, 4>::Zero(), P2;
   P1.leftCols<3>().setIdentity();
   P2.leftCols<3>() = calib.R;
@@ -139,7 +139,7 @@ bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib
       if (std::abs(v - m) <= options.depth_outlier_m) inliers.push_back(v);
     if (inliers.empty()) return false;
     const double depth = Median(inliers);
-    const Vector2d n = Undistort(calib->left, px);
+    const Vector2d n = UndistortPixel(calib->left, px);
     *xyz_m = depth * Vector3d(n.x(), n.y(), 1.0);
     return true;
   }

@@ -70,6 +70,10 @@ struct Corner3dSummary {
   std::string BriefReport() const;
 };
 
+/// The undistorted normalised image coordinates (x/z, y/z) of pixel px (original image) of
+/// `camera`: the direction (x, y, 1) of its ray in the camera frame.
+Vector2d UndistortPixel(const CameraIntrinsics& camera, const Vector2d& px);
+
 /// Linear (DLT, Hartley & Zisserman 12.2) triangulation on undistorted normalised coordinates,
 /// then Gauss–Newton on the pixel reprojection error in both images (with distortion). px in
 /// the original images; returns xyz in the left camera frame (metres) and the RMS reprojection

@@ -82,6 +82,10 @@ struct SquareSet {
   cv::Mat response;  ///< CV_8UC1 H×W contrast-enhanced line response, 255 = line
   cv::Mat channel;   ///< CV_8UC1 H×W the channel used (lines dark)
   std::vector<Square> squares;
+  /// Per watershed basin id (index 0 unused), accepted or not: its interior (r < line threshold)
+  /// area and bounding box, pixels (bbox empty when it has no interior). LabelSquares tells a
+  /// grid square rejected off the mask (the grid goes on beyond a mask edge) from the margin.
+  std::vector<Square> basin_interiors;
   LineChannel channel_used = LineChannel::kRed;
   double pitch_px = 0.0;        ///< pitch estimate used for the window sizes, pixels
   double line_width_px = 0.0;   ///< estimated line width, pixels

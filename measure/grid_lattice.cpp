@@ -7,7 +7,6 @@
 #include <sstream>
 
 #include <Eigen/Dense>
-#include <opencv2/core.hpp>
 
 #include "core/error.h"
 #include "measure/grid_detection.h"
@@ -300,33 +299,6 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     throw FailureError("wrong grid size: " + found.str());
   }
 
-  // Area and bounding box of every watershed basin (rejected ones too), pixels; made on first use
-  // (only a partly detected lattice needs them).
-  struct BasinStats {
-    int area = 0, x0 = INT_MAX, y0 = INT_MAX, x1 = INT_MIN, y1 = INT_MIN;
-  };
-  std::vector<BasinStats> basin_stats;
-  auto basin_stats_of = [&](int basin) -> const BasinStats* {
-    if (basin_stats.empty()) {
-      double max_id = 0;
-      cv::minMaxLoc(set.basins, nullptr, &max_id);
-      basin_stats.resize(static_cast<size_t>(std::max(0.0, max_id)) + 1);
-      for (int y = 0; y < set.basins.rows; ++y) {
-        const int* row = set.basins.ptr<int>(y);
-        for (int x = 0; x < set.basins.cols; ++x) {
-          if (row[x] <= 0) continue;
-          BasinStats& b = basin_stats[row[x]];
-          ++b.area;
-          b.x0 = std::min(b.x0, x);
-          b.x1 = std::max(b.x1, x);
-          b.y0 = std::min(b.y0, y);
-          b.y1 = std::max(b.y1, y);
-        }
-      }
-    }
-    return basin > 0 && basin < static_cast<int>(basin_stats.size()) ? &basin_stats[basin]
-                                                                     : nullptr;
-  };
   // Border evidence for a side of component k: the cloth one step beyond its outer squares
   // carries no accepted square (margin, stripe, mask edge or image edge) and no basin of a square's
   // size and shape (a grid square rejected off the mask) for most squares of that side — and no
@@ -369,15 +341,16 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       // A basin beyond that is not an accepted square but has the outer square's size and shape
       // is a grid square rejected for lying off the mask (a mask that stops short of the cloth:
       // stereo depth missing on part of it) or merged: the grid goes on, this is no border.
-      // (Measured on the bundled rotated scene through the capture stage, whose mask missed the
-      // left third of the cloth: the basins beyond the cut are 0.8–1.0× the outer square's area
-      // and width and 1.0–1.1× its height; beyond the real border, 13–21× its area.)
+      // (Interiors compared: measured on the bundled rotated scene through the capture stage,
+      // whose mask missed the left third of the cloth, see docs/measure.md.)
       bool square_beyond = false;
-      if (set.labels.at<int>(y, x) == 0) {
-        if (const BasinStats* b = basin_stats_of(basin)) {
-          const double area = b->area / double(sq[s].area_px);
-          const double w = (b->x1 - b->x0 + 1) / double(sq[s].bbox.width);
-          const double h = (b->y1 - b->y0 + 1) / double(sq[s].bbox.height);
+      if (set.labels.at<int>(y, x) == 0 && basin > 0 &&
+          basin < static_cast<int>(set.basin_interiors.size())) {
+        const Square& b = set.basin_interiors[basin];
+        if (b.area_px > 0) {
+          const double area = b.area_px / double(sq[s].area_px);
+          const double w = b.bbox.width / double(sq[s].bbox.width);
+          const double h = b.bbox.height / double(sq[s].bbox.height);
           square_beyond =
               area >= 0.5 && area <= 2.0 && w >= 0.6 && w <= 1.6 && h >= 0.6 && h <= 1.6;
         }

@@ -441,9 +441,14 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
 
   // Accept basins; interior labels.
   std::vector<int> square_of_basin(num_basins + 1, -1);
+  out.basin_interiors.assign(num_basins + 1, Square());
   for (int b = 1; b <= num_basins; ++b) {
     const auto& s = stats[b];
     if (s.area == 0) continue;
+    Square& interior = out.basin_interiors[b];
+    interior.area_px = static_cast<int>(s.area);
+    interior.centroid_px = Vector2d(s.sx / s.area, s.sy / s.area);
+    interior.bbox = cv::Rect(s.x0, s.y0, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1);
     if (s.touches_border || s.inside < options.min_inside_mask * s.area) {
       ++out.num_rejected_mask;
       continue;
@@ -456,12 +461,8 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
       ++out.num_rejected_large;
       continue;
     }
-    Square sq;
-    sq.area_px = static_cast<int>(s.area);
-    sq.centroid_px = Vector2d(s.sx / s.area, s.sy / s.area);
-    sq.bbox = cv::Rect(s.x0, s.y0, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1);
     square_of_basin[b] = static_cast<int>(out.squares.size());
-    out.squares.push_back(sq);
+    out.squares.push_back(interior);
   }
   out.labels = cv::Mat::zeros(c.size(), CV_32SC1);
   for (int y = 0; y < c.rows; ++y) {

@@ -186,16 +186,18 @@ bool TransferRightCornerToLeft(const cv::Mat& depth, const StereoCalibration& ca
   if (depth.empty() || !px_right.allFinite()) return false;
   // The right camera's ray in the left frame: X(w) = C + d / w, w = 1 / (depth in the right
   // camera), C = −Rᵀ T its centre, d = Rᵀ (x, y, 1) through the undistorted right corner.
-  std::vector<cv::Point2d> in{{px_right.x(), px_right.y()}}, n;
-  cv::undistortPoints(in, n, ToCvK(calib.right.K), ToCvD(calib.right.distortion));
+  const Vector2d n = UndistortPixel(calib.right, px_right);
   const Vector3d C = -calib.R.transpose() * calib.T;
-  const Vector3d d = calib.R.transpose() * Vector3d(n[0].x, n[0].y, 1.0);
+  const Vector3d d = calib.R.transpose() * Vector3d(n.x(), n.y(), 1.0);
   auto point = [&](double w) -> Vector3d { return C + d / w; };
   // g(w) = depth map at X's left pixel − X's left depth: > 0 while X is in front of the surface
   // the left camera sees, ≤ 0 behind it.
   auto g = [&](double w, Vector2d* q) {
     const Vector3d X = point(w);
-    if (!ProjectPoint(calib.left, X, q)) return kNaN;
+    if (!ProjectPoint(calib.left, X, q)) {
+      *q = Vector2d::Constant(kNaN);
+      return kNaN;
+    }
     return DepthBilinear(depth, *q) - X.z();
   };
   // From 0.1 m in front of the right camera outwards, in steps of about half a left pixel along
@@ -206,12 +208,13 @@ bool TransferRightCornerToLeft(const cv::Mat& depth, const StereoCalibration& ca
   Vector2d q_prev;
   double g_prev = g(w, &q_prev);
   while (w > 1.0 / kFarM) {
-    // The step in w that moves the left pixel by kStepPx (numerical derivative).
-    Vector2d qa, qb;
+    // The step in w that moves the left pixel by kStepPx (numerical derivative at w, whose
+    // projection q_prev the last g made).
     const double h = 1e-4 * w;
     double dw = 0.01 * w;
-    if (ProjectPoint(calib.left, point(w), &qa) && ProjectPoint(calib.left, point(w - h), &qb)) {
-      const double px_per_w = (qb - qa).norm() / h;
+    Vector2d qb;
+    if (q_prev.allFinite() && ProjectPoint(calib.left, point(w - h), &qb)) {
+      const double px_per_w = (qb - q_prev).norm() / h;
       if (px_per_w > 0) dw = std::min(dw * 10, kStepPx / px_per_w);
     }
     const double w_next = std::max(w - dw, 1.0 / kFarM);
@@ -242,6 +245,7 @@ bool TransferRightCornerToLeft(const cv::Mat& depth, const StereoCalibration& ca
     }
     w = w_next;
     g_prev = g_next;
+    q_prev = q;
   }
   return false;
 }
@@ -249,10 +253,10 @@ bool TransferRightCornerToLeft(const cv::Mat& depth, const StereoCalibration& ca
 namespace {
 // Intersections the right image shows and the left does not (MeasureOptions::transfer_right_only),
 // added to result->corners (kRightDepth), except the grid's four corners. Candidates are accepted
-// in rounds: one whose transfer
-// lands on the cloth at least the occlusion window's radius inside the left mask, away from
-// occlusion edges, and between the pitch ratios from every measured 4-neighbour in 3D (left
-// corners and those accepted in earlier rounds; at least one) is kept, until a round adds none.
+// in rounds: one whose transfer lands on the cloth at least the occlusion window's radius inside
+// the left mask, away from occlusion edges, and between the pitch ratios from every measured
+// 4-neighbour in 3D (left corners and those accepted in earlier rounds; at least one) is kept,
+// until a round adds none.
 // Labels the overrides name are not transferred (the overrides correct the left image's labels);
 // neither is anything when they shift the labels.
 void AddRightOnlyCorners(const capture::Capture& capture, const GridSpec& grid,
