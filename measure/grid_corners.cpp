@@ -513,7 +513,8 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
   std::vector<TraceHit> hits;
   const int win = static_cast<int>(std::lround(2.0 / kStep));
   const int prom = static_cast<int>(std::lround(3.0 / kStep));
-  double last_t = 0, last_gap = spacing_px;
+  double last_t = 0, last_gap = spacing_px, first_depth = 0;
+  constexpr double kFaintFirst = 0.2;
   // A crossing may be where the trace loses its line (the crossing line darkens the profile, or
   // the traced line fades beyond it: rotated's column 13 below row 8): its minimum must lie on
   // the valid part, but the samples after it, taken straight on along the last direction, still
@@ -534,10 +535,23 @@ std::vector<TraceHit> TraceLine(const cv::Mat& f, const cv::Mat& cloth, const Ve
     const double l = g[m - 1], c = g[m], r = g[m + 1], den = l - 2 * c + r;
     const double frac = std::abs(den) < 1e-12 ? 0.0 : std::clamp(0.5 * (l - r) / den, -0.5, 0.5);
     const double t = (m + frac) * kStep;
+    const double depth = std::min(lmax, rmax) - g[m];
+    // A faint first hit followed, nearer than the step before, by a much deeper one: a noise
+    // minimum before the first crossing, or a crossing thinned into a fold — the count is
+    // ambiguous, so the trace gives nothing. Where a mask cuts straight through the grid the
+    // trace starts on the first line inside the cut (the squares beside the cut are off the
+    // mask) and meets 11 grey levels of noise 0.6 steps out, then the crossing at 247; counted,
+    // that noise put 1–2 intersections a line off. (In a fold the lines thin together, so a
+    // crossing is rarely followed by a much deeper one.)
+    if (hits.size() == 1 && first_depth < kFaintFirst * depth && t - last_t < spacing_px) {
+      hits.clear();
+      break;
+    }
     const double gap = t - last_t;
     // A crossing missed or a noise minimum: the spacing changes smoothly along the line.
     // The first may be much nearer than the previous step (the spacing collapses into a fold).
     if (gap > 1.6 * last_gap || (!hits.empty() && gap < 0.4 * last_gap)) break;
+    if (hits.empty()) first_depth = depth;
     TraceHit h;
     h.k = static_cast<int>(hits.size()) + 1;
     const int m0 = frac >= 0 ? m : m - 1;

@@ -123,11 +123,10 @@ TEST(GridDetection, AMaskCuttingThroughTheGridIsNotTakenForItsBorder) {
           if (y > y_cut) mask.at<uint8_t>(y, x) = 0;
         }
       }
-    // Fold tracing off: from the first line inside a straight cut it can count a noise minimum
-    // as a crossing (1–2 intersections labelled a line off here; docs/measure.md, pass 7).
-    GridDetectionOptions o;
-    o.corners.trace_fold_lines = false;
-    const GridDetection det = DetectGrid(s.left, mask, s.grid, o);
+    // With the default options, fold tracing on: traced from the first line inside a straight
+    // cut, a noise minimum before the first crossing was counted as a crossing (1–2
+    // intersections labelled a line off here before the faint-first-hit rule of TraceLine).
+    const GridDetection det = DetectGrid(s.left, mask, s.grid);
     const Accuracy a = Evaluate(det.corners, s);
     // The intersections of the first line inside the cut have squares on one side only and are
     // dropped (CornerOptions::min_squares_inside); those beyond it are expected.
