@@ -81,6 +81,7 @@ struct SquareSet {
   cv::Mat basins;    ///< CV_32SC1 H×W: watershed basin id (−1 on watershed lines)
   cv::Mat response;  ///< CV_8UC1 H×W contrast-enhanced line response, 255 = line
   cv::Mat channel;   ///< CV_8UC1 H×W the channel used (lines dark)
+  cv::Mat mask;      ///< CV_8UC1 H×W the cloth mask used, 255 on the cloth (all 255 without one)
   std::vector<Square> squares;
   /// Per watershed basin id (index 0 unused), accepted or not: its interior (r < line threshold)
   /// area and bounding box, pixels (bbox empty when it has no interior). LabelSquares tells a

@@ -304,7 +304,7 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   // size and shape (a grid square rejected off the mask) for most squares of that side — and no
   // square of another labelled component lies up to 3 steps beyond (the far side of a fold is grid,
   // not border).
-  auto is_border = [&](int k, int axis, int sign, int extreme) {
+  auto is_border = [&](int k, int axis, int sign, int extreme, bool as_main) {
     int yes = 0, total = 0, other = 0;
     for (int s : components[k]) {
       if (out.cell[s][axis] != extreme) continue;
@@ -324,9 +324,16 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       const Vector2d p = sq[s].centroid_px + sign * 0.75 * step;
       const int x = static_cast<int>(std::lround(p.x())), y = static_cast<int>(std::lround(p.y()));
       if (x < 0 || y < 0 || x >= set.basins.cols || y >= set.basins.rows) {
-        ++yes;
+        if (as_main) ++yes;
         continue;
       }
+      // A part other than the main one is bounded by silhouettes — a crease it turns away at, the
+      // edge of a flap folded over the front — and a silhouette is no printed border: for it
+      // only the margin counts, cloth beyond the outer line (measured: a corner folded over the
+      // front, its back showing the grid mirrored, was anchored on its crease and 28 of its
+      // corners were labelled wrong, tests/measure/fold_over_test.cpp). The main part may also
+      // end at the mask (a capture mask that stops short of the border line).
+      if (!as_main && !set.mask.empty() && !set.mask.at<uint8_t>(y, x)) continue;
       const int basin = set.basins.at<int>(y, x);
       // Beyond the border line lies the margin: no square there, and no grid line one step on.
       bool line_beyond = false;
@@ -358,13 +365,18 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       if (square_beyond) continue;
       if ((basin <= 0 || set.labels.at<int>(y, x) == 0) && !line_beyond) ++yes;
     }
-    return total > 0 && yes >= 0.6 * total && other <= 0.2 * total;
+    // A border is a whole side: its outer line holds at least half as many squares as the part
+    // spans along it. A silhouette across the lattice (the diagonal crease of a folded corner)
+    // leaves a staircase whose outermost step holds a square or two.
+    const Extent e = extent_of(components[k]);
+    const int along = e.hi[1 - axis] - e.lo[1 - axis] + 1;
+    return total > 0 && 2 * total >= along && yes >= 0.6 * total && other <= 0.2 * total;
   };
 
   // Shift of component k along an axis; returns false (with `why`) when it cannot be anchored.
   // `prefer_low`: when both sides look like the border, take the low one (the main component,
   // as before); other components are then ambiguous and dropped.
-  auto anchor = [&](int k, const Extent& e, int axis, bool prefer_low, int* shift,
+  auto anchor = [&](int k, const Extent& e, int axis, bool prefer_low, bool as_main, int* shift,
                     std::string* how) {
     const char* name = axis == 0 ? "i" : "j";
     const int lo = e.lo[axis], hi = e.hi[axis];
@@ -373,7 +385,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       *shift = -lo;
       return true;
     }
-    const bool low = is_border(k, axis, -1, lo), high = is_border(k, axis, +1, hi);
+    const bool low = is_border(k, axis, -1, lo, as_main),
+               high = is_border(k, axis, +1, hi, as_main);
     if (low && (prefer_low || !high)) {
       *how += std::string(name) + ": border found on the low side; ";
       *shift = -lo;
@@ -390,13 +403,57 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   };
 
   std::string how;
-  int shift_main[2];
-  for (int axis = 0; axis < 2; ++axis) {
-    if (!anchor(0, main_extent, axis, true, &shift_main[axis], &how)) {
+  int shift_main[2] = {0, 0};
+  {
+    // The main part is the one the walk from the image's middle reached, or, when it cannot be
+    // anchored, the largest other part that can: a corner folded over the front can cover the
+    // middle, and the flap (its back showing the grid mirrored) has no border of its own.
+    std::vector<size_t> order(components.size());
+    for (size_t k = 0; k < order.size(); ++k) order[k] = k;
+    std::stable_sort(order.begin() + 1, order.end(), [&](size_t a, size_t b) {
+      return components[a].size() > components[b].size();
+    });
+    // Evidence per axis: 2 where the part spans the whole grid (its outer lines are the border),
+    // 1 where a border was found on one side. A part with more evidence than the middle one is
+    // the main part (a flap folded over the middle shows printed borders of its own — mirrored —
+    // but not the whole grid along an axis where the sheet beside it does).
+    std::string first_how;
+    int failed_axis = -1, best_score = -1;
+    size_t main = components.size();
+    for (size_t k : order) {
+      if (k > 0 && static_cast<int>(components[k].size()) < options.min_component_squares) break;
+      std::string h;
+      const Extent e = extent_of(components[k]);
+      if (e.hi[0] - e.lo[0] + 1 > cells[0] || e.hi[1] - e.lo[1] + 1 > cells[1]) continue;
+      int axis = 0, score = 0, shift[2];
+      for (; axis < 2; ++axis) {
+        if (!anchor(static_cast<int>(k), e, axis, true, true, &shift[axis], &h)) break;
+        score += e.hi[axis] - e.lo[axis] + 1 == cells[axis] ? 2 : 1;
+      }
+      if (k == 0) {
+        first_how = h;
+        failed_axis = axis;
+      }
+      if (axis == 2 && score > best_score) {
+        main = k;
+        how = h;
+        best_score = score;
+        shift_main[0] = shift[0];
+        shift_main[1] = shift[1];
+      }
+    }
+    if (main == components.size()) {
       throw FailureError(std::string("cannot anchor the grid labels along ") +
-                         (axis == 0 ? "i" : "j") + ": " + found.str() +
+                         (failed_axis == 1 ? "j" : "i") + ": " + found.str() +
                          " and neither outer line of the detected part is the grid border "
                          "(use a label override file with \"shift\")");
+    }
+    if (main != 0) {
+      how = "the part at the image's middle (" + first_how +
+            ") is not the main part; the part with the most border evidence: " + how;
+      std::swap(components[0], components[main]);
+      for (size_t k = 0; k < components.size(); ++k)
+        for (int s : components[k]) component_of[s] = static_cast<int>(k);
     }
   }
   std::map<std::pair<int, int>, int> owner;  // final cell → component
@@ -424,15 +481,19 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     const Extent e = extent_of(comp);
     std::string comp_how;
     int shift[2];
+    std::string why;
     bool ok = e.count >= options.min_component_squares && e.hi[0] - e.lo[0] + 1 <= cells[0] &&
               e.hi[1] - e.lo[1] + 1 <= cells[1] &&
-              anchor(static_cast<int>(k), e, 0, false, &shift[0], &comp_how) &&
-              anchor(static_cast<int>(k), e, 1, false, &shift[1], &comp_how);
+              anchor(static_cast<int>(k), e, 0, false, false, &shift[0], &comp_how) &&
+              anchor(static_cast<int>(k), e, 1, false, false, &shift[1], &comp_how);
     if (ok) {
       Vector2d centre = Vector2d::Zero(), cell_mean = Vector2d::Zero();
       for (int s : comp) {
         const Eigen::Vector2i c = out.cell[s] + Eigen::Vector2i(shift[0], shift[1]);
-        if (owner.count({c.x(), c.y()})) ok = false;
+        if (owner.count({c.x(), c.y()})) {
+          ok = false;
+          why = "its cells are taken";
+        }
         centre += sq[s].centroid_px;
         cell_mean += c.cast<double>();
       }
@@ -442,10 +503,17 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
         const double cell_diff = cell_mean[axis] - main_cell_mean[axis];
         if (std::abs(cell_diff) < 1) continue;
         const double image_diff = (centre - main_centre).dot(main_axis[axis]);
-        if ((cell_diff > 0) != (image_diff > 0)) ok = false;
+        if ((cell_diff > 0) != (image_diff > 0)) {
+          ok = false;
+          why = "it lies on the wrong side of the main part";
+        }
       }
+    } else {
+      why = "it cannot be anchored";
     }
     if (!ok) {
+      how += "another part (" + std::to_string(comp.size()) + " squares) dropped: " + why + " (" +
+             comp_how + "); ";
       for (int s : comp) out.cell[s] = kNone;
       out.num_rejected_component += static_cast<int>(comp.size());
       continue;

@@ -249,7 +249,7 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
                        "colour image must be a non-empty 8-bit 3-channel image");
   cv::Mat mask;
   if (mask_in.empty()) {
-    mask = cv::Mat(color_bgr.size(), CV_8UC1, cv::Scalar(1));
+    mask = cv::Mat(color_bgr.size(), CV_8UC1, cv::Scalar(255));
   } else {
     DRAPELAB_CHECK_INPUT(mask_in.type() == CV_8UC1 && mask_in.size() == color_bgr.size(),
                          "mask must be 8-bit single-channel and the size of the colour image");
@@ -259,6 +259,7 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
   if (mask_area == 0) throw FailureError("no grid found: the cloth mask is empty (0 pixels)");
 
   SquareSet out;
+  out.mask = mask;
   // Pitch estimate: the grid covers most of the cloth (margins ≈ half a pitch on each side).
   out.pitch_px =
       options.pitch_px > 0

@@ -1,0 +1,139 @@
+// A corner folded over the front, built exactly: the flat sheet is rolled over a half cylinder
+// along the fold line and laid back on itself, an isometry (no stretch, no interpenetration),
+// so the flap shows its back — the grid mirrored — over the part of the sheet it hides. The
+// renderer prints the pattern on both sides. This is what corner_fold.json's static solve,
+// without self-collision, cannot produce (docs/synth.md).
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "datasets/test_scene.h"
+#include "measure/measure_capture.h"
+#include "testing/test_utils.h"
+
+namespace drapelab::measure {
+namespace {
+
+struct Fold {
+  Vector2d corner_uv_m;  ///< the corner that is folded, rest (u,v), m
+  Vector2d target_uv_m;  ///< where on the sheet it is laid, m
+  double roll_radius_m;  ///< radius of the crease's half cylinder, m
+};
+
+// The flat sheet (world x = u, y = v, z = 0; the cameras look from +z) with `fold` applied:
+// points beyond the fold line (the perpendicular bisector of corner → target) roll over a half
+// cylinder of radius r towards +z and continue flat at z = 2r, mirrored across the line.
+ClothMesh MakeFoldedSheet(const datasets::TestSceneOptions& o, const Fold& fold, double front) {
+  ClothMesh mesh = datasets::MakeTestSheet(o);
+  const Vector2d p0 = 0.5 * (fold.corner_uv_m + fold.target_uv_m);
+  const Vector2d m = (fold.corner_uv_m - fold.target_uv_m).normalized();  // towards the flap
+  const double r = fold.roll_radius_m;
+  for (int k = 0; k < mesh.num_vertices(); ++k) {
+    const Vector3d x = mesh.xyz.row(k).transpose();
+    const Vector2d p(x.x(), x.y());
+    const double s = (p - p0).dot(m);
+    if (s <= 0) continue;
+    const Vector2d foot = p - s * m;
+    Vector2d q;
+    double z;
+    if (s <= M_PI * r) {
+      const double theta = s / r;
+      q = foot + r * std::sin(theta) * m;
+      z = r * (1 - std::cos(theta));
+    } else {
+      q = foot - (s - M_PI * r) * m;
+      z = 2 * r;
+    }
+    mesh.xyz.row(k) = Vector3d(q.x(), q.y(), x.z() + front * z).transpose();
+  }
+  return mesh;
+}
+
+// The corner is laid `reach` up and in from where it was (corner_fold.json: 0.22 m); from about
+// 0.34 m the flap covers the image's middle.
+class MeasureFoldOver : public ::testing::TestWithParam<double> {};
+
+TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
+  const double reach = GetParam();
+  datasets::TestSceneOptions o;
+  o.bend_radius_m = 0;
+  o.spacing_m = 0.0025;
+  const ClothMesh flat = datasets::MakeTestSheet(o);
+  // Which side the cameras are on.
+  const datasets::StereoRig rig = datasets::MakeStereoRig(o.rig);
+  const datasets::RigidTransform& T = rig.left_from_world;
+  const Vector3d centre = -(T.R.transpose() * T.t);
+  const double front = centre.z() >= 0 ? 1.0 : -1.0;
+  // corner_fold.json's fold: the bottom-right corner laid 22 cm up and in.
+  const Fold fold{Vector2d(o.cloth_width_m, 0.0), Vector2d(o.cloth_width_m - reach, reach), 0.004};
+  const ClothMesh mesh = MakeFoldedSheet(o, fold, front);
+  const datasets::StereoRender r = datasets::RenderStereo(mesh, o.pattern, rig, o.render);
+  const GridSpec grid = o.pattern.grid;
+
+  capture::Capture cap;
+  cap.color = r.left;
+  cap.mask = r.mask_left;
+  cap.depth = r.depth_left;
+  const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration);
+  cv::imwrite((testing::TempDir() /
+               ("fold_over_" + std::to_string(static_cast<int>(std::lround(reach * 100))) +
+                "cm_overlay.png"))
+                  .string(),
+              DrawOverlay(r.left, m));
+
+  const auto& t = r.corners;
+  std::map<std::pair<int, int>, int> truth_of;
+  int visible = 0, visible_flap = 0;
+  auto on_flap = [&](int k) {
+    const Vector2d uv = t.uv.row(k).transpose();
+    return (uv - 0.5 * (fold.corner_uv_m + fold.target_uv_m))
+               .dot(fold.corner_uv_m - fold.target_uv_m) > 0;
+  };
+  for (int k = 0; k < t.size(); ++k) {
+    truth_of[{t.ij(k, 0), t.ij(k, 1)}] = k;
+    visible += t.visible_left(k);
+    if (t.visible_left(k) && on_flap(k)) ++visible_flap;
+  }
+  int found = 0, found_flap = 0, wrong = 0, within_1px = 0;
+  for (const auto& c : m.corners) {
+    int best = -1;
+    double best_d = 1e300;
+    for (int k = 0; k < t.size(); ++k) {
+      if (!t.visible_left(k)) continue;
+      const double d = (t.px_left.row(k).transpose() - c.px_left).norm();
+      if (d < best_d) {
+        best_d = d;
+        best = k;
+      }
+    }
+    const int labelled = truth_of.at({c.i, c.j});
+    if (best != labelled) {
+      ++wrong;
+      std::cout << "  wrong label: (" << c.i << "," << c.j << ") is nearest to (" << t.ij(best, 0)
+                << "," << t.ij(best, 1) << "), " << best_d << " px\n";
+    }
+    if (best_d <= 1.0) ++within_1px;
+    if (t.visible_left(labelled)) {
+      ++found;
+      if (on_flap(labelled)) ++found_flap;
+    }
+  }
+  std::cout << "reach " << reach << " m: " << m.left.lattice.anchoring << "\n";
+  std::cout << "fold over: found " << found << "/" << visible << " visible (flap " << found_flap
+            << "/" << visible_flap << "), within 1 px " << within_1px << "/" << m.corners.size()
+            << ", wrong labels " << wrong << "\n";
+  // Before the lattice's silhouette rules (LabelSquares) the flap was labelled as if unfolded:
+  // 28, 91 and 188 wrong labels at a reach of 0.22, 0.34 and 0.40 m.
+  EXPECT_EQ(wrong, 0);
+  EXPECT_GE(within_1px, 0.995 * m.corners.size());
+  EXPECT_GT(found, 0.25 * visible);  // the sheet beside the flap is measured
+}
+
+INSTANTIATE_TEST_SUITE_P(Reach, MeasureFoldOver, ::testing::Values(0.16, 0.22, 0.28, 0.34, 0.40));
+
+}  // namespace
+}  // namespace drapelab::measure
