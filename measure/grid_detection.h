@@ -183,7 +183,13 @@ struct SquareLattice {
 /// otherwise a side is the border where the cloth beyond its outer line carries no grid square
 /// (margin, mask edge) — not even a square-sized basin rejected for lying off the mask (a mask
 /// that cuts through the grid is not its border) — and no other labelled part lies up to 3 steps
-/// beyond.
+/// beyond; a side is a whole side (its outer line holds at least half as many squares as the part
+/// spans along it, not the last step of a staircase cut by a diagonal silhouette). The main part
+/// is the central one unless another part has more border evidence (2 per axis spanned whole, 1
+/// per axis with a border found): a corner folded over the middle. Other parts count only a
+/// printed margin (cloth beyond the outer line) as border, never the mask's edge or the image's:
+/// a silhouette (a crease, a flap folded over the front showing the grid mirrored) is no border.
+/// The parts dropped, and why, are listed in `anchoring`.
 /// Throws FailureError (with what was found) when nothing can be labelled, the detected lattice is
 /// larger than the grid (wrong --grid), or the labels cannot be anchored.
 SquareLattice LabelSquares(const SquareSet& squares, const Neighbourhoods& neighbourhoods,
