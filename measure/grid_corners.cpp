@@ -731,6 +731,14 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     return p > 2 ? p : set.pitch_px;
   };
 
+  // Intersections of squares on a flap labelled mirrored (SquareLattice::mirrored).
+  std::set<Key> flap_keys;
+  for (int s = 0; s < n; ++s)
+    if (!lattice.mirrored.empty() && lattice.mirrored[s] && lattice.IsLabelled(s))
+      for (int da = 0; da < 2; ++da)
+        for (int db = 0; db < 2; ++db)
+          flap_keys.insert({lattice.cell[s].x() + da, lattice.cell[s].y() + db});
+
   std::map<Key, Corner> done;
   struct Pending {
     std::vector<int>
@@ -741,6 +749,24 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     for (int i = 0; i < grid.num_u; ++i) {
       Pending p;
       p.around = {cell(i - 1, j - 1), cell(i, j - 1), cell(i - 1, j), cell(i, j)};
+      // Squares of different labelled parts meet only across a fold (hidden between them, or the
+      // crease of a flap folded over the front): the intersection is placed from the part with
+      // the most squares there (the main part on a tie), the others count as missing.
+      if (!lattice.part.empty()) {
+        std::map<int, int> count;
+        for (int s : p.around)
+          if (s >= 0) ++count[lattice.part[s]];
+        if (count.size() > 1) {
+          int best = -1, best_n = 0;
+          for (const auto& [part, num] : count)
+            if (num > best_n) {
+              best = part;
+              best_n = num;
+            }
+          for (int& s : p.around)
+            if (s >= 0 && lattice.part[s] != best) s = -1;
+        }
+      }
       if (std::count(p.around.begin(), p.around.end(), -1) < 4) pending[{i, j}] = p;
     }
   }
@@ -1211,6 +1237,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         (i > 0 && i < grid.num_u - 1 ? 2 : 1) * (j > 0 && j < grid.num_v - 1 ? 2 : 1);
     const int needed = expected == 4 ? options.min_squares_inside : expected;
     if (c.num_squares < needed && !rim.count(key)) continue;
+    // On a flap folded over the front: only with every square around it (not at its crease's
+    // rim, where the cloth rolls over: 1–2.5 px off).
+    if (flap_keys.count(key) && c.num_squares < expected) continue;
     corners.push_back(c);
   }
   std::sort(corners.begin(), corners.end(),
@@ -1359,6 +1388,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         return true;
       };
       for (const Key& key : keys) {
+        if (flap_keys.count(key)) continue;  // a flap's crease is a rim, not a fold to trace
         const auto rit = row_hits.find(key), cit = col_hits.find(key);
         const std::vector<TraceHit> none;
         std::vector<TraceHit> rows = rit == row_hits.end() ? none : rit->second;
@@ -1488,6 +1518,24 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
               std::abs((x - h.p).dot(h.d)) > options.trace_agreement_along_px)
             near_all = false;
         if (!near_all || !OnCloth(cloth, x, 0)) continue;
+        // A crossing among labelled squares of other cells is another part of the grid (a trace
+        // run on from the sheet onto a flap folded over it): only the cells around the key and
+        // their neighbours may lie within 0.4 pitch of it.
+        bool foreign = false;
+        for (int dir = 0; dir < 8 && !foreign; ++dir) {
+          const double a = dir * M_PI / 4;
+          const Vector2d q = x + 0.4 * set.pitch_px * Vector2d(std::cos(a), std::sin(a));
+          const int qx = static_cast<int>(std::lround(q.x())),
+                    qy = static_cast<int>(std::lround(q.y()));
+          if (qx < 0 || qy < 0 || qx >= set.labels.cols || qy >= set.labels.rows) continue;
+          const int l = set.labels.at<int>(qy, qx) - 1;
+          if (l < 0 || !lattice.IsLabelled(l)) continue;
+          const Eigen::Vector2i c = lattice.cell[l];
+          if (c.x() < key.first - 2 || c.x() > key.first + 1 || c.y() < key.second - 2 ||
+              c.y() > key.second + 1)
+            foreign = true;
+        }
+        if (foreign) continue;
         bool clash = false;
         for (const auto& [k2, p2] : known)
           if ((p2 - x).norm() < 2.0) clash = true;

@@ -152,6 +152,11 @@ struct LatticeOptions {
   /// Parts of the lattice not reached from the central square (cut off by a fold) are labelled
   /// on their own when they have at least this many squares and can be anchored on their own.
   int min_component_squares = 12;
+  /// A part that cannot be anchored as it is seen, whose outer lines on two perpendicular sides
+  /// are printed borders lying on the main part (a margin, then the main part's squares), is a
+  /// corner folded over the front, seen from its back: labelled as the mirror image of the grid
+  /// corner it holds (one not seen in the main part), when exactly one corner fits.
+  bool label_folded_flaps = true;
   void Check() const;
 };
 
@@ -168,7 +173,16 @@ struct SquareLattice {
   int num_cut_3d = 0;                 ///< 4-adjacencies not followed: too far apart in 3D
   int num_components = 1;             ///< labelled parts (the central one + anchored others)
   int num_rejected_component = 0;     ///< squares of other parts that could not be anchored
-  std::string anchoring;              ///< how the absolute (i,j) were fixed (human readable)
+  /// Squares of flaps folded over the front, seen from their back and labelled mirrored
+  /// (LatticeOptions::label_folded_flaps).
+  int num_mirrored = 0;
+  /// Per square: the labelled part it belongs to (0 the main part, −1 unlabelled). Intersections
+  /// are placed only between squares of one part.
+  std::vector<int> part;
+  /// Per square: 1 on a flap labelled mirrored. Its intersections are placed only with every
+  /// square around them (the crease's rim, on the roll of the fold, is 1–2.5 px off).
+  std::vector<char> mirrored;
+  std::string anchoring;  ///< how the absolute (i,j) were fixed (human readable)
   bool IsLabelled(int square) const;
 };
 

@@ -52,6 +52,7 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   const int n = static_cast<int>(set.squares.size());
   SquareLattice out;
   out.cell.assign(n, kNone);
+  out.mirrored.assign(n, 0);
   out.axis_i_px.assign(n, Vector2d::Zero());
   out.axis_j_px.assign(n, Vector2d::Zero());
   const auto& sq = set.squares;
@@ -473,6 +474,117 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   main_centre /= components[0].size();
   main_cell_mean /= components[0].size();
 
+  // A corner folded over the front (LatticeOptions::label_folded_flaps). Its free edges — the
+  // cloth's border lines around the corner — lie on the main part: beyond each, a margin (cloth,
+  // no square, no square-sized basin, 0.75 step out) and then the main part's squares (1–2.5
+  // steps out); the crease bounds it elsewhere. Seen from its back, the flap shows the grid
+  // mirrored: cloth cell c[p0] = σ0·a + t0, c[p1] = σ1·b + t1 with det = −1, the two free edges
+  // mapped onto the two borders of a grid corner. Kept when exactly one grid corner fits with
+  // every cell inside the grid and not labelled already.
+  auto label_flap = [&](int k, const Extent& e, std::map<std::pair<int, int>, int>* owner_map,
+                        std::string* how_out) {
+    const auto& comp = components[k];
+    // Free edge on side (axis, sign).
+    auto free_edge = [&](int axis, int sign) {
+      const int extreme = sign < 0 ? e.lo[axis] : e.hi[axis];
+      int total = 0, margin = 0, sheet = 0;
+      for (int s : comp) {
+        if (out.cell[s][axis] != extreme) continue;
+        ++total;
+        const Vector2d step = axis == 0 ? out.axis_i_px[s] : out.axis_j_px[s];
+        const Vector2d p = sq[s].centroid_px + sign * 0.75 * step;
+        const int x = static_cast<int>(std::lround(p.x())),
+                  y = static_cast<int>(std::lround(p.y()));
+        if (x < 0 || y < 0 || x >= set.basins.cols || y >= set.basins.rows) continue;
+        if (!set.mask.empty() && !set.mask.at<uint8_t>(y, x)) continue;
+        if (set.labels.at<int>(y, x) != 0) continue;
+        const int basin = set.basins.at<int>(y, x);
+        if (basin > 0 && basin < static_cast<int>(set.basin_interiors.size())) {
+          const Square& b = set.basin_interiors[basin];
+          const double area = b.area_px / double(sq[s].area_px);
+          if (b.area_px > 0 && area >= 0.5 && area <= 2.0) continue;  // a square-sized basin
+        }
+        ++margin;
+        // The main part's squares beyond the margin, in a band a step wide (the flap's rows are
+        // offset from the sheet's by the margin's width: a single ray can run along a line).
+        const Vector2d across = axis == 0 ? out.axis_j_px[s] : out.axis_i_px[s];
+        bool hit = false;
+        for (double t = 1.0; t <= 2.5 && !hit; t += 0.1) {
+          for (double o = -0.4; o <= 0.41 && !hit; o += 0.2) {
+            const Vector2d r = sq[s].centroid_px + sign * t * step + o * across;
+            const int rx = static_cast<int>(std::lround(r.x())),
+                      ry = static_cast<int>(std::lround(r.y()));
+            if (rx < 0 || ry < 0 || rx >= set.labels.cols || ry >= set.labels.rows) continue;
+            const int l = set.labels.at<int>(ry, rx) - 1;
+            hit = l >= 0 && component_of[l] == 0;
+          }
+        }
+        if (hit) ++sheet;
+      }
+      const int along = e.hi[1 - axis] - e.lo[1 - axis] + 1;
+      return total > 0 && 2 * total >= along && margin >= 0.6 * total && sheet >= 0.5 * total;
+    };
+    int edge_sign[2] = {0, 0};
+    for (int axis = 0; axis < 2; ++axis) {
+      const bool lo = free_edge(axis, -1), hi = free_edge(axis, +1);
+      if (lo == hi) return false;  // a free edge on exactly one side of each axis
+      edge_sign[axis] = lo ? -1 : 1;
+    }
+    const int max_cell[2] = {cells[0] - 1, cells[1] - 1};
+    struct Map {
+      int p0, sigma[2], t[2];
+    };
+    std::vector<Map> fits;
+    for (int corner = 0; corner < 4; ++corner) {
+      const int side_c[2] = {corner & 1 ? 1 : -1, corner & 2 ? 1 : -1};  // the corner's borders
+      for (int p0 = 0; p0 < 2; ++p0) {
+        const int p1 = 1 - p0;
+        Map m;
+        m.p0 = p0;
+        m.sigma[0] = side_c[p0] * edge_sign[0];  // local a → cloth axis p0
+        m.sigma[1] = side_c[p1] * edge_sign[1];  // local b → cloth axis p1
+        const int det = p0 == 0 ? m.sigma[0] * m.sigma[1] : -m.sigma[0] * m.sigma[1];
+        if (det != -1) continue;
+        const int a_ext = edge_sign[0] < 0 ? e.lo[0] : e.hi[0];
+        const int b_ext = edge_sign[1] < 0 ? e.lo[1] : e.hi[1];
+        m.t[0] = (side_c[p0] < 0 ? 0 : max_cell[p0]) - m.sigma[0] * a_ext;
+        m.t[1] = (side_c[p1] < 0 ? 0 : max_cell[p1]) - m.sigma[1] * b_ext;
+        bool fit = true;
+        for (int s : comp) {
+          Eigen::Vector2i c;
+          c[p0] = m.sigma[0] * out.cell[s][0] + m.t[0];
+          c[p1] = m.sigma[1] * out.cell[s][1] + m.t[1];
+          if (c[0] < 0 || c[1] < 0 || c[0] > max_cell[0] || c[1] > max_cell[1] ||
+              owner_map->count({c.x(), c.y()})) {
+            fit = false;
+            break;
+          }
+        }
+        if (fit) fits.push_back(m);
+      }
+    }
+    if (fits.size() != 1) return false;
+    const Map& m = fits.front();
+    for (int s : comp) {
+      Eigen::Vector2i c;
+      c[m.p0] = m.sigma[0] * out.cell[s][0] + m.t[0];
+      c[1 - m.p0] = m.sigma[1] * out.cell[s][1] + m.t[1];
+      const Vector2d along_a = out.axis_i_px[s], along_b = out.axis_j_px[s];
+      Vector2d axis_new[2];
+      axis_new[m.p0] = m.sigma[0] * along_a;
+      axis_new[1 - m.p0] = m.sigma[1] * along_b;
+      out.axis_i_px[s] = axis_new[0];
+      out.axis_j_px[s] = axis_new[1];
+      out.cell[s] = c;
+      out.mirrored[s] = 1;
+      (*owner_map)[{c.x(), c.y()}] = k;
+    }
+    out.num_mirrored += static_cast<int>(comp.size());
+    *how_out += "a flap folded over the front (" + std::to_string(comp.size()) +
+                " squares), seen from its back: labelled mirrored; ";
+    return true;
+  };
+
   // Other components: anchored on their own; kept when both axes anchor, the cells are free and
   // inside the grid, and the component lies on the same side of the main one in the image as in
   // the grid.
@@ -511,6 +623,11 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     } else {
       why = "it cannot be anchored";
     }
+    if (!ok && options.label_folded_flaps && e.count >= options.min_component_squares &&
+        label_flap(static_cast<int>(k), e, &owner, &how)) {
+      ++out.num_components;
+      continue;
+    }
     if (!ok) {
       how += "another part (" + std::to_string(comp.size()) + " squares) dropped: " + why + " (" +
              comp_how + "); ";
@@ -525,8 +642,12 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     ++out.num_components;
     how += "another part (" + std::to_string(comp.size()) + " squares): " + comp_how;
   }
+  out.part.assign(n, -1);
   for (int s = 0; s < n; ++s)
-    if (out.cell[s] != kNone) ++out.num_labelled;
+    if (out.cell[s] != kNone) {
+      ++out.num_labelled;
+      out.part[s] = component_of[s];
+    }
   out.anchoring = how;
   return out;
 }

@@ -1,8 +1,9 @@
 // A corner folded over the front, built exactly: the flat sheet is rolled over a half cylinder
 // along the fold line and laid back on itself, an isometry (no stretch, no interpenetration),
 // so the flap shows its back — the grid mirrored — over the part of the sheet it hides. The
-// renderer prints the pattern on both sides. This is what corner_fold.json's static solve,
-// without self-collision, cannot produce (docs/synth.md).
+// renderer prints the pattern on both sides. Every reported label must be right; the flap is
+// labelled mirrored where its free edges lie on the sheet. This is what corner_fold.json's static
+// solve, without self-collision, cannot produce (docs/synth.md).
 #include <cmath>
 #include <cstdlib>
 #include <iostream>
@@ -116,7 +117,11 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
       std::cout << "  wrong label: (" << c.i << "," << c.j << ") is nearest to (" << t.ij(best, 0)
                 << "," << t.ij(best, 1) << "), " << best_d << " px\n";
     }
-    if (best_d <= 1.0) ++within_1px;
+    if (best_d <= 1.0)
+      ++within_1px;
+    else
+      std::cout << "  off: (" << c.i << "," << c.j << ") " << best_d << " px"
+                << (on_flap(labelled) ? " (flap)" : "") << ", " << ToString(c.source) << "\n";
     if (t.visible_left(labelled)) {
       ++found;
       if (on_flap(labelled)) ++found_flap;
@@ -131,6 +136,10 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   EXPECT_EQ(wrong, 0);
   EXPECT_GE(within_1px, 0.995 * m.corners.size());
   EXPECT_GT(found, 0.25 * visible);  // the sheet beside the flap is measured
+  // Up to 0.34 m the flap's free edges lie on the sheet and it is labelled mirrored
+  // (LatticeOptions::label_folded_flaps); the intersections on its crease's rim are left out.
+  // At 0.40 m the sheet beside its free edge is a sliver without squares and it is dropped.
+  if (reach <= 0.345) EXPECT_GE(found_flap, 0.5 * visible_flap);
 }
 
 INSTANTIATE_TEST_SUITE_P(Reach, MeasureFoldOver, ::testing::Values(0.16, 0.22, 0.28, 0.34, 0.40));
