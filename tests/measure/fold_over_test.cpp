@@ -139,7 +139,9 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   // Up to 0.34 m the flap's free edges lie on the sheet and it is labelled mirrored
   // (LatticeOptions::label_folded_flaps); the intersections on its crease's rim are left out.
   // At 0.40 m the sheet beside its free edge is a sliver without squares and it is dropped.
-  if (reach <= 0.345) EXPECT_GE(found_flap, 0.5 * visible_flap);
+  if (reach <= 0.345) {
+    EXPECT_GE(found_flap, 0.5 * visible_flap);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Reach, MeasureFoldOver, ::testing::Values(0.16, 0.22, 0.28, 0.34, 0.40));
