@@ -203,7 +203,9 @@ struct SquareLattice {
 /// per axis with a border found): a corner folded over the middle. Other parts count only a
 /// printed margin (cloth beyond the outer line) as border, never the mask's edge or the image's:
 /// a silhouette (a crease, a flap folded over the front showing the grid mirrored) is no border.
-/// The parts dropped, and why, are listed in `anchoring`.
+/// A part that still cannot be anchored may be a corner folded over the front, seen from its
+/// back, and is then labelled mirrored (LatticeOptions::label_folded_flaps). The parts dropped,
+/// and why, are listed in `anchoring`.
 /// Throws FailureError (with what was found) when nothing can be labelled, the detected lattice is
 /// larger than the grid (wrong --grid), or the labels cannot be anchored.
 SquareLattice LabelSquares(const SquareSet& squares, const Neighbourhoods& neighbourhoods,
