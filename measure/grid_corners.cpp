@@ -1225,6 +1225,41 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     done.erase(worst_key);
   }
 
+  // An intersection with a labelled square of another part within 0.4 pitch lies at that part's
+  // edge: the sheet's intersections hidden under a flap folded over the front were placed on the
+  // flap's free edge (its border line looks like theirs), 17–19 px from any of their own, where
+  // the capture's mask kept the sheet's squares cut by that edge.
+  bool multi_part = false;
+  for (int p : lattice.part) multi_part = multi_part || p > 0;
+  auto AtOtherPart = [&](const Key& key, const Vector2d& px) {
+    std::map<int, int> count;
+    for (const auto& [a, b] : {Key{key.first - 1, key.second - 1}, Key{key.first, key.second - 1},
+                               Key{key.first - 1, key.second}, Key{key.first, key.second}}) {
+      const int s = cell(a, b);
+      if (s >= 0) ++count[lattice.part[s]];
+    }
+    int own = -1, best = 0;
+    for (const auto& [part, num] : count)
+      if (num > best) {
+        own = part;
+        best = num;
+      }
+    // A rim intersection (squares on one side only) is looked at up to a pitch away: beyond the
+    // outline lies another part of the grid, so the outline is that part's edge, not a crease.
+    const double reach = rim.count(key) ? 1.0 : 0.4;
+    for (double r = 0.4; r <= reach + 1e-9; r += 0.3)
+      for (int dir = 0; dir < 8; ++dir) {
+        const double a = dir * M_PI / 4;
+        const Vector2d q = px + r * set.pitch_px * Vector2d(std::cos(a), std::sin(a));
+        const int qx = static_cast<int>(std::lround(q.x())),
+                  qy = static_cast<int>(std::lround(q.y()));
+        if (qx < 0 || qy < 0 || qx >= set.labels.cols || qy >= set.labels.rows) continue;
+        const int l = set.labels.at<int>(qy, qx) - 1;
+        if (l >= 0 && lattice.IsLabelled(l) && lattice.part[l] != own) return true;
+      }
+    return false;
+  };
+
   // Intersections with squares on one side only (inside the grid), or a missing square beside a
   // border intersection, lie on the edge of a fold or an occlusion: the cloth beyond is hidden or
   // too foreshortened to be detected, and the estimate (extrapolated, refined on one-sided
@@ -1240,6 +1275,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     // On a flap folded over the front: only with every square around it (not at its crease's
     // rim, where the cloth rolls over: 1–2.5 px off).
     if (flap_keys.count(key) && c.num_squares < expected) continue;
+    if (multi_part && AtOtherPart(key, c.px)) continue;
     corners.push_back(c);
   }
   std::sort(corners.begin(), corners.end(),

@@ -115,7 +115,10 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
     if (best != labelled) {
       ++wrong;
       std::cout << "  wrong label: (" << c.i << "," << c.j << ") is nearest to (" << t.ij(best, 0)
-                << "," << t.ij(best, 1) << "), " << best_d << " px\n";
+                << "," << t.ij(best, 1) << "), " << best_d << " px; "
+                << (t.px_left.row(labelled).transpose() - c.px_left).norm()
+                << " px from its own intersection, visible " << int(t.visible_left(labelled))
+                << "\n";
     }
     if (best_d <= 1.0)
       ++within_1px;
