@@ -1225,37 +1225,48 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     done.erase(worst_key);
   }
 
-  // An intersection with a labelled square of another part within 0.4 pitch lies at that part's
-  // edge: the sheet's intersections hidden under a flap folded over the front were placed on the
-  // flap's free edge (its border line looks like theirs), 17–19 px from any of their own, where
+  // An intersection with a labelled square of another part within 0.4 (local) pitch lies at that
+  // part's edge: the sheet's intersections hidden under a flap folded over the front were placed on
+  // the flap's free edge (its border line looks like theirs), 17–19 px from any of their own, where
   // the capture's mask kept the sheet's squares cut by that edge.
   bool multi_part = false;
   for (int p : lattice.part) multi_part = multi_part || p > 0;
   auto AtOtherPart = [&](const Key& key, const Vector2d& px) {
     std::map<int, int> count;
+    double pitch = 0;
+    int num = 0;
     for (const auto& [a, b] : {Key{key.first - 1, key.second - 1}, Key{key.first, key.second - 1},
                                Key{key.first - 1, key.second}, Key{key.first, key.second}}) {
       const int s = cell(a, b);
-      if (s >= 0) ++count[lattice.part[s]];
+      if (s < 0) continue;
+      ++count[lattice.part[s]];
+      pitch += local_pitch(s);
+      ++num;
     }
+    pitch = num ? pitch / num : set.pitch_px;
     int own = -1, best = 0;
     for (const auto& [part, num] : count)
       if (num > best) {
         own = part;
         best = num;
       }
-    // A rim intersection (squares on one side only) is looked at up to a pitch away: beyond the
-    // outline lies another part of the grid, so the outline is that part's edge, not a crease.
-    const double reach = rim.count(key) ? 1.0 : 0.4;
-    for (double r = 0.4; r <= reach + 1e-9; r += 0.3)
+    // Up to a pitch away: for a rim intersection (squares on one side only) — beyond the outline
+    // lies another part of the grid, so the outline is that part's edge, not a crease — and
+    // beside a flap folded over the front, whose margin lies over the sheet: the sheet's
+    // intersections hidden under it were placed on the flap's border line, which runs where
+    // the sheet's hidden line does when the margin is half a pitch wide (the default tea towel),
+    // 1.6–2 px from where they project.
+    for (double r = 0.4; r <= 1.0 + 1e-9; r += 0.3)
       for (int dir = 0; dir < 8; ++dir) {
         const double a = dir * M_PI / 4;
-        const Vector2d q = px + r * set.pitch_px * Vector2d(std::cos(a), std::sin(a));
+        const Vector2d q = px + r * pitch * Vector2d(std::cos(a), std::sin(a));
         const int qx = static_cast<int>(std::lround(q.x())),
                   qy = static_cast<int>(std::lround(q.y()));
         if (qx < 0 || qy < 0 || qx >= set.labels.cols || qy >= set.labels.rows) continue;
         const int l = set.labels.at<int>(qy, qx) - 1;
-        if (l >= 0 && lattice.IsLabelled(l) && lattice.part[l] != own) return true;
+        if (l < 0 || !lattice.IsLabelled(l) || lattice.part[l] == own) continue;
+        const bool flap = !lattice.mirrored.empty() && lattice.mirrored[l];
+        if (r < 0.5 || rim.count(key) || flap) return true;
       }
     return false;
   };
@@ -1571,7 +1582,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
               c.y() > key.second + 1)
             foreign = true;
         }
-        if (foreign) continue;
+        if (foreign || (multi_part && AtOtherPart(key, x))) continue;
         bool clash = false;
         for (const auto& [k2, p2] : known)
           if ((p2 - x).norm() < 2.0) clash = true;

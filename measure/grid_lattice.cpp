@@ -478,9 +478,9 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   // cloth's border lines around the corner — lie on the main part: beyond each, a margin (cloth,
   // no square, no square-sized basin, 0.75 step out) and then the main part's squares (1–2.5
   // steps out); the crease bounds it elsewhere. Seen from its back, the flap shows the grid
-  // mirrored: cloth cell c[p0] = σ0·a + t0, c[p1] = σ1·b + t1 with det = −1, the two free edges
-  // mapped onto the two borders of a grid corner. Kept when exactly one grid corner fits with
-  // every cell inside the grid and not labelled already.
+  // mirrored: cloth cell c[p0] = σ0·a + t0, c[p1] = σ1·b + t1 reversing the orientation, the two
+  // free edges mapped onto the two borders of a grid corner. Kept when exactly one grid corner
+  // fits with every cell inside the grid and not labelled already.
   auto label_flap = [&](int k, const Extent& e, std::map<std::pair<int, int>, int>* owner_map,
                         std::string* how_out) {
     const auto& comp = components[k];
@@ -497,13 +497,12 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
                   y = static_cast<int>(std::lround(p.y()));
         if (x < 0 || y < 0 || x >= set.basins.cols || y >= set.basins.rows) continue;
         if (!set.mask.empty() && !set.mask.at<uint8_t>(y, x)) continue;
-        if (set.labels.at<int>(y, x) != 0) continue;
-        const int basin = set.basins.at<int>(y, x);
-        if (basin > 0 && basin < static_cast<int>(set.basin_interiors.size())) {
-          const Square& b = set.basin_interiors[basin];
-          const double area = b.area_px / double(sq[s].area_px);
-          if (b.area_px > 0 && area >= 0.5 && area <= 2.0) continue;  // a square-sized basin
-        }
+        // The margin, or a square of the main part: where the margin is half a pitch wide the
+        // sheet's square cut by the flap's edge and the margin beside it make one square-sized
+        // basin (the flap's border line runs where the sheet's hidden grid line would), accepted
+        // or not.
+        const int at = set.labels.at<int>(y, x) - 1;
+        if (at >= 0 && component_of[at] != 0) continue;
         ++margin;
         // The main part's squares beyond the margin, in a band a step wide (the flap's rows are
         // offset from the sheet's by the margin's width: a single ray can run along a line).
@@ -530,6 +529,19 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       if (lo == hi) return false;  // a free edge on exactly one side of each axis
       edge_sign[axis] = lo ? -1 : 1;
     }
+    // Seen from its back, the flap's cloth labels run the other way round in the image than the
+    // main part's: det(M) = −(orientation of the main part's cell axes in the image) ×
+    // (orientation of the flap's own walk axes), each the sign of axis_i × axis_j.
+    auto orientation = [&](const std::vector<int>& squares) {
+      double sum = 0;
+      for (int s : squares) {
+        const Vector2d& a = out.axis_i_px[s];
+        const Vector2d& b = out.axis_j_px[s];
+        sum += a.x() * b.y() - a.y() * b.x() > 0 ? 1 : -1;
+      }
+      return sum >= 0 ? 1 : -1;
+    };
+    const int mirror_det = -orientation(components[0]) * orientation(comp);
     const int max_cell[2] = {cells[0] - 1, cells[1] - 1};
     struct Map {
       int p0, sigma[2], t[2];
@@ -544,7 +556,7 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
         m.sigma[0] = side_c[p0] * edge_sign[0];  // local a → cloth axis p0
         m.sigma[1] = side_c[p1] * edge_sign[1];  // local b → cloth axis p1
         const int det = p0 == 0 ? m.sigma[0] * m.sigma[1] : -m.sigma[0] * m.sigma[1];
-        if (det != -1) continue;
+        if (det != mirror_det) continue;
         const int a_ext = edge_sign[0] < 0 ? e.lo[0] : e.hi[0];
         const int b_ext = edge_sign[1] < 0 ? e.lo[1] : e.hi[1];
         m.t[0] = (side_c[p0] < 0 ? 0 : max_cell[p0]) - m.sigma[0] * a_ext;

@@ -54,12 +54,23 @@ ClothMesh MakeFoldedSheet(const datasets::TestSceneOptions& o, const Fold& fold,
   return mesh;
 }
 
-// The corner is laid `reach` up and in from where it was (corner_fold.json: 0.22 m); from about
-// 0.34 m the flap covers the image's middle.
-class MeasureFoldOver : public ::testing::TestWithParam<double> {};
+// A corner of the sheet (rest uv, m) laid at a point on it. `reach`: how far up and in the
+// bottom-right corner is laid along the diagonal (corner_fold.json: 0.22 m); from about 0.34 m
+// the flap covers the image's middle.
+struct FoldCase {
+  const char* name;
+  Vector2d corner_uv_m, target_uv_m;
+  bool flap_labelled;  ///< expected: the flap's free edges lie on the sheet
+};
+
+void PrintTo(const FoldCase& f, std::ostream* os) {
+  *os << f.name;
+}
+
+class MeasureFoldOver : public ::testing::TestWithParam<FoldCase> {};
 
 TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
-  const double reach = GetParam();
+  const FoldCase fc = GetParam();
   datasets::TestSceneOptions o;
   o.bend_radius_m = 0;
   o.spacing_m = 0.0025;
@@ -69,8 +80,7 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   const datasets::RigidTransform& T = rig.left_from_world;
   const Vector3d centre = -(T.R.transpose() * T.t);
   const double front = centre.z() >= 0 ? 1.0 : -1.0;
-  // corner_fold.json's fold: the bottom-right corner laid 22 cm up and in.
-  const Fold fold{Vector2d(o.cloth_width_m, 0.0), Vector2d(o.cloth_width_m - reach, reach), 0.004};
+  const Fold fold{fc.corner_uv_m, fc.target_uv_m, 0.004};
   const ClothMesh mesh = MakeFoldedSheet(o, fold, front);
   const datasets::StereoRender r = datasets::RenderStereo(mesh, o.pattern, rig, o.render);
   const GridSpec grid = o.pattern.grid;
@@ -80,11 +90,9 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   cap.mask = r.mask_left;
   cap.depth = r.depth_left;
   const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration);
-  cv::imwrite((testing::TempDir() /
-               ("fold_over_" + std::to_string(static_cast<int>(std::lround(reach * 100))) +
-                "cm_overlay.png"))
-                  .string(),
-              DrawOverlay(r.left, m));
+  cv::imwrite(
+      (testing::TempDir() / ("fold_over_" + std::string(fc.name) + "_overlay.png")).string(),
+      DrawOverlay(r.left, m));
 
   const auto& t = r.corners;
   std::map<std::pair<int, int>, int> truth_of;
@@ -118,7 +126,7 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
                 << "," << t.ij(best, 1) << "), " << best_d << " px; "
                 << (t.px_left.row(labelled).transpose() - c.px_left).norm()
                 << " px from its own intersection, visible " << int(t.visible_left(labelled))
-                << "\n";
+                << ", " << ToString(c.source) << "\n";
     }
     if (best_d <= 1.0)
       ++within_1px;
@@ -130,7 +138,7 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
       if (on_flap(labelled)) ++found_flap;
     }
   }
-  std::cout << "reach " << reach << " m: " << m.left.lattice.anchoring << "\n";
+  std::cout << fc.name << ": " << m.left.lattice.anchoring << "\n";
   std::cout << "fold over: found " << found << "/" << visible << " visible (flap " << found_flap
             << "/" << visible_flap << "), within 1 px " << within_1px << "/" << m.corners.size()
             << ", wrong labels " << wrong << "\n";
@@ -139,15 +147,29 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   EXPECT_EQ(wrong, 0);
   EXPECT_GE(within_1px, 0.995 * m.corners.size());
   EXPECT_GT(found, 0.25 * visible);  // the sheet beside the flap is measured
-  // Up to 0.34 m the flap's free edges lie on the sheet and it is labelled mirrored
+  // Where the flap's free edges lie on the sheet it is labelled mirrored
   // (LatticeOptions::label_folded_flaps); the intersections on its crease's rim are left out.
-  // At 0.40 m the sheet beside its free edge is a sliver without squares and it is dropped.
-  if (reach <= 0.345) {
+  // At a reach of 0.40 m the sheet beside one free edge is a sliver without squares and the
+  // flap is dropped.
+  if (fc.flap_labelled) {
     EXPECT_GE(found_flap, 0.5 * visible_flap);
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Reach, MeasureFoldOver, ::testing::Values(0.16, 0.22, 0.28, 0.34, 0.40));
+// The bottom-right corner laid along the diagonal (the flap's grid lines up with the sheet's),
+// and corners laid off it (the flap's grid turned against the sheet's by twice the angle).
+INSTANTIATE_TEST_SUITE_P(
+    Folds, MeasureFoldOver,
+    ::testing::Values(FoldCase{"reach16cm", {0.42, 0.0}, {0.26, 0.16}, true},
+                      FoldCase{"reach22cm", {0.42, 0.0}, {0.20, 0.22}, true},
+                      FoldCase{"reach28cm", {0.42, 0.0}, {0.14, 0.28}, true},
+                      FoldCase{"reach34cm", {0.42, 0.0}, {0.08, 0.34}, true},
+                      FoldCase{"reach40cm", {0.42, 0.0}, {0.02, 0.40}, false},
+                      FoldCase{"bottom_right_steep", {0.42, 0.0}, {0.26, 0.22}, true},
+                      FoldCase{"bottom_left", {0.0, 0.0}, {0.2, 0.2}, true},
+                      FoldCase{"bottom_left_shallow", {0.0, 0.0}, {0.24, 0.16}, true},
+                      FoldCase{"top_right", {0.42, 0.5}, {0.22, 0.3}, true}),
+    [](const ::testing::TestParamInfo<FoldCase>& info) { return std::string(info.param.name); });
 
 }  // namespace
 }  // namespace drapelab::measure
