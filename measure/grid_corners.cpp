@@ -164,8 +164,9 @@ bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const 
   std::vector<double> d(2 * half + 1);
   for (int k = -half; k <= half; ++k) {
     const Vector2d a = c + (k - 0.5) * kStep * n, b = c + (k + 0.5) * kStep * n;
-    if (a.x() < 1 || a.y() < 1 || b.x() < 1 || b.y() < 1 || a.x() > f.cols - 2 ||
-        b.x() > f.cols - 2 || a.y() > f.rows - 2 || b.y() > f.rows - 2)
+    // Written so that a NaN position fails too.
+    if (!(a.x() >= 1 && a.y() >= 1 && b.x() >= 1 && b.y() >= 1 && a.x() <= f.cols - 2 &&
+          b.x() <= f.cols - 2 && a.y() <= f.rows - 2 && b.y() <= f.rows - 2))
       return false;
     const Vector2d m = c + k * kStep * n;
     // Only the line itself must be on the cloth; the profile's ends may reach past the cloth
@@ -253,6 +254,7 @@ bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const 
 bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Vector2d& d,
              bool plus, bool minus, double width_px, double pitch_px, int side,
              Eigen::Vector3d* poly, std::vector<double>* separations, int prefer = 0) {
+  if (!q0.allFinite() || !d.allFinite() || !(pitch_px > 0)) return false;
   const Vector2d n(-d.y(), d.x());
   std::vector<double> ts, os;
   // Samples from t0 (off the crossing line) to 0.4 of the spacing; where the spacing is squeezed

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "capture/stereo.h"
 #include "datasets/test_scene.h"
 #include "measure/measure_capture.h"
 #include "testing/test_utils.h"
@@ -67,10 +68,13 @@ void PrintTo(const FoldCase& f, std::ostream* os) {
   *os << f.name;
 }
 
-class MeasureFoldOver : public ::testing::TestWithParam<FoldCase> {};
+// `stereo`: measured on the capture stage's output (SGBM depth and its mask, the CLI's depth
+// range) instead of the renderer's true depth and mask.
+class MeasureFoldOver : public ::testing::TestWithParam<std::tuple<FoldCase, bool>> {};
 
 TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
-  const FoldCase fc = GetParam();
+  const FoldCase fc = std::get<0>(GetParam());
+  const bool stereo = std::get<1>(GetParam());
   datasets::TestSceneOptions o;
   o.bend_radius_m = 0;
   o.spacing_m = 0.0025;
@@ -89,10 +93,17 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   cap.color = r.left;
   cap.mask = r.mask_left;
   cap.depth = r.depth_left;
+  if (stereo) {
+    capture::StereoMatcherOptions mo;
+    mo.min_depth_m = 0.6;
+    mo.max_depth_m = 2.0;
+    cap = capture::ComputeCapture(r.left, r.right, r.calibration, mo);
+  }
   const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration);
-  cv::imwrite(
-      (testing::TempDir() / ("fold_over_" + std::string(fc.name) + "_overlay.png")).string(),
-      DrawOverlay(r.left, m));
+  cv::imwrite((testing::TempDir() /
+               ("fold_over_" + std::string(fc.name) + (stereo ? "_sgbm" : "") + "_overlay.png"))
+                  .string(),
+              DrawOverlay(r.left, m));
 
   const auto& t = r.corners;
   std::map<std::pair<int, int>, int> truth_of;
@@ -138,7 +149,8 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
       if (on_flap(labelled)) ++found_flap;
     }
   }
-  std::cout << fc.name << ": " << m.left.lattice.anchoring << "\n";
+  std::cout << fc.name << (stereo ? " (SGBM capture)" : "") << ": " << m.left.lattice.anchoring
+            << "\n";
   std::cout << "fold over: found " << found << "/" << visible << " visible (flap " << found_flap
             << "/" << visible_flap << "), within 1 px " << within_1px << "/" << m.corners.size()
             << ", wrong labels " << wrong << "\n";
@@ -160,16 +172,20 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
 // and corners laid off it (the flap's grid turned against the sheet's by twice the angle).
 INSTANTIATE_TEST_SUITE_P(
     Folds, MeasureFoldOver,
-    ::testing::Values(FoldCase{"reach16cm", {0.42, 0.0}, {0.26, 0.16}, true},
-                      FoldCase{"reach22cm", {0.42, 0.0}, {0.20, 0.22}, true},
-                      FoldCase{"reach28cm", {0.42, 0.0}, {0.14, 0.28}, true},
-                      FoldCase{"reach34cm", {0.42, 0.0}, {0.08, 0.34}, true},
-                      FoldCase{"reach40cm", {0.42, 0.0}, {0.02, 0.40}, false},
-                      FoldCase{"bottom_right_steep", {0.42, 0.0}, {0.26, 0.22}, true},
-                      FoldCase{"bottom_left", {0.0, 0.0}, {0.2, 0.2}, true},
-                      FoldCase{"bottom_left_shallow", {0.0, 0.0}, {0.24, 0.16}, true},
-                      FoldCase{"top_right", {0.42, 0.5}, {0.22, 0.3}, true}),
-    [](const ::testing::TestParamInfo<FoldCase>& info) { return std::string(info.param.name); });
+    ::testing::Combine(
+        ::testing::Values(FoldCase{"reach16cm", {0.42, 0.0}, {0.26, 0.16}, true},
+                          FoldCase{"reach22cm", {0.42, 0.0}, {0.20, 0.22}, true},
+                          FoldCase{"reach28cm", {0.42, 0.0}, {0.14, 0.28}, true},
+                          FoldCase{"reach34cm", {0.42, 0.0}, {0.08, 0.34}, true},
+                          FoldCase{"reach40cm", {0.42, 0.0}, {0.02, 0.40}, false},
+                          FoldCase{"bottom_right_steep", {0.42, 0.0}, {0.26, 0.22}, true},
+                          FoldCase{"bottom_left", {0.0, 0.0}, {0.2, 0.2}, true},
+                          FoldCase{"bottom_left_shallow", {0.0, 0.0}, {0.24, 0.16}, true},
+                          FoldCase{"top_right", {0.42, 0.5}, {0.22, 0.3}, true}),
+        ::testing::Bool()),
+    [](const ::testing::TestParamInfo<std::tuple<FoldCase, bool>>& info) {
+      return std::string(std::get<0>(info.param).name) + (std::get<1>(info.param) ? "_sgbm" : "");
+    });
 
 }  // namespace
 }  // namespace drapelab::measure
