@@ -12,6 +12,7 @@
 #include "datasets/test_scene.h"
 #include "measure/measure_capture.h"
 #include "testing/test_utils.h"
+#include "truth_match.h"
 
 namespace drapelab::measure {
 namespace {
@@ -61,16 +62,8 @@ TEST_P(MeasureAccuracy, MeetsTheIssueTargets) {
   int n_border = 0, n_interior = 0;
   for (const auto& c : m.corners) {
     // Nearest visible true intersection, whatever its label.
-    int best = -1;
-    double best_d = 1e300;
-    for (int k = 0; k < t.size(); ++k) {
-      if (!t.visible_left(k)) continue;
-      const double d = (t.px_left.row(k).transpose() - c.px_left).norm();
-      if (d < best_d) {
-        best_d = d;
-        best = k;
-      }
-    }
+    double best_d = 0;
+    const int best = testing_truth::NearestVisibleLeft(t, c.px_left, &best_d);
     if (best_d <= 1.0)
       ++within_1px;
     else if (std::getenv("MEASURE_VERBOSE"))

@@ -16,6 +16,7 @@
 #include "datasets/test_scene.h"
 #include "measure/measure_capture.h"
 #include "testing/test_utils.h"
+#include "truth_match.h"
 
 namespace drapelab::measure {
 namespace {
@@ -120,16 +121,8 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   }
   int found = 0, found_flap = 0, wrong = 0, within_1px = 0;
   for (const auto& c : m.corners) {
-    int best = -1;
-    double best_d = 1e300;
-    for (int k = 0; k < t.size(); ++k) {
-      if (!t.visible_left(k)) continue;
-      const double d = (t.px_left.row(k).transpose() - c.px_left).norm();
-      if (d < best_d) {
-        best_d = d;
-        best = k;
-      }
-    }
+    double best_d = 0;
+    const int best = testing_truth::NearestVisibleLeft(t, c.px_left, &best_d);
     const int labelled = truth_of.at({c.i, c.j});
     if (best != labelled) {
       ++wrong;

@@ -23,6 +23,7 @@
 #include "measure/measure_capture.h"
 #include "sim/scene.h"
 #include "testing/test_utils.h"
+#include "truth_match.h"
 
 namespace drapelab::measure::testing_scenes {
 
@@ -77,16 +78,8 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
   int found_visible = 0, within_1px = 0, wrong_label = 0, n3d = 0;
   double sum2_px = 0, sum2_3d = 0, max_px = 0;
   for (const auto& c : m.corners) {
-    int best = -1;
-    double best_d = 1e300;
-    for (int k = 0; k < t.size(); ++k) {
-      if (!t.visible_left(k)) continue;
-      const double d = (t.px_left.row(k).transpose() - c.px_left).norm();
-      if (d < best_d) {
-        best_d = d;
-        best = k;
-      }
-    }
+    double best_d = 0;
+    const int best = testing_truth::NearestVisibleLeft(t, c.px_left, &best_d);
     if (best_d <= 1.0)
       ++within_1px;
     else if (std::getenv("MEASURE_VERBOSE"))
