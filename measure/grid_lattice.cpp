@@ -475,9 +475,9 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   main_cell_mean /= components[0].size();
 
   // A corner folded over the front (LatticeOptions::label_folded_flaps). Its free edges — the
-  // cloth's border lines around the corner — lie on the main part: beyond each, a margin (cloth,
-  // no square, no square-sized basin, 0.75 step out) and then the main part's squares (1–2.5
-  // steps out); the crease bounds it elsewhere. Seen from its back, the flap shows the grid
+  // cloth's border lines around the corner — lie on the main part: beyond each, cloth that is
+  // not this part's (the margin, 0.75 step out) and then the main part's squares (1–2.5 steps
+  // out); the crease bounds it elsewhere. Seen from its back, the flap shows the grid
   // mirrored: cloth cell c[p0] = σ0·a + t0, c[p1] = σ1·b + t1 reversing the orientation, the two
   // free edges mapped onto the two borders of a grid corner. Kept when exactly one grid corner
   // fits with every cell inside the grid and not labelled already.
