@@ -185,7 +185,8 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     r.Number("bend_v_Nm", m.bend_v_Nm, 0.0);
   }
   if (top.Has("placement")) {
-    const ObjectReader r(top.At("placement"), "placement", what, {"origin_m", "u_axis", "v_axis"});
+    const ObjectReader r(top.At("placement"), "placement", what,
+                         {"origin_m", "u_axis", "v_axis", "fold"});
     r.Vector<3>("origin_m", scene.placement.origin_m);
     r.Vector<3>("u_axis", scene.placement.u_axis);
     r.Vector<3>("v_axis", scene.placement.v_axis);
@@ -193,6 +194,29 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     scene.placement.v_axis = UnitVector(r, "v_axis", scene.placement.v_axis, what);
     DRAPELAB_CHECK_INPUT(scene.placement.u_axis.cross(scene.placement.v_axis).norm() > 1e-6,
                          what << ": placement: u_axis and v_axis must not be parallel");
+    if (r.Has("fold")) {
+      const ObjectReader f(r.At("fold"), "placement.fold", what,
+                           {"corner_uv_m", "target_uv_m", "roll_radius_m"});
+      DRAPELAB_CHECK_INPUT(f.Has("corner_uv_m") && f.Has("target_uv_m"),
+                           what << ": placement.fold: needs corner_uv_m and target_uv_m");
+      FoldSpec fold;
+      f.Vector<2>("corner_uv_m", fold.corner_uv_m);
+      f.Vector<2>("target_uv_m", fold.target_uv_m);
+      f.Number("roll_radius_m", fold.roll_radius_m, 0.0, true);
+      for (const auto& [key, uv] :
+           {std::pair<const char*, Vector2d>{"corner_uv_m", fold.corner_uv_m},
+            {"target_uv_m", fold.target_uv_m}}) {
+        DRAPELAB_CHECK_INPUT(uv.x() >= 0 && uv.y() >= 0 && uv.x() <= scene.cloth.width_m &&
+                                 uv.y() <= scene.cloth.height_m,
+                             what << ": placement.fold." << key << ": must lie on the cloth, [0, "
+                                  << scene.cloth.width_m << "] × [0, " << scene.cloth.height_m
+                                  << "] m");
+      }
+      DRAPELAB_CHECK_INPUT(
+          (fold.corner_uv_m - fold.target_uv_m).norm() > 2 * M_PI * fold.roll_radius_m,
+          what << ": placement.fold: corner and target must be more than 2π·roll_radius_m apart");
+      scene.placement.fold = fold;
+    }
   }
   if (top.Has("pins")) {
     const Json& pins = top.At("pins");
@@ -333,6 +357,12 @@ std::string SceneToJson(const Scene& s) {
   j["placement"] = {{"origin_m", vec(s.placement.origin_m)},
                     {"u_axis", vec(s.placement.u_axis)},
                     {"v_axis", vec(s.placement.v_axis)}};
+  if (s.placement.fold) {
+    const FoldSpec& f = *s.placement.fold;
+    j["placement"]["fold"] = {{"corner_uv_m", {f.corner_uv_m.x(), f.corner_uv_m.y()}},
+                              {"target_uv_m", {f.target_uv_m.x(), f.target_uv_m.y()}},
+                              {"roll_radius_m", f.roll_radius_m}};
+  }
   j["pins"] = Json::array();
   for (const PinSpec& p : s.pins) {
     Json pin;
@@ -388,6 +418,34 @@ ClothMesh BuildRestMesh(const Scene& scene) {
   for (int v = 0; v < mesh.num_vertices(); ++v) {
     mesh.xyz.row(v) =
         (p.origin_m + mesh.uv(v, 0) * p.u_axis + mesh.uv(v, 1) * p.v_axis).transpose();
+  }
+  return mesh;
+}
+
+ClothMesh BuildPlacedMesh(const Scene& scene) {
+  ClothMesh mesh = BuildRestMesh(scene);
+  if (!scene.placement.fold) return mesh;
+  const FoldSpec& f = *scene.placement.fold;
+  const Placement& p = scene.placement;
+  const Vector3d front = p.u_axis.cross(p.v_axis).normalized();
+  const Vector2d p0 = 0.5 * (f.corner_uv_m + f.target_uv_m);
+  const Vector2d m = (f.corner_uv_m - f.target_uv_m).normalized();  // towards the folded part
+  const double r = f.roll_radius_m;
+  for (int v = 0; v < mesh.num_vertices(); ++v) {
+    const Vector2d uv = mesh.uv.row(v).transpose();
+    const double s = (uv - p0).dot(m);  // distance beyond the fold line (rest), m
+    if (s <= 0) continue;
+    const Vector2d foot = uv - s * m;
+    Vector2d q;
+    double z;
+    if (s <= M_PI * r) {  // on the roll
+      q = foot + r * std::sin(s / r) * m;
+      z = r * (1 - std::cos(s / r));
+    } else {  // laid back flat, mirrored
+      q = foot - (s - M_PI * r) * m;
+      z = 2 * r;
+    }
+    mesh.xyz.row(v) = (p.origin_m + q.x() * p.u_axis + q.y() * p.v_axis + z * front).transpose();
   }
   return mesh;
 }

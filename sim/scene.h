@@ -22,10 +22,23 @@ struct ClothSpec {
 
 /// `placement`: the flat rest rectangle in the world frame, x = origin + u·u_axis + v·v_axis.
 /// The axes are normalised when parsed; they must be non-zero and not parallel.
+/// A corner folded over the front in the placed (initial) state: the cloth beyond the
+/// perpendicular bisector of corner → target (rest uv) is rolled over a half cylinder of radius
+/// r towards the front (u_axis × v_axis) and laid back flat at 2r, mirrored across that line —
+/// an isometry of the flat placement, no stretch and no interpenetration. The static solve
+/// starts from it (it has no self-collision, so a fold can only be reached from a folded start);
+/// pins are still placed on the unfolded cloth (rest position + offset).
+struct FoldSpec {
+  Vector2d corner_uv_m = Vector2d::Zero();  ///< the point folded over (rest uv), m
+  Vector2d target_uv_m = Vector2d::Zero();  ///< where it is laid (rest uv), m
+  double roll_radius_m = 0.004;             ///< radius of the crease, m
+};
+
 struct Placement {
   Vector3d origin_m = Vector3d::Zero();  ///< world position of (u,v) = (0,0), m
   Vector3d u_axis = Vector3d::UnitX();   ///< unit direction of u in the world frame
   Vector3d v_axis = Vector3d::UnitY();   ///< unit direction of v in the world frame
+  std::optional<FoldSpec> fold;          ///< `placement.fold`: initial state folded over
 };
 
 /// One entry of `pins`. A range pin holds every vertex whose rest (u,v) lies within both ranges
@@ -111,5 +124,9 @@ std::string SceneToJson(const Scene& scene);
 /// The rest mesh of the scene's cloth: ClothMesh::FromRectangle(width, height, spacing) with
 /// xyz = origin + u·u_axis + v·v_axis (world frame, m).
 ClothMesh BuildRestMesh(const Scene& scene);
+
+/// The placed initial state: BuildRestMesh's xyz with placement.fold applied (unchanged without
+/// one). World frame, m; uv rest.
+ClothMesh BuildPlacedMesh(const Scene& scene);
 
 }  // namespace drapelab::sim

@@ -116,6 +116,8 @@ DrapeProblem BuildDrapeProblem(const Scene& scene) {
   std::vector<Vector3d> positions;
   std::vector<bool> taken(mesh.num_vertices(), false);
   AddRangePins(scene, mesh, vertices, positions, taken);
+  // Pins are placed on the unfolded cloth; the free vertices start from the placed state.
+  if (scene.placement.fold) mesh.xyz = BuildPlacedMesh(scene).xyz;
   return FinishProblem(scene, std::move(mesh), std::move(vertices), std::move(positions));
 }
 

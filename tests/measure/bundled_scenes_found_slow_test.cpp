@@ -1,7 +1,8 @@
 // Issue 6's "≥ 98 % of visible intersections found" on the bundled corner_fold scene, which it
-// still misses (a known failure: tests/CMakeLists.txt). The intersections missed lie on its
-// crease, seen nearly edge-on by both cameras, and on the folded tip poking through in front; the
-// test prints found/visible by foreshortening.
+// still misses (a known failure: tests/CMakeLists.txt). Its corner is folded over the front and
+// the flap, seen from its back, is labelled mirrored; the intersections missed lie along the
+// crease's roll and beside the flap's free edges. The test prints found/visible by
+// foreshortening.
 #include "scene_accuracy.h"
 
 namespace drapelab::measure {

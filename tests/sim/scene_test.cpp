@@ -1,13 +1,17 @@
 // scene.json parsing: every DESIGN.md key, defaults, and errors that name the key path.
 #include "sim/scene.h"
 
+#include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "core/error.h"
 #include "sim/static_solver.h"
+#include "testing/test_utils.h"
 
 namespace drapelab::sim {
 namespace {
@@ -123,6 +127,123 @@ TEST(Scene, RestMeshIsPlacedAndPinsSelectTheTopEdge) {
   ij.pins[0] = PinSpec{};
   ij.pins[0].ij = {{0, 24}};
   EXPECT_THROW(BuildDrapeProblem(ij), InputError);  // ij pins need a measured mesh
+}
+
+}  // namespace
+}  // namespace drapelab::sim
+
+namespace drapelab::sim {
+namespace {
+
+std::string WithFold(const std::string& fold) {
+  std::string json = kDesignScene;
+  const std::string key = R"("v_axis": [0, 1, 0])";
+  json.replace(json.find(key), key.size(), key + R"(, "fold": )" + fold);
+  return json;
+}
+
+TEST(Scene, PlacementFoldLaysTheCornerOverTheFrontWithoutStretch) {
+  const Scene s = ParseScene(
+      WithFold(R"({"corner_uv_m": [0.42, 0], "target_uv_m": [0.2, 0.22], "roll_radius_m": 0.004})"),
+      "scene.json");
+  ASSERT_TRUE(s.placement.fold);
+  const ClothMesh rest = BuildRestMesh(s), placed = BuildPlacedMesh(s);
+  const Vector2d p0(0.31, 0.11), m = Vector2d(1, -1).normalized();
+  const double r = 0.004;
+  int flat_flap = 0;
+  for (int v = 0; v < rest.num_vertices(); ++v) {
+    const Vector2d uv = rest.uv.row(v).transpose();
+    const double d = (uv - p0).dot(m);
+    if (d <= 0) {
+      EXPECT_EQ(placed.xyz.row(v), rest.xyz.row(v)) << "the sheet before the fold line moved";
+    } else if (d > M_PI * r) {
+      // Laid back: the mirror image across the fold line, 2r in front (+z = u × v).
+      ++flat_flap;
+      const Vector2d mirrored = uv - 2 * d * m + M_PI * r * m;
+      EXPECT_NEAR(placed.xyz(v, 0), mirrored.x(), 1e-12);
+      EXPECT_NEAR(placed.xyz(v, 1), mirrored.y(), 1e-12);
+      EXPECT_NEAR(placed.xyz(v, 2), 2 * r, 1e-12);
+    }
+  }
+  EXPECT_GT(flat_flap, 200);
+  // An isometry: mesh edges keep their rest length, except the chords across the roll.
+  int kept = 0;
+  for (int t = 0; t < rest.num_triangles(); ++t)
+    for (int e = 0; e < 3; ++e) {
+      const int a = rest.triangles(t, e), b = rest.triangles(t, (e + 1) % 3);
+      const double da = (rest.uv.row(a).transpose() - p0).dot(m);
+      const double db = (rest.uv.row(b).transpose() - p0).dot(m);
+      const bool on_roll = (da > 0 && da <= M_PI * r) || (db > 0 && db <= M_PI * r) ||
+                           ((da <= 0) != (db <= 0)) || ((da > M_PI * r) != (db > M_PI * r));
+      if (on_roll) continue;
+      ++kept;
+      EXPECT_NEAR((placed.xyz.row(a) - placed.xyz.row(b)).norm(),
+                  (rest.xyz.row(a) - rest.xyz.row(b)).norm(), 1e-12);
+    }
+  EXPECT_GT(kept, 1000);
+  // Round trip.
+  const Scene again = ParseScene(SceneToJson(s), "again");
+  ASSERT_TRUE(again.placement.fold);
+  EXPECT_EQ(again.placement.fold->target_uv_m, s.placement.fold->target_uv_m);
+  EXPECT_EQ(again.placement.fold->roll_radius_m, 0.004);
+}
+
+TEST(Scene, BadPlacementFoldsNameTheKey) {
+  EXPECT_NE(ErrorOf(WithFold(R"({"corner_uv_m": [0.5, 0], "target_uv_m": [0.2, 0.22]})"))
+                .find("placement.fold.corner_uv_m: must lie on the cloth"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(WithFold(R"({"corner_uv_m": [0.42, 0]})")).find("needs corner_uv_m and"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(WithFold(R"({"corner_uv_m": [0.42, 0], "target_uv_m": [0.2, 0.22],
+                                 "roll_radius_m": 0})"))
+                .find("placement.fold.roll_radius_m"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(WithFold(R"({"corner_uv_m": [0.42, 0], "target_uv_m": [0.42, 0.01]})"))
+                .find("2π·roll_radius_m apart"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(WithFold(R"({"corner": [0.42, 0], "target_uv_m": [0.2, 0.22]})"))
+                .find("placement.fold"),
+            std::string::npos);
+}
+
+// datasets/scenes/corner_fold.json is the fold it describes: solved from the placed fold, the
+// flap stays in front of the sheet everywhere it lies over it (the static solve has no
+// self-collision; started flat, the flap went behind the sheet and its tip poked through).
+TEST(Scene, BundledCornerFoldSolvesToAFlapInFrontOfTheSheet) {
+  const Scene scene = LoadScene(
+      (drapelab::testing::SourceDir() / "datasets" / "scenes" / "corner_fold.json").string());
+  ASSERT_TRUE(scene.placement.fold);
+  const DrapeResult d = SolveDrape(scene);
+  ASSERT_TRUE(d.summary.IsSolutionUsable()) << d.summary.BriefReport();
+  const auto& f = *scene.placement.fold;
+  const Vector2d p0 = 0.5 * (f.corner_uv_m + f.target_uv_m);
+  const Vector2d m = (f.corner_uv_m - f.target_uv_m).normalized();
+  std::vector<char> on_flap(d.mesh.num_vertices(), 0);
+  for (int v = 0; v < d.mesh.num_vertices(); ++v)
+    on_flap[v] = (d.mesh.uv.row(v).transpose() - p0).dot(m) > M_PI * f.roll_radius_m;
+  // Front = +z (u × v). For each flap vertex over the sheet, the sheet vertex nearest in (x, y).
+  int over = 0;
+  double min_gap_m = 1e9;
+  for (int v = 0; v < d.mesh.num_vertices(); ++v) {
+    if (!on_flap[v]) continue;
+    double best = 1e9;
+    int nearest = -1;
+    for (int w = 0; w < d.mesh.num_vertices(); ++w) {
+      if (on_flap[w] || (d.mesh.uv.row(w).transpose() - p0).dot(m) > 0) continue;
+      const double dist = (d.mesh.xyz.row(v).head<2>() - d.mesh.xyz.row(w).head<2>()).norm();
+      if (dist < best) {
+        best = dist;
+        nearest = w;
+      }
+    }
+    if (best > 0.6 * scene.cloth.spacing_m) continue;  // not over the sheet
+    ++over;
+    min_gap_m = std::min(min_gap_m, d.mesh.xyz(v, 2) - d.mesh.xyz(nearest, 2));
+  }
+  std::cout << "flap vertices over the sheet: " << over << ", smallest gap in front of it "
+            << 1e3 * min_gap_m << " mm\n";
+  EXPECT_GT(over, 100);
+  EXPECT_GT(min_gap_m, 0.0);
 }
 
 }  // namespace
