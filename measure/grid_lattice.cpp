@@ -297,7 +297,9 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
         << " labelled; " << set.BriefReport() << "), the grid " << grid.num_u << "x" << grid.num_v
         << " has " << cells[0] << "×" << cells[1] << " squares";
   if (span_u > cells[0] || span_v > cells[1]) {
-    throw FailureError("wrong grid size: " + found.str());
+    throw FailureError("wrong grid size: " + found.str() +
+                       " (check --grid; a corner folded over the front can also join its flap to "
+                       "the sheet in one lattice, larger than the grid)");
   }
 
   // Border evidence for a side of component k: the cloth one step beyond its outer squares
