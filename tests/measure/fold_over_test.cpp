@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "capture/stereo.h"
+#include "core/error.h"
 #include "datasets/test_scene.h"
 #include "measure/measure_capture.h"
 #include "testing/test_utils.h"
@@ -179,6 +180,30 @@ INSTANTIATE_TEST_SUITE_P(
     [](const ::testing::TestParamInfo<std::tuple<FoldCase, bool>>& info) {
       return std::string(std::get<0>(info.param).name) + (std::get<1>(info.param) ? "_sgbm" : "");
     });
+
+// Folded further (0.46 m), the flap's squares join the sheet's in one walk: the measurement
+// stops with an error that says so, not with wrong labels.
+TEST(MeasureFoldOverTooFar, StopsWithAnErrorNamingTheFold) {
+  datasets::TestSceneOptions o;
+  o.bend_radius_m = 0;
+  o.spacing_m = 0.0025;
+  const datasets::StereoRig rig = datasets::MakeStereoRig(o.rig);
+  const Fold fold{{0.42, 0.0}, {-0.04, 0.46}, 0.004};
+  const ClothMesh mesh = MakeFoldedSheet(o, fold, 1.0);
+  const datasets::StereoRender r = datasets::RenderStereo(mesh, o.pattern, rig, o.render);
+  capture::Capture cap;
+  cap.color = r.left;
+  cap.mask = r.mask_left;
+  cap.depth = r.depth_left;
+  try {
+    MeasureCapture(cap, o.pattern.grid, r.right, &r.calibration);
+    ADD_FAILURE() << "expected a FailureError";
+  } catch (const FailureError& e) {
+    std::cout << e.what() << "\n";
+    EXPECT_NE(std::string(e.what()).find("wrong grid size"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("folded over the front"), std::string::npos) << e.what();
+  }
+}
 
 }  // namespace
 }  // namespace drapelab::measure
