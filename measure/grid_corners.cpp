@@ -1588,7 +1588,10 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // side a little further along the traced line means the trace stopped short, on a noise
         // minimum inside that row of squares (corner_fold through SGBM: (9,1) traced halfway
         // along (8,1)'s edge, 12 px short of its own crossing, beside the flap's shadow).
-        for (const TraceHit& h : all) {
+        for (size_t k = 0; k < all.size(); ++k) {
+          const TraceHit& h = all[k];
+          // `all` holds the rows' hits (traced along i), then the columns' (along j).
+          const bool is_row = k < rows.size();
           const Vector2d d = h.d.normalized(), nd(-d.y(), d.x());
           for (int side : {-1, 1}) {
             // Off the traced line itself (a line pixel belongs to no square), on either side.
@@ -1598,11 +1601,6 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
             if (qx < 0 || qy < 0 || qx >= set.labels.cols || qy >= set.labels.rows) continue;
             const int l = set.labels.at<int>(qy, qx) - 1;
             if (l < 0 || !lattice.IsLabelled(l)) continue;
-            // The traced axis: along i for a row (its hit direction is the row's), along j for a
-            // column; which one this hit belongs to.
-            const bool is_row = std::find_if(rows.begin(), rows.end(), [&](const TraceHit& r) {
-                                  return &r == &h || (r.p - h.p).squaredNorm() == 0;
-                                }) != rows.end();
             const int index = is_row ? key.first : key.second;
             const int cell_index = is_row ? lattice.cell[l].x() : lattice.cell[l].y();
             if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;
