@@ -741,6 +741,26 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         for (int db = 0; db < 2; ++db)
           flap_keys.insert({lattice.cell[s].x() + da, lattice.cell[s].y() + db});
 
+  // The labelled part holding most of `squares` (−1 entries skipped; on a tie the lower part,
+  // the main one first); −1 when there is none.
+  auto majority_part = [&](const std::vector<int>& squares) {
+    std::map<int, int> count;
+    for (int s : squares)
+      if (s >= 0) ++count[lattice.part[s]];
+    int best = -1, best_n = 0;
+    for (const auto& [part, num] : count)
+      if (num > best_n) {
+        best = part;
+        best_n = num;
+      }
+    return best;
+  };
+  // The labelled square at px, or −1.
+  auto labelled_at = [&](const Vector2d& px) {
+    const int l = set.SquareAt(px);
+    return l >= 0 && lattice.IsLabelled(l) ? l : -1;
+  };
+
   std::map<Key, Corner> done;
   struct Pending {
     std::vector<int>
@@ -755,19 +775,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       // crease of a flap folded over the front): the intersection is placed from the part with
       // the most squares there (the main part on a tie), the others count as missing.
       if (!lattice.part.empty()) {
-        std::map<int, int> count;
-        for (int s : p.around)
-          if (s >= 0) ++count[lattice.part[s]];
-        if (count.size() > 1) {
-          int best = -1, best_n = 0;
-          for (const auto& [part, num] : count)
-            if (num > best_n) {
-              best = part;
-              best_n = num;
-            }
-          for (int& s : p.around)
-            if (s >= 0 && lattice.part[s] != best) s = -1;
-        }
+        const int own = majority_part(p.around);
+        for (int& s : p.around)
+          if (s >= 0 && lattice.part[s] != own) s = -1;
       }
       if (std::count(p.around.begin(), p.around.end(), -1) < 4) pending[{i, j}] = p;
     }
@@ -1234,24 +1244,18 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   bool multi_part = false;
   for (int p : lattice.part) multi_part = multi_part || p > 0;
   auto AtOtherPart = [&](const Key& key, const Vector2d& px) {
-    std::map<int, int> count;
+    const std::vector<int> around = {cell(key.first - 1, key.second - 1),
+                                     cell(key.first, key.second - 1),
+                                     cell(key.first - 1, key.second), cell(key.first, key.second)};
     double pitch = 0;
     int num = 0;
-    for (const auto& [a, b] : {Key{key.first - 1, key.second - 1}, Key{key.first, key.second - 1},
-                               Key{key.first - 1, key.second}, Key{key.first, key.second}}) {
-      const int s = cell(a, b);
-      if (s < 0) continue;
-      ++count[lattice.part[s]];
-      pitch += local_pitch(s);
-      ++num;
-    }
-    pitch = num ? pitch / num : set.pitch_px;
-    int own = -1, best = 0;
-    for (const auto& [part, num] : count)
-      if (num > best) {
-        own = part;
-        best = num;
+    for (int s : around)
+      if (s >= 0) {
+        pitch += local_pitch(s);
+        ++num;
       }
+    pitch = num ? pitch / num : set.pitch_px;
+    const int own = majority_part(around);
     // Up to a pitch away: for a rim intersection (squares on one side only) — beyond the outline
     // lies another part of the grid, so the outline is that part's edge, not a crease — and
     // beside a flap folded over the front, whose margin lies over the sheet: the sheet's
@@ -1261,12 +1265,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     for (double r = 0.4; r <= 1.0 + 1e-9; r += 0.3)
       for (int dir = 0; dir < 8; ++dir) {
         const double a = dir * M_PI / 4;
-        const Vector2d q = px + r * pitch * Vector2d(std::cos(a), std::sin(a));
-        const int qx = static_cast<int>(std::lround(q.x())),
-                  qy = static_cast<int>(std::lround(q.y()));
-        if (qx < 0 || qy < 0 || qx >= set.labels.cols || qy >= set.labels.rows) continue;
-        const int l = set.labels.at<int>(qy, qx) - 1;
-        if (l < 0 || !lattice.IsLabelled(l) || lattice.part[l] == own) continue;
+        const int l = labelled_at(px + r * pitch * Vector2d(std::cos(a), std::sin(a)));
+        if (l < 0 || lattice.part[l] == own) continue;
         const bool flap = !lattice.mirrored.empty() && lattice.mirrored[l];
         if (r < 0.5 || rim.count(key) || flap) return true;
       }
@@ -1573,12 +1573,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         bool foreign = false;
         for (int dir = 0; dir < 8 && !foreign; ++dir) {
           const double a = dir * M_PI / 4;
-          const Vector2d q = x + 0.4 * set.pitch_px * Vector2d(std::cos(a), std::sin(a));
-          const int qx = static_cast<int>(std::lround(q.x())),
-                    qy = static_cast<int>(std::lround(q.y()));
-          if (qx < 0 || qy < 0 || qx >= set.labels.cols || qy >= set.labels.rows) continue;
-          const int l = set.labels.at<int>(qy, qx) - 1;
-          if (l < 0 || !lattice.IsLabelled(l)) continue;
+          const int l = labelled_at(x + 0.4 * set.pitch_px * Vector2d(std::cos(a), std::sin(a)));
+          if (l < 0) continue;
           const Eigen::Vector2i c = lattice.cell[l];
           if (c.x() < key.first - 2 || c.x() > key.first + 1 || c.y() < key.second - 2 ||
               c.y() > key.second + 1)
@@ -1595,12 +1591,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           const Vector2d d = h.d.normalized(), nd(-d.y(), d.x());
           for (int side : {-1, 1}) {
             // Off the traced line itself (a line pixel belongs to no square), on either side.
-            const Vector2d q = x + 0.35 * set.pitch_px * d + side * 0.25 * set.pitch_px * nd;
-            const int qx = static_cast<int>(std::lround(q.x())),
-                      qy = static_cast<int>(std::lround(q.y()));
-            if (qx < 0 || qy < 0 || qx >= set.labels.cols || qy >= set.labels.rows) continue;
-            const int l = set.labels.at<int>(qy, qx) - 1;
-            if (l < 0 || !lattice.IsLabelled(l)) continue;
+            const int l =
+                labelled_at(x + 0.35 * set.pitch_px * d + side * 0.25 * set.pitch_px * nd);
+            if (l < 0) continue;
             const int index = is_row ? key.first : key.second;
             const int cell_index = is_row ? lattice.cell[l].x() : lattice.cell[l].y();
             if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;

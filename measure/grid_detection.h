@@ -98,6 +98,9 @@ struct SquareSet {
   int num_split = 0;           ///< merged basins split by a retry with a lower h
   /// One line: counts of the above.
   std::string BriefReport() const;
+  /// Index of the accepted square whose interior holds px (pixels, rounded to the nearest pixel
+  /// centre); −1 on a line, off every square, off the image or for a non-finite px.
+  int SquareAt(const Vector2d& px) const;
 };
 
 /// Stage 1 (report 3.2.1): line response r = 255·(B − c)/(B − D) of the channel c with B, D its

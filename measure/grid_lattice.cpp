@@ -307,7 +307,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   // size and shape (a grid square rejected off the mask) for most squares of that side — and no
   // square of another labelled component lies up to 3 steps beyond (the far side of a fold is grid,
   // not border).
-  auto is_border = [&](int k, int axis, int sign, int extreme, bool as_main) {
+  auto is_border = [&](int k, const Extent& e, int axis, int sign, bool as_main) {
+    const int extreme = sign < 0 ? e.lo[axis] : e.hi[axis];
     int yes = 0, total = 0, other = 0;
     for (int s : components[k]) {
       if (out.cell[s][axis] != extreme) continue;
@@ -371,7 +372,6 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     // A border is a whole side: its outer line holds at least half as many squares as the part
     // spans along it. A silhouette across the lattice (the diagonal crease of a folded corner)
     // leaves a staircase whose outermost step holds a square or two.
-    const Extent e = extent_of(components[k]);
     const int along = e.hi[1 - axis] - e.lo[1 - axis] + 1;
     return total > 0 && 2 * total >= along && yes >= 0.6 * total && other <= 0.2 * total;
   };
@@ -388,8 +388,7 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       *shift = -lo;
       return true;
     }
-    const bool low = is_border(k, axis, -1, lo, as_main),
-               high = is_border(k, axis, +1, hi, as_main);
+    const bool low = is_border(k, e, axis, -1, as_main), high = is_border(k, e, axis, +1, as_main);
     if (low && (prefer_low || !high)) {
       *how += std::string(name) + ": border found on the low side; ";
       *shift = -lo;
@@ -408,9 +407,9 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   std::string how;
   int shift_main[2] = {0, 0};
   {
-    // The main part is the one the walk from the image's middle reached, or, when it cannot be
-    // anchored, the largest other part that can: a corner folded over the front can cover the
-    // middle, and the flap (its back showing the grid mirrored) has no border of its own.
+    // The main part: of the parts that can be anchored (the one the walk from the image's middle
+    // reached first, then the others largest first), the one with the most border evidence. A
+    // corner folded over the front can cover the middle.
     std::vector<size_t> order(components.size());
     for (size_t k = 0; k < order.size(); ++k) order[k] = k;
     std::stable_sort(order.begin() + 1, order.end(), [&](size_t a, size_t b) {
@@ -476,6 +475,18 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   main_centre /= components[0].size();
   main_cell_mean /= components[0].size();
 
+  // Orientation of a part's cell axes in the image: the majority sign of axis_i × axis_j.
+  auto orientation = [&](const std::vector<int>& squares) {
+    int sum = 0;
+    for (int s : squares) {
+      const Vector2d& a = out.axis_i_px[s];
+      const Vector2d& b = out.axis_j_px[s];
+      sum += a.x() * b.y() - a.y() * b.x() > 0 ? 1 : -1;
+    }
+    return sum >= 0 ? 1 : -1;
+  };
+  const int main_orientation = orientation(components[0]);
+
   // A corner folded over the front (LatticeOptions::label_folded_flaps). Its free edges — the
   // cloth's border lines around the corner — lie on the main part: beyond each, cloth that is
   // not this part's (the margin, 0.75 step out) and then the main part's squares (1–2.5 steps
@@ -512,11 +523,7 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
         bool hit = false;
         for (double t = 1.0; t <= 2.5 && !hit; t += 0.1) {
           for (double o = -0.4; o <= 0.41 && !hit; o += 0.2) {
-            const Vector2d r = sq[s].centroid_px + sign * t * step + o * across;
-            const int rx = static_cast<int>(std::lround(r.x())),
-                      ry = static_cast<int>(std::lround(r.y()));
-            if (rx < 0 || ry < 0 || rx >= set.labels.cols || ry >= set.labels.rows) continue;
-            const int l = set.labels.at<int>(ry, rx) - 1;
+            const int l = set.SquareAt(sq[s].centroid_px + sign * t * step + o * across);
             hit = l >= 0 && component_of[l] == 0;
           }
         }
@@ -534,16 +541,7 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     // Seen from its back, the flap's cloth labels run the other way round in the image than the
     // main part's: det(M) = −(orientation of the main part's cell axes in the image) ×
     // (orientation of the flap's own walk axes), each the sign of axis_i × axis_j.
-    auto orientation = [&](const std::vector<int>& squares) {
-      double sum = 0;
-      for (int s : squares) {
-        const Vector2d& a = out.axis_i_px[s];
-        const Vector2d& b = out.axis_j_px[s];
-        sum += a.x() * b.y() - a.y() * b.x() > 0 ? 1 : -1;
-      }
-      return sum >= 0 ? 1 : -1;
-    };
-    const int mirror_det = -orientation(components[0]) * orientation(comp);
+    const int mirror_det = -main_orientation * orientation(comp);
     const int max_cell[2] = {cells[0] - 1, cells[1] - 1};
     struct Map {
       int p0, sigma[2], t[2];

@@ -63,6 +63,14 @@ void NeighbourhoodOptions::Check() const {
                        "neighbourhoods.min_edge_overlap must be in (0,1)");
 }
 
+int SquareSet::SquareAt(const Vector2d& px) const {
+  if (!(px.x() > -0.5 && px.y() > -0.5 && px.x() < labels.cols - 0.5 && px.y() < labels.rows - 0.5))
+    return -1;
+  return labels.at<int>(static_cast<int>(std::lround(px.y())),
+                        static_cast<int>(std::lround(px.x()))) -
+         1;
+}
+
 std::string SquareSet::BriefReport() const {
   std::ostringstream s;
   s << squares.size() << " squares (channel " << ToString(channel_used) << ", pitch ≈ "

@@ -422,31 +422,35 @@ ClothMesh BuildRestMesh(const Scene& scene) {
   return mesh;
 }
 
+Vector3d PlacedPosition(const Placement& p, const Vector2d& uv_m) {
+  Vector2d q = uv_m;
+  double z = 0;
+  if (p.fold) {
+    const FoldSpec& f = *p.fold;
+    const Vector2d p0 = 0.5 * (f.corner_uv_m + f.target_uv_m);
+    const Vector2d m = (f.corner_uv_m - f.target_uv_m).normalized();  // towards the folded part
+    const double r = f.roll_radius_m;
+    const double s = (uv_m - p0).dot(m);  // distance beyond the fold line (rest), m
+    if (s > 0) {
+      const Vector2d foot = uv_m - s * m;
+      if (s <= M_PI * r) {  // on the roll
+        q = foot + r * std::sin(s / r) * m;
+        z = r * (1 - std::cos(s / r));
+      } else {  // laid back flat, mirrored
+        q = foot - (s - M_PI * r) * m;
+        z = 2 * r;
+      }
+    }
+  }
+  const Vector3d front = p.u_axis.cross(p.v_axis).normalized();
+  return p.origin_m + q.x() * p.u_axis + q.y() * p.v_axis + z * front;
+}
+
 ClothMesh BuildPlacedMesh(const Scene& scene) {
   ClothMesh mesh = BuildRestMesh(scene);
   if (!scene.placement.fold) return mesh;
-  const FoldSpec& f = *scene.placement.fold;
-  const Placement& p = scene.placement;
-  const Vector3d front = p.u_axis.cross(p.v_axis).normalized();
-  const Vector2d p0 = 0.5 * (f.corner_uv_m + f.target_uv_m);
-  const Vector2d m = (f.corner_uv_m - f.target_uv_m).normalized();  // towards the folded part
-  const double r = f.roll_radius_m;
-  for (int v = 0; v < mesh.num_vertices(); ++v) {
-    const Vector2d uv = mesh.uv.row(v).transpose();
-    const double s = (uv - p0).dot(m);  // distance beyond the fold line (rest), m
-    if (s <= 0) continue;
-    const Vector2d foot = uv - s * m;
-    Vector2d q;
-    double z;
-    if (s <= M_PI * r) {  // on the roll
-      q = foot + r * std::sin(s / r) * m;
-      z = r * (1 - std::cos(s / r));
-    } else {  // laid back flat, mirrored
-      q = foot - (s - M_PI * r) * m;
-      z = 2 * r;
-    }
-    mesh.xyz.row(v) = (p.origin_m + q.x() * p.u_axis + q.y() * p.v_axis + z * front).transpose();
-  }
+  for (int v = 0; v < mesh.num_vertices(); ++v)
+    mesh.xyz.row(v) = PlacedPosition(scene.placement, mesh.uv.row(v).transpose()).transpose();
   return mesh;
 }
 

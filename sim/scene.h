@@ -125,8 +125,12 @@ std::string SceneToJson(const Scene& scene);
 /// xyz = origin + u·u_axis + v·v_axis (world frame, m).
 ClothMesh BuildRestMesh(const Scene& scene);
 
-/// The placed initial state: BuildRestMesh's xyz with placement.fold applied (unchanged without
-/// one). World frame, m; uv rest.
+/// World position (m) of the rest point uv_m (m) in the placed initial state: origin + u·u_axis +
+/// v·v_axis, with `fold` applied when there is one (see FoldSpec).
+Vector3d PlacedPosition(const Placement& placement, const Vector2d& uv_m);
+
+/// The placed initial state: BuildRestMesh's xyz with placement.fold applied (PlacedPosition;
+/// unchanged without one). World frame, m; uv rest.
 ClothMesh BuildPlacedMesh(const Scene& scene);
 
 }  // namespace drapelab::sim

@@ -16,43 +16,22 @@
 #include "core/error.h"
 #include "datasets/test_scene.h"
 #include "measure/measure_capture.h"
+#include "sim/scene.h"
 #include "testing/test_utils.h"
 #include "truth_match.h"
 
 namespace drapelab::measure {
 namespace {
 
-struct Fold {
-  Vector2d corner_uv_m;  ///< the corner that is folded, rest (u,v), m
-  Vector2d target_uv_m;  ///< where on the sheet it is laid, m
-  double roll_radius_m;  ///< radius of the crease's half cylinder, m
-};
-
-// The flat sheet (world x = u, y = v, z = 0; the cameras look from +z) with `fold` applied:
-// points beyond the fold line (the perpendicular bisector of corner → target) roll over a half
-// cylinder of radius r towards +z and continue flat at z = 2r, mirrored across the line.
-ClothMesh MakeFoldedSheet(const datasets::TestSceneOptions& o, const Fold& fold, double front) {
+// The flat default sheet (world x = u, y = v, z = 0) with `fold` applied towards +z, the
+// cameras' side (sim::PlacedPosition, as a scene's placement.fold).
+ClothMesh MakeFoldedSheet(const datasets::TestSceneOptions& o, const sim::FoldSpec& fold) {
   ClothMesh mesh = datasets::MakeTestSheet(o);
-  const Vector2d p0 = 0.5 * (fold.corner_uv_m + fold.target_uv_m);
-  const Vector2d m = (fold.corner_uv_m - fold.target_uv_m).normalized();  // towards the flap
-  const double r = fold.roll_radius_m;
+  sim::Placement placement;  // origin 0, u along x, v along y: the flat test sheet
+  placement.fold = fold;
   for (int k = 0; k < mesh.num_vertices(); ++k) {
-    const Vector3d x = mesh.xyz.row(k).transpose();
-    const Vector2d p(x.x(), x.y());
-    const double s = (p - p0).dot(m);
-    if (s <= 0) continue;
-    const Vector2d foot = p - s * m;
-    Vector2d q;
-    double z;
-    if (s <= M_PI * r) {
-      const double theta = s / r;
-      q = foot + r * std::sin(theta) * m;
-      z = r * (1 - std::cos(theta));
-    } else {
-      q = foot - (s - M_PI * r) * m;
-      z = 2 * r;
-    }
-    mesh.xyz.row(k) = Vector3d(q.x(), q.y(), x.z() + front * z).transpose();
+    EXPECT_NEAR((mesh.xyz.row(k).head<2>() - mesh.uv.row(k)).norm(), 0.0, 1e-12);
+    mesh.xyz.row(k) = sim::PlacedPosition(placement, mesh.uv.row(k).transpose()).transpose();
   }
   return mesh;
 }
@@ -80,14 +59,12 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   datasets::TestSceneOptions o;
   o.bend_radius_m = 0;
   o.spacing_m = 0.0025;
-  const ClothMesh flat = datasets::MakeTestSheet(o);
-  // Which side the cameras are on.
   const datasets::StereoRig rig = datasets::MakeStereoRig(o.rig);
+  // The fold goes to +z (u × v): the cameras' side.
   const datasets::RigidTransform& T = rig.left_from_world;
-  const Vector3d centre = -(T.R.transpose() * T.t);
-  const double front = centre.z() >= 0 ? 1.0 : -1.0;
-  const Fold fold{fc.corner_uv_m, fc.target_uv_m, 0.004};
-  const ClothMesh mesh = MakeFoldedSheet(o, fold, front);
+  ASSERT_GT((-(T.R.transpose() * T.t)).z(), 0.0);
+  const sim::FoldSpec fold{fc.corner_uv_m, fc.target_uv_m, 0.004};
+  const ClothMesh mesh = MakeFoldedSheet(o, fold);
   const datasets::StereoRender r = datasets::RenderStereo(mesh, o.pattern, rig, o.render);
   const GridSpec grid = o.pattern.grid;
 
@@ -188,8 +165,7 @@ TEST(MeasureFoldOverTooFar, StopsWithAnErrorNamingTheFold) {
   o.bend_radius_m = 0;
   o.spacing_m = 0.0025;
   const datasets::StereoRig rig = datasets::MakeStereoRig(o.rig);
-  const Fold fold{{0.42, 0.0}, {-0.04, 0.46}, 0.004};
-  const ClothMesh mesh = MakeFoldedSheet(o, fold, 1.0);
+  const ClothMesh mesh = MakeFoldedSheet(o, sim::FoldSpec{{0.42, 0.0}, {-0.04, 0.46}, 0.004});
   const datasets::StereoRender r = datasets::RenderStereo(mesh, o.pattern, rig, o.render);
   capture::Capture cap;
   cap.color = r.left;
