@@ -26,6 +26,11 @@ void CornerOptions::Check() const {
                        "corners.max_shift_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(max_border_disagreement_fraction > 0 && max_border_disagreement_fraction < 1,
                        "corners.max_border_disagreement_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(
+      flap_edge_max_disagreement_fraction > 0 && flap_edge_max_disagreement_fraction < 1,
+      "corners.flap_edge_max_disagreement_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(flap_edge_min_stub_darkness >= 0 && flap_edge_min_stub_darkness <= 1,
+                       "corners.flap_edge_min_stub_darkness must be in [0, 1]");
   DRAPELAB_CHECK_INPUT(max_border_curvature_deviation_px > 0,
                        "corners.max_border_curvature_deviation_px must be > 0");
   DRAPELAB_CHECK_INPUT(line_fit_mask_dilation_px >= 0,
@@ -246,6 +251,37 @@ bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const 
   *offset = (0.5 * (peak(best_a) + peak(best_b)) - half) * kStep;
   if (separation) *separation = (peak(best_b) - peak(best_a)) * kStep;
   return true;
+}
+
+// Darkness of a dark line of width width_px along d from c, over arc positions [t_from, t_to]
+// (pixels): the mean channel value width_px + 1.5 px to either side minus the mean at the line's
+// centre (the darkest of the offsets within ±1 px across it, per position). NaN when a sample
+// leaves the image.
+double LineDarkness(const cv::Mat& f, const Vector2d& c, const Vector2d& d, double width_px,
+                    double t_from, double t_to) {
+  const Vector2d n(-d.y(), d.x());
+  const double side = width_px + 1.5;
+  double centre = 0, beside = 0;
+  int num = 0;
+  for (double t = t_from; t <= t_to + 1e-9; t += 0.5) {
+    const Vector2d p = c + t * d;
+    double darkest = std::numeric_limits<double>::infinity();
+    for (double o = -1.0; o <= 1.0 + 1e-9; o += 0.5) {
+      const Vector2d q = p + o * n;
+      if (!(q.x() >= 0 && q.y() >= 0 && q.x() <= f.cols - 2 && q.y() <= f.rows - 2))
+        return std::numeric_limits<double>::quiet_NaN();
+      darkest = std::min(darkest, Bilinear(f, q.x(), q.y()));
+    }
+    for (int s : {1, -1}) {
+      const Vector2d q = p + s * side * n;
+      if (!(q.x() >= 0 && q.y() >= 0 && q.x() <= f.cols - 2 && q.y() <= f.rows - 2))
+        return std::numeric_limits<double>::quiet_NaN();
+      beside += 0.5 * Bilinear(f, q.x(), q.y());
+    }
+    centre += darkest;
+    ++num;
+  }
+  return num ? (beside - centre) / num : std::numeric_limits<double>::quiet_NaN();
 }
 
 // Fits one grid line through the corner: offsets o(t) of the line centre along the normal n at
@@ -818,14 +854,45 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     return false;
   };
   std::set<Key> rim;
+  // Intersections of a part beside the free edge of a flap folded over the front (SquareLattice::
+  // mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
+  // visible slivers are too narrow to be detected as squares. A labelled square of a flap lies
+  // 0.5–1.6 pitch ahead, straight out from the present squares (across the margin beyond the
+  // flap's border line). Kept in `rim` as well; `flap_edge` marks them.
+  std::set<Key> flap_edge;
+  auto beside_flap_edge = [&](const Key& key, const Vector2d& seed_px, double pitch) {
+    if (lattice.mirrored.empty() || !options.flap_edge_corners) return false;
+    int si = 0, sj = 0;
+    if (!rim_dirs(key, &si, &sj) || (si != 0) == (sj != 0)) return false;
+    const auto [i, j] = key;
+    const std::vector<int> around = {cell(i - 1, j - 1), cell(i, j - 1), cell(i - 1, j),
+                                     cell(i, j)};
+    const int own = majority_part(around);
+    Vector2d out = Vector2d::Zero();
+    for (int s : around)
+      if (s >= 0) out -= si * lattice.axis_i_px[s] + sj * lattice.axis_j_px[s];
+    if (own < 0 || out.norm() < 1e-6) return false;
+    for (int s : around)
+      if (s >= 0 && lattice.part[s] == own && lattice.mirrored[s]) return false;  // the flap's own
+    out.normalize();
+    for (double t = 0.5; t <= 1.6 + 1e-9; t += 0.1) {
+      const int l = labelled_at(seed_px + t * pitch * out);
+      if (l >= 0 && lattice.part[l] != own && lattice.mirrored[l]) return true;
+    }
+    return false;
+  };
 
   auto try_refine = [&](const Key& key, const Vector2d& seed_px, CornerSeed how, double pitch,
                         int num_squares) {
     Vector2d q;
     int rim_si = 0, rim_sj = 0;
-    const bool at_rim = !is_grid_border(key) && rims && num_squares < options.min_squares_inside &&
-                        rim_dirs(key, &rim_si, &rim_sj) && near_outline(seed_px, pitch);
+    const bool short_of_squares = !is_grid_border(key) && num_squares < options.min_squares_inside;
+    const bool at_flap_edge = short_of_squares && beside_flap_edge(key, seed_px, pitch);
+    const bool at_rim =
+        at_flap_edge || (short_of_squares && rims && rim_dirs(key, &rim_si, &rim_sj) &&
+                         near_outline(seed_px, pitch));
     if (at_rim) rim.insert(key);
+    if (at_flap_edge) flap_edge.insert(key);
     const bool border = is_grid_border(key) || at_rim;
     // Inside: the flattened estimate where it stays within flatten_max_shift_px of the raw one
     // (elsewhere the raw one: a background estimate across a crease or an occluding edge can
@@ -855,6 +922,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     c.seed_px = seed_px;
     c.seed = how;
     c.num_squares = num_squares;
+    c.beside_flap_edge = at_flap_edge;
     done[key] = c;
     return true;
   };
@@ -933,6 +1001,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     set.channel.convertTo(f, CV_32F);
     cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
     std::map<Key, Corner> refined = done;
+    std::map<Key, Corner> done_plain;
+    for (const auto& [key, c] : done)
+      if (!flap_edge.count(key)) done_plain[key] = c;
     std::vector<double> separations;
     const cv::Mat cloth =
         mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
@@ -976,11 +1047,16 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
             (i + 2 * j) % 8 != 0)
           continue;
         const Corner& start = done.at(key);
+        // The neighbours the start and the line directions come from. For an intersection not
+        // beside a flap's edge, not those beside it: their positions are seeds not fitted yet
+        // (extrapolated, kept where the gradient estimate fails; measured: a crossing next to
+        // them fitted 2.3 px off).
+        const std::map<Key, Corner>& nbrs = flap_edge.count(key) ? done : done_plain;
         auto direction = [&](int di, int dj) -> Vector2d {
-          auto p = done.find({i + di, j + dj}), m = done.find({i - di, j - dj});
-          if (p != done.end() && m != done.end()) return (p->second.px - m->second.px).normalized();
-          if (p != done.end()) return (p->second.px - start.px).normalized();
-          if (m != done.end()) return (start.px - m->second.px).normalized();
+          auto p = nbrs.find({i + di, j + dj}), m = nbrs.find({i - di, j - dj});
+          if (p != nbrs.end() && m != nbrs.end()) return (p->second.px - m->second.px).normalized();
+          if (p != nbrs.end()) return (p->second.px - start.px).normalized();
+          if (m != nbrs.end()) return (start.px - m->second.px).normalized();
           return Vector2d::Zero();
         };
         Vector2d da = direction(1, 0), db = direction(0, 1);
@@ -995,8 +1071,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           const int si = i == 0 ? 1 : (i == grid.num_u - 1 ? -1 : rim_si);
           const int sj = j == 0 ? 1 : (j == grid.num_v - 1 ? -1 : rim_sj);
           auto at = [&](int a, int b) -> const Corner* {
-            auto it = done.find({a, b});
-            return it == done.end() ? nullptr : &it->second;
+            auto it = nbrs.find({a, b});
+            return it == nbrs.end() ? nullptr : &it->second;
           };
           const Corner* x1 = at(i + si, j + sj);
           const Corner* x2 = at(i + 2 * si, j + 2 * sj);
@@ -1048,8 +1124,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         }
         // Rim corners with one side missing have only the extrapolation along their row or column
         // to start from, which overshoots where the spacing shrinks towards a crease (measured:
-        // onto the next intersection); they are dropped.
-        if (at_rim && !rim_start) {
+        // onto the next intersection); they are dropped. Not beside a flap's free edge: the
+        // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
+        if (at_rim && !rim_start && !flap_edge.count(key)) {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
           continue;
         }
@@ -1059,8 +1136,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           double sum = 0;
           int n = 0;
           for (int sgn : {1, -1}) {
-            auto it = done.find({i + sgn * di, j + sgn * dj});
-            if (it != done.end()) {
+            auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+            if (it != nbrs.end()) {
               sum += (it->second.px - start.px).norm();
               ++n;
             }
@@ -1101,8 +1178,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
           if (plus == minus) return;
           const int sgn = plus ? 1 : -1;
-          auto it = done.find({i + sgn * di, j + sgn * dj});
-          if (it == done.end()) return;
+          auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+          if (it == nbrs.end()) return;
           const Vector2d v = sgn * (it->second.px - x);
           if (v.norm() > 0.25 * set.pitch_px) *d = v.normalized();
         };
@@ -1149,7 +1226,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
         // from the two intersections diagonally inwards and fitted on its own lines. Where they
         // disagree the fit has locked onto the corner of the margin print (stripes).
-        const double limit = extrapolated && border_a && border_b
+        const double limit = flap_edge.count(key)
+                                 ? options.flap_edge_max_disagreement_fraction * pitch
+                             : extrapolated && border_a && border_b
                                  ? options.max_border_disagreement_fraction * pitch
                                  : options.max_shift_fraction * pitch;
         // Inside, the gradient estimate is less noisy; it is replaced only where the fit
@@ -1165,7 +1244,23 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
         // outline is hidden behind the crease.
         const bool on_cloth = !at_rim || (x.allFinite() && OnCloth(cloth, x, 1));
-        if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth) {
+        // Beside a flap's edge the line ending here must be seen on past the crossing, towards
+        // the flap: the sheet's intersection just under the flap's edge has no stub there and is
+        // found on the half of its line the edge leaves (measured on the exact folds over SGBM
+        // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
+        bool stub = true;
+        if (flap_edge.count(key) && x.allFinite()) {
+          // The line ending here (along j where the cells above or below are missing), from
+          // beyond the crossing line's half width: as dark past the crossing as before it.
+          const Vector2d d = rim_sj != 0 ? db : da;
+          const int in = rim_sj != 0 ? (b_plus ? 1 : -1) : (a_plus ? 1 : -1);
+          const double t_from = 0.5 * width + 1.5, t_to = t_from + 2.0;
+          const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
+          const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
+          stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&
+                 past >= options.flap_edge_min_stub_darkness * before;
+        }
+        if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub) {
           c.px = x;
           c.line_fit = true;
         } else {
@@ -1178,6 +1273,10 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     done.clear();
     for (auto& [key, c] : refined)
       if (c.seed_px.allFinite()) done[key] = c;
+    // Those beside a flap's edge that were dropped are missing intersections like any other (the
+    // checks below treat the kept ones apart).
+    for (auto it = flap_edge.begin(); it != flap_edge.end();)
+      it = done.count(*it) ? std::next(it) : flap_edge.erase(it);
   }
 
   // Border lines bend like the grid line next to them (the cloth is smooth): the second
@@ -1268,7 +1367,10 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const int l = labelled_at(px + r * pitch * Vector2d(std::cos(a), std::sin(a)));
         if (l < 0 || lattice.part[l] == own) continue;
         const bool flap = !lattice.mirrored.empty() && lattice.mirrored[l];
-        if (r < 0.5 || rim.count(key) || flap) return true;
+        if (r < 0.5) return true;
+        // Beside a flap's free edge the flap's squares lie 0.5–1.6 pitch out (beside_flap_edge).
+        if (flap_edge.count(key)) continue;
+        if (rim.count(key) || flap) return true;
       }
     return false;
   };
@@ -1322,6 +1424,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       // Hits of lines traced between two known intersections (exact counts, BridgeHits).
       std::map<Key, std::vector<TraceHit>> bridge_row, bridge_col;
       for (const auto& [key, c0] : known) {
+        // Not from beside a flap's free edge: the line runs on under the flap, whose border line
+        // and margin print the trace would count as the sheet's crossings.
+        if (flap_edge.count(key)) continue;
         const auto [i, j] = key;
         for (int axis = 0; axis < 2; ++axis) {
           for (int sgn : {1, -1}) {

@@ -275,6 +275,25 @@ struct CornerOptions {
   /// agrees with the position extrapolated inwards and lies on the cloth. Occlusion edges
   /// (more cloth beyond) are not rims; measure/measure_capture drops corners there by depth.
   bool rim_corners = true;
+  /// ... and intersections beside the free edge of a flap folded over the front (SquareLattice::
+  /// mirrored) with this part's squares on one side only: the flap hides the cells beyond (their
+  /// visible slivers are too narrow to be detected) and a flap square lies 0.5–1.6 pitch straight
+  /// out. Fitted like rim intersections (the line along the edge on both arms, the other on its
+  /// one arm) from the position extrapolated from the two intersections inwards; dropped with a
+  /// labelled square of another part within 0.4 pitch (the flap's border line, where the sheet's
+  /// hidden intersections would be placed).
+  bool flap_edge_corners = true;
+  /// Such an intersection is kept only where its line fit lands within this × pitch of the
+  /// position extrapolated from the two intersections inwards. Measured on a 24 px pitch: the
+  /// visible ones 0.03–0.92 px from it (bundled corner_fold, the exact folds of
+  /// tests/measure/fold_over); the sheet's hidden ones, found on the dark rim of the flap's edge
+  /// just over them, 1.65–5.2 px.
+  double flap_edge_max_disagreement_fraction = 0.05;
+  /// ... and where the line ending there is seen on past the crossing line, towards the flap: as
+  /// dark there (over 2 px from beyond the crossing line's half width) as this fraction of its
+  /// darkness on the other side. The sheet's intersection just under the flap's edge has no such
+  /// stub; it is found on the half of its line the edge leaves, about 1 px from where it projects.
+  double flap_edge_min_stub_darkness = 0.5;
   /// Grid lines are fitted on the cloth mask dilated by this many pixels (a stereo mask can stop
   /// short of the border line).
   int line_fit_mask_dilation_px = 5;
@@ -331,6 +350,9 @@ struct Corner {
   /// stereo uses it in both images unless both took the line fit (corners_3d.h).
   Vector2d px_gradient = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
   bool line_fit = false;  ///< px is the line-profile fit (always on the border)
+  /// Beside the free edge of a flap folded over the front, an occluding edge within about a
+  /// pitch, with this part's squares on one side only (CornerOptions::flap_edge_corners).
+  bool beside_flap_edge = false;
 };
 
 /// Stage 4 (report 3.2.3): for every intersection with ≥ 1 labelled square around it, the point

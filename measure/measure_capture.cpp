@@ -303,6 +303,11 @@ void AddRightOnlyCorners(const capture::Capture& capture, const GridSpec& grid,
     // one-armed line fits are extrapolated to meet, with no crossing seen and no second image to
     // check it (bundled two_corner: (0,24) 1.3 px off).
     if ((rc.i == 0 || rc.i == grid.num_u - 1) && (rc.j == 0 || rc.j == grid.num_v - 1)) continue;
+    // Nor the right image's intersections beside a flap's free edge: nothing there checks that
+    // they are the sheet's and not its hidden ones found on the flap's border line (the left
+    // image's are checked on the depth map, KeepFlapEdgeCornersOnTheirSurface); transferred onto
+    // the depth map's surface they land on the flap (measured on the exact folds: 12 of them).
+    if (rc.beside_flap_edge) continue;
     Candidate c{&rc, Vector3d::Zero(), Vector2d::Zero()};
     if (!TransferRightCornerToLeft(capture.depth, calib, rc.px, options, &c.xyz, &c.px)) continue;
     const int x = static_cast<int>(std::lround(c.px.x())),
@@ -449,6 +454,10 @@ void MeasureOptions::Check() const {
                        "max_occluded_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(occlusion_jump_ratio > 1, "occlusion_jump_ratio must be > 1");
   DRAPELAB_CHECK_INPUT(occlusion_window_radius_px >= 1, "occlusion_window_radius_px must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(flap_edge_occlusion_radius_px >= 1,
+                       "flap_edge_occlusion_radius_px must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(flap_edge_clear_px >= 0 && std::isfinite(flap_edge_clear_px),
+                       "flap_edge_clear_px must be finite and ≥ 0");
   DRAPELAB_CHECK_INPUT(
       transfer_min_pitch_ratio >= 0 && transfer_max_pitch_ratio > transfer_min_pitch_ratio,
       "transfer pitch ratios must satisfy 0 ≤ min < max");
@@ -531,6 +540,74 @@ cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Si
   return uv;
 }
 
+namespace {
+
+// Median of the valid depths (finite, > 0) within a pixel of px (3×3), metres; NaN without one.
+double DepthNear(const cv::Mat& depth, const Vector2d& px) {
+  const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
+  std::vector<double> z;
+  for (int y = cy - 1; y <= cy + 1; ++y)
+    for (int x = cx - 1; x <= cx + 1; ++x) {
+      if (x < 0 || y < 0 || x >= depth.cols || y >= depth.rows) continue;
+      const float v = depth.at<float>(y, x);
+      if (std::isfinite(v) && v > 0) z.push_back(v);
+    }
+  if (z.empty()) return kNaN;
+  std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
+  return z[z.size() / 2];
+}
+
+// Corners beside a flap's free edge (Corner::beside_flap_edge) lie on their own part's surface, and
+// so does the cloth just beyond them towards the edge (their arms there). On each side where the
+// two corners next to it are found and not beside the edge themselves (z₁ one step in, z₂ two),
+// the depth extrapolated along the grid, 2 z₁ − z₂ at the crossing and on along the same slope
+// outwards, must hold within step_m at the crossing and flap_edge_clear_px beyond it (pixels, in
+// the direction away from z₁). Found otherwise: where the flap's border line runs over a hidden
+// line of the sheet (a fold along the grid's diagonal lays the flap's lines onto the sheet's, and a
+// half-pitch margin puts its border line on one), the sheet's intersection hidden under the flap,
+// on the flap two roll radii in front; and the sheet's intersection the flap's edge just covers,
+// placed 1–1.3 px off (measured on the exact folds, tests/measure/fold_over).
+std::vector<Corner> KeepFlapEdgeCornersOnTheirSurface(const std::vector<Corner>& corners,
+                                                      const cv::Mat& depth, double step_m,
+                                                      double clear_px) {
+  std::map<std::pair<int, int>, const Corner*> at;
+  for (const auto& c : corners) at[{c.i, c.j}] = &c;
+  auto plain = [&](int i, int j) -> const Corner* {
+    const auto it = at.find({i, j});
+    return it == at.end() || it->second->beside_flap_edge ? nullptr : it->second;
+  };
+  std::vector<Corner> kept;
+  for (const auto& c : corners) {
+    if (!c.beside_flap_edge) {
+      kept.push_back(c);
+      continue;
+    }
+    if (depth.empty()) continue;
+    int sides = 0;
+    bool on_surface = true;
+    for (const auto& [di, dj] :
+         {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
+      const Corner* c1 = plain(c.i + di, c.j + dj);
+      const Corner* c2 = plain(c.i + 2 * di, c.j + 2 * dj);
+      if (!c1 || !c2) continue;
+      const double z1 = DepthNear(depth, c1->px), z2 = DepthNear(depth, c2->px);
+      const double step_px = (c.px - c1->px).norm();
+      if (!std::isfinite(z1) || !std::isfinite(z2) || !(step_px > 1)) continue;
+      ++sides;
+      const Vector2d out = (c.px - c1->px) / step_px;
+      const double z_pred = 2 * z1 - z2, slope = (z_pred - z1) / step_px;  // metres per pixel
+      for (double t = 0; t <= clear_px + 1e-9 && on_surface; t += 1.0) {
+        const double z = DepthNear(depth, c.px + t * out);
+        on_surface = std::isfinite(z) && std::abs(z - (z_pred + slope * t)) <= step_m;
+      }
+    }
+    if (sides > 0 && on_surface) kept.push_back(c);
+  }
+  return kept;
+}
+
+}  // namespace
+
 MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& grid,
                              const cv::Mat& right_bgr, const StereoCalibration* calib,
                              const MeasureOptions& options) {
@@ -569,10 +646,15 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // a corner is dropped only where the depths also step. The step test alone drops corners beside
   // the stripes stereo matching leaves along grid lines (demo: 2 of 522).
   {
+    MeasureOptions flap_edge_options = options;
+    flap_edge_options.occlusion_window_radius_px =
+        std::min(options.occlusion_window_radius_px, options.flap_edge_occlusion_radius_px);
     std::vector<Corner> kept;
     for (const auto& c : result.left.corners)
-      if (!AtOcclusionEdge(capture.depth, c.px, options)) kept.push_back(c);
-    result.left.corners = std::move(kept);
+      if (!AtOcclusionEdge(capture.depth, c.px, c.beside_flap_edge ? flap_edge_options : options))
+        kept.push_back(c);
+    result.left.corners = KeepFlapEdgeCornersOnTheirSurface(
+        kept, capture.depth, options.occlusion_depth_step_m, options.flap_edge_clear_px);
   }
 
   const std::vector<Corner>* right_corners = nullptr;

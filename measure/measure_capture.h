@@ -67,6 +67,14 @@ struct MeasureOptions {
   double max_occluded_fraction = 0.05;
   double occlusion_jump_ratio = 3.0;
   int occlusion_window_radius_px = 5;
+  /// The window's radius for corners beside a flap's free edge (Corner::beside_flap_edge), which
+  /// lies a few pixels away by construction: detection has placed them only where no square of
+  /// the flap lies within 0.4 pitch, and the depth test looks at the crossing itself.
+  int flap_edge_occlusion_radius_px = 2;
+  /// Such corners are kept only on their own part's surface: the depth at the crossing and up to
+  /// this far beyond it towards the flap's edge (pixels) within occlusion_depth_step_m of the
+  /// surface extrapolated from the two corners inwards (without a depth map they are dropped).
+  double flap_edge_clear_px = 2.0;
   /// Intersections the right image shows and the left does not — a fold the left camera sees
   /// more obliquely than the right, its lines too thin to resolve (bundled rotated scene: columns
   /// 12–13 of the fold 2–5 px apart in the left image, 7–9 px in the right) — are placed in the

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <iostream>
 #include <map>
+#include <set>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -97,7 +98,20 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
     visible += t.visible_left(k);
     if (t.visible_left(k) && on_flap(k)) ++visible_flap;
   }
-  int found = 0, found_flap = 0, wrong = 0, within_1px = 0;
+  // The sheet's visible intersections beside the flap's free edge: a 4-neighbour on the sheet
+  // is hidden under the flap (CornerOptions::flap_edge_corners).
+  std::set<std::pair<int, int>> beside_edge;
+  for (int k = 0; k < t.size(); ++k) {
+    if (!t.visible_left(k) || on_flap(k)) continue;
+    for (const auto& [di, dj] :
+         {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
+      const auto it = truth_of.find({t.ij(k, 0) + di, t.ij(k, 1) + dj});
+      if (it != truth_of.end() && !on_flap(it->second) && !t.visible_left(it->second) &&
+          t.xyz.row(it->second).allFinite())
+        beside_edge.insert({t.ij(k, 0), t.ij(k, 1)});
+    }
+  }
+  int found = 0, found_flap = 0, found_beside_edge = 0, wrong = 0, within_1px = 0;
   for (const auto& c : m.corners) {
     double best_d = 0;
     const int best = testing_truth::NearestVisibleLeft(t, c.px_left, &best_d);
@@ -118,12 +132,14 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
     if (t.visible_left(labelled)) {
       ++found;
       if (on_flap(labelled)) ++found_flap;
+      if (beside_edge.count({c.i, c.j})) ++found_beside_edge;
     }
   }
   std::cout << fc.name << (stereo ? " (SGBM capture)" : "") << ": " << m.left.lattice.anchoring
             << "\n";
   std::cout << "fold over: found " << found << "/" << visible << " visible (flap " << found_flap
-            << "/" << visible_flap << "), within 1 px " << within_1px << "/" << m.corners.size()
+            << "/" << visible_flap << "; beside its free edge " << found_beside_edge << "/"
+            << beside_edge.size() << "), within 1 px " << within_1px << "/" << m.corners.size()
             << ", wrong labels " << wrong << "\n";
   // Before the lattice's silhouette rules (LabelSquares) the flap was labelled as if unfolded:
   // 28, 91 and 188 wrong labels at a reach of 0.22, 0.34 and 0.40 m.
@@ -136,6 +152,11 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   // flap is dropped.
   if (fc.flap_labelled) {
     EXPECT_GE(found_flap, 0.5 * visible_flap);
+    // The sheet's intersections beside the flap's free edges, whose squares on the flap's side
+    // are cut to slivers (CornerOptions::flap_edge_corners). Measured: 14/14, 20/21, 26/27, 32/33
+    // along the diagonal, 11/16, 18/18, 10/18 and 20/20 off it (without: 11/21, 14/27, 8/16,
+    // 5/18 among them).
+    EXPECT_GE(found_beside_edge, 0.5 * beside_edge.size());
   }
 }
 
