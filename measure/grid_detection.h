@@ -351,7 +351,9 @@ struct Corner {
   Vector2d px_gradient = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
   bool line_fit = false;  ///< px is the line-profile fit (always on the border)
   /// Beside the free edge of a flap folded over the front, an occluding edge within about a
-  /// pitch, with this part's squares on one side only (CornerOptions::flap_edge_corners).
+  /// pitch, with this part's squares on one side only (CornerOptions::flap_edge_corners). The image
+  /// alone cannot always tell such a corner from the sheet's intersection hidden just under the
+  /// flap; MeasureCapture keeps it only where the depth map confirms it (measure_capture.h).
   bool beside_flap_edge = false;
 };
 

@@ -524,3 +524,36 @@ TEST(RightCornerTransfer, PassesBehindAnOccluderAndFindsNothingWhereTheLeftIsHid
 
 }  // namespace
 }  // namespace drapelab::measure
+
+namespace drapelab::measure {
+namespace {
+
+// The flap-edge options (CornerOptions::flap_edge_corners, MeasureOptions::flap_edge_*) are
+// checked like the others: a bad value names itself.
+TEST(FlapEdgeOptions, BadValuesAreRejectedByName) {
+  auto message = [](const auto& options) {
+    try {
+      options.Check();
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  MeasureOptions m;
+  EXPECT_EQ(message(m), "");
+  m.flap_edge_clear_px = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(message(m).find("flap_edge_clear_px"), std::string::npos);
+  m = MeasureOptions();
+  m.flap_edge_occlusion_radius_px = 0;
+  EXPECT_NE(message(m).find("flap_edge_occlusion_radius_px"), std::string::npos);
+  CornerOptions c;
+  EXPECT_EQ(message(c), "");
+  c.flap_edge_max_disagreement_fraction = 0;
+  EXPECT_NE(message(c).find("flap_edge_max_disagreement_fraction"), std::string::npos);
+  c = CornerOptions();
+  c.flap_edge_min_stub_darkness = 1.5;
+  EXPECT_NE(message(c).find("flap_edge_min_stub_darkness"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace drapelab::measure
