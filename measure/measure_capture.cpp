@@ -303,11 +303,6 @@ void AddRightOnlyCorners(const capture::Capture& capture, const GridSpec& grid,
     // one-armed line fits are extrapolated to meet, with no crossing seen and no second image to
     // check it (bundled two_corner: (0,24) 1.3 px off).
     if ((rc.i == 0 || rc.i == grid.num_u - 1) && (rc.j == 0 || rc.j == grid.num_v - 1)) continue;
-    // Nor the right image's intersections beside a flap's free edge: nothing there checks that
-    // they are the sheet's and not its hidden ones found on the flap's border line (the left
-    // image's are checked on the depth map, KeepFlapEdgeCornersOnTheirSurface); transferred onto
-    // the depth map's surface they land on the flap (measured on the exact folds: 12 of them).
-    if (rc.beside_flap_edge) continue;
     Candidate c{&rc, Vector3d::Zero(), Vector2d::Zero()};
     if (!TransferRightCornerToLeft(capture.depth, calib, rc.px, options, &c.xyz, &c.px)) continue;
     const int x = static_cast<int>(std::lround(c.px.x())),
