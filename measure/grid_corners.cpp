@@ -858,8 +858,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   // mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
   // visible slivers are too narrow to be detected as squares. A labelled square of a flap lies
   // 0.5–1.6 pitch ahead, straight out from the present squares (across the margin beyond the
-  // flap's border line). Kept in `rim` as well; `flap_edge` marks them.
-  std::set<Key> flap_edge;
+  // flap's border line). Kept in `rim` as well; Corner::beside_flap_edge marks them.
   auto beside_flap_edge = [&](const Key& key, const Vector2d& seed_px, double pitch) {
     if (lattice.mirrored.empty() || !options.flap_edge_corners) return false;
     int si = 0, sj = 0;
@@ -892,7 +891,6 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         at_flap_edge || (short_of_squares && rims && rim_dirs(key, &rim_si, &rim_sj) &&
                          near_outline(seed_px, pitch));
     if (at_rim) rim.insert(key);
-    if (at_flap_edge) flap_edge.insert(key);
     const bool border = is_grid_border(key) || at_rim;
     // Inside: the flattened estimate where it stays within flatten_max_shift_px of the raw one
     // (elsewhere the raw one: a background estimate across a crease or an occluding edge can
@@ -1003,7 +1001,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     std::map<Key, Corner> refined = done;
     std::map<Key, Corner> done_plain;
     for (const auto& [key, c] : done)
-      if (!flap_edge.count(key)) done_plain[key] = c;
+      if (!c.beside_flap_edge) done_plain[key] = c;
     std::vector<double> separations;
     const cv::Mat cloth =
         mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
@@ -1051,7 +1049,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // beside a flap's edge, not those beside it: their positions are seeds not fitted yet
         // (extrapolated, kept where the gradient estimate fails; measured: a crossing next to
         // them fitted 2.3 px off).
-        const std::map<Key, Corner>& nbrs = flap_edge.count(key) ? done : done_plain;
+        const bool at_flap_edge = start.beside_flap_edge;
+        const std::map<Key, Corner>& nbrs = at_flap_edge ? done : done_plain;
         auto direction = [&](int di, int dj) -> Vector2d {
           auto p = nbrs.find({i + di, j + dj}), m = nbrs.find({i - di, j - dj});
           if (p != nbrs.end() && m != nbrs.end()) return (p->second.px - m->second.px).normalized();
@@ -1126,7 +1125,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // to start from, which overshoots where the spacing shrinks towards a crease (measured:
         // onto the next intersection); they are dropped. Not beside a flap's free edge: the
         // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
-        if (at_rim && !rim_start && !flap_edge.count(key)) {
+        if (at_rim && !rim_start && !at_flap_edge) {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
           continue;
         }
@@ -1226,8 +1225,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
         // from the two intersections diagonally inwards and fitted on its own lines. Where they
         // disagree the fit has locked onto the corner of the margin print (stripes).
-        const double limit = flap_edge.count(key)
-                                 ? options.flap_edge_max_disagreement_fraction * pitch
+        const double limit = at_flap_edge ? options.flap_edge_max_disagreement_fraction * pitch
                              : extrapolated && border_a && border_b
                                  ? options.max_border_disagreement_fraction * pitch
                                  : options.max_shift_fraction * pitch;
@@ -1249,7 +1247,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // found on the half of its line the edge leaves (measured on the exact folds over SGBM
         // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
         bool stub = true;
-        if (flap_edge.count(key) && x.allFinite()) {
+        if (at_flap_edge && x.allFinite()) {
           // The line ending here (along j where the cells above or below are missing), from
           // beyond the crossing line's half width: as dark past the crossing as before it.
           const Vector2d d = rim_sj != 0 ? db : da;
@@ -1273,10 +1271,6 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     done.clear();
     for (auto& [key, c] : refined)
       if (c.seed_px.allFinite()) done[key] = c;
-    // Those beside a flap's edge that were dropped are missing intersections like any other (the
-    // checks below treat the kept ones apart).
-    for (auto it = flap_edge.begin(); it != flap_edge.end();)
-      it = done.count(*it) ? std::next(it) : flap_edge.erase(it);
   }
 
   // Border lines bend like the grid line next to them (the cloth is smooth): the second
@@ -1342,7 +1336,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   // the capture's mask kept the sheet's squares cut by that edge.
   bool multi_part = false;
   for (int p : lattice.part) multi_part = multi_part || p > 0;
-  auto AtOtherPart = [&](const Key& key, const Vector2d& px) {
+  // `at_flap_edge`: the intersection's Corner::beside_flap_edge.
+  auto AtOtherPart = [&](const Key& key, const Vector2d& px, bool at_flap_edge) {
     const std::vector<int> around = {cell(key.first - 1, key.second - 1),
                                      cell(key.first, key.second - 1),
                                      cell(key.first - 1, key.second), cell(key.first, key.second)};
@@ -1369,7 +1364,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const bool flap = !lattice.mirrored.empty() && lattice.mirrored[l];
         if (r < 0.5) return true;
         // Beside a flap's free edge the flap's squares lie 0.5–1.6 pitch out (beside_flap_edge).
-        if (flap_edge.count(key)) continue;
+        if (at_flap_edge) continue;
         if (rim.count(key) || flap) return true;
       }
     return false;
@@ -1390,7 +1385,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     // On a flap folded over the front: only with every square around it (not at its crease's
     // rim, where the cloth rolls over: 1–2.5 px off).
     if (flap_keys.count(key) && c.num_squares < expected) continue;
-    if (multi_part && AtOtherPart(key, c.px)) continue;
+    if (multi_part && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
     corners.push_back(c);
   }
   std::sort(corners.begin(), corners.end(),
@@ -1417,7 +1412,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
     const double width = std::max(1.5, set.line_width_px);
     std::map<Key, Vector2d> known;
-    for (const Corner& c : kept) known[{c.i, c.j}] = c.px;
+    std::set<Key> at_flap_edge;  // no trace starts there (below)
+    for (const Corner& c : kept) {
+      known[{c.i, c.j}] = c.px;
+      if (c.beside_flap_edge) at_flap_edge.insert({c.i, c.j});
+    }
     for (int pass = 0; pass < 3; ++pass) {
       // Per missing key: hits of traced rows (along i) and columns (along j).
       std::map<Key, std::vector<TraceHit>> row_hits, col_hits;
@@ -1426,7 +1425,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       for (const auto& [key, c0] : known) {
         // Not from beside a flap's free edge: the line runs on under the flap, whose border line
         // and margin print the trace would count as the sheet's crossings.
-        if (flap_edge.count(key)) continue;
+        if (at_flap_edge.count(key)) continue;
         const auto [i, j] = key;
         for (int axis = 0; axis < 2; ++axis) {
           for (int sgn : {1, -1}) {
@@ -1704,7 +1703,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
             if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;
           }
         }
-        if (foreign || (multi_part && AtOtherPart(key, x))) continue;
+        if (foreign || (multi_part && AtOtherPart(key, x, false))) continue;
         bool clash = false;
         for (const auto& [k2, p2] : known)
           if ((p2 - x).norm() < 2.0) clash = true;

@@ -24,9 +24,9 @@ namespace drapelab::measure {
 namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-// True when more than max_fraction of the valid depths in the (2r+1)² window around px deviate
-// from their least-squares plane by more than step_m.
-bool OffPlane(const cv::Mat& depth, const Vector2d& px, int r, double step_m, double max_fraction) {
+// The valid depths (finite, > 0) in the (2r+1)² window around px: (x − cx, y − cy, z in metres)
+// for the pixels (x, y) inside the image, (cx, cy) = px rounded.
+std::vector<Vector3d> DepthSamples(const cv::Mat& depth, const Vector2d& px, int r) {
   const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
   std::vector<Vector3d> samples;
   for (int y = cy - r; y <= cy + r; ++y)
@@ -35,6 +35,13 @@ bool OffPlane(const cv::Mat& depth, const Vector2d& px, int r, double step_m, do
       const float z = depth.at<float>(y, x);
       if (std::isfinite(z) && z > 0) samples.emplace_back(x - cx, y - cy, z);
     }
+  return samples;
+}
+
+// True when more than max_fraction of the valid depths in the (2r+1)² window around px deviate
+// from their least-squares plane by more than step_m.
+bool OffPlane(const cv::Mat& depth, const Vector2d& px, int r, double step_m, double max_fraction) {
+  const std::vector<Vector3d> samples = DepthSamples(depth, px, r);
   if (samples.size() < 10) return false;
   Eigen::MatrixXd A(samples.size(), 3);
   Eigen::VectorXd b(samples.size());
@@ -151,15 +158,23 @@ cv::Mat RightMaskFromLeft(const capture::Capture& capture, const StereoCalibrati
 
 }  // namespace
 
-bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options) {
+namespace {
+
+// AtOcclusionEdge with a window of radius r (pixels).
+bool AtOcclusionEdgeWithin(const cv::Mat& depth, const Vector2d& px, int r,
+                           const MeasureOptions& options) {
   DRAPELAB_CHECK_INPUT(depth.empty() || depth.type() == CV_32FC1,
                        "depth map must be CV_32FC1 (metres)");
   if (options.occlusion_depth_step_m <= 0 || depth.empty()) return false;
   // The step test first: it is cheaper than the plane fit and false on most of the cloth.
-  return AtDepthJump(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
-                     options.occlusion_jump_ratio) &&
-         OffPlane(depth, px, options.occlusion_window_radius_px, options.occlusion_depth_step_m,
-                  options.max_occluded_fraction);
+  return AtDepthJump(depth, px, r, options.occlusion_depth_step_m, options.occlusion_jump_ratio) &&
+         OffPlane(depth, px, r, options.occlusion_depth_step_m, options.max_occluded_fraction);
+}
+
+}  // namespace
+
+bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options) {
+  return AtOcclusionEdgeWithin(depth, px, options.occlusion_window_radius_px, options);
 }
 
 namespace {
@@ -539,14 +554,8 @@ namespace {
 
 // Median of the valid depths (finite, > 0) within a pixel of px (3×3), metres; NaN without one.
 double DepthNear(const cv::Mat& depth, const Vector2d& px) {
-  const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
   std::vector<double> z;
-  for (int y = cy - 1; y <= cy + 1; ++y)
-    for (int x = cx - 1; x <= cx + 1; ++x) {
-      if (x < 0 || y < 0 || x >= depth.cols || y >= depth.rows) continue;
-      const float v = depth.at<float>(y, x);
-      if (std::isfinite(v) && v > 0) z.push_back(v);
-    }
+  for (const Vector3d& s : DepthSamples(depth, px, 1)) z.push_back(s.z());
   if (z.empty()) return kNaN;
   std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
   return z[z.size() / 2];
@@ -641,13 +650,13 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // a corner is dropped only where the depths also step. The step test alone drops corners beside
   // the stripes stereo matching leaves along grid lines (demo: 2 of 522).
   {
-    MeasureOptions flap_edge_options = options;
-    flap_edge_options.occlusion_window_radius_px =
-        std::min(options.occlusion_window_radius_px, options.flap_edge_occlusion_radius_px);
     std::vector<Corner> kept;
-    for (const auto& c : result.left.corners)
-      if (!AtOcclusionEdge(capture.depth, c.px, c.beside_flap_edge ? flap_edge_options : options))
-        kept.push_back(c);
+    for (const auto& c : result.left.corners) {
+      const int r = c.beside_flap_edge ? std::min(options.occlusion_window_radius_px,
+                                                  options.flap_edge_occlusion_radius_px)
+                                       : options.occlusion_window_radius_px;
+      if (!AtOcclusionEdgeWithin(capture.depth, c.px, r, options)) kept.push_back(c);
+    }
     result.left.corners = KeepFlapEdgeCornersOnTheirSurface(
         kept, capture.depth, options.occlusion_depth_step_m, options.flap_edge_clear_px);
   }
