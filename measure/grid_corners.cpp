@@ -7,6 +7,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include <Eigen/Dense>
 #include <nlohmann/json.hpp>
@@ -854,6 +855,9 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     return false;
   };
   std::set<Key> rim;
+  // Flap intersections beside its crease fitted on their arms between present squares
+  // (CornerOptions::flap_crease_corners).
+  std::set<Key> flap_crease_fitted;
   // Intersections of a part beside the free edge of a flap folded over the front (SquareLattice::
   // mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
   // visible slivers are too narrow to be detected as squares. A labelled square of a flap lies
@@ -1144,10 +1148,17 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           return n ? sum / n : set.pitch_px;
         };
         // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
-        const bool a_plus = i + 1 < grid.num_u && (cell(i, j - 1) >= 0 || cell(i, j) >= 0);
-        const bool a_minus = i - 1 >= 0 && (cell(i - 1, j - 1) >= 0 || cell(i - 1, j) >= 0);
-        const bool b_plus = j + 1 < grid.num_v && (cell(i - 1, j) >= 0 || cell(i, j) >= 0);
-        const bool b_minus = j - 1 >= 0 && (cell(i - 1, j - 1) >= 0 || cell(i, j - 1) >= 0);
+        // On a flap, an intersection with one square missing (its crease's roll beyond): fitted on
+        // the arms between present squares only, which keeps the lines off the roll.
+        const bool flap_crease = options.flap_crease_corners && flap_keys.count(key) &&
+                                 c.num_squares == 3 && !border_a && !border_b && !at_rim;
+        auto arm = [&](int s1, int s2) {
+          return flap_crease ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0;
+        };
+        const bool a_plus = i + 1 < grid.num_u && arm(cell(i, j - 1), cell(i, j));
+        const bool a_minus = i - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i - 1, j));
+        const bool b_plus = j + 1 < grid.num_v && arm(cell(i - 1, j), cell(i, j));
+        const bool b_minus = j - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i, j - 1));
         // Which side of a border line the squares are on (sign along the line's normal).
         auto squares_side = [&](const Vector2d& d) {
           const Vector2d n(-d.y(), d.x());
@@ -1182,6 +1193,18 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           const Vector2d v = sgn * (it->second.px - x);
           if (v.norm() > 0.25 * set.pitch_px) *d = v.normalized();
         };
+        if (flap_crease) {
+          // The neighbour on each line's arm gives its direction; it must be fitted already (not
+          // a border intersection, still a seed in this phase) and present.
+          bool arms_ok = true;
+          for (const auto& [di, dj, plus] : {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
+            const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
+            arms_ok = arms_ok && nbrs.count(next) && !is_grid_border(next);
+          }
+          if (!arms_ok) continue;
+          arm_chord(1, 0, a_plus, a_minus, &da);
+          arm_chord(0, 1, b_plus, b_minus, &db);
+        }
         for (int round = 0; round < options.line_fit_rounds && ok; ++round) {
           if (round > 0) {
             arm_chord(1, 0, a_plus, a_minus, &da);
@@ -1233,7 +1256,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
         // square beside the crossing), elsewhere only where it disagrees by more
         // (interior_line_fit_far_switch_px: the shading beside a fold seen edge-on).
-        if (phase == 0 && !options.line_fit_interior &&
+        if (phase == 0 && !options.line_fit_interior && !flap_crease &&
             (!x.allFinite() ||
              (x - x_start).norm() <= (foreshortened ? options.interior_line_fit_switch_px
                                       : fit_all     ? options.interior_line_fit_far_switch_px
@@ -1261,6 +1284,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub) {
           c.px = x;
           c.line_fit = true;
+          if (flap_crease) flap_crease_fitted.insert(key);
         } else {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
         }
@@ -1382,9 +1406,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         (i > 0 && i < grid.num_u - 1 ? 2 : 1) * (j > 0 && j < grid.num_v - 1 ? 2 : 1);
     const int needed = expected == 4 ? options.min_squares_inside : expected;
     if (c.num_squares < needed && !rim.count(key)) continue;
-    // On a flap folded over the front: only with every square around it (not at its crease's
-    // rim, where the cloth rolls over: 1–2.5 px off).
-    if (flap_keys.count(key) && c.num_squares < expected) continue;
+    // On a flap folded over the front: only with every square around it, or one missing beside
+    // its crease and fitted on the arms between the present squares (the gradient estimate and a
+    // fit over both arms are 1–4.5 px off there, where the cloth rolls over).
+    if (flap_keys.count(key) && c.num_squares < expected && !flap_crease_fitted.count(key))
+      continue;
     if (multi_part && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
     corners.push_back(c);
   }

@@ -294,6 +294,15 @@ struct CornerOptions {
   /// darkness on the other side. The sheet's intersection just under the flap's edge has no such
   /// stub; it is found on the half of its line the edge leaves, about 1 px from where it projects.
   double flap_edge_min_stub_darkness = 0.5;
+  /// Intersections on a flap folded over the front (SquareLattice::mirrored) with one of their
+  /// four squares missing lie at the flap's crease, where the cloth rolls over: the missing cell
+  /// is foreshortened on the roll and the grid lines bend into it, which biases the gradient
+  /// estimate and a straight line fitted over both arms (0.5–4.5 px on the exact folds of
+  /// tests/measure/fold_over). With this on they are fitted on the two arms between present
+  /// squares only (one arm per line, its direction the chord to the neighbour on it) and kept
+  /// where that fit succeeds; the neighbour must not be on the grid's border (its position is
+  /// still a seed then). Off: such intersections are dropped.
+  bool flap_crease_corners = true;
   /// Grid lines are fitted on the cloth mask dilated by this many pixels (a stereo mask can stop
   /// short of the border line).
   int line_fit_mask_dilation_px = 5;

@@ -147,11 +147,14 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   EXPECT_GE(within_1px, 0.995 * m.corners.size());
   EXPECT_GT(found, 0.25 * visible);  // the sheet beside the flap is measured
   // Where the flap's free edges lie on the sheet it is labelled mirrored
-  // (LatticeOptions::label_folded_flaps); the intersections on its crease's rim are left out.
-  // At a reach of 0.40 m the sheet beside one free edge is a sliver without squares and the
-  // flap is dropped.
+  // (LatticeOptions::label_folded_flaps). Its intersections with one square missing beside the
+  // crease are fitted on the arms between present squares (CornerOptions::flap_crease_corners);
+  // those with more missing, on the crease's roll, are left out. Measured: 24/28, 50/55, 86/91,
+  // 131/136 along the diagonal, 37/45, 41/45, 44/52, 41/45 off it (without: 20/28, 33/45,
+  // 40/52, 35/45 among them). At a reach of 0.40 m the sheet beside one free edge is a sliver
+  // without squares and the flap is dropped.
   if (fc.flap_labelled) {
-    EXPECT_GE(found_flap, 0.5 * visible_flap);
+    EXPECT_GE(found_flap, 0.8 * visible_flap);
     // The sheet's intersections beside the flap's free edges, whose squares on the flap's side
     // are cut to slivers (CornerOptions::flap_edge_corners). Measured: 14/14, 20/21, 26/27, 32/33
     // along the diagonal, 11/16, 18/18, 11/18 and 20/20 off it (without: 11/21, 14/27, 8/16,
