@@ -32,6 +32,10 @@ void CornerOptions::Check() const {
       "corners.flap_edge_max_disagreement_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(flap_edge_min_stub_darkness >= 0 && flap_edge_min_stub_darkness <= 1,
                        "corners.flap_edge_min_stub_darkness must be in [0, 1]");
+  DRAPELAB_CHECK_INPUT(std::isfinite(flap_edge_stub_from_px) && flap_edge_stub_from_px >= 0,
+                       "corners.flap_edge_stub_from_px must be ≥ 0");
+  DRAPELAB_CHECK_INPUT(std::isfinite(flap_edge_stub_length_px) && flap_edge_stub_length_px > 0,
+                       "corners.flap_edge_stub_length_px must be > 0");
   DRAPELAB_CHECK_INPUT(max_border_curvature_deviation_px > 0,
                        "corners.max_border_curvature_deviation_px must be > 0");
   DRAPELAB_CHECK_INPUT(line_fit_mask_dilation_px >= 0,
@@ -1271,11 +1275,12 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
         bool stub = true;
         if (at_flap_edge && x.allFinite()) {
-          // The line ending here (along j where the cells above or below are missing), from
+          // The line ending here (along j where the cells above or below are missing), just
           // beyond the crossing line's half width: as dark past the crossing as before it.
           const Vector2d d = rim_sj != 0 ? db : da;
           const int in = rim_sj != 0 ? (b_plus ? 1 : -1) : (a_plus ? 1 : -1);
-          const double t_from = 0.5 * width + 1.5, t_to = t_from + 2.0;
+          const double t_from = 0.5 * width + options.flap_edge_stub_from_px,
+                       t_to = t_from + options.flap_edge_stub_length_px;
           const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
           const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
           stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&

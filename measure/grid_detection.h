@@ -294,6 +294,14 @@ struct CornerOptions {
   /// darkness on the other side. The sheet's intersection just under the flap's edge has no such
   /// stub; it is found on the half of its line the edge leaves, about 1 px from where it projects.
   double flap_edge_min_stub_darkness = 0.5;
+  /// The stub is sampled from this far beyond the crossing line's half width, pixels, over
+  /// flap_edge_stub_length_px. The visible intersections beside corner_fold's flap have stubs of
+  /// 1–3 px before the flap's margin: a window from 1.5 px over 2 px missed three of them (0.16–
+  /// 0.45 px off when kept). From 0.25–0.75 px over 1–1.5 px the exact folds of
+  /// tests/measure/fold_over keep 0 wrong labels; from 0 px (the crossing line's blurred edge), or
+  /// over 0.5 px, a hidden intersection placed from the right image gets a wrong label.
+  double flap_edge_stub_from_px = 0.5;
+  double flap_edge_stub_length_px = 1.0;
   /// Intersections on a flap folded over the front (SquareLattice::mirrored) with one of their
   /// four squares missing lie at the flap's crease, where the cloth rolls over: the missing cell
   /// is foreshortened on the roll and the grid lines bend into it, which biases the gradient

@@ -553,6 +553,12 @@ TEST(FlapEdgeOptions, BadValuesAreRejectedByName) {
   c = CornerOptions();
   c.flap_edge_min_stub_darkness = 1.5;
   EXPECT_NE(message(c).find("flap_edge_min_stub_darkness"), std::string::npos);
+  c = CornerOptions();
+  c.flap_edge_stub_from_px = -1;
+  EXPECT_NE(message(c).find("flap_edge_stub_from_px"), std::string::npos);
+  c = CornerOptions();
+  c.flap_edge_stub_length_px = 0;
+  EXPECT_NE(message(c).find("flap_edge_stub_length_px"), std::string::npos);
 }
 
 }  // namespace
