@@ -860,7 +860,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   };
   std::set<Key> rim;
   // Flap intersections beside its crease fitted on their arms between present squares
-  // (CornerOptions::flap_crease_corners).
+  // (CornerOptions::fit_beside_missing_square).
   std::set<Key> flap_crease_fitted;
   // Intersections of a part beside the free edge of a flap folded over the front (SquareLattice::
   // mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
@@ -1152,17 +1152,22 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           return n ? sum / n : set.pitch_px;
         };
         // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
-        // On a flap, an intersection with one square missing (its crease's roll beyond): fitted on
-        // the arms between present squares only, which keeps the lines off the roll.
-        const bool flap_crease = options.flap_crease_corners && flap_keys.count(key) &&
-                                 c.num_squares == 3 && !border_a && !border_b && !at_rim;
-        auto arm = [&](int s1, int s2) {
-          return flap_crease ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0;
+        // With one square missing inside the grid, `one_arm` keeps only the arms between present
+        // squares (CornerOptions::fit_beside_missing_square): the lines' other arms run beside the
+        // missing cell, over a crease's roll, a flap's margin or a cell too foreshortened to
+        // detect, where they bend or meet other print.
+        const bool missing_one = c.num_squares == 3 && !border_a && !border_b && !at_rim;
+        auto arms = [&](bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus, bool* b_minus) {
+          auto arm = [&](int s1, int s2) {
+            return one_arm ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0;
+          };
+          *a_plus = i + 1 < grid.num_u && arm(cell(i, j - 1), cell(i, j));
+          *a_minus = i - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i - 1, j));
+          *b_plus = j + 1 < grid.num_v && arm(cell(i - 1, j), cell(i, j));
+          *b_minus = j - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i, j - 1));
         };
-        const bool a_plus = i + 1 < grid.num_u && arm(cell(i, j - 1), cell(i, j));
-        const bool a_minus = i - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i - 1, j));
-        const bool b_plus = j + 1 < grid.num_v && arm(cell(i - 1, j), cell(i, j));
-        const bool b_minus = j - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i, j - 1));
+        bool a_plus, a_minus, b_plus, b_minus;
+        arms(false, &a_plus, &a_minus, &b_plus, &b_minus);
         // Which side of a border line the squares are on (sign along the line's normal).
         auto squares_side = [&](const Vector2d& d) {
           const Vector2d n(-d.y(), d.x());
@@ -1182,65 +1187,98 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         const int prefer_a = grid_a ? squares_side(da) : 0;
         const int prefer_b = grid_b ? squares_side(db) : 0;
         const double pitch = set.pitch_px;
-        Eigen::Vector3d pa, pb;
-        Vector2d x = x_start;
-        bool ok = true;
-        // A line with one arm (it ends at this intersection, on the border) keeps its direction
-        // and fits the offset only; after the first round that direction is the chord from the
-        // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
-        // one step further in differs where the line bends, e.g. beside a pinned top edge).
-        auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
-          if (plus == minus) return;
-          const int sgn = plus ? 1 : -1;
-          auto it = nbrs.find({i + sgn * di, j + sgn * dj});
-          if (it == nbrs.end()) return;
-          const Vector2d v = sgn * (it->second.px - x);
-          if (v.norm() > 0.25 * set.pitch_px) *d = v.normalized();
-        };
-        if (flap_crease) {
-          // The neighbour on each line's arm gives its direction; it must be fitted already (not
-          // a border intersection, still a seed in this phase) and present.
-          bool arms_ok = true;
-          for (const auto& [di, dj, plus] : {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
-            const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
-            arms_ok = arms_ok && nbrs.count(next) && !is_grid_border(next);
-          }
-          if (!arms_ok) continue;
-          arm_chord(1, 0, a_plus, a_minus, &da);
-          arm_chord(0, 1, b_plus, b_minus, &db);
-        }
-        for (int round = 0; round < options.line_fit_rounds && ok; ++round) {
-          if (round > 0) {
+        // Fits both lines from x (in: the start, out: the crossing) with the line directions da, db
+        // (in/out), on every arm or (one_arm) on those between present squares only. False when a
+        // line does not fit, or (one_arm) when the neighbour on an arm is missing or still a seed
+        // (a border intersection, fitted in the second phase), which leaves the arm's direction
+        // unknown.
+        auto fit_lines = [&](bool one_arm, Vector2d* x_io, Vector2d* da_io, Vector2d* db_io,
+                             Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
+                             std::vector<double>* seps) {
+          bool a_plus, a_minus, b_plus, b_minus;
+          arms(one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
+          Vector2d& x = *x_io;
+          Vector2d& da = *da_io;
+          Vector2d& db = *db_io;
+          Eigen::Vector3d& pa = *pa_out;
+          Eigen::Vector3d& pb = *pb_out;
+          bool ok = true;
+          // A line with one arm (it ends at this intersection, on the border) keeps its direction
+          // and fits the offset only; after the first round that direction is the chord from the
+          // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
+          // one step further in differs where the line bends, e.g. beside a pinned top edge).
+          auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
+            if (plus == minus) return;
+            const int sgn = plus ? 1 : -1;
+            auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+            if (it == nbrs.end()) return;
+            const Vector2d v = sgn * (it->second.px - x);
+            if (v.norm() > 0.25 * set.pitch_px) *d = v.normalized();
+          };
+          if (one_arm) {
+            for (const auto& [di, dj, plus] :
+                 {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
+              const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
+              if (!nbrs.count(next) || is_grid_border(next)) return false;
+            }
             arm_chord(1, 0, a_plus, a_minus, &da);
             arm_chord(0, 1, b_plus, b_minus, &db);
           }
-          auto fit_a = [&](std::vector<double>* seps) {
-            return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
-                           &pa, seps, prefer_a);
-          };
-          auto fit_b = [&](std::vector<double>* seps) {
-            return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
-                           &pb, seps, prefer_b);
-          };
-          const bool ok_a = fit_a(round == 0 ? &separations : nullptr);
-          const bool ok_b = fit_b(round == 0 ? &separations : nullptr);
-          ok = ok_a && ok_b;
-          if (!ok && round == 0 && ok_a != ok_b && options.line_fit_recentre) {
-            // A start several pixels off along one line (extrapolated where foreshortening
-            // shrinks the spacing towards the border) puts the other line's samples onto the
-            // crossing line, which flattens their profile. Re-centred on the line that did fit,
-            // both are fitted again.
-            if (ok_a)
-              x += pa(0) * Vector2d(-da.y(), da.x());
-            else
-              x += pb(0) * Vector2d(-db.y(), db.x());
-            ok = fit_a(nullptr) && fit_b(nullptr);
+          for (int round = 0; round < options.line_fit_rounds && ok; ++round) {
+            if (round > 0) {
+              arm_chord(1, 0, a_plus, a_minus, &da);
+              arm_chord(0, 1, b_plus, b_minus, &db);
+            }
+            auto fit_a = [&](std::vector<double>* seps) {
+              return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0),
+                             side_a, &pa, seps, prefer_a);
+            };
+            auto fit_b = [&](std::vector<double>* seps) {
+              return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1),
+                             side_b, &pb, seps, prefer_b);
+            };
+            const bool ok_a = fit_a(round == 0 ? seps : nullptr);
+            const bool ok_b = fit_b(round == 0 ? seps : nullptr);
+            ok = ok_a && ok_b;
+            if (!ok && round == 0 && ok_a != ok_b && options.line_fit_recentre) {
+              // A start several pixels off along one line (extrapolated where foreshortening
+              // shrinks the spacing towards the border) puts the other line's samples onto the
+              // crossing line, which flattens their profile. Re-centred on the line that did fit,
+              // both are fitted again.
+              if (ok_a)
+                x += pa(0) * Vector2d(-da.y(), da.x());
+              else
+                x += pb(0) * Vector2d(-db.y(), db.x());
+              ok = fit_a(nullptr) && fit_b(nullptr);
+            }
+            if (!ok) break;
+            const Vector2d next = IntersectLines(x, da, pa, db, pb);
+            const double moved = (next - x).norm();
+            x = next;
+            if (moved < 0.1) break;  // converged: a further round would refit the same samples
           }
-          if (!ok) break;
-          const Vector2d next = IntersectLines(x, da, pa, db, pb);
-          const double moved = (next - x).norm();
-          x = next;
-          if (moved < 0.1) break;  // converged: a further round would refit the same samples
+          return ok;
+        };
+        Eigen::Vector3d pa, pb;
+        Vector2d x = x_start;
+        // On a flap the intersections with one square missing lie on its crease's roll: always
+        // fitted on one arm per line, and kept only where that fit succeeds (below).
+        const bool flap_crease =
+            options.fit_beside_missing_square && missing_one && flap_keys.count(key);
+        bool ok = fit_lines(flap_crease, &x, &da, &db, &pa, &pb, &separations);
+        if (flap_crease && !ok) continue;
+        // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
+        // arms beside the missing cell are suspect: fitted again without them, the result decides.
+        if (!flap_crease && ok && missing_one && options.fit_beside_missing_square && phase == 0 &&
+            !options.line_fit_interior && x.allFinite() &&
+            (x - x_start).norm() > options.interior_line_fit_switch_px) {
+          Vector2d x1 = x_start, da1 = da, db1 = db;
+          Eigen::Vector3d pa1, pb1;
+          if (fit_lines(true, &x1, &da1, &db1, &pa1, &pb1, nullptr)) {
+            x = x1;
+            da = da1;
+            db = db1;
+          }
         }
         if (!ok) {
           // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);

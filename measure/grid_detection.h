@@ -302,15 +302,19 @@ struct CornerOptions {
   /// over 0.5 px, a hidden intersection placed from the right image gets a wrong label.
   double flap_edge_stub_from_px = 0.5;
   double flap_edge_stub_length_px = 1.0;
-  /// Intersections on a flap folded over the front (SquareLattice::mirrored) with one of their
-  /// four squares missing lie at the flap's crease, where the cloth rolls over: the missing cell
-  /// is foreshortened on the roll and the grid lines bend into it, which biases the gradient
-  /// estimate and a straight line fitted over both arms (0.5–4.5 px on the exact folds of
-  /// tests/measure/fold_over). With this on they are fitted on the two arms between present
-  /// squares only (one arm per line, its direction the chord to the neighbour on it) and kept
-  /// where that fit succeeds; the neighbour must not be on the grid's border (its position is
-  /// still a seed then). Off: such intersections are dropped.
-  bool flap_crease_corners = true;
+  /// Intersections inside the grid with one of their four squares missing: the grid lines' arms
+  /// beside the missing cell run over a crease's roll, a flap's margin or a cell too
+  /// foreshortened to detect, where they bend or meet other print. With this on:
+  /// - on a flap folded over the front (SquareLattice::mirrored), where the missing cell lies on
+  ///   the crease's roll, the intersection is fitted on the two arms between present squares
+  ///   only (one arm per line, its direction the chord to the neighbour on it) and kept where
+  ///   that fit succeeds; the neighbour must not be on the grid's border (its position is still
+  ///   a seed then). The gradient estimate and a fit over both arms are 0.5–4.5 px off there
+  ///   (the exact folds of tests/measure/fold_over). Off: these intersections are dropped;
+  /// - elsewhere, where the fit over every arm would replace the gradient estimate
+  ///   (interior_line_fit_switch_px), it is fitted again on those two arms, and that fit decides
+  ///   (the steep fold's (13,10), beside the flap's edge: 2.9 px off over every arm).
+  bool fit_beside_missing_square = true;
   /// Grid lines are fitted on the cloth mask dilated by this many pixels (a stereo mask can stop
   /// short of the border line).
   int line_fit_mask_dilation_px = 5;

@@ -145,14 +145,18 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   // 28, 91 and 188 wrong labels at a reach of 0.22, 0.34 and 0.40 m.
   EXPECT_EQ(wrong, 0);
   EXPECT_GE(within_1px, 0.995 * m.corners.size());
+  // Measured: every corner of the 18 cases within 1 px since the intersections beside a missing
+  // square are refitted without the arms beside it (CornerOptions::fit_beside_missing_square;
+  // before, the steep fold's (13,10) was placed 2.9 px off, beside the flap's edge).
+  EXPECT_EQ(within_1px, static_cast<int>(m.corners.size()));
   EXPECT_GT(found, 0.25 * visible);  // the sheet beside the flap is measured
   // Where the flap's free edges lie on the sheet it is labelled mirrored
   // (LatticeOptions::label_folded_flaps). Its intersections with one square missing beside the
-  // crease are fitted on the arms between present squares (CornerOptions::flap_crease_corners);
-  // those with more missing, on the crease's roll, are left out. Measured: 24/28, 50/55, 86/91,
-  // 131/136 along the diagonal, 37/45, 41/45, 44/52, 41/45 off it (without: 20/28, 33/45,
-  // 40/52, 35/45 among them). At a reach of 0.40 m the sheet beside one free edge is a sliver
-  // without squares and the flap is dropped.
+  // crease are fitted on the arms between present squares
+  // (CornerOptions::fit_beside_missing_square); those with more missing, on the crease's roll, are
+  // left out. Measured: 24/28, 50/55, 86/91, 131/136 along the diagonal, 37/45, 41/45, 44/52, 41/45
+  // off it (without: 20/28, 33/45, 40/52, 35/45 among them). At a reach of 0.40 m the sheet beside
+  // one free edge is a sliver without squares and the flap is dropped.
   if (fc.flap_labelled) {
     EXPECT_GE(found_flap, 0.8 * visible_flap);
     // The sheet's intersections beside the flap's free edges, whose squares on the flap's side
