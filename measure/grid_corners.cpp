@@ -1166,8 +1166,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           *b_plus = j + 1 < grid.num_v && arm(cell(i - 1, j), cell(i, j));
           *b_minus = j - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i, j - 1));
         };
-        bool a_plus, a_minus, b_plus, b_minus;
-        arms(false, &a_plus, &a_minus, &b_plus, &b_minus);
+        bool all_a_plus, all_a_minus, all_b_plus, all_b_minus;  // every arm
+        arms(false, &all_a_plus, &all_a_minus, &all_b_plus, &all_b_minus);
         // Which side of a border line the squares are on (sign along the line's normal).
         auto squares_side = [&](const Vector2d& d) {
           const Vector2d n(-d.y(), d.x());
@@ -1194,7 +1194,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         // unknown.
         auto fit_lines = [&](bool one_arm, Vector2d* x_io, Vector2d* da_io, Vector2d* db_io,
                              Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
-                             std::vector<double>* seps) {
+                             std::vector<double>* separations_out) {
           bool a_plus, a_minus, b_plus, b_minus;
           arms(one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
           Vector2d& x = *x_io;
@@ -1237,8 +1237,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
               return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1),
                              side_b, &pb, seps, prefer_b);
             };
-            const bool ok_a = fit_a(round == 0 ? seps : nullptr);
-            const bool ok_b = fit_b(round == 0 ? seps : nullptr);
+            const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
+            const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
             ok = ok_a && ok_b;
             if (!ok && round == 0 && ok_a != ok_b && options.line_fit_recentre) {
               // A start several pixels off along one line (extrapolated where foreshortening
@@ -1316,7 +1316,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           // The line ending here (along j where the cells above or below are missing), just
           // beyond the crossing line's half width: as dark past the crossing as before it.
           const Vector2d d = rim_sj != 0 ? db : da;
-          const int in = rim_sj != 0 ? (b_plus ? 1 : -1) : (a_plus ? 1 : -1);
+          const int in = rim_sj != 0 ? (all_b_plus ? 1 : -1) : (all_a_plus ? 1 : -1);
           const double t_from = 0.5 * width + options.flap_edge_stub_from_px,
                        t_to = t_from + options.flap_edge_stub_length_px;
           const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
