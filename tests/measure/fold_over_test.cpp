@@ -161,8 +161,8 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
     EXPECT_GE(found_flap, 0.8 * visible_flap);
     // The sheet's intersections beside the flap's free edges, whose squares on the flap's side
     // are cut to slivers (CornerOptions::flap_edge_corners). Measured: 14/14, 20/21, 26/27, 32/33
-    // along the diagonal, 11/16, 18/18, 11/18 and 20/20 off it (without: 11/21, 14/27, 8/16,
-    // 5/18 among them).
+    // along the diagonal, 10–11/16, 18/18, 11–12/18 and 20/20 off it (without: 11/21, 14/27,
+    // 8/16, 5/18 among them).
     EXPECT_GE(found_beside_edge, 0.5 * beside_edge.size());
   }
 }
