@@ -309,8 +309,9 @@ struct CornerOptions {
   ///   the crease's roll, the intersection is fitted on the two arms between present squares
   ///   only (one arm per line, its direction the chord to the neighbour on it) and kept where
   ///   that fit succeeds; the neighbour must not be on the grid's border (its position is still
-  ///   a seed then). The gradient estimate and a fit over both arms are 0.5–4.5 px off there
-  ///   (the exact folds of tests/measure/fold_over). Off: these intersections are dropped;
+  ///   a seed then). The gradient estimate is 0.3–0.9 px off there on corner_fold, a fit over
+  ///   both arms 1.0–4.5 px on the exact folds of tests/measure/fold_over; the one-arm fit
+  ///   0.1–0.3 px on corner_fold. Off: these intersections are dropped;
   /// - elsewhere, where the fit over every arm would replace the gradient estimate
   ///   (interior_line_fit_switch_px), it is fitted again on those two arms, and that fit decides
   ///   (the steep fold's (13,10), beside the flap's edge: 2.9 px off over every arm).
