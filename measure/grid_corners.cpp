@@ -859,9 +859,6 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     return false;
   };
   std::set<Key> rim;
-  // Flap intersections beside its crease fitted on their arms between present squares
-  // (CornerOptions::fit_beside_missing_square).
-  std::set<Key> flap_crease_fitted;
   // Intersections of a part beside the free edge of a flap folded over the front (SquareLattice::
   // mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
   // visible slivers are too narrow to be detected as squares. A labelled square of a flap lies
@@ -1259,6 +1256,17 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           }
           return ok;
         };
+        // Inside, the gradient estimate is less noisy; it is replaced only where the fit
+        // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
+        // square beside the crossing), elsewhere only where it disagrees by more
+        // (interior_line_fit_far_switch_px: the shading beside a fold seen edge-on).
+        const bool gradient_decides = phase == 0 && !options.line_fit_interior;
+        const double switch_px = foreshortened ? options.interior_line_fit_switch_px
+                                 : fit_all     ? options.interior_line_fit_far_switch_px
+                                               : std::numeric_limits<double>::infinity();
+        auto replaces_gradient = [&](const Vector2d& p) {
+          return p.allFinite() && (p - x_start).norm() > switch_px;
+        };
         Eigen::Vector3d pa, pb;
         Vector2d x = x_start;
         // On a flap the intersections with one square missing lie on its crease's roll: always
@@ -1269,9 +1277,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         if (flap_crease && !ok) continue;
         // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
         // arms beside the missing cell are suspect: fitted again without them, the result decides.
-        if (!flap_crease && ok && missing_one && options.fit_beside_missing_square && phase == 0 &&
-            !options.line_fit_interior && x.allFinite() &&
-            (x - x_start).norm() > options.interior_line_fit_switch_px) {
+        if (gradient_decides && !flap_crease && ok && missing_one &&
+            options.fit_beside_missing_square && replaces_gradient(x)) {
           Vector2d x1 = x_start, da1 = da, db1 = db;
           Eigen::Vector3d pa1, pb1;
           if (fit_lines(true, &x1, &da1, &db1, &pa1, &pb1, nullptr)) {
@@ -1294,16 +1301,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
                              : extrapolated && border_a && border_b
                                  ? options.max_border_disagreement_fraction * pitch
                                  : options.max_shift_fraction * pitch;
-        // Inside, the gradient estimate is less noisy; it is replaced only where the fit
-        // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
-        // square beside the crossing), elsewhere only where it disagrees by more
-        // (interior_line_fit_far_switch_px: the shading beside a fold seen edge-on).
-        if (phase == 0 && !options.line_fit_interior && !flap_crease &&
-            (!x.allFinite() ||
-             (x - x_start).norm() <= (foreshortened ? options.interior_line_fit_switch_px
-                                      : fit_all     ? options.interior_line_fit_far_switch_px
-                                                    : std::numeric_limits<double>::infinity())))
-          continue;
+        if (gradient_decides && !flap_crease && !replaces_gradient(x)) continue;
         // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
         // outline is hidden behind the crease.
         const bool on_cloth = !at_rim || (x.allFinite() && OnCloth(cloth, x, 1));
@@ -1327,7 +1325,6 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub) {
           c.px = x;
           c.line_fit = true;
-          if (flap_crease) flap_crease_fitted.insert(key);
         } else {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
         }
@@ -1450,10 +1447,13 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     const int needed = expected == 4 ? options.min_squares_inside : expected;
     if (c.num_squares < needed && !rim.count(key)) continue;
     // On a flap folded over the front: only with every square around it, or one missing beside
-    // its crease and fitted on the arms between the present squares (the gradient estimate and a
-    // fit over both arms are 1–4.5 px off there, where the cloth rolls over).
-    if (flap_keys.count(key) && c.num_squares < expected && !flap_crease_fitted.count(key))
-      continue;
+    // its crease and line-fitted (with fit_beside_missing_square every such intersection is
+    // fitted on the arms between the present squares, and keeps line_fit only where that fit
+    // succeeded; the gradient estimate and a fit over both arms are 1–4.5 px off there, where the
+    // cloth rolls over).
+    const bool crease_fitted =
+        options.fit_beside_missing_square && expected == 4 && c.num_squares == 3 && c.line_fit;
+    if (flap_keys.count(key) && c.num_squares < expected && !crease_fitted) continue;
     if (multi_part && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
     corners.push_back(c);
   }
