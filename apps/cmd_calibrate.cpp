@@ -6,6 +6,7 @@
 #include "apps/command.h"
 #include "capture/calibrate.h"
 #include "capture/calibration_io.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace drapelab::apps {
@@ -19,6 +20,7 @@ struct CalibrateArgs {
 };
 
 int RunCalibrate(const CalibrateArgs& a) {
+  RequireWritableOutput(a.out, "--out");  // before the calibration, not after it
   capture::CalibrationOptions options;
   std::smatch m;
   static const std::regex kBoard("^(\\d+)[xX](\\d+)$");

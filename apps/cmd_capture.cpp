@@ -11,6 +11,7 @@
 #include "capture/segmentation.h"
 #include "capture/sources.h"
 #include "capture/stereo.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "datasets/h5_store.h"
 
@@ -90,6 +91,9 @@ std::unique_ptr<capture::FrameSource> OpenSource(const CaptureArgs& a) {
 }
 
 int RunCapture(const CaptureArgs& a) {
+  // The outputs are checked before the matching (see RequireWritableOutput).
+  RequireWritableOutput(a.out, "--out");
+  if (!a.export_dir.empty()) RequireWritableFolder(a.export_dir, "--export");
   capture::StereoMatcherOptions options = capture::StereoMatcherOptions::FromPreset(
       capture::MatcherPresetFromString(a.preset, "--preset"));
   if (a.block_size > 0) options.block_size = a.block_size;

@@ -44,6 +44,10 @@ int RunFit(const FitArgs& a) {
   DRAPELAB_CHECK_INPUT(a.scenes.size() == a.measured.size(),
                        "give one --measured mesh per --scene (" << a.scenes.size() << " scenes, "
                                                                 << a.measured.size() << " meshes)");
+  // Every output is checked before the fit (see RequireWritableOutput).
+  RequireWritableOutput(a.out, "--out");
+  if (!a.report_txt.empty()) RequireWritableOutput(a.report_txt, "--report");
+  if (!a.report_png.empty()) RequireWritableOutput(a.report_png, "--png");
   DRAPELAB_CHECK_INPUT(a.loss_scale_mm > 0.0, "--loss-scale-mm must be positive");
   DRAPELAB_CHECK_INPUT(a.stereo_noise_ratio >= 0.0 && a.stereo_noise_ratio <= 1.0,
                        "--stereo-noise-ratio must be in [0, 1] (0 = off)");

@@ -8,6 +8,7 @@
 
 #include "apps/command.h"
 #include "capture/calibration_io.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 #include "datasets/figures.h"
 #include "datasets/h5_store.h"
@@ -26,6 +27,7 @@ struct MapsOptions {
 };
 
 int RunMaps(const MapsOptions& o) {
+  RequireWritableFolder(o.out_dir, "--out");
   const ClothMesh mesh = datasets::ReadMeshFile(o.mesh_path);
   std::optional<Material> material;
   if (!o.material_path.empty()) material = datasets::ReadMaterialJson(o.material_path);

@@ -38,7 +38,15 @@ void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
 }
 
 int RunMeasure(const MeasureArgs& a) {
+  // Every output is checked before the work: a mistyped later path must not leave the earlier
+  // outputs written and the command failed.
+  RequireWritableOutput(a.out_path, "--out");
+  if (!a.csv_path.empty()) RequireWritableOutput(a.csv_path, "--csv");
+  if (!a.overlay_path.empty()) RequireWritableOutput(a.overlay_path, "--overlay");
+  if (!a.heightfield_path.empty()) RequireWritableOutput(a.heightfield_path, "--heightfield");
+  if (!a.debug_dir.empty()) RequireWritableFolder(a.debug_dir, "--debug-dir");
   RequireReadableFile(a.capture_path, "--capture");
+  if (a.store_uv) RequireWritableOutput(a.capture_path, "--capture (rewritten by --store-uv)");
   DRAPELAB_CHECK_INPUT(a.origin_mm.size() == 2, "--grid-origin-mm: expected two values U,V");
   GridSpec grid = GridSpec::Parse(a.grid, a.pitch_mm * 1e-3,
                                   (a.pitch_v_mm > 0 ? a.pitch_v_mm : a.pitch_mm) * 1e-3);
@@ -85,7 +93,10 @@ int RunMeasure(const MeasureArgs& a) {
   }
 
   if (!a.debug_dir.empty()) {
-    std::filesystem::create_directories(a.debug_dir);
+    std::error_code ec;
+    std::filesystem::create_directories(a.debug_dir, ec);
+    DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(a.debug_dir),
+                         a.debug_dir << ": --debug-dir cannot be created: " << ec.message());
     const std::filesystem::path d = a.debug_dir;
     WritePng(d / "response.png", result.left.squares.response);
     WritePng(d / "squares.png", measure::DrawSquares(cap.color, result.left.squares));

@@ -34,6 +34,11 @@ void WriteMaterialAttributes(datasets::H5File& file, const std::string& group, c
 }
 
 int RunSimulate(const SimulateArgs& a) {
+  // Every output is checked before the solve (see RequireWritableOutput).
+  RequireWritableOutput(a.out_path, "--out");
+  if (!a.csv_path.empty()) RequireWritableOutput(a.csv_path, "--csv");
+  if (!a.ply_path.empty()) RequireWritableOutput(a.ply_path, "--ply");
+  if (!a.ply_frames_dir.empty()) RequireWritableFolder(a.ply_frames_dir, "--ply-frames");
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);
   const sim::DrapeProblem problem = sim::BuildDrapeProblem(scene);
@@ -114,7 +119,10 @@ int RunSimulate(const SimulateArgs& a) {
   if (!a.csv_path.empty()) WriteVerticesCsv(a.csv_path, result);
   if (!a.ply_path.empty()) WritePly(a.ply_path, result);
   if (!a.ply_frames_dir.empty()) {
-    std::filesystem::create_directories(a.ply_frames_dir);
+    std::error_code ec;
+    std::filesystem::create_directories(a.ply_frames_dir, ec);
+    DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(a.ply_frames_dir),
+                         a.ply_frames_dir << ": --ply-frames cannot be created: " << ec.message());
     for (size_t k = 0; k < frames.size(); ++k) {
       ClothMesh frame = result;
       frame.xyz = frames[k];

@@ -23,6 +23,7 @@ struct SynthArgs {
 };
 
 int RunSynth(const SynthArgs& a) {
+  RequireWritableFolder(a.out_dir, "--out");  // before the drape and the render
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);
   datasets::SynthOptions options;

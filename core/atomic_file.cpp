@@ -68,4 +68,35 @@ void RequireReadableFile(const std::filesystem::path& path, const std::string& w
                                          << ": " << what << " cannot be opened for reading");
 }
 
+void RequireWritableOutput(const std::filesystem::path& path, const std::string& what) {
+  DRAPELAB_CHECK_INPUT(!path.empty(), what << ": output path is empty");
+  std::error_code ec;
+  DRAPELAB_CHECK_INPUT(!std::filesystem::is_directory(path, ec),
+                       path.string() << ": " << what << " is a folder, not a file");
+  const auto parent = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
+  DRAPELAB_CHECK_INPUT(
+      std::filesystem::is_directory(parent, ec),
+      path.string() << ": " << what << " output folder '" << parent.string() << "' does not exist");
+  DRAPELAB_CHECK_INPUT(::access(parent.c_str(), W_OK | X_OK) == 0,
+                       path.string() << ": " << what << " output folder '" << parent.string()
+                                     << "' is not writable");
+}
+
+void RequireWritableFolder(const std::filesystem::path& dir, const std::string& what) {
+  DRAPELAB_CHECK_INPUT(!dir.empty(), what << ": output folder is empty");
+  std::error_code ec;
+  // The folder itself, or the nearest ancestor that exists.
+  std::filesystem::path existing = dir;
+  while (!std::filesystem::exists(existing, ec) && existing.has_parent_path() &&
+         existing.parent_path() != existing)
+    existing = existing.parent_path();
+  if (!std::filesystem::exists(existing, ec)) existing = ".";
+  DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(existing, ec),
+                       dir.string() << ": " << what << " cannot be created: '" << existing.string()
+                                    << "' is a file");
+  DRAPELAB_CHECK_INPUT(
+      ::access(existing.c_str(), W_OK | X_OK) == 0,
+      dir.string() << ": " << what << " folder '" << existing.string() << "' is not writable");
+}
+
 }  // namespace drapelab

@@ -36,4 +36,15 @@ void WriteTextFileAtomically(const std::filesystem::path& path, const std::strin
 /// Throws InputError naming `path` unless it exists and is a regular, readable file.
 void RequireReadableFile(const std::filesystem::path& path, const std::string& what);
 
+/// Checks, before any work is done, that an output file can be written at `path`: the path is
+/// not a folder, and its folder exists and is writable. A command with several outputs checks
+/// them all first, so that a mistyped later path does not leave the earlier outputs written and
+/// the command failed. Throws InputError naming `path` and `what` (e.g. "--overlay").
+void RequireWritableOutput(const std::filesystem::path& path, const std::string& what);
+
+/// The same for an output folder, created by the command if missing: an existing `dir` must be a
+/// writable folder; otherwise the nearest existing folder above it must be writable (and no file
+/// may stand in the way). Creates nothing. Throws InputError naming `dir` and `what`.
+void RequireWritableFolder(const std::filesystem::path& dir, const std::string& what);
+
 }  // namespace drapelab

@@ -1,6 +1,7 @@
 #include "core/atomic_file.h"
 
 #include <fstream>
+#include <unistd.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -66,6 +67,46 @@ TEST(RequireReadableFile, NamesTheFileAndTheProblem) {
     EXPECT_EQ(std::string(e.what()), (dir / "missing.ply").string() + ": PLY file not found");
   }
   EXPECT_THROW(RequireReadableFile(dir, "PLY file"), InputError);  // a folder
+}
+
+TEST(RequireWritableOutput, NamesThePathTheOptionAndTheProblem) {
+  const auto dir = TempDir();
+  EXPECT_NO_THROW(RequireWritableOutput(dir / "mesh.h5", "--out"));
+  EXPECT_EQ(drapelab::testing::InputErrorMessage(
+                [&] { RequireWritableOutput(dir / "missing" / "o.png", "--overlay"); }),
+            (dir / "missing" / "o.png").string() + ": --overlay output folder '" +
+                (dir / "missing").string() + "' does not exist");
+  EXPECT_EQ(drapelab::testing::InputErrorMessage([&] { RequireWritableOutput(dir, "--out"); }),
+            dir.string() + ": --out is a folder, not a file");
+  EXPECT_THAT(drapelab::testing::InputErrorMessage([&] { RequireWritableOutput("", "--csv"); }),
+              ::testing::HasSubstr("--csv"));
+  EXPECT_EQ(CountFiles(dir), 0);  // nothing created
+}
+
+TEST(RequireWritableFolder, AcceptsNewFoldersAndRejectsAFileInTheWay) {
+  const auto dir = TempDir();
+  EXPECT_NO_THROW(RequireWritableFolder(dir, "--out"));
+  EXPECT_NO_THROW(RequireWritableFolder(dir / "a" / "b", "--out"));  // created later
+  EXPECT_FALSE(std::filesystem::exists(dir / "a"));                  // not by the check
+  std::ofstream(dir / "file") << "x";
+  EXPECT_EQ(drapelab::testing::InputErrorMessage(
+                [&] { RequireWritableFolder(dir / "file" / "sub", "--debug-dir"); }),
+            (dir / "file" / "sub").string() + ": --debug-dir cannot be created: '" +
+                (dir / "file").string() + "' is a file");
+  EXPECT_THROW(RequireWritableFolder(dir / "file", "--out"), InputError);
+}
+
+TEST(RequireWritableOutput, RejectsAReadOnlyFolder) {
+  if (::geteuid() == 0) GTEST_SKIP() << "root may write into read-only folders";
+  const auto dir = TempDir();
+  std::filesystem::create_directory(dir / "ro");
+  std::filesystem::permissions(
+      dir / "ro", std::filesystem::perms::owner_read | std::filesystem::perms::owner_exec);
+  EXPECT_THAT(drapelab::testing::InputErrorMessage(
+                  [&] { RequireWritableOutput(dir / "ro" / "m.h5", "--out"); }),
+              ::testing::HasSubstr("is not writable"));
+  EXPECT_THROW(RequireWritableFolder(dir / "ro" / "new", "--out"), InputError);
+  std::filesystem::permissions(dir / "ro", std::filesystem::perms::owner_all);
 }
 
 }  // namespace

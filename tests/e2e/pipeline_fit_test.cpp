@@ -77,6 +77,15 @@ TEST(PipelineFit, ExitsOneWhenTheFitDoesNotConvergeAndTwoOnBadInput) {
   EXPECT_EQ(r3.exit_code, 2) << r3.output;
   EXPECT_FALSE(std::filesystem::exists(f.dir / "x.json"));
   EXPECT_FALSE(std::filesystem::exists(f.dir / "y.json"));
+  // An unwritable report picture: found before the fit, with fit.json not written (it used to
+  // be written first, and the command then failed on the picture).
+  const auto r4 = testing::RunDrapelab("fit --quiet --scene " + f.scene.string() + " --measured " +
+                                       f.mesh.string() + " --params bend_u --out " +
+                                       (f.dir / "z.json").string() + " --png " +
+                                       (f.dir / "no_such" / "report.png").string());
+  EXPECT_EQ(r4.exit_code, 2) << r4.output;
+  EXPECT_NE(r4.output.find("--png output folder"), std::string::npos) << r4.output;
+  EXPECT_FALSE(std::filesystem::exists(f.dir / "z.json"));
 }
 
 }  // namespace

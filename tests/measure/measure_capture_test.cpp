@@ -324,6 +324,26 @@ TEST_F(MeasureCli, WritesMeshCsvOverlayAndHeightfield) {
   EXPECT_TRUE(cap.Exists("/capture/color"));
 }
 
+// A mistyped later output used to be found only after the measurement, with mesh.h5 and
+// corners.csv already written: every output is now checked before the work.
+TEST_F(MeasureCli, AnUnwritableOutputStopsItBeforeAnythingIsWritten) {
+  const std::string common =
+      "measure --capture " + (dir_ / "cap.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
+      (dir_ / "calib.yaml").string() + " --out " + (dir_ / "mesh.h5").string() + " --csv " +
+      (dir_ / "corners.csv").string();
+  auto res = testing::RunDrapelab(common + " --overlay " + (dir_ / "no_such" / "o.png").string());
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+  EXPECT_NE(res.output.find("--overlay output folder"), std::string::npos) << res.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "corners.csv"));
+  // A debug folder under a file: an input error naming it (was an internal error, exit 1).
+  std::ofstream(dir_ / "a_file") << "x";
+  res = testing::RunDrapelab(common + " --debug-dir " + (dir_ / "a_file" / "debug").string());
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+  EXPECT_NE(res.output.find("--debug-dir cannot be created"), std::string::npos) << res.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
+}
+
 TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
   const auto& s = Scene();
   // An image without a grid: exit 1, nothing written.

@@ -99,6 +99,17 @@ TEST(SimulateCli, ExactAndInexactStepsAgree) {
   EXPECT_FALSE(fs::exists(dir / "bad.h5"));
 }
 
+TEST(SimulateCli, AnUnwritableOutputStopsItBeforeTheSolve) {
+  const fs::path dir = testing::TempDir();
+  const fs::path scene = WriteScene(dir, "ok.json", R"({"mode": "static"})");
+  const auto r = testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " --out " +
+                                      (dir / "r.h5").string() + " --ply " +
+                                      (dir / "no_such" / "r.ply").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--ply output folder"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "r.h5"));  // was written before the PLY failed
+}
+
 TEST(SimulateCli, BadKeyIsExitTwoNamingTheKey) {
   const fs::path dir = testing::TempDir();
   const fs::path scene = WriteScene(dir, "bad.json", R"({"mode": "static"})", R"(, "bend_u": 1)");
