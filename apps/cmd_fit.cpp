@@ -102,6 +102,11 @@ int RunFit(const FitArgs& a) {
               << std::endl;
     return 1;
   }
+  if (!summary.mismatch.empty()) {
+    std::cerr << "drapelab fit: " << summary.mismatch << "; " << a.out
+              << " holds the estimate (\"mismatch\" set)" << std::endl;
+    return 1;
+  }
   return 0;
 }
 

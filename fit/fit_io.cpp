@@ -61,6 +61,7 @@ std::string FitSummaryToJson(const FitSummary& s, const FitOptions& options) {
   j["std_error"] = se;
   j["rms_residual_m"] = s.rms_residual_m;
   j["converged"] = s.converged;
+  j["mismatch"] = s.mismatch.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.mismatch);
   j["fitted_parameters"] = names;
   j["initial_material"] = initial;
   j["relative_std_error"] = rel;
@@ -151,6 +152,7 @@ std::string FitReportText(const FitSummary& s) {
   o << "converged: " << (s.converged ? "yes" : "NO") << " (" << s.termination << ", "
     << s.iterations << " iterations, " << s.num_drape_solves << " drape solves, " << std::fixed
     << std::setprecision(1) << s.total_time_s << " s)\n";
+  if (!s.mismatch.empty()) o << "MISMATCH: " << s.mismatch << "\n";
   o << std::defaultfloat << std::setprecision(4);
   o << "rms residual: " << s.rms_residual_m * 1e3 << " mm over " << s.num_measurements
     << " measured vertices; residual sigma " << s.residual_sigma_m * 1e3 << " mm\n\n";

@@ -88,6 +88,7 @@ std::string FitSummary::BriefReport() const {
     else
       s << " (not determined)";
   }
+  if (!mismatch.empty()) s << "; MISMATCH: the measured mesh does not match the scene";
   return s.str();
 }
 
@@ -294,12 +295,26 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     fe.residual_m = Eigen::VectorXd::Constant(experiments[e].measured.num_vertices(),
                                               std::numeric_limits<double>::quiet_NaN());
     double sq = 0.0;
+    int num_far = 0;  // over 3 loss scales, whatever the loss
     for (int p = 0; p < fe.num_measurements; ++p) {
       const double d = r.segment<3>(3 * p).norm();
       fe.residual_m[models[e].measured_vertices()[p]] = d;
       sq += d * d;
       fe.max_residual_m = std::max(fe.max_residual_m, d);
-      if (d > 3.0 * options.loss_scale_m && options.loss != RobustLoss::kNone) ++fe.num_outliers;
+      if (d > 3.0 * options.loss_scale_m) {
+        if (options.loss != RobustLoss::kNone) ++fe.num_outliers;
+        ++num_far;
+      }
+    }
+    if (fe.num_measurements > 0 && 2 * num_far > fe.num_measurements && summary.mismatch.empty()) {
+      std::ostringstream s;
+      s.precision(3);
+      s << fe.name << ": " << num_far << " of its " << fe.num_measurements
+        << " measured vertices are more than 3 loss scales (" << 3e3 * options.loss_scale_m
+        << " mm) from the fitted drape (rms " << 1e3 * std::sqrt(sq / fe.num_measurements)
+        << " mm): the measured mesh does not match the scene (another experiment's mesh, another "
+           "frame, or the pins or the cloth size differ?)";
+      summary.mismatch = s.str();
     }
     total_sq += sq;
     fe.rms_residual_m = std::sqrt(sq / std::max(1, fe.num_measurements));

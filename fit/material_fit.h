@@ -128,6 +128,14 @@ struct FitSummary {
   std::vector<ExperimentFit> experiments;
   std::vector<std::string> warnings;
   std::vector<MaterialParameter> parameters;  ///< the fitted ones
+  /// Why the measurement does not match the model at all, empty when it does: more than half of
+  /// an experiment's measured vertices lie over 3 loss scales from the fitted drape (a mesh of
+  /// another experiment, in another frame, or of another scene). The estimate is then
+  /// meaningless even where the optimiser converged; `drapelab fit` exits 1.
+  std::string mismatch;
+
+  /// Converged, and the measurement matches the model (mismatch empty).
+  bool IsUsable() const { return converged && mismatch.empty(); }
 
   /// One line: termination, iterations, rms residual, estimates ± SE.
   std::string BriefReport() const;

@@ -1,7 +1,10 @@
 // `drapelab fit` as a user runs it: scene.json + mesh.h5 → fit.json (DESIGN contract), progress per
 // iteration on stderr, exit 1 when it does not converge, exit 2 for bad input.
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <numeric>
+#include <random>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -57,6 +60,30 @@ TEST(PipelineFit, FitsACantileverAndWritesFitJson) {
   EXPECT_LT(j["rms_residual_m"].get<double>(), 0.01);
   EXPECT_TRUE(std::filesystem::file_size(f.dir / "report.png") > 1000);
   EXPECT_TRUE(std::filesystem::file_size(f.dir / "report.txt") > 100);
+  EXPECT_TRUE(j["mismatch"].is_null()) << j["mismatch"];
+}
+
+// A mesh that is not a measurement of the scene (its vertices' positions shuffled): the optimiser
+// stops on a bound with every residual large, which used to exit 0 as "converged".
+TEST(PipelineFit, AMeshThatDoesNotMatchTheSceneExitsOne) {
+  const Files f = MakeCantileverFiles();
+  ClothMesh mesh = datasets::ReadMeshFile(f.mesh);
+  std::vector<int> order(mesh.num_vertices());
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), std::mt19937(5));
+  const MatrixX3d xyz = mesh.xyz;
+  for (int k = 0; k < mesh.num_vertices(); ++k) mesh.xyz.row(k) = xyz.row(order[k]);
+  const auto shuffled = f.dir / "shuffled.h5";
+  datasets::WriteMeshFile(shuffled, mesh);
+  const auto out = f.dir / "fit.json";
+  const auto r = testing::RunDrapelab("fit --quiet --scene " + f.scene.string() + " --measured " +
+                                      shuffled.string() + " --params bend_u --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("does not match the scene"), std::string::npos) << r.output;
+  std::ifstream in(out);
+  const nlohmann::json j = nlohmann::json::parse(in);
+  ASSERT_TRUE(j["mismatch"].is_string()) << j.dump(1);
+  EXPECT_NE(j["mismatch"].get<std::string>().find("shuffled.h5"), std::string::npos);
 }
 
 TEST(PipelineFit, ExitsOneWhenTheFitDoesNotConvergeAndTwoOnBadInput) {
