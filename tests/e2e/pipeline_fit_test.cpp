@@ -113,6 +113,19 @@ TEST(PipelineFit, ExitsOneWhenTheFitDoesNotConvergeAndTwoOnBadInput) {
   EXPECT_EQ(r4.exit_code, 2) << r4.output;
   EXPECT_NE(r4.output.find("--png output folder"), std::string::npos) << r4.output;
   EXPECT_FALSE(std::filesystem::exists(f.dir / "z.json"));
+  // A mesh of a larger grid (pitch ×4): most of it lies off the simulated cloth. The fit used to
+  // run on the few vertices left and exit 0 (corner_fold's 21×25 mesh with this scene: 12 of 442).
+  ClothMesh larger = datasets::ReadMeshFile(f.mesh);
+  larger.uv *= 4.0;
+  datasets::WriteMeshFile(f.dir / "larger.h5", larger);
+  const auto r5 = testing::RunDrapelab("fit --quiet --scene " + f.scene.string() + " --measured " +
+                                       (f.dir / "larger.h5").string() + " --params bend_u --out " +
+                                       (f.dir / "w.json").string());
+  EXPECT_EQ(r5.exit_code, 2) << r5.output;
+  EXPECT_NE(r5.output.find("valid measured vertices lie outside the simulated cloth"),
+            std::string::npos)
+      << r5.output;
+  EXPECT_FALSE(std::filesystem::exists(f.dir / "w.json"));
 }
 
 }  // namespace
