@@ -43,7 +43,12 @@ int RunMeasure(const MeasureArgs& a) {
   RequireWritableOutput(a.out_path, "--out");
   if (!a.csv_path.empty()) RequireWritableOutput(a.csv_path, "--csv");
   if (!a.overlay_path.empty()) RequireWritableOutput(a.overlay_path, "--overlay");
-  if (!a.heightfield_path.empty()) RequireWritableOutput(a.heightfield_path, "--heightfield");
+  if (!a.heightfield_path.empty()) {
+    RequireWritableOutput(a.heightfield_path, "--heightfield");
+    const std::string ext = std::filesystem::path(a.heightfield_path).extension().string();
+    DRAPELAB_CHECK_INPUT(ext == ".ply" || ext == ".obj",
+                         a.heightfield_path << ": --heightfield must end in .ply or .obj");
+  }
   if (!a.debug_dir.empty()) RequireWritableFolder(a.debug_dir, "--debug-dir");
   RequireReadableFile(a.capture_path, "--capture");
   if (a.store_uv) RequireWritableOutput(a.capture_path, "--capture (rewritten by --store-uv)");

@@ -342,6 +342,11 @@ TEST_F(MeasureCli, AnUnwritableOutputStopsItBeforeAnythingIsWritten) {
   EXPECT_EQ(res.exit_code, 2) << res.output;
   EXPECT_NE(res.output.find("--debug-dir cannot be created"), std::string::npos) << res.output;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
+  // A heightfield format it cannot write: known from the name, before the work.
+  res = testing::RunDrapelab(common + " --heightfield " + (dir_ / "h.xyz").string());
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+  EXPECT_NE(res.output.find("must end in .ply or .obj"), std::string::npos) << res.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
 }
 
 TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
