@@ -135,6 +135,12 @@ void BM_PlainOpenCvSgbm(benchmark::State& state) {
 void BM_DrapelabDefault(benchmark::State& state) {
   Run(state, StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm));
 }
+void BM_DrapelabDefaultNoOrderCheck(benchmark::State& state) {
+  // The default without the left/right order check (StereoMatcherOptions::check_pair_order).
+  StereoMatcherOptions o = StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm);
+  o.check_pair_order = false;
+  Run(state, o);
+}
 void BM_DrapelabFullValidation(benchmark::State& state) {
   // Default + texture validation switched on (every check of the preset active).
   StereoMatcherOptions o = StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm);
@@ -237,6 +243,14 @@ BENCHMARK(BM_TowelDrapelabDefault)
     ->UseRealTime();
 BENCHMARK(BM_TowelCaptureDefault)
     ->Name("BM_TowelCaptureDefault_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+
+// The order check's cost: the default with check_pair_order off, on Aloe.
+BENCHMARK(BM_DrapelabDefaultNoOrderCheck)
+    ->Name("BM_DrapelabDefaultNoOrderCheck_ProcessCpu")
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0)
     ->MeasureProcessCPUTime()

@@ -42,6 +42,52 @@ int RoundUp16(int n) {
   return ((std::max(n, 16) + 15) / 16) * 16;
 }
 
+/// StereoMatcherOptions::check_pair_order: throws InputError when the rectified pair's dominant
+/// shift is a negative disparity below the search range [min_disparity, min_disparity +
+/// num_disparities) (by more than 5 % of its width, at least 2 px) whose mirror lies inside it
+/// (±16 px): the images were given the wrong way round.
+void CheckPairOrder(const cv::Mat& left, const cv::Mat& right, int min_disparity,
+                    int num_disparities) {
+  // At most 320 px wide, cropped about the centre to sizes the DFT factors well (an awkward
+  // size such as Aloe's 555 rows costs 10× more).
+  const int factor = std::max(1, (left.cols + 319) / 320);
+  cv::Mat l, r;  // downsampled first, then grey (4× cheaper than the other way round)
+  cv::resize(left, l, cv::Size(), 1.0 / factor, 1.0 / factor, cv::INTER_AREA);
+  cv::resize(right, r, cv::Size(), 1.0 / factor, 1.0 / factor, cv::INTER_AREA);
+  l = ToGray(l);
+  r = ToGray(r);
+  auto fast_size = [](int n) {
+    while (n > 1 && cv::getOptimalDFTSize(n) != n) --n;
+    return n;
+  };
+  const cv::Rect roi((l.cols - fast_size(l.cols)) / 2, (l.rows - fast_size(l.rows)) / 2,
+                     fast_size(l.cols), fast_size(l.rows));
+  if (roi.width < 16 || roi.height < 16) return;
+  l(roi).convertTo(l, CV_32F);
+  r(roi).convertTo(r, CV_32F);
+  cv::Mat window;
+  cv::createHanningWindow(window, l.size(), CV_32F);
+  double peak = 0;
+  const cv::Point2d shift = cv::phaseCorrelate(l, r, window, &peak);  // of right against left
+  const double d = -factor * shift.x;  // x_r = x_l − d, full-resolution px
+  // Below the range by a margin (a dominant disparity just under it can be calibration error);
+  // the mirror within it, with a block's slack at either end.
+  const double margin = std::max(2.0, 0.05 * num_disparities);
+  const double lo = min_disparity - 16.0, hi = min_disparity + num_disparities + 16.0;
+  constexpr double kMinPeak = 0.05;
+  if (peak >= kMinPeak && d < 0 && d < min_disparity - margin && -d >= lo && -d <= hi) {
+    std::ostringstream s;
+    s.precision(3);
+    s << "stereo: the left and right images look swapped: the right image is shifted " << -d
+      << " px to the right of the left one (phase correlation of the rectified pair, peak " << peak
+      << "), a disparity of " << d << " px, below the search range " << min_disparity << ".."
+      << min_disparity + num_disparities - 1 << " px, whose mirror " << -d
+      << " px lies inside it; give the left camera's image as the left one "
+         "(StereoMatcherOptions::check_pair_order skips this check)";
+    throw InputError(s.str());
+  }
+}
+
 /// SGBM/BM fixed-point output (×16) → float px with NaN invalid.
 cv::Mat FixedToFloat(const cv::Mat& fixed16, int min_disparity) {
   cv::Mat out(fixed16.size(), CV_32F);
@@ -483,7 +529,8 @@ StereoMatcherOptions StereoMatcherOptions::FromPreset(MatcherPreset preset) {
     o.speckle_window_px = 100;
     o.speckle_range_px = 2;  // 32/16
     o.refine_subpixel = false;
-    o.pad_borders = false;  // the plain reference leaves OpenCV's invalid left band
+    o.pad_borders = false;       // the plain reference leaves OpenCV's invalid left band
+    o.check_pair_order = false;  // and matches whatever it is given
   }
   return o;
 }
@@ -824,6 +871,8 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
                            left.channels() == right.channels() &&
                            (left.channels() == 1 || left.channels() == 3),
                        "stereo: images must be 8-bit grey or BGR, both the same");
+  if (options.check_pair_order)
+    CheckPairOrder(left, right, options.min_disparity, RoundUp16(options.num_disparities));
   const auto t0 = std::chrono::steady_clock::now();
   StereoSummary local;
   StereoSummary& s = summary ? *summary : local;

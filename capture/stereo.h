@@ -104,6 +104,15 @@ struct StereoMatcherOptions {
   /// Costs matching time ∝ (W − min_disparity) / (W − min_disparity − num_disparities).
   /// kOpenCvSgbm (the plain reference) leaves it off.
   bool pad_borders = true;
+  /// Refuse a pair given the wrong way round (left and right swapped, a common mistake that
+  /// otherwise yields a sparse, wrong depth map and exit 0): the dominant shift of the rectified
+  /// pair (phase correlation, downsampled to at most 320 px wide) is a negative disparity below
+  /// the search range whose mirror lies inside it. Skipped where the correlation peak is weak
+  /// (< 0.05). Measured on the bundled parallel-rig renders and the four Middlebury pairs, either
+  /// way round: apparent disparities ±9.6–154 px, peaks 0.20–0.80. Cannot decide where the search
+  /// range spans zero (a converging rig: docs/capture.md). The plain reference preset
+  /// (kOpenCvSgbm) leaves it off.
+  bool check_pair_order = true;
 
   /// Settings of `preset` with everything else default.
   static StereoMatcherOptions FromPreset(MatcherPreset preset);

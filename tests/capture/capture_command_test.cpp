@@ -87,6 +87,22 @@ TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
   EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
 }
 
+// Left and right swapped: refused with a message saying so (it used to write a capture with a
+// cloth mask of 4 % of the image instead of 36 %, and exit 0).
+TEST(CaptureCommand, SwappedPairExitsTwoSayingSo) {
+  const auto dir = testing::TempDir();
+  const datasets::TestStereoScene scene = datasets::MakeTestStereoScene({});
+  cv::imwrite((dir / "left.png").string(), scene.render.left);
+  cv::imwrite((dir / "right.png").string(), scene.render.right);
+  capture::WriteCalibrationYaml(dir / "calib.yaml", scene.render.calibration);
+  const auto r = testing::RunDrapelab(
+      "capture --left " + (dir / "right.png").string() + " --right " + (dir / "left.png").string() +
+      " --calib " + (dir / "calib.yaml").string() + " --out " + (dir / "cap.h5").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("look swapped"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
+}
+
 TEST(CaptureCommand, RectifiedMiddleburyWritesDisparity) {
   const auto dir = testing::TempDir();
   const auto d = testing::SourceDir() / "datasets/real/middlebury2001_tsukuba";

@@ -4,11 +4,13 @@
 #include <cmath>
 #include <cstdio>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/stereo.h"
+#include "core/error.h"
 #include "testing/test_utils.h"
 
 namespace drapelab::capture {
@@ -143,6 +145,24 @@ TEST_P(MiddleburyTest, DefaultMatcherIsNoWorseThanPlainOpenCvSgbm) {
               100 * s_tri.bad2_valid, 100 * s_tri.density);
   EXPECT_LE(s_ours.bad2_all, s_plain.bad2_all);
   EXPECT_LE(s_ours.bad2_valid, s_plain.bad2_valid);
+}
+
+// The pair given the wrong way round is refused (StereoMatcherOptions::check_pair_order) by
+// drapelab's presets; the right way round it is matched (above). The plain OpenCV reference
+// matches whatever it is given.
+TEST_P(MiddleburyTest, SwappedPairIsRefused) {
+  const Pair p = Load(GetParam());
+  ASSERT_FALSE(p.left.empty());
+  EXPECT_FALSE(StereoMatcherOptions::FromPreset(MatcherPreset::kOpenCvSgbm).check_pair_order);
+  for (MatcherPreset preset : {MatcherPreset::kSgbm, MatcherPreset::kTriclops}) {
+    StereoMatcherOptions o = StereoMatcherOptions::FromPreset(preset);
+    o.num_disparities = p.num_disparities;
+    EXPECT_THAT(testing::InputErrorMessage([&] { ComputeDisparityRectified(p.right, p.left, o); }),
+                ::testing::HasSubstr("look swapped"))
+        << ToString(preset);
+    o.check_pair_order = false;
+    EXPECT_NO_THROW(ComputeDisparityRectified(p.right, p.left, o));
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Pairs, MiddleburyTest, ::testing::Values("tsukuba", "teddy", "cones"));
