@@ -53,6 +53,13 @@ int RunMeasure(const MeasureArgs& a) {
   RequireReadableFile(a.capture_path, "--capture");
   if (a.store_uv) RequireWritableOutput(a.capture_path, "--capture (rewritten by --store-uv)");
   DRAPELAB_CHECK_INPUT(a.origin_mm.size() == 2, "--grid-origin-mm: expected two values U,V");
+  // A printed grid's pitch is millimetres to centimetres; 0 for --pitch-v-mm means "as u".
+  DRAPELAB_CHECK_INPUT(a.pitch_mm > 0 && a.pitch_mm <= 1000,
+                       "--pitch-mm: expected a grid pitch in (0, 1000] mm, got " << a.pitch_mm);
+  DRAPELAB_CHECK_INPUT(
+      a.pitch_v_mm == 0 || (a.pitch_v_mm > 0 && a.pitch_v_mm <= 1000),
+      "--pitch-v-mm: expected a grid pitch in (0, 1000] mm (or 0: as --pitch-mm), got "
+          << a.pitch_v_mm);
   GridSpec grid = GridSpec::Parse(a.grid, a.pitch_mm * 1e-3,
                                   (a.pitch_v_mm > 0 ? a.pitch_v_mm : a.pitch_mm) * 1e-3);
   grid.origin_uv_m = Vector2d(a.origin_mm[0] * 1e-3, a.origin_mm[1] * 1e-3);

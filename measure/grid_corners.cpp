@@ -1871,6 +1871,7 @@ LabelOverrides ReadLabelOverrides(const std::filesystem::path& path) {
     return Eigen::Vector2i(v[0].get<int>(), v[1].get<int>());
   };
   LabelOverrides out;
+  out.source = path.string();
   for (const auto& [key, value] : json.items()) {
     if (key == "reject") {
       DRAPELAB_CHECK_INPUT(value.is_array(), path.string()
@@ -1893,6 +1894,22 @@ LabelOverrides ReadLabelOverrides(const std::filesystem::path& path) {
     }
   }
   return out;
+}
+
+void LabelOverrides::Validate(const GridSpec& grid) const {
+  auto check = [&](const Eigen::Vector2i& ij, const char* what) {
+    DRAPELAB_CHECK_INPUT(ij.x() >= 0 && ij.y() >= 0 && ij.x() < grid.num_u && ij.y() < grid.num_v,
+                         (source.empty() ? std::string("label overrides") : source)
+                             << ": " << what << " [" << ij.x() << ", " << ij.y()
+                             << "] is outside the " << grid.num_u << "×" << grid.num_v
+                             << " grid (i 0.." << grid.num_u - 1 << ", j 0.." << grid.num_v - 1
+                             << ")");
+  };
+  for (const auto& ij : reject) check(ij, "reject");
+  for (const auto& [from, to] : relabel) {
+    check(from, "relabel.from");
+    check(to, "relabel.to");
+  }
 }
 
 int ApplyLabelOverrides(const LabelOverrides& overrides, const GridSpec& grid,

@@ -432,6 +432,11 @@ struct LabelOverrides {
   std::vector<Eigen::Vector2i> reject;
   std::vector<std::pair<Eigen::Vector2i, Eigen::Vector2i>> relabel;
   Eigen::Vector2i shift = Eigen::Vector2i::Zero();
+  std::string source;  ///< where they were read from, for messages (ReadLabelOverrides)
+
+  /// Throws InputError naming `source` and the entry when a rejected or relabelled (i,j) lies
+  /// outside `grid` (a typo would otherwise change nothing, silently).
+  void Validate(const GridSpec& grid) const;
 };
 /// Throws InputError naming the file and the bad key.
 LabelOverrides ReadLabelOverrides(const std::filesystem::path& path);

@@ -617,6 +617,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
                              const MeasureOptions& options) {
   options.Check();
   grid.Validate("grid");
+  if (options.overrides) options.overrides->Validate(grid);
   DRAPELAB_CHECK_INPUT(!capture.color.empty(), "capture: no colour image (/capture/color)");
   DRAPELAB_CHECK_INPUT(capture.color.type() == CV_8UC3, "capture: colour image must be 8-bit RGB");
   cv::Mat mask = capture.mask;

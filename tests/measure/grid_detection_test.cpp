@@ -181,6 +181,14 @@ TEST(GridDetection, OverridesRejectAndRelabel) {
   for (const auto& c : det.corners) EXPECT_FALSE(c.i == 3 && c.j == 4);
   std::ofstream(path) << R"({"rejekt": []})";
   EXPECT_THROW(ReadLabelOverrides(path), InputError);
+  // A label outside the grid is a typo, named, not an entry that silently changes nothing.
+  std::ofstream(path) << R"({"reject": [[3, 4], [21, 0]]})";
+  EXPECT_EQ(testing::InputErrorMessage([&] { ReadLabelOverrides(path).Validate(s.grid); }),
+            path.string() + ": reject [21, 0] is outside the 21×25 grid (i 0..20, j 0..24)");
+  std::ofstream(path) << R"({"relabel": [{"from": [0, 0], "to": [0, 25]}]})";
+  EXPECT_THROW(ReadLabelOverrides(path).Validate(s.grid), InputError);
+  std::ofstream(path) << R"({"reject": [[20, 24]], "relabel": [{"from": [0, 0], "to": [1, 0]}]})";
+  EXPECT_NO_THROW(ReadLabelOverrides(path).Validate(s.grid));
 }
 
 }  // namespace
