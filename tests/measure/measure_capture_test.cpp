@@ -349,6 +349,19 @@ TEST_F(MeasureCli, AnUnwritableOutputStopsItBeforeAnythingIsWritten) {
   EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
 }
 
+TEST_F(MeasureCli, ImplausiblePitchesAreRefused) {
+  for (const std::string pitches : {"--pitch-mm 20 --pitch-v-mm -2", "--pitch-mm 2e6",
+                                    "--pitch-mm 0", "--pitch-mm 20 --pitch-v-mm nan"}) {
+    const auto res =
+        testing::RunDrapelab("measure --capture " + (dir_ / "cap.h5").string() + " --grid 21x25 " +
+                             pitches + " --out " + (dir_ / "p.h5").string());
+    EXPECT_EQ(res.exit_code, 2) << pitches << ": " << res.output;
+    EXPECT_NE(res.output.find("expected a grid pitch in (0, 1000] mm"), std::string::npos)
+        << res.output;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "p.h5"));
+}
+
 TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
   const auto& s = Scene();
   // An image without a grid: exit 1, nothing written.
