@@ -195,6 +195,11 @@ void BM_TowelDrapelabDefaultUnpadded(benchmark::State& state) {
 void BM_RotatedCaptureDefault(benchmark::State& state) {
   RunRotatedCapture(state, StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm));
 }
+void BM_RotatedCaptureNoOrderCheck(benchmark::State& state) {
+  StereoMatcherOptions o = StereoMatcherOptions::FromPreset(MatcherPreset::kSgbm);
+  o.check_pair_order = false;
+  RunRotatedCapture(state, o);
+}
 void BM_RotatedCaptureDefaultUnpadded(benchmark::State& state) {
   RunRotatedCapture(state, Unpadded());
 }
@@ -277,6 +282,13 @@ BENCHMARK(BM_RotatedCaptureDefault)
     ->UseRealTime();
 BENCHMARK(BM_RotatedCaptureDefaultUnpadded)
     ->Name("BM_RotatedCaptureDefaultUnpadded_ProcessCpu")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+// The order check on a converging rig (both orders rectified and correlated).
+BENCHMARK(BM_RotatedCaptureNoOrderCheck)
+    ->Name("BM_RotatedCaptureNoOrderCheck_ProcessCpu")
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0)
     ->MeasureProcessCPUTime()

@@ -46,8 +46,9 @@ int RoundUp16(int n) {
 /// shift is a negative disparity below the search range [min_disparity, min_disparity +
 /// num_disparities) (by more than 5 % of its width, at least 2 px) whose mirror lies inside it
 /// (±16 px): the images were given the wrong way round.
-void CheckPairOrder(const cv::Mat& left, const cv::Mat& right, int min_disparity,
-                    int num_disparities) {
+/// The dominant disparity of a rectified pair, d = x_l − x_r in full-resolution px, and the
+/// phase correlation's peak (*peak, 0–1); NaN when the images are too small.
+double DominantDisparity(const cv::Mat& left, const cv::Mat& right, double* peak) {
   // At most 320 px wide, cropped about the centre to sizes the DFT factors well (an awkward
   // size such as Aloe's 555 rows costs 10× more).
   const int factor = std::max(1, (left.cols + 319) / 320);
@@ -62,14 +63,21 @@ void CheckPairOrder(const cv::Mat& left, const cv::Mat& right, int min_disparity
   };
   const cv::Rect roi((l.cols - fast_size(l.cols)) / 2, (l.rows - fast_size(l.rows)) / 2,
                      fast_size(l.cols), fast_size(l.rows));
-  if (roi.width < 16 || roi.height < 16) return;
+  *peak = 0;
+  if (roi.width < 16 || roi.height < 16) return std::numeric_limits<double>::quiet_NaN();
   l(roi).convertTo(l, CV_32F);
   r(roi).convertTo(r, CV_32F);
   cv::Mat window;
   cv::createHanningWindow(window, l.size(), CV_32F);
+  const cv::Point2d shift = cv::phaseCorrelate(l, r, window, peak);  // of right against left
+  return -factor * shift.x;                                          // x_r = x_l − d
+}
+
+void CheckPairOrder(const cv::Mat& left, const cv::Mat& right, int min_disparity,
+                    int num_disparities) {
   double peak = 0;
-  const cv::Point2d shift = cv::phaseCorrelate(l, r, window, &peak);  // of right against left
-  const double d = -factor * shift.x;  // x_r = x_l − d, full-resolution px
+  const double d = DominantDisparity(left, right, &peak);
+  if (!std::isfinite(d)) return;
   // Below the range by a margin (a dominant disparity just under it can be calibration error);
   // the mirror within it, with a block's slack at either end.
   const double margin = std::max(2.0, 0.05 * num_disparities);
@@ -1118,6 +1126,31 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
   }
   const cv::Mat left_rect = RectifyImage(rect, left, false),
                 right_rect = RectifyImage(rect, right, true);
+  const int num_disparities = RoundUp16(o.num_disparities);
+  if (o.check_pair_order && o.min_disparity < 0 && o.min_disparity + num_disparities > 0) {
+    // The search range spans zero (a converging rig): the sign of the dominant disparity does not
+    // tell the order (ComputeDisparityRectified's check). Rectified the other way round, a
+    // swapped pair lines up: its correlation peak is much sharper (rotated: 0.24 against 0.12).
+    double peak_given = 0, peak_swapped = 0;
+    DominantDisparity(left_rect, right_rect, &peak_given);
+    const double d_swapped = DominantDisparity(RectifyImage(rect, right, false),
+                                               RectifyImage(rect, left, true), &peak_swapped);
+    constexpr double kMinPeak = 0.1, kMinRatio = 1.5;
+    if (std::isfinite(d_swapped) && peak_swapped >= kMinPeak &&
+        peak_swapped > kMinRatio * peak_given && d_swapped >= o.min_disparity &&
+        d_swapped < o.min_disparity + num_disparities) {
+      std::ostringstream s;
+      s.precision(3);
+      s << "stereo: the left and right images look swapped: rectified the other way round they "
+           "line up (phase correlation peak "
+        << peak_swapped << " against " << peak_given << " as given, disparity " << d_swapped
+        << " px within the search range " << o.min_disparity << ".."
+        << o.min_disparity + num_disparities - 1
+        << " px); give the left camera's image as the left one "
+           "(StereoMatcherOptions::check_pair_order skips this check)";
+      throw InputError(s.str());
+    }
+  }
   StereoSummary local;
   StereoSummary& s = summary ? *summary : local;
   const cv::Mat disparity = ComputeDisparityRectified(left_rect, right_rect, o, &s);

@@ -109,9 +109,10 @@ struct StereoMatcherOptions {
   /// pair (phase correlation, downsampled to at most 320 px wide) is a negative disparity below
   /// the search range whose mirror lies inside it. Skipped where the correlation peak is weak
   /// (< 0.05). Measured on the bundled parallel-rig renders and the four Middlebury pairs, either
-  /// way round: apparent disparities ±9.6–154 px, peaks 0.20–0.80. Cannot decide where the search
-  /// range spans zero (a converging rig: docs/capture.md). The plain reference preset
-  /// (kOpenCvSgbm) leaves it off.
+  /// way round: apparent disparities ±9.6–154 px, peaks 0.20–0.80. Where the search range spans
+  /// zero (a converging rig) ComputeCapture decides instead by rectifying the pair the other way
+  /// round: refused when its correlation peak is over 1.5× sharper (docs/capture.md). The plain
+  /// reference preset (kOpenCvSgbm) leaves it off.
   bool check_pair_order = true;
 
   /// Settings of `preset` with everything else default.

@@ -13,10 +13,12 @@
 #include <random>
 #include <vector>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/stereo.h"
+#include "core/error.h"
 #include "datasets/synth.h"
 #include "sim/scene.h"
 #include "testing/test_utils.h"
@@ -125,6 +127,13 @@ TEST(ConvergingRig, RotatedSceneHasDepthOnTheWholeCloth) {
     EXPECT_GE(static_cast<double>(third_valid[t]) / third_cloth[t], 0.95) << "third " << t;
   EXPECT_LE(median_mm, 1.5);
   EXPECT_GE(iou, 0.95);
+  // Given the wrong way round it is refused. The search range spans zero here, so the sign of the
+  // dominant disparity cannot tell (−27 px in order, −44 px swapped); rectified the other way
+  // round the pair lines up (correlation peak 0.24 against 0.12). It used to be matched, with a
+  // cloth mask of 17.6 % of the image instead of 28 %.
+  EXPECT_THAT(
+      testing::InputErrorMessage([&] { ComputeCapture(r.right, r.left, r.calibration, o); }),
+      ::testing::HasSubstr("look swapped"));
 }
 
 }  // namespace
