@@ -872,6 +872,9 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
   const std::string problem = options.Check();
   DRAPELAB_CHECK_INPUT(problem.empty(), "stereo options: " << problem);
   DRAPELAB_CHECK_INPUT(!left.empty() && !right.empty(), "stereo: empty input image");
+  DRAPELAB_CHECK_INPUT(left.cols >= 16 && left.rows >= 16,
+                       "stereo: images of " << left.cols << "×" << left.rows
+                                            << " px are too small to match (at least 16×16)");
   DRAPELAB_CHECK_INPUT(left.size() == right.size(),
                        "stereo: left image is " << left.cols << "×" << left.rows << ", right "
                                                 << right.cols << "×" << right.rows);

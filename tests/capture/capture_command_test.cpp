@@ -84,6 +84,14 @@ TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
   r = testing::RunDrapelab("capture --left a.png --right b.png --preset magic --calib x.yaml");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("magic"), std::string::npos) << r.output;
+  // An 8×8 pair (it used to be "matched": 100 % valid, exit 0).
+  const cv::Mat tiny(8, 8, CV_8UC3, cv::Scalar(90, 120, 150));
+  cv::imwrite((dir / "tl.png").string(), tiny);
+  cv::imwrite((dir / "tr.png").string(), tiny);
+  r = testing::RunDrapelab("capture --rectified --left " + (dir / "tl.png").string() + " --right " +
+                           (dir / "tr.png").string() + " --out " + (dir / "cap.h5").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("too small to match"), std::string::npos) << r.output;
   EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
 }
 
