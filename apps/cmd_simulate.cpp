@@ -70,6 +70,19 @@ int RunSimulate(const SimulateArgs& a) {
     options.linear_solver = solver_type;
     options.num_threads = a.threads;
     options.inexact_step = a.step == "inexact";
+    // Every stored frame is kept in memory until the end (and written to result.h5): refuse a
+    // run that cannot hold them, before stepping (10⁸ steps with frame_every 1 would need TB).
+    const double num_frames = 2.0 + scene.solve.steps / scene.solve.frame_every;
+    const double frame_bytes = 3.0 * sizeof(double) * problem.mesh.num_vertices();
+    const double budget_bytes =
+        0.5 * static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE);
+    DRAPELAB_CHECK_INPUT(num_frames * frame_bytes <= budget_bytes,
+                         a.scene_path
+                             << ": solve: " << static_cast<long long>(num_frames) << " frames of "
+                             << problem.mesh.num_vertices() << " vertices would need "
+                             << num_frames * frame_bytes / (1 << 30)
+                             << " GiB, over half of this machine's " << 2 * budget_bytes / (1 << 30)
+                             << " GiB of memory; raise solve.frame_every or lower solve.steps");
     sim::ImplicitEulerIntegrator integrator(problem, options);
     frames.push_back(integrator.xyz());
     frame_times.push_back(0.0);

@@ -86,8 +86,9 @@ class ObjectReader {
     DRAPELAB_CHECK_INPUT(v.is_number_integer(),
                          what_ << ": " << Key(key) << ": expected an integer, got " << v.dump());
     const long long x = v.get<long long>();
-    DRAPELAB_CHECK_INPUT(x >= min_value && x <= 1000000000LL,
-                         what_ << ": " << Key(key) << ": must be ≥ " << min_value << ", got " << x);
+    DRAPELAB_CHECK_INPUT(x >= min_value && x <= 1000000000LL, what_ << ": " << Key(key)
+                                                                    << ": must be in [" << min_value
+                                                                    << ", 1000000000], got " << x);
     out = static_cast<int>(x);
   }
   template <int N>

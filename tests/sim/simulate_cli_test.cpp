@@ -110,6 +110,20 @@ TEST(SimulateCli, AnUnwritableOutputStopsItBeforeTheSolve) {
   EXPECT_FALSE(fs::exists(dir / "r.h5"));  // was written before the PLY failed
 }
 
+// Every frame is held in memory: a run that cannot hold them is refused before stepping (it used
+// to step until memory ran out).
+TEST(SimulateCli, TooManyFramesForTheMemoryIsRefusedUpFront) {
+  const fs::path dir = testing::TempDir();
+  const fs::path scene =
+      WriteScene(dir, "long.json",
+                 R"({"mode": "dynamic", "dt_s": 0.0333, "steps": 1000000000, "frame_every": 1})");
+  const auto r = testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " --out " +
+                                      (dir / "l.h5").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("raise solve.frame_every"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "l.h5"));
+}
+
 TEST(SimulateCli, BadKeyIsExitTwoNamingTheKey) {
   const fs::path dir = testing::TempDir();
   const fs::path scene = WriteScene(dir, "bad.json", R"({"mode": "static"})", R"(, "bend_u": 1)");
