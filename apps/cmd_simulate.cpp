@@ -74,9 +74,10 @@ int RunSimulate(const SimulateArgs& a) {
     // run that cannot hold them, before stepping (10⁸ steps with frame_every 1 would need TB).
     const double num_frames = 2.0 + scene.solve.steps / scene.solve.frame_every;
     const double frame_bytes = 3.0 * sizeof(double) * problem.mesh.num_vertices();
-    const double budget_bytes =
-        0.5 * static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE);
-    DRAPELAB_CHECK_INPUT(num_frames * frame_bytes <= budget_bytes,
+    // (Not checked where the system does not tell its memory.)
+    const long pages = sysconf(_SC_PHYS_PAGES), page_bytes = sysconf(_SC_PAGE_SIZE);
+    const double budget_bytes = 0.5 * static_cast<double>(pages) * static_cast<double>(page_bytes);
+    DRAPELAB_CHECK_INPUT(pages <= 0 || page_bytes <= 0 || num_frames * frame_bytes <= budget_bytes,
                          a.scene_path
                              << ": solve: " << static_cast<long long>(num_frames) << " frames of "
                              << problem.mesh.num_vertices() << " vertices would need "
