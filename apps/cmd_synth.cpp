@@ -1,8 +1,10 @@
 // drapelab synth: drape a scene statically and render it through its stereo rig
 // (left.png, right.png, calib.yaml, truth.h5; docs/synth.md).
+#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <unistd.h>
 
 #include "apps/command.h"
 #include "core/atomic_file.h"
@@ -31,9 +33,28 @@ int RunSynth(const SynthArgs& a) {
   if (a.supersampling > 0) options.render.supersampling = a.supersampling;
   options.require_converged = !a.allow_unconverged;
   options.Check("--supersampling");
+  // The drape's Newton iterations, on a terminal (a two-corner hang takes about 15 s).
+  const bool progress = !a.quiet && isatty(STDERR_FILENO);
+  if (progress) {
+    options.solver.progress = [](int iteration, double energy_J, double max_gradient_N) {
+      std::fprintf(stderr,
+                   "\rsynth: drape, Newton iteration %d  energy %.9g J  max |gradient| %.3g N   ",
+                   iteration, energy_J, max_gradient_N);
+    };
+  }
   // Bad pattern/cameras name the scene file.
   try {
-    const datasets::SynthResult result = datasets::SynthesizeDrape(scene, options);
+    datasets::SynthResult result;
+    {
+      // Ends the progress line, also when the drape fails.
+      struct EndLine {
+        bool on;
+        ~EndLine() {
+          if (on) std::fputc('\n', stderr);
+        }
+      } end_line{progress};
+      result = datasets::SynthesizeDrape(scene, options);
+    }
     datasets::WriteSynthOutput(a.out_dir, result);
     if (!a.quiet) {
       const auto& c = result.render.corners;

@@ -449,6 +449,7 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
     energy = trial_terms.total_J();
     gradient = gradient_trial;
     gnorm = max_free(gradient);
+    if (m.options.progress) m.options.progress(it + 1, energy, gnorm);
     const double taken_step = alpha * step_free.cwiseAbs().maxCoeff();
     if (gnorm <= m.options.gradient_tolerance_N) {
       summary.termination_type = TerminationType::kConverged;

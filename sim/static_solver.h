@@ -6,6 +6,7 @@
 /// `DrapeSolver`, which keeps the sparsity pattern, the symbolic factorization and the last
 /// numeric factorization so that fitting can differentiate the equilibrium by the implicit
 /// function theorem, dx*/dθ = −H⁻¹ ∂(∇E)/∂θ (DESIGN.md).
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -77,6 +78,10 @@ struct StaticSolverOptions {
   /// Factorize the exact Hessian at the result (needed by SolveWithHessian and the derivatives;
   /// the one-off SolveDrape turns it off, saving one factorization).
   bool factorize_at_solution = true;
+  /// Called after every Newton iteration that moved the cloth (progress on stderr in `drapelab
+  /// simulate` and `synth`): the iteration (1-based), the energy, J, and max |∂E/∂x| over the
+  /// free DOFs, N. May be empty.
+  std::function<void(int iteration, double energy_J, double max_gradient_N)> progress;
 
   /// False (and a reason in *error when given) when a field is out of range.
   bool IsValid(std::string* error = nullptr) const;

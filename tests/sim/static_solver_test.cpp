@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -165,6 +166,25 @@ Scene SmallHang() {
   corner.offset_m = Vector3d(0.02, 0.01, 0.03);
   s.pins = {left, right, corner};
   return s;
+}
+
+TEST(DrapeSolver, ReportsProgressAfterEveryIteration) {
+  const DrapeProblem problem = BuildDrapeProblem(SmallHang());
+  StaticSolverOptions options;
+  std::vector<double> energies, gradients;
+  int last = 0;
+  options.progress = [&](int iteration, double energy_J, double max_gradient_N) {
+    EXPECT_EQ(iteration, last + 1);
+    last = iteration;
+    energies.push_back(energy_J);
+    gradients.push_back(max_gradient_N);
+  };
+  DrapeSolver solver(problem, options);
+  const StaticSolverSummary s = solver.Solve(problem.material, problem.mesh.xyz);
+  ASSERT_TRUE(s.IsSolutionUsable()) << s.BriefReport();
+  ASSERT_EQ(static_cast<int>(energies.size()), s.iterations);
+  for (size_t k = 1; k < energies.size(); ++k) EXPECT_LE(energies[k], energies[k - 1]);  // Armijo
+  EXPECT_NEAR(gradients.back(), s.final_gradient_norm_N, 1e-6 * (1 + s.final_gradient_norm_N));
 }
 
 TEST(DrapeSolver, EquilibriumDerivativeMatchesFiniteDifferences) {
