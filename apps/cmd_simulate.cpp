@@ -54,14 +54,12 @@ int RunSimulate(const SimulateArgs& a) {
     sim::StaticSolverOptions options;
     options.linear_solver = solver_type;
     options.num_threads = a.threads;
-    if (progress) {
-      options.progress = [](int iteration, double energy_J, double max_gradient_N) {
-        std::fprintf(stderr, "\rNewton iteration %d  energy %.9g J  max |gradient| %.3g N   ",
-                     iteration, energy_J, max_gradient_N);
-      };
+    sim::DrapeResult r;
+    {
+      const NewtonProgressLine line(progress, "");
+      options.progress = line.Callback();
+      r = sim::SolveDrape(scene, options);
     }
-    const sim::DrapeResult r = sim::SolveDrape(scene, options);
-    if (progress) std::fprintf(stderr, "\n");
     report = r.summary.BriefReport();
     if (!r.summary.IsSolutionUsable()) {
       throw FailureError(

@@ -1,6 +1,5 @@
 // drapelab synth: drape a scene statically and render it through its stereo rig
 // (left.png, right.png, calib.yaml, truth.h5; docs/synth.md).
-#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -35,24 +34,12 @@ int RunSynth(const SynthArgs& a) {
   options.Check("--supersampling");
   // The drape's Newton iterations, on a terminal (a two-corner hang takes about 15 s).
   const bool progress = !a.quiet && isatty(STDERR_FILENO);
-  if (progress) {
-    options.solver.progress = [](int iteration, double energy_J, double max_gradient_N) {
-      std::fprintf(stderr,
-                   "\rsynth: drape, Newton iteration %d  energy %.9g J  max |gradient| %.3g N   ",
-                   iteration, energy_J, max_gradient_N);
-    };
-  }
   // Bad pattern/cameras name the scene file.
   try {
     datasets::SynthResult result;
     {
-      // Ends the progress line, also when the drape fails.
-      struct EndLine {
-        bool on;
-        ~EndLine() {
-          if (on) std::fputc('\n', stderr);
-        }
-      } end_line{progress};
+      const NewtonProgressLine line(progress, "synth: drape, ");
+      options.solver.progress = line.Callback();
       result = datasets::SynthesizeDrape(scene, options);
     }
     datasets::WriteSynthOutput(a.out_dir, result);

@@ -3,13 +3,41 @@
 /// with options to `app`; when the subcommand is parsed its callback stores the work in
 /// `action`, which main() runs inside the error → exit-code translation:
 ///   InputError → 2 (bad usage, unreadable/invalid input), FailureError → 1 (work failed).
+#include <cstdio>
 #include <functional>
+#include <string>
+#include <utility>
 
 #include <CLI/CLI.hpp>
 
 namespace drapelab::apps {
 
 using Action = std::function<int()>;
+
+/// A static drape's progress on stderr, one line rewritten per Newton iteration
+/// (sim::StaticSolverOptions::progress), starting with `prefix`. While it lives the line is
+/// drawn; its destructor ends the line, also when the solve throws. Off: does nothing.
+class NewtonProgressLine {
+ public:
+  NewtonProgressLine(bool on, std::string prefix) : on_(on), prefix_(std::move(prefix)) {}
+  ~NewtonProgressLine() {
+    if (on_) std::fputc('\n', stderr);
+  }
+  NewtonProgressLine(const NewtonProgressLine&) = delete;
+  NewtonProgressLine& operator=(const NewtonProgressLine&) = delete;
+  /// The callback for sim::StaticSolverOptions::progress (empty when off).
+  std::function<void(int, double, double)> Callback() const {
+    if (!on_) return {};
+    return [prefix = prefix_](int iteration, double energy_J, double max_gradient_N) {
+      std::fprintf(stderr, "\r%sNewton iteration %d  energy %.9g J  max |gradient| %.3g N   ",
+                   prefix.c_str(), iteration, energy_J, max_gradient_N);
+    };
+  }
+
+ private:
+  bool on_;
+  std::string prefix_;
+};
 
 void RegisterCalibrate(CLI::App& app, Action& action);
 void RegisterCapture(CLI::App& app, Action& action);

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <sstream>
 #include <utility>
@@ -42,10 +43,6 @@ int RoundUp16(int n) {
   return ((std::max(n, 16) + 15) / 16) * 16;
 }
 
-/// StereoMatcherOptions::check_pair_order: throws InputError when the rectified pair's dominant
-/// shift is a negative disparity below the search range [min_disparity, min_disparity +
-/// num_disparities) (by more than 5 % of its width, at least 2 px) whose mirror lies inside it
-/// (±16 px): the images were given the wrong way round.
 /// The dominant disparity of a rectified pair, d = x_l − x_r in full-resolution px, and the
 /// phase correlation's peak (*peak, 0–1); NaN when the images are too small.
 double DominantDisparity(const cv::Mat& left, const cv::Mat& right, double* peak) {
@@ -73,25 +70,50 @@ double DominantDisparity(const cv::Mat& left, const cv::Mat& right, double* peak
   return -factor * shift.x;                                          // x_r = x_l − d
 }
 
+/// StereoMatcherOptions::check_pair_order on a rectified pair and its search range
+/// [min_disparity, min_disparity + num_disparities): throws InputError when the images were given
+/// the wrong way round. Either the dominant disparity is negative, below the range (by more than
+/// 5 % of its width, at least 2 px), and its mirror lies inside it (±16 px); or, where the range
+/// spans zero (a converging rig, where the sign cannot tell) and `rectify_swapped` is given (it
+/// rectifies the original pair the other way round: calibrated pairs), the pair rectified the
+/// other way round lines up with a correlation peak over 1.5× sharper (rotated: 0.24 against
+/// 0.12) and its disparity inside the range.
 void CheckPairOrder(const cv::Mat& left, const cv::Mat& right, int min_disparity,
-                    int num_disparities) {
+                    int num_disparities,
+                    const std::function<std::pair<cv::Mat, cv::Mat>()>& rectify_swapped = {}) {
   double peak = 0;
   const double d = DominantDisparity(left, right, &peak);
   if (!std::isfinite(d)) return;
+  const int max_disparity = min_disparity + num_disparities - 1;
+  std::ostringstream s;
+  s.precision(3);
+  s << "stereo: the left and right images look swapped: ";
+  const char* kAdvice =
+      "; give the left camera's image as the left one (StereoMatcherOptions::check_pair_order "
+      "skips this check)";
   // Below the range by a margin (a dominant disparity just under it can be calibration error);
   // the mirror within it, with a block's slack at either end.
   const double margin = std::max(2.0, 0.05 * num_disparities);
   const double lo = min_disparity - 16.0, hi = min_disparity + num_disparities + 16.0;
   constexpr double kMinPeak = 0.05;
   if (peak >= kMinPeak && d < 0 && d < min_disparity - margin && -d >= lo && -d <= hi) {
-    std::ostringstream s;
-    s.precision(3);
-    s << "stereo: the left and right images look swapped: the right image is shifted " << -d
+    s << "the right image is shifted " << -d
       << " px to the right of the left one (phase correlation of the rectified pair, peak " << peak
       << "), a disparity of " << d << " px, below the search range " << min_disparity << ".."
-      << min_disparity + num_disparities - 1 << " px, whose mirror " << -d
-      << " px lies inside it; give the left camera's image as the left one "
-         "(StereoMatcherOptions::check_pair_order skips this check)";
+      << max_disparity << " px, whose mirror " << -d << " px lies inside it" << kAdvice;
+    throw InputError(s.str());
+  }
+  if (!rectify_swapped || min_disparity >= 0 || max_disparity < 0) return;
+  const auto [left_swapped, right_swapped] = rectify_swapped();
+  double peak_swapped = 0;
+  const double d_swapped = DominantDisparity(left_swapped, right_swapped, &peak_swapped);
+  constexpr double kMinSwappedPeak = 0.1, kMinRatio = 1.5;
+  if (std::isfinite(d_swapped) && peak_swapped >= kMinSwappedPeak &&
+      peak_swapped > kMinRatio * peak && d_swapped >= min_disparity && d_swapped <= max_disparity) {
+    s << "rectified the other way round they line up (phase correlation peak " << peak_swapped
+      << " against " << peak << " as given, disparity " << d_swapped
+      << " px within the search range " << min_disparity << ".." << max_disparity << " px)"
+      << kAdvice;
     throw InputError(s.str());
   }
 }
@@ -1129,30 +1151,13 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
   }
   const cv::Mat left_rect = RectifyImage(rect, left, false),
                 right_rect = RectifyImage(rect, right, true);
-  const int num_disparities = RoundUp16(o.num_disparities);
-  if (o.check_pair_order && o.min_disparity < 0 && o.min_disparity + num_disparities > 0) {
-    // The search range spans zero (a converging rig): the sign of the dominant disparity does not
-    // tell the order (ComputeDisparityRectified's check). Rectified the other way round, a
-    // swapped pair lines up: its correlation peak is much sharper (rotated: 0.24 against 0.12).
-    double peak_given = 0, peak_swapped = 0;
-    DominantDisparity(left_rect, right_rect, &peak_given);
-    const double d_swapped = DominantDisparity(RectifyImage(rect, right, false),
-                                               RectifyImage(rect, left, true), &peak_swapped);
-    constexpr double kMinPeak = 0.1, kMinRatio = 1.5;
-    if (std::isfinite(d_swapped) && peak_swapped >= kMinPeak &&
-        peak_swapped > kMinRatio * peak_given && d_swapped >= o.min_disparity &&
-        d_swapped < o.min_disparity + num_disparities) {
-      std::ostringstream s;
-      s.precision(3);
-      s << "stereo: the left and right images look swapped: rectified the other way round they "
-           "line up (phase correlation peak "
-        << peak_swapped << " against " << peak_given << " as given, disparity " << d_swapped
-        << " px within the search range " << o.min_disparity << ".."
-        << o.min_disparity + num_disparities - 1
-        << " px); give the left camera's image as the left one "
-           "(StereoMatcherOptions::check_pair_order skips this check)";
-      throw InputError(s.str());
-    }
+  if (o.check_pair_order) {
+    // Checked here, where the pair can also be rectified the other way round (a converging rig),
+    // and not again by ComputeDisparityRectified.
+    CheckPairOrder(left_rect, right_rect, o.min_disparity, RoundUp16(o.num_disparities), [&] {
+      return std::pair{RectifyImage(rect, right, false), RectifyImage(rect, left, true)};
+    });
+    o.check_pair_order = false;
   }
   StereoSummary local;
   StereoSummary& s = summary ? *summary : local;

@@ -441,16 +441,14 @@ DrapeModel::DrapeModel(const FitExperiment& experiment, const DrapeModelOptions&
     const Eigen::Vector2d lo = uv_valid.colwise().minCoeff(), hi = uv_valid.colwise().maxCoeff();
     const Eigen::Vector2d sim_lo = sim_mesh.uv.colwise().minCoeff(),
                           sim_hi = sim_mesh.uv.colwise().maxCoeff();
-    DRAPELAB_CHECK_INPUT(false, experiment.name
-                                    << ": " << num_outside << " of its " << valid_index.size()
-                                    << " valid measured vertices lie outside the simulated cloth "
-                                       "(measured rest uv ["
-                                    << lo.x() << ", " << hi.x() << "] × [" << lo.y() << ", "
-                                    << hi.y() << "] m, the scene's cloth [" << sim_lo.x() << ", "
-                                    << sim_hi.x() << "] × [" << sim_lo.y() << ", " << sim_hi.y()
-                                    << "] m): not a measurement of this cloth (check the scene's "
-                                       "cloth size and the measurement's --grid, --pitch-mm and "
-                                       "--grid-origin-mm)");
+    std::ostringstream s;
+    s << experiment.name << ": " << num_outside << " of its " << valid_index.size()
+      << " valid measured vertices lie outside the simulated cloth (measured rest uv [" << lo.x()
+      << ", " << hi.x() << "] × [" << lo.y() << ", " << hi.y() << "] m, the scene's cloth ["
+      << sim_lo.x() << ", " << sim_hi.x() << "] × [" << sim_lo.y() << ", " << sim_hi.y()
+      << "] m): not a measurement of this cloth (check the scene's cloth size and the "
+         "measurement's --grid, --pitch-mm and --grid-origin-mm)";
+    throw InputError(s.str());
   }
   if (num_outside > 0) {
     std::ostringstream s;

@@ -301,11 +301,9 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
       fe.residual_m[models[e].measured_vertices()[p]] = d;
       sq += d * d;
       fe.max_residual_m = std::max(fe.max_residual_m, d);
-      if (d > 3.0 * options.loss_scale_m) {
-        if (options.loss != RobustLoss::kNone) ++fe.num_outliers;
-        ++num_far;
-      }
+      if (d > 3.0 * options.loss_scale_m) ++num_far;
     }
+    if (options.loss != RobustLoss::kNone) fe.num_outliers = num_far;  // down-weighted by the loss
     if (fe.num_measurements > 0 && 2 * num_far > fe.num_measurements && summary.mismatch.empty()) {
       std::ostringstream s;
       s.precision(3);

@@ -134,9 +134,6 @@ struct FitSummary {
   /// meaningless even where the optimiser converged; `drapelab fit` exits 1.
   std::string mismatch;
 
-  /// Converged, and the measurement matches the model (mismatch empty).
-  bool IsUsable() const { return converged && mismatch.empty(); }
-
   /// One line: termination, iterations, rms residual, estimates ± SE.
   std::string BriefReport() const;
 };
