@@ -14,6 +14,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "measure/chamfer.h"
 #include "measure/grid_detection.h"
 
 namespace drapelab::measure {
@@ -374,36 +375,47 @@ Vector2d IntersectLines(const Vector2d& q0, const Vector2d& da, const Eigen::Vec
 }
 
 // Minimax point of the given squares on a crop around `centre`: argmin over pixels of the
-// largest distance to any of the squares (report 3.2.3). Returns false on a degenerate crop.
+// largest distance to any of the squares (report 3.2.3; chamfer distances within the crop, as
+// cv::distanceTransform DIST_MASK_3 gives, `chamfer` its reused buffer). Returns false on a
+// degenerate crop.
 bool MinimaxPoint(const cv::Mat& labels, const std::vector<int>& squares, const Vector2d& centre,
-                  double radius, Vector2d* point) {
+                  double radius, ChamferDistance3x3* chamfer, Vector2d* point) {
   const int r = static_cast<int>(std::ceil(radius));
   const cv::Rect crop =
       cv::Rect(static_cast<int>(std::lround(centre.x())) - r,
                static_cast<int>(std::lround(centre.y())) - r, 2 * r + 1, 2 * r + 1) &
       cv::Rect(0, 0, labels.cols, labels.rows);
   if (crop.width < 5 || crop.height < 5) return false;
-  cv::Mat worst(crop.size(), CV_32F, cv::Scalar(0));
+  const int w = crop.width, h = crop.height;
+  std::vector<float> worst(static_cast<size_t>(w) * h, 0.0f), dist(worst.size());
+  std::vector<uint8_t> in_square(worst.size());
   const cv::Mat lab = labels(crop);
   for (int s : squares) {
-    cv::Mat not_square = lab != (s + 1);
-    if (cv::countNonZero(not_square) == not_square.total()) return false;  // not in the crop
-    cv::Mat dist;
-    cv::distanceTransform(not_square, dist, cv::DIST_L2, cv::DIST_MASK_3);
-    cv::max(worst, dist, worst);
+    bool any = false;
+    for (int y = 0; y < h; ++y) {
+      const int* l = lab.ptr<int>(y);
+      for (int x = 0; x < w; ++x) {
+        in_square[y * w + x] = l[x] == s + 1;
+        any = any || l[x] == s + 1;
+      }
+    }
+    if (!any) return false;  // not in the crop
+    chamfer->Compute(in_square.data(), w, h, dist.data());
+    for (size_t k = 0; k < worst.size(); ++k) worst[k] = std::max(worst[k], dist[k]);
   }
-  double min_value;
-  cv::Point min_loc;
-  cv::minMaxLoc(worst, &min_value, nullptr, &min_loc);
-  if (min_loc.x == 0 || min_loc.y == 0 || min_loc.x == crop.width - 1 ||
-      min_loc.y == crop.height - 1)
-    return false;
+  // The first minimum in raster order.
+  size_t min_k = 0;
+  for (size_t k = 1; k < worst.size(); ++k)
+    if (worst[k] < worst[min_k]) min_k = k;
+  const float min_value = worst[min_k];
+  const int min_x = static_cast<int>(min_k % w), min_y = static_cast<int>(min_k / w);
+  if (min_x == 0 || min_y == 0 || min_x == w - 1 || min_y == h - 1) return false;
   // Centre of the (often flat, line-wide) minimum plateau.
   double sx = 0, sy = 0;
   int count = 0;
-  for (int y = 0; y < worst.rows; ++y)
-    for (int x = 0; x < worst.cols; ++x)
-      if (worst.at<float>(y, x) <= min_value + 0.5f) {
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (worst[y * w + x] <= min_value + 0.5f) {
         sx += x;
         sy += y;
         ++count;
@@ -932,6 +944,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
 
   // Pass 1: minimax seeds (≥ 3 squares, or 2 diagonal ones).
   std::vector<Key> failed;
+  ChamferDistance3x3 chamfer;
   for (auto& [key, p] : pending) {
     std::vector<int> present;
     for (int s : p.around)
@@ -952,7 +965,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     pitch /= present.size();
     centre /= present.size();
     Vector2d seed_px;
-    if (!MinimaxPoint(set.labels, present, centre, 0.45 * pitch, &seed_px)) continue;
+    if (!MinimaxPoint(set.labels, present, centre, 0.45 * pitch, &chamfer, &seed_px)) continue;
     try_refine(key, seed_px, CornerSeed::kMinimax, pitch, static_cast<int>(present.size()));
   }
 

@@ -2,13 +2,13 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
-#include <deque>
 #include <numeric>
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "measure/chamfer.h"
 #include "measure/grid_detection.h"
 
 namespace drapelab::measure {
@@ -103,7 +103,9 @@ cv::Mat ReconstructByErosion(const cv::Mat& marker, const cv::Mat& mask) {
       j[p] = std::max(v, m[p]);
     }
   }
-  std::deque<int> queue;
+  // The FIFO: a vector read from `head` (no allocation per block, as a deque makes).
+  std::vector<int> queue;
+  queue.reserve(static_cast<size_t>(W) * 4);
   for (int y = H - 2; y >= 1; --y) {
     for (int x = W - 2; x >= 1; --x) {
       const int p = y * W + x;
@@ -120,9 +122,8 @@ cv::Mat ReconstructByErosion(const cv::Mat& marker, const cv::Mat& mask) {
       }
     }
   }
-  while (!queue.empty()) {
-    const int p = queue.front();
-    queue.pop_front();
+  for (size_t head = 0; head < queue.size(); ++head) {
+    const int p = queue[head];
     for (int o : off_all) {
       const int q = p + o;
       if (j[q] > j[p] && m[q] != j[q]) {
@@ -522,43 +523,64 @@ Neighbourhoods FindNeighbourhoods(const SquareSet& squares, const NeighbourhoodO
   const int pad = static_cast<int>(std::ceil(r_corner)) + 1;
   const cv::Rect image(0, 0, squares.labels.cols, squares.labels.rows);
   std::vector<int> edge_count, corner_count;
+  ChamferDistance3x3 chamfer;
+  std::vector<uint8_t> own;
+  std::vector<float> dist_buffer;
   for (int s = 0; s < n; ++s) {
     const Square& sq = squares.squares[s];
     const cv::Rect crop = cv::Rect(sq.bbox.x - pad, sq.bbox.y - pad, sq.bbox.width + 2 * pad,
                                    sq.bbox.height + 2 * pad) &
                           image;
     const cv::Mat labels = squares.labels(crop);
-    cv::Mat not_own = labels != (s + 1);
-    cv::Mat dist;
-    cv::distanceTransform(not_own, dist, cv::DIST_L2, 3);
-    // (label, distance) of every other square's pixel within the larger dilation.
-    std::vector<std::pair<int, float>> hits;
-    for (int y = 0; y < labels.rows; ++y) {
+    own.resize(crop.area());
+    dist_buffer.resize(crop.area());
+    for (int y = 0; y < crop.height; ++y) {
       const int* l = labels.ptr<int>(y);
-      const float* d = dist.ptr<float>(y);
-      for (int x = 0; x < labels.cols; ++x) {
-        if (l[x] <= 0 || l[x] == s + 1 || d[x] > r_corner) continue;
-        hits.emplace_back(l[x] - 1, d[x]);
-      }
+      for (int x = 0; x < crop.width; ++x) own[y * crop.width + x] = l[x] == s + 1;
     }
-    std::sort(hits.begin(), hits.end());
+    chamfer.Compute(own.data(), crop.width, crop.height, dist_buffer.data());
+    // Every other square within the larger dilation: its smallest distance (first pass over the
+    // crop), then its pixels within edge_margin_px of that (second pass). A handful of labels
+    // per square: a linear search.
+    struct Hits {
+      int label;
+      float dmin;
+      int near;
+    };
+    std::vector<Hits> hits;
+    auto find = [&](int label) {
+      for (Hits& h : hits)
+        if (h.label == label) return &h;
+      return static_cast<Hits*>(nullptr);
+    };
+    for (int pass = 0; pass < 2; ++pass)
+      for (int y = 0; y < labels.rows; ++y) {
+        const int* l = labels.ptr<int>(y);
+        const float* d = dist_buffer.data() + static_cast<size_t>(y) * crop.width;
+        for (int x = 0; x < labels.cols; ++x) {
+          if (l[x] <= 0 || l[x] == s + 1 || d[x] > r_corner) continue;
+          Hits* h = find(l[x] - 1);
+          if (pass == 0) {
+            if (!h)
+              hits.push_back({l[x] - 1, d[x], 0});
+            else
+              h->dmin = std::min(h->dmin, d[x]);
+          } else if (d[x] <= h->dmin + options.edge_margin_px) {
+            ++h->near;
+          }
+        }
+      }
+    std::sort(hits.begin(), hits.end(),
+              [](const Hits& a, const Hits& b) { return a.label < b.label; });
     const double side = std::sqrt(double(sq.area_px));
-    for (size_t a = 0; a < hits.size();) {
-      size_t b = a;
-      float dmin = 1e30f;
-      while (b < hits.size() && hits[b].first == hits[a].first)
-        dmin = std::min(dmin, hits[b++].second);
+    for (const Hits& h : hits) {
       // Residue of the small dilation (radius: the gap to this square + a margin): a 4-neighbour
       // fills it along a whole side, a diagonal neighbour only at a tip.
-      int near = 0;
-      for (size_t k = a; k < b; ++k)
-        if (hits[k].second <= dmin + options.edge_margin_px) ++near;
-      if (dmin <= r_edge && near >= options.min_edge_overlap * side * options.edge_margin_px) {
-        out.edge[s].push_back(hits[a].first);
+      if (h.dmin <= r_edge && h.near >= options.min_edge_overlap * side * options.edge_margin_px) {
+        out.edge[s].push_back(h.label);
       } else {
-        out.corner[s].push_back(hits[a].first);
+        out.corner[s].push_back(h.label);
       }
-      a = b;
     }
   }
   return out;
