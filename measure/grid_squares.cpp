@@ -278,14 +278,30 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
   out.channel_used = options.channel == LineChannel::kAuto
                          ? ChooseChannel(color_bgr, mask, out.pitch_px)
                          : options.channel;
-  cv::Mat c = ExtractChannel(color_bgr, out.channel_used);
-  out.channel = c;
+  out.channel = ExtractChannel(color_bgr, out.channel_used);
+
+  // The pixel work runs on the cloth's bounding box, widened by twice the response window's
+  // reach (k) and the mask dilation: every basin beyond lies off the dilated mask and would be
+  // rejected, and the response inside does not see the crop (its window reaches k). On the
+  // benchmark frame this is about half the image (DetectSquares 40.6 → 30.4 ms). The watershed
+  // breaks ties in the order it floods, so the background's basins, cut at the box, move a few
+  // pixels of the basins along the cloth's outline (measured on the bundled scenes: one corner
+  // fewer on rotated, 521 → 520 of 525; every other scene the same count, RMS within ±0.002 px).
+  const int k = std::max(5, static_cast<int>(std::lround(1.5 * out.pitch_px)) | 1);
+  const cv::Rect full(0, 0, color_bgr.cols, color_bgr.rows);
+  cv::Rect work = full;
+  if (!mask_in.empty()) {
+    const cv::Rect box = cv::boundingRect(mask);
+    const int pad = 2 * k + options.mask_dilation_px + 8;
+    work = cv::Rect(box.x - pad, box.y - pad, box.width + 2 * pad, box.height + 2 * pad) & full;
+  }
+  const cv::Mat c = out.channel(work);
+  const cv::Mat mask_work = mask(work);
 
   // Contrast-enhanced, inverted line response.
   cv::Mat cs;
   cv::GaussianBlur(c, cs, cv::Size(0, 0), 0.8);
   cv::Mat local_max, local_min;
-  const int k = std::max(5, static_cast<int>(std::lround(1.5 * out.pitch_px)) | 1);
   LocalRange(cs, k, &local_max, &local_min);
   out.response.create(c.size(), CV_8UC1);
   for (int y = 0; y < c.rows; ++y) {
@@ -306,12 +322,13 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
   cv::Mat dilated_mask;
   if (options.mask_dilation_px > 0) {
     const int d = 2 * options.mask_dilation_px + 1;
-    cv::dilate(mask, dilated_mask, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(d, d)));
+    cv::dilate(mask_work, dilated_mask,
+               cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(d, d)));
   } else {
-    dilated_mask = mask;
+    dilated_mask = mask_work;
   }
   {
-    cv::Mat line_pixels = (out.response >= options.line_threshold) & mask;
+    cv::Mat line_pixels = (out.response >= options.line_threshold) & mask_work;
     const double frac = double(cv::countNonZero(line_pixels)) / mask_area;
     // Fraction of a pitch×pitch cell covered by two lines of width w: (2w·p − w²)/p².
     out.line_width_px = out.pitch_px * (1.0 - std::sqrt(std::max(0.0, 1.0 - frac)));
@@ -458,7 +475,8 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
     Square& interior = out.basin_interiors[b];
     interior.area_px = static_cast<int>(s.area);
     interior.centroid_px = Vector2d(s.sx / s.area, s.sy / s.area);
-    interior.bbox = cv::Rect(s.x0, s.y0, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1);
+    interior.centroid_px += Vector2d(work.x, work.y);
+    interior.bbox = cv::Rect(s.x0 + work.x, s.y0 + work.y, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1);
     if (s.touches_border || s.inside < options.min_inside_mask * s.area) {
       ++out.num_rejected_mask;
       continue;
@@ -474,16 +492,25 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
     square_of_basin[b] = static_cast<int>(out.squares.size());
     out.squares.push_back(interior);
   }
-  out.labels = cv::Mat::zeros(c.size(), CV_32SC1);
+  // Back to the whole image: no basin and no response (0) beyond the box.
+  out.labels = cv::Mat::zeros(full.size(), CV_32SC1);
   for (int y = 0; y < c.rows; ++y) {
     const int* b = basins.ptr<int>(y);
     const uint8_t* r = out.response.ptr<uint8_t>(y);
-    int* l = out.labels.ptr<int>(y);
+    int* l = out.labels(work).ptr<int>(y);
     for (int x = 0; x < c.cols; ++x) {
       if (b[x] > 0 && b[x] <= num_basins && r[x] < options.line_threshold &&
           square_of_basin[b[x]] >= 0)
         l[x] = square_of_basin[b[x]] + 1;
     }
+  }
+  if (work != full) {
+    cv::Mat whole = cv::Mat::zeros(full.size(), CV_32SC1);
+    basins.copyTo(whole(work));
+    out.basins = whole;
+    cv::Mat response = cv::Mat::zeros(full.size(), CV_8UC1);
+    out.response.copyTo(response(work));
+    out.response = response;
   }
   return out;
 }
