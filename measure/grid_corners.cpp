@@ -172,21 +172,27 @@ bool LineCentre(const cv::Mat& f, const cv::Mat& mask, const Vector2d& c, const 
                 int prefer = 0) {
   constexpr double kStep = 0.25;
   const int half = static_cast<int>(std::ceil((search_px + width_px) / kStep)) + 2;
-  std::vector<double> d(2 * half + 1);
-  for (int k = -half; k <= half; ++k) {
-    const Vector2d a = c + (k - 0.5) * kStep * n, b = c + (k + 0.5) * kStep * n;
+  // The channel at the half steps c + (k ± ½) kStep n, k = −half..half (each value serves two
+  // differences), then d[k] = (value at k + ½ − value at k − ½) / kStep.
+  thread_local std::vector<double> v, d;
+  v.resize(2 * half + 2);
+  d.resize(2 * half + 1);
+  for (int k = -half; k <= half + 1; ++k) {
+    const Vector2d a = c + (k - 0.5) * kStep * n;
     // Written so that a NaN position fails too.
-    if (!(a.x() >= 1 && a.y() >= 1 && b.x() >= 1 && b.y() >= 1 && a.x() <= f.cols - 2 &&
-          b.x() <= f.cols - 2 && a.y() <= f.rows - 2 && b.y() <= f.rows - 2))
-      return false;
-    const Vector2d m = c + k * kStep * n;
+    if (!(a.x() >= 1 && a.y() >= 1 && a.x() <= f.cols - 2 && a.y() <= f.rows - 2)) return false;
+    v[k + half] = Bilinear(f, a.x(), a.y());
+  }
+  for (int k = -half; k <= half; ++k) {
     // Only the line itself must be on the cloth; the profile's ends may reach past the cloth
     // edge (narrow, foreshortened margins) — that edge has no partner at the line's width.
-    if (std::abs(k * kStep) <= 0.5 * width_px + 0.5 &&
-        !mask.at<uint8_t>(static_cast<int>(std::lround(m.y())),
-                          static_cast<int>(std::lround(m.x()))))
-      return false;
-    d[k + half] = (Bilinear(f, b.x(), b.y()) - Bilinear(f, a.x(), a.y())) / kStep;
+    if (std::abs(k * kStep) <= 0.5 * width_px + 0.5) {
+      const Vector2d m = c + k * kStep * n;
+      if (!mask.at<uint8_t>(static_cast<int>(std::lround(m.y())),
+                            static_cast<int>(std::lround(m.x()))))
+        return false;
+    }
+    d[k + half] = (v[k + half + 1] - v[k + half]) / kStep;
   }
   auto peak = [&](int k) {  // parabolic sub-sample peak of d around index k
     if (k <= 0 || k >= static_cast<int>(d.size()) - 1) return double(k);
