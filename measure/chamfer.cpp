@@ -16,31 +16,46 @@ constexpr uint32_t kFar = 1u << 31;
 
 void ChamferDistance3x3::Compute(const uint8_t* source, int width, int height, float* out) {
   const int stride = width + 2;
-  buffer_.assign(static_cast<size_t>(stride) * (height + 2), kFar);
+  buffer_.resize(static_cast<size_t>(stride) * (height + 2));
+  // Only the frame needs "far": the forward pass writes every pixel of the crop.
+  std::fill(buffer_.begin(), buffer_.begin() + stride, kFar);
+  std::fill(buffer_.end() - stride, buffer_.end(), kFar);
   uint32_t* t = buffer_.data() + stride + 1;  // (0, 0) of the crop
   // Forward pass: the neighbours above and to the left.
   for (int y = 0; y < height; ++y) {
     const uint8_t* s = source + static_cast<size_t>(y) * width;
     uint32_t* r = t + static_cast<std::ptrdiff_t>(y) * stride;
+    r[-1] = r[width] = kFar;
+    const uint32_t* up = r - stride;
+    uint32_t left = kFar;
     for (int x = 0; x < width; ++x) {
-      if (s[x]) {
-        r[x] = 0;
-        continue;
+      uint32_t v = 0;
+      if (!s[x]) {
+        v = up[x - 1] + kDiagonal;
+        const uint32_t b = up[x] + kEdge, c = up[x + 1] + kDiagonal, d = left + kEdge;
+        if (b < v) v = b;
+        if (c < v) v = c;
+        if (d < v) v = d;
       }
-      const uint32_t* up = r + x - stride;
-      r[x] = std::min({up[-1] + kDiagonal, up[0] + kEdge, up[1] + kDiagonal, r[x - 1] + kEdge});
+      r[x] = left = v;
     }
   }
   // Backward pass: the neighbours below and to the right.
   const float scale = 1.0f / (1 << kShift);
   for (int y = height - 1; y >= 0; --y) {
     uint32_t* r = t + static_cast<std::ptrdiff_t>(y) * stride;
+    const uint32_t* down = r + stride;
     float* o = out + static_cast<size_t>(y) * width;
+    uint32_t right = kFar;
     for (int x = width - 1; x >= 0; --x) {
-      const uint32_t* down = r + x + stride;
-      const uint32_t v = std::min(
-          {r[x], down[1] + kDiagonal, down[0] + kEdge, down[-1] + kDiagonal, r[x + 1] + kEdge});
-      r[x] = v;
+      uint32_t v = r[x];
+      const uint32_t a = down[x + 1] + kDiagonal, b = down[x] + kEdge, c = down[x - 1] + kDiagonal,
+                     d = right + kEdge;
+      if (a < v) v = a;
+      if (b < v) v = b;
+      if (c < v) v = c;
+      if (d < v) v = d;
+      r[x] = right = v;
       o[x] = static_cast<float>(v) * scale;
     }
   }
