@@ -92,27 +92,32 @@ cv::Mat ReconstructByErosion(const cv::Mat& marker, const cv::Mat& mask) {
   const int W = J.cols, H = J.rows;
   uint8_t* j = J.ptr<uint8_t>();
   const uint8_t* m = I.ptr<uint8_t>();
-  const int off_prev[4] = {-1, -W - 1, -W, -W + 1};  // raster-scan predecessors
-  const int off_next[4] = {1, W + 1, W, W - 1};      // anti-raster predecessors
+  const int off_next[4] = {1, W + 1, W, W - 1};  // anti-raster predecessors
   const int off_all[8] = {-W - 1, -W, -W + 1, -1, 1, W - 1, W, W + 1};
+  // Forward scan. The three predecessors in the row above are final: their minimum with the
+  // pixel itself is taken for the whole row first (vectorisable), the left one in sequence.
+  std::vector<uint8_t> row_min(W);
   for (int y = 1; y < H - 1; ++y) {
-    for (int x = 1; x < W - 1; ++x) {
-      const int p = y * W + x;
-      uint8_t v = j[p];
-      for (int o : off_prev) v = std::min(v, j[p + o]);
-      j[p] = std::max(v, m[p]);
-    }
+    uint8_t* r = j + y * W;
+    const uint8_t* up = r - W;
+    const uint8_t* mr = m + y * W;
+    for (int x = 1; x < W - 1; ++x)
+      row_min[x] = std::min(std::min(up[x - 1], up[x]), std::min(up[x + 1], r[x]));
+    for (int x = 1; x < W - 1; ++x) r[x] = std::max(std::min(row_min[x], r[x - 1]), mr[x]);
   }
   // The FIFO: a vector read from `head` (no allocation per block, as a deque makes).
   std::vector<int> queue;
   queue.reserve(static_cast<size_t>(W) * 4);
   for (int y = H - 2; y >= 1; --y) {
+    uint8_t* r = j + y * W;
+    const uint8_t* down = r + W;
+    const uint8_t* mr = m + y * W;
+    for (int x = 1; x < W - 1; ++x)
+      row_min[x] = std::min(std::min(down[x - 1], down[x]), std::min(down[x + 1], r[x]));
     for (int x = W - 2; x >= 1; --x) {
       const int p = y * W + x;
-      uint8_t v = j[p];
-      for (int o : off_next) v = std::min(v, j[p + o]);
-      v = std::max(v, m[p]);
-      j[p] = v;
+      const uint8_t v = std::max(std::min(row_min[x], r[x + 1]), mr[x]);
+      r[x] = v;
       for (int o : off_next) {
         const int q = p + o;
         if (j[q] > v && j[q] > m[q]) {
