@@ -1,5 +1,7 @@
 // bench_measure: grid detection (all four stages) and the whole MeasureCapture on a 1024×768
 // render of the 21×25 tea towel (datasets::MakeTestStereoScene, default options).
+#include <cmath>
+
 #include <benchmark/benchmark.h>
 
 #include "datasets/test_scene.h"
@@ -115,6 +117,24 @@ void BM_TransferRightCornerToLeft(benchmark::State& state) {
   state.counters["placed_fraction"] = tried ? double(placed) / double(tried) : 0.0;
 }
 BENCHMARK(BM_TransferRightCornerToLeft)->Unit(benchmark::kMicrosecond);
+
+// The dense (u,v) raster of MeasureCapture alone (DenseUv): every cloth pixel inside a square
+// whose four corners were found, from the left detection's corners.
+void BM_DenseUv(benchmark::State& state) {
+  const auto& r = Scene().render;
+  const auto grid = Scene().pattern.grid;
+  const auto corners = drapelab::measure::DetectGrid(r.left, r.mask_left, grid).corners;
+  cv::Mat uv;
+  for (auto _ : state) {
+    uv = drapelab::measure::DenseUv(grid, corners, r.left.size(), r.mask_left);
+    benchmark::DoNotOptimize(uv.data);
+  }
+  size_t valid = 0;
+  for (int y = 0; y < uv.rows; ++y)
+    for (int x = 0; x < uv.cols; ++x) valid += std::isfinite(uv.at<cv::Vec2f>(y, x)[0]);
+  state.counters["pixels"] = static_cast<double>(valid);
+}
+BENCHMARK(BM_DenseUv)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -98,25 +98,34 @@ cv::Mat ToCvD(const Eigen::VectorXd& d) {
 // xyz (left frame) of every `step`-th pixel with valid depth, via the calibration or the
 // capture's point cloud. Unavailable pixels are NaN. Returns a CV_32FC3 image of the grid
 // (rows/step × cols/step).
-cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* calib, int step) {
+// With `only` (8-bit, the capture's size), the pixels where it is zero stay NaN and are not
+// undistorted (the iterative undistortion is most of the cost).
+cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* calib, int step,
+                    const cv::Mat& only = cv::Mat()) {
   const int H = capture.depth.empty() ? capture.points.rows : capture.depth.rows;
   const int W = capture.depth.empty() ? capture.points.cols : capture.depth.cols;
   const int h = (H + step - 1) / step, w = (W + step - 1) / step;
   cv::Mat xyz(h, w, CV_32FC3, cv::Scalar::all(kNaN));
   if (calib && !capture.depth.empty()) {
     std::vector<cv::Point2d> px;
+    std::vector<cv::Point> at;  // (x, y) in xyz of each px
     px.reserve(size_t(h) * w);
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) px.emplace_back(x * step, y * step);
-    std::vector<cv::Point2d> n;
-    cv::undistortPoints(px, n, ToCvK(calib->left.K), ToCvD(calib->left.distortion));
+    at.reserve(size_t(h) * w);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const float z = capture.depth.at<float>(y * step, x * step);
         if (!std::isfinite(z) || z <= 0) continue;
-        const cv::Point2d& q = n[size_t(y) * w + x];
-        xyz.at<cv::Vec3f>(y, x) = cv::Vec3f(float(q.x * z), float(q.y * z), z);
+        if (!only.empty() && !only.at<uint8_t>(y * step, x * step)) continue;
+        px.emplace_back(x * step, y * step);
+        at.emplace_back(x, y);
       }
+    if (px.empty()) return xyz;
+    std::vector<cv::Point2d> n;
+    cv::undistortPoints(px, n, ToCvK(calib->left.K), ToCvD(calib->left.distortion));
+    for (size_t k = 0; k < px.size(); ++k) {
+      const float z = capture.depth.at<float>(at[k].y * step, at[k].x * step);
+      xyz.at<cv::Vec3f>(at[k]) = cv::Vec3f(float(n[k].x * z), float(n[k].y * z), z);
+    }
     return xyz;
   }
   DRAPELAB_CHECK_INPUT(!capture.points.empty(),
@@ -131,7 +140,7 @@ cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* ca
 cv::Mat RightMaskFromLeft(const capture::Capture& capture, const StereoCalibration& calib,
                           cv::Size size) {
   if (capture.depth.empty() || capture.mask.empty()) return {};
-  const cv::Mat xyz = BackProject(capture, &calib, 2);
+  const cv::Mat xyz = BackProject(capture, &calib, 2, capture.mask);
   std::vector<cv::Point3d> points;
   for (int y = 0; y < xyz.rows; ++y)
     for (int x = 0; x < xyz.cols; ++x) {
@@ -514,12 +523,19 @@ cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Si
                    y1 = std::max({p00.y(), p10.y(), p01.y(), p11.y()});
       for (int y = std::max(0, int(std::ceil(y0)));
            y <= std::min(size.height - 1, int(std::floor(y1))); ++y) {
+        // Newton starts from the cell's centre, or from the pixel to the left where that one was
+        // inside the cell (a pixel away: one or two iterations instead of four to six).
+        double s_prev = 0.5, t_prev = 0.5;
         for (int x = std::max(0, int(std::ceil(x0)));
              x <= std::min(size.width - 1, int(std::floor(x1))); ++x) {
-          if (!mask.empty() && !mask.at<uint8_t>(y, x)) continue;
+          if (!mask.empty() && !mask.at<uint8_t>(y, x)) {
+            s_prev = t_prev = 0.5;
+            continue;
+          }
           // Invert P(s,t) = (1−s)(1−t)p00 + s(1−t)p10 + (1−s)t p01 + st p11 by Newton.
           const Vector2d p(x, y);
-          double s = 0.5, t = 0.5;
+          double s = s_prev, t = t_prev;
+          s_prev = t_prev = 0.5;
           bool ok = false;
           for (int it = 0; it < 8; ++it) {
             const Vector2d P =
@@ -540,6 +556,8 @@ cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Si
             }
           }
           if (!ok || s < -1e-9 || t < -1e-9 || s > 1 + 1e-9 || t > 1 + 1e-9) continue;
+          s_prev = s;
+          t_prev = t;
           const Vector2d r =
               grid.origin_uv_m + Vector2d((a + s) * grid.pitch_u_m, (b + t) * grid.pitch_v_m);
           uv.at<cv::Vec2f>(y, x) = cv::Vec2f(float(r.x()), float(r.y()));
