@@ -4,17 +4,23 @@
 #include <cmath>
 #include <cstddef>
 
+#include "core/error.h"
+
 namespace drapelab::measure {
 
 namespace {
 constexpr int kShift = 16;
 const uint32_t kEdge = static_cast<uint32_t>(std::lround(0.955 * (1 << kShift)));
 const uint32_t kDiagonal = static_cast<uint32_t>(std::lround(1.3693 * (1 << kShift)));
-// "Far": 32768 px after scaling; crops up to 2e4 px across add steps to it without overflow.
+// "Far": 32768 px after scaling; crops up to 20000 px in width + height add steps to it without
+// overflow.
 constexpr uint32_t kFar = 1u << 31;
 }  // namespace
 
 void ChamferDistance3x3::Compute(const uint8_t* source, int width, int height, float* out) {
+  // A path adds at most width + height steps to kFar, each at most a diagonal.
+  DRAPELAB_CHECK(width > 0 && height > 0 && width + height <= 20000,
+                 "chamfer crop of " << width << "x" << height << " px (width + height <= 20000)");
   const int stride = width + 2;
   buffer_.resize(static_cast<size_t>(stride) * (height + 2));
   // Only the frame needs "far": the forward pass writes every pixel of the crop.
