@@ -3,6 +3,7 @@
 
 #include "apps/command.h"
 #include "core/error.h"
+#include "core/memory_policy.h"
 
 #ifndef DRAPELAB_VERSION
 #define DRAPELAB_VERSION "unknown"
@@ -10,6 +11,7 @@
 
 int main(int argc, char** argv) {
   using namespace drapelab;
+  KeepFreedMemoryForReuse();  // image-sized buffers are freed and re-allocated in every stage
   CLI::App app{"drapelab " DRAPELAB_VERSION
                " — measure a real cloth from stereo images and estimate its material parameters"};
   app.set_version_flag("--version", std::string("drapelab ") + DRAPELAB_VERSION);

@@ -3,6 +3,7 @@ file(GLOB DRAPELAB_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*
 foreach(src ${DRAPELAB_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   string(REGEX REPLACE "_bench$" "" name ${name})
-  drapelab_add_benchmark(NAME ${name} SOURCES ${src}
+  # keep_freed_memory.cpp: the CLI's memory policy (core/memory_policy.h), set before main.
+  drapelab_add_benchmark(NAME ${name} SOURCES ${src} ${CMAKE_CURRENT_SOURCE_DIR}/keep_freed_memory.cpp
     DEPS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture drapelab::sim drapelab::core)
 endforeach()

@@ -5,6 +5,7 @@ drapelab_add_library(NAME core
     error.cpp
     grid_spec.cpp
     material.cpp
+    memory_policy.cpp
     mesh_io.cpp
     stereo_calibration.cpp
     units.cpp
