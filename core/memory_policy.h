@@ -12,7 +12,9 @@ namespace drapelab {
 /// frame 211 → 166 ms, page faults 54k → 20k; the same filters 4–9× slower than in a loop that
 /// reuses its buffers). Peak memory is unchanged; the process just does not shrink after a peak.
 /// Called first thing by the `drapelab` CLI and the benchmarks; a program embedding the
-/// libraries decides for itself. Returns false where the setting was refused or is unsupported.
+/// libraries decides for itself. With the environment variable DRAPELAB_KEEP_FREED_MEMORY=0 it
+/// leaves the defaults (to measure the difference). Returns false where the setting was refused,
+/// is unsupported or was switched off.
 bool KeepFreedMemoryForReuse();
 
 }  // namespace drapelab
