@@ -99,7 +99,8 @@ cv::Mat ToCvD(const Eigen::VectorXd& d) {
 // capture's point cloud. Unavailable pixels are NaN. Returns a CV_32FC3 image of the grid
 // (rows/step × cols/step).
 // With `only` (8-bit, the capture's size), the pixels where it is zero stay NaN and are not
-// undistorted (the iterative undistortion is most of the cost).
+// undistorted (cv::undistortPoints iterates per point; the right image's mask needs the cloth's
+// pixels only).
 cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* calib, int step,
                     const cv::Mat& only = cv::Mat()) {
   const int H = capture.depth.empty() ? capture.points.rows : capture.depth.rows;
@@ -524,7 +525,7 @@ cv::Mat DenseUv(const GridSpec& grid, const std::vector<Corner>& corners, cv::Si
       for (int y = std::max(0, int(std::ceil(y0)));
            y <= std::min(size.height - 1, int(std::floor(y1))); ++y) {
         // Newton starts from the cell's centre, or from the pixel to the left where that one was
-        // inside the cell (a pixel away: one or two iterations instead of four to six).
+        // inside the cell, a pixel away (BM_DenseUv: 21–22 → 15–17 ms, the same pixels).
         double s_prev = 0.5, t_prev = 0.5;
         for (int x = std::max(0, int(std::ceil(x0)));
              x <= std::min(size.width - 1, int(std::floor(x1))); ++x) {
