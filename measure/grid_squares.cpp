@@ -212,7 +212,7 @@ struct BasinStats {
   int64_t area = 0, inside = 0;
   double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
   int x0 = INT_MAX, y0 = INT_MAX, x1 = -1, y1 = -1;
-  bool touches_border = false;
+  bool touches_border = false;  // touches the edge of the worked box (DetectSquares)
   double Elongation() const {
     if (area < 3) return 1e9;
     const double mx = sx / area, my = sy / area;
@@ -499,10 +499,11 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
   }
   // Back to the whole image: no basin and no response (0) beyond the box.
   out.labels = cv::Mat::zeros(full.size(), CV_32SC1);
+  cv::Mat labels_work = out.labels(work);
   for (int y = 0; y < c.rows; ++y) {
     const int* b = basins.ptr<int>(y);
     const uint8_t* r = out.response.ptr<uint8_t>(y);
-    int* l = out.labels(work).ptr<int>(y);
+    int* l = labels_work.ptr<int>(y);
     for (int x = 0; x < c.cols; ++x) {
       if (b[x] > 0 && b[x] <= num_basins && r[x] < options.line_threshold &&
           square_of_basin[b[x]] >= 0)

@@ -110,8 +110,10 @@ cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* ca
   if (calib && !capture.depth.empty()) {
     std::vector<cv::Point2d> px;
     std::vector<cv::Point> at;  // (x, y) in xyz of each px
+    std::vector<float> depth;   // and its depth
     px.reserve(size_t(h) * w);
     at.reserve(size_t(h) * w);
+    depth.reserve(size_t(h) * w);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const float z = capture.depth.at<float>(y * step, x * step);
@@ -119,14 +121,14 @@ cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* ca
         if (!only.empty() && !only.at<uint8_t>(y * step, x * step)) continue;
         px.emplace_back(x * step, y * step);
         at.emplace_back(x, y);
+        depth.push_back(z);
       }
     if (px.empty()) return xyz;
     std::vector<cv::Point2d> n;
     cv::undistortPoints(px, n, ToCvK(calib->left.K), ToCvD(calib->left.distortion));
-    for (size_t k = 0; k < px.size(); ++k) {
-      const float z = capture.depth.at<float>(at[k].y * step, at[k].x * step);
-      xyz.at<cv::Vec3f>(at[k]) = cv::Vec3f(float(n[k].x * z), float(n[k].y * z), z);
-    }
+    for (size_t k = 0; k < px.size(); ++k)
+      xyz.at<cv::Vec3f>(at[k]) =
+          cv::Vec3f(float(n[k].x * depth[k]), float(n[k].y * depth[k]), depth[k]);
     return xyz;
   }
   DRAPELAB_CHECK_INPUT(!capture.points.empty(),
