@@ -43,6 +43,7 @@ void CornerOptions::Check() const {
                        "corners.line_fit_mask_dilation_px must be ≥ 0");
   DRAPELAB_CHECK_INPUT(rim_distance_fraction > 0 && rim_distance_fraction < 1,
                        "corners.rim_distance_fraction must be in (0, 1)");
+  DRAPELAB_CHECK_INPUT(rim_trace_max_rms_px > 0, "corners.rim_trace_max_rms_px must be > 0");
   DRAPELAB_CHECK_INPUT(line_fit_rounds >= 1 && line_fit_rounds <= 5,
                        "corners.line_fit_rounds must be in [1, 5]");
   DRAPELAB_CHECK_INPUT(min_squares_inside >= 1 && min_squares_inside <= 4,
@@ -298,10 +299,13 @@ double LineDarkness(const cv::Mat& f, const Vector2d& c, const Vector2d& d, doub
 
 // Fits one grid line through the corner: offsets o(t) of the line centre along the normal n at
 // arc positions t along d, on the arms that exist; returns the polynomial o(t) = p0 + p1 t
-// [+ p2 t²] (quadratic when both arms have enough samples).
+// [+ p2 t²] (quadratic when both arms have enough samples). With `slope_one_arm` a line with one
+// arm is sampled over 0.45 of the spacing and fitted with its slope (p0 + p1 t). `rms_out`: the
+// RMS of every sample's residual (outliers included) after the last round, pixels.
 bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Vector2d& d,
              bool plus, bool minus, double width_px, double pitch_px, int side,
-             Eigen::Vector3d* poly, std::vector<double>* separations, int prefer = 0) {
+             Eigen::Vector3d* poly, std::vector<double>* separations, int prefer = 0,
+             bool slope_one_arm = false, double* rms_out = nullptr) {
   if (!q0.allFinite() || !d.allFinite() || !(pitch_px > 0)) return false;
   const Vector2d n(-d.y(), d.x());
   std::vector<double> ts, os;
@@ -310,8 +314,8 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
   // beyond t0, as long as t0 stays between the samples and the next crossing.
   const double t0 = std::max(2.0, 1.25 * width_px + 1.5);
   // One arm only (the stem of a T or L junction) needs four samples from it alone.
-  const double t1 =
-      std::max(0.4 * pitch_px, std::min(pitch_px - t0, t0 + (plus && minus ? 1.0 : 1.5)));
+  double t1 = std::max(0.4 * pitch_px, std::min(pitch_px - t0, t0 + (plus && minus ? 1.0 : 1.5)));
+  if (slope_one_arm && plus != minus) t1 = std::max(t1, 0.45 * pitch_px);
   for (int s : {+1, -1}) {
     if ((s > 0 && !plus) || (s < 0 && !minus)) continue;
     const double t_step = 0.5;
@@ -335,7 +339,8 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
   // amplifies noise, so keep the direction from the neighbouring corners and fit the offset.
   // (Measured: fitting the slope too where it is significant, |slope| > 3 or 5 standard errors,
   // raised the pixel RMS on every bundled scene and lost corners on four of them.)
-  const int cols = (pos >= 4 && neg >= 4) ? 3 : 1;
+  // (Where the direction comes from the traced line itself, slope_one_arm, its slope is fitted.)
+  const int cols = (pos >= 4 && neg >= 4) ? 3 : (slope_one_arm && ts.size() >= 6 ? 2 : 1);
   // Robust: two rounds, dropping samples more than 3 robust sigmas (≥ 0.3 px) away.
   std::vector<char> use(ts.size(), 1);
   Eigen::Vector3d p = Eigen::Vector3d::Zero();
@@ -359,6 +364,11 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
     std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
     const double limit = std::max(0.3, 3 * 1.4826 * sorted[sorted.size() / 2]);
     for (size_t k = 0; k < ts.size(); ++k) use[k] = res[k] <= limit;
+    if (rms_out) {
+      double ss = 0;
+      for (double r : res) ss += r * r;
+      *rms_out = std::sqrt(ss / res.size());
+    }
   }
   *poly = p;
   return true;
@@ -700,6 +710,75 @@ std::vector<TraceHit> BridgeHits(const TracePath& tp, const Vector2d& end, int n
   }
   return hits;
 }
+// Crossing of two grid lines traced from known intersections a0 (unit direction da towards the
+// crossing; spacing_a, pixels, the step to the next intersection behind it) and b0 (db,
+// spacing_b): each traced for up to 1.5 spacings and cut where it turns by more than 35° over
+// 3 px (at an L junction a trace runs round the corner onto the other line), then the first
+// crossing of the two centre polylines, or where they stop short of each other, of their end
+// tangents (over the last 3 px) within a line width + 2 px of both ends. tangent_a / tangent_b:
+// the traced directions at the crossing (unit, pointing along da / db). False when the traces
+// do not meet.
+bool TracedCrossing(const cv::Mat& f, const cv::Mat& cloth, const Vector2d& a0, const Vector2d& da,
+                    double spacing_a, const Vector2d& b0, const Vector2d& db, double spacing_b,
+                    double width_px, double min_prominence, Vector2d* crossing, Vector2d* tangent_a,
+                    Vector2d* tangent_b) {
+  std::vector<Vector2d> pa{a0}, pb{b0};
+  TraceLine(f, cloth, a0, da, spacing_a, width_px, 1.5 * spacing_a + 2.0, 0, min_prominence, &pa);
+  TraceLine(f, cloth, b0, db, spacing_b, width_px, 1.5 * spacing_b + 2.0, 0, min_prominence, &pb);
+  constexpr int kChord = 6;  // samples over 3 px (TraceLine's centres are 0.5 px apart)
+  auto cut_at_turn = [](std::vector<Vector2d>* p, const Vector2d& d0) {
+    const double cos_turn = std::cos(35.0 * M_PI / 180.0);
+    for (size_t k = kChord; k < p->size(); ++k) {
+      const Vector2d chord = (*p)[k] - (*p)[k - kChord];
+      if (chord.norm() > 1.0 && chord.normalized().dot(d0) < cos_turn) {
+        p->resize(k - kChord + 1);  // up to where the turning chord starts
+        return;
+      }
+    }
+  };
+  cut_at_turn(&pa, da);
+  cut_at_turn(&pb, db);
+  if (pa.size() < 4 || pb.size() < 4) return false;
+  // p + t r = q + u s.
+  auto cross = [](const Vector2d& p, const Vector2d& r, const Vector2d& q, const Vector2d& s,
+                  double* t, double* u) {
+    const double den = r.x() * s.y() - r.y() * s.x();
+    if (std::abs(den) < 1e-9) return false;
+    const Vector2d qp = q - p;
+    *t = (qp.x() * s.y() - qp.y() * s.x()) / den;
+    *u = (qp.x() * r.y() - qp.y() * r.x()) / den;
+    return true;
+  };
+  auto end_tangent = [](const std::vector<Vector2d>& p, Vector2d* dir) {
+    size_t k = p.size() - 1;
+    while (k > 0 && (p.back() - p[k]).norm() < 3.0) --k;
+    *dir = p.back() - p[k];
+    if (dir->norm() <= 1.0) return false;
+    dir->normalize();
+    return true;
+  };
+  Vector2d ta, tb;
+  if (!end_tangent(pa, &ta) || !end_tangent(pb, &tb)) return false;
+  for (size_t k = 0; k + 1 < pa.size(); ++k)
+    for (size_t m = 0; m + 1 < pb.size(); ++m) {
+      double t, u;
+      if (cross(pa[k], pa[k + 1] - pa[k], pb[m], pb[m + 1] - pb[m], &t, &u) && t >= 0 && t <= 1 &&
+          u >= 0 && u <= 1) {
+        *crossing = pa[k] + t * (pa[k + 1] - pa[k]);
+        *tangent_a = ta;
+        *tangent_b = tb;
+        return true;
+      }
+    }
+  double t = 0, u = 0;
+  const double reach = width_px + 2.0;
+  if (!cross(pa.back(), ta, pb.back(), tb, &t, &u) || t < 0 || u < 0 || t > reach || u > reach)
+    return false;
+  *crossing = pa.back() + t * ta;
+  *tangent_a = ta;
+  *tangent_b = tb;
+  return true;
+}
 }  // namespace
 
 std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lattice,
@@ -877,6 +956,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     return false;
   };
   std::set<Key> rim;
+  std::set<Key> rim_traced;  // rim L junctions fitted on their lines traced from inside
   // Intersections of a part beside the free edge of a flap folded over the front (SquareLattice::
   // mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
   // visible slivers are too narrow to be detected as squares. A labelled square of a flap lies
@@ -1090,6 +1170,10 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
         Vector2d x_start = start.px;
         bool extrapolated = false;
         bool rim_start = false;  // a rim corner's start from its own row and column
+        // ... traced (CornerOptions::trace_rim_lines): the lines' directions are the traced ones,
+        // kept, and their slopes fitted.
+        bool traced = false;
+        double rms_a = 0, rms_b = 0;  // the line fits' sample RMS, pixels
         {
           const int si = i == 0 ? 1 : (i == grid.num_u - 1 ? -1 : rim_si);
           const int sj = j == 0 ? 1 : (j == grid.num_v - 1 ? -1 : rim_sj);
@@ -1141,6 +1225,17 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
                 db = cb;
                 extrapolated = true;
                 rim_start = true;
+                // The chords miss the lines' bend towards the rim; traced, the lines show it.
+                Vector2d crossing, ta, tb;
+                if (options.trace_rim_lines &&
+                    TracedCrossing(f, cloth, r1->px, -si * ra, (r1->px - r2->px).norm(), c1->px,
+                                   -sj * cb, (c1->px - c2->px).norm(), width,
+                                   options.trace_min_prominence, &crossing, &ta, &tb)) {
+                  x_start = crossing;
+                  da = -si * ta;
+                  db = -sj * tb;
+                  traced = true;
+                }
               }
             }
           }
@@ -1224,7 +1319,7 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
           // one step further in differs where the line bends, e.g. beside a pinned top edge).
           auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
-            if (plus == minus) return;
+            if (plus == minus || traced) return;
             const int sgn = plus ? 1 : -1;
             auto it = nbrs.find({i + sgn * di, j + sgn * dj});
             if (it == nbrs.end()) return;
@@ -1247,11 +1342,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
             }
             auto fit_a = [&](std::vector<double>* seps) {
               return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0),
-                             side_a, &pa, seps, prefer_a);
+                             side_a, &pa, seps, prefer_a, traced, &rms_a);
             };
             auto fit_b = [&](std::vector<double>* seps) {
               return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1),
-                             side_b, &pb, seps, prefer_b);
+                             side_b, &pb, seps, prefer_b, traced, &rms_b);
             };
             const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
             const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
@@ -1341,9 +1436,14 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
           stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&
                  past >= options.flap_edge_min_stub_darkness * before;
         }
-        if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub) {
+        const bool traced_fits = !traced || std::max(rms_a, rms_b) <= options.rim_trace_max_rms_px;
+        if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub && traced_fits) {
           c.px = x;
           c.line_fit = true;
+          if (traced)
+            rim_traced.insert(key);
+          else
+            rim_traced.erase(key);
         } else {
           c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
         }
@@ -1469,10 +1569,13 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     // its crease and line-fitted (with fit_beside_missing_square every such intersection is
     // fitted on the arms between the present squares, and keeps line_fit only where that fit
     // succeeded; the gradient estimate and a fit over both arms are 1–4.5 px off there, where the
-    // cloth rolls over).
+    // cloth rolls over). Or an L junction on its rim fitted on its traced lines
+    // (CornerOptions::trace_rim_lines).
     const bool crease_fitted =
         options.fit_beside_missing_square && expected == 4 && c.num_squares == 3 && c.line_fit;
-    if (flap_keys.count(key) && c.num_squares < expected && !crease_fitted) continue;
+    if (flap_keys.count(key) && c.num_squares < expected && !crease_fitted &&
+        !rim_traced.count(key))
+      continue;
     if (multi_part && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
     corners.push_back(c);
   }

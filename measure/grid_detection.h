@@ -248,6 +248,20 @@ struct CornerOptions {
   /// Line-profile fits per corner, each started from the previous crossing (the extrapolated
   /// start of a border corner can be a few pixels off where the grid lines bend).
   int line_fit_rounds = 2;
+  /// Rim corners (L junctions at a silhouette, both lines ending there): start from the crossing
+  /// of the row and column traced from the intersections inside (TraceLine, cut where a trace
+  /// turns round the junction onto the other line), with the traced lines' directions at their
+  /// ends, and fit each line's offset and slope. The chords to the neighbours inside miss the
+  /// lines' bend towards the rim: on corner_fold's roll the start from them lay 5 px off and the
+  /// fits 1.0–5 px off (dropped); traced, the starts lie 0.4–0.9 px and the fits 0.03–0.34 px
+  /// from the truth (corner_fold 449 → 452 found, every other scene unchanged; docs/measure.md).
+  /// False: chords.
+  bool trace_rim_lines = true;
+  /// ... such a fit is kept only where both lines fit their samples to this RMS, pixels (all
+  /// samples, outliers included: two dark features across a line, e.g. the line and the
+  /// silhouette beside it, alternate in its samples; measured 0.36 / 0.65 px on one, 0.04–0.13
+  /// px on the good fits).
+  double rim_trace_max_rms_px = 0.3;
   /// When only one of the two lines fits from the start, re-centre the start on it and fit both
   /// again (a start several pixels off along one line leaves the other's samples on the crossing).
   bool line_fit_recentre = true;
