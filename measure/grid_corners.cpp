@@ -710,6 +710,7 @@ std::vector<TraceHit> BridgeHits(const TracePath& tp, const Vector2d& end, int n
   }
   return hits;
 }
+
 // Crossing of two grid lines traced from known intersections a0 (unit direction da towards the
 // crossing; spacing_a, pixels, the step to the next intersection behind it) and b0 (db,
 // spacing_b): each traced for up to 1.5 spacings and cut where it turns by more than 35° over
