@@ -11,9 +11,9 @@
 #include <memory>
 #include <optional>
 
-#include <opencv2/imgcodecs.hpp>
-
 #include "apps/command.h"
+#include "capture/export.h"
+#include "capture/image_io.h"
 #include "capture/stereo.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -136,9 +136,10 @@ SpecimenRun RunSpecimen(const fs::path& dir, const std::string& scene_path, uint
   matcher.min_depth_m = 0.5;  // the working range of the bundled rig
   matcher.max_depth_m = 2.0;
   capture::StereoSummary stereo_summary;
-  const cv::Mat left = cv::imread((dir / "synth" / "left.png").string(), cv::IMREAD_COLOR);
-  const cv::Mat right = cv::imread((dir / "synth" / "right.png").string(), cv::IMREAD_COLOR);
-  DRAPELAB_CHECK_INPUT(!left.empty() && !right.empty(), "demo: cannot read the rendered pair back");
+  const cv::Mat left =
+      capture::ReadImage(dir / "synth" / "left.png", capture::ImageReadMode::kColor);
+  const cv::Mat right =
+      capture::ReadImage(dir / "synth" / "right.png", capture::ImageReadMode::kColor);
   run.cap = capture::ComputeCapture(left, right, calibration, matcher, &stereo_summary);
   {
     datasets::H5File file = datasets::H5File::Create(dir / "cap.h5");
@@ -173,7 +174,7 @@ SpecimenRun RunSpecimen(const fs::path& dir, const std::string& scene_path, uint
   measure_options.cloth_axes = ClothAxesInImage(scene, synth.rig);
   run.measured = measure::MeasureCapture(run.cap, grid, right, &calibration, measure_options);
   measure::WriteCornersCsv(dir / "corners.csv", grid, run.measured.corners);
-  cv::imwrite((dir / "overlay.png").string(), measure::DrawOverlay(run.cap.color, run.measured));
+  capture::WriteImageAtomic(dir / "overlay.png", measure::DrawOverlay(run.cap.color, run.measured));
   std::cerr << run.measured.BriefReport() << "\n";
   if (!measure_options.cloth_axes.IsImageFrame()) {
     std::cerr << "the specimen hangs turned (+u,+v run " << measure_options.cloth_axes.ToString()

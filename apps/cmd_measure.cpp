@@ -3,10 +3,9 @@
 #include <iostream>
 #include <sstream>
 
-#include <opencv2/imgcodecs.hpp>
-
 #include "apps/command.h"
 #include "capture/calibration_io.h"
+#include "capture/image_io.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/grid_spec.h"
@@ -30,10 +29,9 @@ struct MeasureArgs {
 };
 
 void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
+  const std::vector<std::uint8_t> png = capture::EncodePng(image, path.string());
   AtomicOutput out(path);
-  const std::string temp = out.temp_path().string() + ".png";
-  DRAPELAB_CHECK_INPUT(cv::imwrite(temp, image), path.string() << ": cannot write the PNG");
-  std::filesystem::rename(temp, out.temp_path());
+  capture::WriteFileBytes(out.temp_path(), png);
   out.Commit();
 }
 
@@ -86,8 +84,7 @@ int RunMeasure(const MeasureArgs& a) {
   if (!a.right_path.empty()) {
     RequireReadableFile(a.right_path, "--right");
     DRAPELAB_CHECK_INPUT(calib, "--right needs --calib (triangulation)");
-    right = cv::imread(a.right_path, cv::IMREAD_COLOR);
-    DRAPELAB_CHECK_INPUT(!right.empty(), a.right_path << ": not a readable image");
+    right = capture::ReadImage(a.right_path, capture::ImageReadMode::kColor);
   }
   measure::MeasureOptions options;
   options.detection.squares.channel = measure::LineChannelFromString(a.channel, "--channel");

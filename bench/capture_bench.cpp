@@ -7,9 +7,9 @@
 #include <filesystem>
 
 #include <benchmark/benchmark.h>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/image_io.h"
 #include "capture/stereo.h"
 #include "datasets/synth.h"
 #include "datasets/test_scene.h"
@@ -34,8 +34,10 @@ const Pair& AloePair() {
                              "datasets/real/middlebury2006_aloe_opencv/")
                                 .string();
     Pair p;
-    cv::resize(cv::imread(dir + "aloeL.jpg"), p.left, cv::Size(1024, 768), 0, 0, cv::INTER_AREA);
-    cv::resize(cv::imread(dir + "aloeR.jpg"), p.right, cv::Size(1024, 768), 0, 0, cv::INTER_AREA);
+    cv::resize(drapelab::capture::ReadImage(dir + "aloeL.jpg"), p.left, cv::Size(1024, 768), 0, 0,
+               cv::INTER_AREA);
+    cv::resize(drapelab::capture::ReadImage(dir + "aloeR.jpg"), p.right, cv::Size(1024, 768), 0, 0,
+               cv::INTER_AREA);
     return p;
   }();
   return pair;

@@ -8,9 +8,9 @@
 #include <sstream>
 
 #include <opencv2/calib3d.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/image_io.h"
 #include "core/error.h"
 
 namespace drapelab::capture {
@@ -188,10 +188,8 @@ StereoCalibration CalibrateStereo(
     CalibrationView v;
     v.left_name = lp.filename().string();
     v.right_name = rp.filename().string();
-    const cv::Mat l = cv::imread(lp.string(), cv::IMREAD_GRAYSCALE);
-    DRAPELAB_CHECK_INPUT(!l.empty(), lp.string() << ": cannot read image");
-    const cv::Mat r = cv::imread(rp.string(), cv::IMREAD_GRAYSCALE);
-    DRAPELAB_CHECK_INPUT(!r.empty(), rp.string() << ": cannot read image");
+    const cv::Mat l = ReadImage(lp, ImageReadMode::kGrayscale);
+    const cv::Mat r = ReadImage(rp, ImageReadMode::kGrayscale);
     if (image_size.empty()) image_size = l.size();
     DRAPELAB_CHECK_INPUT(l.size() == image_size && r.size() == image_size,
                          lp.string() << " / " << rp.string() << ": image size " << l.cols << "×"

@@ -1,35 +1,34 @@
 #include "capture/export.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <vector>
 
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/image_io.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace drapelab::capture {
 
 void WriteImageAtomic(const std::filesystem::path& path, const cv::Mat& image) {
-  std::vector<uchar> bytes;
-  bool ok = false;
-  try {
-    ok = cv::imencode(path.extension().string(), image, bytes);
-  } catch (const cv::Exception& e) {
-    throw InputError(path.string() + ": cannot encode image: " + e.what());
+  std::string ext = path.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  std::vector<std::uint8_t> bytes;
+  if (ext == ".png") {
+    bytes = EncodePng(image, path.string());
+  } else if (ext == ".tif" || ext == ".tiff") {
+    bytes = EncodeTiff(image, path.string());
+  } else {
+    throw InputError(path.string() +
+                     ": images are written as PNG (.png) or TIFF (.tif, .tiff), not '" + ext + "'");
   }
-  DRAPELAB_CHECK_INPUT(ok, path.string() << ": cannot encode image");
   AtomicOutput out(path);
-  {
-    std::ofstream f(out.temp_path(), std::ios::binary);
-    f.write(reinterpret_cast<const char*>(bytes.data()),
-            static_cast<std::streamsize>(bytes.size()));
-    DRAPELAB_CHECK_INPUT(f.good(), path.string() << ": write failed");
-  }
+  WriteFileBytes(out.temp_path(), bytes);
   out.Commit();
 }
 

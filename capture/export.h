@@ -1,7 +1,7 @@
 #pragma once
 /// `drapelab capture --export DIR`: the capture as ordinary files for viewers and scripts.
 ///   color.png        the original left image (8-bit BGR)
-///   depth.tiff       32-bit float depth, metres, NaN invalid (left image grid)
+///   depth.tiff       32-bit float depth, metres, NaN invalid (left image grid), uncompressed
 ///   mask.png         cloth mask, 0 / 255
 ///   points.ply       coloured point cloud (binary little-endian, x y z in metres in the
 ///                    left camera frame, uchar red green blue), valid pixels only
@@ -20,7 +20,10 @@ namespace drapelab::capture {
 /// cannot be created or a file cannot be written.
 void ExportCapture(const std::filesystem::path& dir, const Capture& capture);
 
-/// Writes an image atomically; the format follows `path`'s extension (cv::imencode).
+/// Writes an image atomically, in the format `path`'s extension names (any case): .png through
+/// EncodePng (CV_8U/CV_16U, 1, 3 or 4 channels), .tif/.tiff through EncodeTiff (one channel,
+/// CV_8U, CV_16U or CV_32F, uncompressed); capture/image_io.h. Throws InputError naming `path`
+/// for another extension, an image the format cannot hold, or a failed write.
 void WriteImageAtomic(const std::filesystem::path& path, const cv::Mat& image);
 
 /// Writes a coloured point cloud PLY (binary little-endian) of the finite points of `points`

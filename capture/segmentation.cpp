@@ -4,9 +4,10 @@
 #include <cmath>
 #include <sstream>
 
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/image_io.h"
+#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace drapelab::capture {
@@ -143,8 +144,8 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
 }
 
 cv::Mat ReadManualMask(const std::string& path, int width, int height) {
-  const cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
-  DRAPELAB_CHECK_INPUT(!m.empty(), path << ": cannot read the mask image");
+  RequireReadableFile(path, "mask image");
+  const cv::Mat m = ReadImage(path, ImageReadMode::kGrayscale);
   DRAPELAB_CHECK_INPUT(m.cols == width && m.rows == height, path << ": mask is " << m.cols << "×"
                                                                  << m.rows << ", expected " << width
                                                                  << "×" << height);

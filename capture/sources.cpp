@@ -3,11 +3,11 @@
 #include <filesystem>
 #include <sstream>
 
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
 #include "capture/calibrate.h"
+#include "capture/image_io.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 
@@ -23,10 +23,7 @@ cv::Mat ToBgr(const cv::Mat& m) {
 }
 
 cv::Mat ReadImageOrThrow(const std::filesystem::path& p) {
-  const cv::Mat m = cv::imread(p.string(), cv::IMREAD_COLOR);
-  DRAPELAB_CHECK_INPUT(!m.empty(), p.string()
-                                       << ": cannot read image (missing, unsupported or corrupt)");
-  return m;
+  return ReadImage(p, ImageReadMode::kColor);
 }
 
 std::vector<std::filesystem::path> Expand(const std::string& pattern) {

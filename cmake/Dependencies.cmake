@@ -1,6 +1,12 @@
 # Every find_package of drapelab lives here.
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
+# OpenCV: the libraries link the components they use by name (opencv_core, ...), never all of
+# ${OpenCV_LIBS}: imgcodecs (GDAL, GDCM, ...) is for the tests' comparisons only, videoio
+# (GStreamer, FFmpeg, ...) for the video and camera sources.
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc calib3d imgcodecs videoio)
+# Image files (capture/image_io.h): PNG through libpng, JPEG through libjpeg(-turbo).
+find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
 find_package(Ceres 2 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(CLI11 REQUIRED)

@@ -5,9 +5,9 @@
 #include <limits>
 #include <sstream>
 
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/image_io.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "datasets/figures.h"
@@ -111,11 +111,9 @@ void WriteFitReportPng(const std::filesystem::path& path, const fit::FitSummary&
   cv::Mat page;
   cv::vconcat(panels, page);
 
+  const std::vector<std::uint8_t> png = capture::EncodePng(page, path.string());
   AtomicOutput out(path);
-  std::filesystem::path temp = out.temp_path();
-  temp += ".png";
-  DRAPELAB_CHECK_INPUT(cv::imwrite(temp.string(), page), path.string() << ": cannot write PNG");
-  std::filesystem::rename(temp, out.temp_path());
+  capture::WriteFileBytes(out.temp_path(), png);
   out.Commit();
 }
 

@@ -8,8 +8,8 @@
 #include <unistd.h>
 
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 
+#include "capture/image_io.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/mesh_io.h"
@@ -48,7 +48,7 @@ std::vector<MapSpec> MapSpecs(const sim::ClothMaps& maps) {
 }
 
 void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
-  DRAPELAB_CHECK_INPUT(cv::imwrite(path.string(), image), path.string() << ": cannot write PNG");
+  capture::WritePng(path, image);  // into the staging folder, renamed as a whole
 }
 
 std::string Num(double v) {

@@ -9,9 +9,9 @@
 
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "capture/calibration_io.h"
+#include "capture/image_io.h"
 #include "core/error.h"
 #include "datasets/h5_store.h"
 
@@ -423,8 +423,7 @@ void WriteSynthOutput(const std::filesystem::path& dir_in, const SynthResult& re
 
   const StereoRender& r = result.render;
   auto write_png = [&](const std::string& file, const cv::Mat& image) {
-    DRAPELAB_CHECK_INPUT(cv::imwrite((temp / file).string(), image),
-                         target.string() << "/" << file << ": cannot write");
+    capture::WriteFileBytes(temp / file, capture::EncodePng(image, (target / file).string()));
   };
   write_png("left.png", r.left);
   write_png("right.png", r.right);

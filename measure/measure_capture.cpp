@@ -13,9 +13,9 @@
 
 #include <Eigen/Dense>
 #include <opencv2/calib3d.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/image_io.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 
@@ -825,9 +825,8 @@ int WriteHeightfieldMesh(const std::filesystem::path& path, const capture::Captu
     mtl.replace_extension(".mtl");
     png.replace_extension(".png");
     AtomicOutput out_png(png), out_mtl(mtl), out_obj(path);
-    DRAPELAB_CHECK_INPUT(cv::imwrite(out_png.temp_path().string() + ".png", capture.color),
-                         png.string() << ": cannot write the texture");
-    std::filesystem::rename(out_png.temp_path().string() + ".png", out_png.temp_path());
+    capture::WriteFileBytes(out_png.temp_path(),
+                            capture::EncodePng(capture.color, png.string() + " (texture)"));
     {
       std::ofstream f(out_mtl.temp_path());
       f << "newmtl cloth\nKa 1 1 1\nKd 1 1 1\nmap_Kd " << png.filename().string() << "\n";

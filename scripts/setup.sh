@@ -12,7 +12,7 @@ BUILD_TYPE=${BUILD_TYPE:-Release}
 PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config
   libeigen3-dev libceres-dev libopencv-dev libsuitesparse-dev libopenblas-dev
-  libhdf5-dev libusb-1.0-0-dev libgtest-dev libgmock-dev googletest libbenchmark-dev
+  libpng-dev libjpeg62-turbo-dev libhdf5-dev libusb-1.0-0-dev libgtest-dev libgmock-dev googletest libbenchmark-dev
   libcli11-dev nlohmann-json3-dev python3-h5py python3-numpy
 )
 

@@ -19,6 +19,10 @@ set(DRAPELAB_KNOWN_FAILURES
 
 set(DRAPELAB_ALL_LIBS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture
     drapelab::sim drapelab::core)
+# The tests may read and write images with OpenCV's imgcodecs and videoio (to compare with ours
+# and to make test videos), and craft PNG and JPEG files with libpng and libjpeg directly; the
+# libraries and the CLI link none of them.
+set(DRAPELAB_TEST_IMAGE_LIBS opencv_imgcodecs opencv_videoio PNG::PNG JPEG::JPEG)
 foreach(module core sim capture measure fit datasets apps e2e)
   file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*_test.cpp)
   foreach(src ${test_sources})
@@ -32,6 +36,6 @@ foreach(module core sim capture measure fit datasets apps e2e)
       list(APPEND labels known_failure)
     endif()
     drapelab_add_test(MODULE ${module} NAME ${name} SOURCES ${src}
-      DEPS ${DRAPELAB_ALL_LIBS} GTest::gmock nlohmann_json::nlohmann_json LABELS ${labels})
+      DEPS ${DRAPELAB_ALL_LIBS} ${DRAPELAB_TEST_IMAGE_LIBS} GTest::gmock nlohmann_json::nlohmann_json LABELS ${labels})
   endforeach()
 endforeach()
