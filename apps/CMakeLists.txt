@@ -8,4 +8,5 @@ target_link_libraries(drapelab PRIVATE
   drapelab::datasets drapelab::fit drapelab::measure drapelab::capture drapelab::sim drapelab::core
   CLI11::CLI11 nlohmann_json::nlohmann_json)
 drapelab_apply_common(drapelab)
+add_dependencies(drapelab drapelab_video)  # opened at run time from this folder (capture/video_plugin.h)
 install(TARGETS drapelab EXPORT drapelabTargets RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -4,10 +4,10 @@
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
 
 #include "capture/calibrate.h"
 #include "capture/image_io.h"
+#include "capture/video_plugin.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 
@@ -74,25 +74,26 @@ class ImagePairSource : public FrameSource {
   size_t next_ = 0;
 };
 
-cv::VideoCapture OpenVideoOrThrow(const std::string& path) {
+using StreamPtr = std::unique_ptr<VideoStream>;
+
+StreamPtr OpenVideoOrThrow(const std::string& path) {
   RequireReadableFile(path, "video");
-  cv::VideoCapture cap(path);
-  DRAPELAB_CHECK_INPUT(cap.isOpened(),
-                       path << ": cannot open video (unsupported container/codec?)");
-  return cap;
+  StreamPtr stream(LoadVideoPlugin().open_file(path.c_str()));
+  DRAPELAB_CHECK_INPUT(stream, path << ": cannot open video (unsupported container/codec?)");
+  return stream;
 }
 
 class VideoPairSource : public FrameSource {
  public:
   VideoPairSource(const std::string& l, const std::string& r)
       : left_path_(l), right_path_(r), left_(OpenVideoOrThrow(l)), right_(OpenVideoOrThrow(r)) {
-    const int nl = static_cast<int>(left_.get(cv::CAP_PROP_FRAME_COUNT));
-    const int nr = static_cast<int>(right_.get(cv::CAP_PROP_FRAME_COUNT));
+    const int nl = left_->FrameCount();
+    const int nr = right_->FrameCount();
     count_ = nl > 0 && nr > 0 ? std::min(nl, nr) : -1;
   }
   bool Next(StereoFrame* f) override {
     cv::Mat l, r;
-    const bool ok_l = left_.read(l), ok_r = right_.read(r);
+    const bool ok_l = left_->Read(&l), ok_r = right_->Read(&r);
     if (!ok_l || !ok_r || l.empty() || r.empty()) return false;
     DRAPELAB_CHECK_INPUT(l.size() == r.size(), right_path_ << ": frame " << index_
                                                            << " size differs from " << left_path_);
@@ -109,19 +110,22 @@ class VideoPairSource : public FrameSource {
 
  private:
   std::string left_path_, right_path_;
-  cv::VideoCapture left_, right_;
+  StreamPtr left_, right_;
   int count_ = -1;
   int index_ = 0;
 };
 
 class SideBySideSource : public FrameSource {
  public:
-  SideBySideSource(cv::VideoCapture cap, std::string what, int count, int max_frames)
-      : cap_(std::move(cap)), what_(std::move(what)), count_(count), max_frames_(max_frames) {}
+  SideBySideSource(StreamPtr stream, std::string what, int count, int max_frames)
+      : stream_(std::move(stream)),
+        what_(std::move(what)),
+        count_(count),
+        max_frames_(max_frames) {}
   bool Next(StereoFrame* f) override {
     if (max_frames_ > 0 && index_ >= max_frames_) return false;
     cv::Mat frame;
-    if (!cap_.read(frame) || frame.empty()) return false;
+    if (!stream_->Read(&frame) || frame.empty()) return false;
     SplitSideBySide(ToBgr(frame), &f->left, &f->right);
     f->third.release();
     f->index = index_;
@@ -136,35 +140,38 @@ class SideBySideSource : public FrameSource {
   std::string Describe() const override { return what_; }
 
  private:
-  cv::VideoCapture cap_;
+  StreamPtr stream_;
   std::string what_;
   int count_ = -1;
   int max_frames_ = 0;
   int index_ = 0;
 };
 
-cv::VideoCapture OpenCameraOrThrow(int index, int width, int height) {
+StreamPtr OpenCameraOrThrow(int index, int width, int height) {
   const std::string node = "/dev/video" + std::to_string(index);
   std::error_code ec;
   DRAPELAB_CHECK_INPUT(std::filesystem::exists(node, ec),
                        "no camera at " << node
                                        << " (no such device node; 'drapelab devices' lists the "
                                           "cameras found)");
-  cv::VideoCapture cap;
-  cap.open(index, cv::CAP_V4L2);
-  DRAPELAB_CHECK_INPUT(cap.isOpened(),
-                       node << ": cannot open camera (busy, not a capture device, or no "
-                               "permission — see 'drapelab devices')");
-  if (width > 0) cap.set(cv::CAP_PROP_FRAME_WIDTH, width);
-  if (height > 0) cap.set(cv::CAP_PROP_FRAME_HEIGHT, height);
-  return cap;
+  StreamPtr stream(LoadVideoPlugin().open_device(index, width, height));
+  DRAPELAB_CHECK_INPUT(stream, node << ": cannot open camera (busy, not a capture device, or no "
+                                       "permission — see 'drapelab devices')");
+  return stream;
+}
+
+StreamPtr OpenCaptureOrThrow(const std::string& source, const std::string& name) {
+  DRAPELAB_CHECK_INPUT(!source.empty(), name << ": no capture source given");
+  StreamPtr stream(LoadVideoPlugin().open_file(source.c_str()));
+  DRAPELAB_CHECK_INPUT(stream, name << ": cannot open '" << source << "' as a capture");
+  return stream;
 }
 
 /// Two live captures read as a pair (the camera path; see OpenCapturePair).
 class CapturePairSource : public FrameSource {
  public:
-  CapturePairSource(cv::VideoCapture left, cv::VideoCapture right, std::string left_name,
-                    std::string right_name, int max_frames)
+  CapturePairSource(StreamPtr left, StreamPtr right, std::string left_name, std::string right_name,
+                    int max_frames)
       : left_(std::move(left)),
         right_(std::move(right)),
         left_name_(std::move(left_name)),
@@ -172,10 +179,10 @@ class CapturePairSource : public FrameSource {
         max_frames_(max_frames) {}
   bool Next(StereoFrame* f) override {
     if (max_frames_ > 0 && index_ >= max_frames_) return false;
-    // grab() both first, then retrieve(): the two exposures are as close in time as V4L2 allows.
-    if (!left_.grab() || !right_.grab()) return false;
+    // Grab() both first, then Retrieve(): the two exposures are as close in time as V4L2 allows.
+    if (!left_->Grab() || !right_->Grab()) return false;
     cv::Mat l, r;
-    if (!left_.retrieve(l) || !right_.retrieve(r) || l.empty() || r.empty()) return false;
+    if (!left_->Retrieve(&l) || !right_->Retrieve(&r) || l.empty() || r.empty()) return false;
     DRAPELAB_CHECK_INPUT(l.size() == r.size(), left_name_ << " (" << l.cols << "×" << l.rows
                                                           << ") and " << right_name_ << " ("
                                                           << r.cols << "×" << r.rows
@@ -192,7 +199,7 @@ class CapturePairSource : public FrameSource {
   std::string Describe() const override { return "cameras " + left_name_ + " + " + right_name_; }
 
  private:
-  cv::VideoCapture left_, right_;
+  StreamPtr left_, right_;
   std::string left_name_, right_name_;
   int max_frames_ = 0;
   int index_ = 0;
@@ -218,41 +225,43 @@ std::unique_ptr<FrameSource> OpenVideoPair(const std::string& l, const std::stri
 }
 
 std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video) {
-  cv::VideoCapture cap = OpenVideoOrThrow(video);
-  const int n = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_COUNT));
-  return std::make_unique<SideBySideSource>(std::move(cap), "side-by-side video " + video,
+  StreamPtr stream = OpenVideoOrThrow(video);
+  const int n = stream->FrameCount();
+  return std::make_unique<SideBySideSource>(std::move(stream), "side-by-side video " + video,
                                             n > 0 ? n : -1, 0);
 }
 
 std::unique_ptr<FrameSource> OpenCameras(const CameraSourceOptions& o) {
   DRAPELAB_CHECK_INPUT(o.left_index >= 0, "camera index must be ≥ 0, got " << o.left_index);
+  const std::string left_name = "/dev/video" + std::to_string(o.left_index);
   if (o.right_index < 0) {
-    return OpenCaptureSideBySide(OpenCameraOrThrow(o.left_index, o.width_px, o.height_px),
-                                 "/dev/video" + std::to_string(o.left_index), o.max_frames);
+    return std::make_unique<SideBySideSource>(
+        OpenCameraOrThrow(o.left_index, o.width_px, o.height_px),
+        "side-by-side camera " + left_name, -1, o.max_frames);
   }
   DRAPELAB_CHECK_INPUT(o.right_index != o.left_index,
                        "left and right camera indices are both " << o.left_index);
-  cv::VideoCapture left = OpenCameraOrThrow(o.left_index, o.width_px, o.height_px);
-  cv::VideoCapture right = OpenCameraOrThrow(o.right_index, o.width_px, o.height_px);
-  return OpenCapturePair(std::move(left), std::move(right),
-                         "/dev/video" + std::to_string(o.left_index),
-                         "/dev/video" + std::to_string(o.right_index), o.max_frames);
+  StreamPtr left = OpenCameraOrThrow(o.left_index, o.width_px, o.height_px);
+  StreamPtr right = OpenCameraOrThrow(o.right_index, o.width_px, o.height_px);
+  return std::make_unique<CapturePairSource>(std::move(left), std::move(right), left_name,
+                                             "/dev/video" + std::to_string(o.right_index),
+                                             o.max_frames);
 }
 
-std::unique_ptr<FrameSource> OpenCapturePair(cv::VideoCapture left, cv::VideoCapture right,
+std::unique_ptr<FrameSource> OpenCapturePair(const std::string& left_source,
+                                             const std::string& right_source,
                                              const std::string& left_name,
                                              const std::string& right_name, int max_frames) {
-  DRAPELAB_CHECK_INPUT(left.isOpened(), left_name << ": capture is not open");
-  DRAPELAB_CHECK_INPUT(right.isOpened(), right_name << ": capture is not open");
+  StreamPtr left = OpenCaptureOrThrow(left_source, left_name);
+  StreamPtr right = OpenCaptureOrThrow(right_source, right_name);
   return std::make_unique<CapturePairSource>(std::move(left), std::move(right), left_name,
                                              right_name, max_frames);
 }
 
-std::unique_ptr<FrameSource> OpenCaptureSideBySide(cv::VideoCapture capture,
+std::unique_ptr<FrameSource> OpenCaptureSideBySide(const std::string& source,
                                                    const std::string& name, int max_frames) {
-  DRAPELAB_CHECK_INPUT(capture.isOpened(), name << ": capture is not open");
-  return std::make_unique<SideBySideSource>(std::move(capture), "side-by-side camera " + name, -1,
-                                            max_frames);
+  return std::make_unique<SideBySideSource>(OpenCaptureOrThrow(source, name),
+                                            "side-by-side camera " + name, -1, max_frames);
 }
 
 }  // namespace drapelab::capture

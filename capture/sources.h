@@ -2,13 +2,14 @@
 /// Frame sources for the capture stage: still image pairs (plus an optional third view, as
 /// from the trinocular Digiclops), two synchronised video files, one side-by-side video, and
 /// live UVC stereo cameras through cv::VideoCapture (V4L2 on Linux). Sequences are read
-/// frame by frame; nothing is buffered beyond the current frame.
+/// frame by frame; nothing is buffered beyond the current frame. Videos and cameras are opened
+/// through the video plugin (capture/video_plugin.h), loaded at the first such call; when it
+/// cannot be loaded they throw FailureError naming the files tried. Image pairs need no plugin.
 #include <memory>
 #include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
-#include <opencv2/videoio.hpp>
 
 namespace drapelab::capture {
 
@@ -39,7 +40,8 @@ class FrameSource {
 std::unique_ptr<FrameSource> OpenImagePairs(const std::string& left_pattern,
                                             const std::string& right_pattern,
                                             const std::string& third_pattern = "");
-/// Two video files of the same length, frame i of each = one pair.
+/// Two video files of the same length, frame i of each = one pair. Throws InputError naming the
+/// file when one is missing or cannot be opened ("unsupported container/codec?").
 std::unique_ptr<FrameSource> OpenVideoPair(const std::string& left_video,
                                            const std::string& right_video);
 /// One video whose frames hold the left view in the left half and the right in the right half
@@ -49,8 +51,9 @@ std::unique_ptr<FrameSource> OpenSideBySideVideo(const std::string& video);
 /// Live UVC cameras (cv::VideoCapture with CAP_V4L2). With right_index < 0 a single device
 /// delivering side-by-side frames is opened. `max_frames` ≤ 0: until the camera stops.
 /// Width/height request a mode (0: the camera's default). Throws InputError when a device
-/// cannot be opened: "no camera at /dev/video<N>" when the node does not exist, otherwise
-/// "/dev/video<N>: cannot open camera (busy, ... no permission)".
+/// cannot be opened: "no camera at /dev/video<N>" when the node does not exist (found before
+/// the plugin is loaded), otherwise "/dev/video<N>: cannot open camera (busy, ... no
+/// permission)".
 struct CameraSourceOptions {
   int left_index = 0;
   int right_index = 1;  ///< < 0: side-by-side single device
@@ -60,17 +63,20 @@ struct CameraSourceOptions {
 };
 std::unique_ptr<FrameSource> OpenCameras(const CameraSourceOptions& options);
 
-/// The live-camera sources on captures that are already open — what OpenCameras returns after
-/// opening the /dev/video nodes; usable with any cv::VideoCapture (e.g. video files, which is
-/// how the camera path is tested without hardware). A pair grabs both frames first, then
-/// retrieves them; frames of different sizes throw InputError naming both. `max_frames` ≤ 0:
-/// until a capture stops; FrameCount() is max_frames or −1. Throws InputError if a capture
-/// is not open.
-std::unique_ptr<FrameSource> OpenCapturePair(cv::VideoCapture left, cv::VideoCapture right,
+/// The live-camera sources on other captures — what OpenCameras returns after opening the
+/// /dev/video nodes, on anything cv::VideoCapture opens by name: `left_source`/`right_source`
+/// are a video file, an image-sequence pattern ("img_%03d.png"), a GStreamer pipeline or a
+/// stream URL (video files are how the camera path is tested without hardware). A pair grabs
+/// both frames first, then retrieves them; frames of different sizes throw InputError naming
+/// both. `max_frames` ≤ 0: until a capture stops; FrameCount() is max_frames or −1. Throws
+/// InputError "<name>: cannot open '<source>' as a capture" (or "no capture source given" for
+/// an empty one).
+std::unique_ptr<FrameSource> OpenCapturePair(const std::string& left_source,
+                                             const std::string& right_source,
                                              const std::string& left_name,
                                              const std::string& right_name, int max_frames);
 /// One capture delivering side-by-side frames (ZED-style), the same way.
-std::unique_ptr<FrameSource> OpenCaptureSideBySide(cv::VideoCapture capture,
+std::unique_ptr<FrameSource> OpenCaptureSideBySide(const std::string& source,
                                                    const std::string& name, int max_frames);
 
 /// Splits a side-by-side frame into its halves (copies). Throws InputError for odd widths.

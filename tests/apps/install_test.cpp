@@ -2,6 +2,7 @@
 // and run a consumer project (tests/install/consumer) that does find_package(drapelab).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <opencv2/videoio.hpp>
 
 #include "testing/test_utils.h"
 
@@ -45,6 +46,25 @@ TEST(Install, FindPackageWorksFromAConsumerProject) {
   const Result version = RunShell(Quote(prefix / "bin" / "drapelab") + " --version");
   EXPECT_EQ(version.exit_code, 0) << version.output;
   EXPECT_THAT(version.output, ::testing::StartsWith("drapelab "));
+
+  // The installed CLI opens videos through its installed plugin (found from its own folder).
+  std::filesystem::path plugin;
+  for (const char* libdir : {"lib", "lib64", "lib/x86_64-linux-gnu"})
+    if (std::filesystem::exists(prefix / libdir / "drapelab" / "drapelab_video.so"))
+      plugin = prefix / libdir / "drapelab" / "drapelab_video.so";
+  ASSERT_FALSE(plugin.empty()) << install.output;
+  const auto video = dir / "sbs.avi";
+  {
+    cv::VideoWriter w(video.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10,
+                      cv::Size(128, 48));
+    ASSERT_TRUE(w.isOpened());
+    w.write(cv::Mat(48, 128, CV_8UC3, cv::Scalar::all(90)));
+  }
+  const Result opened =
+      RunShell("LD_DEBUG=files " + Quote(prefix / "bin" / "drapelab") + " capture --sbs-video " +
+               Quote(video) + " --rectified --out " + Quote(dir / "cap.h5"));
+  EXPECT_THAT(opened.output, ::testing::HasSubstr("file=" + plugin.string() + " "))
+      << opened.output.substr(0, 4000);
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 #include "capture/export.h"
 #include "capture/sources.h"
 #include "capture/stereo.h"
+#include "capture/video_plugin.h"
 #include "core/error.h"
 #include "datasets/h5_store.h"
 #include "datasets/test_scene.h"
@@ -218,7 +219,7 @@ TEST(Sources, CameraPathGrabsPairsFromAnyCapture) {
   const auto dir = testing::TempDir();
   const std::string l = WriteGreyVideo(dir / "l.avi", 4, 64, 48, 40);
   const std::string r = WriteGreyVideo(dir / "r.avi", 4, 64, 48, 200);
-  auto limited = OpenCapturePair(cv::VideoCapture(l), cv::VideoCapture(r), "l.avi", "r.avi", 3);
+  auto limited = OpenCapturePair(l, r, "l.avi", "r.avi", 3);
   EXPECT_EQ(limited->FrameCount(), 3);
   EXPECT_NE(limited->Describe().find("l.avi"), std::string::npos);
   StereoFrame f;
@@ -232,26 +233,29 @@ TEST(Sources, CameraPathGrabsPairsFromAnyCapture) {
     ++n;
   }
   EXPECT_EQ(n, 3);  // stopped by max_frames, one frame left in the files
-  auto unlimited = OpenCapturePair(cv::VideoCapture(l), cv::VideoCapture(r), "l", "r", 0);
+  auto unlimited = OpenCapturePair(l, r, "l", "r", 0);
   EXPECT_EQ(unlimited->FrameCount(), -1);
   n = 0;
   while (unlimited->Next(&f)) ++n;
   EXPECT_EQ(n, 4);  // until a capture stops
 
   const std::string small = WriteGreyVideo(dir / "small.avi", 2, 32, 48, 90);
-  auto mismatched =
-      OpenCapturePair(cv::VideoCapture(l), cv::VideoCapture(small), "l.avi", "small.avi", 0);
+  auto mismatched = OpenCapturePair(l, small, "l.avi", "small.avi", 0);
   try {
     mismatched->Next(&f);
     ADD_FAILURE() << "different frame sizes accepted";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("small.avi (32×48)"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(OpenCapturePair(cv::VideoCapture(), cv::VideoCapture(r), "a", "b", 1), InputError);
+  EXPECT_EQ(testing::InputErrorMessage([&] { OpenCapturePair("", r, "a", "b", 1); }),
+            "a: no capture source given");
+  const std::string nothing = (dir / "nothing.avi").string();
+  EXPECT_EQ(testing::InputErrorMessage([&] { OpenCapturePair(l, nothing, "l", "n", 1); }),
+            "n: cannot open '" + nothing + "' as a capture");
 
   // Side-by-side camera path: halves of each frame.
   const std::string sbs = WriteGreyVideo(dir / "sbs.avi", 3, 128, 48, 120);
-  auto side = OpenCaptureSideBySide(cv::VideoCapture(sbs), "sbs.avi", 2);
+  auto side = OpenCaptureSideBySide(sbs, "sbs.avi", 2);
   n = 0;
   while (side->Next(&f)) {
     EXPECT_EQ(f.left.size(), cv::Size(64, 48));
@@ -259,7 +263,10 @@ TEST(Sources, CameraPathGrabsPairsFromAnyCapture) {
     ++n;
   }
   EXPECT_EQ(n, 2);
-  EXPECT_THROW(OpenCaptureSideBySide(cv::VideoCapture(), "none", 1), InputError);
+  EXPECT_EQ(testing::InputErrorMessage([&] { OpenCaptureSideBySide("", "none", 1); }),
+            "none: no capture source given");
+  // All of it ran in the plugin, loaded from the build tree next to the drapelab executable.
+  EXPECT_EQ(LoadedVideoPluginPath(), testing::Executable().parent_path() / "drapelab_video.so");
 }
 
 TEST(Sources, MissingCameraIsAnInputErrorNamingTheNode) {
@@ -298,6 +305,55 @@ TEST(CaptureCommand, MissingCameraExitsTwoNamingTheNode) {
                                         (dir / "cap.h5").string() + "'");
     EXPECT_EQ(r.exit_code, 2) << r.output;
     EXPECT_NE(r.output.find("no camera at /dev/video" + std::to_string(i)), std::string::npos)
+        << r.output;
+    EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
+  }
+}
+
+// The CLI reads videos through the plugin (drapelab_video.so next to it, capture/video_plugin.h).
+TEST(CaptureCommand, SideBySideVideoThroughThePlugin) {
+  const auto dir = testing::TempDir();
+  datasets::TestSceneOptions options;
+  options.render.seed = 3;
+  const datasets::TestStereoScene scene = datasets::MakeTestStereoScene(options);
+  WriteCalibrationYaml(dir / "calib.yaml", scene.render.calibration);
+  cv::Mat sbs;
+  cv::hconcat(scene.render.left, scene.render.right, sbs);
+  {
+    cv::VideoWriter w((dir / "sbs.avi").string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10,
+                      sbs.size());
+    ASSERT_TRUE(w.isOpened());
+    for (int i = 0; i < 2; ++i) w.write(sbs);
+  }
+  const auto r = testing::RunDrapelab("capture --sbs-video '" + (dir / "sbs.avi").string() +
+                                      "' --calib '" + (dir / "calib.yaml").string() + "' --out '" +
+                                      (dir / "cap_{frame}.h5").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("2/2"), std::string::npos) << r.output;
+  const Capture cap = datasets::ReadCapture(datasets::H5File::OpenRead(dir / "cap_000001.h5"));
+  EXPECT_EQ(cap.color.size(), scene.render.left.size());
+  EXPECT_TRUE(std::filesystem::exists(dir / "cap_000000.h5"));
+}
+
+TEST(CaptureCommand, MissingVideoPluginExitsOneNamingTheFileTried) {
+  const auto dir = testing::TempDir();
+  const std::string video = WriteGreyVideo(dir / "sbs.avi", 2, 128, 48, 100);
+  std::ofstream(dir / "not_a_library.so") << "text\n";
+  for (const std::string plugin : {"none.so", "not_a_library.so"}) {
+    const auto r =
+        testing::RunShell("DRAPELAB_VIDEO_PLUGIN=" + testing::ShellQuote(dir / plugin) + " " +
+                          testing::ShellQuote(testing::Executable()) + " capture --sbs-video '" +
+                          video + "' --rectified --out '" + (dir / "cap.h5").string() + "'");
+    EXPECT_EQ(r.exit_code, 1) << r.output;
+    EXPECT_NE(r.output.find("drapelab: failed: video files and cameras are read through "
+                            "drapelab's video plugin drapelab_video.so"),
+              std::string::npos)
+        << r.output;
+    EXPECT_NE(r.output.find((dir / plugin).string() +
+                            (plugin == "none.so" ? ": no such file" : ": cannot be loaded: ")),
+              std::string::npos)
+        << r.output;
+    EXPECT_NE(r.output.find("set DRAPELAB_VIDEO_PLUGIN to the plugin's path"), std::string::npos)
         << r.output;
     EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
   }
