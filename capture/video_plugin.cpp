@@ -38,7 +38,9 @@ std::filesystem::path ExecutableFolder() {
 }  // namespace
 
 std::vector<std::filesystem::path> VideoPluginCandidates() {
-  if (const char* env = std::getenv("DRAPELAB_VIDEO_PLUGIN"); env && *env) return {env};
+  // Made absolute: dlopen would look a bare file name up in the library path, not here.
+  if (const char* env = std::getenv("DRAPELAB_VIDEO_PLUGIN"); env && *env)
+    return {std::filesystem::absolute(env)};
   std::vector<std::filesystem::path> all;
   const std::filesystem::path exe_folder = ExecutableFolder();
   if (!exe_folder.empty()) {

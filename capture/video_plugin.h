@@ -54,7 +54,8 @@ inline constexpr int kVideoPluginAbiVersion = 1;
 inline constexpr const char* kVideoPluginFileName = "drapelab_video.so";
 inline constexpr const char* kVideoPluginEntry = "drapelab_video_plugin_api";
 
-/// The files LoadVideoPlugin tries, in order: $DRAPELAB_VIDEO_PLUGIN alone when it is set;
+/// The files LoadVideoPlugin tries, in order: $DRAPELAB_VIDEO_PLUGIN alone when it is set
+/// (relative to the current folder);
 /// otherwise drapelab_video.so in the running executable's folder (/proc/self/exe: the build
 /// tree's apps/, or an install that keeps it next to the binary), <libdir>/drapelab/ relative to
 /// the executable's folder as installed (../lib/drapelab/ for bin/), the build tree's copy (so

@@ -1,6 +1,7 @@
 // `drapelab capture` and `drapelab devices` end to end on a synthetic render written to disk,
 // plus the sources, export and device helpers.
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 
@@ -333,6 +334,22 @@ TEST(CaptureCommand, SideBySideVideoThroughThePlugin) {
   const Capture cap = datasets::ReadCapture(datasets::H5File::OpenRead(dir / "cap_000001.h5"));
   EXPECT_EQ(cap.color.size(), scene.render.left.size());
   EXPECT_TRUE(std::filesystem::exists(dir / "cap_000000.h5"));
+}
+
+TEST(Sources, VideoPluginIsLookedForNextToTheExecutableThenInTheTreeThenInstalled) {
+  ASSERT_EQ(::setenv("DRAPELAB_VIDEO_PLUGIN", "some/where.so", 1), 0);
+  EXPECT_EQ(VideoPluginCandidates(),
+            std::vector<std::filesystem::path>{std::filesystem::current_path() / "some/where.so"});
+  ASSERT_EQ(::unsetenv("DRAPELAB_VIDEO_PLUGIN"), 0);
+  const std::vector<std::filesystem::path> c = VideoPluginCandidates();
+  // This test program runs from build/tests/; the plugin is built in build/apps/.
+  const auto here = std::filesystem::read_symlink("/proc/self/exe").parent_path();
+  ASSERT_GE(c.size(), 4u);
+  EXPECT_EQ(c[0], here / "drapelab_video.so");
+  EXPECT_EQ(c[1].filename(), "drapelab_video.so");
+  EXPECT_EQ(c[1].parent_path().filename(), "drapelab");  // <libdir>/drapelab from <bindir>
+  EXPECT_EQ(c[2], testing::Executable().parent_path() / "drapelab_video.so");
+  EXPECT_EQ(c[3].parent_path().filename(), "drapelab");
 }
 
 TEST(CaptureCommand, MissingVideoPluginExitsOneNamingTheFileTried) {
