@@ -22,7 +22,7 @@ set_target_properties(drapelab_video PROPERTIES
   VISIBILITY_INLINES_HIDDEN ON)
 target_include_directories(drapelab_video PRIVATE ${PROJECT_SOURCE_DIR})
 target_include_directories(drapelab_video SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(drapelab_video PRIVATE opencv_core opencv_videoio)
+target_link_libraries(drapelab_video PRIVATE opencv_core opencv_imgcodecs opencv_videoio)
 if(NOT DRAPELAB_SANITIZE)  # the sanitizers' symbols come from the executable
   target_link_options(drapelab_video PRIVATE -Wl,--no-undefined)
 endif()

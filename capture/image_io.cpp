@@ -13,6 +13,9 @@
 // jerror.h after jpeglib.h (it uses its types).
 #include <jerror.h>
 
+#include <opencv2/imgcodecs.hpp>  // the cv::IMREAD_* flags only (no imgcodecs call here)
+
+#include "capture/video_plugin.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 
@@ -550,8 +553,24 @@ cv::Mat DecodeImage(const std::uint8_t* data, std::size_t size, ImageReadMode mo
     return DecodePng(data, size, mode, name);
   if (size >= 3 && data[0] == 0xff && data[1] == 0xd8 && data[2] == 0xff)
     return DecodeJpeg(data, size, mode, name);
-  throw InputError(name + ": " + DescribeOtherFormat(data, size) +
-                   "; drapelab reads PNG and JPEG images (convert the file to PNG)");
+  // Other formats through OpenCV's imgcodecs in the video plugin (loaded only now).
+  const std::string format = DescribeOtherFormat(data, size);
+  const VideoPluginApi* api = nullptr;
+  try {
+    api = &LoadVideoPlugin();
+  } catch (const FailureError& e) {
+    throw InputError(name + ": " + format + "; drapelab reads PNG and JPEG itself and other " +
+                     "formats through its plugin, which is not available (convert the file to " +
+                     "PNG): " + e.what());
+  }
+  const int flags = mode == ImageReadMode::kColor       ? cv::IMREAD_COLOR
+                    : mode == ImageReadMode::kGrayscale ? cv::IMREAD_GRAYSCALE
+                                                        : cv::IMREAD_UNCHANGED;
+  cv::Mat image;
+  DRAPELAB_CHECK_INPUT(api->decode_image(data, size, flags, &image),
+                       name << ": " << format << " that OpenCV cannot decode (corrupt, truncated "
+                            << "or an unsupported variant)");
+  return image;
 }
 
 cv::Mat ReadImage(const std::filesystem::path& path, ImageReadMode mode) {

@@ -38,11 +38,13 @@ enum class ImageReadMode {
   kUnchanged,
 };
 
-/// Reads a PNG or JPEG image from `path` (see ImageReadMode for the layout returned).
+/// Reads a PNG or JPEG image from `path` (see ImageReadMode for the layout returned); any other
+/// format (PPM/PGM, BMP, TIFF, WebP, ...) through cv::imdecode in the video plugin
+/// (capture/video_plugin.h), loaded only then, which gives cv::imread's layouts.
 /// Throws InputError naming `path` and what is wrong: the file is missing or unreadable,
-/// empty, in another format (named when recognised: "a TIFF file; drapelab reads PNG and JPEG
-/// images"), truncated or corrupt (libpng's or libjpeg's message), or larger than 2^20 pixels
-/// on a side or 2^30 pixels in all (cv::imread's limits).
+/// empty, truncated or corrupt (libpng's or libjpeg's message; for other formats "a BMP file
+/// that OpenCV cannot decode ..."), in another format while the plugin cannot be loaded, or
+/// larger than 2^20 pixels on a side or 2^30 pixels in all (cv::imread's limits).
 cv::Mat ReadImage(const std::filesystem::path& path, ImageReadMode mode = ImageReadMode::kColor);
 
 /// The same on a file's bytes in memory (`size` bytes at `data`); `name` names the source in

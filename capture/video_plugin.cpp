@@ -95,9 +95,11 @@ const VideoPluginApi& LoadVideoPlugin() {
     return *g_api;
   }
   throw FailureError(
-      std::string("video files and cameras are read through drapelab's video plugin ") +
+      std::string("video files, cameras and images in formats other than PNG and JPEG are read "
+                  "through drapelab's video plugin ") +
       kVideoPluginFileName +
-      " (OpenCV's videoio, loaded only when video is asked for); it could not be loaded from:" +
+      " (OpenCV's videoio and imgcodecs, loaded only when they are asked for); it could not be "
+      "loaded from:" +
       tried.str() +
       "\nReinstall drapelab with its plugin, or set DRAPELAB_VIDEO_PLUGIN to the plugin's path.");
 }

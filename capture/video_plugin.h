@@ -4,13 +4,15 @@
 /// libopencv_videoio brings some 240 shared libraries (GStreamer, FFmpeg, libdc1394, ...) that
 /// cost every command a quarter of a second of dynamic loading at start-up when linked
 /// (bench/results/io.md); now only `drapelab capture --left-video/--sbs-video/--camera` loads
-/// them.
+/// them. Image files in formats other than PNG and JPEG are decoded through it too
+/// (capture/image_io.h).
 ///
 /// The plugin (capture/video/drapelab_video.cpp, built as drapelab_video.so next to the
 /// drapelab executable and installed in <libdir>/drapelab/) only opens captures and reads
 /// frames; the sources in capture/sources.h (pairing, frame limits, size checks, messages) are
 /// drapelab_capture's own code on top of VideoStream. Both sides include this header; nothing
 /// else crosses the boundary, and no exception does (the plugin catches OpenCV's).
+#include <cstddef>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -44,11 +46,16 @@ struct VideoPluginApi {
   /// cv::VideoCapture(index, CAP_V4L2) (/dev/video<index>), then width/height requested when
   /// > 0 (px). nullptr when the device cannot be opened.
   VideoStream* (*open_device)(int index, int width_px, int height_px);
+  /// cv::imdecode of `size` bytes at `data` with cv::imread's `imread_flags` (IMREAD_COLOR,
+  /// IMREAD_GRAYSCALE or IMREAD_UNCHANGED) into `*out`: the image formats other than PNG and
+  /// JPEG (TIFF, PNM, BMP, WebP, ...), which capture/image_io.h reads itself. False when OpenCV
+  /// cannot decode them. (libopencv_videoio loads libopencv_imgcodecs anyway.)
+  bool (*decode_image)(const unsigned char* data, std::size_t size, int imread_flags, cv::Mat* out);
 };
 
 /// Changed whenever VideoStream or VideoPluginApi changes; a plugin of another version is
 /// refused with a message naming its file.
-inline constexpr int kVideoPluginAbiVersion = 1;
+inline constexpr int kVideoPluginAbiVersion = 2;
 /// The plugin's file name, and its one exported symbol (extern "C", returns
 /// const VideoPluginApi*).
 inline constexpr const char* kVideoPluginFileName = "drapelab_video.so";

@@ -1,10 +1,12 @@
-// drapelab_video.so: cv::VideoCapture behind the interface of capture/video_plugin.h, loaded
-// by drapelab_capture with dlopen only when a video file or a camera is opened. The one
+// drapelab_video.so: cv::VideoCapture (and cv::imdecode for the image formats drapelab does not
+// read itself) behind the interface of capture/video_plugin.h, loaded by drapelab_capture with
+// dlopen only when a video file, a camera or such an image is opened. The one
 // exported symbol is drapelab_video_plugin_api; everything else is hidden. No exception leaves
 // the plugin: OpenCV's are caught here and reported as a failed open or read.
 #include <exception>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
 #include "capture/video_plugin.h"
@@ -71,7 +73,17 @@ VideoStream* OpenDevice(int index, int width_px, int height_px) {
   }
 }
 
-const VideoPluginApi kApi = {kVideoPluginAbiVersion, CV_VERSION, OpenFile, OpenDevice};
+bool DecodeImage(const unsigned char* data, std::size_t size, int imread_flags, cv::Mat* out) {
+  try {
+    const cv::Mat bytes(1, static_cast<int>(size), CV_8U, const_cast<unsigned char*>(data));
+    *out = cv::imdecode(bytes, imread_flags);
+    return !out->empty();
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
+const VideoPluginApi kApi = {kVideoPluginAbiVersion, CV_VERSION, OpenFile, OpenDevice, DecodeImage};
 
 }  // namespace
 }  // namespace drapelab::capture

@@ -362,8 +362,9 @@ TEST(CaptureCommand, MissingVideoPluginExitsOneNamingTheFileTried) {
                           testing::ShellQuote(testing::Executable()) + " capture --sbs-video '" +
                           video + "' --rectified --out '" + (dir / "cap.h5").string() + "'");
     EXPECT_EQ(r.exit_code, 1) << r.output;
-    EXPECT_NE(r.output.find("drapelab: failed: video files and cameras are read through "
-                            "drapelab's video plugin drapelab_video.so"),
+    EXPECT_NE(r.output.find("drapelab: failed: video files, cameras and images in formats other "
+                            "than PNG and JPEG are read through drapelab's video plugin "
+                            "drapelab_video.so"),
               std::string::npos)
         << r.output;
     EXPECT_NE(r.output.find((dir / plugin).string() +

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <jpeglib.h>
+#include <limits>
 #include <png.h>
 #include <random>
 #include <string>
@@ -475,20 +476,66 @@ TEST(ImageIo, MissingEmptyAndOtherFormatsNameTheFile) {
   WriteBytes(dir / "empty.png", {});
   EXPECT_EQ(testing::InputErrorMessage([&] { ReadImage(dir / "empty.png"); }),
             (dir / "empty.png").string() + ": empty file, not an image");
-  ASSERT_TRUE(cv::imwrite((dir / "image.bmp").string(), RandomImage(4, 4, CV_8UC3, 1)));
+  // A BMP cut short: recognised, handed to OpenCV through the plugin, which cannot decode it.
+  std::vector<std::uint8_t> bmp;
+  ASSERT_TRUE(cv::imencode(".bmp", RandomImage(4, 4, CV_8UC3, 1), bmp));
+  bmp.resize(20);
+  WriteBytes(dir / "image.bmp", bmp);
   EXPECT_EQ(testing::InputErrorMessage([&] { ReadImage(dir / "image.bmp"); }),
             (dir / "image.bmp").string() +
-                ": a BMP file; drapelab reads PNG and JPEG images (convert the file to PNG)");
-  WriteImageAtomic(dir / "depth.tiff", cv::Mat(3, 3, CV_32F, cv::Scalar(1)));
-  EXPECT_THAT(testing::InputErrorMessage([&] { ReadImage(dir / "depth.tiff"); }),
-              HasSubstr("depth.tiff: a TIFF file; drapelab reads PNG and JPEG images"));
+                ": a BMP file that OpenCV cannot decode (corrupt, truncated or an unsupported "
+                "variant)");
   WriteBytes(dir / "notes.png", {'h', 'e', 'l', 'l', 'o'});
   EXPECT_EQ(testing::InputErrorMessage([&] { ReadImage(dir / "notes.png"); }),
             (dir / "notes.png").string() +
-                ": not a known image format: first bytes 68 65 6c 6c; drapelab reads PNG and JPEG "
-                "images (convert the file to PNG)");
+                ": not a known image format: first bytes 68 65 6c 6c that OpenCV cannot decode "
+                "(corrupt, truncated or an unsupported variant)");
   EXPECT_EQ(testing::InputErrorMessage([&] { ReadImage(dir); }),
             dir.string() + ": image is not a regular file");
+}
+
+// Formats other than PNG and JPEG (Middlebury's PPM/PGM, BMP, TIFF from scientific cameras)
+// are decoded by OpenCV's imgcodecs inside the video plugin: the same pixels as cv::imread.
+TEST(ImageIo, OtherFormatsAreReadThroughThePluginAsCvImreadReadsThem) {
+  const auto dir = testing::TempDir();
+  struct Case {
+    std::string file;
+    cv::Mat image;
+  };
+  const std::vector<Case> cases = {
+      {"grey.pgm", RandomImage(9, 7, CV_8UC1, 3)},
+      {"colour.ppm", RandomImage(9, 7, CV_8UC3, 4)},
+      {"colour.bmp", RandomImage(9, 7, CV_8UC3, 5)},
+      {"grey16.tiff", RandomImage(9, 7, CV_16UC1, 6)},
+      {"depth.tiff",
+       [] {
+         cv::Mat depth(9, 7, CV_32FC1);
+         cv::randu(depth, 0.5, 2.0);  // metres
+         depth.at<float>(2, 3) = std::numeric_limits<float>::quiet_NaN();
+         return depth;
+       }()},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.file);
+    ASSERT_TRUE(cv::imwrite((dir / c.file).string(), c.image));
+    for (const auto& [mode, flags] : {std::pair{ImageReadMode::kColor, cv::IMREAD_COLOR},
+                                      std::pair{ImageReadMode::kGrayscale, cv::IMREAD_GRAYSCALE},
+                                      std::pair{ImageReadMode::kUnchanged, cv::IMREAD_UNCHANGED}}) {
+      const cv::Mat expected = cv::imread((dir / c.file).string(), flags);
+      if (expected.empty()) {  // float TIFF in colour or grey: OpenCV reads it unchanged only
+        EXPECT_THAT(testing::InputErrorMessage([&] { ReadImage(dir / c.file, mode); }),
+                    HasSubstr(c.file + ": a TIFF file that OpenCV cannot decode"));
+        continue;
+      }
+      EXPECT_TRUE(SameImage(ReadImage(dir / c.file, mode), expected));
+    }
+  }
+  // The bundled Middlebury teddy pair and its ground truth.
+  const auto teddy = testing::SourceDir() / "datasets" / "real" / "middlebury2003_teddy";
+  for (const char* file : {"im2.ppm", "disp2.pgm"})
+    EXPECT_TRUE(SameImage(ReadImage(teddy / file, ImageReadMode::kUnchanged),
+                          cv::imread((teddy / file).string(), cv::IMREAD_UNCHANGED)))
+        << file;
 }
 
 TEST(ImageIo, TruncatedOrCorruptPngIsAnInputErrorNamingTheFile) {
