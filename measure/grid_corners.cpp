@@ -780,259 +780,336 @@ bool TracedCrossing(const cv::Mat& f, const cv::Mat& cloth, const Vector2d& a0, 
   *tangent_b = tb;
   return true;
 }
-}  // namespace
 
-std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lattice,
-                                  const GridSpec& grid, const cv::Mat& mask_in,
-                                  const CornerOptions& options) {
-  options.Check();
-  const int n = static_cast<int>(set.squares.size());
-  const auto& sq = set.squares;
-  // Cell (a,b) → square.
-  std::map<Key, int> square_at;
-  for (int s = 0; s < n; ++s)
-    if (lattice.IsLabelled(s)) square_at[{lattice.cell[s].x(), lattice.cell[s].y()}] = s;
-  auto cell = [&](int a, int b) {
-    auto it = square_at.find({a, b});
-    return it == square_at.end() ? -1 : it->second;
-  };
+// DetectCorners' stages, in the order it runs them, and the state they share: the labelled
+// squares' cells, the gradient refiners, the intersections found so far (`done_`) and the sets of
+// intersections the stages mark (rim, flap) for the later ones.
+class CornerDetector {
+ public:
+  // Builds the map from cell to square.
+  CornerDetector(const SquareSet& set, const SquareLattice& lattice, const GridSpec& grid,
+                 const cv::Mat& mask_in, const CornerOptions& options);
 
-  // refiner: on the flattened channel (inside the grid); raw_refiner: on the channel itself, for
-  // border and rim intersections, where the background beside the border line is margin print.
-  Refiner refiner, raw_refiner;
-  refiner.options = &options;
-  raw_refiner.options = &options;
-  {
-    cv::Mat f;
-    set.channel.convertTo(f, CV_32F);
-    cv::Mat fs;
-    if (options.smoothing_sigma_px > 0)
-      cv::GaussianBlur(f, fs, cv::Size(0, 0), options.smoothing_sigma_px);
-    else
-      fs = f;
-    cv::Sobel(fs, raw_refiner.gx, CV_32F, 1, 0, 3);
-    cv::Sobel(fs, raw_refiner.gy, CV_32F, 0, 1, 3);
-    if (mask_in.empty()) {
-      raw_refiner.weight_mask = cv::Mat(f.size(), CV_8U, cv::Scalar(1));
-    } else {
-      // Keep the cloth outline's own edge out of the refinement.
-      cv::erode(mask_in != 0, raw_refiner.weight_mask,
-                cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
-    }
-    refiner.weight_mask = raw_refiner.weight_mask;
-    refiner.gx = raw_refiner.gx;
-    refiner.gy = raw_refiner.gy;
-    if (options.flatten_shading) {
-      // Shading is a multiplicative ramp across the lines (a fold's flank); its gradient adds to
-      // one edge of a line and subtracts from the other, pulling the crossing sideways. Divide by
-      // the background: the local maximum over cloth pixels (the dark lines removed), blurred
-      // with the mask's normalisation (the dark surroundings would darken it near the outline).
-      // Computed on the cloth's bounding box only.
-      const int k = 2 * static_cast<int>(std::ceil(std::max(1.5, set.line_width_px))) + 3;
-      const cv::Rect full(0, 0, f.cols, f.rows);
-      cv::Rect roi = full;
-      if (!mask_in.empty()) {
-        const cv::Rect box = cv::boundingRect(mask_in);
-        roi = cv::Rect(box.x - 4 * k, box.y - 4 * k, box.width + 8 * k, box.height + 8 * k) & full;
-      }
-      if (roi.area() > 0) {
-        const cv::Mat fr = f(roi);
-        cv::Mat m;
-        if (mask_in.empty())
-          m = cv::Mat(fr.size(), CV_32F, cv::Scalar(1));
-        else
-          cv::Mat(mask_in(roi) != 0).convertTo(m, CV_32F, 1.0 / 255);
-        cv::Mat bg, wsum, flat;
-        cv::dilate(fr.mul(m), bg, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
-        // Two box filters of the width k (≈ a Gaussian of σ = 0.4 k, cheaper).
-        cv::boxFilter(bg.mul(m), bg, -1, cv::Size(k, k));
-        cv::boxFilter(bg, bg, -1, cv::Size(k, k));
-        cv::boxFilter(m, wsum, -1, cv::Size(k, k));
-        cv::boxFilter(wsum, wsum, -1, cv::Size(k, k));
-        cv::max(wsum, 1e-3, wsum);
-        cv::divide(bg, wsum, bg);
-        cv::max(bg, 1.0, bg);
-        cv::divide(fr, bg, flat, 128.0);
-        if (options.smoothing_sigma_px > 0)
-          cv::GaussianBlur(flat, flat, cv::Size(0, 0), options.smoothing_sigma_px);
-        cv::Mat gx, gy;
-        cv::Sobel(flat, gx, CV_32F, 1, 0, 3);
-        cv::Sobel(flat, gy, CV_32F, 0, 1, 3);
-        refiner.gx = cv::Mat::zeros(f.size(), CV_32F);
-        refiner.gy = cv::Mat::zeros(f.size(), CV_32F);
-        gx.copyTo(refiner.gx(roi));
-        gy.copyTo(refiner.gy(roi));
-      }
-    }
-  }
+  // Sobel gradients of the channel for the gradient refinement, raw and shading-flattened.
+  void BuildRefiners();
+  // Intersections of the squares on a flap (flap_keys_).
+  void CollectFlapKeys();
+  // The intersections to place, with the squares around each (pending_).
+  void CollectPending();
+  // Pass 1: minimax seeds, refined.
+  void SeedMinimax();
+  // Passes 2+: seeds extrapolated along the grid lines, then from the cell geometry, refined.
+  void Extrapolate();
+  // Final subpixel stage: the line-profile fit of both grid lines at each intersection.
+  void FitLineProfiles();
+  // Drops border intersections whose border line bends unlike the line inside, worst first.
+  void DropBorderCurvatureOutliers();
+  // The corners kept from `done_`: enough squares around, not at another part's edge, no
+  // duplicates; sorted by (j, i).
+  std::vector<Corner> FilterCorners();
+  // Fold tracing: adds to `kept` the missing intersections reached by traced grid lines.
+  void TraceFoldLines(std::vector<Corner>* kept_io);
 
-  // Local pitch at a square: mean length of its cell axes.
-  auto local_pitch = [&](int s) {
-    const double p = 0.5 * (lattice.axis_i_px[s].norm() + lattice.axis_j_px[s].norm());
-    return p > 2 ? p : set.pitch_px;
-  };
-
-  // Intersections of squares on a flap labelled mirrored (SquareLattice::mirrored).
-  std::set<Key> flap_keys;
-  for (int s = 0; s < n; ++s)
-    if (!lattice.mirrored.empty() && lattice.mirrored[s] && lattice.IsLabelled(s))
-      for (int da = 0; da < 2; ++da)
-        for (int db = 0; db < 2; ++db)
-          flap_keys.insert({lattice.cell[s].x() + da, lattice.cell[s].y() + db});
-
-  // The labelled part holding most of `squares` (−1 entries skipped; on a tie the lower part,
-  // the main one first); −1 when there is none.
-  auto majority_part = [&](const std::vector<int>& squares) {
-    std::map<int, int> count;
-    for (int s : squares)
-      if (s >= 0) ++count[lattice.part[s]];
-    int best = -1, best_n = 0;
-    for (const auto& [part, num] : count)
-      if (num > best_n) {
-        best = part;
-        best_n = num;
-      }
-    return best;
-  };
-  // The labelled square at px, or −1.
-  auto labelled_at = [&](const Vector2d& px) {
-    const int l = set.SquareAt(px);
-    return l >= 0 && lattice.IsLabelled(l) ? l : -1;
-  };
-
-  std::map<Key, Corner> done;
+ private:
   struct Pending {
     std::vector<int>
         around;  // squares around the intersection (−1 missing): (i−1,j−1),(i,j−1),(i−1,j),(i,j)
   };
-  std::map<Key, Pending> pending;
-  for (int j = 0; j < grid.num_v; ++j) {
-    for (int i = 0; i < grid.num_u; ++i) {
+
+  // The square at cell (a,b), or −1.
+  int Cell(int a, int b) const;
+  // Local pitch at a square: mean length of its cell axes.
+  double LocalPitch(int s) const;
+  // The labelled part holding most of `squares` (−1 entries skipped; on a tie the lower part,
+  // the main one first); −1 when there is none.
+  int MajorityPart(const std::vector<int>& squares) const;
+  // The labelled square at px, or −1.
+  int LabelledAt(const Vector2d& px) const;
+  // A rim intersection's inward direction (si, sj) (see RimDirs' definition); false where both
+  // sides exist along both lines.
+  bool RimDirs(const Key& key, int* si, int* sj) const;
+  // On the grid's border row or column.
+  bool IsGridBorder(const Key& key) const;
+  // A pixel off the cloth within rim_distance_fraction × pitch of px (on the image).
+  bool NearOutline(const Vector2d& px, double pitch) const;
+  // Beside the free edge of a flap folded over the front (see the definition).
+  bool BesideFlapEdge(const Key& key, const Vector2d& seed_px, double pitch) const;
+  // Refines the intersection `key` from seed_px by the gradient estimate and records it in
+  // `done_` (and in `rim_` when it is a rim intersection); false when it is not placed.
+  bool TryRefine(const Key& key, const Vector2d& seed_px, CornerSeed how, double pitch,
+                 int num_squares);
+  // At the edge of another labelled part (see the definition).
+  bool AtOtherPart(const Key& key, const Vector2d& px, bool at_flap_edge) const;
+
+  const SquareSet& set_;
+  const SquareLattice& lattice_;
+  const GridSpec& grid_;
+  const cv::Mat& mask_;
+  const CornerOptions& options_;
+  const std::vector<Square>& sq_;
+  // Cell (a,b) → square.
+  std::map<Key, int> square_at_;
+  // refiner: on the flattened channel (inside the grid); raw_refiner: on the channel itself, for
+  // border and rim intersections, where the background beside the border line is margin print.
+  Refiner refiner_, raw_refiner_;
+  // Intersections of squares on a flap labelled mirrored (SquareLattice::mirrored).
+  std::set<Key> flap_keys_;
+  std::map<Key, Corner> done_;
+  std::map<Key, Pending> pending_;
+  // Rim intersections are looked for (CornerOptions::rim_corners, with a mask).
+  const bool rims_;
+  std::set<Key> rim_;
+  std::set<Key> rim_traced_;  // rim L junctions fitted on their lines traced from inside
+  // Some square lies on a part other than the main one (set by FilterCorners).
+  bool multi_part_ = false;
+};
+
+CornerDetector::CornerDetector(const SquareSet& set, const SquareLattice& lattice,
+                               const GridSpec& grid, const cv::Mat& mask_in,
+                               const CornerOptions& options)
+    : set_(set),
+      lattice_(lattice),
+      grid_(grid),
+      mask_(mask_in),
+      options_(options),
+      sq_(set.squares),
+      rims_(options.rim_corners && !mask_in.empty()) {
+  const int n = static_cast<int>(set_.squares.size());
+  for (int s = 0; s < n; ++s)
+    if (lattice_.IsLabelled(s)) square_at_[{lattice_.cell[s].x(), lattice_.cell[s].y()}] = s;
+}
+
+int CornerDetector::Cell(int a, int b) const {
+  auto it = square_at_.find({a, b});
+  return it == square_at_.end() ? -1 : it->second;
+}
+
+void CornerDetector::BuildRefiners() {
+  refiner_.options = &options_;
+  raw_refiner_.options = &options_;
+  cv::Mat f;
+  set_.channel.convertTo(f, CV_32F);
+  cv::Mat fs;
+  if (options_.smoothing_sigma_px > 0)
+    cv::GaussianBlur(f, fs, cv::Size(0, 0), options_.smoothing_sigma_px);
+  else
+    fs = f;
+  cv::Sobel(fs, raw_refiner_.gx, CV_32F, 1, 0, 3);
+  cv::Sobel(fs, raw_refiner_.gy, CV_32F, 0, 1, 3);
+  if (mask_.empty()) {
+    raw_refiner_.weight_mask = cv::Mat(f.size(), CV_8U, cv::Scalar(1));
+  } else {
+    // Keep the cloth outline's own edge out of the refinement.
+    cv::erode(mask_ != 0, raw_refiner_.weight_mask,
+              cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(5, 5)));
+  }
+  refiner_.weight_mask = raw_refiner_.weight_mask;
+  refiner_.gx = raw_refiner_.gx;
+  refiner_.gy = raw_refiner_.gy;
+  if (options_.flatten_shading) {
+    // Shading is a multiplicative ramp across the lines (a fold's flank); its gradient adds to
+    // one edge of a line and subtracts from the other, pulling the crossing sideways. Divide by
+    // the background: the local maximum over cloth pixels (the dark lines removed), blurred
+    // with the mask's normalisation (the dark surroundings would darken it near the outline).
+    // Computed on the cloth's bounding box only.
+    const int k = 2 * static_cast<int>(std::ceil(std::max(1.5, set_.line_width_px))) + 3;
+    const cv::Rect full(0, 0, f.cols, f.rows);
+    cv::Rect roi = full;
+    if (!mask_.empty()) {
+      const cv::Rect box = cv::boundingRect(mask_);
+      roi = cv::Rect(box.x - 4 * k, box.y - 4 * k, box.width + 8 * k, box.height + 8 * k) & full;
+    }
+    if (roi.area() > 0) {
+      const cv::Mat fr = f(roi);
+      cv::Mat m;
+      if (mask_.empty())
+        m = cv::Mat(fr.size(), CV_32F, cv::Scalar(1));
+      else
+        cv::Mat(mask_(roi) != 0).convertTo(m, CV_32F, 1.0 / 255);
+      cv::Mat bg, wsum, flat;
+      cv::dilate(fr.mul(m), bg, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+      // Two box filters of the width k (≈ a Gaussian of σ = 0.4 k, cheaper).
+      cv::boxFilter(bg.mul(m), bg, -1, cv::Size(k, k));
+      cv::boxFilter(bg, bg, -1, cv::Size(k, k));
+      cv::boxFilter(m, wsum, -1, cv::Size(k, k));
+      cv::boxFilter(wsum, wsum, -1, cv::Size(k, k));
+      cv::max(wsum, 1e-3, wsum);
+      cv::divide(bg, wsum, bg);
+      cv::max(bg, 1.0, bg);
+      cv::divide(fr, bg, flat, 128.0);
+      if (options_.smoothing_sigma_px > 0)
+        cv::GaussianBlur(flat, flat, cv::Size(0, 0), options_.smoothing_sigma_px);
+      cv::Mat gx, gy;
+      cv::Sobel(flat, gx, CV_32F, 1, 0, 3);
+      cv::Sobel(flat, gy, CV_32F, 0, 1, 3);
+      refiner_.gx = cv::Mat::zeros(f.size(), CV_32F);
+      refiner_.gy = cv::Mat::zeros(f.size(), CV_32F);
+      gx.copyTo(refiner_.gx(roi));
+      gy.copyTo(refiner_.gy(roi));
+    }
+  }
+}
+
+double CornerDetector::LocalPitch(int s) const {
+  const double p = 0.5 * (lattice_.axis_i_px[s].norm() + lattice_.axis_j_px[s].norm());
+  return p > 2 ? p : set_.pitch_px;
+}
+
+void CornerDetector::CollectFlapKeys() {
+  const int n = static_cast<int>(set_.squares.size());
+  for (int s = 0; s < n; ++s)
+    if (!lattice_.mirrored.empty() && lattice_.mirrored[s] && lattice_.IsLabelled(s))
+      for (int da = 0; da < 2; ++da)
+        for (int db = 0; db < 2; ++db)
+          flap_keys_.insert({lattice_.cell[s].x() + da, lattice_.cell[s].y() + db});
+}
+
+int CornerDetector::MajorityPart(const std::vector<int>& squares) const {
+  std::map<int, int> count;
+  for (int s : squares)
+    if (s >= 0) ++count[lattice_.part[s]];
+  int best = -1, best_n = 0;
+  for (const auto& [part, num] : count)
+    if (num > best_n) {
+      best = part;
+      best_n = num;
+    }
+  return best;
+}
+
+int CornerDetector::LabelledAt(const Vector2d& px) const {
+  const int l = set_.SquareAt(px);
+  return l >= 0 && lattice_.IsLabelled(l) ? l : -1;
+}
+
+void CornerDetector::CollectPending() {
+  for (int j = 0; j < grid_.num_v; ++j) {
+    for (int i = 0; i < grid_.num_u; ++i) {
       Pending p;
-      p.around = {cell(i - 1, j - 1), cell(i, j - 1), cell(i - 1, j), cell(i, j)};
+      p.around = {Cell(i - 1, j - 1), Cell(i, j - 1), Cell(i - 1, j), Cell(i, j)};
       // Squares of different labelled parts meet only across a fold (hidden between them, or the
       // crease of a flap folded over the front): the intersection is placed from the part with
       // the most squares there (the main part on a tie), the others count as missing.
-      if (!lattice.part.empty()) {
-        const int own = majority_part(p.around);
+      if (!lattice_.part.empty()) {
+        const int own = MajorityPart(p.around);
         for (int& s : p.around)
-          if (s >= 0 && lattice.part[s] != own) s = -1;
+          if (s >= 0 && lattice_.part[s] != own) s = -1;
       }
-      if (std::count(p.around.begin(), p.around.end(), -1) < 4) pending[{i, j}] = p;
+      if (std::count(p.around.begin(), p.around.end(), -1) < 4) pending_[{i, j}] = p;
     }
   }
+}
 
-  // Rim intersections: inside the grid, with the cells on one side (or two sides) missing and
-  // the cloth's outline within a third of a pitch: the grid lines run up to the silhouette, the
-  // cloth beyond turns away (a fold's crease seen edge-on) and its squares are slivers or hidden.
-  // Like border intersections they are fitted on the grid lines' arms that exist, from the
-  // position extrapolated inwards; (si, sj) is the inward direction (0 where both sides exist).
-  const bool rims = options.rim_corners && !mask_in.empty();
-  auto rim_dirs = [&](const Key& key, int* si, int* sj) {
-    const auto [i, j] = key;
-    const bool left = cell(i - 1, j - 1) >= 0 || cell(i - 1, j) >= 0;
-    const bool right = cell(i, j - 1) >= 0 || cell(i, j) >= 0;
-    const bool below = cell(i - 1, j - 1) >= 0 || cell(i, j - 1) >= 0;
-    const bool above = cell(i - 1, j) >= 0 || cell(i, j) >= 0;
-    *si = left == right ? 0 : (right ? 1 : -1);
-    *sj = below == above ? 0 : (above ? 1 : -1);
-    return *si != 0 || *sj != 0;
-  };
-  auto is_grid_border = [&](const Key& key) {
-    return key.first == 0 || key.second == 0 || key.first == grid.num_u - 1 ||
-           key.second == grid.num_v - 1;
-  };
-  // A pixel off the cloth within rim_distance_fraction × pitch of px (on the image).
-  auto near_outline = [&](const Vector2d& px, double pitch) {
-    if (!rims) return false;
-    const double r = options.rim_distance_fraction * pitch;
-    const int cx = static_cast<int>(std::lround(px.x())),
-              cy = static_cast<int>(std::lround(px.y()));
-    const int ri = static_cast<int>(std::floor(r));
-    for (int y = std::max(0, cy - ri); y <= std::min(mask_in.rows - 1, cy + ri); ++y) {
-      const uint8_t* m = mask_in.ptr<uint8_t>(y);
-      for (int x = std::max(0, cx - ri); x <= std::min(mask_in.cols - 1, cx + ri); ++x)
-        if (!m[x] && (x - cx) * (x - cx) + (y - cy) * (y - cy) <= r * r) return true;
-    }
-    return false;
-  };
-  std::set<Key> rim;
-  std::set<Key> rim_traced;  // rim L junctions fitted on their lines traced from inside
-  // Intersections of a part beside the free edge of a flap folded over the front (SquareLattice::
-  // mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
-  // visible slivers are too narrow to be detected as squares. A labelled square of a flap lies
-  // 0.5–1.6 pitch ahead, straight out from the present squares (across the margin beyond the
-  // flap's border line). Kept in `rim` as well; Corner::beside_flap_edge marks them.
-  auto beside_flap_edge = [&](const Key& key, const Vector2d& seed_px, double pitch) {
-    if (lattice.mirrored.empty() || !options.flap_edge_corners) return false;
-    int si = 0, sj = 0;
-    if (!rim_dirs(key, &si, &sj) || (si != 0) == (sj != 0)) return false;
-    const auto [i, j] = key;
-    const std::vector<int> around = {cell(i - 1, j - 1), cell(i, j - 1), cell(i - 1, j),
-                                     cell(i, j)};
-    const int own = majority_part(around);
-    Vector2d out = Vector2d::Zero();
-    for (int s : around)
-      if (s >= 0) out -= si * lattice.axis_i_px[s] + sj * lattice.axis_j_px[s];
-    if (own < 0 || out.norm() < 1e-6) return false;
-    for (int s : around)
-      if (s >= 0 && lattice.part[s] == own && lattice.mirrored[s]) return false;  // the flap's own
-    out.normalize();
-    for (double t = 0.5; t <= 1.6 + 1e-9; t += 0.1) {
-      const int l = labelled_at(seed_px + t * pitch * out);
-      if (l >= 0 && lattice.part[l] != own && lattice.mirrored[l]) return true;
-    }
-    return false;
-  };
+// Rim intersections: inside the grid, with the cells on one side (or two sides) missing and
+// the cloth's outline within a third of a pitch: the grid lines run up to the silhouette, the
+// cloth beyond turns away (a fold's crease seen edge-on) and its squares are slivers or hidden.
+// Like border intersections they are fitted on the grid lines' arms that exist, from the
+// position extrapolated inwards; (si, sj) is the inward direction (0 where both sides exist).
+bool CornerDetector::RimDirs(const Key& key, int* si, int* sj) const {
+  const auto [i, j] = key;
+  const bool left = Cell(i - 1, j - 1) >= 0 || Cell(i - 1, j) >= 0;
+  const bool right = Cell(i, j - 1) >= 0 || Cell(i, j) >= 0;
+  const bool below = Cell(i - 1, j - 1) >= 0 || Cell(i, j - 1) >= 0;
+  const bool above = Cell(i - 1, j) >= 0 || Cell(i, j) >= 0;
+  *si = left == right ? 0 : (right ? 1 : -1);
+  *sj = below == above ? 0 : (above ? 1 : -1);
+  return *si != 0 || *sj != 0;
+}
 
-  auto try_refine = [&](const Key& key, const Vector2d& seed_px, CornerSeed how, double pitch,
-                        int num_squares) {
-    Vector2d q;
-    int rim_si = 0, rim_sj = 0;
-    const bool short_of_squares = !is_grid_border(key) && num_squares < options.min_squares_inside;
-    const bool at_flap_edge = short_of_squares && beside_flap_edge(key, seed_px, pitch);
-    const bool at_rim =
-        at_flap_edge || (short_of_squares && rims && rim_dirs(key, &rim_si, &rim_sj) &&
-                         near_outline(seed_px, pitch));
-    if (at_rim) rim.insert(key);
-    const bool border = is_grid_border(key) || at_rim;
-    // Inside: the flattened estimate where it stays within flatten_max_shift_px of the raw one
-    // (elsewhere the raw one: a background estimate across a crease or an occluding edge can
-    // pull the flattened one onto other print).
-    auto refine = [&](Vector2d* out) {
-      if (border || !options.flatten_shading) return raw_refiner.Refine(seed_px, pitch, out);
-      // The raw estimate decides; the flattened one is started from it (a few iterations).
-      if (!raw_refiner.Refine(seed_px, pitch, out)) return false;
-      Vector2d qf;
-      if (refiner.Refine(*out, pitch, &qf) && (qf - *out).norm() <= options.flatten_max_shift_px)
-        *out = qf;
-      return true;
-    };
-    if (!refine(&q) || (q - seed_px).norm() > options.max_shift_fraction * pitch) {
-      // Border T/L junctions beside dark print in the margin (stripes): the gradient estimate
-      // has no crossing structure or is pulled onto the stripe. Keep the seed: the line-profile
-      // fit of the final stage positions border corners from the grid lines themselves (and
-      // drops the corner when its lines cannot be fitted).
-      if (!border) return false;
-      q = seed_px;
-    }
-    Corner c;
-    c.i = key.first;
-    c.j = key.second;
-    c.px = q;
-    if (!border) c.px_gradient = q;
-    c.seed_px = seed_px;
-    c.seed = how;
-    c.num_squares = num_squares;
-    c.beside_flap_edge = at_flap_edge;
-    done[key] = c;
+bool CornerDetector::IsGridBorder(const Key& key) const {
+  return key.first == 0 || key.second == 0 || key.first == grid_.num_u - 1 ||
+         key.second == grid_.num_v - 1;
+}
+
+// A pixel off the cloth within rim_distance_fraction × pitch of px (on the image).
+bool CornerDetector::NearOutline(const Vector2d& px, double pitch) const {
+  if (!rims_) return false;
+  const double r = options_.rim_distance_fraction * pitch;
+  const int cx = static_cast<int>(std::lround(px.x())), cy = static_cast<int>(std::lround(px.y()));
+  const int ri = static_cast<int>(std::floor(r));
+  for (int y = std::max(0, cy - ri); y <= std::min(mask_.rows - 1, cy + ri); ++y) {
+    const uint8_t* m = mask_.ptr<uint8_t>(y);
+    for (int x = std::max(0, cx - ri); x <= std::min(mask_.cols - 1, cx + ri); ++x)
+      if (!m[x] && (x - cx) * (x - cx) + (y - cy) * (y - cy) <= r * r) return true;
+  }
+  return false;
+}
+
+// Intersections of a part beside the free edge of a flap folded over the front (SquareLattice::
+// mirrored), with this part's squares on one side only: the flap hides the cells beyond, whose
+// visible slivers are too narrow to be detected as squares. A labelled square of a flap lies
+// 0.5–1.6 pitch ahead, straight out from the present squares (across the margin beyond the
+// flap's border line). Kept in `rim` as well; Corner::beside_flap_edge marks them.
+bool CornerDetector::BesideFlapEdge(const Key& key, const Vector2d& seed_px, double pitch) const {
+  if (lattice_.mirrored.empty() || !options_.flap_edge_corners) return false;
+  int si = 0, sj = 0;
+  if (!RimDirs(key, &si, &sj) || (si != 0) == (sj != 0)) return false;
+  const auto [i, j] = key;
+  const std::vector<int> around = {Cell(i - 1, j - 1), Cell(i, j - 1), Cell(i - 1, j), Cell(i, j)};
+  const int own = MajorityPart(around);
+  Vector2d out = Vector2d::Zero();
+  for (int s : around)
+    if (s >= 0) out -= si * lattice_.axis_i_px[s] + sj * lattice_.axis_j_px[s];
+  if (own < 0 || out.norm() < 1e-6) return false;
+  for (int s : around)
+    if (s >= 0 && lattice_.part[s] == own && lattice_.mirrored[s]) return false;  // the flap's own
+  out.normalize();
+  for (double t = 0.5; t <= 1.6 + 1e-9; t += 0.1) {
+    const int l = LabelledAt(seed_px + t * pitch * out);
+    if (l >= 0 && lattice_.part[l] != own && lattice_.mirrored[l]) return true;
+  }
+  return false;
+}
+
+bool CornerDetector::TryRefine(const Key& key, const Vector2d& seed_px, CornerSeed how,
+                               double pitch, int num_squares) {
+  Vector2d q;
+  int rim_si = 0, rim_sj = 0;
+  const bool short_of_squares = !IsGridBorder(key) && num_squares < options_.min_squares_inside;
+  const bool at_flap_edge = short_of_squares && BesideFlapEdge(key, seed_px, pitch);
+  const bool at_rim =
+      at_flap_edge ||
+      (short_of_squares && rims_ && RimDirs(key, &rim_si, &rim_sj) && NearOutline(seed_px, pitch));
+  if (at_rim) rim_.insert(key);
+  const bool border = IsGridBorder(key) || at_rim;
+  // Inside: the flattened estimate where it stays within flatten_max_shift_px of the raw one
+  // (elsewhere the raw one: a background estimate across a crease or an occluding edge can
+  // pull the flattened one onto other print).
+  auto refine = [&](Vector2d* out) {
+    if (border || !options_.flatten_shading) return raw_refiner_.Refine(seed_px, pitch, out);
+    // The raw estimate decides; the flattened one is started from it (a few iterations).
+    if (!raw_refiner_.Refine(seed_px, pitch, out)) return false;
+    Vector2d qf;
+    if (refiner_.Refine(*out, pitch, &qf) && (qf - *out).norm() <= options_.flatten_max_shift_px)
+      *out = qf;
     return true;
   };
+  if (!refine(&q) || (q - seed_px).norm() > options_.max_shift_fraction * pitch) {
+    // Border T/L junctions beside dark print in the margin (stripes): the gradient estimate
+    // has no crossing structure or is pulled onto the stripe. Keep the seed: the line-profile
+    // fit of the final stage positions border corners from the grid lines themselves (and
+    // drops the corner when its lines cannot be fitted).
+    if (!border) return false;
+    q = seed_px;
+  }
+  Corner c;
+  c.i = key.first;
+  c.j = key.second;
+  c.px = q;
+  if (!border) c.px_gradient = q;
+  c.seed_px = seed_px;
+  c.seed = how;
+  c.num_squares = num_squares;
+  c.beside_flap_edge = at_flap_edge;
+  done_[key] = c;
+  return true;
+}
 
-  // Pass 1: minimax seeds (≥ 3 squares, or 2 diagonal ones).
+// Pass 1: minimax seeds (≥ 3 squares, or 2 diagonal ones).
+void CornerDetector::SeedMinimax() {
   std::vector<Key> failed;
   ChamferDistance3x3 chamfer;
-  for (auto& [key, p] : pending) {
+  for (auto& [key, p] : pending_) {
     std::vector<int> present;
     for (int s : p.around)
       if (s >= 0) present.push_back(s);
@@ -1042,33 +1119,35 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     double pitch = 0;
     Vector2d centre = Vector2d::Zero();
     for (int s : present) {
-      pitch += local_pitch(s);
+      pitch += LocalPitch(s);
       // Corner of square s towards the intersection: ±½ axis from its centroid.
-      const int a = lattice.cell[s].x(), b = lattice.cell[s].y();
+      const int a = lattice_.cell[s].x(), b = lattice_.cell[s].y();
       const double si = a == key.first ? -0.5 : 0.5;   // intersection left (−) or right (+)
       const double sj = b == key.second ? -0.5 : 0.5;  // below (−) or above (+)
-      centre += sq[s].centroid_px + si * lattice.axis_i_px[s] + sj * lattice.axis_j_px[s];
+      centre += sq_[s].centroid_px + si * lattice_.axis_i_px[s] + sj * lattice_.axis_j_px[s];
     }
     pitch /= present.size();
     centre /= present.size();
     Vector2d seed_px;
-    if (!MinimaxPoint(set.labels, present, centre, 0.45 * pitch, &chamfer, &seed_px)) continue;
-    try_refine(key, seed_px, CornerSeed::kMinimax, pitch, static_cast<int>(present.size()));
+    if (!MinimaxPoint(set_.labels, present, centre, 0.45 * pitch, &chamfer, &seed_px)) continue;
+    TryRefine(key, seed_px, CornerSeed::kMinimax, pitch, static_cast<int>(present.size()));
   }
+}
 
-  // Passes 2+: extrapolate along the grid lines from refined neighbours, then cell geometry.
+// Passes 2+: extrapolate along the grid lines from refined neighbours, then cell geometry.
+void CornerDetector::Extrapolate() {
   for (int pass = 0; pass < 4; ++pass) {
     int added = 0;
-    for (auto& [key, p] : pending) {
-      if (done.count(key)) continue;
+    for (auto& [key, p] : pending_) {
+      if (done_.count(key)) continue;
       const auto [i, j] = key;
       Vector2d sum = Vector2d::Zero();
       int count = 0;
       const int dirs[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
       for (const auto& d : dirs) {
-        auto c1 = done.find({i + d[0], j + d[1]});
-        auto c2 = done.find({i + 2 * d[0], j + 2 * d[1]});
-        if (c1 == done.end() || c2 == done.end()) continue;
+        auto c1 = done_.find({i + d[0], j + d[1]});
+        auto c2 = done_.find({i + 2 * d[0], j + 2 * d[1]});
+        if (c1 == done_.end() || c2 == done_.end()) continue;
         sum += 2 * c1->second.px - c2->second.px;
         ++count;
       }
@@ -1076,411 +1155,412 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       for (int s : p.around)
         if (s >= 0) present.push_back(s);
       double pitch = 0;
-      for (int s : present) pitch += local_pitch(s);
+      for (int s : present) pitch += LocalPitch(s);
       pitch /= present.size();
       if (count > 0) {
-        if (try_refine(key, sum / count, CornerSeed::kExtrapolated, pitch, present.size())) ++added;
+        if (TryRefine(key, sum / count, CornerSeed::kExtrapolated, pitch, present.size())) ++added;
       } else if (pass == 3) {
         Vector2d centre = Vector2d::Zero();
         for (int s : present) {
-          const int a = lattice.cell[s].x(), b = lattice.cell[s].y();
+          const int a = lattice_.cell[s].x(), b = lattice_.cell[s].y();
           const double si = a == i ? -0.5 : 0.5, sj = b == j ? -0.5 : 0.5;
-          centre += sq[s].centroid_px + si * lattice.axis_i_px[s] + sj * lattice.axis_j_px[s];
+          centre += sq_[s].centroid_px + si * lattice_.axis_i_px[s] + sj * lattice_.axis_j_px[s];
         }
-        if (try_refine(key, centre / present.size(), CornerSeed::kCellGeometry, pitch,
-                       present.size()))
+        if (TryRefine(key, centre / present.size(), CornerSeed::kCellGeometry, pitch,
+                      present.size()))
           ++added;
       }
     }
     if (added == 0 && pass < 3) pass = 2;  // jump to the cell-geometry pass
   }
+}
 
-  // Final subpixel stage: fit both grid lines to the dark line profile on each arm and
-  // intersect them. Line directions come from the neighbouring corners. Interior lines first
-  // (both edges; their edge separations measure the line width in the image), then the border
-  // lines (the edge facing the squares, shifted by half that width).
-  {
-    cv::Mat f;
-    set.channel.convertTo(f, CV_32F);
-    cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
-    std::map<Key, Corner> refined = done;
-    std::map<Key, Corner> done_plain;
-    for (const auto& [key, c] : done)
-      if (!c.beside_flap_edge) done_plain[key] = c;
-    std::vector<double> separations;
-    const cv::Mat cloth =
-        mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
-    // The lines may be fitted up to a few pixels beyond the mask, as squares are accepted inside
-    // the dilated mask: a mask from stereo matching can stop short of the border line (measured:
-    // 1–2 px inside it along the turned specimen's left border, next to the margin stripe).
-    cv::Mat fit_cloth = cloth;
-    if (!mask_in.empty() && options.line_fit_mask_dilation_px > 0) {
-      const int d = 2 * options.line_fit_mask_dilation_px + 1;
-      cv::dilate(cloth, fit_cloth, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(d, d)));
+// Final subpixel stage: fit both grid lines to the dark line profile on each arm and
+// intersect them. Line directions come from the neighbouring corners. Interior lines first
+// (both edges; their edge separations measure the line width in the image), then the border
+// lines (the edge facing the squares, shifted by half that width).
+void CornerDetector::FitLineProfiles() {
+  cv::Mat f;
+  set_.channel.convertTo(f, CV_32F);
+  cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
+  std::map<Key, Corner> refined = done_;
+  std::map<Key, Corner> done_plain;
+  for (const auto& [key, c] : done_)
+    if (!c.beside_flap_edge) done_plain[key] = c;
+  std::vector<double> separations;
+  const cv::Mat cloth =
+      mask_.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_ != 0);
+  // The lines may be fitted up to a few pixels beyond the mask, as squares are accepted inside
+  // the dilated mask: a mask from stereo matching can stop short of the border line (measured:
+  // 1–2 px inside it along the turned specimen's left border, next to the margin stripe).
+  cv::Mat fit_cloth = cloth;
+  if (!mask_.empty() && options_.line_fit_mask_dilation_px > 0) {
+    const int d = 2 * options_.line_fit_mask_dilation_px + 1;
+    cv::dilate(cloth, fit_cloth, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(d, d)));
+  }
+  double width = std::max(1.5, set_.line_width_px);
+  for (int phase = 0; phase < 2; ++phase) {
+    if (phase == 1 && separations.size() >= 20) {
+      std::nth_element(separations.begin(), separations.begin() + separations.size() / 2,
+                       separations.end());
+      width = separations[separations.size() / 2];
     }
-    double width = std::max(1.5, set.line_width_px);
-    for (int phase = 0; phase < 2; ++phase) {
-      if (phase == 1 && separations.size() >= 20) {
-        std::nth_element(separations.begin(), separations.begin() + separations.size() / 2,
-                         separations.end());
-        width = separations[separations.size() / 2];
+    for (auto& [key, c] : refined) {
+      const auto [i, j] = key;
+      int rim_si = 0, rim_sj = 0;
+      const bool at_rim = rim_.count(key) && RimDirs(key, &rim_si, &rim_sj);
+      // The line along i ends here (grid border row, or a rim with the cells above or below
+      // missing); likewise the line along j.
+      const bool grid_a = j == 0 || j == grid_.num_v - 1, grid_b = i == 0 || i == grid_.num_u - 1;
+      const bool border_a = grid_a || (at_rim && rim_sj != 0),
+                 border_b = grid_b || (at_rim && rim_si != 0);
+      if ((phase == 0) == (border_a || border_b || at_rim)) continue;
+      // Inside, the line fit is needed beside a foreshortened square (below); elsewhere one
+      // crossing in eight is fitted only to measure the line width for the border.
+      bool foreshortened = false;
+      for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+        const int s = Cell(a, b);
+        // A cell without a square is as asymmetric: too foreshortened to be detected (the
+        // columns squeezed beside a fold seen edge-on bias the gradient estimate by 1–2 px).
+        if (s < 0 || sq_[s].area_px < options_.foreshortened_area_ratio * set_.median_area_px)
+          foreshortened = true;
       }
-      for (auto& [key, c] : refined) {
-        const auto [i, j] = key;
-        int rim_si = 0, rim_sj = 0;
-        const bool at_rim = rim.count(key) && rim_dirs(key, &rim_si, &rim_sj);
-        // The line along i ends here (grid border row, or a rim with the cells above or below
-        // missing); likewise the line along j.
-        const bool grid_a = j == 0 || j == grid.num_v - 1, grid_b = i == 0 || i == grid.num_u - 1;
-        const bool border_a = grid_a || (at_rim && rim_sj != 0),
-                   border_b = grid_b || (at_rim && rim_si != 0);
-        if ((phase == 0) == (border_a || border_b || at_rim)) continue;
-        // Inside, the line fit is needed beside a foreshortened square (below); elsewhere one
-        // crossing in eight is fitted only to measure the line width for the border.
-        bool foreshortened = false;
-        for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
-          const int s = cell(a, b);
-          // A cell without a square is as asymmetric: too foreshortened to be detected (the
-          // columns squeezed beside a fold seen edge-on bias the gradient estimate by 1–2 px).
-          if (s < 0 || sq[s].area_px < options.foreshortened_area_ratio * set.median_area_px)
-            foreshortened = true;
-        }
-        const bool fit_all = options.interior_line_fit_far_switch_px > 0;
-        if (phase == 0 && !options.line_fit_interior && !foreshortened && !fit_all &&
-            (i + 2 * j) % 8 != 0)
-          continue;
-        const Corner& start = done.at(key);
-        // The neighbours the start and the line directions come from. For an intersection not
-        // beside a flap's edge, not those beside it: their positions are seeds not fitted yet
-        // (extrapolated, kept where the gradient estimate fails; measured: a crossing next to
-        // them fitted 2.3 px off).
-        const bool at_flap_edge = start.beside_flap_edge;
-        const std::map<Key, Corner>& nbrs = at_flap_edge ? done : done_plain;
-        auto direction = [&](int di, int dj) -> Vector2d {
-          auto p = nbrs.find({i + di, j + dj}), m = nbrs.find({i - di, j - dj});
-          if (p != nbrs.end() && m != nbrs.end()) return (p->second.px - m->second.px).normalized();
-          if (p != nbrs.end()) return (p->second.px - start.px).normalized();
-          if (m != nbrs.end()) return (start.px - m->second.px).normalized();
-          return Vector2d::Zero();
+      const bool fit_all = options_.interior_line_fit_far_switch_px > 0;
+      if (phase == 0 && !options_.line_fit_interior && !foreshortened && !fit_all &&
+          (i + 2 * j) % 8 != 0)
+        continue;
+      const Corner& start = done_.at(key);
+      // The neighbours the start and the line directions come from. For an intersection not
+      // beside a flap's edge, not those beside it: their positions are seeds not fitted yet
+      // (extrapolated, kept where the gradient estimate fails; measured: a crossing next to
+      // them fitted 2.3 px off).
+      const bool at_flap_edge = start.beside_flap_edge;
+      const std::map<Key, Corner>& nbrs = at_flap_edge ? done_ : done_plain;
+      auto direction = [&](int di, int dj) -> Vector2d {
+        auto p = nbrs.find({i + di, j + dj}), m = nbrs.find({i - di, j - dj});
+        if (p != nbrs.end() && m != nbrs.end()) return (p->second.px - m->second.px).normalized();
+        if (p != nbrs.end()) return (p->second.px - start.px).normalized();
+        if (m != nbrs.end()) return (start.px - m->second.px).normalized();
+        return Vector2d::Zero();
+      };
+      Vector2d da = direction(1, 0), db = direction(0, 1);
+      // Border corners: the gradient estimate beside margin print (stripes) may sit on the
+      // stripe, and so may its border neighbours. Start from the grid lines inside instead:
+      // the position extrapolated from the next two intersections inwards, x = 2 x₁ − x₂, and
+      // the line directions from the interior row/column next to the border.
+      Vector2d x_start = start.px;
+      bool extrapolated = false;
+      bool rim_start = false;  // a rim corner's start from its own row and column
+      // ... traced (CornerOptions::trace_rim_lines): the lines' directions are the traced ones,
+      // kept, and their slopes fitted.
+      bool traced = false;
+      double rms_a = 0, rms_b = 0;  // the line fits' sample RMS, pixels
+      {
+        const int si = i == 0 ? 1 : (i == grid_.num_u - 1 ? -1 : rim_si);
+        const int sj = j == 0 ? 1 : (j == grid_.num_v - 1 ? -1 : rim_sj);
+        auto at = [&](int a, int b) -> const Corner* {
+          auto it = nbrs.find({a, b});
+          return it == nbrs.end() ? nullptr : &it->second;
         };
-        Vector2d da = direction(1, 0), db = direction(0, 1);
-        // Border corners: the gradient estimate beside margin print (stripes) may sit on the
-        // stripe, and so may its border neighbours. Start from the grid lines inside instead:
-        // the position extrapolated from the next two intersections inwards, x = 2 x₁ − x₂, and
-        // the line directions from the interior row/column next to the border.
-        Vector2d x_start = start.px;
-        bool extrapolated = false;
-        bool rim_start = false;  // a rim corner's start from its own row and column
-        // ... traced (CornerOptions::trace_rim_lines): the lines' directions are the traced ones,
-        // kept, and their slopes fitted.
-        bool traced = false;
-        double rms_a = 0, rms_b = 0;  // the line fits' sample RMS, pixels
-        {
-          const int si = i == 0 ? 1 : (i == grid.num_u - 1 ? -1 : rim_si);
-          const int sj = j == 0 ? 1 : (j == grid.num_v - 1 ? -1 : rim_sj);
-          auto at = [&](int a, int b) -> const Corner* {
-            auto it = nbrs.find({a, b});
-            return it == nbrs.end() ? nullptr : &it->second;
-          };
-          const Corner* x1 = at(i + si, j + sj);
-          const Corner* x2 = at(i + 2 * si, j + 2 * sj);
-          if (x1 && x2) {
-            x_start = 2 * x1->px - x2->px;
-            extrapolated = true;
-            if (sj != 0) {
-              // Line along j: through the column inside (this one, or the next inwards at a
-              // grid corner).
-              const Corner* p1 = at(i + si, j + sj);
-              const Corner* p2 = at(i + si, j + 2 * sj);
-              if (p1 && p2) db = (sj > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
-            }
-            if (si != 0) {
-              const Corner* p1 = at(i + si, j + sj);
-              const Corner* p2 = at(i + 2 * si, j + sj);
-              if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
-            }
-            // A border line along a side: the direction of the row/column inside.
-            if (sj != 0 && si == 0)
-              LineDirection(at(i + 1, j + sj), at(i - 1, j + sj), at(i, j + sj), &da);
-            if (si != 0 && sj == 0)
-              LineDirection(at(i + si, j + 1), at(i + si, j - 1), at(i + si, j), &db);
+        const Corner* x1 = at(i + si, j + sj);
+        const Corner* x2 = at(i + 2 * si, j + 2 * sj);
+        if (x1 && x2) {
+          x_start = 2 * x1->px - x2->px;
+          extrapolated = true;
+          if (sj != 0) {
+            // Line along j: through the column inside (this one, or the next inwards at a
+            // grid corner).
+            const Corner* p1 = at(i + si, j + sj);
+            const Corner* p2 = at(i + si, j + 2 * sj);
+            if (p1 && p2) db = (sj > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
           }
-          // A rim corner (L junction at the silhouette): the crossing of its own row and column
-          // traced from inside. Foreshortening grows towards a crease, so a point extrapolated
-          // along the diagonal falls short by several pixels; the lines' directions hold.
-          if (at_rim && si != 0 && sj != 0) {
-            const Corner* r1 = at(i + si, j);
-            const Corner* r2 = at(i + 2 * si, j);
-            const Corner* c1 = at(i, j + sj);
-            const Corner* c2 = at(i, j + 2 * sj);
-            if (r1 && r2 && c1 && c2) {
-              const Vector2d ra = (si > 0 ? r2->px - r1->px : r1->px - r2->px).normalized();
-              const Vector2d cb = (sj > 0 ? c2->px - c1->px : c1->px - c2->px).normalized();
-              Matrix2d A;
-              A.col(0) = ra;
-              A.col(1) = -cb;
-              if (std::abs(A.determinant()) > 0.3) {
-                const Vector2d st = A.inverse() * (c1->px - r1->px);
-                x_start = r1->px + st.x() * ra;
-                da = ra;
-                db = cb;
-                extrapolated = true;
-                rim_start = true;
-                // The chords miss the lines' bend towards the rim; traced, the lines show it.
-                Vector2d crossing, ta, tb;
-                if (options.trace_rim_lines &&
-                    TracedCrossing(f, cloth, r1->px, -si * ra, (r1->px - r2->px).norm(), c1->px,
-                                   -sj * cb, (c1->px - c2->px).norm(), width,
-                                   options.trace_min_prominence, &crossing, &ta, &tb)) {
-                  x_start = crossing;
-                  da = -si * ta;
-                  db = -sj * tb;
-                  traced = true;
-                }
+          if (si != 0) {
+            const Corner* p1 = at(i + si, j + sj);
+            const Corner* p2 = at(i + 2 * si, j + sj);
+            if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
+          }
+          // A border line along a side: the direction of the row/column inside.
+          if (sj != 0 && si == 0)
+            LineDirection(at(i + 1, j + sj), at(i - 1, j + sj), at(i, j + sj), &da);
+          if (si != 0 && sj == 0)
+            LineDirection(at(i + si, j + 1), at(i + si, j - 1), at(i + si, j), &db);
+        }
+        // A rim corner (L junction at the silhouette): the crossing of its own row and column
+        // traced from inside. Foreshortening grows towards a crease, so a point extrapolated
+        // along the diagonal falls short by several pixels; the lines' directions hold.
+        if (at_rim && si != 0 && sj != 0) {
+          const Corner* r1 = at(i + si, j);
+          const Corner* r2 = at(i + 2 * si, j);
+          const Corner* c1 = at(i, j + sj);
+          const Corner* c2 = at(i, j + 2 * sj);
+          if (r1 && r2 && c1 && c2) {
+            const Vector2d ra = (si > 0 ? r2->px - r1->px : r1->px - r2->px).normalized();
+            const Vector2d cb = (sj > 0 ? c2->px - c1->px : c1->px - c2->px).normalized();
+            Matrix2d A;
+            A.col(0) = ra;
+            A.col(1) = -cb;
+            if (std::abs(A.determinant()) > 0.3) {
+              const Vector2d st = A.inverse() * (c1->px - r1->px);
+              x_start = r1->px + st.x() * ra;
+              da = ra;
+              db = cb;
+              extrapolated = true;
+              rim_start = true;
+              // The chords miss the lines' bend towards the rim; traced, the lines show it.
+              Vector2d crossing, ta, tb;
+              if (options_.trace_rim_lines &&
+                  TracedCrossing(f, cloth, r1->px, -si * ra, (r1->px - r2->px).norm(), c1->px,
+                                 -sj * cb, (c1->px - c2->px).norm(), width,
+                                 options_.trace_min_prominence, &crossing, &ta, &tb)) {
+                x_start = crossing;
+                da = -si * ta;
+                db = -sj * tb;
+                traced = true;
               }
             }
           }
         }
-        // Rim corners with one side missing have only the extrapolation along their row or column
-        // to start from, which overshoots where the spacing shrinks towards a crease (measured:
-        // onto the next intersection); they are dropped. Not beside a flap's free edge: the
-        // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
-        if (at_rim && !rim_start && !at_flap_edge) {
-          c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-          continue;
+      }
+      // Rim corners with one side missing have only the extrapolation along their row or column
+      // to start from, which overshoots where the spacing shrinks towards a crease (measured:
+      // onto the next intersection); they are dropped. Not beside a flap's free edge: the
+      // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
+      if (at_rim && !rim_start && !at_flap_edge) {
+        c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+        continue;
+      }
+      if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) continue;
+      // Local pitch along each line: the mean distance to the neighbouring intersections.
+      auto local_spacing = [&](int di, int dj) {
+        double sum = 0;
+        int n = 0;
+        for (int sgn : {1, -1}) {
+          auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+          if (it != nbrs.end()) {
+            sum += (it->second.px - start.px).norm();
+            ++n;
+          }
         }
-        if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) continue;
-        // Local pitch along each line: the mean distance to the neighbouring intersections.
-        auto local_spacing = [&](int di, int dj) {
-          double sum = 0;
-          int n = 0;
-          for (int sgn : {1, -1}) {
-            auto it = nbrs.find({i + sgn * di, j + sgn * dj});
-            if (it != nbrs.end()) {
-              sum += (it->second.px - start.px).norm();
-              ++n;
-            }
+        return n ? sum / n : set_.pitch_px;
+      };
+      // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
+      // With one square missing inside the grid, `one_arm` keeps only the arms between present
+      // squares (CornerOptions::fit_beside_missing_square): the lines' other arms run beside the
+      // missing cell, over a crease's roll, a flap's margin or a cell too foreshortened to
+      // detect, where they bend or meet other print.
+      const bool missing_one = c.num_squares == 3 && !border_a && !border_b && !at_rim;
+      auto arms = [&](bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus, bool* b_minus) {
+        auto arm = [&](int s1, int s2) {
+          return one_arm ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0;
+        };
+        *a_plus = i + 1 < grid_.num_u && arm(Cell(i, j - 1), Cell(i, j));
+        *a_minus = i - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i - 1, j));
+        *b_plus = j + 1 < grid_.num_v && arm(Cell(i - 1, j), Cell(i, j));
+        *b_minus = j - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i, j - 1));
+      };
+      bool all_a_plus, all_a_minus, all_b_plus, all_b_minus;  // every arm
+      arms(false, &all_a_plus, &all_a_minus, &all_b_plus, &all_b_minus);
+      // Which side of a border line the squares are on (sign along the line's normal).
+      auto squares_side = [&](const Vector2d& d) {
+        const Vector2d n(-d.y(), d.x());
+        double sum = 0;
+        for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+          const int s = Cell(a, b);
+          if (s >= 0) sum += (sq_[s].centroid_px - start.px).dot(n);
+        }
+        return sum > 0 ? 1 : -1;
+      };
+      // Pair mode on every line: measured on the renders it beats the single-edge mode even
+      // beside the margin stripes; the single-edge mode stays available for patterns whose
+      // border lines touch a dark band (side = squares_side(d)).
+      const int side_a = 0, side_b = 0;
+      // Pair mode, nearest the squares on a border line (line along i on the bottom/top row,
+      // along j on the left/right column): a margin stripe lies beyond it.
+      const int prefer_a = grid_a ? squares_side(da) : 0;
+      const int prefer_b = grid_b ? squares_side(db) : 0;
+      const double pitch = set_.pitch_px;
+      // Fits both lines from x (in: the start, out: the crossing) with the line directions da, db
+      // (in/out), on every arm or (one_arm) on those between present squares only. False when a
+      // line does not fit, or (one_arm) when the neighbour on an arm is missing or still a seed
+      // (a border intersection, fitted in the second phase), which leaves the arm's direction
+      // unknown.
+      auto fit_lines = [&](bool one_arm, Vector2d* x_io, Vector2d* da_io, Vector2d* db_io,
+                           Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
+                           std::vector<double>* separations_out) {
+        bool a_plus, a_minus, b_plus, b_minus;
+        arms(one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
+        Vector2d& x = *x_io;
+        Vector2d& da = *da_io;
+        Vector2d& db = *db_io;
+        Eigen::Vector3d& pa = *pa_out;
+        Eigen::Vector3d& pb = *pb_out;
+        bool ok = true;
+        // A line with one arm (it ends at this intersection, on the border) keeps its direction
+        // and fits the offset only; after the first round that direction is the chord from the
+        // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
+        // one step further in differs where the line bends, e.g. beside a pinned top edge).
+        auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
+          if (plus == minus || traced) return;
+          const int sgn = plus ? 1 : -1;
+          auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+          if (it == nbrs.end()) return;
+          const Vector2d v = sgn * (it->second.px - x);
+          if (v.norm() > 0.25 * set_.pitch_px) *d = v.normalized();
+        };
+        if (one_arm) {
+          for (const auto& [di, dj, plus] : {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
+            const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
+            if (!nbrs.count(next) || IsGridBorder(next)) return false;
           }
-          return n ? sum / n : set.pitch_px;
-        };
-        // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
-        // With one square missing inside the grid, `one_arm` keeps only the arms between present
-        // squares (CornerOptions::fit_beside_missing_square): the lines' other arms run beside the
-        // missing cell, over a crease's roll, a flap's margin or a cell too foreshortened to
-        // detect, where they bend or meet other print.
-        const bool missing_one = c.num_squares == 3 && !border_a && !border_b && !at_rim;
-        auto arms = [&](bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus, bool* b_minus) {
-          auto arm = [&](int s1, int s2) {
-            return one_arm ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0;
-          };
-          *a_plus = i + 1 < grid.num_u && arm(cell(i, j - 1), cell(i, j));
-          *a_minus = i - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i - 1, j));
-          *b_plus = j + 1 < grid.num_v && arm(cell(i - 1, j), cell(i, j));
-          *b_minus = j - 1 >= 0 && arm(cell(i - 1, j - 1), cell(i, j - 1));
-        };
-        bool all_a_plus, all_a_minus, all_b_plus, all_b_minus;  // every arm
-        arms(false, &all_a_plus, &all_a_minus, &all_b_plus, &all_b_minus);
-        // Which side of a border line the squares are on (sign along the line's normal).
-        auto squares_side = [&](const Vector2d& d) {
-          const Vector2d n(-d.y(), d.x());
-          double sum = 0;
-          for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
-            const int s = cell(a, b);
-            if (s >= 0) sum += (sq[s].centroid_px - start.px).dot(n);
-          }
-          return sum > 0 ? 1 : -1;
-        };
-        // Pair mode on every line: measured on the renders it beats the single-edge mode even
-        // beside the margin stripes; the single-edge mode stays available for patterns whose
-        // border lines touch a dark band (side = squares_side(d)).
-        const int side_a = 0, side_b = 0;
-        // Pair mode, nearest the squares on a border line (line along i on the bottom/top row,
-        // along j on the left/right column): a margin stripe lies beyond it.
-        const int prefer_a = grid_a ? squares_side(da) : 0;
-        const int prefer_b = grid_b ? squares_side(db) : 0;
-        const double pitch = set.pitch_px;
-        // Fits both lines from x (in: the start, out: the crossing) with the line directions da, db
-        // (in/out), on every arm or (one_arm) on those between present squares only. False when a
-        // line does not fit, or (one_arm) when the neighbour on an arm is missing or still a seed
-        // (a border intersection, fitted in the second phase), which leaves the arm's direction
-        // unknown.
-        auto fit_lines = [&](bool one_arm, Vector2d* x_io, Vector2d* da_io, Vector2d* db_io,
-                             Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
-                             std::vector<double>* separations_out) {
-          bool a_plus, a_minus, b_plus, b_minus;
-          arms(one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
-          Vector2d& x = *x_io;
-          Vector2d& da = *da_io;
-          Vector2d& db = *db_io;
-          Eigen::Vector3d& pa = *pa_out;
-          Eigen::Vector3d& pb = *pb_out;
-          bool ok = true;
-          // A line with one arm (it ends at this intersection, on the border) keeps its direction
-          // and fits the offset only; after the first round that direction is the chord from the
-          // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
-          // one step further in differs where the line bends, e.g. beside a pinned top edge).
-          auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
-            if (plus == minus || traced) return;
-            const int sgn = plus ? 1 : -1;
-            auto it = nbrs.find({i + sgn * di, j + sgn * dj});
-            if (it == nbrs.end()) return;
-            const Vector2d v = sgn * (it->second.px - x);
-            if (v.norm() > 0.25 * set.pitch_px) *d = v.normalized();
-          };
-          if (one_arm) {
-            for (const auto& [di, dj, plus] :
-                 {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
-              const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
-              if (!nbrs.count(next) || is_grid_border(next)) return false;
-            }
+          arm_chord(1, 0, a_plus, a_minus, &da);
+          arm_chord(0, 1, b_plus, b_minus, &db);
+        }
+        for (int round = 0; round < options_.line_fit_rounds && ok; ++round) {
+          if (round > 0) {
             arm_chord(1, 0, a_plus, a_minus, &da);
             arm_chord(0, 1, b_plus, b_minus, &db);
           }
-          for (int round = 0; round < options.line_fit_rounds && ok; ++round) {
-            if (round > 0) {
-              arm_chord(1, 0, a_plus, a_minus, &da);
-              arm_chord(0, 1, b_plus, b_minus, &db);
-            }
-            auto fit_a = [&](std::vector<double>* seps) {
-              return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0),
-                             side_a, &pa, seps, prefer_a, traced, &rms_a);
-            };
-            auto fit_b = [&](std::vector<double>* seps) {
-              return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1),
-                             side_b, &pb, seps, prefer_b, traced, &rms_b);
-            };
-            const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
-            const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
-            ok = ok_a && ok_b;
-            if (!ok && round == 0 && ok_a != ok_b && options.line_fit_recentre) {
-              // A start several pixels off along one line (extrapolated where foreshortening
-              // shrinks the spacing towards the border) puts the other line's samples onto the
-              // crossing line, which flattens their profile. Re-centred on the line that did fit,
-              // both are fitted again.
-              if (ok_a)
-                x += pa(0) * Vector2d(-da.y(), da.x());
-              else
-                x += pb(0) * Vector2d(-db.y(), db.x());
-              ok = fit_a(nullptr) && fit_b(nullptr);
-            }
-            if (!ok) break;
-            const Vector2d next = IntersectLines(x, da, pa, db, pb);
-            const double moved = (next - x).norm();
-            x = next;
-            if (moved < 0.1) break;  // converged: a further round would refit the same samples
+          auto fit_a = [&](std::vector<double>* seps) {
+            return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
+                           &pa, seps, prefer_a, traced, &rms_a);
+          };
+          auto fit_b = [&](std::vector<double>* seps) {
+            return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
+                           &pb, seps, prefer_b, traced, &rms_b);
+          };
+          const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
+          const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
+          ok = ok_a && ok_b;
+          if (!ok && round == 0 && ok_a != ok_b && options_.line_fit_recentre) {
+            // A start several pixels off along one line (extrapolated where foreshortening
+            // shrinks the spacing towards the border) puts the other line's samples onto the
+            // crossing line, which flattens their profile. Re-centred on the line that did fit,
+            // both are fitted again.
+            if (ok_a)
+              x += pa(0) * Vector2d(-da.y(), da.x());
+            else
+              x += pb(0) * Vector2d(-db.y(), db.x());
+            ok = fit_a(nullptr) && fit_b(nullptr);
           }
-          return ok;
-        };
-        // Inside, the gradient estimate is less noisy; it is replaced only where the fit
-        // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
-        // square beside the crossing), elsewhere only where it disagrees by more
-        // (interior_line_fit_far_switch_px: the shading beside a fold seen edge-on).
-        const bool gradient_decides = phase == 0 && !options.line_fit_interior;
-        const double switch_px = foreshortened ? options.interior_line_fit_switch_px
-                                 : fit_all     ? options.interior_line_fit_far_switch_px
-                                               : std::numeric_limits<double>::infinity();
-        auto replaces_gradient = [&](const Vector2d& p) {
-          return p.allFinite() && (p - x_start).norm() > switch_px;
-        };
-        Eigen::Vector3d pa, pb;
-        Vector2d x = x_start;
-        // On a flap the intersections with one square missing lie on its crease's roll: always
-        // fitted on one arm per line, and kept only where that fit succeeds (below).
-        const bool flap_crease =
-            options.fit_beside_missing_square && missing_one && flap_keys.count(key);
-        bool ok = fit_lines(flap_crease, &x, &da, &db, &pa, &pb, &separations);
-        if (flap_crease && !ok) continue;
-        // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
-        // arms beside the missing cell are suspect: fitted again without them, the result decides.
-        if (gradient_decides && !flap_crease && ok && missing_one &&
-            options.fit_beside_missing_square && replaces_gradient(x)) {
-          Vector2d x1 = x_start, da1 = da, db1 = db;
-          Eigen::Vector3d pa1, pb1;
-          if (fit_lines(true, &x1, &da1, &db1, &pa1, &pb1, nullptr)) {
-            x = x1;
-            da = da1;
-            db = db1;
-          }
+          if (!ok) break;
+          const Vector2d next = IntersectLines(x, da, pa, db, pb);
+          const double moved = (next - x).norm();
+          x = next;
+          if (moved < 0.1) break;  // converged: a further round would refit the same samples
         }
-        if (!ok) {
-          // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
-          // border ones are dropped (see below).
-          if (border_a || border_b || at_rim)
-            c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-          continue;
-        }
-        // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
-        // from the two intersections diagonally inwards and fitted on its own lines. Where they
-        // disagree the fit has locked onto the corner of the margin print (stripes).
-        const double limit = at_flap_edge ? options.flap_edge_max_disagreement_fraction * pitch
-                             : extrapolated && border_a && border_b
-                                 ? options.max_border_disagreement_fraction * pitch
-                                 : options.max_shift_fraction * pitch;
-        if (gradient_decides && !flap_crease && !replaces_gradient(x)) continue;
-        // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
-        // outline is hidden behind the crease.
-        const bool on_cloth = !at_rim || (x.allFinite() && OnCloth(cloth, x, 1));
-        // Beside a flap's edge the line ending here must be seen on past the crossing, towards
-        // the flap: the sheet's intersection just under the flap's edge has no stub there and is
-        // found on the half of its line the edge leaves (measured on the exact folds over SGBM
-        // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
-        bool stub = true;
-        if (at_flap_edge && x.allFinite()) {
-          // The line ending here (along j where the cells above or below are missing), just
-          // beyond the crossing line's half width: as dark past the crossing as before it.
-          const Vector2d d = rim_sj != 0 ? db : da;
-          const int in = rim_sj != 0 ? (all_b_plus ? 1 : -1) : (all_a_plus ? 1 : -1);
-          const double t_from = 0.5 * width + options.flap_edge_stub_from_px,
-                       t_to = t_from + options.flap_edge_stub_length_px;
-          const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
-          const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
-          stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&
-                 past >= options.flap_edge_min_stub_darkness * before;
-        }
-        const bool traced_fits = !traced || std::max(rms_a, rms_b) <= options.rim_trace_max_rms_px;
-        if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub && traced_fits) {
-          c.px = x;
-          c.line_fit = true;
-          if (traced)
-            rim_traced.insert(key);
-          else
-            rim_traced.erase(key);
-        } else {
-          c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+        return ok;
+      };
+      // Inside, the gradient estimate is less noisy; it is replaced only where the fit
+      // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
+      // square beside the crossing), elsewhere only where it disagrees by more
+      // (interior_line_fit_far_switch_px: the shading beside a fold seen edge-on).
+      const bool gradient_decides = phase == 0 && !options_.line_fit_interior;
+      const double switch_px = foreshortened ? options_.interior_line_fit_switch_px
+                               : fit_all     ? options_.interior_line_fit_far_switch_px
+                                             : std::numeric_limits<double>::infinity();
+      auto replaces_gradient = [&](const Vector2d& p) {
+        return p.allFinite() && (p - x_start).norm() > switch_px;
+      };
+      Eigen::Vector3d pa, pb;
+      Vector2d x = x_start;
+      // On a flap the intersections with one square missing lie on its crease's roll: always
+      // fitted on one arm per line, and kept only where that fit succeeds (below).
+      const bool flap_crease =
+          options_.fit_beside_missing_square && missing_one && flap_keys_.count(key);
+      bool ok = fit_lines(flap_crease, &x, &da, &db, &pa, &pb, &separations);
+      if (flap_crease && !ok) continue;
+      // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
+      // arms beside the missing cell are suspect: fitted again without them, the result decides.
+      if (gradient_decides && !flap_crease && ok && missing_one &&
+          options_.fit_beside_missing_square && replaces_gradient(x)) {
+        Vector2d x1 = x_start, da1 = da, db1 = db;
+        Eigen::Vector3d pa1, pb1;
+        if (fit_lines(true, &x1, &da1, &db1, &pa1, &pb1, nullptr)) {
+          x = x1;
+          da = da1;
+          db = db1;
         }
       }
+      if (!ok) {
+        // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
+        // border ones are dropped (see below).
+        if (border_a || border_b || at_rim)
+          c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+        continue;
+      }
+      // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
+      // from the two intersections diagonally inwards and fitted on its own lines. Where they
+      // disagree the fit has locked onto the corner of the margin print (stripes).
+      const double limit = at_flap_edge ? options_.flap_edge_max_disagreement_fraction * pitch
+                           : extrapolated && border_a && border_b
+                               ? options_.max_border_disagreement_fraction * pitch
+                               : options_.max_shift_fraction * pitch;
+      if (gradient_decides && !flap_crease && !replaces_gradient(x)) continue;
+      // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
+      // outline is hidden behind the crease.
+      const bool on_cloth = !at_rim || (x.allFinite() && OnCloth(cloth, x, 1));
+      // Beside a flap's edge the line ending here must be seen on past the crossing, towards
+      // the flap: the sheet's intersection just under the flap's edge has no stub there and is
+      // found on the half of its line the edge leaves (measured on the exact folds over SGBM
+      // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
+      bool stub = true;
+      if (at_flap_edge && x.allFinite()) {
+        // The line ending here (along j where the cells above or below are missing), just
+        // beyond the crossing line's half width: as dark past the crossing as before it.
+        const Vector2d d = rim_sj != 0 ? db : da;
+        const int in = rim_sj != 0 ? (all_b_plus ? 1 : -1) : (all_a_plus ? 1 : -1);
+        const double t_from = 0.5 * width + options_.flap_edge_stub_from_px,
+                     t_to = t_from + options_.flap_edge_stub_length_px;
+        const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
+        const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
+        stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&
+               past >= options_.flap_edge_min_stub_darkness * before;
+      }
+      const bool traced_fits = !traced || std::max(rms_a, rms_b) <= options_.rim_trace_max_rms_px;
+      if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub && traced_fits) {
+        c.px = x;
+        c.line_fit = true;
+        if (traced)
+          rim_traced_.insert(key);
+        else
+          rim_traced_.erase(key);
+      } else {
+        c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+      }
     }
-    // Corners whose lines could not be fitted are dropped: the gradient estimate alone is biased
-    // next to other dark print (measured up to 3 px beside the margin stripes).
-    done.clear();
-    for (auto& [key, c] : refined)
-      if (c.seed_px.allFinite()) done[key] = c;
   }
+  // Corners whose lines could not be fitted are dropped: the gradient estimate alone is biased
+  // next to other dark print (measured up to 3 px beside the margin stripes).
+  done_.clear();
+  for (auto& [key, c] : refined)
+    if (c.seed_px.allFinite()) done_[key] = c;
+}
 
-  // Border lines bend like the grid line next to them (the cloth is smooth): the second
-  // difference of the border polyline at a border intersection, c₋ − 2c + c₊, must match that of
-  // the parallel line one step inside. Where it does not, the fit locked onto other print
-  // (measured up to 6.5 px next to the pinned corners of a sagging top edge). The worst
-  // intersection is dropped first (an outlier also disturbs its two neighbours), repeatedly.
+// Border lines bend like the grid line next to them (the cloth is smooth): the second
+// difference of the border polyline at a border intersection, c₋ − 2c + c₊, must match that of
+// the parallel line one step inside. Where it does not, the fit locked onto other print
+// (measured up to 6.5 px next to the pinned corners of a sagging top edge). The worst
+// intersection is dropped first (an outlier also disturbs its two neighbours), repeatedly.
+void CornerDetector::DropBorderCurvatureOutliers() {
   for (;;) {
-    double worst = options.max_border_curvature_deviation_px;
+    double worst = options_.max_border_curvature_deviation_px;
     Key worst_key{-1, -1};
-    for (const auto& [key, c] : done) {
+    for (const auto& [key, c] : done_) {
       const auto [i, j] = key;
       // (direction along the border, direction inwards) for each side the intersection is on.
       std::vector<std::pair<Eigen::Vector2i, Eigen::Vector2i>> sides;
-      if (i > 0 && i < grid.num_u - 1) {
+      if (i > 0 && i < grid_.num_u - 1) {
         if (j == 0) sides.push_back({{1, 0}, {0, 1}});
-        if (j == grid.num_v - 1) sides.push_back({{1, 0}, {0, -1}});
+        if (j == grid_.num_v - 1) sides.push_back({{1, 0}, {0, -1}});
       }
-      if (j > 0 && j < grid.num_v - 1) {
+      if (j > 0 && j < grid_.num_v - 1) {
         if (i == 0) sides.push_back({{0, 1}, {1, 0}});
-        if (i == grid.num_u - 1) sides.push_back({{0, 1}, {-1, 0}});
+        if (i == grid_.num_u - 1) sides.push_back({{0, 1}, {-1, 0}});
       }
       for (const auto& [along, in] : sides) {
         auto px = [&](int a, int b) -> const Vector2d* {
-          auto it = done.find({i + a, j + b});
-          return it == done.end() ? nullptr : &it->second.px;
+          auto it = done_.find({i + a, j + b});
+          return it == done_.end() ? nullptr : &it->second.px;
         };
         // The second difference over three consecutive border intersections that include this
         // one (centred on it, or ending on it from either side) against that of the parallel
@@ -1511,61 +1591,64 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
       }
     }
     if (worst_key.first < 0) break;
-    done.erase(worst_key);
+    done_.erase(worst_key);
   }
+}
 
-  // An intersection with a labelled square of another part within 0.4 (local) pitch lies at that
-  // part's edge: the sheet's intersections hidden under a flap folded over the front were placed on
-  // the flap's free edge (its border line looks like theirs), 17–19 px from any of their own, where
-  // the capture's mask kept the sheet's squares cut by that edge.
-  bool multi_part = false;
-  for (int p : lattice.part) multi_part = multi_part || p > 0;
-  // `at_flap_edge`: the intersection's Corner::beside_flap_edge.
-  auto AtOtherPart = [&](const Key& key, const Vector2d& px, bool at_flap_edge) {
-    const std::vector<int> around = {cell(key.first - 1, key.second - 1),
-                                     cell(key.first, key.second - 1),
-                                     cell(key.first - 1, key.second), cell(key.first, key.second)};
-    double pitch = 0;
-    int num = 0;
-    for (int s : around)
-      if (s >= 0) {
-        pitch += local_pitch(s);
-        ++num;
-      }
-    pitch = num ? pitch / num : set.pitch_px;
-    const int own = majority_part(around);
-    // Up to a pitch away: for a rim intersection (squares on one side only) — beyond the outline
-    // lies another part of the grid, so the outline is that part's edge, not a crease — and
-    // beside a flap folded over the front, whose margin lies over the sheet: the sheet's
-    // intersections hidden under it were placed on the flap's border line, which runs where
-    // the sheet's hidden line does when the margin is half a pitch wide (the default tea towel),
-    // 1.6–2 px from where they project.
-    for (double r = 0.4; r <= 1.0 + 1e-9; r += 0.3)
-      for (int dir = 0; dir < 8; ++dir) {
-        const double a = dir * M_PI / 4;
-        const int l = labelled_at(px + r * pitch * Vector2d(std::cos(a), std::sin(a)));
-        if (l < 0 || lattice.part[l] == own) continue;
-        const bool flap = !lattice.mirrored.empty() && lattice.mirrored[l];
-        if (r < 0.5) return true;
-        // Beside a flap's free edge the flap's squares lie 0.5–1.6 pitch out (beside_flap_edge).
-        if (at_flap_edge) continue;
-        if (rim.count(key) || flap) return true;
-      }
-    return false;
-  };
+// An intersection with a labelled square of another part within 0.4 (local) pitch lies at that
+// part's edge: the sheet's intersections hidden under a flap folded over the front were placed on
+// the flap's free edge (its border line looks like theirs), 17–19 px from any of their own, where
+// the capture's mask kept the sheet's squares cut by that edge.
+// `at_flap_edge`: the intersection's Corner::beside_flap_edge.
+bool CornerDetector::AtOtherPart(const Key& key, const Vector2d& px, bool at_flap_edge) const {
+  const std::vector<int> around = {Cell(key.first - 1, key.second - 1),
+                                   Cell(key.first, key.second - 1), Cell(key.first - 1, key.second),
+                                   Cell(key.first, key.second)};
+  double pitch = 0;
+  int num = 0;
+  for (int s : around)
+    if (s >= 0) {
+      pitch += LocalPitch(s);
+      ++num;
+    }
+  pitch = num ? pitch / num : set_.pitch_px;
+  const int own = MajorityPart(around);
+  // Up to a pitch away: for a rim intersection (squares on one side only) — beyond the outline
+  // lies another part of the grid, so the outline is that part's edge, not a crease — and
+  // beside a flap folded over the front, whose margin lies over the sheet: the sheet's
+  // intersections hidden under it were placed on the flap's border line, which runs where
+  // the sheet's hidden line does when the margin is half a pitch wide (the default tea towel),
+  // 1.6–2 px from where they project.
+  for (double r = 0.4; r <= 1.0 + 1e-9; r += 0.3)
+    for (int dir = 0; dir < 8; ++dir) {
+      const double a = dir * M_PI / 4;
+      const int l = LabelledAt(px + r * pitch * Vector2d(std::cos(a), std::sin(a)));
+      if (l < 0 || lattice_.part[l] == own) continue;
+      const bool flap = !lattice_.mirrored.empty() && lattice_.mirrored[l];
+      if (r < 0.5) return true;
+      // Beside a flap's free edge the flap's squares lie 0.5–1.6 pitch out (beside_flap_edge).
+      if (at_flap_edge) continue;
+      if (rim_.count(key) || flap) return true;
+    }
+  return false;
+}
+
+std::vector<Corner> CornerDetector::FilterCorners() {
+  multi_part_ = false;
+  for (int p : lattice_.part) multi_part_ = multi_part_ || p > 0;
 
   // Intersections with squares on one side only (inside the grid), or a missing square beside a
   // border intersection, lie on the edge of a fold or an occlusion: the cloth beyond is hidden or
   // too foreshortened to be detected, and the estimate (extrapolated, refined on one-sided
   // lines) is unreliable there. Dropped.
   std::vector<Corner> corners;
-  for (auto& [key, c] : done) {
+  for (auto& [key, c] : done_) {
     const auto [i, j] = key;
     // Grid cells around the intersection: 4 inside, 2 on a side of the border, 1 at a corner.
     const int expected =
-        (i > 0 && i < grid.num_u - 1 ? 2 : 1) * (j > 0 && j < grid.num_v - 1 ? 2 : 1);
-    const int needed = expected == 4 ? options.min_squares_inside : expected;
-    if (c.num_squares < needed && !rim.count(key)) continue;
+        (i > 0 && i < grid_.num_u - 1 ? 2 : 1) * (j > 0 && j < grid_.num_v - 1 ? 2 : 1);
+    const int needed = expected == 4 ? options_.min_squares_inside : expected;
+    if (c.num_squares < needed && !rim_.count(key)) continue;
     // On a flap folded over the front: only with every square around it, or one missing beside
     // its crease and line-fitted (with fit_beside_missing_square every such intersection is
     // fitted on the arms between the present squares, and keeps line_fit only where that fit
@@ -1573,11 +1656,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
     // cloth rolls over). Or an L junction on its rim fitted on its traced lines
     // (CornerOptions::trace_rim_lines).
     const bool crease_fitted =
-        options.fit_beside_missing_square && expected == 4 && c.num_squares == 3 && c.line_fit;
-    if (flap_keys.count(key) && c.num_squares < expected && !crease_fitted &&
-        !rim_traced.count(key))
+        options_.fit_beside_missing_square && expected == 4 && c.num_squares == 3 && c.line_fit;
+    if (flap_keys_.count(key) && c.num_squares < expected && !crease_fitted &&
+        !rim_traced_.count(key))
       continue;
-    if (multi_part && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
+    if (multi_part_ && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
     corners.push_back(c);
   }
   std::sort(corners.begin(), corners.end(),
@@ -1587,336 +1670,353 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   for (size_t a = 0; a < corners.size(); ++a)
     for (size_t b = a + 1; b < corners.size(); ++b)
       if (std::abs(corners[a].j - corners[b].j) <= 1 &&
-          (corners[a].px - corners[b].px).norm() < 0.3 * set.pitch_px)
+          (corners[a].px - corners[b].px).norm() < 0.3 * set_.pitch_px)
         drop[a] = drop[b] = 1;
   std::vector<Corner> kept;
   for (size_t a = 0; a < corners.size(); ++a)
     if (!drop[a]) kept.push_back(corners[a]);
-  if (!options.trace_fold_lines) return kept;
+  return kept;
+}
 
-  // Fold tracing (see CornerOptions::trace_fold_lines): missing intersections reached by a traced
-  // row and a traced column with the same counted label.
-  {
-    cv::Mat f;
-    set.channel.convertTo(f, CV_32F);
-    cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
-    const cv::Mat cloth =
-        mask_in.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_in != 0);
-    const double width = std::max(1.5, set.line_width_px);
-    std::map<Key, Vector2d> known;
-    std::set<Key> at_flap_edge;  // no trace starts there (below)
-    for (const Corner& c : kept) {
-      known[{c.i, c.j}] = c.px;
-      if (c.beside_flap_edge) at_flap_edge.insert({c.i, c.j});
-    }
-    for (int pass = 0; pass < 3; ++pass) {
-      // Per missing key: hits of traced rows (along i) and columns (along j).
-      std::map<Key, std::vector<TraceHit>> row_hits, col_hits;
-      // Hits of lines traced between two known intersections (exact counts, BridgeHits).
-      std::map<Key, std::vector<TraceHit>> bridge_row, bridge_col;
-      for (const auto& [key, c0] : known) {
-        // Not from beside a flap's free edge: the line runs on under the flap, whose border line
-        // and margin print the trace would count as the sheet's crossings.
-        if (at_flap_edge.count(key)) continue;
-        const auto [i, j] = key;
-        for (int axis = 0; axis < 2; ++axis) {
-          for (int sgn : {1, -1}) {
-            const int di = axis == 0 ? sgn : 0, dj = axis == 1 ? sgn : 0;
-            const Key next{i + di, j + dj}, prev{i - di, j - dj};
-            if (next.first < 0 || next.second < 0 || next.first >= grid.num_u ||
-                next.second >= grid.num_v || known.count(next) || !known.count(prev))
-              continue;
-            const Vector2d step = c0 - known.at(prev);
-            const double spacing = step.norm();
-            if (spacing < 2.0) continue;
-            // Direction of the crossing lines at the start: its other grid line.
-            Vector2d across = Vector2d::Zero();
-            {
-              const int ei = axis == 0 ? 0 : 1, ej = axis == 0 ? 1 : 0;
-              auto p = known.find({i + ei, j + ej}), m = known.find({i - ei, j - ej});
-              if (p != known.end() && m != known.end())
-                across = p->second - m->second;
-              else if (p != known.end())
-                across = p->second - c0;
-              else if (m != known.end())
-                across = c0 - m->second;
-              if (across.norm() < 2.0) continue;
-              across.normalize();
-            }
-            const int max_hits =
-                axis == 0 ? (sgn > 0 ? grid.num_u - 1 - i : i) : (sgn > 0 ? grid.num_v - 1 - j : j);
-            if (options.trace_bridge_max_gap >= 2) {
-              int gap = 0;
-              for (int k = 2; k <= std::min(max_hits, options.trace_bridge_max_gap); ++k)
-                if (known.count({i + k * di, j + k * dj})) {
-                  gap = k;
-                  break;
-                }
-              if (gap >= 2) {
-                const Vector2d end = known.at({i + gap * di, j + gap * dj});
-                TracePath tp;
-                tp.across = across;
-                TraceLine(f, cloth, c0, step / spacing, spacing, width,
-                          1.5 * (end - c0).norm() + 5.0, 0, options.trace_min_prominence, nullptr,
-                          &tp);
-                std::vector<TraceHit> bh =
-                    BridgeHits(tp, end, gap - 1, 2 * options.trace_agreement_px,
-                               options.trace_bridge_min_prominence, options.trace_bridge_min_ratio);
-                for (TraceHit& h : bh) {
-                  h.across = across;
-                  h.from = sgn;
-                  (axis == 0 ? bridge_row : bridge_col)[{i + h.k * di, j + h.k * dj}].push_back(h);
-                }
+// Fold tracing (see CornerOptions::trace_fold_lines): missing intersections reached by a traced
+// row and a traced column with the same counted label.
+void CornerDetector::TraceFoldLines(std::vector<Corner>* kept_io) {
+  std::vector<Corner>& kept = *kept_io;
+  cv::Mat f;
+  set_.channel.convertTo(f, CV_32F);
+  cv::GaussianBlur(f, f, cv::Size(0, 0), 0.7);
+  const cv::Mat cloth =
+      mask_.empty() ? cv::Mat(f.size(), CV_8U, cv::Scalar(1)) : cv::Mat(mask_ != 0);
+  const double width = std::max(1.5, set_.line_width_px);
+  std::map<Key, Vector2d> known;
+  std::set<Key> at_flap_edge;  // no trace starts there (below)
+  for (const Corner& c : kept) {
+    known[{c.i, c.j}] = c.px;
+    if (c.beside_flap_edge) at_flap_edge.insert({c.i, c.j});
+  }
+  for (int pass = 0; pass < 3; ++pass) {
+    // Per missing key: hits of traced rows (along i) and columns (along j).
+    std::map<Key, std::vector<TraceHit>> row_hits, col_hits;
+    // Hits of lines traced between two known intersections (exact counts, BridgeHits).
+    std::map<Key, std::vector<TraceHit>> bridge_row, bridge_col;
+    for (const auto& [key, c0] : known) {
+      // Not from beside a flap's free edge: the line runs on under the flap, whose border line
+      // and margin print the trace would count as the sheet's crossings.
+      if (at_flap_edge.count(key)) continue;
+      const auto [i, j] = key;
+      for (int axis = 0; axis < 2; ++axis) {
+        for (int sgn : {1, -1}) {
+          const int di = axis == 0 ? sgn : 0, dj = axis == 1 ? sgn : 0;
+          const Key next{i + di, j + dj}, prev{i - di, j - dj};
+          if (next.first < 0 || next.second < 0 || next.first >= grid_.num_u ||
+              next.second >= grid_.num_v || known.count(next) || !known.count(prev))
+            continue;
+          const Vector2d step = c0 - known.at(prev);
+          const double spacing = step.norm();
+          if (spacing < 2.0) continue;
+          // Direction of the crossing lines at the start: its other grid line.
+          Vector2d across = Vector2d::Zero();
+          {
+            const int ei = axis == 0 ? 0 : 1, ej = axis == 0 ? 1 : 0;
+            auto p = known.find({i + ei, j + ej}), m = known.find({i - ei, j - ej});
+            if (p != known.end() && m != known.end())
+              across = p->second - m->second;
+            else if (p != known.end())
+              across = p->second - c0;
+            else if (m != known.end())
+              across = c0 - m->second;
+            if (across.norm() < 2.0) continue;
+            across.normalize();
+          }
+          const int max_hits =
+              axis == 0 ? (sgn > 0 ? grid_.num_u - 1 - i : i) : (sgn > 0 ? grid_.num_v - 1 - j : j);
+          if (options_.trace_bridge_max_gap >= 2) {
+            int gap = 0;
+            for (int k = 2; k <= std::min(max_hits, options_.trace_bridge_max_gap); ++k)
+              if (known.count({i + k * di, j + k * dj})) {
+                gap = k;
+                break;
+              }
+            if (gap >= 2) {
+              const Vector2d end = known.at({i + gap * di, j + gap * dj});
+              TracePath tp;
+              tp.across = across;
+              TraceLine(f, cloth, c0, step / spacing, spacing, width, 1.5 * (end - c0).norm() + 5.0,
+                        0, options_.trace_min_prominence, nullptr, &tp);
+              std::vector<TraceHit> bh =
+                  BridgeHits(tp, end, gap - 1, 2 * options_.trace_agreement_px,
+                             options_.trace_bridge_min_prominence, options_.trace_bridge_min_ratio);
+              for (TraceHit& h : bh) {
+                h.across = across;
+                h.from = sgn;
+                (axis == 0 ? bridge_row : bridge_col)[{i + h.k * di, j + h.k * dj}].push_back(h);
               }
             }
-            const std::vector<TraceHit> hits =
-                TraceLine(f, cloth, c0, step / spacing, spacing, width, 3.0 * set.pitch_px,
-                          max_hits, options.trace_min_prominence);
-            // Counting check: a hit on a known intersection must be at its position.
-            bool consistent = true;
-            int usable = static_cast<int>(hits.size());
-            for (size_t h = 0; h < hits.size(); ++h) {
-              const Key at{i + hits[h].k * di, j + hits[h].k * dj};
-              auto it = known.find(at);
-              if (it == known.end()) continue;
-              if ((it->second - hits[h].p).norm() > 2 * options.trace_agreement_px)
-                consistent = false;
-              usable = static_cast<int>(h);
-              break;
-            }
-            if (!consistent) continue;
-            for (int h = 0; h < usable; ++h) {
-              const Key at{i + hits[h].k * di, j + hits[h].k * dj};
-              TraceHit hit = hits[h];
-              hit.across = across;
-              hit.from = sgn;
-              (axis == 0 ? row_hits : col_hits)[at].push_back(hit);
-            }
+          }
+          const std::vector<TraceHit> hits =
+              TraceLine(f, cloth, c0, step / spacing, spacing, width, 3.0 * set_.pitch_px, max_hits,
+                        options_.trace_min_prominence);
+          // Counting check: a hit on a known intersection must be at its position.
+          bool consistent = true;
+          int usable = static_cast<int>(hits.size());
+          for (size_t h = 0; h < hits.size(); ++h) {
+            const Key at{i + hits[h].k * di, j + hits[h].k * dj};
+            auto it = known.find(at);
+            if (it == known.end()) continue;
+            if ((it->second - hits[h].p).norm() > 2 * options_.trace_agreement_px)
+              consistent = false;
+            usable = static_cast<int>(h);
+            break;
+          }
+          if (!consistent) continue;
+          for (int h = 0; h < usable; ++h) {
+            const Key at{i + hits[h].k * di, j + hits[h].k * dj};
+            TraceHit hit = hits[h];
+            hit.across = across;
+            hit.from = sgn;
+            (axis == 0 ? row_hits : col_hits)[at].push_back(hit);
           }
         }
       }
-      int added = 0;
-      std::set<Key> keys;
-      for (const auto& [key, h] : row_hits) keys.insert(key);
-      for (const auto& [key, h] : col_hits) keys.insert(key);
-      for (const auto& [key, h] : bridge_row) keys.insert(key);
-      for (const auto& [key, h] : bridge_col) keys.insert(key);
-      // The crossing line through a hit: traced a little either way from it, its centre points
-      // (off the crossing itself, where the traced line darkens the profile) fitted by a line.
-      auto refine_across = [&](const TraceHit& h, Vector2d* x) {
-        std::vector<Vector2d> pts;
-        for (int sgn : {1, -1}) {
-          std::vector<Vector2d> c;
-          TraceLine(f, cloth, h.p, sgn * h.across, 1e9, width, 0.35 * set.pitch_px, 0,
-                    options.trace_min_prominence, &c);
-          for (const Vector2d& q : c)
-            if ((q - h.p).norm() > width + 1.0) pts.push_back(q);
-        }
-        if (pts.size() < 6) return false;
-        Vector2d mean = Vector2d::Zero();
-        for (const Vector2d& q : pts) mean += q;
-        mean /= pts.size();
-        Matrix2d C = Matrix2d::Zero();
-        for (const Vector2d& q : pts) C += (q - mean) * (q - mean).transpose();
-        Eigen::SelfAdjointEigenSolver<Matrix2d> eig(C);
-        const Vector2d dc = eig.eigenvectors().col(1);
-        double res2 = 0;
-        const Vector2d nc(-dc.y(), dc.x());
-        for (const Vector2d& q : pts) res2 += std::pow((q - mean).dot(nc), 2);
-        if (std::sqrt(res2 / pts.size()) > 0.5) return false;  // not one straight line piece
-        Matrix2d A;
-        A.col(0) = h.d;
-        A.col(1) = -dc;
-        if (std::abs(A.determinant()) < 0.3) return false;
-        const Vector2d st = A.inverse() * (mean - h.p);
-        *x = h.p + st.x() * h.d;
-        return true;
-      };
-      for (const Key& key : keys) {
-        if (flap_keys.count(key)) continue;  // a flap's crease is a rim, not a fold to trace
-        const auto rit = row_hits.find(key), cit = col_hits.find(key);
-        const std::vector<TraceHit> none;
-        std::vector<TraceHit> rows = rit == row_hits.end() ? none : rit->second;
-        std::vector<TraceHit> cols = cit == col_hits.end() ? none : cit->second;
-        // A line bridged between two known intersections is evidence enough (its count is fixed
-        // at both ends); one-sided traces of the other axis are used only where they agree.
-        const auto brit = bridge_row.find(key), bcit = bridge_col.find(key);
-        const bool bridged = brit != bridge_row.end() || bcit != bridge_col.end();
-        if (bridged) {
-          auto pick = [&](const auto& it, const auto& map, std::vector<TraceHit>* one_sided,
-                          const Vector2d& ref) {
-            if (it != map.end()) {
-              *one_sided = it->second;
-              return;
-            }
-            std::vector<TraceHit> near;
-            for (const auto& h : *one_sided)
-              if ((h.p - ref).norm() <= 2 * options.trace_agreement_px) near.push_back(h);
-            *one_sided = near;
-          };
-          const Vector2d ref =
-              brit != bridge_row.end() ? brit->second.front().p : bcit->second.front().p;
-          pick(brit, bridge_row, &rows, ref);
-          pick(bcit, bridge_col, &cols, ref);
-        }
-        // Evidence from both directions: a traced row and a traced column, or one line traced
-        // from known intersections on both sides (the counts from either end agree).
-        auto both_sides = [](const std::vector<TraceHit>& hs) {
-          bool plus = false, minus = false;
-          for (const auto& h : hs) (h.from > 0 ? plus : minus) = true;
-          return plus && minus;
+    }
+    int added = 0;
+    std::set<Key> keys;
+    for (const auto& [key, h] : row_hits) keys.insert(key);
+    for (const auto& [key, h] : col_hits) keys.insert(key);
+    for (const auto& [key, h] : bridge_row) keys.insert(key);
+    for (const auto& [key, h] : bridge_col) keys.insert(key);
+    // The crossing line through a hit: traced a little either way from it, its centre points
+    // (off the crossing itself, where the traced line darkens the profile) fitted by a line.
+    auto refine_across = [&](const TraceHit& h, Vector2d* x) {
+      std::vector<Vector2d> pts;
+      for (int sgn : {1, -1}) {
+        std::vector<Vector2d> c;
+        TraceLine(f, cloth, h.p, sgn * h.across, 1e9, width, 0.35 * set_.pitch_px, 0,
+                  options_.trace_min_prominence, &c);
+        for (const Vector2d& q : c)
+          if ((q - h.p).norm() > width + 1.0) pts.push_back(q);
+      }
+      if (pts.size() < 6) return false;
+      Vector2d mean = Vector2d::Zero();
+      for (const Vector2d& q : pts) mean += q;
+      mean /= pts.size();
+      Matrix2d C = Matrix2d::Zero();
+      for (const Vector2d& q : pts) C += (q - mean) * (q - mean).transpose();
+      Eigen::SelfAdjointEigenSolver<Matrix2d> eig(C);
+      const Vector2d dc = eig.eigenvectors().col(1);
+      double res2 = 0;
+      const Vector2d nc(-dc.y(), dc.x());
+      for (const Vector2d& q : pts) res2 += std::pow((q - mean).dot(nc), 2);
+      if (std::sqrt(res2 / pts.size()) > 0.5) return false;  // not one straight line piece
+      Matrix2d A;
+      A.col(0) = h.d;
+      A.col(1) = -dc;
+      if (std::abs(A.determinant()) < 0.3) return false;
+      const Vector2d st = A.inverse() * (mean - h.p);
+      *x = h.p + st.x() * h.d;
+      return true;
+    };
+    for (const Key& key : keys) {
+      if (flap_keys_.count(key)) continue;  // a flap's crease is a rim, not a fold to trace
+      const auto rit = row_hits.find(key), cit = col_hits.find(key);
+      const std::vector<TraceHit> none;
+      std::vector<TraceHit> rows = rit == row_hits.end() ? none : rit->second;
+      std::vector<TraceHit> cols = cit == col_hits.end() ? none : cit->second;
+      // A line bridged between two known intersections is evidence enough (its count is fixed
+      // at both ends); one-sided traces of the other axis are used only where they agree.
+      const auto brit = bridge_row.find(key), bcit = bridge_col.find(key);
+      const bool bridged = brit != bridge_row.end() || bcit != bridge_col.end();
+      if (bridged) {
+        auto pick = [&](const auto& it, const auto& map, std::vector<TraceHit>* one_sided,
+                        const Vector2d& ref) {
+          if (it != map.end()) {
+            *one_sided = it->second;
+            return;
+          }
+          std::vector<TraceHit> near;
+          for (const auto& h : *one_sided)
+            if ((h.p - ref).norm() <= 2 * options_.trace_agreement_px) near.push_back(h);
+          *one_sided = near;
         };
-        // Or a line traced from one side only, whose crossing line, traced from the hit, meets
-        // the next intersection along it (known, or counted independently on its own line).
-        auto corroborated = [&](const std::vector<TraceHit>& hs, int axis) {
-          if (hs.empty()) return false;
-          const TraceHit& h = hs.front();
-          for (int sgn : {1, -1}) {
-            const Key nb =
-                axis == 0 ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
-            Vector2d q;
-            if (auto k = known.find(nb); k != known.end()) {
-              q = k->second;
-            } else {
-              const auto& other = axis == 0 ? row_hits : col_hits;
-              auto o = other.find(nb);
-              if (o == other.end()) continue;
-              q = o->second.front().p;
-            }
-            const double spacing = (q - h.p).norm();
-            if (spacing < 2.5) continue;
-            const std::vector<TraceHit> up =
-                TraceLine(f, cloth, h.p, sgn * h.across, spacing, width, 1.7 * spacing, 1,
-                          options.trace_min_prominence);
-            if (!up.empty() && (up.front().p - q).norm() <= 2 * options.trace_agreement_px)
-              return true;
+        const Vector2d ref =
+            brit != bridge_row.end() ? brit->second.front().p : bcit->second.front().p;
+        pick(brit, bridge_row, &rows, ref);
+        pick(bcit, bridge_col, &cols, ref);
+      }
+      // Evidence from both directions: a traced row and a traced column, or one line traced
+      // from known intersections on both sides (the counts from either end agree).
+      auto both_sides = [](const std::vector<TraceHit>& hs) {
+        bool plus = false, minus = false;
+        for (const auto& h : hs) (h.from > 0 ? plus : minus) = true;
+        return plus && minus;
+      };
+      // Or a line traced from one side only, whose crossing line, traced from the hit, meets
+      // the next intersection along it (known, or counted independently on its own line).
+      auto corroborated = [&](const std::vector<TraceHit>& hs, int axis) {
+        if (hs.empty()) return false;
+        const TraceHit& h = hs.front();
+        for (int sgn : {1, -1}) {
+          const Key nb =
+              axis == 0 ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
+          Vector2d q;
+          if (auto k = known.find(nb); k != known.end()) {
+            q = k->second;
+          } else {
+            const auto& other = axis == 0 ? row_hits : col_hits;
+            auto o = other.find(nb);
+            if (o == other.end()) continue;
+            q = o->second.front().p;
+          }
+          const double spacing = (q - h.p).norm();
+          if (spacing < 2.5) continue;
+          const std::vector<TraceHit> up =
+              TraceLine(f, cloth, h.p, sgn * h.across, spacing, width, 1.7 * spacing, 1,
+                        options_.trace_min_prominence);
+          if (!up.empty() && (up.front().p - q).norm() <= 2 * options_.trace_agreement_px)
+            return true;
+        }
+        return false;
+      };
+      if (!(bridged || (!rows.empty() && !cols.empty()) || both_sides(rows) || both_sides(cols) ||
+            corroborated(rows, 0) || corroborated(cols, 1)))
+        continue;
+      // Every trace reaching the key must agree.
+      bool agree = true;
+      std::vector<TraceHit> all = rows;
+      all.insert(all.end(), cols.begin(), cols.end());
+      for (const auto& h : all)
+        if ((h.p - all.front().p).norm() > 2 * options_.trace_agreement_px) agree = false;
+      if (!agree) continue;
+      Vector2d x;
+      bool ok = false;
+      if (!rows.empty() && !cols.empty()) {
+        const TraceHit& r = rows.front();
+        const TraceHit& c = cols.front();
+        Matrix2d A;
+        A.col(0) = r.d;
+        A.col(1) = -c.d;
+        if (std::abs(A.determinant()) >= 0.3) {
+          x = r.p + (A.inverse() * (c.p - r.p)).x() * r.d;
+          ok = true;
+        }
+      } else {
+        ok = refine_across(all.front(), &x);
+      }
+      if (bridged && (rows.empty() || cols.empty())) {
+        // One axis bridged: its crossing line through the two neighbours along the other axis
+        // (known, or bridged on their own lines) must pass the hit within trace_agreement_px
+        // (a wrong count puts it a line off, 3–10 px); without the local trace of the crossing
+        // line the crossing is taken on the line through the neighbours.
+        const bool on_row = !rows.empty();
+        const TraceHit& h = all.front();
+        auto neighbour = [&](int sgn, Vector2d* q) {
+          const Key nb =
+              on_row ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
+          if (auto k = known.find(nb); k != known.end()) {
+            *q = k->second;
+            return true;
+          }
+          const auto& bmap = on_row ? bridge_row : bridge_col;
+          if (auto b = bmap.find(nb); b != bmap.end()) {
+            *q = b->second.front().p;
+            return true;
           }
           return false;
         };
-        if (!(bridged || (!rows.empty() && !cols.empty()) || both_sides(rows) || both_sides(cols) ||
-              corroborated(rows, 0) || corroborated(cols, 1)))
-          continue;
-        // Every trace reaching the key must agree.
-        bool agree = true;
-        std::vector<TraceHit> all = rows;
-        all.insert(all.end(), cols.begin(), cols.end());
-        for (const auto& h : all)
-          if ((h.p - all.front().p).norm() > 2 * options.trace_agreement_px) agree = false;
-        if (!agree) continue;
-        Vector2d x;
-        bool ok = false;
-        if (!rows.empty() && !cols.empty()) {
-          const TraceHit& r = rows.front();
-          const TraceHit& c = cols.front();
-          Matrix2d A;
-          A.col(0) = r.d;
-          A.col(1) = -c.d;
-          if (std::abs(A.determinant()) >= 0.3) {
-            x = r.p + (A.inverse() * (c.p - r.p)).x() * r.d;
-            ok = true;
-          }
-        } else {
-          ok = refine_across(all.front(), &x);
-        }
-        if (bridged && (rows.empty() || cols.empty())) {
-          // One axis bridged: its crossing line through the two neighbours along the other axis
-          // (known, or bridged on their own lines) must pass the hit within trace_agreement_px
-          // (a wrong count puts it a line off, 3–10 px); without the local trace of the crossing
-          // line the crossing is taken on the line through the neighbours.
-          const bool on_row = !rows.empty();
-          const TraceHit& h = all.front();
-          auto neighbour = [&](int sgn, Vector2d* q) {
-            const Key nb =
-                on_row ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
-            if (auto k = known.find(nb); k != known.end()) {
-              *q = k->second;
-              return true;
-            }
-            const auto& bmap = on_row ? bridge_row : bridge_col;
-            if (auto b = bmap.find(nb); b != bmap.end()) {
-              *q = b->second.front().p;
-              return true;
-            }
-            return false;
-          };
-          Vector2d qm, qp;
-          if (neighbour(-1, &qm) && neighbour(1, &qp) && (qp - qm).norm() > 4.0) {
-            const Vector2d dl = (qp - qm).normalized();
-            const Vector2d nl(-dl.y(), dl.x());
-            if (std::abs((h.p - qm).dot(nl)) > options.trace_agreement_px) {
-              ok = false;
-            } else if (!ok) {
-              Matrix2d A;
-              A.col(0) = h.d;
-              A.col(1) = -dl;
-              if (std::abs(A.determinant()) >= 0.3) {
-                x = h.p + (A.inverse() * (qm - h.p)).x() * h.d;
-                ok = true;
-              }
+        Vector2d qm, qp;
+        if (neighbour(-1, &qm) && neighbour(1, &qp) && (qp - qm).norm() > 4.0) {
+          const Vector2d dl = (qp - qm).normalized();
+          const Vector2d nl(-dl.y(), dl.x());
+          if (std::abs((h.p - qm).dot(nl)) > options_.trace_agreement_px) {
+            ok = false;
+          } else if (!ok) {
+            Matrix2d A;
+            A.col(0) = h.d;
+            A.col(1) = -dl;
+            if (std::abs(A.determinant()) >= 0.3) {
+              x = h.p + (A.inverse() * (qm - h.p)).x() * h.d;
+              ok = true;
             }
           }
         }
-        if (!ok) continue;
-        bool near_all = true;
-        for (const auto& h : all)
-          if (std::abs((x - h.p).dot(Vector2d(-h.d.y(), h.d.x()))) > options.trace_agreement_px ||
-              std::abs((x - h.p).dot(h.d)) > options.trace_agreement_along_px)
-            near_all = false;
-        if (!near_all || !OnCloth(cloth, x, 0)) continue;
-        // A crossing among labelled squares of other cells is another part of the grid (a trace
-        // run on from the sheet onto a flap folded over it): only the cells around the key and
-        // their neighbours may lie within 0.4 pitch of it.
-        bool foreign = false;
-        for (int dir = 0; dir < 8 && !foreign; ++dir) {
-          const double a = dir * M_PI / 4;
-          const int l = labelled_at(x + 0.4 * set.pitch_px * Vector2d(std::cos(a), std::sin(a)));
-          if (l < 0) continue;
-          const Eigen::Vector2i c = lattice.cell[l];
-          if (c.x() < key.first - 2 || c.x() > key.first + 1 || c.y() < key.second - 2 ||
-              c.y() > key.second + 1)
-            foreign = true;
-        }
-        // The crossing must lie beyond the squares its trace started among: a square of the start's
-        // side a little further along the traced line means the trace stopped short, on a noise
-        // minimum inside that row of squares (corner_fold through SGBM: (9,1) traced halfway
-        // along (8,1)'s edge, 12 px short of its own crossing, beside the flap's shadow).
-        for (size_t k = 0; k < all.size(); ++k) {
-          const TraceHit& h = all[k];
-          // `all` holds the rows' hits (traced along i), then the columns' (along j).
-          const bool is_row = k < rows.size();
-          const Vector2d d = h.d.normalized(), nd(-d.y(), d.x());
-          for (int side : {-1, 1}) {
-            // Off the traced line itself (a line pixel belongs to no square), on either side.
-            const int l =
-                labelled_at(x + 0.35 * set.pitch_px * d + side * 0.25 * set.pitch_px * nd);
-            if (l < 0) continue;
-            const int index = is_row ? key.first : key.second;
-            const int cell_index = is_row ? lattice.cell[l].x() : lattice.cell[l].y();
-            if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;
-          }
-        }
-        if (foreign || (multi_part && AtOtherPart(key, x, false))) continue;
-        bool clash = false;
-        for (const auto& [k2, p2] : known)
-          if ((p2 - x).norm() < 2.0) clash = true;
-        if (clash) continue;
-        known[key] = x;
-        Corner nc;
-        nc.i = key.first;
-        nc.j = key.second;
-        nc.px = x;
-        nc.seed_px = x;
-        nc.seed = CornerSeed::kTraced;
-        nc.num_squares = 0;
-        nc.line_fit = true;
-        kept.push_back(nc);
-        ++added;
       }
-      if (added == 0) break;
+      if (!ok) continue;
+      bool near_all = true;
+      for (const auto& h : all)
+        if (std::abs((x - h.p).dot(Vector2d(-h.d.y(), h.d.x()))) > options_.trace_agreement_px ||
+            std::abs((x - h.p).dot(h.d)) > options_.trace_agreement_along_px)
+          near_all = false;
+      if (!near_all || !OnCloth(cloth, x, 0)) continue;
+      // A crossing among labelled squares of other cells is another part of the grid (a trace
+      // run on from the sheet onto a flap folded over it): only the cells around the key and
+      // their neighbours may lie within 0.4 pitch of it.
+      bool foreign = false;
+      for (int dir = 0; dir < 8 && !foreign; ++dir) {
+        const double a = dir * M_PI / 4;
+        const int l = LabelledAt(x + 0.4 * set_.pitch_px * Vector2d(std::cos(a), std::sin(a)));
+        if (l < 0) continue;
+        const Eigen::Vector2i c = lattice_.cell[l];
+        if (c.x() < key.first - 2 || c.x() > key.first + 1 || c.y() < key.second - 2 ||
+            c.y() > key.second + 1)
+          foreign = true;
+      }
+      // The crossing must lie beyond the squares its trace started among: a square of the start's
+      // side a little further along the traced line means the trace stopped short, on a noise
+      // minimum inside that row of squares (corner_fold through SGBM: (9,1) traced halfway
+      // along (8,1)'s edge, 12 px short of its own crossing, beside the flap's shadow).
+      for (size_t k = 0; k < all.size(); ++k) {
+        const TraceHit& h = all[k];
+        // `all` holds the rows' hits (traced along i), then the columns' (along j).
+        const bool is_row = k < rows.size();
+        const Vector2d d = h.d.normalized(), nd(-d.y(), d.x());
+        for (int side : {-1, 1}) {
+          // Off the traced line itself (a line pixel belongs to no square), on either side.
+          const int l = LabelledAt(x + 0.35 * set_.pitch_px * d + side * 0.25 * set_.pitch_px * nd);
+          if (l < 0) continue;
+          const int index = is_row ? key.first : key.second;
+          const int cell_index = is_row ? lattice_.cell[l].x() : lattice_.cell[l].y();
+          if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;
+        }
+      }
+      if (foreign || (multi_part_ && AtOtherPart(key, x, false))) continue;
+      bool clash = false;
+      for (const auto& [k2, p2] : known)
+        if ((p2 - x).norm() < 2.0) clash = true;
+      if (clash) continue;
+      known[key] = x;
+      Corner nc;
+      nc.i = key.first;
+      nc.j = key.second;
+      nc.px = x;
+      nc.seed_px = x;
+      nc.seed = CornerSeed::kTraced;
+      nc.num_squares = 0;
+      nc.line_fit = true;
+      kept.push_back(nc);
+      ++added;
     }
-    std::sort(kept.begin(), kept.end(),
-              [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
+    if (added == 0) break;
   }
+  std::sort(kept.begin(), kept.end(),
+            [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
+}
+}  // namespace
+
+std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lattice,
+                                  const GridSpec& grid, const cv::Mat& mask_in,
+                                  const CornerOptions& options) {
+  options.Check();
+  CornerDetector detector(set, lattice, grid, mask_in, options);
+  detector.BuildRefiners();
+  detector.CollectFlapKeys();
+  detector.CollectPending();
+  detector.SeedMinimax();
+  detector.Extrapolate();
+  detector.FitLineProfiles();
+  detector.DropBorderCurvatureOutliers();
+  std::vector<Corner> kept = detector.FilterCorners();
+  if (!options.trace_fold_lines) return kept;
+  detector.TraceFoldLines(&kept);
   return kept;
 }
 
