@@ -838,6 +838,10 @@ class CornerDetector {
   // `done_` (and in `rim_` when it is a rim intersection); false when it is not placed.
   bool TryRefine(const Key& key, const Vector2d& seed_px, CornerSeed how, double pitch,
                  int num_squares);
+  // The line-profile fit at one intersection (see the definition).
+  void FitIntersection(const cv::Mat& f, const cv::Mat& cloth, const cv::Mat& fit_cloth,
+                       const std::map<Key, Corner>& done_plain, double width, int phase,
+                       const Key& key, Corner* c_io, std::vector<double>* separations_io);
   // At the edge of another labelled part (see the definition).
   bool AtOtherPart(const Key& key, const Vector2d& px, bool at_flap_edge) const;
 
@@ -1205,335 +1209,347 @@ void CornerDetector::FitLineProfiles() {
                        separations.end());
       width = separations[separations.size() / 2];
     }
-    for (auto& [key, c] : refined) {
-      const auto [i, j] = key;
-      int rim_si = 0, rim_sj = 0;
-      const bool at_rim = rim_.count(key) && RimDirs(key, &rim_si, &rim_sj);
-      // The line along i ends here (grid border row, or a rim with the cells above or below
-      // missing); likewise the line along j.
-      const bool grid_a = j == 0 || j == grid_.num_v - 1, grid_b = i == 0 || i == grid_.num_u - 1;
-      const bool border_a = grid_a || (at_rim && rim_sj != 0),
-                 border_b = grid_b || (at_rim && rim_si != 0);
-      if ((phase == 0) == (border_a || border_b || at_rim)) continue;
-      // Inside, the line fit is needed beside a foreshortened square (below); elsewhere one
-      // crossing in eight is fitted only to measure the line width for the border.
-      bool foreshortened = false;
-      for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
-        const int s = Cell(a, b);
-        // A cell without a square is as asymmetric: too foreshortened to be detected (the
-        // columns squeezed beside a fold seen edge-on bias the gradient estimate by 1–2 px).
-        if (s < 0 || sq_[s].area_px < options_.foreshortened_area_ratio * set_.median_area_px)
-          foreshortened = true;
-      }
-      const bool fit_all = options_.interior_line_fit_far_switch_px > 0;
-      if (phase == 0 && !options_.line_fit_interior && !foreshortened && !fit_all &&
-          (i + 2 * j) % 8 != 0)
-        continue;
-      const Corner& start = done_.at(key);
-      // The neighbours the start and the line directions come from. For an intersection not
-      // beside a flap's edge, not those beside it: their positions are seeds not fitted yet
-      // (extrapolated, kept where the gradient estimate fails; measured: a crossing next to
-      // them fitted 2.3 px off).
-      const bool at_flap_edge = start.beside_flap_edge;
-      const std::map<Key, Corner>& nbrs = at_flap_edge ? done_ : done_plain;
-      auto direction = [&](int di, int dj) -> Vector2d {
-        auto p = nbrs.find({i + di, j + dj}), m = nbrs.find({i - di, j - dj});
-        if (p != nbrs.end() && m != nbrs.end()) return (p->second.px - m->second.px).normalized();
-        if (p != nbrs.end()) return (p->second.px - start.px).normalized();
-        if (m != nbrs.end()) return (start.px - m->second.px).normalized();
-        return Vector2d::Zero();
-      };
-      Vector2d da = direction(1, 0), db = direction(0, 1);
-      // Border corners: the gradient estimate beside margin print (stripes) may sit on the
-      // stripe, and so may its border neighbours. Start from the grid lines inside instead:
-      // the position extrapolated from the next two intersections inwards, x = 2 x₁ − x₂, and
-      // the line directions from the interior row/column next to the border.
-      Vector2d x_start = start.px;
-      bool extrapolated = false;
-      bool rim_start = false;  // a rim corner's start from its own row and column
-      // ... traced (CornerOptions::trace_rim_lines): the lines' directions are the traced ones,
-      // kept, and their slopes fitted.
-      bool traced = false;
-      double rms_a = 0, rms_b = 0;  // the line fits' sample RMS, pixels
-      {
-        const int si = i == 0 ? 1 : (i == grid_.num_u - 1 ? -1 : rim_si);
-        const int sj = j == 0 ? 1 : (j == grid_.num_v - 1 ? -1 : rim_sj);
-        auto at = [&](int a, int b) -> const Corner* {
-          auto it = nbrs.find({a, b});
-          return it == nbrs.end() ? nullptr : &it->second;
-        };
-        const Corner* x1 = at(i + si, j + sj);
-        const Corner* x2 = at(i + 2 * si, j + 2 * sj);
-        if (x1 && x2) {
-          x_start = 2 * x1->px - x2->px;
-          extrapolated = true;
-          if (sj != 0) {
-            // Line along j: through the column inside (this one, or the next inwards at a
-            // grid corner).
-            const Corner* p1 = at(i + si, j + sj);
-            const Corner* p2 = at(i + si, j + 2 * sj);
-            if (p1 && p2) db = (sj > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
-          }
-          if (si != 0) {
-            const Corner* p1 = at(i + si, j + sj);
-            const Corner* p2 = at(i + 2 * si, j + sj);
-            if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
-          }
-          // A border line along a side: the direction of the row/column inside.
-          if (sj != 0 && si == 0)
-            LineDirection(at(i + 1, j + sj), at(i - 1, j + sj), at(i, j + sj), &da);
-          if (si != 0 && sj == 0)
-            LineDirection(at(i + si, j + 1), at(i + si, j - 1), at(i + si, j), &db);
-        }
-        // A rim corner (L junction at the silhouette): the crossing of its own row and column
-        // traced from inside. Foreshortening grows towards a crease, so a point extrapolated
-        // along the diagonal falls short by several pixels; the lines' directions hold.
-        if (at_rim && si != 0 && sj != 0) {
-          const Corner* r1 = at(i + si, j);
-          const Corner* r2 = at(i + 2 * si, j);
-          const Corner* c1 = at(i, j + sj);
-          const Corner* c2 = at(i, j + 2 * sj);
-          if (r1 && r2 && c1 && c2) {
-            const Vector2d ra = (si > 0 ? r2->px - r1->px : r1->px - r2->px).normalized();
-            const Vector2d cb = (sj > 0 ? c2->px - c1->px : c1->px - c2->px).normalized();
-            Matrix2d A;
-            A.col(0) = ra;
-            A.col(1) = -cb;
-            if (std::abs(A.determinant()) > 0.3) {
-              const Vector2d st = A.inverse() * (c1->px - r1->px);
-              x_start = r1->px + st.x() * ra;
-              da = ra;
-              db = cb;
-              extrapolated = true;
-              rim_start = true;
-              // The chords miss the lines' bend towards the rim; traced, the lines show it.
-              Vector2d crossing, ta, tb;
-              if (options_.trace_rim_lines &&
-                  TracedCrossing(f, cloth, r1->px, -si * ra, (r1->px - r2->px).norm(), c1->px,
-                                 -sj * cb, (c1->px - c2->px).norm(), width,
-                                 options_.trace_min_prominence, &crossing, &ta, &tb)) {
-                x_start = crossing;
-                da = -si * ta;
-                db = -sj * tb;
-                traced = true;
-              }
-            }
-          }
-        }
-      }
-      // Rim corners with one side missing have only the extrapolation along their row or column
-      // to start from, which overshoots where the spacing shrinks towards a crease (measured:
-      // onto the next intersection); they are dropped. Not beside a flap's free edge: the
-      // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
-      if (at_rim && !rim_start && !at_flap_edge) {
-        c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-        continue;
-      }
-      if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) continue;
-      // Local pitch along each line: the mean distance to the neighbouring intersections.
-      auto local_spacing = [&](int di, int dj) {
-        double sum = 0;
-        int n = 0;
-        for (int sgn : {1, -1}) {
-          auto it = nbrs.find({i + sgn * di, j + sgn * dj});
-          if (it != nbrs.end()) {
-            sum += (it->second.px - start.px).norm();
-            ++n;
-          }
-        }
-        return n ? sum / n : set_.pitch_px;
-      };
-      // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
-      // With one square missing inside the grid, `one_arm` keeps only the arms between present
-      // squares (CornerOptions::fit_beside_missing_square): the lines' other arms run beside the
-      // missing cell, over a crease's roll, a flap's margin or a cell too foreshortened to
-      // detect, where they bend or meet other print.
-      const bool missing_one = c.num_squares == 3 && !border_a && !border_b && !at_rim;
-      auto arms = [&](bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus, bool* b_minus) {
-        auto arm = [&](int s1, int s2) {
-          return one_arm ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0;
-        };
-        *a_plus = i + 1 < grid_.num_u && arm(Cell(i, j - 1), Cell(i, j));
-        *a_minus = i - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i - 1, j));
-        *b_plus = j + 1 < grid_.num_v && arm(Cell(i - 1, j), Cell(i, j));
-        *b_minus = j - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i, j - 1));
-      };
-      bool all_a_plus, all_a_minus, all_b_plus, all_b_minus;  // every arm
-      arms(false, &all_a_plus, &all_a_minus, &all_b_plus, &all_b_minus);
-      // Which side of a border line the squares are on (sign along the line's normal).
-      auto squares_side = [&](const Vector2d& d) {
-        const Vector2d n(-d.y(), d.x());
-        double sum = 0;
-        for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
-          const int s = Cell(a, b);
-          if (s >= 0) sum += (sq_[s].centroid_px - start.px).dot(n);
-        }
-        return sum > 0 ? 1 : -1;
-      };
-      // Pair mode on every line: measured on the renders it beats the single-edge mode even
-      // beside the margin stripes; the single-edge mode stays available for patterns whose
-      // border lines touch a dark band (side = squares_side(d)).
-      const int side_a = 0, side_b = 0;
-      // Pair mode, nearest the squares on a border line (line along i on the bottom/top row,
-      // along j on the left/right column): a margin stripe lies beyond it.
-      const int prefer_a = grid_a ? squares_side(da) : 0;
-      const int prefer_b = grid_b ? squares_side(db) : 0;
-      const double pitch = set_.pitch_px;
-      // Fits both lines from x (in: the start, out: the crossing) with the line directions da, db
-      // (in/out), on every arm or (one_arm) on those between present squares only. False when a
-      // line does not fit, or (one_arm) when the neighbour on an arm is missing or still a seed
-      // (a border intersection, fitted in the second phase), which leaves the arm's direction
-      // unknown.
-      auto fit_lines = [&](bool one_arm, Vector2d* x_io, Vector2d* da_io, Vector2d* db_io,
-                           Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
-                           std::vector<double>* separations_out) {
-        bool a_plus, a_minus, b_plus, b_minus;
-        arms(one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
-        Vector2d& x = *x_io;
-        Vector2d& da = *da_io;
-        Vector2d& db = *db_io;
-        Eigen::Vector3d& pa = *pa_out;
-        Eigen::Vector3d& pb = *pb_out;
-        bool ok = true;
-        // A line with one arm (it ends at this intersection, on the border) keeps its direction
-        // and fits the offset only; after the first round that direction is the chord from the
-        // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
-        // one step further in differs where the line bends, e.g. beside a pinned top edge).
-        auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
-          if (plus == minus || traced) return;
-          const int sgn = plus ? 1 : -1;
-          auto it = nbrs.find({i + sgn * di, j + sgn * dj});
-          if (it == nbrs.end()) return;
-          const Vector2d v = sgn * (it->second.px - x);
-          if (v.norm() > 0.25 * set_.pitch_px) *d = v.normalized();
-        };
-        if (one_arm) {
-          for (const auto& [di, dj, plus] : {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
-            const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
-            if (!nbrs.count(next) || IsGridBorder(next)) return false;
-          }
-          arm_chord(1, 0, a_plus, a_minus, &da);
-          arm_chord(0, 1, b_plus, b_minus, &db);
-        }
-        for (int round = 0; round < options_.line_fit_rounds && ok; ++round) {
-          if (round > 0) {
-            arm_chord(1, 0, a_plus, a_minus, &da);
-            arm_chord(0, 1, b_plus, b_minus, &db);
-          }
-          auto fit_a = [&](std::vector<double>* seps) {
-            return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
-                           &pa, seps, prefer_a, traced, &rms_a);
-          };
-          auto fit_b = [&](std::vector<double>* seps) {
-            return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
-                           &pb, seps, prefer_b, traced, &rms_b);
-          };
-          const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
-          const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
-          ok = ok_a && ok_b;
-          if (!ok && round == 0 && ok_a != ok_b && options_.line_fit_recentre) {
-            // A start several pixels off along one line (extrapolated where foreshortening
-            // shrinks the spacing towards the border) puts the other line's samples onto the
-            // crossing line, which flattens their profile. Re-centred on the line that did fit,
-            // both are fitted again.
-            if (ok_a)
-              x += pa(0) * Vector2d(-da.y(), da.x());
-            else
-              x += pb(0) * Vector2d(-db.y(), db.x());
-            ok = fit_a(nullptr) && fit_b(nullptr);
-          }
-          if (!ok) break;
-          const Vector2d next = IntersectLines(x, da, pa, db, pb);
-          const double moved = (next - x).norm();
-          x = next;
-          if (moved < 0.1) break;  // converged: a further round would refit the same samples
-        }
-        return ok;
-      };
-      // Inside, the gradient estimate is less noisy; it is replaced only where the fit
-      // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
-      // square beside the crossing), elsewhere only where it disagrees by more
-      // (interior_line_fit_far_switch_px: the shading beside a fold seen edge-on).
-      const bool gradient_decides = phase == 0 && !options_.line_fit_interior;
-      const double switch_px = foreshortened ? options_.interior_line_fit_switch_px
-                               : fit_all     ? options_.interior_line_fit_far_switch_px
-                                             : std::numeric_limits<double>::infinity();
-      auto replaces_gradient = [&](const Vector2d& p) {
-        return p.allFinite() && (p - x_start).norm() > switch_px;
-      };
-      Eigen::Vector3d pa, pb;
-      Vector2d x = x_start;
-      // On a flap the intersections with one square missing lie on its crease's roll: always
-      // fitted on one arm per line, and kept only where that fit succeeds (below).
-      const bool flap_crease =
-          options_.fit_beside_missing_square && missing_one && flap_keys_.count(key);
-      bool ok = fit_lines(flap_crease, &x, &da, &db, &pa, &pb, &separations);
-      if (flap_crease && !ok) continue;
-      // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
-      // arms beside the missing cell are suspect: fitted again without them, the result decides.
-      if (gradient_decides && !flap_crease && ok && missing_one &&
-          options_.fit_beside_missing_square && replaces_gradient(x)) {
-        Vector2d x1 = x_start, da1 = da, db1 = db;
-        Eigen::Vector3d pa1, pb1;
-        if (fit_lines(true, &x1, &da1, &db1, &pa1, &pb1, nullptr)) {
-          x = x1;
-          da = da1;
-          db = db1;
-        }
-      }
-      if (!ok) {
-        // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
-        // border ones are dropped (see below).
-        if (border_a || border_b || at_rim)
-          c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-        continue;
-      }
-      // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
-      // from the two intersections diagonally inwards and fitted on its own lines. Where they
-      // disagree the fit has locked onto the corner of the margin print (stripes).
-      const double limit = at_flap_edge ? options_.flap_edge_max_disagreement_fraction * pitch
-                           : extrapolated && border_a && border_b
-                               ? options_.max_border_disagreement_fraction * pitch
-                               : options_.max_shift_fraction * pitch;
-      if (gradient_decides && !flap_crease && !replaces_gradient(x)) continue;
-      // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
-      // outline is hidden behind the crease.
-      const bool on_cloth = !at_rim || (x.allFinite() && OnCloth(cloth, x, 1));
-      // Beside a flap's edge the line ending here must be seen on past the crossing, towards
-      // the flap: the sheet's intersection just under the flap's edge has no stub there and is
-      // found on the half of its line the edge leaves (measured on the exact folds over SGBM
-      // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
-      bool stub = true;
-      if (at_flap_edge && x.allFinite()) {
-        // The line ending here (along j where the cells above or below are missing), just
-        // beyond the crossing line's half width: as dark past the crossing as before it.
-        const Vector2d d = rim_sj != 0 ? db : da;
-        const int in = rim_sj != 0 ? (all_b_plus ? 1 : -1) : (all_a_plus ? 1 : -1);
-        const double t_from = 0.5 * width + options_.flap_edge_stub_from_px,
-                     t_to = t_from + options_.flap_edge_stub_length_px;
-        const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
-        const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
-        stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&
-               past >= options_.flap_edge_min_stub_darkness * before;
-      }
-      const bool traced_fits = !traced || std::max(rms_a, rms_b) <= options_.rim_trace_max_rms_px;
-      if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub && traced_fits) {
-        c.px = x;
-        c.line_fit = true;
-        if (traced)
-          rim_traced_.insert(key);
-        else
-          rim_traced_.erase(key);
-      } else {
-        c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-      }
-    }
+    for (auto& [key, c] : refined)
+      FitIntersection(f, cloth, fit_cloth, done_plain, width, phase, key, &c, &separations);
   }
   // Corners whose lines could not be fitted are dropped: the gradient estimate alone is biased
   // next to other dark print (measured up to 3 px beside the margin stripes).
   done_.clear();
   for (auto& [key, c] : refined)
     if (c.seed_px.allFinite()) done_[key] = c;
+}
+
+// One intersection of the line-profile fit (FitLineProfiles) in the given phase (0: interior,
+// 1: border and rim): c, its copy in `refined`, gets the fitted position (line_fit), or a NaN
+// seed_px where it is to be dropped. f: the blurred channel; cloth, fit_cloth: the mask and the
+// mask the lines are fitted in; done_plain: `done_` without the intersections beside a flap's
+// edge; width: the line width; separations: the interior lines' edge separations collected.
+void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
+                                     const cv::Mat& fit_cloth,
+                                     const std::map<Key, Corner>& done_plain, double width,
+                                     int phase, const Key& key, Corner* c_io,
+                                     std::vector<double>* separations_io) {
+  Corner& c = *c_io;
+  std::vector<double>& separations = *separations_io;
+  const auto [i, j] = key;
+  int rim_si = 0, rim_sj = 0;
+  const bool at_rim = rim_.count(key) && RimDirs(key, &rim_si, &rim_sj);
+  // The line along i ends here (grid border row, or a rim with the cells above or below
+  // missing); likewise the line along j.
+  const bool grid_a = j == 0 || j == grid_.num_v - 1, grid_b = i == 0 || i == grid_.num_u - 1;
+  const bool border_a = grid_a || (at_rim && rim_sj != 0),
+             border_b = grid_b || (at_rim && rim_si != 0);
+  if ((phase == 0) == (border_a || border_b || at_rim)) return;
+  // Inside, the line fit is needed beside a foreshortened square (below); elsewhere one
+  // crossing in eight is fitted only to measure the line width for the border.
+  bool foreshortened = false;
+  for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+    const int s = Cell(a, b);
+    // A cell without a square is as asymmetric: too foreshortened to be detected (the
+    // columns squeezed beside a fold seen edge-on bias the gradient estimate by 1–2 px).
+    if (s < 0 || sq_[s].area_px < options_.foreshortened_area_ratio * set_.median_area_px)
+      foreshortened = true;
+  }
+  const bool fit_all = options_.interior_line_fit_far_switch_px > 0;
+  if (phase == 0 && !options_.line_fit_interior && !foreshortened && !fit_all &&
+      (i + 2 * j) % 8 != 0)
+    return;
+  const Corner& start = done_.at(key);
+  // The neighbours the start and the line directions come from. For an intersection not
+  // beside a flap's edge, not those beside it: their positions are seeds not fitted yet
+  // (extrapolated, kept where the gradient estimate fails; measured: a crossing next to
+  // them fitted 2.3 px off).
+  const bool at_flap_edge = start.beside_flap_edge;
+  const std::map<Key, Corner>& nbrs = at_flap_edge ? done_ : done_plain;
+  auto direction = [&](int di, int dj) -> Vector2d {
+    auto p = nbrs.find({i + di, j + dj}), m = nbrs.find({i - di, j - dj});
+    if (p != nbrs.end() && m != nbrs.end()) return (p->second.px - m->second.px).normalized();
+    if (p != nbrs.end()) return (p->second.px - start.px).normalized();
+    if (m != nbrs.end()) return (start.px - m->second.px).normalized();
+    return Vector2d::Zero();
+  };
+  Vector2d da = direction(1, 0), db = direction(0, 1);
+  // Border corners: the gradient estimate beside margin print (stripes) may sit on the
+  // stripe, and so may its border neighbours. Start from the grid lines inside instead:
+  // the position extrapolated from the next two intersections inwards, x = 2 x₁ − x₂, and
+  // the line directions from the interior row/column next to the border.
+  Vector2d x_start = start.px;
+  bool extrapolated = false;
+  bool rim_start = false;  // a rim corner's start from its own row and column
+  // ... traced (CornerOptions::trace_rim_lines): the lines' directions are the traced ones,
+  // kept, and their slopes fitted.
+  bool traced = false;
+  double rms_a = 0, rms_b = 0;  // the line fits' sample RMS, pixels
+  {
+    const int si = i == 0 ? 1 : (i == grid_.num_u - 1 ? -1 : rim_si);
+    const int sj = j == 0 ? 1 : (j == grid_.num_v - 1 ? -1 : rim_sj);
+    auto at = [&](int a, int b) -> const Corner* {
+      auto it = nbrs.find({a, b});
+      return it == nbrs.end() ? nullptr : &it->second;
+    };
+    const Corner* x1 = at(i + si, j + sj);
+    const Corner* x2 = at(i + 2 * si, j + 2 * sj);
+    if (x1 && x2) {
+      x_start = 2 * x1->px - x2->px;
+      extrapolated = true;
+      if (sj != 0) {
+        // Line along j: through the column inside (this one, or the next inwards at a
+        // grid corner).
+        const Corner* p1 = at(i + si, j + sj);
+        const Corner* p2 = at(i + si, j + 2 * sj);
+        if (p1 && p2) db = (sj > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
+      }
+      if (si != 0) {
+        const Corner* p1 = at(i + si, j + sj);
+        const Corner* p2 = at(i + 2 * si, j + sj);
+        if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
+      }
+      // A border line along a side: the direction of the row/column inside.
+      if (sj != 0 && si == 0)
+        LineDirection(at(i + 1, j + sj), at(i - 1, j + sj), at(i, j + sj), &da);
+      if (si != 0 && sj == 0)
+        LineDirection(at(i + si, j + 1), at(i + si, j - 1), at(i + si, j), &db);
+    }
+    // A rim corner (L junction at the silhouette): the crossing of its own row and column
+    // traced from inside. Foreshortening grows towards a crease, so a point extrapolated
+    // along the diagonal falls short by several pixels; the lines' directions hold.
+    if (at_rim && si != 0 && sj != 0) {
+      const Corner* r1 = at(i + si, j);
+      const Corner* r2 = at(i + 2 * si, j);
+      const Corner* c1 = at(i, j + sj);
+      const Corner* c2 = at(i, j + 2 * sj);
+      if (r1 && r2 && c1 && c2) {
+        const Vector2d ra = (si > 0 ? r2->px - r1->px : r1->px - r2->px).normalized();
+        const Vector2d cb = (sj > 0 ? c2->px - c1->px : c1->px - c2->px).normalized();
+        Matrix2d A;
+        A.col(0) = ra;
+        A.col(1) = -cb;
+        if (std::abs(A.determinant()) > 0.3) {
+          const Vector2d st = A.inverse() * (c1->px - r1->px);
+          x_start = r1->px + st.x() * ra;
+          da = ra;
+          db = cb;
+          extrapolated = true;
+          rim_start = true;
+          // The chords miss the lines' bend towards the rim; traced, the lines show it.
+          Vector2d crossing, ta, tb;
+          if (options_.trace_rim_lines &&
+              TracedCrossing(f, cloth, r1->px, -si * ra, (r1->px - r2->px).norm(), c1->px, -sj * cb,
+                             (c1->px - c2->px).norm(), width, options_.trace_min_prominence,
+                             &crossing, &ta, &tb)) {
+            x_start = crossing;
+            da = -si * ta;
+            db = -sj * tb;
+            traced = true;
+          }
+        }
+      }
+    }
+  }
+  // Rim corners with one side missing have only the extrapolation along their row or column
+  // to start from, which overshoots where the spacing shrinks towards a crease (measured:
+  // onto the next intersection); they are dropped. Not beside a flap's free edge: the
+  // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
+  if (at_rim && !rim_start && !at_flap_edge) {
+    c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+    return;
+  }
+  if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) return;
+  // Local pitch along each line: the mean distance to the neighbouring intersections.
+  auto local_spacing = [&](int di, int dj) {
+    double sum = 0;
+    int n = 0;
+    for (int sgn : {1, -1}) {
+      auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+      if (it != nbrs.end()) {
+        sum += (it->second.px - start.px).norm();
+        ++n;
+      }
+    }
+    return n ? sum / n : set_.pitch_px;
+  };
+  // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
+  // With one square missing inside the grid, `one_arm` keeps only the arms between present
+  // squares (CornerOptions::fit_beside_missing_square): the lines' other arms run beside the
+  // missing cell, over a crease's roll, a flap's margin or a cell too foreshortened to
+  // detect, where they bend or meet other print.
+  const bool missing_one = c.num_squares == 3 && !border_a && !border_b && !at_rim;
+  auto arms = [&](bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus, bool* b_minus) {
+    auto arm = [&](int s1, int s2) { return one_arm ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0; };
+    *a_plus = i + 1 < grid_.num_u && arm(Cell(i, j - 1), Cell(i, j));
+    *a_minus = i - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i - 1, j));
+    *b_plus = j + 1 < grid_.num_v && arm(Cell(i - 1, j), Cell(i, j));
+    *b_minus = j - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i, j - 1));
+  };
+  bool all_a_plus, all_a_minus, all_b_plus, all_b_minus;  // every arm
+  arms(false, &all_a_plus, &all_a_minus, &all_b_plus, &all_b_minus);
+  // Which side of a border line the squares are on (sign along the line's normal).
+  auto squares_side = [&](const Vector2d& d) {
+    const Vector2d n(-d.y(), d.x());
+    double sum = 0;
+    for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+      const int s = Cell(a, b);
+      if (s >= 0) sum += (sq_[s].centroid_px - start.px).dot(n);
+    }
+    return sum > 0 ? 1 : -1;
+  };
+  // Pair mode on every line: measured on the renders it beats the single-edge mode even
+  // beside the margin stripes; the single-edge mode stays available for patterns whose
+  // border lines touch a dark band (side = squares_side(d)).
+  const int side_a = 0, side_b = 0;
+  // Pair mode, nearest the squares on a border line (line along i on the bottom/top row,
+  // along j on the left/right column): a margin stripe lies beyond it.
+  const int prefer_a = grid_a ? squares_side(da) : 0;
+  const int prefer_b = grid_b ? squares_side(db) : 0;
+  const double pitch = set_.pitch_px;
+  // Fits both lines from x (in: the start, out: the crossing) with the line directions da, db
+  // (in/out), on every arm or (one_arm) on those between present squares only. False when a
+  // line does not fit, or (one_arm) when the neighbour on an arm is missing or still a seed
+  // (a border intersection, fitted in the second phase), which leaves the arm's direction
+  // unknown.
+  auto fit_lines = [&](bool one_arm, Vector2d* x_io, Vector2d* da_io, Vector2d* db_io,
+                       Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
+                       std::vector<double>* separations_out) {
+    bool a_plus, a_minus, b_plus, b_minus;
+    arms(one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
+    Vector2d& x = *x_io;
+    Vector2d& da = *da_io;
+    Vector2d& db = *db_io;
+    Eigen::Vector3d& pa = *pa_out;
+    Eigen::Vector3d& pb = *pb_out;
+    bool ok = true;
+    // A line with one arm (it ends at this intersection, on the border) keeps its direction
+    // and fits the offset only; after the first round that direction is the chord from the
+    // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
+    // one step further in differs where the line bends, e.g. beside a pinned top edge).
+    auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
+      if (plus == minus || traced) return;
+      const int sgn = plus ? 1 : -1;
+      auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+      if (it == nbrs.end()) return;
+      const Vector2d v = sgn * (it->second.px - x);
+      if (v.norm() > 0.25 * set_.pitch_px) *d = v.normalized();
+    };
+    if (one_arm) {
+      for (const auto& [di, dj, plus] : {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
+        const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
+        if (!nbrs.count(next) || IsGridBorder(next)) return false;
+      }
+      arm_chord(1, 0, a_plus, a_minus, &da);
+      arm_chord(0, 1, b_plus, b_minus, &db);
+    }
+    for (int round = 0; round < options_.line_fit_rounds && ok; ++round) {
+      if (round > 0) {
+        arm_chord(1, 0, a_plus, a_minus, &da);
+        arm_chord(0, 1, b_plus, b_minus, &db);
+      }
+      auto fit_a = [&](std::vector<double>* seps) {
+        return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
+                       &pa, seps, prefer_a, traced, &rms_a);
+      };
+      auto fit_b = [&](std::vector<double>* seps) {
+        return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
+                       &pb, seps, prefer_b, traced, &rms_b);
+      };
+      const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
+      const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
+      ok = ok_a && ok_b;
+      if (!ok && round == 0 && ok_a != ok_b && options_.line_fit_recentre) {
+        // A start several pixels off along one line (extrapolated where foreshortening
+        // shrinks the spacing towards the border) puts the other line's samples onto the
+        // crossing line, which flattens their profile. Re-centred on the line that did fit,
+        // both are fitted again.
+        if (ok_a)
+          x += pa(0) * Vector2d(-da.y(), da.x());
+        else
+          x += pb(0) * Vector2d(-db.y(), db.x());
+        ok = fit_a(nullptr) && fit_b(nullptr);
+      }
+      if (!ok) break;
+      const Vector2d next = IntersectLines(x, da, pa, db, pb);
+      const double moved = (next - x).norm();
+      x = next;
+      if (moved < 0.1) break;  // converged: a further round would refit the same samples
+    }
+    return ok;
+  };
+  // Inside, the gradient estimate is less noisy; it is replaced only where the fit
+  // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
+  // square beside the crossing), elsewhere only where it disagrees by more
+  // (interior_line_fit_far_switch_px: the shading beside a fold seen edge-on).
+  const bool gradient_decides = phase == 0 && !options_.line_fit_interior;
+  const double switch_px = foreshortened ? options_.interior_line_fit_switch_px
+                           : fit_all     ? options_.interior_line_fit_far_switch_px
+                                         : std::numeric_limits<double>::infinity();
+  auto replaces_gradient = [&](const Vector2d& p) {
+    return p.allFinite() && (p - x_start).norm() > switch_px;
+  };
+  Eigen::Vector3d pa, pb;
+  Vector2d x = x_start;
+  // On a flap the intersections with one square missing lie on its crease's roll: always
+  // fitted on one arm per line, and kept only where that fit succeeds (below).
+  const bool flap_crease =
+      options_.fit_beside_missing_square && missing_one && flap_keys_.count(key);
+  bool ok = fit_lines(flap_crease, &x, &da, &db, &pa, &pb, &separations);
+  if (flap_crease && !ok) return;
+  // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
+  // arms beside the missing cell are suspect: fitted again without them, the result decides.
+  if (gradient_decides && !flap_crease && ok && missing_one && options_.fit_beside_missing_square &&
+      replaces_gradient(x)) {
+    Vector2d x1 = x_start, da1 = da, db1 = db;
+    Eigen::Vector3d pa1, pb1;
+    if (fit_lines(true, &x1, &da1, &db1, &pa1, &pb1, nullptr)) {
+      x = x1;
+      da = da1;
+      db = db1;
+    }
+  }
+  if (!ok) {
+    // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
+    // border ones are dropped (see below).
+    if (border_a || border_b || at_rim)
+      c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+    return;
+  }
+  // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
+  // from the two intersections diagonally inwards and fitted on its own lines. Where they
+  // disagree the fit has locked onto the corner of the margin print (stripes).
+  const double limit = at_flap_edge ? options_.flap_edge_max_disagreement_fraction * pitch
+                       : extrapolated && border_a && border_b
+                           ? options_.max_border_disagreement_fraction * pitch
+                           : options_.max_shift_fraction * pitch;
+  if (gradient_decides && !flap_crease && !replaces_gradient(x)) return;
+  // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
+  // outline is hidden behind the crease.
+  const bool on_cloth = !at_rim || (x.allFinite() && OnCloth(cloth, x, 1));
+  // Beside a flap's edge the line ending here must be seen on past the crossing, towards
+  // the flap: the sheet's intersection just under the flap's edge has no stub there and is
+  // found on the half of its line the edge leaves (measured on the exact folds over SGBM
+  // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
+  bool stub = true;
+  if (at_flap_edge && x.allFinite()) {
+    // The line ending here (along j where the cells above or below are missing), just
+    // beyond the crossing line's half width: as dark past the crossing as before it.
+    const Vector2d d = rim_sj != 0 ? db : da;
+    const int in = rim_sj != 0 ? (all_b_plus ? 1 : -1) : (all_a_plus ? 1 : -1);
+    const double t_from = 0.5 * width + options_.flap_edge_stub_from_px,
+                 t_to = t_from + options_.flap_edge_stub_length_px;
+    const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
+    const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
+    stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&
+           past >= options_.flap_edge_min_stub_darkness * before;
+  }
+  const bool traced_fits = !traced || std::max(rms_a, rms_b) <= options_.rim_trace_max_rms_px;
+  if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub && traced_fits) {
+    c.px = x;
+    c.line_fit = true;
+    if (traced)
+      rim_traced_.insert(key);
+    else
+      rim_traced_.erase(key);
+  } else {
+    c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+  }
 }
 
 // Border lines bend like the grid line next to them (the cloth is smooth): the second
