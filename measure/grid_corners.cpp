@@ -838,6 +838,24 @@ class CornerDetector {
   // `done_` (and in `rim_` when it is a rim intersection); false when it is not placed.
   bool TryRefine(const Key& key, const Vector2d& seed_px, CornerSeed how, double pitch,
                  int num_squares);
+  // The hits of the lines traced in one pass of the fold tracing, per missing key.
+  struct TraceHitMaps {
+    // Per missing key: hits of traced rows (along i) and columns (along j).
+    std::map<Key, std::vector<TraceHit>> row_hits, col_hits;
+    // Hits of lines traced between two known intersections (exact counts, BridgeHits).
+    std::map<Key, std::vector<TraceHit>> bridge_row, bridge_col;
+  };
+  // The fold tracing's traces from the known intersections (see the definition).
+  void TraceFromKnown(const cv::Mat& f, const cv::Mat& cloth, double width,
+                      const std::map<Key, Vector2d>& known, const std::set<Key>& at_flap_edge,
+                      TraceHitMaps* maps) const;
+  // The crossing line through a hit, fitted (see the definition).
+  bool RefineAcross(const cv::Mat& f, const cv::Mat& cloth, double width, const TraceHit& h,
+                    Vector2d* x) const;
+  // The fold tracing's decision on one missing intersection (see the definition).
+  bool PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, double width,
+                      const TraceHitMaps& maps, const Key& key, std::map<Key, Vector2d>* known_io,
+                      std::vector<Corner>* kept_io) const;
   // The line-profile fit at one intersection (see the definition).
   void FitIntersection(const cv::Mat& f, const cv::Mat& cloth, const cv::Mat& fit_cloth,
                        const std::map<Key, Corner>& done_plain, double width, int phase,
@@ -1711,310 +1729,338 @@ void CornerDetector::TraceFoldLines(std::vector<Corner>* kept_io) {
     if (c.beside_flap_edge) at_flap_edge.insert({c.i, c.j});
   }
   for (int pass = 0; pass < 3; ++pass) {
-    // Per missing key: hits of traced rows (along i) and columns (along j).
-    std::map<Key, std::vector<TraceHit>> row_hits, col_hits;
-    // Hits of lines traced between two known intersections (exact counts, BridgeHits).
-    std::map<Key, std::vector<TraceHit>> bridge_row, bridge_col;
-    for (const auto& [key, c0] : known) {
-      // Not from beside a flap's free edge: the line runs on under the flap, whose border line
-      // and margin print the trace would count as the sheet's crossings.
-      if (at_flap_edge.count(key)) continue;
-      const auto [i, j] = key;
-      for (int axis = 0; axis < 2; ++axis) {
-        for (int sgn : {1, -1}) {
-          const int di = axis == 0 ? sgn : 0, dj = axis == 1 ? sgn : 0;
-          const Key next{i + di, j + dj}, prev{i - di, j - dj};
-          if (next.first < 0 || next.second < 0 || next.first >= grid_.num_u ||
-              next.second >= grid_.num_v || known.count(next) || !known.count(prev))
-            continue;
-          const Vector2d step = c0 - known.at(prev);
-          const double spacing = step.norm();
-          if (spacing < 2.0) continue;
-          // Direction of the crossing lines at the start: its other grid line.
-          Vector2d across = Vector2d::Zero();
-          {
-            const int ei = axis == 0 ? 0 : 1, ej = axis == 0 ? 1 : 0;
-            auto p = known.find({i + ei, j + ej}), m = known.find({i - ei, j - ej});
-            if (p != known.end() && m != known.end())
-              across = p->second - m->second;
-            else if (p != known.end())
-              across = p->second - c0;
-            else if (m != known.end())
-              across = c0 - m->second;
-            if (across.norm() < 2.0) continue;
-            across.normalize();
-          }
-          const int max_hits =
-              axis == 0 ? (sgn > 0 ? grid_.num_u - 1 - i : i) : (sgn > 0 ? grid_.num_v - 1 - j : j);
-          if (options_.trace_bridge_max_gap >= 2) {
-            int gap = 0;
-            for (int k = 2; k <= std::min(max_hits, options_.trace_bridge_max_gap); ++k)
-              if (known.count({i + k * di, j + k * dj})) {
-                gap = k;
-                break;
-              }
-            if (gap >= 2) {
-              const Vector2d end = known.at({i + gap * di, j + gap * dj});
-              TracePath tp;
-              tp.across = across;
-              TraceLine(f, cloth, c0, step / spacing, spacing, width, 1.5 * (end - c0).norm() + 5.0,
-                        0, options_.trace_min_prominence, nullptr, &tp);
-              std::vector<TraceHit> bh =
-                  BridgeHits(tp, end, gap - 1, 2 * options_.trace_agreement_px,
-                             options_.trace_bridge_min_prominence, options_.trace_bridge_min_ratio);
-              for (TraceHit& h : bh) {
-                h.across = across;
-                h.from = sgn;
-                (axis == 0 ? bridge_row : bridge_col)[{i + h.k * di, j + h.k * dj}].push_back(h);
-              }
-            }
-          }
-          const std::vector<TraceHit> hits =
-              TraceLine(f, cloth, c0, step / spacing, spacing, width, 3.0 * set_.pitch_px, max_hits,
-                        options_.trace_min_prominence);
-          // Counting check: a hit on a known intersection must be at its position.
-          bool consistent = true;
-          int usable = static_cast<int>(hits.size());
-          for (size_t h = 0; h < hits.size(); ++h) {
-            const Key at{i + hits[h].k * di, j + hits[h].k * dj};
-            auto it = known.find(at);
-            if (it == known.end()) continue;
-            if ((it->second - hits[h].p).norm() > 2 * options_.trace_agreement_px)
-              consistent = false;
-            usable = static_cast<int>(h);
-            break;
-          }
-          if (!consistent) continue;
-          for (int h = 0; h < usable; ++h) {
-            const Key at{i + hits[h].k * di, j + hits[h].k * dj};
-            TraceHit hit = hits[h];
-            hit.across = across;
-            hit.from = sgn;
-            (axis == 0 ? row_hits : col_hits)[at].push_back(hit);
-          }
-        }
-      }
-    }
+    TraceHitMaps maps;
+    TraceFromKnown(f, cloth, width, known, at_flap_edge, &maps);
+    const std::map<Key, std::vector<TraceHit>>& row_hits = maps.row_hits;
+    const std::map<Key, std::vector<TraceHit>>& col_hits = maps.col_hits;
+    const std::map<Key, std::vector<TraceHit>>& bridge_row = maps.bridge_row;
+    const std::map<Key, std::vector<TraceHit>>& bridge_col = maps.bridge_col;
     int added = 0;
     std::set<Key> keys;
     for (const auto& [key, h] : row_hits) keys.insert(key);
     for (const auto& [key, h] : col_hits) keys.insert(key);
     for (const auto& [key, h] : bridge_row) keys.insert(key);
     for (const auto& [key, h] : bridge_col) keys.insert(key);
-    // The crossing line through a hit: traced a little either way from it, its centre points
-    // (off the crossing itself, where the traced line darkens the profile) fitted by a line.
-    auto refine_across = [&](const TraceHit& h, Vector2d* x) {
-      std::vector<Vector2d> pts;
-      for (int sgn : {1, -1}) {
-        std::vector<Vector2d> c;
-        TraceLine(f, cloth, h.p, sgn * h.across, 1e9, width, 0.35 * set_.pitch_px, 0,
-                  options_.trace_min_prominence, &c);
-        for (const Vector2d& q : c)
-          if ((q - h.p).norm() > width + 1.0) pts.push_back(q);
-      }
-      if (pts.size() < 6) return false;
-      Vector2d mean = Vector2d::Zero();
-      for (const Vector2d& q : pts) mean += q;
-      mean /= pts.size();
-      Matrix2d C = Matrix2d::Zero();
-      for (const Vector2d& q : pts) C += (q - mean) * (q - mean).transpose();
-      Eigen::SelfAdjointEigenSolver<Matrix2d> eig(C);
-      const Vector2d dc = eig.eigenvectors().col(1);
-      double res2 = 0;
-      const Vector2d nc(-dc.y(), dc.x());
-      for (const Vector2d& q : pts) res2 += std::pow((q - mean).dot(nc), 2);
-      if (std::sqrt(res2 / pts.size()) > 0.5) return false;  // not one straight line piece
-      Matrix2d A;
-      A.col(0) = h.d;
-      A.col(1) = -dc;
-      if (std::abs(A.determinant()) < 0.3) return false;
-      const Vector2d st = A.inverse() * (mean - h.p);
-      *x = h.p + st.x() * h.d;
-      return true;
-    };
-    for (const Key& key : keys) {
-      if (flap_keys_.count(key)) continue;  // a flap's crease is a rim, not a fold to trace
-      const auto rit = row_hits.find(key), cit = col_hits.find(key);
-      const std::vector<TraceHit> none;
-      std::vector<TraceHit> rows = rit == row_hits.end() ? none : rit->second;
-      std::vector<TraceHit> cols = cit == col_hits.end() ? none : cit->second;
-      // A line bridged between two known intersections is evidence enough (its count is fixed
-      // at both ends); one-sided traces of the other axis are used only where they agree.
-      const auto brit = bridge_row.find(key), bcit = bridge_col.find(key);
-      const bool bridged = brit != bridge_row.end() || bcit != bridge_col.end();
-      if (bridged) {
-        auto pick = [&](const auto& it, const auto& map, std::vector<TraceHit>* one_sided,
-                        const Vector2d& ref) {
-          if (it != map.end()) {
-            *one_sided = it->second;
-            return;
-          }
-          std::vector<TraceHit> near;
-          for (const auto& h : *one_sided)
-            if ((h.p - ref).norm() <= 2 * options_.trace_agreement_px) near.push_back(h);
-          *one_sided = near;
-        };
-        const Vector2d ref =
-            brit != bridge_row.end() ? brit->second.front().p : bcit->second.front().p;
-        pick(brit, bridge_row, &rows, ref);
-        pick(bcit, bridge_col, &cols, ref);
-      }
-      // Evidence from both directions: a traced row and a traced column, or one line traced
-      // from known intersections on both sides (the counts from either end agree).
-      auto both_sides = [](const std::vector<TraceHit>& hs) {
-        bool plus = false, minus = false;
-        for (const auto& h : hs) (h.from > 0 ? plus : minus) = true;
-        return plus && minus;
-      };
-      // Or a line traced from one side only, whose crossing line, traced from the hit, meets
-      // the next intersection along it (known, or counted independently on its own line).
-      auto corroborated = [&](const std::vector<TraceHit>& hs, int axis) {
-        if (hs.empty()) return false;
-        const TraceHit& h = hs.front();
-        for (int sgn : {1, -1}) {
-          const Key nb =
-              axis == 0 ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
-          Vector2d q;
-          if (auto k = known.find(nb); k != known.end()) {
-            q = k->second;
-          } else {
-            const auto& other = axis == 0 ? row_hits : col_hits;
-            auto o = other.find(nb);
-            if (o == other.end()) continue;
-            q = o->second.front().p;
-          }
-          const double spacing = (q - h.p).norm();
-          if (spacing < 2.5) continue;
-          const std::vector<TraceHit> up =
-              TraceLine(f, cloth, h.p, sgn * h.across, spacing, width, 1.7 * spacing, 1,
-                        options_.trace_min_prominence);
-          if (!up.empty() && (up.front().p - q).norm() <= 2 * options_.trace_agreement_px)
-            return true;
-        }
-        return false;
-      };
-      if (!(bridged || (!rows.empty() && !cols.empty()) || both_sides(rows) || both_sides(cols) ||
-            corroborated(rows, 0) || corroborated(cols, 1)))
-        continue;
-      // Every trace reaching the key must agree.
-      bool agree = true;
-      std::vector<TraceHit> all = rows;
-      all.insert(all.end(), cols.begin(), cols.end());
-      for (const auto& h : all)
-        if ((h.p - all.front().p).norm() > 2 * options_.trace_agreement_px) agree = false;
-      if (!agree) continue;
-      Vector2d x;
-      bool ok = false;
-      if (!rows.empty() && !cols.empty()) {
-        const TraceHit& r = rows.front();
-        const TraceHit& c = cols.front();
-        Matrix2d A;
-        A.col(0) = r.d;
-        A.col(1) = -c.d;
-        if (std::abs(A.determinant()) >= 0.3) {
-          x = r.p + (A.inverse() * (c.p - r.p)).x() * r.d;
-          ok = true;
-        }
-      } else {
-        ok = refine_across(all.front(), &x);
-      }
-      if (bridged && (rows.empty() || cols.empty())) {
-        // One axis bridged: its crossing line through the two neighbours along the other axis
-        // (known, or bridged on their own lines) must pass the hit within trace_agreement_px
-        // (a wrong count puts it a line off, 3–10 px); without the local trace of the crossing
-        // line the crossing is taken on the line through the neighbours.
-        const bool on_row = !rows.empty();
-        const TraceHit& h = all.front();
-        auto neighbour = [&](int sgn, Vector2d* q) {
-          const Key nb =
-              on_row ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
-          if (auto k = known.find(nb); k != known.end()) {
-            *q = k->second;
-            return true;
-          }
-          const auto& bmap = on_row ? bridge_row : bridge_col;
-          if (auto b = bmap.find(nb); b != bmap.end()) {
-            *q = b->second.front().p;
-            return true;
-          }
-          return false;
-        };
-        Vector2d qm, qp;
-        if (neighbour(-1, &qm) && neighbour(1, &qp) && (qp - qm).norm() > 4.0) {
-          const Vector2d dl = (qp - qm).normalized();
-          const Vector2d nl(-dl.y(), dl.x());
-          if (std::abs((h.p - qm).dot(nl)) > options_.trace_agreement_px) {
-            ok = false;
-          } else if (!ok) {
-            Matrix2d A;
-            A.col(0) = h.d;
-            A.col(1) = -dl;
-            if (std::abs(A.determinant()) >= 0.3) {
-              x = h.p + (A.inverse() * (qm - h.p)).x() * h.d;
-              ok = true;
-            }
-          }
-        }
-      }
-      if (!ok) continue;
-      bool near_all = true;
-      for (const auto& h : all)
-        if (std::abs((x - h.p).dot(Vector2d(-h.d.y(), h.d.x()))) > options_.trace_agreement_px ||
-            std::abs((x - h.p).dot(h.d)) > options_.trace_agreement_along_px)
-          near_all = false;
-      if (!near_all || !OnCloth(cloth, x, 0)) continue;
-      // A crossing among labelled squares of other cells is another part of the grid (a trace
-      // run on from the sheet onto a flap folded over it): only the cells around the key and
-      // their neighbours may lie within 0.4 pitch of it.
-      bool foreign = false;
-      for (int dir = 0; dir < 8 && !foreign; ++dir) {
-        const double a = dir * M_PI / 4;
-        const int l = LabelledAt(x + 0.4 * set_.pitch_px * Vector2d(std::cos(a), std::sin(a)));
-        if (l < 0) continue;
-        const Eigen::Vector2i c = lattice_.cell[l];
-        if (c.x() < key.first - 2 || c.x() > key.first + 1 || c.y() < key.second - 2 ||
-            c.y() > key.second + 1)
-          foreign = true;
-      }
-      // The crossing must lie beyond the squares its trace started among: a square of the start's
-      // side a little further along the traced line means the trace stopped short, on a noise
-      // minimum inside that row of squares (corner_fold through SGBM: (9,1) traced halfway
-      // along (8,1)'s edge, 12 px short of its own crossing, beside the flap's shadow).
-      for (size_t k = 0; k < all.size(); ++k) {
-        const TraceHit& h = all[k];
-        // `all` holds the rows' hits (traced along i), then the columns' (along j).
-        const bool is_row = k < rows.size();
-        const Vector2d d = h.d.normalized(), nd(-d.y(), d.x());
-        for (int side : {-1, 1}) {
-          // Off the traced line itself (a line pixel belongs to no square), on either side.
-          const int l = LabelledAt(x + 0.35 * set_.pitch_px * d + side * 0.25 * set_.pitch_px * nd);
-          if (l < 0) continue;
-          const int index = is_row ? key.first : key.second;
-          const int cell_index = is_row ? lattice_.cell[l].x() : lattice_.cell[l].y();
-          if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;
-        }
-      }
-      if (foreign || (multi_part_ && AtOtherPart(key, x, false))) continue;
-      bool clash = false;
-      for (const auto& [k2, p2] : known)
-        if ((p2 - x).norm() < 2.0) clash = true;
-      if (clash) continue;
-      known[key] = x;
-      Corner nc;
-      nc.i = key.first;
-      nc.j = key.second;
-      nc.px = x;
-      nc.seed_px = x;
-      nc.seed = CornerSeed::kTraced;
-      nc.num_squares = 0;
-      nc.line_fit = true;
-      kept.push_back(nc);
-      ++added;
-    }
+    for (const Key& key : keys)
+      if (PlaceTracedKey(f, cloth, width, maps, key, &known, &kept)) ++added;
     if (added == 0) break;
   }
   std::sort(kept.begin(), kept.end(),
             [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
+}
+
+// One pass of the fold tracing (TraceFoldLines): the rows and columns traced on from each known
+// intersection (not one beside a flap's free edge, at_flap_edge) towards the missing ones, and
+// the lines bridged between two known intersections, their hits collected in `maps`. f: the
+// blurred channel; cloth: the mask; width: the line width.
+void CornerDetector::TraceFromKnown(const cv::Mat& f, const cv::Mat& cloth, double width,
+                                    const std::map<Key, Vector2d>& known,
+                                    const std::set<Key>& at_flap_edge, TraceHitMaps* maps) const {
+  std::map<Key, std::vector<TraceHit>>& row_hits = maps->row_hits;
+  std::map<Key, std::vector<TraceHit>>& col_hits = maps->col_hits;
+  std::map<Key, std::vector<TraceHit>>& bridge_row = maps->bridge_row;
+  std::map<Key, std::vector<TraceHit>>& bridge_col = maps->bridge_col;
+  for (const auto& [key, c0] : known) {
+    // Not from beside a flap's free edge: the line runs on under the flap, whose border line
+    // and margin print the trace would count as the sheet's crossings.
+    if (at_flap_edge.count(key)) continue;
+    const auto [i, j] = key;
+    for (int axis = 0; axis < 2; ++axis) {
+      for (int sgn : {1, -1}) {
+        const int di = axis == 0 ? sgn : 0, dj = axis == 1 ? sgn : 0;
+        const Key next{i + di, j + dj}, prev{i - di, j - dj};
+        if (next.first < 0 || next.second < 0 || next.first >= grid_.num_u ||
+            next.second >= grid_.num_v || known.count(next) || !known.count(prev))
+          continue;
+        const Vector2d step = c0 - known.at(prev);
+        const double spacing = step.norm();
+        if (spacing < 2.0) continue;
+        // Direction of the crossing lines at the start: its other grid line.
+        Vector2d across = Vector2d::Zero();
+        {
+          const int ei = axis == 0 ? 0 : 1, ej = axis == 0 ? 1 : 0;
+          auto p = known.find({i + ei, j + ej}), m = known.find({i - ei, j - ej});
+          if (p != known.end() && m != known.end())
+            across = p->second - m->second;
+          else if (p != known.end())
+            across = p->second - c0;
+          else if (m != known.end())
+            across = c0 - m->second;
+          if (across.norm() < 2.0) continue;
+          across.normalize();
+        }
+        const int max_hits =
+            axis == 0 ? (sgn > 0 ? grid_.num_u - 1 - i : i) : (sgn > 0 ? grid_.num_v - 1 - j : j);
+        if (options_.trace_bridge_max_gap >= 2) {
+          int gap = 0;
+          for (int k = 2; k <= std::min(max_hits, options_.trace_bridge_max_gap); ++k)
+            if (known.count({i + k * di, j + k * dj})) {
+              gap = k;
+              break;
+            }
+          if (gap >= 2) {
+            const Vector2d end = known.at({i + gap * di, j + gap * dj});
+            TracePath tp;
+            tp.across = across;
+            TraceLine(f, cloth, c0, step / spacing, spacing, width, 1.5 * (end - c0).norm() + 5.0,
+                      0, options_.trace_min_prominence, nullptr, &tp);
+            std::vector<TraceHit> bh =
+                BridgeHits(tp, end, gap - 1, 2 * options_.trace_agreement_px,
+                           options_.trace_bridge_min_prominence, options_.trace_bridge_min_ratio);
+            for (TraceHit& h : bh) {
+              h.across = across;
+              h.from = sgn;
+              (axis == 0 ? bridge_row : bridge_col)[{i + h.k * di, j + h.k * dj}].push_back(h);
+            }
+          }
+        }
+        const std::vector<TraceHit> hits =
+            TraceLine(f, cloth, c0, step / spacing, spacing, width, 3.0 * set_.pitch_px, max_hits,
+                      options_.trace_min_prominence);
+        // Counting check: a hit on a known intersection must be at its position.
+        bool consistent = true;
+        int usable = static_cast<int>(hits.size());
+        for (size_t h = 0; h < hits.size(); ++h) {
+          const Key at{i + hits[h].k * di, j + hits[h].k * dj};
+          auto it = known.find(at);
+          if (it == known.end()) continue;
+          if ((it->second - hits[h].p).norm() > 2 * options_.trace_agreement_px) consistent = false;
+          usable = static_cast<int>(h);
+          break;
+        }
+        if (!consistent) continue;
+        for (int h = 0; h < usable; ++h) {
+          const Key at{i + hits[h].k * di, j + hits[h].k * dj};
+          TraceHit hit = hits[h];
+          hit.across = across;
+          hit.from = sgn;
+          (axis == 0 ? row_hits : col_hits)[at].push_back(hit);
+        }
+      }
+    }
+  }
+}
+
+// The crossing line through a hit: traced a little either way from it, its centre points
+// (off the crossing itself, where the traced line darkens the profile) fitted by a line.
+bool CornerDetector::RefineAcross(const cv::Mat& f, const cv::Mat& cloth, double width,
+                                  const TraceHit& h, Vector2d* x) const {
+  std::vector<Vector2d> pts;
+  for (int sgn : {1, -1}) {
+    std::vector<Vector2d> c;
+    TraceLine(f, cloth, h.p, sgn * h.across, 1e9, width, 0.35 * set_.pitch_px, 0,
+              options_.trace_min_prominence, &c);
+    for (const Vector2d& q : c)
+      if ((q - h.p).norm() > width + 1.0) pts.push_back(q);
+  }
+  if (pts.size() < 6) return false;
+  Vector2d mean = Vector2d::Zero();
+  for (const Vector2d& q : pts) mean += q;
+  mean /= pts.size();
+  Matrix2d C = Matrix2d::Zero();
+  for (const Vector2d& q : pts) C += (q - mean) * (q - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Matrix2d> eig(C);
+  const Vector2d dc = eig.eigenvectors().col(1);
+  double res2 = 0;
+  const Vector2d nc(-dc.y(), dc.x());
+  for (const Vector2d& q : pts) res2 += std::pow((q - mean).dot(nc), 2);
+  if (std::sqrt(res2 / pts.size()) > 0.5) return false;  // not one straight line piece
+  Matrix2d A;
+  A.col(0) = h.d;
+  A.col(1) = -dc;
+  if (std::abs(A.determinant()) < 0.3) return false;
+  const Vector2d st = A.inverse() * (mean - h.p);
+  *x = h.p + st.x() * h.d;
+  return true;
+}
+
+// The fold tracing's decision on the missing intersection `key` (TraceFoldLines), from the hits
+// in `maps`: where the traces reaching it give evidence enough, agree and place it on the cloth,
+// away from other parts and from the known intersections, it is added to `known` and to `kept`
+// (CornerSeed::kTraced). True when added.
+bool CornerDetector::PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, double width,
+                                    const TraceHitMaps& maps, const Key& key,
+                                    std::map<Key, Vector2d>* known_io,
+                                    std::vector<Corner>* kept_io) const {
+  const std::map<Key, std::vector<TraceHit>>& row_hits = maps.row_hits;
+  const std::map<Key, std::vector<TraceHit>>& col_hits = maps.col_hits;
+  const std::map<Key, std::vector<TraceHit>>& bridge_row = maps.bridge_row;
+  const std::map<Key, std::vector<TraceHit>>& bridge_col = maps.bridge_col;
+  std::map<Key, Vector2d>& known = *known_io;
+  std::vector<Corner>& kept = *kept_io;
+  if (flap_keys_.count(key)) return false;  // a flap's crease is a rim, not a fold to trace
+  const auto rit = row_hits.find(key), cit = col_hits.find(key);
+  const std::vector<TraceHit> none;
+  std::vector<TraceHit> rows = rit == row_hits.end() ? none : rit->second;
+  std::vector<TraceHit> cols = cit == col_hits.end() ? none : cit->second;
+  // A line bridged between two known intersections is evidence enough (its count is fixed
+  // at both ends); one-sided traces of the other axis are used only where they agree.
+  const auto brit = bridge_row.find(key), bcit = bridge_col.find(key);
+  const bool bridged = brit != bridge_row.end() || bcit != bridge_col.end();
+  if (bridged) {
+    auto pick = [&](const auto& it, const auto& map, std::vector<TraceHit>* one_sided,
+                    const Vector2d& ref) {
+      if (it != map.end()) {
+        *one_sided = it->second;
+        return;
+      }
+      std::vector<TraceHit> near;
+      for (const auto& h : *one_sided)
+        if ((h.p - ref).norm() <= 2 * options_.trace_agreement_px) near.push_back(h);
+      *one_sided = near;
+    };
+    const Vector2d ref = brit != bridge_row.end() ? brit->second.front().p : bcit->second.front().p;
+    pick(brit, bridge_row, &rows, ref);
+    pick(bcit, bridge_col, &cols, ref);
+  }
+  // Evidence from both directions: a traced row and a traced column, or one line traced
+  // from known intersections on both sides (the counts from either end agree).
+  auto both_sides = [](const std::vector<TraceHit>& hs) {
+    bool plus = false, minus = false;
+    for (const auto& h : hs) (h.from > 0 ? plus : minus) = true;
+    return plus && minus;
+  };
+  // Or a line traced from one side only, whose crossing line, traced from the hit, meets
+  // the next intersection along it (known, or counted independently on its own line).
+  auto corroborated = [&](const std::vector<TraceHit>& hs, int axis) {
+    if (hs.empty()) return false;
+    const TraceHit& h = hs.front();
+    for (int sgn : {1, -1}) {
+      const Key nb =
+          axis == 0 ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
+      Vector2d q;
+      if (auto k = known.find(nb); k != known.end()) {
+        q = k->second;
+      } else {
+        const auto& other = axis == 0 ? row_hits : col_hits;
+        auto o = other.find(nb);
+        if (o == other.end()) continue;
+        q = o->second.front().p;
+      }
+      const double spacing = (q - h.p).norm();
+      if (spacing < 2.5) continue;
+      const std::vector<TraceHit> up = TraceLine(f, cloth, h.p, sgn * h.across, spacing, width,
+                                                 1.7 * spacing, 1, options_.trace_min_prominence);
+      if (!up.empty() && (up.front().p - q).norm() <= 2 * options_.trace_agreement_px) return true;
+    }
+    return false;
+  };
+  if (!(bridged || (!rows.empty() && !cols.empty()) || both_sides(rows) || both_sides(cols) ||
+        corroborated(rows, 0) || corroborated(cols, 1)))
+    return false;
+  // Every trace reaching the key must agree.
+  bool agree = true;
+  std::vector<TraceHit> all = rows;
+  all.insert(all.end(), cols.begin(), cols.end());
+  for (const auto& h : all)
+    if ((h.p - all.front().p).norm() > 2 * options_.trace_agreement_px) agree = false;
+  if (!agree) return false;
+  Vector2d x;
+  bool ok = false;
+  if (!rows.empty() && !cols.empty()) {
+    const TraceHit& r = rows.front();
+    const TraceHit& c = cols.front();
+    Matrix2d A;
+    A.col(0) = r.d;
+    A.col(1) = -c.d;
+    if (std::abs(A.determinant()) >= 0.3) {
+      x = r.p + (A.inverse() * (c.p - r.p)).x() * r.d;
+      ok = true;
+    }
+  } else {
+    ok = RefineAcross(f, cloth, width, all.front(), &x);
+  }
+  if (bridged && (rows.empty() || cols.empty())) {
+    // One axis bridged: its crossing line through the two neighbours along the other axis
+    // (known, or bridged on their own lines) must pass the hit within trace_agreement_px
+    // (a wrong count puts it a line off, 3–10 px); without the local trace of the crossing
+    // line the crossing is taken on the line through the neighbours.
+    const bool on_row = !rows.empty();
+    const TraceHit& h = all.front();
+    auto neighbour = [&](int sgn, Vector2d* q) {
+      const Key nb = on_row ? Key{key.first, key.second + sgn} : Key{key.first + sgn, key.second};
+      if (auto k = known.find(nb); k != known.end()) {
+        *q = k->second;
+        return true;
+      }
+      const auto& bmap = on_row ? bridge_row : bridge_col;
+      if (auto b = bmap.find(nb); b != bmap.end()) {
+        *q = b->second.front().p;
+        return true;
+      }
+      return false;
+    };
+    Vector2d qm, qp;
+    if (neighbour(-1, &qm) && neighbour(1, &qp) && (qp - qm).norm() > 4.0) {
+      const Vector2d dl = (qp - qm).normalized();
+      const Vector2d nl(-dl.y(), dl.x());
+      if (std::abs((h.p - qm).dot(nl)) > options_.trace_agreement_px) {
+        ok = false;
+      } else if (!ok) {
+        Matrix2d A;
+        A.col(0) = h.d;
+        A.col(1) = -dl;
+        if (std::abs(A.determinant()) >= 0.3) {
+          x = h.p + (A.inverse() * (qm - h.p)).x() * h.d;
+          ok = true;
+        }
+      }
+    }
+  }
+  if (!ok) return false;
+  bool near_all = true;
+  for (const auto& h : all)
+    if (std::abs((x - h.p).dot(Vector2d(-h.d.y(), h.d.x()))) > options_.trace_agreement_px ||
+        std::abs((x - h.p).dot(h.d)) > options_.trace_agreement_along_px)
+      near_all = false;
+  if (!near_all || !OnCloth(cloth, x, 0)) return false;
+  // A crossing among labelled squares of other cells is another part of the grid (a trace
+  // run on from the sheet onto a flap folded over it): only the cells around the key and
+  // their neighbours may lie within 0.4 pitch of it.
+  bool foreign = false;
+  for (int dir = 0; dir < 8 && !foreign; ++dir) {
+    const double a = dir * M_PI / 4;
+    const int l = LabelledAt(x + 0.4 * set_.pitch_px * Vector2d(std::cos(a), std::sin(a)));
+    if (l < 0) continue;
+    const Eigen::Vector2i c = lattice_.cell[l];
+    if (c.x() < key.first - 2 || c.x() > key.first + 1 || c.y() < key.second - 2 ||
+        c.y() > key.second + 1)
+      foreign = true;
+  }
+  // The crossing must lie beyond the squares its trace started among: a square of the start's
+  // side a little further along the traced line means the trace stopped short, on a noise
+  // minimum inside that row of squares (corner_fold through SGBM: (9,1) traced halfway
+  // along (8,1)'s edge, 12 px short of its own crossing, beside the flap's shadow).
+  for (size_t k = 0; k < all.size(); ++k) {
+    const TraceHit& h = all[k];
+    // `all` holds the rows' hits (traced along i), then the columns' (along j).
+    const bool is_row = k < rows.size();
+    const Vector2d d = h.d.normalized(), nd(-d.y(), d.x());
+    for (int side : {-1, 1}) {
+      // Off the traced line itself (a line pixel belongs to no square), on either side.
+      const int l = LabelledAt(x + 0.35 * set_.pitch_px * d + side * 0.25 * set_.pitch_px * nd);
+      if (l < 0) continue;
+      const int index = is_row ? key.first : key.second;
+      const int cell_index = is_row ? lattice_.cell[l].x() : lattice_.cell[l].y();
+      if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;
+    }
+  }
+  if (foreign || (multi_part_ && AtOtherPart(key, x, false))) return false;
+  bool clash = false;
+  for (const auto& [k2, p2] : known)
+    if ((p2 - x).norm() < 2.0) clash = true;
+  if (clash) return false;
+  known[key] = x;
+  Corner nc;
+  nc.i = key.first;
+  nc.j = key.second;
+  nc.px = x;
+  nc.seed_px = x;
+  nc.seed = CornerSeed::kTraced;
+  nc.num_squares = 0;
+  nc.line_fit = true;
+  kept.push_back(nc);
+  return true;
 }
 }  // namespace
 
