@@ -860,6 +860,11 @@ class CornerDetector {
   void FitIntersection(const cv::Mat& f, const cv::Mat& cloth, const cv::Mat& fit_cloth,
                        const std::map<Key, Corner>& done_plain, double width, int phase,
                        const Key& key, Corner* c_io, std::vector<double>* separations_io);
+  // The line-profile fit's start at a border or rim intersection (see the definition).
+  void LineFitStart(const cv::Mat& f, const cv::Mat& cloth, double width,
+                    const std::map<Key, Corner>& nbrs, const Key& key, bool at_rim, int rim_si,
+                    int rim_sj, Vector2d* x_start_io, Vector2d* da_io, Vector2d* db_io,
+                    bool* extrapolated_io, bool* rim_start_io, bool* traced_io) const;
   // At the edge of another labelled part (see the definition).
   bool AtOtherPart(const Key& key, const Vector2d& px, bool at_flap_edge) const;
 
@@ -1298,72 +1303,8 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   // kept, and their slopes fitted.
   bool traced = false;
   double rms_a = 0, rms_b = 0;  // the line fits' sample RMS, pixels
-  {
-    const int si = i == 0 ? 1 : (i == grid_.num_u - 1 ? -1 : rim_si);
-    const int sj = j == 0 ? 1 : (j == grid_.num_v - 1 ? -1 : rim_sj);
-    auto at = [&](int a, int b) -> const Corner* {
-      auto it = nbrs.find({a, b});
-      return it == nbrs.end() ? nullptr : &it->second;
-    };
-    const Corner* x1 = at(i + si, j + sj);
-    const Corner* x2 = at(i + 2 * si, j + 2 * sj);
-    if (x1 && x2) {
-      x_start = 2 * x1->px - x2->px;
-      extrapolated = true;
-      if (sj != 0) {
-        // Line along j: through the column inside (this one, or the next inwards at a
-        // grid corner).
-        const Corner* p1 = at(i + si, j + sj);
-        const Corner* p2 = at(i + si, j + 2 * sj);
-        if (p1 && p2) db = (sj > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
-      }
-      if (si != 0) {
-        const Corner* p1 = at(i + si, j + sj);
-        const Corner* p2 = at(i + 2 * si, j + sj);
-        if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
-      }
-      // A border line along a side: the direction of the row/column inside.
-      if (sj != 0 && si == 0)
-        LineDirection(at(i + 1, j + sj), at(i - 1, j + sj), at(i, j + sj), &da);
-      if (si != 0 && sj == 0)
-        LineDirection(at(i + si, j + 1), at(i + si, j - 1), at(i + si, j), &db);
-    }
-    // A rim corner (L junction at the silhouette): the crossing of its own row and column
-    // traced from inside. Foreshortening grows towards a crease, so a point extrapolated
-    // along the diagonal falls short by several pixels; the lines' directions hold.
-    if (at_rim && si != 0 && sj != 0) {
-      const Corner* r1 = at(i + si, j);
-      const Corner* r2 = at(i + 2 * si, j);
-      const Corner* c1 = at(i, j + sj);
-      const Corner* c2 = at(i, j + 2 * sj);
-      if (r1 && r2 && c1 && c2) {
-        const Vector2d ra = (si > 0 ? r2->px - r1->px : r1->px - r2->px).normalized();
-        const Vector2d cb = (sj > 0 ? c2->px - c1->px : c1->px - c2->px).normalized();
-        Matrix2d A;
-        A.col(0) = ra;
-        A.col(1) = -cb;
-        if (std::abs(A.determinant()) > 0.3) {
-          const Vector2d st = A.inverse() * (c1->px - r1->px);
-          x_start = r1->px + st.x() * ra;
-          da = ra;
-          db = cb;
-          extrapolated = true;
-          rim_start = true;
-          // The chords miss the lines' bend towards the rim; traced, the lines show it.
-          Vector2d crossing, ta, tb;
-          if (options_.trace_rim_lines &&
-              TracedCrossing(f, cloth, r1->px, -si * ra, (r1->px - r2->px).norm(), c1->px, -sj * cb,
-                             (c1->px - c2->px).norm(), width, options_.trace_min_prominence,
-                             &crossing, &ta, &tb)) {
-            x_start = crossing;
-            da = -si * ta;
-            db = -sj * tb;
-            traced = true;
-          }
-        }
-      }
-    }
-  }
+  LineFitStart(f, cloth, width, nbrs, key, at_rim, rim_si, rim_sj, &x_start, &da, &db,
+               &extrapolated, &rim_start, &traced);
   // Rim corners with one side missing have only the extrapolation along their row or column
   // to start from, which overshoots where the spacing shrinks towards a crease (measured:
   // onto the next intersection); they are dropped. Not beside a flap's free edge: the
@@ -1567,6 +1508,88 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       rim_traced_.erase(key);
   } else {
     c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+  }
+}
+
+// The line-profile fit's start at a border or rim intersection (FitIntersection): x_start,
+// extrapolated from the next two intersections inwards, with the line directions da, db from
+// the row/column inside (extrapolated set); at a rim L junction the crossing of its own row and
+// column from inside (rim_start), traced where CornerOptions::trace_rim_lines (traced). Left as
+// they are elsewhere. nbrs: the intersections the start comes from; f, cloth, width: as in
+// FitIntersection.
+void CornerDetector::LineFitStart(const cv::Mat& f, const cv::Mat& cloth, double width,
+                                  const std::map<Key, Corner>& nbrs, const Key& key, bool at_rim,
+                                  int rim_si, int rim_sj, Vector2d* x_start_io, Vector2d* da_io,
+                                  Vector2d* db_io, bool* extrapolated_io, bool* rim_start_io,
+                                  bool* traced_io) const {
+  const auto [i, j] = key;
+  Vector2d& x_start = *x_start_io;
+  Vector2d& da = *da_io;
+  Vector2d& db = *db_io;
+  bool& extrapolated = *extrapolated_io;
+  bool& rim_start = *rim_start_io;
+  bool& traced = *traced_io;
+  const int si = i == 0 ? 1 : (i == grid_.num_u - 1 ? -1 : rim_si);
+  const int sj = j == 0 ? 1 : (j == grid_.num_v - 1 ? -1 : rim_sj);
+  auto at = [&](int a, int b) -> const Corner* {
+    auto it = nbrs.find({a, b});
+    return it == nbrs.end() ? nullptr : &it->second;
+  };
+  const Corner* x1 = at(i + si, j + sj);
+  const Corner* x2 = at(i + 2 * si, j + 2 * sj);
+  if (x1 && x2) {
+    x_start = 2 * x1->px - x2->px;
+    extrapolated = true;
+    if (sj != 0) {
+      // Line along j: through the column inside (this one, or the next inwards at a
+      // grid corner).
+      const Corner* p1 = at(i + si, j + sj);
+      const Corner* p2 = at(i + si, j + 2 * sj);
+      if (p1 && p2) db = (sj > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
+    }
+    if (si != 0) {
+      const Corner* p1 = at(i + si, j + sj);
+      const Corner* p2 = at(i + 2 * si, j + sj);
+      if (p1 && p2) da = (si > 0 ? p2->px - p1->px : p1->px - p2->px).normalized();
+    }
+    // A border line along a side: the direction of the row/column inside.
+    if (sj != 0 && si == 0) LineDirection(at(i + 1, j + sj), at(i - 1, j + sj), at(i, j + sj), &da);
+    if (si != 0 && sj == 0) LineDirection(at(i + si, j + 1), at(i + si, j - 1), at(i + si, j), &db);
+  }
+  // A rim corner (L junction at the silhouette): the crossing of its own row and column
+  // traced from inside. Foreshortening grows towards a crease, so a point extrapolated
+  // along the diagonal falls short by several pixels; the lines' directions hold.
+  if (at_rim && si != 0 && sj != 0) {
+    const Corner* r1 = at(i + si, j);
+    const Corner* r2 = at(i + 2 * si, j);
+    const Corner* c1 = at(i, j + sj);
+    const Corner* c2 = at(i, j + 2 * sj);
+    if (r1 && r2 && c1 && c2) {
+      const Vector2d ra = (si > 0 ? r2->px - r1->px : r1->px - r2->px).normalized();
+      const Vector2d cb = (sj > 0 ? c2->px - c1->px : c1->px - c2->px).normalized();
+      Matrix2d A;
+      A.col(0) = ra;
+      A.col(1) = -cb;
+      if (std::abs(A.determinant()) > 0.3) {
+        const Vector2d st = A.inverse() * (c1->px - r1->px);
+        x_start = r1->px + st.x() * ra;
+        da = ra;
+        db = cb;
+        extrapolated = true;
+        rim_start = true;
+        // The chords miss the lines' bend towards the rim; traced, the lines show it.
+        Vector2d crossing, ta, tb;
+        if (options_.trace_rim_lines &&
+            TracedCrossing(f, cloth, r1->px, -si * ra, (r1->px - r2->px).norm(), c1->px, -sj * cb,
+                           (c1->px - c2->px).norm(), width, options_.trace_min_prominence,
+                           &crossing, &ta, &tb)) {
+          x_start = crossing;
+          da = -si * ta;
+          db = -sj * tb;
+          traced = true;
+        }
+      }
+    }
   }
 }
 
