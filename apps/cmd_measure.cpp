@@ -5,6 +5,7 @@
 
 #include "apps/command.h"
 #include "capture/calibration_io.h"
+#include "capture/export.h"
 #include "capture/image_io.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -27,13 +28,6 @@ struct MeasureArgs {
   bool left_only = false;
   int heightfield_step_px = 2;
 };
-
-void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
-  const std::vector<std::uint8_t> png = capture::EncodePng(image, path.string());
-  AtomicOutput out(path);
-  capture::WriteFileBytes(out.temp_path(), png);
-  out.Commit();
-}
 
 int RunMeasure(const MeasureArgs& a) {
   // Every output is checked before the work: a mistyped later path must not leave the earlier
@@ -107,15 +101,18 @@ int RunMeasure(const MeasureArgs& a) {
     DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(a.debug_dir),
                          a.debug_dir << ": --debug-dir cannot be created: " << ec.message());
     const std::filesystem::path d = a.debug_dir;
-    WritePng(d / "response.png", result.left.squares.response);
-    WritePng(d / "squares.png", measure::DrawSquares(cap.color, result.left.squares));
-    WritePng(d / "corners.png", measure::DrawDetection(cap.color, result.left));
+    capture::WritePngAtomic(d / "response.png", result.left.squares.response);
+    capture::WritePngAtomic(d / "squares.png",
+                            measure::DrawSquares(cap.color, result.left.squares));
+    capture::WritePngAtomic(d / "corners.png", measure::DrawDetection(cap.color, result.left));
     if (result.right)
-      WritePng(d / "right_corners.png", measure::DrawDetection(right, *result.right));
+      capture::WritePngAtomic(d / "right_corners.png",
+                              measure::DrawDetection(right, *result.right));
   }
   datasets::WriteMeshFile(a.out_path, result.mesh);
   if (!a.csv_path.empty()) measure::WriteCornersCsv(a.csv_path, grid, result.corners);
-  if (!a.overlay_path.empty()) WritePng(a.overlay_path, measure::DrawOverlay(cap.color, result));
+  if (!a.overlay_path.empty())
+    capture::WritePngAtomic(a.overlay_path, measure::DrawOverlay(cap.color, result));
   if (!a.heightfield_path.empty()) {
     measure::WriteHeightfieldMesh(a.heightfield_path, cap, calib ? &*calib : nullptr,
                                   a.heightfield_step_px);

@@ -15,6 +15,18 @@
 
 namespace drapelab::capture {
 
+namespace {
+void WriteBytesAtomic(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes) {
+  AtomicOutput out(path);
+  WriteFileBytes(out.temp_path(), bytes);
+  out.Commit();
+}
+}  // namespace
+
+void WritePngAtomic(const std::filesystem::path& path, const cv::Mat& image) {
+  WriteBytesAtomic(path, EncodePng(image, path.string()));
+}
+
 void WriteImageAtomic(const std::filesystem::path& path, const cv::Mat& image) {
   std::string ext = path.extension().string();
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -27,9 +39,7 @@ void WriteImageAtomic(const std::filesystem::path& path, const cv::Mat& image) {
     throw InputError(path.string() +
                      ": images are written as PNG (.png) or TIFF (.tif, .tiff), not '" + ext + "'");
   }
-  AtomicOutput out(path);
-  WriteFileBytes(out.temp_path(), bytes);
-  out.Commit();
+  WriteBytesAtomic(path, bytes);
 }
 
 int WritePointCloudPly(const std::filesystem::path& path, const cv::Mat& points,

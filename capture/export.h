@@ -26,6 +26,10 @@ void ExportCapture(const std::filesystem::path& dir, const Capture& capture);
 /// for another extension, an image the format cannot hold, or a failed write.
 void WriteImageAtomic(const std::filesystem::path& path, const cv::Mat& image);
 
+/// Writes `image` as PNG (EncodePng: CV_8U/CV_16U, 1, 3 or 4 channels) atomically to `path`,
+/// whatever its extension. Throws InputError naming `path` as WriteImageAtomic does.
+void WritePngAtomic(const std::filesystem::path& path, const cv::Mat& image);
+
 /// Writes a coloured point cloud PLY (binary little-endian) of the finite points of `points`
 /// (CV_32FC3, metres) with colours from `color` (CV_8UC3 BGR, same size; may be empty);
 /// `mask` (CV_8U, optional) restricts to nonzero pixels. Returns the number of points.

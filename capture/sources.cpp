@@ -22,10 +22,6 @@ cv::Mat ToBgr(const cv::Mat& m) {
   return out;
 }
 
-cv::Mat ReadImageOrThrow(const std::filesystem::path& p) {
-  return ReadImage(p, ImageReadMode::kColor);
-}
-
 std::vector<std::filesystem::path> Expand(const std::string& pattern) {
   if (pattern.find_first_of("*?[") == std::string::npos) {
     RequireReadableFile(pattern, "image");
@@ -48,13 +44,13 @@ class ImagePairSource : public FrameSource {
   bool Next(StereoFrame* f) override {
     if (next_ >= pairs_.size()) return false;
     const auto& [lp, rp] = pairs_[next_];
-    f->left = ReadImageOrThrow(lp);
-    f->right = ReadImageOrThrow(rp);
+    f->left = ReadImage(lp, ImageReadMode::kColor);
+    f->right = ReadImage(rp, ImageReadMode::kColor);
     DRAPELAB_CHECK_INPUT(f->left.size() == f->right.size(),
                          rp.string() << ": size " << f->right.cols << "×" << f->right.rows
                                      << " differs from " << lp.string() << " (" << f->left.cols
                                      << "×" << f->left.rows << ")");
-    f->third = third_.empty() ? cv::Mat() : ReadImageOrThrow(third_[next_]);
+    f->third = third_.empty() ? cv::Mat() : ReadImage(third_[next_], ImageReadMode::kColor);
     DRAPELAB_CHECK_INPUT(f->third.empty() || f->third.size() == f->left.size(),
                          third_[next_].string() << ": third view size differs from the left image");
     f->index = static_cast<int>(next_);

@@ -4,7 +4,8 @@
 /// live UVC stereo cameras through cv::VideoCapture (V4L2 on Linux). Sequences are read
 /// frame by frame; nothing is buffered beyond the current frame. Videos and cameras are opened
 /// through the video plugin (capture/video_plugin.h), loaded at the first such call; when it
-/// cannot be loaded they throw FailureError naming the files tried. Image pairs need no plugin.
+/// cannot be loaded they throw FailureError naming the files tried. PNG and JPEG image pairs need
+/// no plugin (images in other formats are decoded through it, capture/image_io.h).
 #include <memory>
 #include <string>
 #include <vector>

@@ -7,8 +7,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "capture/image_io.h"
-#include "core/atomic_file.h"
+#include "capture/export.h"
 #include "core/error.h"
 #include "datasets/figures.h"
 
@@ -111,10 +110,7 @@ void WriteFitReportPng(const std::filesystem::path& path, const fit::FitSummary&
   cv::Mat page;
   cv::vconcat(panels, page);
 
-  const std::vector<std::uint8_t> png = capture::EncodePng(page, path.string());
-  AtomicOutput out(path);
-  capture::WriteFileBytes(out.temp_path(), png);
-  out.Commit();
+  capture::WritePngAtomic(path, page);
 }
 
 }  // namespace drapelab::datasets

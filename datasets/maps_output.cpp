@@ -47,10 +47,6 @@ std::vector<MapSpec> MapSpecs(const sim::ClothMaps& maps) {
   return specs;
 }
 
-void WritePng(const std::filesystem::path& path, const cv::Mat& image) {
-  capture::WritePng(path, image);  // into the staging folder, renamed as a whole
-}
-
 std::string Num(double v) {
   if (!std::isfinite(v)) return "nan";
   std::ostringstream s;
@@ -86,12 +82,13 @@ MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const Cl
   // Pictures.
   for (const MapSpec& spec : specs) {
     const ColorScale scale = AutoScale(*spec.values, spec.kind, spec.title, spec.unit);
-    WritePng(staging / (spec.quantity + "_uv.png"),
-             RenderUvLayout(mesh, *spec.values, scale, options.uv_image_width_px));
+    capture::WritePng(staging / (spec.quantity + "_uv.png"),
+                      RenderUvLayout(mesh, *spec.values, scale, options.uv_image_width_px));
     summary.files.push_back(spec.quantity + "_uv.png");
     if (options.camera) {
-      WritePng(staging / (spec.quantity + "_image.png"),
-               RenderImageOverlay(options.image, mesh, *options.camera, *spec.values, scale));
+      capture::WritePng(
+          staging / (spec.quantity + "_image.png"),
+          RenderImageOverlay(options.image, mesh, *options.camera, *spec.values, scale));
       summary.files.push_back(spec.quantity + "_image.png");
     }
   }

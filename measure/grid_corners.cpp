@@ -364,7 +364,7 @@ bool FitLine(const cv::Mat& f, const cv::Mat& mask, const Vector2d& q0, const Ve
     std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
     const double limit = std::max(0.3, 3 * 1.4826 * sorted[sorted.size() / 2]);
     for (size_t k = 0; k < ts.size(); ++k) use[k] = res[k] <= limit;
-    if (rms_out) {
+    if (rms_out && round == 1) {
       double ss = 0;
       for (double r : res) ss += r * r;
       *rms_out = std::sqrt(ss / res.size());
@@ -1404,11 +1404,11 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       }
       auto fit_a = [&](std::vector<double>* seps) {
         return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
-                       &pa, seps, prefer_a, traced, &rms_a);
+                       &pa, seps, prefer_a, traced, traced ? &rms_a : nullptr);
       };
       auto fit_b = [&](std::vector<double>* seps) {
         return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
-                       &pb, seps, prefer_b, traced, &rms_b);
+                       &pb, seps, prefer_b, traced, traced ? &rms_b : nullptr);
       };
       const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
       const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
