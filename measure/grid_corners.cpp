@@ -44,6 +44,8 @@ void CornerOptions::Check() const {
   DRAPELAB_CHECK_INPUT(rim_distance_fraction > 0 && rim_distance_fraction < 1,
                        "corners.rim_distance_fraction must be in (0, 1)");
   DRAPELAB_CHECK_INPUT(rim_trace_max_rms_px > 0, "corners.rim_trace_max_rms_px must be > 0");
+  DRAPELAB_CHECK_INPUT(flap_border_max_rms_px >= 0,
+                       "corners.flap_border_max_rms_px must be >= 0 (0: off)");
   DRAPELAB_CHECK_INPUT(line_fit_rounds >= 1 && line_fit_rounds <= 5,
                        "corners.line_fit_rounds must be in [1, 5]");
   DRAPELAB_CHECK_INPUT(min_squares_inside >= 1 && min_squares_inside <= 4,
@@ -887,6 +889,9 @@ class CornerDetector {
   const bool rims_;
   std::set<Key> rim_;
   std::set<Key> rim_traced_;  // rim L junctions fitted on their lines traced from inside
+  // A flap's border T junctions beside a missing square whose line fits are clean
+  // (CornerOptions::flap_border_max_rms_px).
+  std::set<Key> clean_border_t_;
   // Some square lies on a part other than the main one (set by FilterCorners).
   bool multi_part_ = false;
 };
@@ -1360,6 +1365,11 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   // along j on the left/right column): a margin stripe lies beyond it.
   const int prefer_a = grid_a ? squares_side(da) : 0;
   const int prefer_b = grid_b ? squares_side(db) : 0;
+  // A T junction on a flap's grid border with one of its two squares missing (beside the flap's
+  // crease): kept only where both lines fit their samples cleanly (FilterCorners).
+  const bool border_t_missing = options_.flap_border_max_rms_px > 0 && grid_a != grid_b &&
+                                c.num_squares < 2 && flap_keys_.count(key);
+  const bool rms_wanted = traced || border_t_missing;
   const double pitch = set_.pitch_px;
   // Fits both lines from x (in: the start, out: the crossing) with the line directions da, db
   // (in/out), on every arm or (one_arm) on those between present squares only. False when a
@@ -1404,11 +1414,11 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       }
       auto fit_a = [&](std::vector<double>* seps) {
         return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
-                       &pa, seps, prefer_a, traced, traced ? &rms_a : nullptr);
+                       &pa, seps, prefer_a, traced, rms_wanted ? &rms_a : nullptr);
       };
       auto fit_b = [&](std::vector<double>* seps) {
         return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
-                       &pb, seps, prefer_b, traced, traced ? &rms_b : nullptr);
+                       &pb, seps, prefer_b, traced, rms_wanted ? &rms_b : nullptr);
       };
       const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
       const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
@@ -1506,6 +1516,10 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       rim_traced_.insert(key);
     else
       rim_traced_.erase(key);
+    if (border_t_missing && std::max(rms_a, rms_b) <= options_.flap_border_max_rms_px)
+      clean_border_t_.insert(key);
+    else
+      clean_border_t_.erase(key);
   } else {
     c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
   }
@@ -1705,17 +1719,20 @@ std::vector<Corner> CornerDetector::FilterCorners() {
     const int expected =
         (i > 0 && i < grid_.num_u - 1 ? 2 : 1) * (j > 0 && j < grid_.num_v - 1 ? 2 : 1);
     const int needed = expected == 4 ? options_.min_squares_inside : expected;
-    if (c.num_squares < needed && !rim_.count(key)) continue;
+    // ... except a flap's border T junction whose line fits are clean
+    // (CornerOptions::flap_border_max_rms_px).
+    const bool clean_border_t = c.line_fit && clean_border_t_.count(key);
+    if (c.num_squares < needed && !rim_.count(key) && !clean_border_t) continue;
     // On a flap folded over the front: only with every square around it, or one missing beside
     // its crease and line-fitted (with fit_beside_missing_square every such intersection is
     // fitted on the arms between the present squares, and keeps line_fit only where that fit
     // succeeded; the gradient estimate and a fit over both arms are 1–4.5 px off there, where the
     // cloth rolls over). Or an L junction on its rim fitted on its traced lines
-    // (CornerOptions::trace_rim_lines).
+    // (CornerOptions::trace_rim_lines), or a clean border T junction (above).
     const bool crease_fitted =
         options_.fit_beside_missing_square && expected == 4 && c.num_squares == 3 && c.line_fit;
     if (flap_keys_.count(key) && c.num_squares < expected && !crease_fitted &&
-        !rim_traced_.count(key))
+        !rim_traced_.count(key) && !clean_border_t)
       continue;
     if (multi_part_ && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
     corners.push_back(c);

@@ -262,6 +262,16 @@ struct CornerOptions {
   /// silhouette beside it, alternate in its samples; measured 0.36 / 0.65 px on one, 0.04–0.13
   /// px on the good fits).
   double rim_trace_max_rms_px = 0.3;
+  /// A T junction on a flap's grid border with one of its two squares missing (the cell beside
+  /// it lies over the flap's crease, where the cloth rolls over) is kept when its line-profile
+  /// fit succeeds and both lines fit their samples to this RMS, pixels (all samples, outliers
+  /// included; the limit of rim_trace_max_rms_px); otherwise it is dropped like any corner with
+  /// a square missing. Measured on corner_fold and the folds of tests/measure/fold_over: 9
+  /// corners added, 0.29–0.69 px from the truth, no other corner moved; a limit of 0.5 px adds 4
+  /// more (0.40–0.55 px), 0.1 px none. Off a flap the same rule added corners too, but in
+  /// stereo a new right-image corner pulled its pair in the left up to 0.8 px (rotated (14,0):
+  /// 0.09 → 0.89 px). 0: such junctions are always dropped.
+  double flap_border_max_rms_px = 0.3;
   /// When only one of the two lines fits from the start, re-centre the start on it and fit both
   /// again (a start several pixels off along one line leaves the other's samples on the crossing).
   bool line_fit_recentre = true;

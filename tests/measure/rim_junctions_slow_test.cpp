@@ -1,7 +1,11 @@
-// CornerOptions::trace_rim_lines on corner_fold, whose folded corner rolls over at its crease: the
-// L junctions on the roll's rim (both lines end at the silhouette) are found only when their lines
-// are traced from inside, and each one it adds lies within 0.5 px of the renderer's truth, with
-// the right label. Every other corner is the same with the option on or off.
+// Options that add the corners at corner_fold's crease, whose folded corner rolls over there:
+// - CornerOptions::trace_rim_lines: the L junctions on the roll's rim (both lines end at the
+//   silhouette) are found only when their lines are traced from inside;
+// - CornerOptions::flap_border_max_rms_px: a T junction on the flap's border beside the crease
+//   (one of its two squares missing) is kept where both its lines fit cleanly.
+// Each corner an option adds lies within 0.5 px of the renderer's truth, with the right label,
+// and every other corner is the same with the option on or off.
+#include <functional>
 #include <iostream>
 #include <map>
 #include <utility>
@@ -16,7 +20,9 @@
 namespace drapelab::measure {
 namespace {
 
-TEST(MeasureRimJunctions, TracedLinesAddTheRimCornersWithinHalfAPixel) {
+// Detects corner_fold's grid in the left image with the default options and with `switch_off`
+// applied; returns how many corners the default adds, each checked against its truth.
+int CornersAddedOnCornerFold(const std::function<void(CornerOptions*)>& switch_off) {
   const sim::Scene scene = sim::LoadScene(
       (drapelab::testing::SourceDir() / "datasets" / "scenes" / "corner_fold.json").string());
   datasets::SynthOptions o;
@@ -24,7 +30,7 @@ TEST(MeasureRimJunctions, TracedLinesAddTheRimCornersWithinHalfAPixel) {
   const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, o);
   const auto& r = synth.render;
   GridDetectionOptions on, off;
-  off.corners.trace_rim_lines = false;
+  switch_off(&off.corners);
   const GridDetection with = DetectGrid(r.left, r.mask_left, synth.pattern.grid, on);
   const GridDetection without = DetectGrid(r.left, r.mask_left, synth.pattern.grid, off);
 
@@ -41,17 +47,26 @@ TEST(MeasureRimJunctions, TracedLinesAddTheRimCornersWithinHalfAPixel) {
     }
     ++added;
     const int k = c.i + synth.pattern.grid.num_u * c.j;  // truth rows: k = i + num_u·j
-    ASSERT_EQ(t.ij(k, 0), c.i);
-    ASSERT_EQ(t.ij(k, 1), c.j);
+    EXPECT_EQ(t.ij(k, 0), c.i);
+    EXPECT_EQ(t.ij(k, 1), c.j);
     EXPECT_TRUE(t.visible_left(k)) << "(" << c.i << "," << c.j << ")";
     const double e = (t.px_left.row(k).transpose() - c.px).norm();
     EXPECT_LE(e, 0.5) << "(" << c.i << "," << c.j << ") at " << c.px.transpose();
     std::cout << "added (" << c.i << "," << c.j << "): " << e << " px from its truth\n";
   }
-  // Measured: (14,3), (15,4), (16,5), 0.03–0.34 px from their truth.
-  EXPECT_GE(added, 3);
   EXPECT_EQ(changed, 0);
   EXPECT_TRUE(before.empty()) << before.size() << " corners lost with the option on";
+  return added;
+}
+
+TEST(MeasureRimJunctions, TracedLinesAddTheRimCornersWithinHalfAPixel) {
+  // Measured: (14,3), (15,4), (16,5), 0.03–0.34 px from their truth.
+  EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->trace_rim_lines = false; }), 3);
+}
+
+TEST(MeasureRimJunctions, CleanFitsKeepTheFlapsBorderJunctionsBesideItsCrease) {
+  // Measured: (20,7), 0.42 px from its truth.
+  EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->flap_border_max_rms_px = 0; }), 1);
 }
 
 }  // namespace
