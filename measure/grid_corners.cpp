@@ -858,6 +858,33 @@ class CornerDetector {
   bool PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, double width,
                       const TraceHitMaps& maps, const Key& key, std::map<Key, Vector2d>* known_io,
                       std::vector<Corner>* kept_io) const;
+  // One intersection's line-profile fit: what FitLines needs besides the lines' directions.
+  struct LineFitState {
+    Key key{0, 0};
+    const std::map<Key, Corner>* nbrs = nullptr;  // the neighbours the directions come from
+    Vector2d start_px = Vector2d::Zero();         // the intersection's estimate before the fit
+    const cv::Mat* f = nullptr;                   // the blurred channel (CV_32F)
+    const cv::Mat* fit_cloth = nullptr;           // the mask the lines are fitted in
+    double width = 0;                             // the line width, pixels
+    bool traced = false;             // rim L junction on its traced lines (LineFitStart)
+    int prefer_a = 0, prefer_b = 0;  // FitLine's `prefer` per line (border lines)
+    bool rms_wanted = false;         // the fits' sample RMS is needed
+  };
+  // Mean distance to the neighbours along a line (see the definition).
+  double LocalSpacing(const LineFitState& st, int di, int dj) const;
+  // The lines' arms that exist at an intersection (see the definition).
+  void Arms(const Key& key, bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus,
+            bool* b_minus) const;
+  // The side of a border line the squares are on (see the definition).
+  int SquaresSide(const Key& key, const Vector2d& px, const Vector2d& d) const;
+  // Fits both lines at an intersection (see the definition).
+  bool FitLines(const LineFitState& st, bool one_arm, Vector2d* x_io, Vector2d* da_io,
+                Vector2d* db_io, Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
+                std::vector<double>* separations_out, double* rms_a, double* rms_b) const;
+  // Beside a flap's edge: the line ending at an intersection goes on past it (see the
+  // definition).
+  bool StubPastCrossing(const cv::Mat& f, double width, const Key& key, const Vector2d& x,
+                        const Vector2d& da, const Vector2d& db, bool along_j) const;
   // The line-profile fit at one intersection (see the definition).
   void FitIntersection(const cv::Mat& f, const cv::Mat& cloth, const cv::Mat& fit_cloth,
                        const std::map<Key, Corner>& done_plain, double width, int phase,
@@ -1319,129 +1346,27 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
     return;
   }
   if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) return;
-  // Local pitch along each line: the mean distance to the neighbouring intersections.
-  auto local_spacing = [&](int di, int dj) {
-    double sum = 0;
-    int n = 0;
-    for (int sgn : {1, -1}) {
-      auto it = nbrs.find({i + sgn * di, j + sgn * dj});
-      if (it != nbrs.end()) {
-        sum += (it->second.px - start.px).norm();
-        ++n;
-      }
-    }
-    return n ? sum / n : set_.pitch_px;
-  };
-  // Arms that exist: the segment to a neighbouring intersection beside a labelled square.
-  // With one square missing inside the grid, `one_arm` keeps only the arms between present
-  // squares (CornerOptions::fit_beside_missing_square): the lines' other arms run beside the
-  // missing cell, over a crease's roll, a flap's margin or a cell too foreshortened to
-  // detect, where they bend or meet other print.
+  LineFitState st;
+  st.key = key;
+  st.nbrs = &nbrs;
+  st.start_px = start.px;
+  st.f = &f;
+  st.fit_cloth = &fit_cloth;
+  st.width = width;
+  st.traced = traced;
+  // With one square missing inside the grid, the fit on the arms between present squares only
+  // (FitLines' one_arm).
   const bool missing_one = c.num_squares == 3 && !border_a && !border_b && !at_rim;
-  auto arms = [&](bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus, bool* b_minus) {
-    auto arm = [&](int s1, int s2) { return one_arm ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0; };
-    *a_plus = i + 1 < grid_.num_u && arm(Cell(i, j - 1), Cell(i, j));
-    *a_minus = i - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i - 1, j));
-    *b_plus = j + 1 < grid_.num_v && arm(Cell(i - 1, j), Cell(i, j));
-    *b_minus = j - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i, j - 1));
-  };
-  bool all_a_plus, all_a_minus, all_b_plus, all_b_minus;  // every arm
-  arms(false, &all_a_plus, &all_a_minus, &all_b_plus, &all_b_minus);
-  // Which side of a border line the squares are on (sign along the line's normal).
-  auto squares_side = [&](const Vector2d& d) {
-    const Vector2d n(-d.y(), d.x());
-    double sum = 0;
-    for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
-      const int s = Cell(a, b);
-      if (s >= 0) sum += (sq_[s].centroid_px - start.px).dot(n);
-    }
-    return sum > 0 ? 1 : -1;
-  };
-  // Pair mode on every line: measured on the renders it beats the single-edge mode even
-  // beside the margin stripes; the single-edge mode stays available for patterns whose
-  // border lines touch a dark band (side = squares_side(d)).
-  const int side_a = 0, side_b = 0;
   // Pair mode, nearest the squares on a border line (line along i on the bottom/top row,
   // along j on the left/right column): a margin stripe lies beyond it.
-  const int prefer_a = grid_a ? squares_side(da) : 0;
-  const int prefer_b = grid_b ? squares_side(db) : 0;
+  st.prefer_a = grid_a ? SquaresSide(key, start.px, da) : 0;
+  st.prefer_b = grid_b ? SquaresSide(key, start.px, db) : 0;
   // A T junction on a flap's grid border with one of its two squares missing (beside the flap's
   // crease): kept only where both lines fit their samples cleanly (FilterCorners).
   const bool border_t_missing = options_.flap_border_max_rms_px > 0 && grid_a != grid_b &&
                                 c.num_squares < 2 && flap_keys_.count(key);
-  const bool rms_wanted = traced || border_t_missing;
+  st.rms_wanted = traced || border_t_missing;
   const double pitch = set_.pitch_px;
-  // Fits both lines from x (in: the start, out: the crossing) with the line directions da, db
-  // (in/out), on every arm or (one_arm) on those between present squares only. False when a
-  // line does not fit, or (one_arm) when the neighbour on an arm is missing or still a seed
-  // (a border intersection, fitted in the second phase), which leaves the arm's direction
-  // unknown.
-  auto fit_lines = [&](bool one_arm, Vector2d* x_io, Vector2d* da_io, Vector2d* db_io,
-                       Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
-                       std::vector<double>* separations_out) {
-    bool a_plus, a_minus, b_plus, b_minus;
-    arms(one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
-    Vector2d& x = *x_io;
-    Vector2d& da = *da_io;
-    Vector2d& db = *db_io;
-    Eigen::Vector3d& pa = *pa_out;
-    Eigen::Vector3d& pb = *pb_out;
-    bool ok = true;
-    // A line with one arm (it ends at this intersection, on the border) keeps its direction
-    // and fits the offset only; after the first round that direction is the chord from the
-    // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
-    // one step further in differs where the line bends, e.g. beside a pinned top edge).
-    auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
-      if (plus == minus || traced) return;
-      const int sgn = plus ? 1 : -1;
-      auto it = nbrs.find({i + sgn * di, j + sgn * dj});
-      if (it == nbrs.end()) return;
-      const Vector2d v = sgn * (it->second.px - x);
-      if (v.norm() > 0.25 * set_.pitch_px) *d = v.normalized();
-    };
-    if (one_arm) {
-      for (const auto& [di, dj, plus] : {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
-        const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
-        if (!nbrs.count(next) || IsGridBorder(next)) return false;
-      }
-      arm_chord(1, 0, a_plus, a_minus, &da);
-      arm_chord(0, 1, b_plus, b_minus, &db);
-    }
-    for (int round = 0; round < options_.line_fit_rounds && ok; ++round) {
-      if (round > 0) {
-        arm_chord(1, 0, a_plus, a_minus, &da);
-        arm_chord(0, 1, b_plus, b_minus, &db);
-      }
-      auto fit_a = [&](std::vector<double>* seps) {
-        return FitLine(f, fit_cloth, x, da, a_plus, a_minus, width, local_spacing(1, 0), side_a,
-                       &pa, seps, prefer_a, traced, rms_wanted ? &rms_a : nullptr);
-      };
-      auto fit_b = [&](std::vector<double>* seps) {
-        return FitLine(f, fit_cloth, x, db, b_plus, b_minus, width, local_spacing(0, 1), side_b,
-                       &pb, seps, prefer_b, traced, rms_wanted ? &rms_b : nullptr);
-      };
-      const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
-      const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
-      ok = ok_a && ok_b;
-      if (!ok && round == 0 && ok_a != ok_b && options_.line_fit_recentre) {
-        // A start several pixels off along one line (extrapolated where foreshortening
-        // shrinks the spacing towards the border) puts the other line's samples onto the
-        // crossing line, which flattens their profile. Re-centred on the line that did fit,
-        // both are fitted again.
-        if (ok_a)
-          x += pa(0) * Vector2d(-da.y(), da.x());
-        else
-          x += pb(0) * Vector2d(-db.y(), db.x());
-        ok = fit_a(nullptr) && fit_b(nullptr);
-      }
-      if (!ok) break;
-      const Vector2d next = IntersectLines(x, da, pa, db, pb);
-      const double moved = (next - x).norm();
-      x = next;
-      if (moved < 0.1) break;  // converged: a further round would refit the same samples
-    }
-    return ok;
-  };
   // Inside, the gradient estimate is less noisy; it is replaced only where the fit
   // disagrees with it (asymmetric surroundings bias it: a fold's shading, a foreshortened
   // square beside the crossing), elsewhere only where it disagrees by more
@@ -1459,7 +1384,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   // fitted on one arm per line, and kept only where that fit succeeds (below).
   const bool flap_crease =
       options_.fit_beside_missing_square && missing_one && flap_keys_.count(key);
-  bool ok = fit_lines(flap_crease, &x, &da, &db, &pa, &pb, &separations);
+  bool ok = FitLines(st, flap_crease, &x, &da, &db, &pa, &pb, &separations, &rms_a, &rms_b);
   if (flap_crease && !ok) return;
   // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
   // arms beside the missing cell are suspect: fitted again without them, the result decides.
@@ -1467,7 +1392,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       replaces_gradient(x)) {
     Vector2d x1 = x_start, da1 = da, db1 = db;
     Eigen::Vector3d pa1, pb1;
-    if (fit_lines(true, &x1, &da1, &db1, &pa1, &pb1, nullptr)) {
+    if (FitLines(st, true, &x1, &da1, &db1, &pa1, &pb1, nullptr, &rms_a, &rms_b)) {
       x = x1;
       da = da1;
       db = db1;
@@ -1491,23 +1416,8 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
   // outline is hidden behind the crease.
   const bool on_cloth = !at_rim || (x.allFinite() && OnCloth(cloth, x, 1));
-  // Beside a flap's edge the line ending here must be seen on past the crossing, towards
-  // the flap: the sheet's intersection just under the flap's edge has no stub there and is
-  // found on the half of its line the edge leaves (measured on the exact folds over SGBM
-  // depth: 0.9–1.0 px from where it projects, hidden; the depth check cannot tell).
-  bool stub = true;
-  if (at_flap_edge && x.allFinite()) {
-    // The line ending here (along j where the cells above or below are missing), just
-    // beyond the crossing line's half width: as dark past the crossing as before it.
-    const Vector2d d = rim_sj != 0 ? db : da;
-    const int in = rim_sj != 0 ? (all_b_plus ? 1 : -1) : (all_a_plus ? 1 : -1);
-    const double t_from = 0.5 * width + options_.flap_edge_stub_from_px,
-                 t_to = t_from + options_.flap_edge_stub_length_px;
-    const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
-    const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
-    stub = std::isfinite(past) && std::isfinite(before) && before > 0 &&
-           past >= options_.flap_edge_min_stub_darkness * before;
-  }
+  const bool stub =
+      !at_flap_edge || !x.allFinite() || StubPastCrossing(f, width, key, x, da, db, rim_sj != 0);
   const bool traced_fits = !traced || std::max(rms_a, rms_b) <= options_.rim_trace_max_rms_px;
   if (x.allFinite() && (x - x_start).norm() <= limit && on_cloth && stub && traced_fits) {
     c.px = x;
@@ -1523,6 +1433,156 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   } else {
     c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
   }
+}
+
+// Beside a flap's edge the line ending at `key` must be seen on past its crossing x, towards the
+// flap: the sheet's intersection just under the flap's edge has no stub there and is found on
+// the half of its line the edge leaves (measured on the exact folds over SGBM depth: 0.9–1.0 px
+// from where it projects, hidden; the depth check cannot tell). The line ending there is the one
+// along j (direction db) where `along_j`, else the one along i (da); just beyond the crossing
+// line's half width it must be as dark past the crossing as before it
+// (CornerOptions::flap_edge_min_stub_darkness). f: the blurred channel; width: the line width.
+bool CornerDetector::StubPastCrossing(const cv::Mat& f, double width, const Key& key,
+                                      const Vector2d& x, const Vector2d& da, const Vector2d& db,
+                                      bool along_j) const {
+  bool a_plus, a_minus, b_plus, b_minus;  // every arm
+  Arms(key, false, &a_plus, &a_minus, &b_plus, &b_minus);
+  const Vector2d d = along_j ? db : da;
+  const int in = along_j ? (b_plus ? 1 : -1) : (a_plus ? 1 : -1);
+  const double t_from = 0.5 * width + options_.flap_edge_stub_from_px,
+               t_to = t_from + options_.flap_edge_stub_length_px;
+  const double past = LineDarkness(f, x, -in * d, width, t_from, t_to);
+  const double before = LineDarkness(f, x, in * d, width, t_from, t_to);
+  return std::isfinite(past) && std::isfinite(before) && before > 0 &&
+         past >= options_.flap_edge_min_stub_darkness * before;
+}
+
+// The mean distance from the intersection (st.start_px) to its neighbours along the line
+// (di, dj) in st.nbrs, pixels; the grid's pitch when it has none.
+double CornerDetector::LocalSpacing(const LineFitState& st, int di, int dj) const {
+  const auto [i, j] = st.key;
+  double sum = 0;
+  int n = 0;
+  for (int sgn : {1, -1}) {
+    auto it = st.nbrs->find({i + sgn * di, j + sgn * dj});
+    if (it != st.nbrs->end()) {
+      sum += (it->second.px - st.start_px).norm();
+      ++n;
+    }
+  }
+  return n ? sum / n : set_.pitch_px;
+}
+
+// The arms of the two lines at `key` that exist: the segment to a neighbouring intersection
+// beside a labelled square, or (one_arm) between two labelled squares. With one square missing
+// inside the grid, one_arm keeps only the arms between present squares
+// (CornerOptions::fit_beside_missing_square): the lines' other arms run beside the missing cell,
+// over a crease's roll, a flap's margin or a cell too foreshortened to detect, where they bend or
+// meet other print.
+void CornerDetector::Arms(const Key& key, bool one_arm, bool* a_plus, bool* a_minus, bool* b_plus,
+                          bool* b_minus) const {
+  const auto [i, j] = key;
+  auto arm = [&](int s1, int s2) { return one_arm ? s1 >= 0 && s2 >= 0 : s1 >= 0 || s2 >= 0; };
+  *a_plus = i + 1 < grid_.num_u && arm(Cell(i, j - 1), Cell(i, j));
+  *a_minus = i - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i - 1, j));
+  *b_plus = j + 1 < grid_.num_v && arm(Cell(i - 1, j), Cell(i, j));
+  *b_minus = j - 1 >= 0 && arm(Cell(i - 1, j - 1), Cell(i, j - 1));
+}
+
+// Which side of a border line with direction d through px the squares around `key` are on:
+// the sign along the line's normal (−d.y, d.x).
+int CornerDetector::SquaresSide(const Key& key, const Vector2d& px, const Vector2d& d) const {
+  const auto [i, j] = key;
+  const Vector2d n(-d.y(), d.x());
+  double sum = 0;
+  for (const auto& [a, b] : {Key{i - 1, j - 1}, Key{i, j - 1}, Key{i - 1, j}, Key{i, j}}) {
+    const int s = Cell(a, b);
+    if (s >= 0) sum += (sq_[s].centroid_px - px).dot(n);
+  }
+  return sum > 0 ? 1 : -1;
+}
+
+// Fits both lines at st.key from x (in: the start, out: the crossing) with the line directions
+// da, db (in/out), on every arm or (one_arm) on those between present squares only; pa, pb: the
+// lines' offset polynomials (FitLine); separations: the lines' edge separations, collected in
+// the first round (may be null); rms_a, rms_b: the fits' sample RMS, pixels, set where
+// st.rms_wanted. False when a line does not fit, or (one_arm) when the neighbour on an arm is
+// missing or still a seed (a border intersection, fitted in the second phase), which leaves the
+// arm's direction unknown.
+bool CornerDetector::FitLines(const LineFitState& st, bool one_arm, Vector2d* x_io, Vector2d* da_io,
+                              Vector2d* db_io, Eigen::Vector3d* pa_out, Eigen::Vector3d* pb_out,
+                              std::vector<double>* separations_out, double* rms_a,
+                              double* rms_b) const {
+  const auto [i, j] = st.key;
+  const std::map<Key, Corner>& nbrs = *st.nbrs;
+  bool a_plus, a_minus, b_plus, b_minus;
+  Arms(st.key, one_arm, &a_plus, &a_minus, &b_plus, &b_minus);
+  Vector2d& x = *x_io;
+  Vector2d& da = *da_io;
+  Vector2d& db = *db_io;
+  Eigen::Vector3d& pa = *pa_out;
+  Eigen::Vector3d& pb = *pb_out;
+  // Pair mode on every line: measured on the renders it beats the single-edge mode even beside
+  // the margin stripes; the single-edge mode stays available for patterns whose border lines
+  // touch a dark band (side = SquaresSide(...)).
+  const int side_a = 0, side_b = 0;
+  bool ok = true;
+  // A line with one arm (it ends at this intersection, on the border) keeps its direction
+  // and fits the offset only; after the first round that direction is the chord from the
+  // neighbour on the arm to the crossing found, the segment the samples lie on (the chord
+  // one step further in differs where the line bends, e.g. beside a pinned top edge).
+  auto arm_chord = [&](int di, int dj, bool plus, bool minus, Vector2d* d) {
+    if (plus == minus || st.traced) return;
+    const int sgn = plus ? 1 : -1;
+    auto it = nbrs.find({i + sgn * di, j + sgn * dj});
+    if (it == nbrs.end()) return;
+    const Vector2d v = sgn * (it->second.px - x);
+    if (v.norm() > 0.25 * set_.pitch_px) *d = v.normalized();
+  };
+  if (one_arm) {
+    for (const auto& [di, dj, plus] : {std::tuple{1, 0, a_plus}, std::tuple{0, 1, b_plus}}) {
+      const Key next{i + (plus ? di : -di), j + (plus ? dj : -dj)};
+      if (!nbrs.count(next) || IsGridBorder(next)) return false;
+    }
+    arm_chord(1, 0, a_plus, a_minus, &da);
+    arm_chord(0, 1, b_plus, b_minus, &db);
+  }
+  const cv::Mat& f = *st.f;
+  const cv::Mat& fit_cloth = *st.fit_cloth;
+  for (int round = 0; round < options_.line_fit_rounds && ok; ++round) {
+    if (round > 0) {
+      arm_chord(1, 0, a_plus, a_minus, &da);
+      arm_chord(0, 1, b_plus, b_minus, &db);
+    }
+    auto fit_a = [&](std::vector<double>* seps) {
+      return FitLine(f, fit_cloth, x, da, a_plus, a_minus, st.width, LocalSpacing(st, 1, 0), side_a,
+                     &pa, seps, st.prefer_a, st.traced, st.rms_wanted ? rms_a : nullptr);
+    };
+    auto fit_b = [&](std::vector<double>* seps) {
+      return FitLine(f, fit_cloth, x, db, b_plus, b_minus, st.width, LocalSpacing(st, 0, 1), side_b,
+                     &pb, seps, st.prefer_b, st.traced, st.rms_wanted ? rms_b : nullptr);
+    };
+    const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
+    const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
+    ok = ok_a && ok_b;
+    if (!ok && round == 0 && ok_a != ok_b && options_.line_fit_recentre) {
+      // A start several pixels off along one line (extrapolated where foreshortening
+      // shrinks the spacing towards the border) puts the other line's samples onto the
+      // crossing line, which flattens their profile. Re-centred on the line that did fit,
+      // both are fitted again.
+      if (ok_a)
+        x += pa(0) * Vector2d(-da.y(), da.x());
+      else
+        x += pb(0) * Vector2d(-db.y(), db.x());
+      ok = fit_a(nullptr) && fit_b(nullptr);
+    }
+    if (!ok) break;
+    const Vector2d next = IntersectLines(x, da, pa, db, pb);
+    const double moved = (next - x).norm();
+    x = next;
+    if (moved < 0.1) break;  // converged: a further round would refit the same samples
+  }
+  return ok;
 }
 
 // The line-profile fit's start at a border or rim intersection (FitIntersection): x_start,
