@@ -811,6 +811,8 @@ class CornerDetector {
   std::vector<Corner> FilterCorners();
   // Fold tracing: adds to `kept` the missing intersections reached by traced grid lines.
   void TraceFoldLines(std::vector<Corner>* kept_io);
+  // Every grid intersection without a corner in `kept`, and why (sorted by (j, i)).
+  std::vector<CornerNotPlaced> NotPlaced(const std::vector<Corner>& kept) const;
 
  private:
   struct Pending {
@@ -919,6 +921,8 @@ class CornerDetector {
   // A flap's border T junctions beside a missing square whose line fits are clean
   // (CornerOptions::flap_border_max_rms_px).
   std::set<Key> clean_border_t_;
+  // Why an intersection was dropped, by the last stage that dropped it (NotPlaced).
+  std::map<Key, CornerDrop> why_;
   // Some square lies on a part other than the main one (set by FilterCorners).
   bool multi_part_ = false;
 };
@@ -1343,6 +1347,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
   if (at_rim && !rim_start && !at_flap_edge) {
     c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+    why_[key] = CornerDrop::kRimWithoutStart;
     return;
   }
   if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) return;
@@ -1401,8 +1406,10 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   if (!ok) {
     // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
     // border ones are dropped (see below).
-    if (border_a || border_b || at_rim)
+    if (border_a || border_b || at_rim) {
       c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+      why_[key] = CornerDrop::kLinesNotFitted;
+    }
     return;
   }
   // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
@@ -1432,6 +1439,10 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       clean_border_t_.erase(key);
   } else {
     c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+    why_[key] = !(x.allFinite() && (x - x_start).norm() <= limit) ? CornerDrop::kFitTooFar
+                : !on_cloth                                       ? CornerDrop::kOffCloth
+                : !stub                                           ? CornerDrop::kNoStubPastEdge
+                                                                  : CornerDrop::kTracedFitRough;
   }
 }
 
@@ -1723,6 +1734,7 @@ void CornerDetector::DropBorderCurvatureOutliers() {
     }
     if (worst_key.first < 0) break;
     done_.erase(worst_key);
+    why_[worst_key] = CornerDrop::kBorderCurvature;
   }
 }
 
@@ -1782,7 +1794,10 @@ std::vector<Corner> CornerDetector::FilterCorners() {
     // ... except a flap's border T junction whose line fits are clean
     // (CornerOptions::flap_border_max_rms_px).
     const bool clean_border_t = c.line_fit && clean_border_t_.count(key);
-    if (c.num_squares < needed && !rim_.count(key) && !clean_border_t) continue;
+    if (c.num_squares < needed && !rim_.count(key) && !clean_border_t) {
+      why_[key] = CornerDrop::kSquaresMissing;
+      continue;
+    }
     // On a flap folded over the front: only with every square around it, or one missing beside
     // its crease and line-fitted (with fit_beside_missing_square every such intersection is
     // fitted on the arms between the present squares, and keeps line_fit only where that fit
@@ -1792,9 +1807,14 @@ std::vector<Corner> CornerDetector::FilterCorners() {
     const bool crease_fitted =
         options_.fit_beside_missing_square && expected == 4 && c.num_squares == 3 && c.line_fit;
     if (flap_keys_.count(key) && c.num_squares < expected && !crease_fitted &&
-        !rim_traced_.count(key) && !clean_border_t)
+        !rim_traced_.count(key) && !clean_border_t) {
+      why_[key] = CornerDrop::kFlapSquaresMissing;
       continue;
-    if (multi_part_ && AtOtherPart(key, c.px, c.beside_flap_edge)) continue;
+    }
+    if (multi_part_ && AtOtherPart(key, c.px, c.beside_flap_edge)) {
+      why_[key] = CornerDrop::kOtherPartEdge;
+      continue;
+    }
     corners.push_back(c);
   }
   std::sort(corners.begin(), corners.end(),
@@ -1808,7 +1828,10 @@ std::vector<Corner> CornerDetector::FilterCorners() {
         drop[a] = drop[b] = 1;
   std::vector<Corner> kept;
   for (size_t a = 0; a < corners.size(); ++a)
-    if (!drop[a]) kept.push_back(corners[a]);
+    if (!drop[a])
+      kept.push_back(corners[a]);
+    else
+      why_[{corners[a].i, corners[a].j}] = CornerDrop::kDuplicate;
   return kept;
 }
 
@@ -2166,7 +2189,8 @@ bool CornerDetector::PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, doub
 
 std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lattice,
                                   const GridSpec& grid, const cv::Mat& mask_in,
-                                  const CornerOptions& options) {
+                                  const CornerOptions& options,
+                                  std::vector<CornerNotPlaced>* not_placed) {
   options.Check();
   CornerDetector detector(set, lattice, grid, mask_in, options);
   detector.BuildRefiners();
@@ -2177,9 +2201,78 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   detector.FitLineProfiles();
   detector.DropBorderCurvatureOutliers();
   std::vector<Corner> kept = detector.FilterCorners();
-  if (!options.trace_fold_lines) return kept;
-  detector.TraceFoldLines(&kept);
+  if (options.trace_fold_lines) detector.TraceFoldLines(&kept);
+  if (not_placed) *not_placed = detector.NotPlaced(kept);
   return kept;
+}
+
+std::vector<CornerNotPlaced> CornerDetector::NotPlaced(const std::vector<Corner>& kept) const {
+  std::set<Key> placed;
+  for (const Corner& c : kept) placed.insert({c.i, c.j});
+  std::vector<CornerNotPlaced> out;
+  for (int j = 0; j < grid_.num_v; ++j)
+    for (int i = 0; i < grid_.num_u; ++i) {
+      if (placed.count({i, j})) continue;
+      CornerNotPlaced n;
+      n.i = i;
+      n.j = j;
+      const auto it = why_.find({i, j});
+      n.why = it != why_.end()         ? it->second
+              : pending_.count({i, j}) ? CornerDrop::kNotRefined
+                                       : CornerDrop::kNoSquare;
+      out.push_back(n);
+    }
+  return out;
+}
+
+const char* ToString(CornerDrop why) {
+  switch (why) {
+    case CornerDrop::kNoSquare:
+      return "no labelled square beside it";
+    case CornerDrop::kNotRefined:
+      return "no crossing found near its seed";
+    case CornerDrop::kRimWithoutStart:
+      return "at a silhouette with one side missing, no start for its lines";
+    case CornerDrop::kLinesNotFitted:
+      return "its two lines could not both be fitted";
+    case CornerDrop::kFitTooFar:
+      return "the line fit landed beyond the shift limit";
+    case CornerDrop::kOffCloth:
+      return "its crossing lies off the cloth";
+    case CornerDrop::kNoStubPastEdge:
+      return "beside a flap's edge, its line does not go on past the crossing";
+    case CornerDrop::kTracedFitRough:
+      return "its traced lines fit their samples too roughly";
+    case CornerDrop::kBorderCurvature:
+      return "its border line bends unlike the line inside";
+    case CornerDrop::kSquaresMissing:
+      return "too few squares around it";
+    case CornerDrop::kFlapSquaresMissing:
+      return "on a flap with squares missing, not fitted on its crease";
+    case CornerDrop::kOtherPartEdge:
+      return "at the edge of another part of the grid";
+    case CornerDrop::kDuplicate:
+      return "on the same crossing as another label";
+  }
+  return "unknown";
+}
+
+std::string GridDetection::NotPlacedReport(int max_labels) const {
+  if (not_placed.empty()) return "";
+  std::map<CornerDrop, std::vector<const CornerNotPlaced*>> by_reason;
+  for (const auto& n : not_placed) by_reason[n.why].push_back(&n);
+  std::ostringstream s;
+  s << "not placed: " << not_placed.size() << " of " << not_placed.size() + corners.size()
+    << " intersections";
+  const char* sep = " — ";
+  for (const auto& [why, list] : by_reason) {
+    s << sep << list.size() << " " << ToString(why);
+    sep = "; ";
+    for (int k = 0; k < static_cast<int>(list.size()) && k < max_labels; ++k)
+      s << " (" << list[k]->i << "," << list[k]->j << ")";
+    if (static_cast<int>(list.size()) > max_labels) s << " …";
+  }
+  return s.str();
 }
 
 std::string GridDetection::BriefReport() const {
@@ -2206,7 +2299,8 @@ GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const Gr
   }
   out.lattice = LabelSquares(out.squares, out.neighbourhoods, grid, options.lattice,
                              xyz_at ? &square_xyz : nullptr);
-  out.corners = DetectCorners(out.squares, out.lattice, grid, mask, options.corners);
+  out.corners =
+      DetectCorners(out.squares, out.lattice, grid, mask, options.corners, &out.not_placed);
   if (out.corners.empty()) throw FailureError("no grid corners found: " + out.BriefReport());
   return out;
 }

@@ -403,6 +403,33 @@ struct Corner {
   bool beside_flap_edge = false;
 };
 
+/// Why DetectCorners placed no corner at an intersection of the grid (GridDetection::not_placed),
+/// by the stage that decided it (docs/measure.md describes each check).
+enum class CornerDrop {
+  kNoSquare,            ///< no labelled square beside it: outside the detected grid, hidden, or its
+                        ///< squares too foreshortened or cut to be detected
+  kNotRefined,          ///< seeded, but no crossing found near the seed
+  kRimWithoutStart,     ///< at a silhouette with one side missing: no start for its line fit
+  kLinesNotFitted,      ///< on the border or a rim: its two lines could not both be fitted
+  kFitTooFar,           ///< the line fit landed beyond the shift limit from its start
+  kOffCloth,            ///< a rim crossing off the cloth
+  kNoStubPastEdge,      ///< beside a flap's edge, its line does not go on past the crossing
+  kTracedFitRough,      ///< a rim L junction whose traced lines fit their samples too roughly
+  kBorderCurvature,     ///< its border line bends unlike the grid line inside
+  kSquaresMissing,      ///< too few squares around it
+  kFlapSquaresMissing,  ///< on a flap, squares missing and not fitted on the crease
+  kOtherPartEdge,       ///< at the edge of another labelled part of the grid
+  kDuplicate,           ///< on the same crossing as another label
+};
+/// A short English phrase for the reason ("no labelled square beside it", ...).
+const char* ToString(CornerDrop why);
+
+/// A grid intersection without a corner, and why.
+struct CornerNotPlaced {
+  int i = 0, j = 0;
+  CornerDrop why = CornerDrop::kNoSquare;
+};
+
 /// Stage 4 (report 3.2.3): for every intersection with ≥ 1 labelled square around it, the point
 /// minimising the largest distance to the surrounding squares (3–4 squares, or 2 diagonal ones;
 /// distance transforms on crops), else extrapolated along the grid lines from refined neighbours
@@ -410,9 +437,11 @@ struct Corner {
 /// refined on the grid lines: the point q minimising Σ w (∇I·(p − q))² over a Gaussian window of
 /// the smoothed channel (Förstner 1987; the gradient on both edges of a dark line makes q its
 /// centre line, so q is the crossing of the line centres), weights zero off the cloth.
+/// `not_placed` (optional): every grid intersection left without a corner and why, by (j, i).
 std::vector<Corner> DetectCorners(const SquareSet& squares, const SquareLattice& lattice,
                                   const GridSpec& grid, const cv::Mat& mask,
-                                  const CornerOptions& options = {});
+                                  const CornerOptions& options = {},
+                                  std::vector<CornerNotPlaced>* not_placed = nullptr);
 
 // ---------------------------------------------------------------------------------------------
 // All stages.
@@ -430,7 +459,12 @@ struct GridDetection {
   Neighbourhoods neighbourhoods;
   SquareLattice lattice;
   std::vector<Corner> corners;  ///< sorted by (j, i)
+  /// Every grid intersection without a corner and why, sorted by (j, i).
+  std::vector<CornerNotPlaced> not_placed;
   std::string BriefReport() const;
+  /// "not placed: N of M intersections — n₁ <reason> (i,j) (i,j) …; n₂ …", at most
+  /// `max_labels` labels per reason; empty when every intersection has a corner.
+  std::string NotPlacedReport(int max_labels = 6) const;
 };
 
 /// 3D point seen at a pixel of the image (metres, any fixed frame); false when unknown.

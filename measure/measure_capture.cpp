@@ -488,6 +488,7 @@ void MeasureOptions::Check() const {
 std::string MeasureResult::BriefReport() const {
   std::ostringstream s;
   s << "left: " << left.BriefReport();
+  if (const std::string n = left.NotPlacedReport(); !n.empty()) s << "\nleft " << n;
   if (right) s << "\nright: " << right->BriefReport();
   if (!right_failure.empty()) s << "\nright: " << right_failure;
   s << "\n3D: " << corners_3d_summary.BriefReport();

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <fstream>
 #include <iostream>
+#include <map>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -140,6 +142,49 @@ TEST(GridDetection, AMaskCuttingThroughTheGridIsNotTakenForItsBorder) {
     EXPECT_GE(a.found, 0.98 * two_sided) << cut.name;
     EXPECT_GE(a.within_1px, 0.995 * a.found) << cut.name;
   }
+}
+
+TEST(GridDetection, SaysWhyEachIntersectionWithoutACornerWasNotPlaced) {
+  // The mask cut midway between columns 6 and 7, the right part kept (as above).
+  const auto& s = Scene();
+  const int u = s.grid.num_u, v = s.grid.num_v;
+  cv::Mat mask = s.mask.clone();
+  for (int y = 0; y < mask.rows; ++y)
+    for (int x = 0; x < mask.cols; ++x) {
+      const int j = std::clamp(static_cast<int>(std::lround(
+                                   (s.px_left[6].y() - y) /
+                                   (s.px_left[6].y() - s.px_left[6 + u * (v - 1)].y()) * (v - 1))),
+                               0, v - 1);
+      if (x < 0.5 * (s.px_left[6 + u * j].x() + s.px_left[7 + u * j].x()))
+        mask.at<uint8_t>(y, x) = 0;
+    }
+  const GridDetection det = DetectGrid(s.left, mask, s.grid);
+  std::cout << det.NotPlacedReport() << "\n";
+  // Every intersection is either a corner or not placed, once.
+  std::map<std::pair<int, int>, int> seen;
+  for (const auto& c : det.corners) ++seen[{c.i, c.j}];
+  for (const auto& n : det.not_placed) ++seen[{n.i, n.j}];
+  EXPECT_EQ(static_cast<int>(seen.size()), u * v);
+  for (const auto& [ij, num] : seen) EXPECT_EQ(num, 1) << ij.first << "," << ij.second;
+  for (size_t k = 1; k < det.not_placed.size(); ++k) {
+    const auto& a = det.not_placed[k - 1];
+    const auto& b = det.not_placed[k];
+    EXPECT_TRUE(a.j < b.j || (a.j == b.j && a.i < b.i)) << "not sorted by (j, i)";
+  }
+  int beyond = 0;
+  for (const auto& n : det.not_placed) {
+    // Beyond the cut (cells i−1 and i both cut off): no square beside them.
+    if (n.i <= 5) {
+      EXPECT_EQ(n.why, CornerDrop::kNoSquare) << n.i << "," << n.j << ": " << ToString(n.why);
+      ++beyond;
+    }
+    // The first line inside has squares on one side: dropped by a later check.
+    if (n.i == 7) {
+      EXPECT_NE(n.why, CornerDrop::kNoSquare) << n.i << "," << n.j;
+    }
+  }
+  EXPECT_EQ(beyond, 6 * v);
+  EXPECT_NE(det.NotPlacedReport().find("no labelled square beside it"), std::string::npos);
 }
 
 TEST(GridDetection, ImageWithoutGridFailsWithWhatWasFound) {

@@ -68,6 +68,7 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
   cap.depth = r.depth_left;
   const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration);
 
+  if (std::getenv("MEASURE_VERBOSE")) std::cout << "left " << m.left.NotPlacedReport(60) << "\n";
   const auto& t = r.corners;
   int visible = 0;
   std::map<std::pair<int, int>, int> truth_of;
