@@ -105,6 +105,7 @@ int RunMeasure(const MeasureArgs& a) {
     capture::WritePngAtomic(d / "squares.png",
                             measure::DrawSquares(cap.color, result.left.squares));
     capture::WritePngAtomic(d / "corners.png", measure::DrawDetection(cap.color, result.left));
+    WriteTextFileAtomically(d / "not_placed.csv", result.left.NotPlacedCsv());
     if (result.right)
       capture::WritePngAtomic(d / "right_corners.png",
                               measure::DrawDetection(right, *result.right));
@@ -181,7 +182,9 @@ void RegisterMeasure(CLI::App& app, Action& action) {
   sub->add_flag("--no-right-only", args->left_only,
                 "do not place intersections only the right image shows in the left image (through "
                 "the depth map); by default they are, with --right");
-  sub->add_option("--debug-dir", args->debug_dir, "write each stage's debug image here");
+  sub->add_option("--debug-dir", args->debug_dir,
+                  "write each stage's debug image here, and not_placed.csv (the intersections "
+                  "without a corner and why)");
   sub->callback([&action, args] { action = [args]() -> int { return RunMeasure(*args); }; });
 }
 

@@ -2257,6 +2257,46 @@ const char* ToString(CornerDrop why) {
   return "unknown";
 }
 
+const char* ToCode(CornerDrop why) {
+  switch (why) {
+    case CornerDrop::kNoSquare:
+      return "no_square";
+    case CornerDrop::kNotRefined:
+      return "not_refined";
+    case CornerDrop::kRimWithoutStart:
+      return "rim_without_start";
+    case CornerDrop::kLinesNotFitted:
+      return "lines_not_fitted";
+    case CornerDrop::kFitTooFar:
+      return "fit_too_far";
+    case CornerDrop::kOffCloth:
+      return "off_cloth";
+    case CornerDrop::kNoStubPastEdge:
+      return "no_stub_past_edge";
+    case CornerDrop::kTracedFitRough:
+      return "traced_fit_rough";
+    case CornerDrop::kBorderCurvature:
+      return "border_curvature";
+    case CornerDrop::kSquaresMissing:
+      return "squares_missing";
+    case CornerDrop::kFlapSquaresMissing:
+      return "flap_squares_missing";
+    case CornerDrop::kOtherPartEdge:
+      return "other_part_edge";
+    case CornerDrop::kDuplicate:
+      return "duplicate";
+  }
+  return "unknown";
+}
+
+std::string GridDetection::NotPlacedCsv() const {
+  std::ostringstream s;
+  s << "i,j,reason,description\n";
+  for (const auto& n : not_placed)
+    s << n.i << "," << n.j << "," << ToCode(n.why) << ",\"" << ToString(n.why) << "\"\n";
+  return s.str();
+}
+
 std::string GridDetection::NotPlacedReport(int max_labels) const {
   if (not_placed.empty()) return "";
   std::map<CornerDrop, std::vector<const CornerNotPlaced*>> by_reason;

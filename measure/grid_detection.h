@@ -423,6 +423,8 @@ enum class CornerDrop {
 };
 /// A short English phrase for the reason ("no labelled square beside it", ...).
 const char* ToString(CornerDrop why);
+/// The reason as an identifier for files and scripts ("no_square", "not_refined", ...).
+const char* ToCode(CornerDrop why);
 
 /// A grid intersection without a corner, and why.
 struct CornerNotPlaced {
@@ -465,6 +467,9 @@ struct GridDetection {
   /// "not placed: N of M intersections — n₁ <reason> (i,j) (i,j) …; n₂ …", at most
   /// `max_labels` labels per reason; empty when every intersection has a corner.
   std::string NotPlacedReport(int max_labels = 6) const;
+  /// not_placed as CSV: header "i,j,reason,description", one intersection a row (reason:
+  /// ToCode, description: ToString, quoted).
+  std::string NotPlacedCsv() const;
 };
 
 /// 3D point seen at a pixel of the image (metres, any fixed frame); false when unknown.

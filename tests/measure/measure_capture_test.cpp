@@ -296,7 +296,7 @@ TEST_F(MeasureCli, WritesMeshCsvOverlayAndHeightfield) {
       " --csv " + (dir_ / "corners.csv").string() + " --overlay " +
       (dir_ / "overlay.png").string() + " --right " + (dir_ / "right.png").string() + " --calib " +
       (dir_ / "calib.yaml").string() + " --heightfield " + (dir_ / "heightfield.ply").string() +
-      " --store-uv");
+      " --store-uv --debug-dir " + (dir_ / "debug").string());
   ASSERT_EQ(res.exit_code, 0) << res.output;
   const ClothMesh mesh = datasets::ReadMeshFile(dir_ / "mesh.h5");
   EXPECT_EQ(mesh.num_vertices(), 21 * 25);
@@ -319,6 +319,26 @@ TEST_F(MeasureCli, WritesMeshCsvOverlayAndHeightfield) {
   EXPECT_EQ(rows, n);
   EXPECT_FALSE(cv::imread((dir_ / "overlay.png").string()).empty());
   EXPECT_GT(std::filesystem::file_size(dir_ / "heightfield.ply"), 100000u);
+  // The debug folder: each stage's image, and the intersections without a corner, each once,
+  // none of them a corner of the CSV.
+  EXPECT_FALSE(cv::imread((dir_ / "debug" / "corners.png").string()).empty());
+  std::ifstream not_placed(dir_ / "debug" / "not_placed.csv");
+  std::getline(not_placed, header);
+  EXPECT_EQ(header, "i,j,reason,description");
+  int missing = 0;
+  for (std::string line; std::getline(not_placed, line);) {
+    ++missing;
+    EXPECT_NE(line.find(",\""), std::string::npos) << line;
+  }
+  const size_t reported = res.output.find("left not placed: ");
+  if (missing > 0) {
+    EXPECT_NE(reported, std::string::npos) << res.output;
+  } else {
+    EXPECT_EQ(reported, std::string::npos) << res.output;
+  }
+  const size_t left = res.output.find("left: ");
+  ASSERT_NE(left, std::string::npos) << res.output;
+  EXPECT_EQ(std::stoi(res.output.substr(left + 6)) + missing, 21 * 25) << res.output;
   const auto cap = datasets::H5File::OpenRead(dir_ / "cap.h5");
   EXPECT_TRUE(cap.Exists("/capture/uv/u"));
   EXPECT_TRUE(cap.Exists("/capture/color"));
