@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -921,8 +922,9 @@ class CornerDetector {
   // A flap's border T junctions beside a missing square whose line fits are clean
   // (CornerOptions::flap_border_max_rms_px).
   std::set<Key> clean_border_t_;
-  // Why an intersection was dropped, by the last stage that dropped it (NotPlaced).
-  std::map<Key, CornerDrop> why_;
+  // Why an intersection was dropped, by the last stage that dropped it, and where it was then
+  // (NotPlaced).
+  std::map<Key, std::pair<CornerDrop, Vector2d>> why_;
   // Some square lies on a part other than the main one (set by FilterCorners).
   bool multi_part_ = false;
 };
@@ -1347,7 +1349,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   // cloth behind it does not turn away, the extrapolation holds and the lines are fitted.
   if (at_rim && !rim_start && !at_flap_edge) {
     c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-    why_[key] = CornerDrop::kRimWithoutStart;
+    why_[key] = {CornerDrop::kRimWithoutStart, c.px};
     return;
   }
   if (da.squaredNorm() < 0.5 || db.squaredNorm() < 0.5) return;
@@ -1408,7 +1410,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
     // border ones are dropped (see below).
     if (border_a || border_b || at_rim) {
       c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-      why_[key] = CornerDrop::kLinesNotFitted;
+      why_[key] = {CornerDrop::kLinesNotFitted, c.px};
     }
     return;
   }
@@ -1439,10 +1441,12 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       clean_border_t_.erase(key);
   } else {
     c.seed_px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
-    why_[key] = !(x.allFinite() && (x - x_start).norm() <= limit) ? CornerDrop::kFitTooFar
-                : !on_cloth                                       ? CornerDrop::kOffCloth
-                : !stub                                           ? CornerDrop::kNoStubPastEdge
-                                                                  : CornerDrop::kTracedFitRough;
+    const CornerDrop why = !(x.allFinite() && (x - x_start).norm() <= limit)
+                               ? CornerDrop::kFitTooFar
+                           : !on_cloth ? CornerDrop::kOffCloth
+                           : !stub     ? CornerDrop::kNoStubPastEdge
+                                       : CornerDrop::kTracedFitRough;
+    why_[key] = {why, c.px};
   }
 }
 
@@ -1733,8 +1737,8 @@ void CornerDetector::DropBorderCurvatureOutliers() {
       }
     }
     if (worst_key.first < 0) break;
+    why_[worst_key] = {CornerDrop::kBorderCurvature, done_.at(worst_key).px};
     done_.erase(worst_key);
-    why_[worst_key] = CornerDrop::kBorderCurvature;
   }
 }
 
@@ -1795,7 +1799,7 @@ std::vector<Corner> CornerDetector::FilterCorners() {
     // (CornerOptions::flap_border_max_rms_px).
     const bool clean_border_t = c.line_fit && clean_border_t_.count(key);
     if (c.num_squares < needed && !rim_.count(key) && !clean_border_t) {
-      why_[key] = CornerDrop::kSquaresMissing;
+      why_[key] = {CornerDrop::kSquaresMissing, c.px};
       continue;
     }
     // On a flap folded over the front: only with every square around it, or one missing beside
@@ -1808,11 +1812,11 @@ std::vector<Corner> CornerDetector::FilterCorners() {
         options_.fit_beside_missing_square && expected == 4 && c.num_squares == 3 && c.line_fit;
     if (flap_keys_.count(key) && c.num_squares < expected && !crease_fitted &&
         !rim_traced_.count(key) && !clean_border_t) {
-      why_[key] = CornerDrop::kFlapSquaresMissing;
+      why_[key] = {CornerDrop::kFlapSquaresMissing, c.px};
       continue;
     }
     if (multi_part_ && AtOtherPart(key, c.px, c.beside_flap_edge)) {
-      why_[key] = CornerDrop::kOtherPartEdge;
+      why_[key] = {CornerDrop::kOtherPartEdge, c.px};
       continue;
     }
     corners.push_back(c);
@@ -1831,7 +1835,7 @@ std::vector<Corner> CornerDetector::FilterCorners() {
     if (!drop[a])
       kept.push_back(corners[a]);
     else
-      why_[{corners[a].i, corners[a].j}] = CornerDrop::kDuplicate;
+      why_[{corners[a].i, corners[a].j}] = {CornerDrop::kDuplicate, corners[a].px};
   return kept;
 }
 
@@ -2217,9 +2221,10 @@ std::vector<CornerNotPlaced> CornerDetector::NotPlaced(const std::vector<Corner>
       n.i = i;
       n.j = j;
       const auto it = why_.find({i, j});
-      n.why = it != why_.end()         ? it->second
+      n.why = it != why_.end()         ? it->second.first
               : pending_.count({i, j}) ? CornerDrop::kNotRefined
                                        : CornerDrop::kNoSquare;
+      if (it != why_.end()) n.px = it->second.second;
       out.push_back(n);
     }
   return out;
@@ -2291,9 +2296,16 @@ const char* ToCode(CornerDrop why) {
 
 std::string GridDetection::NotPlacedCsv() const {
   std::ostringstream s;
-  s << "i,j,reason,description\n";
-  for (const auto& n : not_placed)
-    s << n.i << "," << n.j << "," << ToCode(n.why) << ",\"" << ToString(n.why) << "\"\n";
+  s << "i,j,px,py,reason,description\n";
+  char px[64];
+  for (const auto& n : not_placed) {
+    if (n.px.allFinite())
+      std::snprintf(px, sizeof px, "%.3f,%.3f", n.px.x(), n.px.y());
+    else
+      std::snprintf(px, sizeof px, "nan,nan");
+    s << n.i << "," << n.j << "," << px << "," << ToCode(n.why) << ",\"" << ToString(n.why)
+      << "\"\n";
+  }
   return s.str();
 }
 

@@ -430,6 +430,9 @@ const char* ToCode(CornerDrop why);
 struct CornerNotPlaced {
   int i = 0, j = 0;
   CornerDrop why = CornerDrop::kNoSquare;
+  /// Where the detector had it when it was dropped (pixels; NaN when it never had an estimate:
+  /// kNoSquare, kNotRefined).
+  Vector2d px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
 };
 
 /// Stage 4 (report 3.2.3): for every intersection with ≥ 1 labelled square around it, the point
@@ -467,8 +470,8 @@ struct GridDetection {
   /// "not placed: N of M intersections — n₁ <reason> (i,j) (i,j) …; n₂ …", at most
   /// `max_labels` labels per reason; empty when every intersection has a corner.
   std::string NotPlacedReport(int max_labels = 6) const;
-  /// not_placed as CSV: header "i,j,reason,description", one intersection a row (reason:
-  /// ToCode, description: ToString, quoted).
+  /// not_placed as CSV: header "i,j,px,py,reason,description", one intersection a row (px,py
+  /// "nan" without an estimate; reason: ToCode; description: ToString, quoted).
   std::string NotPlacedCsv() const;
 };
 

@@ -746,6 +746,18 @@ void WriteCornersCsv(const std::filesystem::path& path, const GridSpec& grid,
 
 cv::Mat DrawOverlay(const cv::Mat& color_bgr, const MeasureResult& result) {
   cv::Mat out = DrawDetection(color_bgr, result.left);
+  // Intersections found and then rejected (GridDetection::not_placed with a position, and no
+  // corner placed from the right image instead): a magenta ring and their label.
+  std::set<std::pair<int, int>> measured;
+  for (const auto& c : result.corners) measured.insert({c.i, c.j});
+  for (const auto& n : result.left.not_placed) {
+    if (!n.px.allFinite() || measured.count({n.i, n.j})) continue;
+    const cv::Point p(static_cast<int>(std::lround(n.px.x())),
+                      static_cast<int>(std::lround(n.px.y())));
+    cv::circle(out, p, 6, cv::Scalar(255, 0, 255), 1, cv::LINE_AA);
+    cv::putText(out, std::to_string(n.i) + "," + std::to_string(n.j), p + cv::Point(4, 10),
+                cv::FONT_HERSHEY_PLAIN, 0.6, cv::Scalar(255, 0, 255), 1, cv::LINE_AA);
+  }
   for (const auto& c : result.corners) {
     const cv::Point p(static_cast<int>(std::lround(c.px_left.x())),
                       static_cast<int>(std::lround(c.px_left.y())));

@@ -176,11 +176,15 @@ TEST(GridDetection, SaysWhyEachIntersectionWithoutACornerWasNotPlaced) {
     // Beyond the cut (cells i−1 and i both cut off): no square beside them.
     if (n.i <= 5) {
       EXPECT_EQ(n.why, CornerDrop::kNoSquare) << n.i << "," << n.j << ": " << ToString(n.why);
+      EXPECT_FALSE(n.px.allFinite()) << n.i << "," << n.j;
       ++beyond;
     }
-    // The first line inside has squares on one side: dropped by a later check.
+    // The first line inside has squares on one side: dropped by a later check, where it was
+    // found (within a pixel or two of its truth: one-sided, not refined on its lines).
     if (n.i == 7) {
       EXPECT_NE(n.why, CornerDrop::kNoSquare) << n.i << "," << n.j;
+      ASSERT_TRUE(n.px.allFinite()) << n.i << "," << n.j;
+      EXPECT_LE((n.px - s.px_left[n.i + u * n.j]).norm(), 3.0) << n.i << "," << n.j;
     }
   }
   EXPECT_EQ(beyond, 6 * v);

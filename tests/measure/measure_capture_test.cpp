@@ -324,7 +324,7 @@ TEST_F(MeasureCli, WritesMeshCsvOverlayAndHeightfield) {
   EXPECT_FALSE(cv::imread((dir_ / "debug" / "corners.png").string()).empty());
   std::ifstream not_placed(dir_ / "debug" / "not_placed.csv");
   std::getline(not_placed, header);
-  EXPECT_EQ(header, "i,j,reason,description");
+  EXPECT_EQ(header, "i,j,px,py,reason,description");
   int missing = 0;
   for (std::string line; std::getline(not_placed, line);) {
     ++missing;
