@@ -441,6 +441,38 @@ cv::Mat DepthMap(const std::function<double(int x, int y)>& z_m) {
   return depth;
 }
 
+TEST(MeasureOverlay, RingsTheRejectedIntersectionsInMagenta) {
+  // The mask cut midway between columns 6 and 7 in the middle row: the intersections of the
+  // first column inside have squares on one side and are dropped, where they were found.
+  const auto& s = Scene();
+  const int u = s.grid.num_u, mid = u * (s.grid.num_v / 2);
+  const int x_cut = static_cast<int>(0.5 * (s.px_left[mid + 6].x() + s.px_left[mid + 7].x()));
+  cv::Mat mask = s.mask.clone();
+  mask.colRange(0, x_cut).setTo(0);
+  MeasureResult r;
+  r.left = DetectGrid(s.left, mask, s.grid);
+  const cv::Mat out = DrawOverlay(s.left, r);
+  int rejected = 0, ringed = 0;
+  for (const auto& n : r.left.not_placed) {
+    if (!n.px.allFinite()) continue;
+    ++rejected;
+    // On the ring (radius 6 px) to the left of the intersection, away from its label.
+    bool magenta = false;
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int x = static_cast<int>(std::lround(n.px.x())) - 6 + dx;
+        const int y = static_cast<int>(std::lround(n.px.y())) + dy;
+        if (x < 0 || y < 0 || x >= out.cols || y >= out.rows) continue;
+        const cv::Vec3b c = out.at<cv::Vec3b>(y, x);
+        magenta = magenta || (c[0] > 180 && c[1] < 100 && c[2] > 180);
+      }
+    ringed += magenta;
+  }
+  std::cout << rejected << " rejected intersections, " << ringed << " ringed\n";
+  EXPECT_GE(rejected, 10);
+  EXPECT_EQ(ringed, rejected);
+}
+
 TEST(OcclusionEdge, AnOccludingStepIsAnEdgeASteepContinuousFoldIsNot) {
   const MeasureOptions o;
   const Vector2d px(32, 32);
