@@ -2230,68 +2230,48 @@ std::vector<CornerNotPlaced> CornerDetector::NotPlaced(const std::vector<Corner>
   return out;
 }
 
+namespace {
+// Each reason's identifier (ToCode) and phrase (ToString).
+struct CornerDropName {
+  CornerDrop why;
+  const char* code;
+  const char* text;
+};
+constexpr CornerDropName kCornerDropNames[] = {
+    {CornerDrop::kNoSquare, "no_square", "no labelled square beside it"},
+    {CornerDrop::kNotRefined, "not_refined", "no crossing found near its seed"},
+    {CornerDrop::kRimWithoutStart, "rim_without_start",
+     "at a silhouette with one side missing, no start for its lines"},
+    {CornerDrop::kLinesNotFitted, "lines_not_fitted", "its two lines could not both be fitted"},
+    {CornerDrop::kFitTooFar, "fit_too_far", "the line fit landed beyond the shift limit"},
+    {CornerDrop::kOffCloth, "off_cloth", "its crossing lies off the cloth"},
+    {CornerDrop::kNoStubPastEdge, "no_stub_past_edge",
+     "beside a flap's edge, its line does not go on past the crossing"},
+    {CornerDrop::kTracedFitRough, "traced_fit_rough",
+     "its traced lines fit their samples too roughly"},
+    {CornerDrop::kBorderCurvature, "border_curvature",
+     "its border line bends unlike the line inside"},
+    {CornerDrop::kSquaresMissing, "squares_missing", "too few squares around it"},
+    {CornerDrop::kFlapSquaresMissing, "flap_squares_missing",
+     "on a flap with squares missing, not fitted on its crease"},
+    {CornerDrop::kOtherPartEdge, "other_part_edge", "at the edge of another part of the grid"},
+    {CornerDrop::kDuplicate, "duplicate", "on the same crossing as another label"},
+};
+const CornerDropName* FindCornerDropName(CornerDrop why) {
+  for (const auto& n : kCornerDropNames)
+    if (n.why == why) return &n;
+  return nullptr;
+}
+}  // namespace
+
 const char* ToString(CornerDrop why) {
-  switch (why) {
-    case CornerDrop::kNoSquare:
-      return "no labelled square beside it";
-    case CornerDrop::kNotRefined:
-      return "no crossing found near its seed";
-    case CornerDrop::kRimWithoutStart:
-      return "at a silhouette with one side missing, no start for its lines";
-    case CornerDrop::kLinesNotFitted:
-      return "its two lines could not both be fitted";
-    case CornerDrop::kFitTooFar:
-      return "the line fit landed beyond the shift limit";
-    case CornerDrop::kOffCloth:
-      return "its crossing lies off the cloth";
-    case CornerDrop::kNoStubPastEdge:
-      return "beside a flap's edge, its line does not go on past the crossing";
-    case CornerDrop::kTracedFitRough:
-      return "its traced lines fit their samples too roughly";
-    case CornerDrop::kBorderCurvature:
-      return "its border line bends unlike the line inside";
-    case CornerDrop::kSquaresMissing:
-      return "too few squares around it";
-    case CornerDrop::kFlapSquaresMissing:
-      return "on a flap with squares missing, not fitted on its crease";
-    case CornerDrop::kOtherPartEdge:
-      return "at the edge of another part of the grid";
-    case CornerDrop::kDuplicate:
-      return "on the same crossing as another label";
-  }
-  return "unknown";
+  const CornerDropName* n = FindCornerDropName(why);
+  return n ? n->text : "unknown";
 }
 
 const char* ToCode(CornerDrop why) {
-  switch (why) {
-    case CornerDrop::kNoSquare:
-      return "no_square";
-    case CornerDrop::kNotRefined:
-      return "not_refined";
-    case CornerDrop::kRimWithoutStart:
-      return "rim_without_start";
-    case CornerDrop::kLinesNotFitted:
-      return "lines_not_fitted";
-    case CornerDrop::kFitTooFar:
-      return "fit_too_far";
-    case CornerDrop::kOffCloth:
-      return "off_cloth";
-    case CornerDrop::kNoStubPastEdge:
-      return "no_stub_past_edge";
-    case CornerDrop::kTracedFitRough:
-      return "traced_fit_rough";
-    case CornerDrop::kBorderCurvature:
-      return "border_curvature";
-    case CornerDrop::kSquaresMissing:
-      return "squares_missing";
-    case CornerDrop::kFlapSquaresMissing:
-      return "flap_squares_missing";
-    case CornerDrop::kOtherPartEdge:
-      return "other_part_edge";
-    case CornerDrop::kDuplicate:
-      return "duplicate";
-  }
-  return "unknown";
+  const CornerDropName* n = FindCornerDropName(why);
+  return n ? n->code : "unknown";
 }
 
 std::string GridDetection::NotPlacedCsv() const {

@@ -419,7 +419,7 @@ enum class CornerDrop {
   kSquaresMissing,      ///< too few squares around it
   kFlapSquaresMissing,  ///< on a flap, squares missing and not fitted on the crease
   kOtherPartEdge,       ///< at the edge of another labelled part of the grid
-  kDuplicate,           ///< on the same crossing as another label
+  kDuplicate,           ///< on the same crossing as another label (keep last: tests loop to it)
 };
 /// A short English phrase for the reason ("no labelled square beside it", ...).
 const char* ToString(CornerDrop why);

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -189,6 +190,18 @@ TEST(GridDetection, SaysWhyEachIntersectionWithoutACornerWasNotPlaced) {
   }
   EXPECT_EQ(beyond, 6 * v);
   EXPECT_NE(det.NotPlacedReport().find("no labelled square beside it"), std::string::npos);
+}
+
+TEST(GridDetection, EveryReasonForANotPlacedIntersectionHasItsOwnName) {
+  std::map<std::string, int> codes, texts;
+  for (int k = 0; k <= static_cast<int>(CornerDrop::kDuplicate); ++k) {
+    const auto why = static_cast<CornerDrop>(k);
+    ++codes[ToCode(why)];
+    ++texts[ToString(why)];
+  }
+  EXPECT_EQ(codes.count("unknown") + texts.count("unknown"), 0u);
+  EXPECT_EQ(static_cast<int>(codes.size()), static_cast<int>(CornerDrop::kDuplicate) + 1);
+  EXPECT_EQ(static_cast<int>(texts.size()), static_cast<int>(CornerDrop::kDuplicate) + 1);
 }
 
 TEST(GridDetection, ImageWithoutGridFailsWithWhatWasFound) {
