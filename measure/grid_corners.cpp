@@ -2256,6 +2256,10 @@ constexpr CornerDropName kCornerDropNames[] = {
      "on a flap with squares missing, not fitted on its crease"},
     {CornerDrop::kOtherPartEdge, "other_part_edge", "at the edge of another part of the grid"},
     {CornerDrop::kDuplicate, "duplicate", "on the same crossing as another label"},
+    {CornerDrop::kAtOcclusionEdge, "at_occlusion_edge", "at an occlusion edge of the depth map"},
+    {CornerDrop::kOffSheetSurface, "off_sheet_surface",
+     "beside a flap's edge, off the sheet's surface in depth"},
+    {CornerDrop::kOverridden, "overridden", "rejected or relabelled away by the overrides file"},
 };
 const CornerDropName* FindCornerDropName(CornerDrop why) {
   for (const auto& n : kCornerDropNames)

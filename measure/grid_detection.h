@@ -419,7 +419,12 @@ enum class CornerDrop {
   kSquaresMissing,      ///< too few squares around it
   kFlapSquaresMissing,  ///< on a flap, squares missing and not fitted on the crease
   kOtherPartEdge,       ///< at the edge of another labelled part of the grid
-  kDuplicate,           ///< on the same crossing as another label (keep last: tests loop to it)
+  kDuplicate,           ///< on the same crossing as another label
+  // Dropped by MeasureCapture after the detection:
+  kAtOcclusionEdge,  ///< at an occlusion edge of the depth map (it may be hidden)
+  kOffSheetSurface,  ///< beside a flap's edge, off the sheet's surface in depth
+  kOverridden,       ///< rejected or relabelled away by the overrides file (keep last: tests loop
+                     ///< to it)
 };
 /// A short English phrase for the reason ("no labelled square beside it", ...).
 const char* ToString(CornerDrop why);
@@ -464,7 +469,8 @@ struct GridDetection {
   Neighbourhoods neighbourhoods;
   SquareLattice lattice;
   std::vector<Corner> corners;  ///< sorted by (j, i)
-  /// Every grid intersection without a corner and why, sorted by (j, i).
+  /// Every grid intersection without a corner and why, sorted by (j, i) (after MeasureCapture:
+  /// in the cloth's labels, with the corners it dropped).
   std::vector<CornerNotPlaced> not_placed;
   std::string BriefReport() const;
   /// "not placed: N of M intersections — n₁ <reason> (i,j) (i,j) …; n₂ …", at most

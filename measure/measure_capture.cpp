@@ -664,8 +664,24 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // Detection labels what the image shows; the cloth's own labels follow from its axes.
   const GridSpec seen_grid = options.cloth_axes.SeenGrid(grid);
   result.left = DetectGrid(capture.color, mask, seen_grid, options.detection, xyz_at);
+  // The detection's reasons for the intersections it did not place, by their cloth labels (the
+  // overrides' shift applies to every label; their rejections are added below).
+  std::map<std::pair<int, int>, CornerNotPlaced> not_placed;
+  for (const CornerNotPlaced& n : result.left.not_placed) {
+    std::vector<Corner> one(1);
+    one[0].i = n.i;
+    one[0].j = n.j;
+    options.cloth_axes.ToCloth(grid, &one);
+    CornerNotPlaced m = n;
+    m.i = one[0].i + (options.overrides ? options.overrides->shift.x() : 0);
+    m.j = one[0].j + (options.overrides ? options.overrides->shift.y() : 0);
+    not_placed[{m.i, m.j}] = m;
+  }
   options.cloth_axes.ToCloth(grid, &result.left.corners);
   if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
+  // Where the corners dropped below were (cloth labels).
+  std::map<std::pair<int, int>, Vector2d> before_occlusion, before_surface;
+  for (const auto& c : result.left.corners) before_occlusion[{c.i, c.j}] = c.px;
   // Corners at an occlusion edge of the depth map: the intersection may be hidden by the cloth
   // in front (measured on the bundled corner_fold scene: the two mislabelled corners beside the
   // folded tip have 8 % and 68 % of their depths off the plane, no corner of the other bundled
@@ -680,8 +696,35 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
                                        : options.occlusion_window_radius_px;
       if (!AtOcclusionEdgeWithin(capture.depth, c.px, r, options)) kept.push_back(c);
     }
+    for (const auto& c : kept) before_surface[{c.i, c.j}] = c.px;
     result.left.corners = KeepFlapEdgeCornersOnTheirSurface(
         kept, capture.depth, options.occlusion_depth_step_m, options.flap_edge_clear_px);
+  }
+  // Every intersection of the cloth's grid without a left corner, and why.
+  {
+    std::set<std::pair<int, int>> placed;
+    for (const auto& c : result.left.corners) placed.insert({c.i, c.j});
+    std::vector<CornerNotPlaced> out;
+    for (int j = 0; j < grid.num_v; ++j)
+      for (int i = 0; i < grid.num_u; ++i) {
+        if (placed.count({i, j})) continue;
+        CornerNotPlaced n;
+        n.i = i;
+        n.j = j;
+        if (auto it = not_placed.find({i, j}); it != not_placed.end()) {
+          n = it->second;
+        } else if (auto s = before_surface.find({i, j}); s != before_surface.end()) {
+          n.why = CornerDrop::kOffSheetSurface;
+          n.px = s->second;
+        } else if (auto o = before_occlusion.find({i, j}); o != before_occlusion.end()) {
+          n.why = CornerDrop::kAtOcclusionEdge;
+          n.px = o->second;
+        } else if (options.overrides) {
+          n.why = CornerDrop::kOverridden;
+        }
+        out.push_back(n);
+      }
+    result.left.not_placed = std::move(out);
   }
 
   const std::vector<Corner>* right_corners = nullptr;

@@ -194,14 +194,14 @@ TEST(GridDetection, SaysWhyEachIntersectionWithoutACornerWasNotPlaced) {
 
 TEST(GridDetection, EveryReasonForANotPlacedIntersectionHasItsOwnName) {
   std::map<std::string, int> codes, texts;
-  for (int k = 0; k <= static_cast<int>(CornerDrop::kDuplicate); ++k) {
+  for (int k = 0; k <= static_cast<int>(CornerDrop::kOverridden); ++k) {
     const auto why = static_cast<CornerDrop>(k);
     ++codes[ToCode(why)];
     ++texts[ToString(why)];
   }
   EXPECT_EQ(codes.count("unknown") + texts.count("unknown"), 0u);
-  EXPECT_EQ(static_cast<int>(codes.size()), static_cast<int>(CornerDrop::kDuplicate) + 1);
-  EXPECT_EQ(static_cast<int>(texts.size()), static_cast<int>(CornerDrop::kDuplicate) + 1);
+  EXPECT_EQ(static_cast<int>(codes.size()), static_cast<int>(CornerDrop::kOverridden) + 1);
+  EXPECT_EQ(static_cast<int>(texts.size()), static_cast<int>(CornerDrop::kOverridden) + 1);
 }
 
 TEST(GridDetection, ImageWithoutGridFailsWithWhatWasFound) {

@@ -7,6 +7,7 @@
 #include <functional>
 #include <iostream>
 #include <limits>
+#include <map>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
@@ -28,11 +29,13 @@ const testing::SyntheticGrid& Scene() {
   return scene;
 }
 
+// A capture of the scene, with its own copies of the images: a test that changes them (an
+// empty mask, say) must not change the scene the other tests share.
 capture::Capture CaptureOf(const testing::SyntheticGrid& s, bool with_depth = true) {
   capture::Capture c;
-  c.color = s.left;
-  c.mask = s.mask;
-  if (with_depth) c.depth = s.depth;
+  c.color = s.left.clone();
+  c.mask = s.mask.clone();
+  if (with_depth) c.depth = s.depth.clone();
   return c;
 }
 
@@ -261,6 +264,48 @@ TEST(MeasureCapture, ClothAxesGiveTheTurnedSpecimenItsOwnLabels) {
   EXPECT_THROW(MeasureCapture(turned, s.grid, cv::Mat(), nullptr), FailureError);
 }
 
+TEST(MeasureCapture, TheIntersectionsNotPlacedCarryTheClothsLabels) {
+  // The turned specimen of the test above with the right third of the image off the mask: the
+  // intersections there get no corner. Reported in the cloth's labels, with the corners every
+  // intersection once, and those found before they were dropped nearest their own truth.
+  const auto& s = Scene();
+  capture::Capture turned;
+  cv::rotate(s.left, turned.color, cv::ROTATE_90_CLOCKWISE);
+  cv::rotate(s.mask, turned.mask, cv::ROTATE_90_CLOCKWISE);
+  turned.mask.colRange(turned.mask.cols * 2 / 3, turned.mask.cols).setTo(0);
+  const int H = s.left.rows;
+  auto turn = [&](const Vector2d& p) { return Vector2d(H - 1 - p.y(), p.x()); };
+  MeasureOptions options;
+  options.cloth_axes = ClothAxes::Parse("down,right", "test");
+  const MeasureResult r = MeasureCapture(turned, s.grid, cv::Mat(), nullptr, options);
+  std::cout << r.left.NotPlacedReport() << "\n";
+  std::map<std::pair<int, int>, int> seen;
+  for (const Corner& c : r.left.corners) ++seen[{c.i, c.j}];
+  int near = 0, with_px = 0;
+  for (const CornerNotPlaced& n : r.left.not_placed) {
+    ++seen[{n.i, n.j}];
+    ASSERT_TRUE(n.i >= 0 && n.i < s.grid.num_u && n.j >= 0 && n.j < s.grid.num_v);
+    if (!n.px.allFinite()) continue;
+    ++with_px;
+    // Its own truth is the nearest (the label is the cloth's), within half a pitch.
+    int nearest = -1;
+    double best = 1e9;
+    for (int k = 0; k < s.grid.num_intersections(); ++k) {
+      const double d = (n.px - turn(s.px_left[k])).norm();
+      if (d < best) {
+        best = d;
+        nearest = k;
+      }
+    }
+    near += nearest == n.i + s.grid.num_u * n.j && best <= 12.0;
+  }
+  EXPECT_EQ(static_cast<int>(seen.size()), s.grid.num_intersections());
+  for (const auto& [ij, num] : seen) EXPECT_EQ(num, 1) << ij.first << "," << ij.second;
+  EXPECT_GE(r.left.not_placed.size(), 100u);
+  EXPECT_GE(with_px, 5);
+  EXPECT_EQ(near, with_px);
+}
+
 TEST(MeasureCapture, ClothAxesParseAndRejectBadText) {
   EXPECT_EQ(ClothAxes::Parse("up,left").ToString(), "up,left");
   EXPECT_TRUE(ClothAxes::Parse("Right,Up").IsImageFrame());
@@ -403,7 +448,7 @@ TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
   EXPECT_NE(res.output.find("wrong grid size"), std::string::npos) << res.output;
   // An empty mask.
   capture::Capture empty = CaptureOf(s);
-  empty.mask = cv::Mat::zeros(s.mask.size(), CV_8U);
+  empty.mask = cv::Mat(s.mask.size(), CV_8U, cv::Scalar(0));
   WriteCap(dir_ / "empty.h5", empty);
   res = testing::RunDrapelab(
       "measure --capture " + (dir_ / "empty.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
