@@ -442,30 +442,48 @@ GridSpec ClothAxes::SeenGrid(const GridSpec& cloth) const {
   return seen;
 }
 
+Eigen::Vector2i ClothAxes::ClothLabel(const GridSpec& cloth, int i_seen, int j_seen) const {
+  // i_seen runs image-right, j_seen image-up.
+  auto along = [&](ImageDirection d, int n) {
+    switch (d) {
+      case ImageDirection::kRight:
+        return i_seen;
+      case ImageDirection::kLeft:
+        return n - 1 - i_seen;
+      case ImageDirection::kUp:
+        return j_seen;
+      case ImageDirection::kDown:
+        return n - 1 - j_seen;
+    }
+    return -1;
+  };
+  return {along(u, cloth.num_u), along(v, cloth.num_v)};
+}
+
 void ClothAxes::ToCloth(const GridSpec& cloth, std::vector<Corner>* corners) const {
   Check();
   if (IsImageFrame()) return;
-  const int nu = cloth.num_u, nv = cloth.num_v;
   for (Corner& c : *corners) {
-    const int i_seen = c.i, j_seen = c.j;  // i image-right, j image-up
-    auto along = [&](ImageDirection d, int n) {
-      switch (d) {
-        case ImageDirection::kRight:
-          return i_seen;
-        case ImageDirection::kLeft:
-          return n - 1 - i_seen;
-        case ImageDirection::kUp:
-          return j_seen;
-        case ImageDirection::kDown:
-          return n - 1 - j_seen;
-      }
-      return -1;
-    };
-    c.i = along(u, nu);
-    c.j = along(v, nv);
+    const Eigen::Vector2i ij = ClothLabel(cloth, c.i, c.j);
+    c.i = ij.x();
+    c.j = ij.y();
   }
   std::sort(corners->begin(), corners->end(),
             [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
+}
+
+void ClothAxes::ToCloth(const GridSpec& cloth, std::vector<CornerNotPlaced>* not_placed) const {
+  Check();
+  if (IsImageFrame()) return;
+  for (CornerNotPlaced& n : *not_placed) {
+    const Eigen::Vector2i ij = ClothLabel(cloth, n.i, n.j);
+    n.i = ij.x();
+    n.j = ij.y();
+  }
+  std::sort(not_placed->begin(), not_placed->end(),
+            [](const CornerNotPlaced& a, const CornerNotPlaced& b) {
+              return a.j != b.j ? a.j < b.j : a.i < b.i;
+            });
 }
 
 void MeasureOptions::Check() const {
@@ -667,15 +685,13 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // The detection's reasons for the intersections it did not place, by their cloth labels (the
   // overrides' shift applies to every label; their rejections are added below).
   std::map<std::pair<int, int>, CornerNotPlaced> not_placed;
-  for (const CornerNotPlaced& n : result.left.not_placed) {
-    std::vector<Corner> one(1);
-    one[0].i = n.i;
-    one[0].j = n.j;
-    options.cloth_axes.ToCloth(grid, &one);
-    CornerNotPlaced m = n;
-    m.i = one[0].i + (options.overrides ? options.overrides->shift.x() : 0);
-    m.j = one[0].j + (options.overrides ? options.overrides->shift.y() : 0);
-    not_placed[{m.i, m.j}] = m;
+  options.cloth_axes.ToCloth(grid, &result.left.not_placed);
+  for (CornerNotPlaced n : result.left.not_placed) {
+    if (options.overrides) {
+      n.i += options.overrides->shift.x();
+      n.j += options.overrides->shift.y();
+    }
+    not_placed[{n.i, n.j}] = n;
   }
   options.cloth_axes.ToCloth(grid, &result.left.corners);
   if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
@@ -739,6 +755,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     try {
       result.right = DetectGrid(right_bgr, right_mask, seen_grid, right_options);
       options.cloth_axes.ToCloth(grid, &result.right->corners);
+      options.cloth_axes.ToCloth(grid, &result.right->not_placed);
       right_corners = &result.right->corners;
     } catch (const FailureError& e) {
       result.right_failure = std::string("no grid: ") + e.what();

@@ -45,6 +45,10 @@ struct ClothAxes {
   GridSpec SeenGrid(const GridSpec& cloth) const;
   /// Relabels corners detected on SeenGrid(cloth) with the cloth's own (i,j), re-sorted by (j, i).
   void ToCloth(const GridSpec& cloth, std::vector<Corner>* corners) const;
+  /// ... likewise the intersections the detection did not place (GridDetection::not_placed).
+  void ToCloth(const GridSpec& cloth, std::vector<CornerNotPlaced>* not_placed) const;
+  /// The cloth's own (i,j) of the intersection seen at (i_seen, j_seen) on SeenGrid(cloth).
+  Eigen::Vector2i ClothLabel(const GridSpec& cloth, int i_seen, int j_seen) const;
 };
 
 struct MeasureOptions {
