@@ -694,7 +694,14 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     not_placed[{n.i, n.j}] = n;
   }
   options.cloth_axes.ToCloth(grid, &result.left.corners);
-  if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
+  // Where the corners were before the overrides, by their label after its shift.
+  std::map<std::pair<int, int>, Vector2d> before_overrides;
+  if (options.overrides) {
+    for (const auto& c : result.left.corners)
+      before_overrides[{c.i + options.overrides->shift.x(), c.j + options.overrides->shift.y()}] =
+          c.px;
+    ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
+  }
   // Where the corners dropped below were (cloth labels).
   std::map<std::pair<int, int>, Vector2d> before_occlusion, before_surface;
   for (const auto& c : result.left.corners) before_occlusion[{c.i, c.j}] = c.px;
@@ -737,6 +744,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
           n.px = o->second;
         } else if (options.overrides) {
           n.why = CornerDrop::kOverridden;
+          if (auto b = before_overrides.find({i, j}); b != before_overrides.end()) n.px = b->second;
         }
         out.push_back(n);
       }

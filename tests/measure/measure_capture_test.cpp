@@ -306,6 +306,26 @@ TEST(MeasureCapture, TheIntersectionsNotPlacedCarryTheClothsLabels) {
   EXPECT_EQ(near, with_px);
 }
 
+TEST(MeasureCapture, CornersTheOverridesRejectAreNotPlacedWhereTheyWere) {
+  const auto& s = Scene();
+  MeasureOptions options;
+  LabelOverrides overrides;
+  overrides.reject = {Eigen::Vector2i(5, 5), Eigen::Vector2i(12, 20)};
+  options.overrides = overrides;
+  const MeasureResult r = MeasureCapture(CaptureOf(s), s.grid, cv::Mat(), nullptr, options);
+  int overridden = 0;
+  for (const CornerNotPlaced& n : r.left.not_placed) {
+    if (n.why != CornerDrop::kOverridden) continue;
+    ++overridden;
+    EXPECT_TRUE((n.i == 5 && n.j == 5) || (n.i == 12 && n.j == 20)) << n.i << "," << n.j;
+    ASSERT_TRUE(n.px.allFinite());
+    EXPECT_LE((n.px - s.px_left[n.i + s.grid.num_u * n.j]).norm(), 1.0);
+  }
+  EXPECT_EQ(overridden, 2) << r.left.NotPlacedReport();
+  EXPECT_EQ(r.left.corners.size() + r.left.not_placed.size(),
+            static_cast<size_t>(s.grid.num_intersections()));
+}
+
 TEST(MeasureCapture, ClothAxesParseAndRejectBadText) {
   EXPECT_EQ(ClothAxes::Parse("up,left").ToString(), "up,left");
   EXPECT_TRUE(ClothAxes::Parse("Right,Up").IsImageFrame());
