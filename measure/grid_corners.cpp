@@ -857,6 +857,19 @@ class CornerDetector {
   // The crossing line through a hit, fitted (see the definition).
   bool RefineAcross(const cv::Mat& f, const cv::Mat& cloth, double width, const TraceHit& h,
                     Vector2d* x) const;
+  // The fold tracing's evidence for a missing intersection (see the definition).
+  bool TracedEvidence(const cv::Mat& f, const cv::Mat& cloth, double width,
+                      const TraceHitMaps& maps, const Key& key,
+                      const std::map<Key, Vector2d>& known, std::vector<TraceHit>* rows_out,
+                      std::vector<TraceHit>* cols_out, bool* bridged_out) const;
+  // Where that evidence places it (see the definition).
+  bool TracedPosition(const cv::Mat& f, const cv::Mat& cloth, double width,
+                      const TraceHitMaps& maps, const Key& key,
+                      const std::map<Key, Vector2d>& known, const std::vector<TraceHit>& rows,
+                      const std::vector<TraceHit>& cols, bool bridged, Vector2d* x_out) const;
+  // A traced crossing of another part of the grid, or short of its own (see the definition).
+  bool ForeignToTrace(const Key& key, const Vector2d& x, const std::vector<TraceHit>& rows,
+                      const std::vector<TraceHit>& cols) const;
   // The fold tracing's decision on one missing intersection (see the definition).
   bool PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, double width,
                       const TraceHitMaps& maps, const Key& key, std::map<Key, Vector2d>* known_io,
@@ -2005,25 +2018,32 @@ bool CornerDetector::RefineAcross(const cv::Mat& f, const cv::Mat& cloth, double
 // in `maps`: where the traces reaching it give evidence enough, agree and place it on the cloth,
 // away from other parts and from the known intersections, it is added to `known` and to `kept`
 // (CornerSeed::kTraced). True when added.
-bool CornerDetector::PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, double width,
+// The fold tracing's evidence for the missing intersection `key` (PlaceTracedKey): the hits of
+// the rows and columns traced to it (`rows`, `cols`; where a line was bridged between two known
+// intersections, its hits, and the other axis's one-sided hits only where they agree), and
+// whether one was bridged. False when the evidence is not enough: neither a bridged line, nor a
+// row and a column, nor one line traced from both sides, nor a one-sided trace corroborated by
+// its crossing line.
+bool CornerDetector::TracedEvidence(const cv::Mat& f, const cv::Mat& cloth, double width,
                                     const TraceHitMaps& maps, const Key& key,
-                                    std::map<Key, Vector2d>* known_io,
-                                    std::vector<Corner>* kept_io) const {
+                                    const std::map<Key, Vector2d>& known,
+                                    std::vector<TraceHit>* rows_out,
+                                    std::vector<TraceHit>* cols_out, bool* bridged_out) const {
   const std::map<Key, std::vector<TraceHit>>& row_hits = maps.row_hits;
   const std::map<Key, std::vector<TraceHit>>& col_hits = maps.col_hits;
   const std::map<Key, std::vector<TraceHit>>& bridge_row = maps.bridge_row;
   const std::map<Key, std::vector<TraceHit>>& bridge_col = maps.bridge_col;
-  std::map<Key, Vector2d>& known = *known_io;
-  std::vector<Corner>& kept = *kept_io;
-  if (flap_keys_.count(key)) return false;  // a flap's crease is a rim, not a fold to trace
   const auto rit = row_hits.find(key), cit = col_hits.find(key);
   const std::vector<TraceHit> none;
-  std::vector<TraceHit> rows = rit == row_hits.end() ? none : rit->second;
-  std::vector<TraceHit> cols = cit == col_hits.end() ? none : cit->second;
+  std::vector<TraceHit>& rows = *rows_out;
+  std::vector<TraceHit>& cols = *cols_out;
+  rows = rit == row_hits.end() ? none : rit->second;
+  cols = cit == col_hits.end() ? none : cit->second;
   // A line bridged between two known intersections is evidence enough (its count is fixed
   // at both ends); one-sided traces of the other axis are used only where they agree.
   const auto brit = bridge_row.find(key), bcit = bridge_col.find(key);
   const bool bridged = brit != bridge_row.end() || bcit != bridge_col.end();
+  *bridged_out = bridged;
   if (bridged) {
     auto pick = [&](const auto& it, const auto& map, std::vector<TraceHit>* one_sided,
                     const Vector2d& ref) {
@@ -2075,6 +2095,22 @@ bool CornerDetector::PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, doub
   if (!(bridged || (!rows.empty() && !cols.empty()) || both_sides(rows) || both_sides(cols) ||
         corroborated(rows, 0) || corroborated(cols, 1)))
     return false;
+  return true;
+}
+
+// Where the traces `rows` and `cols` (TracedEvidence) place the missing intersection `key`:
+// every hit must agree, the crossing of a row and a column, or the crossing line refitted
+// through a single axis's hit (RefineAcross; where that axis was bridged, the crossing line
+// through its two neighbours must pass the hit), within the agreement tolerances of every hit
+// and on the cloth. False when it is not placed.
+bool CornerDetector::TracedPosition(const cv::Mat& f, const cv::Mat& cloth, double width,
+                                    const TraceHitMaps& maps, const Key& key,
+                                    const std::map<Key, Vector2d>& known,
+                                    const std::vector<TraceHit>& rows,
+                                    const std::vector<TraceHit>& cols, bool bridged,
+                                    Vector2d* x_out) const {
+  const std::map<Key, std::vector<TraceHit>>& bridge_row = maps.bridge_row;
+  const std::map<Key, std::vector<TraceHit>>& bridge_col = maps.bridge_col;
   // Every trace reaching the key must agree.
   bool agree = true;
   std::vector<TraceHit> all = rows;
@@ -2141,6 +2177,17 @@ bool CornerDetector::PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, doub
         std::abs((x - h.p).dot(h.d)) > options_.trace_agreement_along_px)
       near_all = false;
   if (!near_all || !OnCloth(cloth, x, 0)) return false;
+  *x_out = x;
+  return true;
+}
+
+// A traced crossing x for `key` that belongs to another part of the grid or stopped short
+// (PlaceTracedKey): see the checks below. rows, cols: the hits it was placed from.
+bool CornerDetector::ForeignToTrace(const Key& key, const Vector2d& x,
+                                    const std::vector<TraceHit>& rows,
+                                    const std::vector<TraceHit>& cols) const {
+  std::vector<TraceHit> all = rows;
+  all.insert(all.end(), cols.begin(), cols.end());
   // A crossing among labelled squares of other cells is another part of the grid (a trace
   // run on from the sheet onto a flap folded over it): only the cells around the key and
   // their neighbours may lie within 0.4 pitch of it.
@@ -2172,7 +2219,22 @@ bool CornerDetector::PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, doub
       if (h.from > 0 ? cell_index <= index - 1 : cell_index >= index) foreign = true;
     }
   }
-  if (foreign || (multi_part_ && AtOtherPart(key, x, false))) return false;
+  return foreign || (multi_part_ && AtOtherPart(key, x, false));
+}
+
+bool CornerDetector::PlaceTracedKey(const cv::Mat& f, const cv::Mat& cloth, double width,
+                                    const TraceHitMaps& maps, const Key& key,
+                                    std::map<Key, Vector2d>* known_io,
+                                    std::vector<Corner>* kept_io) const {
+  std::map<Key, Vector2d>& known = *known_io;
+  std::vector<Corner>& kept = *kept_io;
+  if (flap_keys_.count(key)) return false;  // a flap's crease is a rim, not a fold to trace
+  std::vector<TraceHit> rows, cols;
+  bool bridged = false;
+  if (!TracedEvidence(f, cloth, width, maps, key, known, &rows, &cols, &bridged)) return false;
+  Vector2d x;
+  if (!TracedPosition(f, cloth, width, maps, key, known, rows, cols, bridged, &x)) return false;
+  if (ForeignToTrace(key, x, rows, cols)) return false;
   bool clash = false;
   for (const auto& [k2, p2] : known)
     if ((p2 - x).norm() < 2.0) clash = true;
