@@ -460,30 +460,30 @@ Eigen::Vector2i ClothAxes::ClothLabel(const GridSpec& cloth, int i_seen, int j_s
   return {along(u, cloth.num_u), along(v, cloth.num_v)};
 }
 
-void ClothAxes::ToCloth(const GridSpec& cloth, std::vector<Corner>* corners) const {
-  Check();
-  if (IsImageFrame()) return;
-  for (Corner& c : *corners) {
-    const Eigen::Vector2i ij = ClothLabel(cloth, c.i, c.j);
-    c.i = ij.x();
-    c.j = ij.y();
+namespace {
+// Relabels labelled items (Corner, CornerNotPlaced: members i, j) with the cloth's own (i,j)
+// and re-sorts them by (j, i).
+template <class Labelled>
+void RelabelToCloth(const ClothAxes& axes, const GridSpec& cloth, std::vector<Labelled>* items) {
+  axes.Check();
+  if (axes.IsImageFrame()) return;
+  for (Labelled& x : *items) {
+    const Eigen::Vector2i ij = axes.ClothLabel(cloth, x.i, x.j);
+    x.i = ij.x();
+    x.j = ij.y();
   }
-  std::sort(corners->begin(), corners->end(),
-            [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });
+  std::sort(items->begin(), items->end(), [](const Labelled& a, const Labelled& b) {
+    return a.j != b.j ? a.j < b.j : a.i < b.i;
+  });
+}
+}  // namespace
+
+void ClothAxes::ToCloth(const GridSpec& cloth, std::vector<Corner>* corners) const {
+  RelabelToCloth(*this, cloth, corners);
 }
 
 void ClothAxes::ToCloth(const GridSpec& cloth, std::vector<CornerNotPlaced>* not_placed) const {
-  Check();
-  if (IsImageFrame()) return;
-  for (CornerNotPlaced& n : *not_placed) {
-    const Eigen::Vector2i ij = ClothLabel(cloth, n.i, n.j);
-    n.i = ij.x();
-    n.j = ij.y();
-  }
-  std::sort(not_placed->begin(), not_placed->end(),
-            [](const CornerNotPlaced& a, const CornerNotPlaced& b) {
-              return a.j != b.j ? a.j < b.j : a.i < b.i;
-            });
+  RelabelToCloth(*this, cloth, not_placed);
 }
 
 void MeasureOptions::Check() const {
