@@ -682,29 +682,30 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // Detection labels what the image shows; the cloth's own labels follow from its axes.
   const GridSpec seen_grid = options.cloth_axes.SeenGrid(grid);
   result.left = DetectGrid(capture.color, mask, seen_grid, options.detection, xyz_at);
-  // The detection's reasons for the intersections it did not place, by their cloth labels (the
-  // overrides' shift applies to every label; their rejections are added below).
-  std::map<std::pair<int, int>, CornerNotPlaced> not_placed;
+  // Why each intersection without a left corner has none, by cloth label: the detection's
+  // reasons, then those of this stage's drops below (a later entry replaces an earlier one; only
+  // the labels left without a corner are reported). The overrides' shift applies to every label.
+  const Eigen::Vector2i shift =
+      options.overrides ? options.overrides->shift : Eigen::Vector2i::Zero();
+  std::map<std::pair<int, int>, CornerNotPlaced> why;
+  auto record = [&](int i, int j, CornerDrop reason, const Vector2d& px) {
+    CornerNotPlaced n;
+    n.i = i;
+    n.j = j;
+    n.why = reason;
+    n.px = px;
+    why[{i, j}] = n;
+  };
   options.cloth_axes.ToCloth(grid, &result.left.not_placed);
-  for (CornerNotPlaced n : result.left.not_placed) {
-    if (options.overrides) {
-      n.i += options.overrides->shift.x();
-      n.j += options.overrides->shift.y();
-    }
-    not_placed[{n.i, n.j}] = n;
-  }
+  for (const CornerNotPlaced& n : result.left.not_placed)
+    record(n.i + shift.x(), n.j + shift.y(), n.why, n.px);
   options.cloth_axes.ToCloth(grid, &result.left.corners);
-  // Where the corners were before the overrides, by their label after its shift.
-  std::map<std::pair<int, int>, Vector2d> before_overrides;
   if (options.overrides) {
+    // A corner the overrides reject or relabel leaves its (shifted) label without one.
     for (const auto& c : result.left.corners)
-      before_overrides[{c.i + options.overrides->shift.x(), c.j + options.overrides->shift.y()}] =
-          c.px;
+      record(c.i + shift.x(), c.j + shift.y(), CornerDrop::kOverridden, c.px);
     ApplyLabelOverrides(*options.overrides, grid, &result.left.corners);
   }
-  // Where the corners dropped below were (cloth labels).
-  std::map<std::pair<int, int>, Vector2d> before_occlusion, before_surface;
-  for (const auto& c : result.left.corners) before_occlusion[{c.i, c.j}] = c.px;
   // Corners at an occlusion edge of the depth map: the intersection may be hidden by the cloth
   // in front (measured on the bundled corner_fold scene: the two mislabelled corners beside the
   // folded tip have 8 % and 68 % of their depths off the plane, no corner of the other bundled
@@ -717,9 +718,13 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
       const int r = c.beside_flap_edge ? std::min(options.occlusion_window_radius_px,
                                                   options.flap_edge_occlusion_radius_px)
                                        : options.occlusion_window_radius_px;
-      if (!AtOcclusionEdgeWithin(capture.depth, c.px, r, options)) kept.push_back(c);
+      if (!AtOcclusionEdgeWithin(capture.depth, c.px, r, options))
+        kept.push_back(c);
+      else
+        record(c.i, c.j, CornerDrop::kAtOcclusionEdge, c.px);
     }
-    for (const auto& c : kept) before_surface[{c.i, c.j}] = c.px;
+    // Recorded for every corner kept so far; only those the surface check drops stay without one.
+    for (const auto& c : kept) record(c.i, c.j, CornerDrop::kOffSheetSurface, c.px);
     result.left.corners = KeepFlapEdgeCornersOnTheirSurface(
         kept, capture.depth, options.occlusion_depth_step_m, options.flap_edge_clear_px);
   }
@@ -734,18 +739,9 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
         CornerNotPlaced n;
         n.i = i;
         n.j = j;
-        if (auto it = not_placed.find({i, j}); it != not_placed.end()) {
-          n = it->second;
-        } else if (auto s = before_surface.find({i, j}); s != before_surface.end()) {
-          n.why = CornerDrop::kOffSheetSurface;
-          n.px = s->second;
-        } else if (auto o = before_occlusion.find({i, j}); o != before_occlusion.end()) {
-          n.why = CornerDrop::kAtOcclusionEdge;
-          n.px = o->second;
-        } else if (options.overrides) {
-          n.why = CornerDrop::kOverridden;
-          if (auto b = before_overrides.find({i, j}); b != before_overrides.end()) n.px = b->second;
-        }
+        // No entry: a label the overrides' shift brought in from outside the detected grid.
+        n.why = options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare;
+        if (auto it = why.find({i, j}); it != why.end()) n = it->second;
         out.push_back(n);
       }
     result.left.not_placed = std::move(out);
