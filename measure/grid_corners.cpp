@@ -937,7 +937,7 @@ class CornerDetector {
   std::set<Key> clean_border_t_;
   // Why an intersection was dropped, by the last stage that dropped it, and where it was then
   // (NotPlaced).
-  std::map<Key, std::pair<CornerDrop, Vector2d>> why_;
+  NotPlacedReasons why_;
   // Some square lies on a part other than the main one (set by FilterCorners).
   bool multi_part_ = false;
 };
@@ -2273,20 +2273,32 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
 }
 
 std::vector<CornerNotPlaced> CornerDetector::NotPlaced(const std::vector<Corner>& kept) const {
+  // Seeded intersections that no stage dropped were not refined; the others had no square.
+  NotPlacedReasons why = why_;
+  for (const auto& [key, p] : pending_)
+    why.emplace(key, std::pair{CornerDrop::kNotRefined,
+                               Vector2d::Constant(std::numeric_limits<double>::quiet_NaN())});
+  return IntersectionsWithoutCorner(grid_, kept, why, CornerDrop::kNoSquare);
+}
+
+std::vector<CornerNotPlaced> IntersectionsWithoutCorner(const GridSpec& grid,
+                                                        const std::vector<Corner>& corners,
+                                                        const NotPlacedReasons& why,
+                                                        CornerDrop fallback) {
   std::set<Key> placed;
-  for (const Corner& c : kept) placed.insert({c.i, c.j});
+  for (const Corner& c : corners) placed.insert({c.i, c.j});
   std::vector<CornerNotPlaced> out;
-  for (int j = 0; j < grid_.num_v; ++j)
-    for (int i = 0; i < grid_.num_u; ++i) {
+  for (int j = 0; j < grid.num_v; ++j)
+    for (int i = 0; i < grid.num_u; ++i) {
       if (placed.count({i, j})) continue;
       CornerNotPlaced n;
       n.i = i;
       n.j = j;
-      const auto it = why_.find({i, j});
-      n.why = it != why_.end()         ? it->second.first
-              : pending_.count({i, j}) ? CornerDrop::kNotRefined
-                                       : CornerDrop::kNoSquare;
-      if (it != why_.end()) n.px = it->second.second;
+      n.why = fallback;
+      if (const auto it = why.find({i, j}); it != why.end()) {
+        n.why = it->second.first;
+        n.px = it->second.second;
+      }
       out.push_back(n);
     }
   return out;

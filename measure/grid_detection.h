@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <functional>
 #include <limits>
+#include <map>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -439,6 +440,16 @@ struct CornerNotPlaced {
   /// kNoSquare, kNotRefined).
   Vector2d px = Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
 };
+
+/// Reasons for intersections without a corner, by their (i, j): the reason and where the
+/// intersection was when it was dropped (NaN when it had no estimate).
+using NotPlacedReasons = std::map<std::pair<int, int>, std::pair<CornerDrop, Vector2d>>;
+/// Every intersection of `grid` without one of `corners`, sorted by (j, i), with its reason from
+/// `why`, or `fallback` (no position) where `why` has no entry.
+std::vector<CornerNotPlaced> IntersectionsWithoutCorner(const GridSpec& grid,
+                                                        const std::vector<Corner>& corners,
+                                                        const NotPlacedReasons& why,
+                                                        CornerDrop fallback);
 
 /// Stage 4 (report 3.2.3): for every intersection with ≥ 1 labelled square around it, the point
 /// minimising the largest distance to the surrounding squares (3–4 squares, or 2 diagonal ones;

@@ -687,14 +687,9 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // the labels left without a corner are reported). The overrides' shift applies to every label.
   const Eigen::Vector2i shift =
       options.overrides ? options.overrides->shift : Eigen::Vector2i::Zero();
-  std::map<std::pair<int, int>, CornerNotPlaced> why;
+  NotPlacedReasons why;
   auto record = [&](int i, int j, CornerDrop reason, const Vector2d& px) {
-    CornerNotPlaced n;
-    n.i = i;
-    n.j = j;
-    n.why = reason;
-    n.px = px;
-    why[{i, j}] = n;
+    why[{i, j}] = {reason, px};
   };
   options.cloth_axes.ToCloth(grid, &result.left.not_placed);
   for (const CornerNotPlaced& n : result.left.not_placed)
@@ -728,24 +723,11 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     result.left.corners = KeepFlapEdgeCornersOnTheirSurface(
         kept, capture.depth, options.occlusion_depth_step_m, options.flap_edge_clear_px);
   }
-  // Every intersection of the cloth's grid without a left corner, and why.
-  {
-    std::set<std::pair<int, int>> placed;
-    for (const auto& c : result.left.corners) placed.insert({c.i, c.j});
-    std::vector<CornerNotPlaced> out;
-    for (int j = 0; j < grid.num_v; ++j)
-      for (int i = 0; i < grid.num_u; ++i) {
-        if (placed.count({i, j})) continue;
-        CornerNotPlaced n;
-        n.i = i;
-        n.j = j;
-        // No entry: a label the overrides' shift brought in from outside the detected grid.
-        n.why = options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare;
-        if (auto it = why.find({i, j}); it != why.end()) n = it->second;
-        out.push_back(n);
-      }
-    result.left.not_placed = std::move(out);
-  }
+  // Every intersection of the cloth's grid without a left corner, and why (without an entry: a
+  // label the overrides' shift brought in from outside the detected grid).
+  result.left.not_placed = IntersectionsWithoutCorner(
+      grid, result.left.corners, why,
+      options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare);
 
   const std::vector<Corner>* right_corners = nullptr;
   if (!right_bgr.empty()) {
