@@ -17,10 +17,12 @@
 #include "core/error.h"
 #include "measure/chamfer.h"
 #include "measure/grid_detection.h"
+#include "measure/grid_template.h"
 
 namespace drapelab::measure {
 
 void CornerOptions::Check() const {
+  template_fit.Check();
   DRAPELAB_CHECK_INPUT(smoothing_sigma_px >= 0, "corners.smoothing_sigma_px must be ≥ 0");
   DRAPELAB_CHECK_INPUT(window_fraction > 0.05 && window_fraction < 0.5,
                        "corners.window_fraction must be in (0.05, 0.5)");
@@ -78,6 +80,8 @@ std::string_view ToString(CornerSeed seed) {
       return "extrapolated";
     case CornerSeed::kCellGeometry:
       return "cell";
+    case CornerSeed::kTemplate:
+      return "template";
     case CornerSeed::kTraced:
       return "traced";
   }
@@ -814,6 +818,7 @@ class CornerDetector {
   void TraceFoldLines(std::vector<Corner>* kept_io);
   // Every grid intersection without a corner in `kept`, and why (sorted by (j, i)).
   std::vector<CornerNotPlaced> NotPlaced(const std::vector<Corner>& kept) const;
+  void PlaceByTemplate(std::vector<Corner>* kept, std::vector<CornerNotPlaced>* without) const;
 
  private:
   struct Pending {
@@ -2268,8 +2273,20 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   detector.DropBorderCurvatureOutliers();
   std::vector<Corner> kept = detector.FilterCorners();
   if (options.trace_fold_lines) detector.TraceFoldLines(&kept);
-  if (not_placed) *not_placed = detector.NotPlaced(kept);
+  std::vector<CornerNotPlaced> without = detector.NotPlaced(kept);
+  if (options.template_fit.enabled) detector.PlaceByTemplate(&kept, &without);
+  if (not_placed) *not_placed = std::move(without);
   return kept;
+}
+
+// The intersections still without a corner, fitted with the grid's picture (grid_template.h).
+// Those beside a flap's free edge are marked as the line fits mark theirs.
+void CornerDetector::PlaceByTemplate(std::vector<Corner>* kept,
+                                     std::vector<CornerNotPlaced>* without) const {
+  GridTemplateFitter(set_, lattice_, grid_, options_.template_fit)
+      .AddCorners(kept, without, [&](Corner* c) {
+        c->beside_flap_edge = BesideFlapEdge({c->i, c->j}, c->px, set_.pitch_px);
+      });
 }
 
 std::vector<CornerNotPlaced> CornerDetector::NotPlaced(const std::vector<Corner>& kept) const {
@@ -2412,6 +2429,7 @@ GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const Gr
   out.corners =
       DetectCorners(out.squares, out.lattice, grid, mask, options.corners, &out.not_placed);
   if (out.corners.empty()) throw FailureError("no grid corners found: " + out.BriefReport());
+
   return out;
 }
 

@@ -219,6 +219,33 @@ SquareLattice LabelSquares(const SquareSet& squares, const Neighbourhoods& neigh
 // ---------------------------------------------------------------------------------------------
 // Stage 4: corners.
 
+/// The last step of DetectCorners (grid_template.h): intersections the line fits left without a
+/// corner placed by fitting the printed grid's picture to the image around them.
+struct TemplateFitOptions {
+  bool enabled = true;
+  /// Window: cell coordinates within ±half_window_pitch of the intersection.
+  double half_window_pitch = 0.6;
+  /// A pixel is used only within cell_margin_pitch of the cell of the square it is nearest.
+  double cell_margin_pitch = 0.12;
+  /// On the grid's border, pixels beyond the border line's centre by more than this (pitches)
+  /// are not used: the margin beyond may carry stripes close to the border line.
+  double border_margin_pitch = 0.05;
+  /// The prior on the neighbours' positions: a neighbour's misfit of prior_scale_px counts as much
+  /// as an intensity misfit of robust_scale (the robust loss's scale, 0..255 intensity units).
+  double prior_scale_px = 1.0;
+  double robust_scale = 20.0;
+  /// Kept only when R² ≥ min_r2 and c1 ≥ min_contrast_ratio × the detected corners' median c1.
+  /// min_r2 is the 5th percentile of R² over detected corners on the bundled scenes (0.86).
+  double min_r2 = 0.85;
+  double min_contrast_ratio = 0.5;
+  /// Rounds: corners placed in one round are neighbours in the next.
+  int max_rounds = 6;
+  /// Detected corners fitted (with free line width and blur) to learn the scene's width, blur
+  /// and contrast; evenly spread over those with four squares.
+  int num_reference_corners = 12;
+  void Check() const;
+};
+
 struct CornerOptions {
   /// Gaussian smoothing of the channel before the gradient-based refinement, pixels.
   double smoothing_sigma_px = 1.0;
@@ -377,12 +404,14 @@ struct CornerOptions {
   int trace_bridge_max_gap = 6;
   double trace_bridge_min_prominence = 4.0;
   double trace_bridge_min_ratio = 2.0;
+  TemplateFitOptions template_fit;
   void Check() const;
 };
 
 /// How the starting point of a corner was found.
 /// kTraced: found by fold tracing (CornerOptions::trace_fold_lines), no squares around it.
-enum class CornerSeed { kMinimax, kExtrapolated, kCellGeometry, kTraced };
+/// kTemplate: placed by the grid template fit (grid_template.h) after the line fits gave none.
+enum class CornerSeed { kMinimax, kExtrapolated, kCellGeometry, kTraced, kTemplate };
 std::string_view ToString(CornerSeed seed);
 
 struct Corner {

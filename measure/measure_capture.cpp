@@ -737,6 +737,11 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     GridDetectionOptions right_options = options.detection;
     right_options.squares.pitch_px = result.left.squares.pitch_px;
     right_options.squares.channel = result.left.squares.channel_used;
+    // The template fit places the left image's intersections only: in the right image it also
+    // fits intersections that camera cannot see, beside a flap's edge, to the lines nearby
+    // (bundled corner_fold (9,0), (9,1): 2.6 and 1.3 px off), and a right corner is used without
+    // the left image's occlusion and surface checks.
+    right_options.corners.template_fit.enabled = false;
     const cv::Mat right_mask = RightMaskFromLeft(capture, *calib, right_bgr.size());
     try {
       result.right = DetectGrid(right_bgr, right_mask, seen_grid, right_options);

@@ -1,10 +1,13 @@
 // Options that add the corners at corner_fold's crease, whose folded corner rolls over there:
+// - CornerOptions::template_fit: the flap's border T junctions beside the crease, and a crossing
+//   beside it with a square missing, placed by fitting the grid's picture (grid_template.h);
 // - CornerOptions::trace_rim_lines: the L junctions on the roll's rim (both lines end at the
 //   silhouette) are found only when their lines are traced from inside;
 // - CornerOptions::flap_border_max_rms_px: a T junction on the flap's border beside the crease
 //   (one of its two squares missing) is kept where both its lines fit cleanly.
-// Each corner an option adds lies within 0.5 px of the renderer's truth, with the right label,
-// and every other corner is the same with the option on or off.
+// Each corner an option adds lies within 0.5 px of the renderer's truth (the template fit's within
+// issue 6's 1 px), with the right label, and every other corner is the same with the option on or
+// off.
 #include <functional>
 #include <iostream>
 #include <map>
@@ -21,8 +24,10 @@ namespace drapelab::measure {
 namespace {
 
 // Detects corner_fold's grid in the left image with the default options and with `switch_off`
-// applied; returns how many corners the default adds, each checked against its truth.
-int CornersAddedOnCornerFold(const std::function<void(CornerOptions*)>& switch_off) {
+// applied (both without the template fit, which places some of the same corners, unless
+// `with_template`); returns how many corners the default adds, each checked against its truth.
+int CornersAddedOnCornerFold(const std::function<void(CornerOptions*)>& switch_off,
+                             bool with_template = false, double max_error_px = 0.5) {
   const sim::Scene scene = sim::LoadScene(
       (drapelab::testing::SourceDir() / "datasets" / "scenes" / "corner_fold.json").string());
   datasets::SynthOptions o;
@@ -30,6 +35,7 @@ int CornersAddedOnCornerFold(const std::function<void(CornerOptions*)>& switch_o
   const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, o);
   const auto& r = synth.render;
   GridDetectionOptions on, off;
+  on.corners.template_fit.enabled = off.corners.template_fit.enabled = with_template;
   switch_off(&off.corners);
   const GridDetection with = DetectGrid(r.left, r.mask_left, synth.pattern.grid, on);
   const GridDetection without = DetectGrid(r.left, r.mask_left, synth.pattern.grid, off);
@@ -51,7 +57,7 @@ int CornersAddedOnCornerFold(const std::function<void(CornerOptions*)>& switch_o
     EXPECT_EQ(t.ij(k, 1), c.j);
     EXPECT_TRUE(t.visible_left(k)) << "(" << c.i << "," << c.j << ")";
     const double e = (t.px_left.row(k).transpose() - c.px).norm();
-    EXPECT_LE(e, 0.5) << "(" << c.i << "," << c.j << ") at " << c.px.transpose();
+    EXPECT_LE(e, max_error_px) << "(" << c.i << "," << c.j << ") at " << c.px.transpose();
     std::cout << "added (" << c.i << "," << c.j << "): " << e << " px from its truth\n";
   }
   EXPECT_EQ(changed, 0);
@@ -67,6 +73,13 @@ TEST(MeasureRimJunctions, TracedLinesAddTheRimCornersWithinHalfAPixel) {
 TEST(MeasureRimJunctions, CleanFitsKeepTheFlapsBorderJunctionsBesideItsCrease) {
   // Measured: (20,7), 0.42 px from its truth.
   EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->flap_border_max_rms_px = 0; }), 1);
+}
+
+TEST(MeasureRimJunctions, TheTemplateFitAddsTheFlapsBorderCornersWithinOnePixel) {
+  // Measured: (12,0) 0.06, (13,0) 0.10, (12,1) 0.56, (20,10) 0.85 px from their truth.
+  EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->template_fit.enabled = false; },
+                                     true, 1.0),
+            4);
 }
 
 }  // namespace

@@ -141,6 +141,15 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
                      std::to_string((rc.px - t.px_right.row(k).transpose()).norm()) +
                      " px from its truth";
           return "; not found there";
+        }() << [&]() -> std::string {
+          for (const auto& np : m.left.not_placed)
+            if (std::make_pair(np.i, np.j) == seen_ij(t.ij(k, 0), t.ij(k, 1)))
+              return std::string("; not placed: ") + ToCode(np.why) +
+                     (np.px.allFinite()
+                          ? ", " + std::to_string((np.px - t.px_left.row(k).transpose()).norm()) +
+                                " px from its truth when dropped"
+                          : "");
+          return "";
         }() << "\n";
   }
   if (const char* dir = std::getenv("MEASURE_OVERLAY_DIR")) {

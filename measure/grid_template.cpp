@@ -1,0 +1,512 @@
+#include "measure/grid_template.h"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include <Eigen/Dense>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace drapelab::measure {
+
+void TemplateFitOptions::Check() const {
+  DRAPELAB_CHECK_INPUT(half_window_pitch > 0 && half_window_pitch <= 1,
+                       "template_fit.half_window_pitch must be in (0, 1]");
+  DRAPELAB_CHECK_INPUT(cell_margin_pitch >= 0, "template_fit.cell_margin_pitch must be ≥ 0");
+  DRAPELAB_CHECK_INPUT(border_margin_pitch >= 0, "template_fit.border_margin_pitch must be ≥ 0");
+  DRAPELAB_CHECK_INPUT(prior_scale_px > 0, "template_fit.prior_scale_px must be > 0");
+  DRAPELAB_CHECK_INPUT(robust_scale > 0, "template_fit.robust_scale must be > 0");
+  DRAPELAB_CHECK_INPUT(min_r2 <= 1, "template_fit.min_r2 must be ≤ 1");
+  DRAPELAB_CHECK_INPUT(min_contrast_ratio >= 0, "template_fit.min_contrast_ratio must be ≥ 0");
+  DRAPELAB_CHECK_INPUT(max_rounds >= 1, "template_fit.max_rounds must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(num_reference_corners >= 1,
+                       "template_fit.num_reference_corners must be ≥ 1");
+}
+
+namespace {
+
+using Key = std::pair<int, int>;
+using Matrix3d = Eigen::Matrix3d;
+
+// Bounds of the fitted line width (pitches) and blur (pixels).
+constexpr double kMinWidth = 0.03, kMaxWidth = 0.3, kMinBlur = 0.3, kMaxBlur = 2.5;
+
+Vector2d Apply(const Matrix3d& H, const Vector2d& ab) {
+  const Eigen::Vector3d q = H * Eigen::Vector3d(ab.x(), ab.y(), 1.0);
+  return q.head<2>() / q.z();
+}
+
+// The fit of one window: pixels, their intensities and the cell of the square each is nearest,
+// the neighbours' prior, and the model's parameters x = (E: 8 entries of the correction
+// H = H0 (I + E), then the line width and blur when they are fitted).
+struct Window {
+  const GridSpec* grid = nullptr;
+  int i = 0, j = 0;
+  Matrix3d H0;
+  std::vector<Vector2d> px;
+  std::vector<double> intensity;
+  std::vector<Eigen::Vector2i> cell;  // nearest square's cell minus (i, j): −1 or 0 per axis
+  std::vector<Vector2d> prior_ab, prior_px;
+  double prior_weight = 1;  // residual per pixel of a neighbour's misfit
+  double half = 0.6, cell_margin = 0.12, border_margin = 0.05;
+  bool free_shape = true;
+  double width = 0.1, blur = 0.8;
+  std::vector<char> use;  // per pixel: in the window for the current outer iteration
+
+  Matrix3d H(const Eigen::VectorXd& x) const {
+    Matrix3d E;
+    E << x(0), x(1), x(2), x(3), x(4), x(5), x(6), x(7), 0.0;
+    return H0 * (Matrix3d::Identity() + E);
+  }
+  // Cell coordinates of each pixel under H.
+  void CellCoordinates(const Matrix3d& Hm, std::vector<Vector2d>* ab,
+                       std::vector<Vector2d>* grad) const {
+    const Matrix3d Hi = Hm.inverse();
+    ab->resize(px.size());
+    grad->resize(px.size());
+    for (size_t k = 0; k < px.size(); ++k) {
+      const Eigen::Vector3d q = Hi * Eigen::Vector3d(px[k].x(), px[k].y(), 1.0);
+      const double a = q.x() / q.z(), b = q.y() / q.z();
+      (*ab)[k] = Vector2d(a, b);
+      // |∇a|, |∇b| over the pixel coordinates: pitches per pixel across each family of lines.
+      const double ax = (Hi(0, 0) - a * Hi(2, 0)) / q.z(), ay = (Hi(0, 1) - a * Hi(2, 1)) / q.z();
+      const double bx = (Hi(1, 0) - b * Hi(2, 0)) / q.z(), by = (Hi(1, 1) - b * Hi(2, 1)) / q.z();
+      (*grad)[k] = Vector2d(std::hypot(ax, ay), std::hypot(bx, by));
+    }
+  }
+  // Marks the pixels of the window under H: within the half window (and the border's limit) and
+  // within the margin of the cell of the square they are nearest.
+  void Select(const Matrix3d& Hm) {
+    std::vector<Vector2d> ab, grad;
+    CellCoordinates(Hm, &ab, &grad);
+    const double lo_a = i == 0 ? -border_margin : -half;
+    const double hi_a = i == grid->num_u - 1 ? border_margin : half;
+    const double lo_b = j == 0 ? -border_margin : -half;
+    const double hi_b = j == grid->num_v - 1 ? border_margin : half;
+    use.assign(px.size(), 0);
+    for (size_t k = 0; k < px.size(); ++k) {
+      const double a = ab[k].x(), b = ab[k].y();
+      use[k] = a >= lo_a && a <= hi_a && b >= lo_b && b <= hi_b && a >= cell[k].x() - cell_margin &&
+               a <= cell[k].x() + 1 + cell_margin && b >= cell[k].y() - cell_margin &&
+               b <= cell[k].y() + 1 + cell_margin;
+    }
+  }
+  int NumUsed() const { return static_cast<int>(std::count(use.begin(), use.end(), 1)); }
+
+  // Residuals (intensity misfits of the used pixels, then the neighbours' prior) after the
+  // photometric coefficients (c0, c_a, c_b, c1) are solved for by weighted least squares, and,
+  // when J is given, their derivatives by x with those coefficients and the lines' image widths
+  // (|∇a|, |∇b|) held fixed (a Gauss–Newton approximation that converges to the same minimum).
+  Eigen::VectorXd Residuals(const Eigen::VectorXd& x, const Eigen::VectorXd& weights,
+                            Eigen::MatrixXd* J = nullptr, Eigen::Vector4d* coef = nullptr,
+                            double* r2 = nullptr) const {
+    const int m_params = static_cast<int>(x.size());
+    const double w = free_shape ? x(8) : width, s = free_shape ? x(9) : blur;
+    const double k = 1.0 / (s * std::sqrt(2.0));
+    constexpr double kInvSqrtPi = 0.56418958354775628;
+    const Matrix3d Hm = H(x);
+    Matrix3d E;
+    E << x(0), x(1), x(2), x(3), x(4), x(5), x(6), x(7), 0.0;
+    const Matrix3d M = (Matrix3d::Identity() + E).inverse();
+    const Matrix3d Hi = M * H0.inverse();
+    const int n = static_cast<int>(weights.size());
+    Eigen::MatrixXd A(n, 4);
+    Eigen::VectorXd y(n);
+    // Per used pixel: a, b, and the derivatives of L by a, b, w and s.
+    Eigen::MatrixXd dL;
+    std::vector<Eigen::Vector3d> u_of;
+    if (J) {
+      dL.resize(n, 4);
+      u_of.resize(n);
+    }
+    for (size_t p = 0, r = 0; p < px.size(); ++p) {
+      if (!use[p]) continue;
+      const Eigen::Vector3d u = Hi * Eigen::Vector3d(px[p].x(), px[p].y(), 1.0);
+      const double ab[2] = {u.x() / u.z(), u.y() / u.z()};
+      // |∇a|, |∇b| over the pixel coordinates: pitches per pixel across each family of lines.
+      const double ax = (Hi(0, 0) - ab[0] * Hi(2, 0)) / u.z(),
+                   ay = (Hi(0, 1) - ab[0] * Hi(2, 1)) / u.z();
+      const double bx = (Hi(1, 0) - ab[1] * Hi(2, 0)) / u.z(),
+                   by = (Hi(1, 1) - ab[1] * Hi(2, 1)) / u.z();
+      const double grad[2] = {std::hypot(ax, ay), std::hypot(bx, by)};
+      // The line picture L: the nearest line of each family (the others are ≥ 1 − w pitches
+      // away and contribute nothing), the larger of the two.
+      double L = 0;
+      Eigen::Vector4d dLr = Eigen::Vector4d::Zero();
+      for (int axis = 0; axis < 2; ++axis) {
+        const double c = ab[axis];
+        const int first = axis == 0 ? i : j, count = axis == 0 ? grid->num_u : grid->num_v;
+        const int m = std::clamp(static_cast<int>(std::lround(c)), -first, count - 1 - first);
+        if (m < -1 || m > 1) continue;
+        const double g = std::max(grad[axis], 1e-9);
+        const double d = std::abs(c - m) / g, hw = 0.5 * w / g;
+        const double P = 0.5 * (std::erf((d + hw) * k) - std::erf((d - hw) * k));
+        if (P <= L) continue;
+        L = P;
+        if (!J) continue;
+        const double ep = std::exp(-k * k * (d + hw) * (d + hw)),
+                     em = std::exp(-k * k * (d - hw) * (d - hw));
+        dLr.setZero();
+        dLr(axis) = k * kInvSqrtPi * (ep - em) * (c >= m ? 1.0 : -1.0) / g;
+        dLr(2) = k * kInvSqrtPi * (ep + em) * 0.5 / g;
+        dLr(3) = kInvSqrtPi * ((d + hw) * ep - (d - hw) * em) * (-k / s);
+      }
+      A.row(r) << 1.0, ab[0], ab[1], L;
+      y(r) = intensity[p];
+      if (J) {
+        dL.row(r) = dLr.transpose();
+        u_of[r] = u;
+      }
+      ++r;
+    }
+    // Weighted least squares by the normal equations (4 × 4).
+    const Eigen::MatrixXd WA = weights.asDiagonal() * A;
+    const Eigen::Matrix4d AtWA = A.transpose() * WA;
+    const Eigen::Vector4d c = AtWA.ldlt().solve(WA.transpose() * y);
+    if (coef) *coef = c;
+    const Eigen::VectorXd photometric = A * c - y;
+    if (r2) {
+      const double mean = y.mean();
+      *r2 = 1.0 - photometric.squaredNorm() / std::max((y.array() - mean).square().sum(), 1e-12);
+    }
+    const int n_prior = static_cast<int>(prior_ab.size());
+    Eigen::VectorXd out(n + 2 * n_prior);
+    out.head(n) = photometric;
+    if (J) J->setZero(n + 2 * n_prior, m_params);
+    for (int r = 0; J && r < n; ++r) {
+      // (a, b) = (u0, u1) / u2 with u = (I + E)⁻¹ H0⁻¹ x: ∂u/∂E_rs = −M e_r u_s.
+      const Eigen::Vector3d& u = u_of[r];
+      const double a = A(r, 1), b = A(r, 2);
+      const double fa = c(1) + c(3) * dL(r, 0), fb = c(2) + c(3) * dL(r, 1);
+      for (int e = 0; e < 8; ++e) {
+        const int row = e / 3, col = e % 3;
+        const double da = -u(col) * (M(0, row) - a * M(2, row)) / u.z();
+        const double db = -u(col) * (M(1, row) - b * M(2, row)) / u.z();
+        (*J)(r, e) = fa * da + fb * db;
+      }
+      if (free_shape) {
+        (*J)(r, 8) = c(3) * dL(r, 2);
+        (*J)(r, 9) = c(3) * dL(r, 3);
+      }
+    }
+    for (int q = 0; q < n_prior; ++q) {
+      const Eigen::Vector3d sq(prior_ab[q].x(), prior_ab[q].y(), 1.0);
+      const Eigen::Vector3d z = Hm * sq;
+      const Vector2d P = z.head<2>() / z.z();
+      out.segment<2>(n + 2 * q) = prior_weight * (P - prior_px[q]);
+      if (!J) continue;
+      // z = H0 (I + E) s: ∂z/∂E_rs = H0 e_r s_s.
+      for (int e = 0; e < 8; ++e) {
+        const int row = e / 3, col = e % 3;
+        const Eigen::Vector3d dz = H0.col(row) * sq(col);
+        J->block<2, 1>(n + 2 * q, e) = prior_weight * (dz.head<2>() - P * dz.z()) / z.z();
+      }
+    }
+    return out;
+  }
+};
+
+// Soft-L1 weights ρ'(r²/f²) = 1/√(1 + r²/f²) of the robust loss f²·2(√(1 + r²/f²) − 1).
+Eigen::VectorXd RobustWeights(const Eigen::VectorXd& r, double f) {
+  return (1.0 + (r.array() / f).square()).rsqrt().matrix();
+}
+
+// Levenberg–Marquardt on the robustly weighted residuals (weights refreshed each iteration),
+// parameters clamped to their bounds.
+void Minimise(const Window& w, double robust_scale, Eigen::VectorXd* x_io) {
+  Eigen::VectorXd x = *x_io;
+  const int m = static_cast<int>(x.size());
+  auto clamp = [&](Eigen::VectorXd* v) {
+    for (int k = 0; k < 8; ++k) (*v)(k) = std::clamp((*v)(k), -1.0, 1.0);
+    if (m > 8) {
+      (*v)(8) = std::clamp((*v)(8), kMinWidth, kMaxWidth);
+      (*v)(9) = std::clamp((*v)(9), kMinBlur, kMaxBlur);
+    }
+  };
+  const int n_photo = w.NumUsed();
+  Eigen::VectorXd r = w.Residuals(x, Eigen::VectorXd::Ones(n_photo));
+  double lambda = 1e-3;
+  Eigen::MatrixXd J;
+  for (int it = 0; it < 25; ++it) {
+    const Eigen::VectorXd wt = RobustWeights(r, robust_scale);
+    const Eigen::VectorXd sw = wt.cwiseSqrt();
+    const Eigen::VectorXd photo_w = wt.head(n_photo);
+    const Eigen::VectorXd rw = sw.cwiseProduct(w.Residuals(x, photo_w, &J));
+    J = sw.asDiagonal() * J;
+    const Eigen::MatrixXd JtJ = J.transpose() * J;
+    const Eigen::VectorXd Jtr = J.transpose() * rw;
+    const double cost = rw.squaredNorm();
+    bool improved = false, converged = false;
+    for (int tries = 0; tries < 8 && !improved; ++tries) {
+      Eigen::MatrixXd Aug = JtJ;
+      Aug.diagonal() += lambda * JtJ.diagonal().cwiseMax(1e-9);
+      Eigen::VectorXd x_new = x - Aug.ldlt().solve(Jtr);
+      clamp(&x_new);
+      const Eigen::VectorXd r_new = w.Residuals(x_new, photo_w);
+      const double cost_new = sw.cwiseProduct(r_new).squaredNorm();
+      if (cost_new < cost) {
+        converged = (x_new - x).norm() < 1e-5 || cost - cost_new < 1e-6 * cost;
+        x = x_new;
+        r = r_new;
+        lambda = std::max(lambda / 3, 1e-9);
+        improved = true;
+      } else {
+        lambda *= 4;
+      }
+    }
+    if (!improved || converged) break;
+  }
+  *x_io = x;
+}
+
+}  // namespace
+
+GridTemplateFitter::GridTemplateFitter(const SquareSet& set, const SquareLattice& lattice,
+                                       const GridSpec& grid, const TemplateFitOptions& options)
+    : set_(set), lattice_(lattice), grid_(grid), options_(options) {
+  options_.Check();
+  for (size_t s = 0; s < lattice.cell.size(); ++s)
+    if (lattice.IsLabelled(static_cast<int>(s)))
+      square_at_[{lattice.cell[s].x(), lattice.cell[s].y()}] = static_cast<int>(s);
+}
+
+// The images the fits read, made on the first fit: the intensity, the eroded mask and the square
+// each pixel is nearest (a distance transform to the square interiors, each interior pixel its
+// own label, mapped back to its square).
+void GridTemplateFitter::Prepare() const {
+  if (!nearest_.empty()) return;
+  set_.channel.convertTo(intensity_, CV_32F, -1.0, 255.0);
+  cv::erode(set_.mask, inside_, cv::Mat::ones(3, 3, CV_8U));
+  const cv::Mat not_interior = set_.labels == 0;
+  cv::Mat dist, pixel_label;
+  cv::distanceTransform(not_interior, dist, pixel_label, cv::DIST_L2, 5, cv::DIST_LABEL_PIXEL);
+  double max_label = 0;
+  cv::minMaxLoc(pixel_label, nullptr, &max_label);
+  std::vector<int> square_of(static_cast<size_t>(max_label) + 1, -1);
+  for (int y = 0; y < set_.labels.rows; ++y)
+    for (int x = 0; x < set_.labels.cols; ++x)
+      if (const int l = set_.labels.at<int>(y, x); l > 0)
+        square_of[pixel_label.at<int>(y, x)] = l - 1;
+  nearest_.create(set_.labels.size(), CV_32SC1);
+  for (int y = 0; y < set_.labels.rows; ++y)
+    for (int x = 0; x < set_.labels.cols; ++x)
+      nearest_.at<int>(y, x) = square_of[pixel_label.at<int>(y, x)];
+}
+
+int GridTemplateFitter::SquareAt(int ci, int cj) const {
+  const auto it = square_at_.find({ci, cj});
+  return it == square_at_.end() ? -1 : it->second;
+}
+
+bool GridTemplateFitter::PartOfCorner(int i, int j, int part) const {
+  for (int ci = i - 1; ci <= i; ++ci)
+    for (int cj = j - 1; cj <= j; ++cj)
+      if (const int s = SquareAt(ci, cj); s >= 0 && lattice_.part[s] == part) return true;
+  return false;
+}
+
+bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
+                             double line_width_pitch, double blur_px, TemplateFit* fit) const {
+  Prepare();
+  // Its own squares: of its four cells, those detected, of their majority part.
+  std::vector<int> own;
+  for (int ci = i - 1; ci <= i; ++ci)
+    for (int cj = j - 1; cj <= j; ++cj)
+      if (const int s = SquareAt(ci, cj); s >= 0) own.push_back(s);
+  if (own.empty()) return false;
+  std::map<int, int> votes;
+  for (int s : own) ++votes[lattice_.part[s]];
+  const int part = std::max_element(votes.begin(), votes.end(), [](const auto& a, const auto& b) {
+                     return a.second < b.second;
+                   })->first;
+  own.erase(std::remove_if(own.begin(), own.end(), [&](int s) { return lattice_.part[s] != part; }),
+            own.end());
+  // Neighbours of its part within two pitches, and the homography they agree on.
+  std::vector<cv::Point2f> src, dst;
+  for (const Corner& c : corners) {
+    const int di = c.i - i, dj = c.j - j;
+    if ((di == 0 && dj == 0) || std::abs(di) > 2 || std::abs(dj) > 2) continue;
+    if (!PartOfCorner(c.i, c.j, part)) continue;
+    src.emplace_back(static_cast<float>(di), static_cast<float>(dj));
+    dst.emplace_back(static_cast<float>(c.px.x()), static_cast<float>(c.px.y()));
+  }
+  if (src.size() < 4) return false;
+  cv::Mat inliers;
+  const cv::Mat Hcv = cv::findHomography(src, dst, cv::RANSAC, 1.0, inliers);
+  if (Hcv.empty() || cv::countNonZero(inliers) < 4) return false;
+  Window w;
+  w.grid = &grid_;
+  w.i = i;
+  w.j = j;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) w.H0(r, c) = Hcv.at<double>(r, c) / Hcv.at<double>(2, 2);
+  for (size_t q = 0; q < src.size(); ++q)
+    if (inliers.at<uchar>(static_cast<int>(q))) {
+      w.prior_ab.emplace_back(src[q].x, src[q].y);
+      w.prior_px.emplace_back(dst[q].x, dst[q].y);
+    }
+  w.prior_weight = options_.robust_scale / options_.prior_scale_px;
+  w.half = options_.half_window_pitch;
+  w.cell_margin = options_.cell_margin_pitch;
+  w.border_margin = options_.border_margin_pitch;
+  // The window's pixels: inside the mask and nearest one of its own squares.
+  double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+  for (double a : {-w.half, w.half})
+    for (double b : {-w.half, w.half}) {
+      const Vector2d p = Apply(w.H0, Vector2d(a, b));
+      if (!p.allFinite()) return false;
+      x0 = std::min(x0, p.x());
+      x1 = std::max(x1, p.x());
+      y0 = std::min(y0, p.y());
+      y1 = std::max(y1, p.y());
+    }
+  const int ix0 = std::max(0, static_cast<int>(std::floor(x0)));
+  const int iy0 = std::max(0, static_cast<int>(std::floor(y0)));
+  const int ix1 = std::min(intensity_.cols - 1, static_cast<int>(std::ceil(x1)));
+  const int iy1 = std::min(intensity_.rows - 1, static_cast<int>(std::ceil(y1)));
+  if ((ix1 - ix0) * (iy1 - iy0) > 64 * 64 * 16) return false;  // a degenerate homography
+  const std::set<int> own_set(own.begin(), own.end());
+  for (int y = iy0; y <= iy1; ++y)
+    for (int x = ix0; x <= ix1; ++x) {
+      if (!inside_.at<uchar>(y, x)) continue;
+      const int s = nearest_.at<int>(y, x);
+      if (!own_set.count(s)) continue;
+      w.px.emplace_back(x, y);
+      w.intensity.push_back(intensity_.at<float>(y, x));
+      w.cell.emplace_back(lattice_.cell[s].x() - i, lattice_.cell[s].y() - j);
+    }
+  w.free_shape = line_width_pitch <= 0 || blur_px <= 0;
+  w.width = line_width_pitch;
+  w.blur = blur_px;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(w.free_shape ? 10 : 8);
+  if (w.free_shape) {
+    x(8) = 0.1;
+    x(9) = 0.8;
+  }
+  constexpr int kMinPixels = 30;
+  for (int outer = 0; outer < 3; ++outer) {
+    w.Select(w.H(x));
+    if (w.NumUsed() < kMinPixels) return false;
+    Minimise(w, options_.robust_scale, &x);
+  }
+  w.Select(w.H(x));
+  if (w.NumUsed() < kMinPixels) return false;
+  Eigen::Vector4d coef;
+  double r2 = 0;
+  w.Residuals(x, Eigen::VectorXd::Ones(w.NumUsed()), nullptr, &coef, &r2);
+  fit->px = Apply(w.H(x), Vector2d::Zero());
+  fit->r2 = r2;
+  fit->contrast = coef(3);
+  fit->line_width_pitch = w.free_shape ? x(8) : w.width;
+  fit->blur_px = w.free_shape ? x(9) : w.blur;
+  fit->num_pixels = w.NumUsed();
+  return fit->px.allFinite();
+}
+
+int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
+                                   std::vector<CornerNotPlaced>* not_placed,
+                                   const std::function<void(Corner*)>& mark) const {
+  if (!options_.enabled || corners->empty() || !not_placed) return 0;
+  // Candidates: not placed, not one of the grid's four corners (both lines end there: one arm
+  // each, the least determined fit), with a square of its own.
+  std::vector<Key> candidates;
+  for (const auto& n : *not_placed) {
+    const bool corner_of_grid =
+        (n.i == 0 || n.i == grid_.num_u - 1) && (n.j == 0 || n.j == grid_.num_v - 1);
+    if (corner_of_grid || n.why == CornerDrop::kDuplicate) continue;
+    // Its squares: none, or inside the grid all on one side of one of its lines (beyond them
+    // the grid may go on under an occluding edge, whose outline the fit would take for the
+    // line: fold_over reach16cm's hidden (13,1), (13,3) 3.5 px off).
+    const bool left = SquareAt(n.i - 1, n.j - 1) >= 0 || SquareAt(n.i - 1, n.j) >= 0;
+    const bool right = SquareAt(n.i, n.j - 1) >= 0 || SquareAt(n.i, n.j) >= 0;
+    const bool below = SquareAt(n.i - 1, n.j - 1) >= 0 || SquareAt(n.i, n.j - 1) >= 0;
+    const bool above = SquareAt(n.i - 1, n.j) >= 0 || SquareAt(n.i, n.j) >= 0;
+    if (!left && !right) continue;
+    const bool border_i = n.i == 0 || n.i == grid_.num_u - 1;
+    const bool border_j = n.j == 0 || n.j == grid_.num_v - 1;
+    if ((left != right && !border_i) || (below != above && !border_j)) continue;
+    candidates.push_back({n.i, n.j});
+  }
+  if (candidates.empty()) return 0;
+  // The scene's line width, blur and contrast: fits of detected corners with four squares.
+  std::vector<const Corner*> full;
+  for (const Corner& c : *corners)
+    if (c.num_squares == 4) full.push_back(&c);
+  if (full.empty()) return 0;
+  std::vector<double> widths, blurs, contrasts;
+  const int n_ref = std::min<int>(options_.num_reference_corners, static_cast<int>(full.size()));
+  for (int k = 0; k < n_ref; ++k) {
+    const Corner& c = *full[(static_cast<size_t>(k) * full.size()) / n_ref];
+    TemplateFit f;
+    if (!Fit(c.i, c.j, *corners, 0, 0, &f)) continue;
+    widths.push_back(f.line_width_pitch);
+    blurs.push_back(f.blur_px);
+    contrasts.push_back(f.contrast);
+  }
+  if (widths.empty()) return 0;
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const double width = median(widths), blur = median(blurs), contrast = median(contrasts);
+  const double pitch_px = set_.pitch_px > 0 ? set_.pitch_px : 20.0;
+  int added = 0;
+  std::set<Key> placed_now;
+  std::vector<Key> placed_last;  // a candidate is fitted again only beside a corner placed since
+  for (int round = 0; round < options_.max_rounds; ++round) {
+    std::vector<Corner> accepted;
+    for (const Key& key : candidates) {
+      if (placed_now.count(key)) continue;
+      if (round > 0 && std::none_of(placed_last.begin(), placed_last.end(), [&](const Key& p) {
+            return std::abs(p.first - key.first) <= 2 && std::abs(p.second - key.second) <= 2;
+          }))
+        continue;
+      TemplateFit f;
+      if (!Fit(key.first, key.second, *corners, width, blur, &f)) continue;
+      if (f.r2 < options_.min_r2 || f.contrast < options_.min_contrast_ratio * contrast ||
+          f.contrast > contrast / options_.min_contrast_ratio)
+        continue;
+      const int x = static_cast<int>(std::lround(f.px.x())),
+                y = static_cast<int>(std::lround(f.px.y()));
+      if (x < 0 || y < 0 || x >= inside_.cols || y >= inside_.rows || !inside_.at<uchar>(y, x))
+        continue;
+      // Not on another corner's crossing.
+      bool taken = false;
+      for (const Corner& c : *corners) taken = taken || (c.px - f.px).norm() < 0.3 * pitch_px;
+      if (taken) continue;
+      Corner c;
+      c.i = key.first;
+      c.j = key.second;
+      c.px = f.px;
+      c.seed_px = f.px;
+      c.seed = CornerSeed::kTemplate;
+      c.line_fit = true;
+      for (int ci = c.i - 1; ci <= c.i; ++ci)
+        for (int cj = c.j - 1; cj <= c.j; ++cj) c.num_squares += SquareAt(ci, cj) >= 0;
+      if (mark) mark(&c);
+      accepted.push_back(c);
+    }
+    if (accepted.empty()) break;
+    placed_last.clear();
+    for (const Corner& c : accepted) {
+      placed_last.push_back({c.i, c.j});
+      corners->push_back(c);
+      placed_now.insert({c.i, c.j});
+      ++added;
+    }
+  }
+  std::sort(corners->begin(), corners->end(), [](const Corner& a, const Corner& b) {
+    return std::tie(a.j, a.i) < std::tie(b.j, b.i);
+  });
+  not_placed->erase(std::remove_if(not_placed->begin(), not_placed->end(),
+                                   [&](const CornerNotPlaced& n) {
+                                     return placed_now.count({n.i, n.j}) > 0;
+                                   }),
+                    not_placed->end());
+  return added;
+}
+
+}  // namespace drapelab::measure

@@ -1,0 +1,78 @@
+#pragma once
+/// Stage 5 of the grid detection (after DetectCorners): intersections the line fits could not
+/// place, placed by fitting a picture of the printed grid to the image around them.
+///
+/// The model ("analysis by synthesis", as in Datta, Kim & Kanade 2009, "Accurate camera
+/// calibration using iterative refinement of control points", ICCV Workshops, which refines
+/// calibration-target corners by matching the target's known appearance): around intersection
+/// (i,j) the cloth is a plane mapped to the image by a homography H from cell coordinates
+/// (a, b) (pitches from the intersection along +i, +j) to pixels. Printed there are the lines
+/// a = −1, 0, 1 and b = −1, 0, 1 (those inside the grid), each of width w pitches, blurred by a
+/// Gaussian of σ pixels; the image is c0 + c_a·a + c_b·b + c1·L(a, b), L the union of the line
+/// profiles (1 on a line, 0 between). H starts from the labelled corners of the same part within
+/// two pitches and is refined by minimising, robustly, the misfit of the model to the image over
+/// the intersection's own squares (those of its four cells that were detected, and only where
+/// they are nearest) together with the distance of H's mapping of those corners from where they
+/// were detected (a soft prior that keeps H a picture of the lattice around it). The corner is
+/// H(0, 0). Unlike the line-profile fits, the model needs no line to go on past the crossing, so
+/// T and L junctions on the border, at a flap's edge or beside a missing square are placed the
+/// same way as crossings.
+///
+/// A fit is kept only when the model explains the image as a detected corner's does: the share
+/// of the intensity variance it explains (R²) and its line contrast c1 compared with those of the
+/// detected corners, which are fitted once for the scene's line width, blur and contrast.
+#include <functional>
+#include <map>
+#include <utility>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/grid_spec.h"
+#include "measure/grid_detection.h"
+
+namespace drapelab::measure {
+
+/// Result of one template fit (FitGridTemplate).
+struct TemplateFit {
+  Vector2d px = Vector2d::Zero();  ///< H(0,0), pixels
+  double r2 = 0;                   ///< share of the window's intensity variance explained
+  double contrast = 0;             ///< c1, intensity units (0..255) of the lines over the cloth
+  double line_width_pitch = 0;     ///< w
+  double blur_px = 0;              ///< σ
+  int num_pixels = 0;              ///< pixels in the window
+};
+
+/// The square-level facts the fit needs, built once per image from the detection's stages.
+class GridTemplateFitter {
+ public:
+  /// set, lattice: stages 1 and 3 of the same image; grid: the grid as seen (seen labels).
+  GridTemplateFitter(const SquareSet& set, const SquareLattice& lattice, const GridSpec& grid,
+                     const TemplateFitOptions& options);
+  /// Fits intersection (i,j) with `corners` (seen labels, any order) as the neighbours.
+  /// line_width_pitch / blur_px ≤ 0: fitted too. Returns false when there is no square of its
+  /// own, fewer than 4 neighbours of its part agree on a homography, or the window is empty.
+  bool Fit(int i, int j, const std::vector<Corner>& corners, double line_width_pitch,
+           double blur_px, TemplateFit* fit) const;
+  /// Adds the intersections of `not_placed` the fit places (CornerSeed::kTemplate), in rounds,
+  /// and removes them from `not_placed`; `mark` (may be empty) is called on each new corner
+  /// before it is kept. corners stays sorted by (j, i). Returns how many were added.
+  int AddCorners(std::vector<Corner>* corners, std::vector<CornerNotPlaced>* not_placed,
+                 const std::function<void(Corner*)>& mark = {}) const;
+
+ private:
+  const SquareSet& set_;
+  const SquareLattice& lattice_;
+  GridSpec grid_;
+  TemplateFitOptions options_;
+  // Made by Prepare() on the first fit:
+  mutable cv::Mat intensity_;  ///< CV_32FC1, 255 − the line channel (lines bright)
+  mutable cv::Mat inside_;     ///< CV_8UC1, the mask eroded by one pixel
+  mutable cv::Mat nearest_;  ///< CV_32SC1, index of the square whose interior is nearest, −1 none
+  void Prepare() const;
+  std::map<std::pair<int, int>, int> square_at_;  ///< labelled square per cell (a, b)
+  int SquareAt(int ci, int cj) const;
+  bool PartOfCorner(int i, int j, int part) const;
+};
+
+}  // namespace drapelab::measure

@@ -1,0 +1,151 @@
+// The grid template fit (measure/grid_template.h) on the stand-alone synthetic grid
+// (tests/measure/synthetic_grid.h): its accuracy against the renderer's truth, the intersections
+// it places back, and the windows it must refuse.
+#include "measure/grid_template.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <string>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+#include "measure/grid_detection.h"
+#include "measure/synthetic_grid.h"
+
+namespace drapelab::measure {
+namespace {
+
+const testing::SyntheticGrid& Scene() {
+  static const testing::SyntheticGrid scene = testing::RenderSyntheticGrid();
+  return scene;
+}
+
+const GridDetection& Detection() {
+  static const GridDetection det = DetectGrid(Scene().left, Scene().mask, Scene().grid);
+  return det;
+}
+
+Vector2d Truth(int i, int j) {
+  return Scene().px_left[i + Scene().grid.num_u * j];
+}
+
+std::vector<Corner> Without(const std::vector<Corner>& corners,
+                            const std::vector<std::pair<int, int>>& keys) {
+  std::vector<Corner> out;
+  for (const Corner& c : corners)
+    if (std::find(keys.begin(), keys.end(), std::make_pair(c.i, c.j)) == keys.end())
+      out.push_back(c);
+  return out;
+}
+
+TEST(GridTemplate, FitsTheIntersectionsOfACurvedSheetToTheirTruth) {
+  // Every 7th intersection, fitted with its own corner left out of the neighbours and the line
+  // width and blur free. The print: lines 2 mm wide at a 20 mm pitch (0.1 pitch), blurred by
+  // 0.6 px.
+  const auto& det = Detection();
+  const GridTemplateFitter fitter(det.squares, det.lattice, Scene().grid, {});
+  double sum2 = 0, max_e = 0;
+  std::vector<double> widths;
+  int n = 0;
+  for (size_t k = 0; k < det.corners.size(); k += 7) {
+    const Corner& c = det.corners[k];
+    TemplateFit f;
+    ASSERT_TRUE(fitter.Fit(c.i, c.j, Without(det.corners, {{c.i, c.j}}), 0, 0, &f))
+        << c.i << "," << c.j;
+    const double e = (f.px - Truth(c.i, c.j)).norm();
+    sum2 += e * e;
+    max_e = std::max(max_e, e);
+    widths.push_back(f.line_width_pitch);
+    EXPECT_GE(f.r2, 0.85) << c.i << "," << c.j;
+    ++n;
+  }
+  std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
+  const double rms = std::sqrt(sum2 / n);
+  std::cout << n << " fits: " << rms << " px rms, max " << max_e << " px; median line width "
+            << widths[widths.size() / 2] << " pitch\n";
+  // Measured: 75 fits, 0.019 px rms, max 0.07 px, median width 0.105 pitch.
+  EXPECT_LE(rms, 0.05);
+  EXPECT_LE(max_e, 0.2);
+  EXPECT_NEAR(widths[widths.size() / 2], 0.1, 0.02);
+}
+
+TEST(GridTemplate, PlacesBackCrossingsAndBorderJunctionsTheDetectionLost) {
+  // Four crossings around one square in the middle and two T junctions on the bottom border,
+  // taken out of the detection and offered as not placed.
+  const auto& det = Detection();
+  const std::vector<std::pair<int, int>> lost = {{10, 12}, {11, 12}, {10, 13},
+                                                 {11, 13}, {5, 0},   {6, 0}};
+  std::vector<Corner> corners = Without(det.corners, lost);
+  ASSERT_EQ(corners.size() + lost.size(), det.corners.size());
+  std::vector<CornerNotPlaced> not_placed;
+  for (const auto& [i, j] : lost) not_placed.push_back({i, j, CornerDrop::kFitTooFar});
+  const GridTemplateFitter fitter(det.squares, det.lattice, Scene().grid, {});
+  int marked = 0;
+  EXPECT_EQ(fitter.AddCorners(&corners, &not_placed, [&](Corner*) { ++marked; }),
+            static_cast<int>(lost.size()));
+  EXPECT_EQ(marked, static_cast<int>(lost.size()));
+  EXPECT_TRUE(not_placed.empty());
+  ASSERT_EQ(corners.size(), det.corners.size());
+  for (size_t k = 1; k < corners.size(); ++k)
+    EXPECT_TRUE(std::tie(corners[k - 1].j, corners[k - 1].i) < std::tie(corners[k].j, corners[k].i))
+        << "not sorted by (j, i)";
+  for (const Corner& c : corners) {
+    if (std::find(lost.begin(), lost.end(), std::make_pair(c.i, c.j)) == lost.end()) continue;
+    EXPECT_EQ(c.seed, CornerSeed::kTemplate);
+    const double e = (c.px - Truth(c.i, c.j)).norm();
+    std::cout << "(" << c.i << "," << c.j << ") placed " << e << " px from its truth\n";
+    EXPECT_LE(e, 0.1) << c.i << "," << c.j;  // measured 0.006–0.033 px
+  }
+}
+
+TEST(GridTemplate, RefusesAnIntersectionWhosePrintIsNotThere) {
+  // The print within 0.7 pitch of (10,12) painted over with the cloth's white: the squares stay
+  // detected, the lines of the fit's window are gone, and the fit must not place it.
+  const auto& det = Detection();
+  GridDetection blank = det;
+  blank.squares.channel = det.squares.channel.clone();
+  const Vector2d p = Truth(10, 12);
+  const int radius = static_cast<int>(std::lround(0.7 * (Truth(11, 12) - p).norm()));
+  cv::circle(blank.squares.channel, cv::Point(std::lround(p.x()), std::lround(p.y())), radius,
+             cv::Scalar(230), cv::FILLED);
+  std::vector<Corner> corners = Without(det.corners, {{10, 12}});
+  std::vector<CornerNotPlaced> not_placed = {{10, 12, CornerDrop::kFitTooFar}};
+  const GridTemplateFitter fitter(blank.squares, blank.lattice, Scene().grid, {});
+  TemplateFit f;
+  if (fitter.Fit(10, 12, corners, 0.1, 0.7, &f))
+    std::cout << "painted over: R² " << f.r2 << ", contrast " << f.contrast << "\n";
+  EXPECT_EQ(fitter.AddCorners(&corners, &not_placed), 0);
+  EXPECT_EQ(not_placed.size(), 1u);
+  // The same intersection with its print is placed (the test can fail).
+  std::vector<CornerNotPlaced> again = {{10, 12, CornerDrop::kFitTooFar}};
+  std::vector<Corner> corners2 = Without(det.corners, {{10, 12}});
+  EXPECT_EQ(
+      GridTemplateFitter(det.squares, det.lattice, Scene().grid, {}).AddCorners(&corners2, &again),
+      1);
+}
+
+TEST(GridTemplate, OptionsOutOfRangeAreRefusedByName) {
+  TemplateFitOptions o;
+  o.half_window_pitch = 0;
+  EXPECT_THROW(o.Check(), InputError);
+  o = {};
+  o.max_rounds = 0;
+  EXPECT_THROW(o.Check(), InputError);
+  o = {};
+  o.prior_scale_px = -1;
+  try {
+    o.Check();
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("prior_scale_px"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace drapelab::measure
