@@ -1,11 +1,16 @@
 // bench_measure: grid detection (all four stages) and the whole MeasureCapture on a 1024×768
-// render of the 21×25 tea towel (datasets::MakeTestStereoScene, default options).
+// render of the 21×25 tea towel (datasets::MakeTestStereoScene, default options), and the grid
+// detection on the bundled corner_fold scene, where the template fit places what the line fits
+// leave.
 #include <cmath>
+#include <string>
 
 #include <benchmark/benchmark.h>
 
+#include "datasets/synth.h"
 #include "datasets/test_scene.h"
 #include "measure/measure_capture.h"
+#include "sim/scene.h"
 
 namespace {
 
@@ -137,5 +142,41 @@ void BM_DenseUv(benchmark::State& state) {
 BENCHMARK(BM_DenseUv)->Unit(benchmark::kMillisecond);
 
 }  // namespace
+
+// corner_fold (datasets/scenes/corner_fold.json, seed 1): a corner folded over the front, 473
+// visible intersections; the template fit has candidates here (none on the default scene).
+const drapelab::datasets::SynthResult& CornerFold() {
+  static const drapelab::datasets::SynthResult synth = [] {
+    drapelab::datasets::SynthOptions o;
+    o.seed = 1;
+    return drapelab::datasets::SynthesizeDrape(
+        drapelab::sim::LoadScene(std::string(DRAPELAB_SOURCE_DIR) +
+                                 "/datasets/scenes/corner_fold.json"),
+        o);
+  }();
+  return synth;
+}
+
+void RunDetectGridCornerFold(benchmark::State& state, bool template_fit) {
+  const auto& s = CornerFold();
+  drapelab::measure::GridDetectionOptions options;
+  options.corners.template_fit.enabled = template_fit;
+  size_t corners = 0;
+  for (auto _ : state) {
+    const auto det =
+        drapelab::measure::DetectGrid(s.render.left, s.render.mask_left, s.pattern.grid, options);
+    corners = det.corners.size();
+    benchmark::DoNotOptimize(corners);
+  }
+  state.counters["corners"] = static_cast<double>(corners);
+}
+void BM_DetectGridCornerFold(benchmark::State& state) {
+  RunDetectGridCornerFold(state, true);
+}
+BENCHMARK(BM_DetectGridCornerFold)->Unit(benchmark::kMillisecond);
+void BM_DetectGridCornerFoldNoTemplate(benchmark::State& state) {
+  RunDetectGridCornerFold(state, false);
+}
+BENCHMARK(BM_DetectGridCornerFoldNoTemplate)->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();

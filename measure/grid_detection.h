@@ -242,7 +242,7 @@ struct TemplateFitOptions {
   int max_rounds = 6;
   /// Detected corners fitted (with free line width and blur) to learn the scene's width, blur
   /// and contrast; evenly spread over those with four squares.
-  int num_reference_corners = 12;
+  int num_reference_corners = 6;
   void Check() const;
 };
 

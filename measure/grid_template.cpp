@@ -98,8 +98,9 @@ struct Window {
 
   // Residuals (intensity misfits of the used pixels, then the neighbours' prior) after the
   // photometric coefficients (c0, c_a, c_b, c1) are solved for by weighted least squares, and,
-  // when J is given, their derivatives by x with those coefficients and the lines' image widths
-  // (|∇a|, |∇b|) held fixed (a Gauss–Newton approximation that converges to the same minimum).
+  // when J is given, their derivatives by x (variable projection in Kaufman's approximation, the
+  // lines' image widths |∇a|, |∇b| held fixed: a Gauss–Newton approximation with the same
+  // minimum).
   Eigen::VectorXd Residuals(const Eigen::VectorXd& x, const Eigen::VectorXd& weights,
                             Eigen::MatrixXd* J = nullptr, Eigen::Vector4d* coef = nullptr,
                             double* r2 = nullptr) const {
@@ -131,7 +132,7 @@ struct Window {
                    ay = (Hi(0, 1) - ab[0] * Hi(2, 1)) / u.z();
       const double bx = (Hi(1, 0) - ab[1] * Hi(2, 0)) / u.z(),
                    by = (Hi(1, 1) - ab[1] * Hi(2, 1)) / u.z();
-      const double grad[2] = {std::hypot(ax, ay), std::hypot(bx, by)};
+      const double grad[2] = {std::sqrt(ax * ax + ay * ay), std::sqrt(bx * bx + by * by)};
       // The line picture L: the nearest line of each family (the others are ≥ 1 − w pitches
       // away and contribute nothing), the larger of the two.
       double L = 0;
@@ -143,6 +144,7 @@ struct Window {
         if (m < -1 || m > 1) continue;
         const double g = std::max(grad[axis], 1e-9);
         const double d = std::abs(c - m) / g, hw = 0.5 * w / g;
+        if ((d - hw) * k > 4) continue;  // the profile is below 1e-8 there
         const double P = 0.5 * (std::erf((d + hw) * k) - std::erf((d - hw) * k));
         if (P <= L) continue;
         L = P;
@@ -191,6 +193,12 @@ struct Window {
         (*J)(r, 8) = c(3) * dL(r, 2);
         (*J)(r, 9) = c(3) * dL(r, 3);
       }
+    }
+    if (J) {
+      // Variable projection (Kaufman's form): the coefficients follow x, which removes from the
+      // derivatives what a change of (c0, c_a, c_b, c1) absorbs: J ← (I − A (AᵀWA)⁻¹ AᵀW) J.
+      const Eigen::MatrixXd Jp = J->topRows(n);
+      J->topRows(n) = Jp - A * AtWA.ldlt().solve(WA.transpose() * Jp);
     }
     for (int q = 0; q < n_prior; ++q) {
       const Eigen::Vector3d sq(prior_ab[q].x(), prior_ab[q].y(), 1.0);
@@ -248,7 +256,8 @@ void Minimise(const Window& w, double robust_scale, Eigen::VectorXd* x_io) {
       const Eigen::VectorXd r_new = w.Residuals(x_new, photo_w);
       const double cost_new = sw.cwiseProduct(r_new).squaredNorm();
       if (cost_new < cost) {
-        converged = (x_new - x).norm() < 1e-5 || cost - cost_new < 1e-6 * cost;
+        // Steps below 1e-4 (pitches: ≈ 0.003 px at 25 px; widths in pitches, blur in pixels).
+        converged = (x_new - x).cwiseAbs().maxCoeff() < 1e-4 || cost - cost_new < 1e-6 * cost;
         x = x_new;
         r = r_new;
         lambda = std::max(lambda / 3, 1e-9);
