@@ -26,6 +26,7 @@ struct MeasureArgs {
   std::vector<double> origin_mm = {0.0, 0.0};
   bool store_uv = false;
   bool left_only = false;
+  bool no_template_fit = false;
   int heightfield_step_px = 2;
 };
 
@@ -85,6 +86,7 @@ int RunMeasure(const MeasureArgs& a) {
   options.cloth_axes = measure::ClothAxes::Parse(a.cloth_axes, "--cloth-axes");
   if (!a.overrides_path.empty()) options.overrides = measure::ReadLabelOverrides(a.overrides_path);
   options.transfer_right_only = !a.left_only;
+  options.detection.corners.template_fit.enabled = !a.no_template_fit;
 
   const measure::MeasureResult result =
       measure::MeasureCapture(cap, grid, right, calib ? &*calib : nullptr, options);
@@ -182,6 +184,9 @@ void RegisterMeasure(CLI::App& app, Action& action) {
   sub->add_flag("--no-right-only", args->left_only,
                 "do not place intersections only the right image shows in the left image (through "
                 "the depth map); by default they are, with --right");
+  sub->add_flag("--no-template-fit", args->no_template_fit,
+                "do not place the intersections the line fits leave by fitting the grid's picture "
+                "(docs/measure.md, Template fit); by default they are, in the left image");
   sub->add_option("--debug-dir", args->debug_dir,
                   "write each stage's debug image here, and not_placed.csv (the intersections "
                   "without a corner and why)");

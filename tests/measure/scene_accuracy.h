@@ -66,7 +66,11 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
   cap.color = r.left;
   cap.mask = r.mask_left;
   cap.depth = r.depth_left;
-  const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration);
+  // MEASURE_NO_TEMPLATE=1: without the template fit (CornerOptions::template_fit), to see what it
+  // adds.
+  MeasureOptions measure_options;
+  measure_options.detection.corners.template_fit.enabled = !std::getenv("MEASURE_NO_TEMPLATE");
+  const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration, measure_options);
 
   if (std::getenv("MEASURE_VERBOSE")) std::cout << "left " << m.left.NotPlacedReport(60) << "\n";
   const auto& t = r.corners;
