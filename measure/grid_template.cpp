@@ -376,10 +376,14 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   const int iy0 = std::max(0, static_cast<int>(std::floor(y0)));
   const int ix1 = std::min(intensity_.cols - 1, static_cast<int>(std::ceil(x1)));
   const int iy1 = std::min(intensity_.rows - 1, static_cast<int>(std::ceil(y1)));
-  if ((ix1 - ix0) * (iy1 - iy0) > 64 * 64 * 16) return false;  // a degenerate homography
+  // The window spans 1.2 pitches; one spanning more than 4 is a degenerate homography.
+  const double pitch_px = set_.pitch_px > 0 ? set_.pitch_px : 25.0;
+  if (ix1 < ix0 || iy1 < iy0 || ix1 - ix0 > 4 * pitch_px || iy1 - iy0 > 4 * pitch_px) return false;
+  // A large print is sampled on a coarser raster: about 30 samples across a pitch suffice.
+  const int stride = std::max(1, static_cast<int>(pitch_px / 30));
   const std::set<int> own_set(own.begin(), own.end());
-  for (int y = iy0; y <= iy1; ++y)
-    for (int x = ix0; x <= ix1; ++x) {
+  for (int y = iy0; y <= iy1; y += stride)
+    for (int x = ix0; x <= ix1; x += stride) {
       if (!inside_.at<uchar>(y, x)) continue;
       const int s = nearest_.at<int>(y, x);
       if (!own_set.count(s)) continue;
@@ -412,7 +416,7 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   fit->line_width_pitch = w.free_shape ? x(8) : w.width;
   fit->blur_px = w.free_shape ? x(9) : w.blur;
   fit->num_pixels = w.NumUsed();
-  return fit->px.allFinite();
+  return fit->px.allFinite() && std::isfinite(r2) && std::isfinite(coef(3));
 }
 
 int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
@@ -450,7 +454,7 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
   for (int k = 0; k < n_ref; ++k) {
     const Corner& c = *full[(static_cast<size_t>(k) * full.size()) / n_ref];
     TemplateFit f;
-    if (!Fit(c.i, c.j, *corners, 0, 0, &f)) continue;
+    if (!Fit(c.i, c.j, *corners, 0, 0, &f) || !(f.contrast > 0)) continue;
     widths.push_back(f.line_width_pitch);
     blurs.push_back(f.blur_px);
     contrasts.push_back(f.contrast);
@@ -475,8 +479,9 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
         continue;
       TemplateFit f;
       if (!Fit(key.first, key.second, *corners, width, blur, &f)) continue;
-      if (f.r2 < options_.min_r2 || f.contrast < options_.min_contrast_ratio * contrast ||
-          f.contrast > contrast / options_.min_contrast_ratio)
+      // (Written so that a NaN fails.)
+      if (!(f.r2 >= options_.min_r2 && f.contrast >= options_.min_contrast_ratio * contrast &&
+            f.contrast <= contrast / options_.min_contrast_ratio))
         continue;
       const int x = static_cast<int>(std::lround(f.px.x())),
                 y = static_cast<int>(std::lround(f.px.y()));
