@@ -2445,8 +2445,10 @@ cv::Mat DrawDetection(const cv::Mat& color_bgr, const GridDetection& det, int la
   for (const auto& c : det.corners) {
     const cv::Point p(static_cast<int>(std::lround(c.px.x() * scale)),
                       static_cast<int>(std::lround(c.px.y() * scale)));
-    const cv::Scalar colour =
-        c.seed == CornerSeed::kMinimax ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255);
+    // Red: minimax start; cyan: placed by the template fit; orange: the others.
+    const cv::Scalar colour = c.seed == CornerSeed::kMinimax    ? cv::Scalar(0, 0, 255)
+                              : c.seed == CornerSeed::kTemplate ? cv::Scalar(255, 200, 0)
+                                                                : cv::Scalar(0, 140, 255);
     cv::circle(out, p, 3 << shift, colour, 1, cv::LINE_AA, shift);
     cv::drawMarker(out, cv::Point(p.x >> shift, p.y >> shift), colour, cv::MARKER_CROSS, 5, 1);
     const bool border = c.i == 0 || c.j == 0 || c.i == max_i || c.j == max_j;

@@ -102,6 +102,18 @@ TEST(GridTemplate, PlacesBackCrossingsAndBorderJunctionsTheDetectionLost) {
     std::cout << "(" << c.i << "," << c.j << ") placed " << e << " px from its truth\n";
     EXPECT_LE(e, 0.1) << c.i << "," << c.j;  // measured 0.006–0.033 px
   }
+  // The overlay draws them in cyan (BGR 255, 200, 0), the others not.
+  GridDetection shown = det;
+  shown.corners = corners;
+  const cv::Mat overlay = DrawDetection(Scene().left, shown);
+  for (const Corner& c : corners) {
+    // The centre of the corner's cross (drawn at the pixel the 1/16-px position falls in).
+    const cv::Vec3b colour =
+        overlay.at<cv::Vec3b>(static_cast<int>(std::lround(c.px.y() * 16)) >> 4,
+                              static_cast<int>(std::lround(c.px.x() * 16)) >> 4);
+    const bool cyan = colour == cv::Vec3b(255, 200, 0);
+    EXPECT_EQ(cyan, c.seed == CornerSeed::kTemplate) << c.i << "," << c.j << ": " << colour;
+  }
 }
 
 TEST(GridTemplate, RefusesAnIntersectionWhosePrintIsNotThere) {
