@@ -319,6 +319,8 @@ bool GridTemplateFitter::PartOfCorner(int i, int j, int part) const {
 
 bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
                              double line_width_pitch, double blur_px, TemplateFit* fit) const {
+  // A lattice without its parts (made by hand, not by LabelSquares) gives no own squares.
+  if (lattice_.part.size() != lattice_.cell.size()) return false;
   Prepare();
   // Its own squares: of its four cells, those detected, of their majority part.
   std::vector<int> own;
