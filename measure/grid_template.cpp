@@ -61,27 +61,20 @@ struct Window {
     E << x(0), x(1), x(2), x(3), x(4), x(5), x(6), x(7), 0.0;
     return H0 * (Matrix3d::Identity() + E);
   }
-  // Cell coordinates of each pixel under H.
-  void CellCoordinates(const Matrix3d& Hm, std::vector<Vector2d>* ab,
-                       std::vector<Vector2d>* grad) const {
+  // Cell coordinates (a, b) of each pixel under H.
+  std::vector<Vector2d> CellCoordinates(const Matrix3d& Hm) const {
     const Matrix3d Hi = Hm.inverse();
-    ab->resize(px.size());
-    grad->resize(px.size());
+    std::vector<Vector2d> ab(px.size());
     for (size_t k = 0; k < px.size(); ++k) {
       const Eigen::Vector3d q = Hi * Eigen::Vector3d(px[k].x(), px[k].y(), 1.0);
-      const double a = q.x() / q.z(), b = q.y() / q.z();
-      (*ab)[k] = Vector2d(a, b);
-      // |∇a|, |∇b| over the pixel coordinates: pitches per pixel across each family of lines.
-      const double ax = (Hi(0, 0) - a * Hi(2, 0)) / q.z(), ay = (Hi(0, 1) - a * Hi(2, 1)) / q.z();
-      const double bx = (Hi(1, 0) - b * Hi(2, 0)) / q.z(), by = (Hi(1, 1) - b * Hi(2, 1)) / q.z();
-      (*grad)[k] = Vector2d(std::hypot(ax, ay), std::hypot(bx, by));
+      ab[k] = q.head<2>() / q.z();
     }
+    return ab;
   }
   // Marks the pixels of the window under H: within the half window (and the border's limit) and
   // within the margin of the cell of the square they are nearest.
   void Select(const Matrix3d& Hm) {
-    std::vector<Vector2d> ab, grad;
-    CellCoordinates(Hm, &ab, &grad);
+    const std::vector<Vector2d> ab = CellCoordinates(Hm);
     const double lo_a = i == 0 ? -border_margin : -half;
     const double hi_a = i == grid->num_u - 1 ? border_margin : half;
     const double lo_b = j == 0 ? -border_margin : -half;
@@ -489,10 +482,11 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
                 y = static_cast<int>(std::lround(f.px.y()));
       if (x < 0 || y < 0 || x >= inside_.cols || y >= inside_.rows || !inside_.at<uchar>(y, x))
         continue;
-      // Not on another corner's crossing.
-      bool taken = false;
-      for (const Corner& c : *corners) taken = taken || (c.px - f.px).norm() < 0.3 * pitch_px;
-      if (taken) continue;
+      // Not on another corner's crossing (placed before, or in this round).
+      auto near = [&](const Corner& c) { return (c.px - f.px).norm() < 0.3 * pitch_px; };
+      if (std::any_of(corners->begin(), corners->end(), near) ||
+          std::any_of(accepted.begin(), accepted.end(), near))
+        continue;
       Corner c;
       c.i = key.first;
       c.j = key.second;
