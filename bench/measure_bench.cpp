@@ -161,6 +161,7 @@ void RunDetectGridCornerFold(benchmark::State& state, bool template_fit) {
   const auto& s = CornerFold();
   drapelab::measure::GridDetectionOptions options;
   options.corners.template_fit.enabled = template_fit;
+  options.corners.template_fit.refine_border = template_fit;
   size_t corners = 0;
   for (auto _ : state) {
     const auto det =

@@ -818,7 +818,7 @@ class CornerDetector {
   void TraceFoldLines(std::vector<Corner>* kept_io);
   // Every grid intersection without a corner in `kept`, and why (sorted by (j, i)).
   std::vector<CornerNotPlaced> NotPlaced(const std::vector<Corner>& kept) const;
-  void PlaceByTemplate(std::vector<Corner>* kept, std::vector<CornerNotPlaced>* without) const;
+  void ApplyTemplateFit(std::vector<Corner>* kept, std::vector<CornerNotPlaced>* without) const;
 
  private:
   struct Pending {
@@ -2274,19 +2274,26 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   std::vector<Corner> kept = detector.FilterCorners();
   if (options.trace_fold_lines) detector.TraceFoldLines(&kept);
   std::vector<CornerNotPlaced> without = detector.NotPlaced(kept);
-  if (options.template_fit.enabled) detector.PlaceByTemplate(&kept, &without);
+  detector.ApplyTemplateFit(&kept, &without);
   if (not_placed) *not_placed = std::move(without);
   return kept;
 }
 
-// The intersections still without a corner, fitted with the grid's picture (grid_template.h).
-// Those beside a flap's free edge are marked as the line fits mark theirs.
-void CornerDetector::PlaceByTemplate(std::vector<Corner>* kept,
-                                     std::vector<CornerNotPlaced>* without) const {
-  GridTemplateFitter(set_, lattice_, grid_, options_.template_fit)
-      .AddCorners(kept, without, [&](Corner* c) {
-        c->beside_flap_edge = BesideFlapEdge({c->i, c->j}, c->px, set_.pitch_px);
-      });
+// The grid template fit (grid_template.h): the intersections still without a corner placed by
+// fitting the grid's picture (those beside a flap's free edge marked as the line fits mark
+// theirs), then the line fits' border corners moved to their fits (TemplateFitOptions::
+// refine_border). One fitter for both: the images it prepares and the scene's line width, blur and
+// contrast are made once.
+void CornerDetector::ApplyTemplateFit(std::vector<Corner>* kept,
+                                      std::vector<CornerNotPlaced>* without) const {
+  const TemplateFitOptions& o = options_.template_fit;
+  if (!o.enabled && !o.refine_border) return;
+  const GridTemplateFitter fitter(set_, lattice_, grid_, o);
+  if (o.enabled)
+    fitter.AddCorners(kept, without, [&](Corner* c) {
+      c->beside_flap_edge = BesideFlapEdge({c->i, c->j}, c->px, set_.pitch_px);
+    });
+  if (o.refine_border) fitter.RefineBorderCorners(kept);
 }
 
 std::vector<CornerNotPlaced> CornerDetector::NotPlaced(const std::vector<Corner>& kept) const {

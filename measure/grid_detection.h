@@ -243,6 +243,15 @@ struct TemplateFitOptions {
   /// Detected corners fitted (with free line width and blur) to learn the scene's width, blur
   /// and contrast; evenly spread over those with four squares.
   int num_reference_corners = 6;
+  /// Then move each border corner of the line fits (no gradient estimate: the grid's border and
+  /// the rims) to its template fit, where that is kept by the rules above and lies within
+  /// refine_max_shift_px (a larger disagreement leaves the line fit: on rotated's top border,
+  /// beside a margin stripe 1–2 px away, two fits 0.6 and 0.8 px away were 1.0 px off). In both
+  /// images (MeasureCapture), so that the two estimates of a stereo pair are alike. Measured over
+  /// the border corners of the five bundled scenes: 368 moved, 0.242 → 0.105 px RMS, none beyond
+  /// 0.7 px.
+  bool refine_border = true;
+  double refine_max_shift_px = 0.5;
   void Check() const;
 };
 

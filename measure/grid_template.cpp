@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <set>
 
 #include <Eigen/Dense>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
@@ -24,6 +26,7 @@ void TemplateFitOptions::Check() const {
   DRAPELAB_CHECK_INPUT(max_rounds >= 1, "template_fit.max_rounds must be ≥ 1");
   DRAPELAB_CHECK_INPUT(num_reference_corners >= 1,
                        "template_fit.num_reference_corners must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(refine_max_shift_px >= 0, "template_fit.refine_max_shift_px must be ≥ 0");
 }
 
 namespace {
@@ -31,8 +34,21 @@ namespace {
 using Key = std::pair<int, int>;
 using Matrix3d = Eigen::Matrix3d;
 
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Bounds of the fitted line width (pitches) and blur (pixels).
 constexpr double kMinWidth = 0.03, kMaxWidth = 0.3, kMinBlur = 0.3, kMaxBlur = 2.5;
+
+// erf(x) to 1.5e-7 (Abramowitz & Stegun 1964, 7.1.26), and exp(−x²), which it computes on the way.
+inline double Erf(double x, double* gauss) {
+  *gauss = std::exp(-x * x);
+  const double t = 1.0 / (1.0 + 0.3275911 * std::abs(x));
+  const double y =
+      1.0 - t *
+                (0.254829592 +
+                 t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429)))) *
+                *gauss;
+  return x >= 0 ? y : -y;
+}
 
 Vector2d Apply(const Matrix3d& H, const Vector2d& ab) {
   const Eigen::Vector3d q = H * Eigen::Vector3d(ab.x(), ab.y(), 1.0);
@@ -138,12 +154,11 @@ struct Window {
         const double g = std::max(grad[axis], 1e-9);
         const double d = std::abs(c - m) / g, hw = 0.5 * w / g;
         if ((d - hw) * k > 4) continue;  // the profile is below 1e-8 there
-        const double P = 0.5 * (std::erf((d + hw) * k) - std::erf((d - hw) * k));
+        double ep = 0, em = 0;           // exp(−k²(d ± hw)²), which the derivatives need too
+        const double P = 0.5 * (Erf((d + hw) * k, &ep) - Erf((d - hw) * k, &em));
         if (P <= L) continue;
         L = P;
         if (!J) continue;
-        const double ep = std::exp(-k * k * (d + hw) * (d + hw)),
-                     em = std::exp(-k * k * (d - hw) * (d - hw));
         dLr.setZero();
         dLr(axis) = k * kInvSqrtPi * (ep - em) * (c >= m ? 1.0 : -1.0) / g;
         dLr(2) = k * kInvSqrtPi * (ep + em) * 0.5 / g;
@@ -377,11 +392,20 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   // A large print is sampled on a coarser raster: about 30 samples across a pitch suffice.
   const int stride = std::max(1, static_cast<int>(pitch_px / 30));
   const std::set<int> own_set(own.begin(), own.end());
+  // Inside the squares, away from every line (0.2 pitch and more from the nearest under H0), the
+  // picture is the background only: one pixel in four there.
+  const Matrix3d H0i = w.H0.inverse();
   for (int y = iy0; y <= iy1; y += stride)
     for (int x = ix0; x <= ix1; x += stride) {
       if (!inside_.at<uchar>(y, x)) continue;
       const int s = nearest_.at<int>(y, x);
       if (!own_set.count(s)) continue;
+      if (((x - ix0) / stride) % 2 || ((y - iy0) / stride) % 2) {
+        const Vector2d ab = Apply(H0i, Vector2d(x, y));
+        const double da = std::abs(ab.x() - std::round(ab.x())),
+                     db = std::abs(ab.y() - std::round(ab.y()));
+        if (std::min(da, db) > 0.2) continue;
+      }
       w.px.emplace_back(x, y);
       w.intensity.push_back(intensity_.at<float>(y, x));
       w.cell.emplace_back(lattice_.cell[s].x() - i, lattice_.cell[s].y() - j);
@@ -414,6 +438,104 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   return fit->px.allFinite() && std::isfinite(r2) && std::isfinite(coef(3));
 }
 
+bool GridTemplateFitter::LearnScene(const std::vector<Corner>& corners, double* width, double* blur,
+                                    double* contrast) const {
+  // Learnt once per fitter (the first call's corners: those of the line fits).
+  if (scene_learnt_) {
+    *width = scene_[0];
+    *blur = scene_[1];
+    *contrast = scene_[2];
+    return scene_[0] > 0;
+  }
+  scene_learnt_ = true;
+  // Fits of detected corners with four squares, evenly spread, with free width and blur.
+  std::vector<const Corner*> full;
+  for (const Corner& c : corners)
+    if (c.num_squares == 4) full.push_back(&c);
+  if (full.empty()) return false;
+  const int n_ref = std::min<int>(options_.num_reference_corners, static_cast<int>(full.size()));
+  std::vector<TemplateFit> fits(n_ref);
+  std::vector<char> ok(n_ref, 0);
+  Prepare();  // before the threads
+  cv::parallel_for_(cv::Range(0, n_ref), [&](const cv::Range& range) {
+    for (int k = range.start; k < range.end; ++k) {
+      const Corner& c = *full[(static_cast<size_t>(k) * full.size()) / n_ref];
+      ok[k] = Fit(c.i, c.j, corners, 0, 0, &fits[k]) && fits[k].contrast > 0;
+    }
+  });
+  std::vector<double> widths, blurs, contrasts;
+  for (int k = 0; k < n_ref; ++k)
+    if (ok[k]) {
+      widths.push_back(fits[k].line_width_pitch);
+      blurs.push_back(fits[k].blur_px);
+      contrasts.push_back(fits[k].contrast);
+    }
+  if (widths.empty()) return false;
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  *width = scene_[0] = median(widths);
+  *blur = scene_[1] = median(blurs);
+  *contrast = scene_[2] = median(contrasts);
+  return true;
+}
+
+bool GridTemplateFitter::Accepted(const TemplateFit& f, double contrast) const {
+  // (Written so that a NaN fails.)
+  return f.r2 >= options_.min_r2 && f.contrast >= options_.min_contrast_ratio * contrast &&
+         f.contrast <= contrast / options_.min_contrast_ratio;
+}
+
+bool GridTemplateFitter::Fittable(int i, int j) const {
+  // Its squares: none, or inside the grid all on one side of one of its lines (beyond them the
+  // grid may go on under an occluding edge or a fold's roll, whose outline the fit would take for
+  // the line: fold_over reach16cm's hidden (13,1), (13,3) 3.5 px off; on rotated's fold the rim
+  // corners (14,18..20) were moved 0.12–0.36 → 0.40–0.48 px off).
+  const bool left = SquareAt(i - 1, j - 1) >= 0 || SquareAt(i - 1, j) >= 0;
+  const bool right = SquareAt(i, j - 1) >= 0 || SquareAt(i, j) >= 0;
+  const bool below = SquareAt(i - 1, j - 1) >= 0 || SquareAt(i, j - 1) >= 0;
+  const bool above = SquareAt(i - 1, j) >= 0 || SquareAt(i, j) >= 0;
+  if (!left && !right) return false;
+  const bool border_i = i == 0 || i == grid_.num_u - 1;
+  const bool border_j = j == 0 || j == grid_.num_v - 1;
+  return !((left != right && !border_i) || (below != above && !border_j));
+}
+
+int GridTemplateFitter::RefineBorderCorners(std::vector<Corner>* corners) const {
+  if (!options_.refine_border || corners->empty()) return 0;
+  std::vector<size_t> border;
+  for (size_t k = 0; k < corners->size(); ++k) {
+    const Corner& c = (*corners)[k];
+    if (!c.px_gradient.allFinite() && c.seed != CornerSeed::kTemplate && Fittable(c.i, c.j))
+      border.push_back(k);
+  }
+  if (border.empty()) return 0;
+  double width = 0, blur = 0, contrast = 0;
+  if (!LearnScene(*corners, &width, &blur, &contrast)) return 0;
+  // The fits are independent (each reads the corners as detected): in parallel, each writing
+  // its own slot, so the result does not depend on the number of threads.
+  Prepare();  // before the threads
+  std::vector<Vector2d> refined(border.size(), Vector2d::Constant(kNaN));
+  const std::vector<Corner>& detected = *corners;
+  cv::parallel_for_(cv::Range(0, static_cast<int>(border.size())), [&](const cv::Range& range) {
+    for (int q = range.start; q < range.end; ++q) {
+      const Corner& c = detected[border[q]];
+      TemplateFit f;
+      if (Fit(c.i, c.j, detected, width, blur, &f) && Accepted(f, contrast) &&
+          (f.px - c.px).norm() <= options_.refine_max_shift_px)
+        refined[q] = f.px;
+    }
+  });
+  int moved = 0;
+  for (size_t q = 0; q < border.size(); ++q)
+    if (refined[q].allFinite()) {
+      (*corners)[border[q]].px = refined[q];
+      ++moved;
+    }
+  return moved;
+}
+
 int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
                                    std::vector<CornerNotPlaced>* not_placed,
                                    const std::function<void(Corner*)>& mark) const {
@@ -424,60 +546,39 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
   for (const auto& n : *not_placed) {
     const bool corner_of_grid =
         (n.i == 0 || n.i == grid_.num_u - 1) && (n.j == 0 || n.j == grid_.num_v - 1);
-    if (corner_of_grid || n.why == CornerDrop::kDuplicate) continue;
-    // Its squares: none, or inside the grid all on one side of one of its lines (beyond them
-    // the grid may go on under an occluding edge, whose outline the fit would take for the
-    // line: fold_over reach16cm's hidden (13,1), (13,3) 3.5 px off).
-    const bool left = SquareAt(n.i - 1, n.j - 1) >= 0 || SquareAt(n.i - 1, n.j) >= 0;
-    const bool right = SquareAt(n.i, n.j - 1) >= 0 || SquareAt(n.i, n.j) >= 0;
-    const bool below = SquareAt(n.i - 1, n.j - 1) >= 0 || SquareAt(n.i, n.j - 1) >= 0;
-    const bool above = SquareAt(n.i - 1, n.j) >= 0 || SquareAt(n.i, n.j) >= 0;
-    if (!left && !right) continue;
-    const bool border_i = n.i == 0 || n.i == grid_.num_u - 1;
-    const bool border_j = n.j == 0 || n.j == grid_.num_v - 1;
-    if ((left != right && !border_i) || (below != above && !border_j)) continue;
+    if (corner_of_grid || n.why == CornerDrop::kDuplicate || !Fittable(n.i, n.j)) continue;
     candidates.push_back({n.i, n.j});
   }
   if (candidates.empty()) return 0;
-  // The scene's line width, blur and contrast: fits of detected corners with four squares.
-  std::vector<const Corner*> full;
-  for (const Corner& c : *corners)
-    if (c.num_squares == 4) full.push_back(&c);
-  if (full.empty()) return 0;
-  std::vector<double> widths, blurs, contrasts;
-  const int n_ref = std::min<int>(options_.num_reference_corners, static_cast<int>(full.size()));
-  for (int k = 0; k < n_ref; ++k) {
-    const Corner& c = *full[(static_cast<size_t>(k) * full.size()) / n_ref];
-    TemplateFit f;
-    if (!Fit(c.i, c.j, *corners, 0, 0, &f) || !(f.contrast > 0)) continue;
-    widths.push_back(f.line_width_pitch);
-    blurs.push_back(f.blur_px);
-    contrasts.push_back(f.contrast);
-  }
-  if (widths.empty()) return 0;
-  auto median = [](std::vector<double> v) {
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    return v[v.size() / 2];
-  };
-  const double width = median(widths), blur = median(blurs), contrast = median(contrasts);
+  double width = 0, blur = 0, contrast = 0;
+  if (!LearnScene(*corners, &width, &blur, &contrast)) return 0;
   const double pitch_px = set_.pitch_px > 0 ? set_.pitch_px : 20.0;
   int added = 0;
   std::set<Key> placed_now;
   std::vector<Key> placed_last;  // a candidate is fitted again only beside a corner placed since
   for (int round = 0; round < options_.max_rounds; ++round) {
-    std::vector<Corner> accepted;
+    // This round's fits, in parallel; then kept in the candidates' order.
+    std::vector<Key> to_fit;
     for (const Key& key : candidates) {
       if (placed_now.count(key)) continue;
       if (round > 0 && std::none_of(placed_last.begin(), placed_last.end(), [&](const Key& p) {
             return std::abs(p.first - key.first) <= 2 && std::abs(p.second - key.second) <= 2;
           }))
         continue;
-      TemplateFit f;
-      if (!Fit(key.first, key.second, *corners, width, blur, &f)) continue;
-      // (Written so that a NaN fails.)
-      if (!(f.r2 >= options_.min_r2 && f.contrast >= options_.min_contrast_ratio * contrast &&
-            f.contrast <= contrast / options_.min_contrast_ratio))
-        continue;
+      to_fit.push_back(key);
+    }
+    std::vector<TemplateFit> fits(to_fit.size());
+    std::vector<char> fitted(to_fit.size(), 0);
+    const std::vector<Corner>& known = *corners;
+    cv::parallel_for_(cv::Range(0, static_cast<int>(to_fit.size())), [&](const cv::Range& range) {
+      for (int q = range.start; q < range.end; ++q)
+        fitted[q] = Fit(to_fit[q].first, to_fit[q].second, known, width, blur, &fits[q]);
+    });
+    std::vector<Corner> accepted;
+    for (size_t q = 0; q < to_fit.size(); ++q) {
+      const Key& key = to_fit[q];
+      const TemplateFit& f = fits[q];
+      if (!fitted[q] || !Accepted(f, contrast)) continue;
       const int x = static_cast<int>(std::lround(f.px.x())),
                 y = static_cast<int>(std::lround(f.px.y()));
       if (x < 0 || y < 0 || x >= inside_.cols || y >= inside_.rows || !inside_.at<uchar>(y, x))

@@ -59,6 +59,9 @@ class GridTemplateFitter {
   /// before it is kept. corners stays sorted by (j, i). Returns how many were added.
   int AddCorners(std::vector<Corner>* corners, std::vector<CornerNotPlaced>* not_placed,
                  const std::function<void(Corner*)>& mark = {}) const;
+  /// TemplateFitOptions::refine_border: moves each border corner of the line fits (px_gradient
+  /// NaN) to its template fit where that is kept and within refine_max_shift_px. Returns how many.
+  int RefineBorderCorners(std::vector<Corner>* corners) const;
 
  private:
   const SquareSet& set_;
@@ -70,8 +73,17 @@ class GridTemplateFitter {
   mutable cv::Mat inside_;     ///< CV_8UC1, the mask eroded by one pixel
   mutable cv::Mat nearest_;  ///< CV_32SC1, index of the square whose interior is nearest, −1 none
   void Prepare() const;
+  mutable bool scene_learnt_ = false;
+  mutable double scene_[3] = {0, 0, 0};           ///< LearnScene's width, blur, contrast (0: none)
   std::map<std::pair<int, int>, int> square_at_;  ///< labelled square per cell (a, b)
   int SquareAt(int ci, int cj) const;
+  /// The scene's line width (pitches), blur (px) and contrast from options_.num_reference_corners
+  /// detected corners with four squares; false when none fits.
+  bool LearnScene(const std::vector<Corner>& corners, double* width, double* blur,
+                  double* contrast) const;
+  bool Accepted(const TemplateFit& f, double contrast) const;
+  /// Has a square of its own, and inside the grid squares on both sides of both its lines.
+  bool Fittable(int i, int j) const;
   bool PartOfCorner(int i, int j, int part) const;
 };
 

@@ -740,7 +740,8 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     // The template fit places the left image's intersections only: in the right image it also
     // fits intersections that camera cannot see, beside a flap's edge, to the lines nearby
     // (bundled corner_fold (9,0), (9,1): 2.6 and 1.3 px off), and a right corner is used without
-    // the left image's occlusion and surface checks.
+    // the left image's occlusion and surface checks. Its refinement of the border corners
+    // (refine_border) runs in both.
     right_options.corners.template_fit.enabled = false;
     const cv::Mat right_mask = RightMaskFromLeft(capture, *calib, right_bgr.size());
     try {

@@ -169,6 +169,40 @@ TEST(GridTemplate, FitsALargePrintOnACoarserRaster) {
   EXPECT_LE(rms, 0.1);  // measured 0.062 px (33 fits)
 }
 
+TEST(GridTemplate, RefinesTheBorderCornersOfTheLineFits) {
+  // DetectGrid with and without TemplateFitOptions::refine_border: the border corners (line fits,
+  // no gradient estimate) move by at most refine_max_shift_px and come closer to their truth; the
+  // corners inside do not move.
+  const auto& s = Scene();
+  GridDetectionOptions off;
+  off.corners.template_fit.refine_border = false;
+  const GridDetection without = DetectGrid(s.left, s.mask, s.grid, off);
+  const GridDetection& with = Detection();
+  ASSERT_EQ(with.corners.size(), without.corners.size());
+  double sum2_before = 0, sum2_after = 0;
+  int moved = 0, border = 0;
+  for (size_t k = 0; k < with.corners.size(); ++k) {
+    const Corner& a = without.corners[k];
+    const Corner& b = with.corners[k];
+    ASSERT_EQ(std::make_pair(a.i, a.j), std::make_pair(b.i, b.j));
+    const double shift = (a.px - b.px).norm();
+    if (a.px_gradient.allFinite()) {
+      EXPECT_EQ(shift, 0.0) << a.i << "," << a.j;
+      continue;
+    }
+    ++border;
+    moved += shift > 0;
+    EXPECT_LE(shift, off.corners.template_fit.refine_max_shift_px) << a.i << "," << a.j;
+    sum2_before += (a.px - Truth(a.i, a.j)).squaredNorm();
+    sum2_after += (b.px - Truth(b.i, b.j)).squaredNorm();
+  }
+  const double before = std::sqrt(sum2_before / border), after = std::sqrt(sum2_after / border);
+  std::cout << border << " border corners, " << moved << " moved: " << before << " → " << after
+            << " px rms\n";
+  EXPECT_GE(moved, border / 2);
+  EXPECT_LT(after, 0.5 * before);
+}
+
 TEST(GridTemplate, OptionsOutOfRangeAreRefusedByName) {
   TemplateFitOptions o;
   o.half_window_pitch = 0;

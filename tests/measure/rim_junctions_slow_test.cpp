@@ -36,6 +36,9 @@ int CornersAddedOnCornerFold(const std::function<void(CornerOptions*)>& switch_o
   const auto& r = synth.render;
   GridDetectionOptions on, off;
   on.corners.template_fit.enabled = off.corners.template_fit.enabled = with_template;
+  // The refinement of the border corners is off in both: it would move the neighbours of what an
+  // option adds.
+  on.corners.template_fit.refine_border = off.corners.template_fit.refine_border = false;
   switch_off(&off.corners);
   const GridDetection with = DetectGrid(r.left, r.mask_left, synth.pattern.grid, on);
   const GridDetection without = DetectGrid(r.left, r.mask_left, synth.pattern.grid, off);
@@ -76,7 +79,7 @@ TEST(MeasureRimJunctions, CleanFitsKeepTheFlapsBorderJunctionsBesideItsCrease) {
 }
 
 TEST(MeasureRimJunctions, TheTemplateFitAddsTheFlapsBorderCornersWithinOnePixel) {
-  // Measured: (12,0) 0.06, (13,0) 0.10, (12,1) 0.56, (20,10) 0.85 px from their truth.
+  // Measured: (12,0) 0.06, (13,0) 0.10, (12,1) 0.56, (20,10) 0.82 px from their truth.
   EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->template_fit.enabled = false; },
                                      true, 1.0),
             4);

@@ -67,9 +67,12 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
   cap.mask = r.mask_left;
   cap.depth = r.depth_left;
   // MEASURE_NO_TEMPLATE=1: without the template fit (CornerOptions::template_fit), to see what it
-  // adds.
+  // adds and what it moves.
   MeasureOptions measure_options;
-  measure_options.detection.corners.template_fit.enabled = !std::getenv("MEASURE_NO_TEMPLATE");
+  if (std::getenv("MEASURE_NO_TEMPLATE")) {
+    measure_options.detection.corners.template_fit.enabled = false;
+    measure_options.detection.corners.template_fit.refine_border = false;
+  }
   const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration, measure_options);
 
   if (std::getenv("MEASURE_VERBOSE")) std::cout << "left " << m.left.NotPlacedReport(60) << "\n";
