@@ -21,6 +21,9 @@
 /// A fit is kept only when the model explains the image as a detected corner's does: the share
 /// of the intensity variance it explains (R²) and its line contrast c1 compared with those of the
 /// detected corners, which are fitted once for the scene's line width, blur and contrast.
+///
+/// The same fit then refines the border corners of the line fits (RefineBorderCorners), whose
+/// one-armed stems it reads from every pixel of their squares instead of a short line profile.
 #include <functional>
 #include <map>
 #include <utility>

@@ -44,31 +44,45 @@ std::vector<Corner> Without(const std::vector<Corner>& corners,
   return out;
 }
 
+// Every `stride`-th detected corner of `s`, fitted with its own corner left out of the neighbours
+// and the line width and blur free: the errors against the truth (px) and the fits.
+struct LeftOutFits {
+  std::vector<double> errors_px;
+  std::vector<TemplateFit> fits;
+  double Rms() const {
+    double sum2 = 0;
+    for (double e : errors_px) sum2 += e * e;
+    return std::sqrt(sum2 / errors_px.size());
+  }
+};
+LeftOutFits FitLeftOut(const testing::SyntheticGrid& s, const GridDetection& det, size_t stride) {
+  const GridTemplateFitter fitter(det.squares, det.lattice, s.grid, {});
+  LeftOutFits out;
+  for (size_t k = 0; k < det.corners.size(); k += stride) {
+    const Corner& c = det.corners[k];
+    TemplateFit f;
+    EXPECT_TRUE(fitter.Fit(c.i, c.j, Without(det.corners, {{c.i, c.j}}), 0, 0, &f))
+        << c.i << "," << c.j;
+    out.errors_px.push_back((f.px - s.px_left[c.i + s.grid.num_u * c.j]).norm());
+    out.fits.push_back(f);
+  }
+  return out;
+}
+
 TEST(GridTemplate, FitsTheIntersectionsOfACurvedSheetToTheirTruth) {
   // Every 7th intersection, fitted with its own corner left out of the neighbours and the line
   // width and blur free. The print: lines 2 mm wide at a 20 mm pitch (0.1 pitch), blurred by
   // 0.6 px.
-  const auto& det = Detection();
-  const GridTemplateFitter fitter(det.squares, det.lattice, Scene().grid, {});
-  double sum2 = 0, max_e = 0;
+  const LeftOutFits r = FitLeftOut(Scene(), Detection(), 7);
   std::vector<double> widths;
-  int n = 0;
-  for (size_t k = 0; k < det.corners.size(); k += 7) {
-    const Corner& c = det.corners[k];
-    TemplateFit f;
-    ASSERT_TRUE(fitter.Fit(c.i, c.j, Without(det.corners, {{c.i, c.j}}), 0, 0, &f))
-        << c.i << "," << c.j;
-    const double e = (f.px - Truth(c.i, c.j)).norm();
-    sum2 += e * e;
-    max_e = std::max(max_e, e);
+  for (const TemplateFit& f : r.fits) {
     widths.push_back(f.line_width_pitch);
-    EXPECT_GE(f.r2, 0.85) << c.i << "," << c.j;
-    ++n;
+    EXPECT_GE(f.r2, 0.85);
   }
   std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
-  const double rms = std::sqrt(sum2 / n);
-  std::cout << n << " fits: " << rms << " px rms, max " << max_e << " px; median line width "
-            << widths[widths.size() / 2] << " pitch\n";
+  const double rms = r.Rms(), max_e = *std::max_element(r.errors_px.begin(), r.errors_px.end());
+  std::cout << r.fits.size() << " fits: " << rms << " px rms, max " << max_e
+            << " px; median line width " << widths[widths.size() / 2] << " pitch\n";
   // Measured: 75 fits, 0.019 px rms, max 0.07 px, median width 0.105 pitch.
   EXPECT_LE(rms, 0.05);
   EXPECT_LE(max_e, 0.2);
@@ -152,20 +166,10 @@ TEST(GridTemplate, FitsALargePrintOnACoarserRaster) {
   const testing::SyntheticGrid s = testing::RenderSyntheticGrid(o);
   const GridDetection det = DetectGrid(s.left, s.mask, s.grid);
   ASSERT_GT(det.squares.pitch_px, 60);
-  const GridTemplateFitter fitter(det.squares, det.lattice, s.grid, {});
-  double sum2 = 0;
-  int n = 0;
-  for (size_t k = 0; k < det.corners.size(); k += 3) {
-    const Corner& c = det.corners[k];
-    TemplateFit f;
-    ASSERT_TRUE(fitter.Fit(c.i, c.j, Without(det.corners, {{c.i, c.j}}), 0, 0, &f))
-        << c.i << "," << c.j;
-    const double e = (f.px - s.px_left[c.i + s.grid.num_u * c.j]).norm();
-    sum2 += e * e;
-    ++n;
-  }
-  const double rms = std::sqrt(sum2 / n);
-  std::cout << n << " fits at a pitch of " << det.squares.pitch_px << " px: " << rms << " px rms\n";
+  const LeftOutFits r = FitLeftOut(s, det, 3);
+  const double rms = r.Rms();
+  std::cout << r.fits.size() << " fits at a pitch of " << det.squares.pitch_px << " px: " << rms
+            << " px rms\n";
   EXPECT_LE(rms, 0.1);  // measured 0.062 px (33 fits)
 }
 
