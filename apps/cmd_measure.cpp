@@ -87,6 +87,7 @@ int RunMeasure(const MeasureArgs& a) {
   if (!a.overrides_path.empty()) options.overrides = measure::ReadLabelOverrides(a.overrides_path);
   options.transfer_right_only = !a.left_only;
   options.detection.corners.template_fit.enabled = !a.no_template_fit;
+  options.detection.corners.template_fit.refine_border = !a.no_template_fit;
 
   const measure::MeasureResult result =
       measure::MeasureCapture(cap, grid, right, calib ? &*calib : nullptr, options);
@@ -185,8 +186,9 @@ void RegisterMeasure(CLI::App& app, Action& action) {
                 "do not place intersections only the right image shows in the left image (through "
                 "the depth map); by default they are, with --right");
   sub->add_flag("--no-template-fit", args->no_template_fit,
-                "do not place the intersections the line fits leave by fitting the grid's picture "
-                "(docs/measure.md, Template fit); by default they are, in the left image");
+                "do not fit the grid's picture (docs/measure.md, Template fit): by default it "
+                "places the intersections the line fits leave, in the left image, and refines "
+                "the border corners, in both");
   sub->add_option("--debug-dir", args->debug_dir,
                   "write each stage's debug image here, and not_placed.csv (the intersections "
                   "without a corner and why)");

@@ -8,6 +8,10 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <sstream>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
@@ -407,6 +411,45 @@ TEST_F(MeasureCli, WritesMeshCsvOverlayAndHeightfield) {
   const auto cap = datasets::H5File::OpenRead(dir_ / "cap.h5");
   EXPECT_TRUE(cap.Exists("/capture/uv/u"));
   EXPECT_TRUE(cap.Exists("/capture/color"));
+}
+
+// --no-template-fit: the same corners, with the border corners where the line fits put them (the
+// template fit moves them by at most 0.5 px) and those inside where they were.
+TEST_F(MeasureCli, NoTemplateFitLeavesTheBorderCornersToTheLineFits) {
+  auto run = [&](const std::string& name, const std::string& extra) {
+    const auto res = testing::RunDrapelab(
+        "measure --capture " + (dir_ / "cap.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
+        (dir_ / "calib.yaml").string() + " --out " + (dir_ / (name + ".h5")).string() + " --csv " +
+        (dir_ / (name + ".csv")).string() + extra);
+    EXPECT_EQ(res.exit_code, 0) << res.output;
+    std::map<std::pair<int, int>, Vector2d> px;
+    std::ifstream csv(dir_ / (name + ".csv"));
+    std::string line;
+    std::getline(csv, line);
+    while (std::getline(csv, line)) {
+      std::vector<std::string> f;
+      std::stringstream ss(line);
+      for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
+      px[{std::stoi(f[0]), std::stoi(f[1])}] = Vector2d(std::stod(f[4]), std::stod(f[5]));
+    }
+    return px;
+  };
+  const auto with = run("with", "");
+  const auto without = run("without", " --no-template-fit");
+  ASSERT_EQ(with.size(), without.size());
+  int moved = 0;
+  for (const auto& [ij, p] : with) {
+    const auto it = without.find(ij);
+    ASSERT_NE(it, without.end()) << ij.first << "," << ij.second;
+    const double shift = (it->second - p).norm();
+    const bool border = ij.first == 0 || ij.second == 0 || ij.first == 20 || ij.second == 24;
+    if (!border) {
+      EXPECT_LT(shift, 1e-6) << ij.first << "," << ij.second;
+    }
+    EXPECT_LE(shift, 0.5 + 1e-6) << ij.first << "," << ij.second;
+    moved += border && shift > 1e-6;
+  }
+  EXPECT_GT(moved, 0);
 }
 
 // A mistyped later output used to be found only after the measurement, with mesh.h5 and
