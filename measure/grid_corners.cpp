@@ -827,12 +827,11 @@ class CornerDetector {
   };
 
   // The square at cell (a,b), or −1.
-  int Cell(int a, int b) const;
+  int Cell(int a, int b) const { return cells_.SquareAt(a, b); }
   // Local pitch at a square: mean length of its cell axes.
   double LocalPitch(int s) const;
   // The labelled part holding most of `squares` (−1 entries skipped; on a tie the lower part,
   // the main one first); −1 when there is none.
-  int MajorityPart(const std::vector<int>& squares) const;
   // The labelled square at px, or −1.
   int LabelledAt(const Vector2d& px) const;
   // A rim intersection's inward direction (si, sj) (see RimDirs' definition); false where both
@@ -924,8 +923,7 @@ class CornerDetector {
   const cv::Mat& mask_;
   const CornerOptions& options_;
   const std::vector<Square>& sq_;
-  // Cell (a,b) → square.
-  std::map<Key, int> square_at_;
+  const LatticeCells cells_;
   // refiner: on the flattened channel (inside the grid); raw_refiner: on the channel itself, for
   // border and rim intersections, where the background beside the border line is margin print.
   Refiner refiner_, raw_refiner_;
@@ -956,16 +954,8 @@ CornerDetector::CornerDetector(const SquareSet& set, const SquareLattice& lattic
       mask_(mask_in),
       options_(options),
       sq_(set.squares),
-      rims_(options.rim_corners && !mask_in.empty()) {
-  const int n = static_cast<int>(set_.squares.size());
-  for (int s = 0; s < n; ++s)
-    if (lattice_.IsLabelled(s)) square_at_[{lattice_.cell[s].x(), lattice_.cell[s].y()}] = s;
-}
-
-int CornerDetector::Cell(int a, int b) const {
-  auto it = square_at_.find({a, b});
-  return it == square_at_.end() ? -1 : it->second;
-}
+      cells_(lattice),
+      rims_(options.rim_corners && !mask_in.empty()) {}
 
 void CornerDetector::BuildRefiners() {
   refiner_.options = &options_;
@@ -1047,19 +1037,6 @@ void CornerDetector::CollectFlapKeys() {
           flap_keys_.insert({lattice_.cell[s].x() + da, lattice_.cell[s].y() + db});
 }
 
-int CornerDetector::MajorityPart(const std::vector<int>& squares) const {
-  std::map<int, int> count;
-  for (int s : squares)
-    if (s >= 0) ++count[lattice_.part[s]];
-  int best = -1, best_n = 0;
-  for (const auto& [part, num] : count)
-    if (num > best_n) {
-      best = part;
-      best_n = num;
-    }
-  return best;
-}
-
 int CornerDetector::LabelledAt(const Vector2d& px) const {
   const int l = set_.SquareAt(px);
   return l >= 0 && lattice_.IsLabelled(l) ? l : -1;
@@ -1069,12 +1046,12 @@ void CornerDetector::CollectPending() {
   for (int j = 0; j < grid_.num_v; ++j) {
     for (int i = 0; i < grid_.num_u; ++i) {
       Pending p;
-      p.around = {Cell(i - 1, j - 1), Cell(i, j - 1), Cell(i - 1, j), Cell(i, j)};
+      p.around = cells_.Around(i, j);
       // Squares of different labelled parts meet only across a fold (hidden between them, or the
       // crease of a flap folded over the front): the intersection is placed from the part with
       // the most squares there (the main part on a tie), the others count as missing.
       if (!lattice_.part.empty()) {
-        const int own = MajorityPart(p.around);
+        const int own = cells_.MajorityPart(p.around);
         for (int& s : p.around)
           if (s >= 0 && lattice_.part[s] != own) s = -1;
       }
@@ -1089,13 +1066,9 @@ void CornerDetector::CollectPending() {
 // Like border intersections they are fitted on the grid lines' arms that exist, from the
 // position extrapolated inwards; (si, sj) is the inward direction (0 where both sides exist).
 bool CornerDetector::RimDirs(const Key& key, int* si, int* sj) const {
-  const auto [i, j] = key;
-  const bool left = Cell(i - 1, j - 1) >= 0 || Cell(i - 1, j) >= 0;
-  const bool right = Cell(i, j - 1) >= 0 || Cell(i, j) >= 0;
-  const bool below = Cell(i - 1, j - 1) >= 0 || Cell(i, j - 1) >= 0;
-  const bool above = Cell(i - 1, j) >= 0 || Cell(i, j) >= 0;
-  *si = left == right ? 0 : (right ? 1 : -1);
-  *sj = below == above ? 0 : (above ? 1 : -1);
+  const LatticeCells::Sides h = cells_.SidesOf(key.first, key.second);
+  *si = h.left == h.right ? 0 : (h.right ? 1 : -1);
+  *sj = h.below == h.above ? 0 : (h.above ? 1 : -1);
   return *si != 0 || *sj != 0;
 }
 
@@ -1128,8 +1101,8 @@ bool CornerDetector::BesideFlapEdge(const Key& key, const Vector2d& seed_px, dou
   int si = 0, sj = 0;
   if (!RimDirs(key, &si, &sj) || (si != 0) == (sj != 0)) return false;
   const auto [i, j] = key;
-  const std::vector<int> around = {Cell(i - 1, j - 1), Cell(i, j - 1), Cell(i - 1, j), Cell(i, j)};
-  const int own = MajorityPart(around);
+  const std::vector<int> around = cells_.Around(i, j);
+  const int own = cells_.MajorityPart(around);
   Vector2d out = Vector2d::Zero();
   for (int s : around)
     if (s >= 0) out -= si * lattice_.axis_i_px[s] + sj * lattice_.axis_j_px[s];
@@ -1766,9 +1739,7 @@ void CornerDetector::DropBorderCurvatureOutliers() {
 // the capture's mask kept the sheet's squares cut by that edge.
 // `at_flap_edge`: the intersection's Corner::beside_flap_edge.
 bool CornerDetector::AtOtherPart(const Key& key, const Vector2d& px, bool at_flap_edge) const {
-  const std::vector<int> around = {Cell(key.first - 1, key.second - 1),
-                                   Cell(key.first, key.second - 1), Cell(key.first - 1, key.second),
-                                   Cell(key.first, key.second)};
+  const std::vector<int> around = cells_.Around(key.first, key.second);
   double pitch = 0;
   int num = 0;
   for (int s : around)
@@ -1777,7 +1748,7 @@ bool CornerDetector::AtOtherPart(const Key& key, const Vector2d& px, bool at_fla
       ++num;
     }
   pitch = num ? pitch / num : set_.pitch_px;
-  const int own = MajorityPart(around);
+  const int own = cells_.MajorityPart(around);
   // Up to a pitch away: for a rim intersection (squares on one side only) — beyond the outline
   // lies another part of the grid, so the outline is that part's edge, not a crease — and
   // beside a flap folded over the front, whose margin lies over the sheet: the sheet's
@@ -2289,11 +2260,10 @@ void CornerDetector::ApplyTemplateFit(std::vector<Corner>* kept,
   const TemplateFitOptions& o = options_.template_fit;
   if (!o.enabled && !o.refine_border) return;
   const GridTemplateFitter fitter(set_, lattice_, grid_, o);
-  if (o.enabled)
-    fitter.AddCorners(kept, without, [&](Corner* c) {
-      c->beside_flap_edge = BesideFlapEdge({c->i, c->j}, c->px, set_.pitch_px);
-    });
-  if (o.refine_border) fitter.RefineBorderCorners(kept);
+  fitter.AddCorners(kept, without, [&](Corner* c) {
+    c->beside_flap_edge = BesideFlapEdge({c->i, c->j}, c->px, set_.pitch_px);
+  });
+  fitter.RefineBorderCorners(kept);
 }
 
 std::vector<CornerNotPlaced> CornerDetector::NotPlaced(const std::vector<Corner>& kept) const {

@@ -190,6 +190,30 @@ struct SquareLattice {
   bool IsLabelled(int square) const;
 };
 
+/// The labelled squares of a SquareLattice by cell, for what lies around an intersection (i,j):
+/// its four cells are (i−1, j−1), (i, j−1), (i−1, j) and (i, j). Keeps a reference to `lattice`.
+class LatticeCells {
+ public:
+  explicit LatticeCells(const SquareLattice& lattice);
+  /// The labelled square of cell (a, b), or −1.
+  int SquareAt(int a, int b) const;
+  /// The squares of intersection (i,j)'s four cells, in the order above (−1 where none).
+  std::vector<int> Around(int i, int j) const;
+  /// The part (SquareLattice::part) most of `squares` belong to (−1 entries skipped; the lowest
+  /// part on a tie), or −1 when none.
+  int MajorityPart(const std::vector<int>& squares) const;
+  /// Which sides of intersection (i,j) have a labelled square: left (cells i−1), right (cells i),
+  /// below (cells j−1), above (cells j).
+  struct Sides {
+    bool left = false, right = false, below = false, above = false;
+  };
+  Sides SidesOf(int i, int j) const;
+
+ private:
+  const SquareLattice& lattice_;
+  std::map<std::pair<int, int>, int> square_at_;
+};
+
 /// Stage 3 (report 3.2.4, automatic): breadth-first walk over the 4-adjacency from a central
 /// square, each step classified as ±i/±j in the local (perspective-adapted) cell axes; duplicate
 /// and inconsistent squares rejected. With `square_xyz_m` (per square: its centre in 3D, any

@@ -24,6 +24,39 @@ bool SquareLattice::IsLabelled(int square) const {
   return square >= 0 && square < static_cast<int>(cell.size()) && cell[square].x() != INT_MIN;
 }
 
+LatticeCells::LatticeCells(const SquareLattice& lattice) : lattice_(lattice) {
+  for (int s = 0; s < static_cast<int>(lattice.cell.size()); ++s)
+    if (lattice.IsLabelled(s)) square_at_[{lattice.cell[s].x(), lattice.cell[s].y()}] = s;
+}
+
+int LatticeCells::SquareAt(int a, int b) const {
+  const auto it = square_at_.find({a, b});
+  return it == square_at_.end() ? -1 : it->second;
+}
+
+std::vector<int> LatticeCells::Around(int i, int j) const {
+  return {SquareAt(i - 1, j - 1), SquareAt(i, j - 1), SquareAt(i - 1, j), SquareAt(i, j)};
+}
+
+int LatticeCells::MajorityPart(const std::vector<int>& squares) const {
+  std::map<int, int> count;
+  for (int s : squares)
+    if (s >= 0) ++count[lattice_.part[s]];
+  int best = -1, best_n = 0;
+  for (const auto& [part, num] : count)
+    if (num > best_n) {
+      best = part;
+      best_n = num;
+    }
+  return best;
+}
+
+LatticeCells::Sides LatticeCells::SidesOf(int i, int j) const {
+  const std::vector<int> c = Around(i, j);
+  return {c[0] >= 0 || c[2] >= 0, c[1] >= 0 || c[3] >= 0, c[0] >= 0 || c[1] >= 0,
+          c[2] >= 0 || c[3] >= 0};
+}
+
 namespace {
 
 const Eigen::Vector2i kNone(INT_MIN, INT_MIN);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <set>
 
 #include <Eigen/Dense>
@@ -283,11 +284,12 @@ void Minimise(const Window& w, double robust_scale, Eigen::VectorXd* x_io) {
 
 GridTemplateFitter::GridTemplateFitter(const SquareSet& set, const SquareLattice& lattice,
                                        const GridSpec& grid, const TemplateFitOptions& options)
-    : set_(set), lattice_(lattice), grid_(grid), options_(options) {
+    : set_(set), lattice_(lattice), cells_(lattice), grid_(grid), options_(options) {
   options_.Check();
-  for (size_t s = 0; s < lattice.cell.size(); ++s)
-    if (lattice.IsLabelled(static_cast<int>(s)))
-      square_at_[{lattice.cell[s].x(), lattice.cell[s].y()}] = static_cast<int>(s);
+}
+
+double GridTemplateFitter::PitchPx() const {
+  return set_.pitch_px > 0 ? set_.pitch_px : 25.0;
 }
 
 // The images the fits read, made on the first fit: the intensity, the eroded mask and the square
@@ -313,15 +315,9 @@ void GridTemplateFitter::Prepare() const {
       nearest_.at<int>(y, x) = square_of[pixel_label.at<int>(y, x)];
 }
 
-int GridTemplateFitter::SquareAt(int ci, int cj) const {
-  const auto it = square_at_.find({ci, cj});
-  return it == square_at_.end() ? -1 : it->second;
-}
-
 bool GridTemplateFitter::PartOfCorner(int i, int j, int part) const {
-  for (int ci = i - 1; ci <= i; ++ci)
-    for (int cj = j - 1; cj <= j; ++cj)
-      if (const int s = SquareAt(ci, cj); s >= 0 && lattice_.part[s] == part) return true;
+  for (int s : cells_.Around(i, j))
+    if (s >= 0 && lattice_.part[s] == part) return true;
   return false;
 }
 
@@ -331,17 +327,11 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   if (lattice_.part.size() != lattice_.cell.size()) return false;
   Prepare();
   // Its own squares: of its four cells, those detected, of their majority part.
-  std::vector<int> own;
-  for (int ci = i - 1; ci <= i; ++ci)
-    for (int cj = j - 1; cj <= j; ++cj)
-      if (const int s = SquareAt(ci, cj); s >= 0) own.push_back(s);
-  if (own.empty()) return false;
-  std::map<int, int> votes;
-  for (int s : own) ++votes[lattice_.part[s]];
-  const int part = std::max_element(votes.begin(), votes.end(), [](const auto& a, const auto& b) {
-                     return a.second < b.second;
-                   })->first;
-  own.erase(std::remove_if(own.begin(), own.end(), [&](int s) { return lattice_.part[s] != part; }),
+  std::vector<int> own = cells_.Around(i, j);
+  const int part = cells_.MajorityPart(own);
+  if (part < 0) return false;
+  own.erase(std::remove_if(own.begin(), own.end(),
+                           [&](int s) { return s < 0 || lattice_.part[s] != part; }),
             own.end());
   // Neighbours of its part within two pitches, and the homography they agree on.
   std::vector<cv::Point2f> src, dst;
@@ -387,7 +377,7 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   const int ix1 = std::min(intensity_.cols - 1, static_cast<int>(std::ceil(x1)));
   const int iy1 = std::min(intensity_.rows - 1, static_cast<int>(std::ceil(y1)));
   // The window spans 1.2 pitches; one spanning more than 4 is a degenerate homography.
-  const double pitch_px = set_.pitch_px > 0 ? set_.pitch_px : 25.0;
+  const double pitch_px = PitchPx();
   if (ix1 < ix0 || iy1 < iy0 || ix1 - ix0 > 4 * pitch_px || iy1 - iy0 > 4 * pitch_px) return false;
   // A large print is sampled on a coarser raster: about 30 samples across a pitch suffice.
   const int stride = std::max(1, static_cast<int>(pitch_px / 30));
@@ -438,21 +428,16 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   return fit->px.allFinite() && std::isfinite(r2) && std::isfinite(coef(3));
 }
 
-bool GridTemplateFitter::LearnScene(const std::vector<Corner>& corners, double* width, double* blur,
-                                    double* contrast) const {
+std::optional<GridTemplateFitter::Look> GridTemplateFitter::LearnScene(
+    const std::vector<Corner>& corners) const {
   // Learnt once per fitter (the first call's corners: those of the line fits).
-  if (scene_learnt_) {
-    *width = scene_[0];
-    *blur = scene_[1];
-    *contrast = scene_[2];
-    return scene_[0] > 0;
-  }
-  scene_learnt_ = true;
+  if (look_learnt_) return look_;
+  look_learnt_ = true;
   // Fits of detected corners with four squares, evenly spread, with free width and blur.
   std::vector<const Corner*> full;
   for (const Corner& c : corners)
     if (c.num_squares == 4) full.push_back(&c);
-  if (full.empty()) return false;
+  if (full.empty()) return look_;
   const int n_ref = std::min<int>(options_.num_reference_corners, static_cast<int>(full.size()));
   std::vector<TemplateFit> fits(n_ref);
   std::vector<char> ok(n_ref, 0);
@@ -470,15 +455,13 @@ bool GridTemplateFitter::LearnScene(const std::vector<Corner>& corners, double* 
       blurs.push_back(fits[k].blur_px);
       contrasts.push_back(fits[k].contrast);
     }
-  if (widths.empty()) return false;
+  if (widths.empty()) return look_;
   auto median = [](std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
     return v[v.size() / 2];
   };
-  *width = scene_[0] = median(widths);
-  *blur = scene_[1] = median(blurs);
-  *contrast = scene_[2] = median(contrasts);
-  return true;
+  look_ = Look{median(widths), median(blurs), median(contrasts)};
+  return look_;
 }
 
 bool GridTemplateFitter::Accepted(const TemplateFit& f, double contrast) const {
@@ -492,14 +475,11 @@ bool GridTemplateFitter::Fittable(int i, int j) const {
   // grid may go on under an occluding edge or a fold's roll, whose outline the fit would take for
   // the line: fold_over reach16cm's hidden (13,1), (13,3) 3.5 px off; on rotated's fold the rim
   // corners (14,18..20) were moved 0.12–0.36 → 0.40–0.48 px off).
-  const bool left = SquareAt(i - 1, j - 1) >= 0 || SquareAt(i - 1, j) >= 0;
-  const bool right = SquareAt(i, j - 1) >= 0 || SquareAt(i, j) >= 0;
-  const bool below = SquareAt(i - 1, j - 1) >= 0 || SquareAt(i, j - 1) >= 0;
-  const bool above = SquareAt(i - 1, j) >= 0 || SquareAt(i, j) >= 0;
-  if (!left && !right) return false;
+  const LatticeCells::Sides h = cells_.SidesOf(i, j);
+  if (!h.left && !h.right) return false;
   const bool border_i = i == 0 || i == grid_.num_u - 1;
   const bool border_j = j == 0 || j == grid_.num_v - 1;
-  return !((left != right && !border_i) || (below != above && !border_j));
+  return !((h.left != h.right && !border_i) || (h.below != h.above && !border_j));
 }
 
 int GridTemplateFitter::RefineBorderCorners(std::vector<Corner>* corners) const {
@@ -511,8 +491,8 @@ int GridTemplateFitter::RefineBorderCorners(std::vector<Corner>* corners) const 
       border.push_back(k);
   }
   if (border.empty()) return 0;
-  double width = 0, blur = 0, contrast = 0;
-  if (!LearnScene(*corners, &width, &blur, &contrast)) return 0;
+  const std::optional<Look> look = LearnScene(*corners);
+  if (!look) return 0;
   // The fits are independent (each reads the corners as detected): in parallel, each writing
   // its own slot, so the result does not depend on the number of threads.
   Prepare();  // before the threads
@@ -522,8 +502,8 @@ int GridTemplateFitter::RefineBorderCorners(std::vector<Corner>* corners) const 
     for (int q = range.start; q < range.end; ++q) {
       const Corner& c = detected[border[q]];
       TemplateFit f;
-      if (Fit(c.i, c.j, detected, width, blur, &f) && Accepted(f, contrast) &&
-          (f.px - c.px).norm() <= options_.refine_max_shift_px)
+      if (Fit(c.i, c.j, detected, look->width_pitch, look->blur_px, &f) &&
+          Accepted(f, look->contrast) && (f.px - c.px).norm() <= options_.refine_max_shift_px)
         refined[q] = f.px;
     }
   });
@@ -550,9 +530,9 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
     candidates.push_back({n.i, n.j});
   }
   if (candidates.empty()) return 0;
-  double width = 0, blur = 0, contrast = 0;
-  if (!LearnScene(*corners, &width, &blur, &contrast)) return 0;
-  const double pitch_px = set_.pitch_px > 0 ? set_.pitch_px : 20.0;
+  const std::optional<Look> look = LearnScene(*corners);
+  if (!look) return 0;
+  const double pitch_px = PitchPx();
   int added = 0;
   std::set<Key> placed_now;
   std::vector<Key> placed_last;  // a candidate is fitted again only beside a corner placed since
@@ -572,13 +552,14 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
     const std::vector<Corner>& known = *corners;
     cv::parallel_for_(cv::Range(0, static_cast<int>(to_fit.size())), [&](const cv::Range& range) {
       for (int q = range.start; q < range.end; ++q)
-        fitted[q] = Fit(to_fit[q].first, to_fit[q].second, known, width, blur, &fits[q]);
+        fitted[q] = Fit(to_fit[q].first, to_fit[q].second, known, look->width_pitch, look->blur_px,
+                        &fits[q]);
     });
     std::vector<Corner> accepted;
     for (size_t q = 0; q < to_fit.size(); ++q) {
       const Key& key = to_fit[q];
       const TemplateFit& f = fits[q];
-      if (!fitted[q] || !Accepted(f, contrast)) continue;
+      if (!fitted[q] || !Accepted(f, look->contrast)) continue;
       const int x = static_cast<int>(std::lround(f.px.x())),
                 y = static_cast<int>(std::lround(f.px.y()));
       if (x < 0 || y < 0 || x >= inside_.cols || y >= inside_.rows || !inside_.at<uchar>(y, x))
@@ -595,8 +576,7 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
       c.seed_px = f.px;
       c.seed = CornerSeed::kTemplate;
       c.line_fit = true;
-      for (int ci = c.i - 1; ci <= c.i; ++ci)
-        for (int cj = c.j - 1; cj <= c.j; ++cj) c.num_squares += SquareAt(ci, cj) >= 0;
+      for (int sq : cells_.Around(c.i, c.j)) c.num_squares += sq >= 0;
       if (mark) mark(&c);
       accepted.push_back(c);
     }

@@ -25,7 +25,7 @@
 /// The same fit then refines the border corners of the line fits (RefineBorderCorners), whose
 /// one-armed stems it reads from every pixel of their squares instead of a short line profile.
 #include <functional>
-#include <map>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -69,6 +69,7 @@ class GridTemplateFitter {
  private:
   const SquareSet& set_;
   const SquareLattice& lattice_;
+  const LatticeCells cells_;
   GridSpec grid_;
   TemplateFitOptions options_;
   // Made by Prepare() on the first fit:
@@ -76,14 +77,17 @@ class GridTemplateFitter {
   mutable cv::Mat inside_;     ///< CV_8UC1, the mask eroded by one pixel
   mutable cv::Mat nearest_;  ///< CV_32SC1, index of the square whose interior is nearest, −1 none
   void Prepare() const;
-  mutable bool scene_learnt_ = false;
-  mutable double scene_[3] = {0, 0, 0};           ///< LearnScene's width, blur, contrast (0: none)
-  std::map<std::pair<int, int>, int> square_at_;  ///< labelled square per cell (a, b)
-  int SquareAt(int ci, int cj) const;
-  /// The scene's line width (pitches), blur (px) and contrast from options_.num_reference_corners
-  /// detected corners with four squares; false when none fits.
-  bool LearnScene(const std::vector<Corner>& corners, double* width, double* blur,
-                  double* contrast) const;
+  /// The print as the image shows it: line width (pitches), blur (px), line contrast (0..255).
+  struct Look {
+    double width_pitch = 0, blur_px = 0, contrast = 0;
+  };
+  /// Learnt on the first call from options_.num_reference_corners detected corners with four
+  /// squares, then kept; none when no such corner fits.
+  std::optional<Look> LearnScene(const std::vector<Corner>& corners) const;
+  mutable bool look_learnt_ = false;
+  mutable std::optional<Look> look_;
+  /// The detection's pitch estimate (SquareSet::pitch_px), 25 px without one.
+  double PitchPx() const;
   bool Accepted(const TemplateFit& f, double contrast) const;
   /// Has a square of its own, and inside the grid squares on both sides of both its lines.
   bool Fittable(int i, int j) const;
