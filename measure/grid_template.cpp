@@ -260,7 +260,14 @@ void Minimise(const Window& w, double robust_scale, Eigen::VectorXd* x_io) {
     for (int tries = 0; tries < 8 && !improved; ++tries) {
       Eigen::MatrixXd Aug = JtJ;
       Aug.diagonal() += lambda * JtJ.diagonal().cwiseMax(1e-9);
-      Eigen::VectorXd x_new = x - Aug.ldlt().solve(Jtr);
+      const Eigen::VectorXd step = -Aug.ldlt().solve(Jtr);
+      // At the minimum no step gains what the convergence test below asks for: the model's
+      // predicted decrease says so without evaluating the residuals.
+      if (tries == 0 && -(2 * step.dot(Jtr) + step.dot(JtJ * step)) < 1e-6 * cost) {
+        converged = improved = true;
+        break;
+      }
+      Eigen::VectorXd x_new = x + step;
       clamp(&x_new);
       const Eigen::VectorXd r_new = w.Residuals(x_new, photo_w);
       const double cost_new = sw.cwiseProduct(r_new).squaredNorm();
@@ -409,12 +416,16 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
     x(9) = 0.8;
   }
   constexpr int kMinPixels = 30;
+  // The window follows the fit: selected again after each minimisation, up to three times, until
+  // it no longer changes.
+  w.Select(w.H(x));
   for (int outer = 0; outer < 3; ++outer) {
-    w.Select(w.H(x));
     if (w.NumUsed() < kMinPixels) return false;
     Minimise(w, options_.robust_scale, &x);
+    const std::vector<char> before = w.use;
+    w.Select(w.H(x));
+    if (w.use == before) break;
   }
-  w.Select(w.H(x));
   if (w.NumUsed() < kMinPixels) return false;
   Eigen::Vector4d coef;
   double r2 = 0;
