@@ -41,7 +41,7 @@ constexpr double kMinWidth = 0.03, kMaxWidth = 0.3, kMinBlur = 0.3, kMaxBlur = 2
 
 // erf(x) to 1.5e-7 (Abramowitz & Stegun 1964, 7.1.26), and exp(−x²), which it computes on the way.
 inline double Erf(double x, double* gauss) {
-  *gauss = std::exp(-x * x);
+  *gauss = std::exp(static_cast<float>(-x * x));  // float: as accurate as the formula
   const double t = 1.0 / (1.0 + 0.3275911 * std::abs(x));
   const double y =
       1.0 - t *
@@ -175,8 +175,8 @@ struct Window {
     }
     // Weighted least squares by the normal equations (4 × 4).
     const Eigen::MatrixXd WA = weights.asDiagonal() * A;
-    const Eigen::Matrix4d AtWA = A.transpose() * WA;
-    const Eigen::Vector4d c = AtWA.ldlt().solve(WA.transpose() * y);
+    const Eigen::LDLT<Eigen::Matrix4d> AtWA(A.transpose() * WA);
+    const Eigen::Vector4d c = AtWA.solve(WA.transpose() * y);
     if (coef) *coef = c;
     const Eigen::VectorXd photometric = A * c - y;
     if (r2) {
@@ -206,8 +206,8 @@ struct Window {
     if (J) {
       // Variable projection (Kaufman's form): the coefficients follow x, which removes from the
       // derivatives what a change of (c0, c_a, c_b, c1) absorbs: J ← (I − A (AᵀWA)⁻¹ AᵀW) J.
-      const Eigen::MatrixXd Jp = J->topRows(n);
-      J->topRows(n) = Jp - A * AtWA.ldlt().solve(WA.transpose() * Jp);
+      const Eigen::MatrixXd G = AtWA.solve(WA.transpose() * J->topRows(n));  // 4 × parameters
+      J->topRows(n).noalias() -= A * G;
     }
     for (int q = 0; q < n_prior; ++q) {
       const Eigen::Vector3d sq(prior_ab[q].x(), prior_ab[q].y(), 1.0);
@@ -252,7 +252,7 @@ void Minimise(const Window& w, double robust_scale, Eigen::VectorXd* x_io) {
     const Eigen::VectorXd sw = wt.cwiseSqrt();
     const Eigen::VectorXd photo_w = wt.head(n_photo);
     const Eigen::VectorXd rw = sw.cwiseProduct(w.Residuals(x, photo_w, &J));
-    J = sw.asDiagonal() * J;
+    J.array().colwise() *= sw.array();
     const Eigen::MatrixXd JtJ = J.transpose() * J;
     const Eigen::VectorXd Jtr = J.transpose() * rw;
     const double cost = rw.squaredNorm();
@@ -351,7 +351,10 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   }
   if (src.size() < 4) return false;
   cv::Mat inliers;
-  const cv::Mat Hcv = cv::findHomography(src, dst, cv::RANSAC, 1.0, inliers);
+  // At most 200 RANSAC samples (OpenCV's default is 2000): with half the neighbours off, 200 miss
+  // an all-inlier sample with a probability of 3e-6, and where no consensus exists (corner_fold's
+  // (12,1), 5 neighbours) the search no longer takes 12 ms.
+  const cv::Mat Hcv = cv::findHomography(src, dst, cv::RANSAC, 1.0, inliers, 200);
   if (Hcv.empty() || cv::countNonZero(inliers) < 4) return false;
   Window w;
   w.grid = &grid_;
