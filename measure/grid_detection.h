@@ -276,6 +276,13 @@ struct TemplateFitOptions {
   /// 0.7 px.
   bool refine_border = true;
   double refine_max_shift_px = 0.5;
+  /// Also place intersections inside the grid whose squares all lie on one side of one of their
+  /// lines (beyond it the grid may go on under an occluding flap or a fold's roll, whose outline
+  /// the fit can take for the line: fold_over reach16cm's hidden (13,1), (13,3) were placed
+  /// 3.5 px off). They are marked Corner::one_sided and are no neighbour for other fits;
+  /// MeasureCapture keeps them only where the depth map puts the crossing on its own part's
+  /// surface (measure_capture.h).
+  bool one_sided = true;
   void Check() const;
 };
 
@@ -464,6 +471,11 @@ struct Corner {
   /// alone cannot always tell such a corner from the sheet's intersection hidden just under the
   /// flap; MeasureCapture keeps it only where the depth map confirms it (measure_capture.h).
   bool beside_flap_edge = false;
+  /// Placed by the template fit with its squares, inside the grid, on one side of one of its
+  /// lines only (TemplateFitOptions::one_sided). Like beside_flap_edge, the image alone cannot
+  /// tell it from an intersection hidden just beyond an occluding outline; MeasureCapture keeps
+  /// it only where the depth map confirms it.
+  bool one_sided = false;
 };
 
 /// Why DetectCorners placed no corner at an intersection of the grid (GridDetection::not_placed),

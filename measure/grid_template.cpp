@@ -344,7 +344,7 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   std::vector<cv::Point2f> src, dst;
   for (const Corner& c : corners) {
     const int di = c.i - i, dj = c.j - j;
-    if ((di == 0 && dj == 0) || std::abs(di) > 2 || std::abs(dj) > 2) continue;
+    if ((di == 0 && dj == 0) || std::abs(di) > 2 || std::abs(dj) > 2 || c.one_sided) continue;
     if (!PartOfCorner(c.i, c.j, part)) continue;
     src.emplace_back(static_cast<float>(di), static_cast<float>(dj));
     dst.emplace_back(static_cast<float>(c.px.x()), static_cast<float>(c.px.y()));
@@ -485,15 +485,21 @@ bool GridTemplateFitter::Accepted(const TemplateFit& f, double contrast) const {
 }
 
 bool GridTemplateFitter::Fittable(int i, int j) const {
-  // Its squares: none, or inside the grid all on one side of one of its lines (beyond them the
-  // grid may go on under an occluding edge or a fold's roll, whose outline the fit would take for
-  // the line: fold_over reach16cm's hidden (13,1), (13,3) 3.5 px off; on rotated's fold the rim
-  // corners (14,18..20) were moved 0.12–0.36 → 0.40–0.48 px off).
+  // Not fittable without conditions: no squares, or inside the grid all on one side of one of its
+  // lines (beyond them the grid may go on under an occluding edge or a fold's roll, whose outline
+  // the fit would take for the line: fold_over reach16cm's hidden (13,1), (13,3) 3.5 px off; on
+  // rotated's fold the rim corners (14,18..20) were moved 0.12–0.36 → 0.40–0.48 px off). The
+  // latter are placed as one-sided corners (TemplateFitOptions::one_sided).
   const LatticeCells::Sides h = cells_.SidesOf(i, j);
   if (!h.left && !h.right) return false;
   const bool border_i = i == 0 || i == grid_.num_u - 1;
   const bool border_j = j == 0 || j == grid_.num_v - 1;
   return !((h.left != h.right && !border_i) || (h.below != h.above && !border_j));
+}
+
+bool GridTemplateFitter::OneSided(int i, int j) const {
+  const LatticeCells::Sides h = cells_.SidesOf(i, j);
+  return (h.left || h.right) && !Fittable(i, j);
 }
 
 int GridTemplateFitter::RefineBorderCorners(std::vector<Corner>* corners) const {
@@ -540,7 +546,8 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
   for (const auto& n : *not_placed) {
     const bool corner_of_grid =
         (n.i == 0 || n.i == grid_.num_u - 1) && (n.j == 0 || n.j == grid_.num_v - 1);
-    if (corner_of_grid || n.why == CornerDrop::kDuplicate || !Fittable(n.i, n.j)) continue;
+    if (corner_of_grid || n.why == CornerDrop::kDuplicate) continue;
+    if (!Fittable(n.i, n.j) && !(options_.one_sided && OneSided(n.i, n.j))) continue;
     candidates.push_back({n.i, n.j});
   }
   if (candidates.empty()) return 0;
@@ -591,6 +598,7 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
       c.seed = CornerSeed::kTemplate;
       c.line_fit = true;
       for (int sq : cells_.Around(c.i, c.j)) c.num_squares += sq >= 0;
+      c.one_sided = !Fittable(c.i, c.j);
       if (mark) mark(&c);
       accepted.push_back(c);
     }

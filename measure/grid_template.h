@@ -91,6 +91,8 @@ class GridTemplateFitter {
   bool Accepted(const TemplateFit& f, double contrast) const;
   /// Has a square of its own, and inside the grid squares on both sides of both its lines.
   bool Fittable(int i, int j) const;
+  /// Has a square of its own, but inside the grid squares on one side of one of its lines only.
+  bool OneSided(int i, int j) const;
   bool PartOfCorner(int i, int j, int part) const;
 };
 

@@ -498,6 +498,8 @@ void MeasureOptions::Check() const {
                        "flap_edge_occlusion_radius_px must be ≥ 1");
   DRAPELAB_CHECK_INPUT(flap_edge_clear_px >= 0 && std::isfinite(flap_edge_clear_px),
                        "flap_edge_clear_px must be finite and ≥ 0");
+  DRAPELAB_CHECK_INPUT(one_sided_clear_px >= 0 && std::isfinite(one_sided_clear_px),
+                       "one_sided_clear_px must be finite and ≥ 0");
   DRAPELAB_CHECK_INPUT(
       transfer_min_pitch_ratio >= 0 && transfer_max_pitch_ratio > transfer_min_pitch_ratio,
       "transfer pitch ratios must satisfy 0 ≤ min < max");
@@ -601,31 +603,38 @@ double DepthNear(const cv::Mat& depth, const Vector2d& px) {
   return z[z.size() / 2];
 }
 
+}  // namespace
+
 // Corners beside a flap's free edge (Corner::beside_flap_edge) lie on their own part's surface, and
-// so does the cloth just beyond them towards the edge (their arms there). On each side where the
-// two corners next to it are found and not beside the edge themselves (z₁ one step in, z₂ two),
-// the depth extrapolated along the grid, 2 z₁ − z₂ at the crossing and on along the same slope
-// outwards, must hold within step_m at the crossing and flap_edge_clear_px beyond it (pixels, in
-// the direction away from z₁). Found otherwise: where the flap's border line runs over a hidden
-// line of the sheet (a fold along the grid's diagonal lays the flap's lines onto the sheet's, and a
-// half-pitch margin puts its border line on one), the sheet's intersection hidden under the flap,
-// on the flap two roll radii in front; and the sheet's intersection the flap's edge just covers,
-// placed 1–1.3 px off (measured on the exact folds, tests/measure/fold_over).
-std::vector<Corner> KeepFlapEdgeCornersOnTheirSurface(const std::vector<Corner>& corners,
-                                                      const cv::Mat& depth, double step_m,
-                                                      double clear_px) {
+// so does the cloth just beyond them towards the edge (their arms there); one-sided template
+// corners (Corner::one_sided) the same, with one_sided_clear_px for the distance beyond. On each
+// side where the two corners next to it are found and not beside the edge themselves (z₁ one step
+// in, z₂ two), the depth extrapolated along the grid, 2 z₁ − z₂ at the crossing and on along the
+// same slope outwards, must hold within step_m at the crossing and flap_edge_clear_px beyond it
+// (pixels, in the direction away from z₁). Found otherwise: where the flap's border line runs over
+// a hidden line of the sheet (a fold along the grid's diagonal lays the flap's lines onto the
+// sheet's, and a half-pitch margin puts its border line on one), the sheet's intersection hidden
+// under the flap, on the flap two roll radii in front; and the sheet's intersection the flap's edge
+// just covers, placed 1–1.3 px off (measured on the exact folds, tests/measure/fold_over). Neither
+// kind is a reference for the other corners' extrapolation.
+std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& corners,
+                                                    const cv::Mat& depth,
+                                                    const MeasureOptions& options) {
+  const double step_m = options.occlusion_depth_step_m;
   std::map<std::pair<int, int>, const Corner*> at;
   for (const auto& c : corners) at[{c.i, c.j}] = &c;
   auto plain = [&](int i, int j) -> const Corner* {
     const auto it = at.find({i, j});
-    return it == at.end() || it->second->beside_flap_edge ? nullptr : it->second;
+    return it == at.end() || it->second->beside_flap_edge || it->second->one_sided ? nullptr
+                                                                                   : it->second;
   };
   std::vector<Corner> kept;
   for (const auto& c : corners) {
-    if (!c.beside_flap_edge) {
+    if (!c.beside_flap_edge && !c.one_sided) {
       kept.push_back(c);
       continue;
     }
+    const double clear = c.one_sided ? options.one_sided_clear_px : options.flap_edge_clear_px;
     if (depth.empty()) continue;
     int sides = 0;
     bool on_surface = true;
@@ -640,7 +649,7 @@ std::vector<Corner> KeepFlapEdgeCornersOnTheirSurface(const std::vector<Corner>&
       ++sides;
       const Vector2d out = (c.px - c1->px) / step_px;
       const double z_pred = 2 * z1 - z2, slope = (z_pred - z1) / step_px;  // metres per pixel
-      for (double t = 0; t <= clear_px + 1e-9 && on_surface; t += 1.0) {
+      for (double t = 0; t <= clear + 1e-9 && on_surface; t += 1.0) {
         const double z = DepthNear(depth, c.px + t * out);
         on_surface = std::isfinite(z) && std::abs(z - (z_pred + slope * t)) <= step_m;
       }
@@ -649,8 +658,6 @@ std::vector<Corner> KeepFlapEdgeCornersOnTheirSurface(const std::vector<Corner>&
   }
   return kept;
 }
-
-}  // namespace
 
 MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& grid,
                              const cv::Mat& right_bgr, const StereoCalibration* calib,
@@ -713,15 +720,14 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
       const int r = c.beside_flap_edge ? std::min(options.occlusion_window_radius_px,
                                                   options.flap_edge_occlusion_radius_px)
                                        : options.occlusion_window_radius_px;
-      if (!AtOcclusionEdgeWithin(capture.depth, c.px, r, options))
+      if (c.one_sided || !AtOcclusionEdgeWithin(capture.depth, c.px, r, options))
         kept.push_back(c);
       else
         record(c.i, c.j, CornerDrop::kAtOcclusionEdge, c.px);
     }
     // Recorded for every corner kept so far; only those the surface check drops stay without one.
     for (const auto& c : kept) record(c.i, c.j, CornerDrop::kOffSheetSurface, c.px);
-    result.left.corners = KeepFlapEdgeCornersOnTheirSurface(
-        kept, capture.depth, options.occlusion_depth_step_m, options.flap_edge_clear_px);
+    result.left.corners = KeepMarkedCornersOnTheirSurface(kept, capture.depth, options);
   }
   // Every intersection of the cloth's grid without a left corner, and why (without an entry: a
   // label the overrides' shift brought in from outside the detected grid).

@@ -79,6 +79,13 @@ struct MeasureOptions {
   /// this far beyond it towards the flap's edge (pixels) within occlusion_depth_step_m of the
   /// surface extrapolated from the two corners inwards (without a depth map they are dropped).
   double flap_edge_clear_px = 2.0;
+  /// Corners the template fit placed with their squares on one side of a line only
+  /// (Corner::one_sided) are kept by the same surface test, at the crossing itself and this far
+  /// beyond it (pixels), and not by the occlusion window: the occluding outline can lie closer to
+  /// a visible crossing than any window (bundled corner_fold: the flap's edge 1 px below (13,10),
+  /// 2 px beside (9,1)). Measured on the 18 fold_over cases (true and SGBM depth): the hidden
+  /// intersections the fit places on a roll's or a flap's outline are all dropped by it.
+  double one_sided_clear_px = 0.0;
   /// Intersections the right image shows and the left does not — a fold the left camera sees
   /// more obliquely than the right, its lines too thin to resolve (bundled rotated scene: columns
   /// 12–13 of the fold 2–5 px apart in the left image, 7–9 px in the right) — are placed in the
@@ -110,6 +117,17 @@ struct MeasureResult {
 /// the depth map (CV_32FC1 H×W, metres, NaN or ≤ 0 unknown) around pixel px is off its fitted plane
 /// and steps. False when the check is disabled or the depth map is empty.
 bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options);
+
+/// The surface test MeasureCapture keeps the corners marked Corner::beside_flap_edge or
+/// Corner::one_sided by (MeasureOptions::flap_edge_clear_px, one_sided_clear_px): such a corner
+/// stays where, on some side with its two next corners along the grid found and unmarked, the
+/// depth extrapolated from them holds within occlusion_depth_step_m at the crossing and the
+/// clear distance beyond (depth: CV_32FC1 H×W, metres, NaN or ≤ 0 unknown; corners in pixels of
+/// the same image). Unmarked corners are kept as they are; without a depth map the marked ones are
+/// dropped. Order kept.
+std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& corners,
+                                                    const cv::Mat& depth,
+                                                    const MeasureOptions& options);
 
 /// The point where the right camera's ray through px_right (original right image, pixels) first
 /// meets, going out from the right camera, the surface the left camera sees: the depth map

@@ -4,6 +4,7 @@
 #include "measure/grid_template.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <iostream>
 #include <string>
@@ -128,6 +129,41 @@ TEST(GridTemplate, PlacesBackCrossingsAndBorderJunctionsTheDetectionLost) {
     const bool cyan = colour == cv::Vec3b(255, 200, 0);
     EXPECT_EQ(cyan, c.seed == CornerSeed::kTemplate) << c.i << "," << c.j << ": " << colour;
   }
+}
+
+TEST(GridTemplate, PlacesAOneSidedIntersectionMarkedAndOnlyWhenAsked) {
+  // The two squares right of (10,12), cells (10,11) and (10,12), taken out of the lattice as if
+  // an occluder covered them: (10,12) keeps squares on its left only. Its corner taken out too.
+  const auto& det = Detection();
+  SquareLattice cut = det.lattice;
+  int removed = 0;
+  for (size_t s = 0; s < cut.cell.size(); ++s)
+    if (cut.cell[s] == Eigen::Vector2i(10, 11) || cut.cell[s] == Eigen::Vector2i(10, 12)) {
+      cut.cell[s] = Eigen::Vector2i(INT_MIN, INT_MIN);
+      ++removed;
+    }
+  ASSERT_EQ(removed, 2);
+  auto place = [&](bool one_sided, std::vector<Corner>* corners) {
+    *corners = Without(det.corners, {{10, 12}});
+    std::vector<CornerNotPlaced> not_placed = {{10, 12, CornerDrop::kSquaresMissing}};
+    TemplateFitOptions o;
+    o.one_sided = one_sided;
+    return GridTemplateFitter(det.squares, cut, Scene().grid, o).AddCorners(corners, &not_placed);
+  };
+  std::vector<Corner> corners;
+  EXPECT_EQ(place(false, &corners), 0);
+  ASSERT_EQ(place(true, &corners), 1);
+  const auto it = std::find_if(corners.begin(), corners.end(),
+                               [](const Corner& c) { return c.i == 10 && c.j == 12; });
+  ASSERT_NE(it, corners.end());
+  EXPECT_TRUE(it->one_sided);
+  const double e = (it->px - Truth(10, 12)).norm();
+  std::cout << "one-sided (10,12) placed " << e << " px from its truth\n";
+  EXPECT_LE(e, 0.1);
+  // The other corners, fitted with both sides, are not marked.
+  EXPECT_EQ(
+      std::count_if(corners.begin(), corners.end(), [](const Corner& c) { return c.one_sided; }),
+      1);
 }
 
 TEST(GridTemplate, RefusesAnIntersectionWhosePrintIsNotThere) {

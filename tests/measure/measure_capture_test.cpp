@@ -610,6 +610,51 @@ TEST(OcclusionEdge, AnOccludingStepIsAnEdgeASteepContinuousFoldIsNot) {
   EXPECT_THROW(AtOcclusionEdge(cv::Mat(8, 8, CV_8UC1, cv::Scalar(1)), px, o), InputError);
 }
 
+TEST(SurfaceTest, KeepsAOneSidedCornerOnlyWhereItsCrossingLiesOnItsOwnSurface) {
+  // A row of corners (i, 2) at x = 12, 22, 32 px on a plane tilted 1 mm per pixel; the last one,
+  // (2,2), placed one-sided by the template fit (its squares on the left only). An occluder 3 cm
+  // in front from column `x_occ` on.
+  const MeasureOptions o;  // one_sided_clear_px 0, flap_edge_clear_px 2
+  std::vector<Corner> corners(3);
+  for (int k = 0; k < 3; ++k) {
+    corners[k].i = k;
+    corners[k].j = 2;
+    corners[k].px = Vector2d(12 + 10 * k, 32);
+  }
+  corners[2].one_sided = true;
+  auto depth_with_occluder_from = [](int x_occ) {
+    return DepthMap([=](int x, int) { return x < x_occ ? 1.0 + 0.001 * x : 0.97; });
+  };
+  auto kept = [&](const std::vector<Corner>& c, const cv::Mat& depth, const MeasureOptions& opt) {
+    const std::vector<Corner> out = KeepMarkedCornersOnTheirSurface(c, depth, opt);
+    return std::any_of(out.begin(), out.end(), [](const Corner& q) { return q.i == 2; });
+  };
+  // No occluder; and an occluder 2 px beyond the crossing (bundled corner_fold's (9,1): the flap's
+  // edge 2 px to its side): kept.
+  EXPECT_TRUE(kept(corners, depth_with_occluder_from(1000), o));
+  EXPECT_TRUE(kept(corners, depth_with_occluder_from(34), o));
+  // The crossing on the occluder's outline, as a hidden intersection's fit lands: dropped.
+  EXPECT_FALSE(kept(corners, depth_with_occluder_from(32), o));
+  // Asked clear for 2 px beyond the crossing, the edge 2 px away drops it.
+  MeasureOptions wide = o;
+  wide.one_sided_clear_px = 2;
+  EXPECT_FALSE(kept(corners, depth_with_occluder_from(34), wide));
+  // The same corner unmarked is not this test's business; without a depth map a marked one goes;
+  // without its two inward neighbours there is no surface to hold it to.
+  std::vector<Corner> plain = corners;
+  plain[2].one_sided = false;
+  EXPECT_TRUE(kept(plain, depth_with_occluder_from(32), o));
+  EXPECT_FALSE(kept(corners, cv::Mat(), o));
+  EXPECT_FALSE(kept({corners[1], corners[2]}, depth_with_occluder_from(1000), o));
+  // Both kinds of marked corner are no reference for the others: (2,2) with a marked (1,2).
+  std::vector<Corner> marked_in = corners;
+  marked_in[1].beside_flap_edge = true;
+  EXPECT_FALSE(kept(marked_in, depth_with_occluder_from(1000), o));
+  MeasureOptions bad;
+  bad.one_sided_clear_px = -1;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
 // A rig for the right-to-left transfer: 640×480, f = 1250 px, 12 cm baseline; toed in by 3° with
 // some distortion, or rectified (R = I, no distortion) where the test reasons in disparities.
 StereoCalibration TransferRig(bool rectified) {
