@@ -2389,8 +2389,16 @@ std::string GridDetection::BriefReport() const {
 GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const GridSpec& grid,
                          const GridDetectionOptions& options, const PointLookup& xyz_at) {
   options.Check();
+  return DetectGridFromSquares(DetectSquares(color_bgr, mask, grid, options.squares), mask, grid,
+                               options, xyz_at);
+}
+
+GridDetection DetectGridFromSquares(SquareSet squares, const cv::Mat& mask, const GridSpec& grid,
+                                    const GridDetectionOptions& options,
+                                    const PointLookup& xyz_at) {
+  options.Check();
   GridDetection out;
-  out.squares = DetectSquares(color_bgr, mask, grid, options.squares);
+  out.squares = std::move(squares);
   out.neighbourhoods = FindNeighbourhoods(out.squares, options.neighbourhoods);
   std::vector<Vector3d> square_xyz;
   if (xyz_at) {

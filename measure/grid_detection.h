@@ -573,6 +573,12 @@ using PointLookup = std::function<bool(const Vector2d& px, Vector3d* xyz_m)>;
 /// LabelSquares). Throws FailureError (message: what was found) when no grid is found.
 GridDetection DetectGrid(const cv::Mat& color_bgr, const cv::Mat& mask, const GridSpec& grid,
                          const GridDetectionOptions& options = {}, const PointLookup& xyz_at = {});
+/// DetectGrid's stages 2–4 on the squares stage 1 found (DetectSquares with the same mask, grid
+/// and options.squares): the same result as DetectGrid. For callers that need the squares' pitch
+/// estimate before the rest (MeasureCapture starts the right image with it).
+GridDetection DetectGridFromSquares(SquareSet squares, const cv::Mat& mask, const GridSpec& grid,
+                                    const GridDetectionOptions& options = {},
+                                    const PointLookup& xyz_at = {});
 
 /// Debug image: squares tinted, corners (red: minimax seed, orange: extrapolated) and (i,j)
 /// labels every `label_every` intersections (and on the border).

@@ -5,11 +5,14 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <future>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <tuple>
+#include <utility>
 
 #include <Eigen/Dense>
 #include <opencv2/calib3d.hpp>
@@ -688,7 +691,43 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   }
   // Detection labels what the image shows; the cloth's own labels follow from its axes.
   const GridSpec seen_grid = options.cloth_axes.SeenGrid(grid);
-  result.left = DetectGrid(capture.color, mask, seen_grid, options.detection, xyz_at);
+  // The right image's detection needs only the left's squares (their pitch and channel): it runs
+  // on its own thread while the left's lattice and corners are found (one image each on two
+  // cores; each detection is the same as alone).
+  options.detection.Check();
+  SquareSet left_squares = DetectSquares(capture.color, mask, seen_grid, options.detection.squares);
+  struct RightDetection {
+    std::optional<GridDetection> detection;
+    std::string failure;
+  };
+  std::future<RightDetection> right_job;
+  if (!right_bgr.empty()) {
+    DRAPELAB_CHECK_INPUT(calib != nullptr,
+                         "a right image needs the calibration (--calib) for triangulation");
+    DRAPELAB_CHECK_INPUT(right_bgr.type() == CV_8UC3, "right image must be an 8-bit colour image");
+    GridDetectionOptions right_options = options.detection;
+    right_options.squares.pitch_px = left_squares.pitch_px;
+    right_options.squares.channel = left_squares.channel_used;
+    // The template fit places the left image's intersections only: in the right image it also
+    // fits intersections that camera cannot see, beside a flap's edge, to the lines nearby
+    // (bundled corner_fold (9,0), (9,1): 2.6 and 1.3 px off), and a right corner is used without
+    // the left image's occlusion and surface checks. Its refinement of the border corners
+    // (refine_border) runs in both.
+    right_options.corners.template_fit.enabled = false;
+    right_job =
+        std::async(std::launch::async, [&capture, calib, &right_bgr, &seen_grid, right_options]() {
+          RightDetection r;
+          const cv::Mat right_mask = RightMaskFromLeft(capture, *calib, right_bgr.size());
+          try {
+            r.detection = DetectGrid(right_bgr, right_mask, seen_grid, right_options);
+          } catch (const FailureError& e) {
+            r.failure = std::string("no grid: ") + e.what();
+          }
+          return r;
+        });
+  }
+  result.left =
+      DetectGridFromSquares(std::move(left_squares), mask, seen_grid, options.detection, xyz_at);
   // Why each intersection without a left corner has none, by cloth label: the detection's
   // reasons, then those of this stage's drops below (a later entry replaces an earlier one; only
   // the labels left without a corner are reported). The overrides' shift applies to every label.
@@ -736,27 +775,15 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
       options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare);
 
   const std::vector<Corner>* right_corners = nullptr;
-  if (!right_bgr.empty()) {
-    DRAPELAB_CHECK_INPUT(calib != nullptr,
-                         "a right image needs the calibration (--calib) for triangulation");
-    DRAPELAB_CHECK_INPUT(right_bgr.type() == CV_8UC3, "right image must be an 8-bit colour image");
-    GridDetectionOptions right_options = options.detection;
-    right_options.squares.pitch_px = result.left.squares.pitch_px;
-    right_options.squares.channel = result.left.squares.channel_used;
-    // The template fit places the left image's intersections only: in the right image it also
-    // fits intersections that camera cannot see, beside a flap's edge, to the lines nearby
-    // (bundled corner_fold (9,0), (9,1): 2.6 and 1.3 px off), and a right corner is used without
-    // the left image's occlusion and surface checks. Its refinement of the border corners
-    // (refine_border) runs in both.
-    right_options.corners.template_fit.enabled = false;
-    const cv::Mat right_mask = RightMaskFromLeft(capture, *calib, right_bgr.size());
-    try {
-      result.right = DetectGrid(right_bgr, right_mask, seen_grid, right_options);
+  if (right_job.valid()) {
+    RightDetection r = right_job.get();
+    if (r.detection) {
+      result.right = std::move(r.detection);
       options.cloth_axes.ToCloth(grid, &result.right->corners);
       options.cloth_axes.ToCloth(grid, &result.right->not_placed);
       right_corners = &result.right->corners;
-    } catch (const FailureError& e) {
-      result.right_failure = std::string("no grid: ") + e.what();
+    } else {
+      result.right_failure = r.failure;
     }
   }
   result.corners = ComputeCorners3d(result.left.corners, right_corners, capture, calib,
