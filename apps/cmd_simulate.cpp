@@ -41,7 +41,15 @@ int RunSimulate(const SimulateArgs& a) {
   if (!a.ply_frames_dir.empty()) RequireWritableFolder(a.ply_frames_dir, "--ply-frames");
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);
-  const sim::DrapeProblem problem = sim::BuildDrapeProblem(scene);
+  // What only building the cloth finds (a pin range that selects no vertex, a cloth too large)
+  // names the scene file too.
+  const sim::DrapeProblem problem = [&] {
+    try {
+      return sim::BuildDrapeProblem(scene);
+    } catch (const InputError& e) {
+      throw InputError(a.scene_path + ": " + e.what());
+    }
+  }();
   const bool progress = !a.quiet && isatty(STDERR_FILENO);
   const sim::LinearSolverType solver_type = sim::LinearSolverTypeFromString(a.linear_solver);
   DRAPELAB_CHECK_INPUT(a.threads >= 1, "--threads: must be ≥ 1");

@@ -53,6 +53,11 @@ ClothMesh ClothMesh::FromRectangle(double width_m, double height_m, double spaci
                        "cloth size and spacing must be positive and finite, got width "
                            << width_m << " m, height " << height_m << " m, spacing " << spacing_m
                            << " m");
+  // Checked before rounding: lround of a ratio beyond the range of long is undefined.
+  DRAPELAB_CHECK_INPUT(width_m / spacing_m <= 1e8 && height_m / spacing_m <= 1e8,
+                       "cloth mesh of width " << width_m << " m, height " << height_m
+                                              << " m at spacing " << spacing_m
+                                              << " m is too large");
   const int nu = std::max(1, static_cast<int>(std::lround(width_m / spacing_m))) + 1;
   const int nv = std::max(1, static_cast<int>(std::lround(height_m / spacing_m))) + 1;
   DRAPELAB_CHECK_INPUT(static_cast<long long>(nu) * nv <= 50'000'000,

@@ -157,7 +157,7 @@ Scene ParseScene(const std::string& text, const std::string& what) {
   Json root;
   try {
     root = Json::parse(text);
-  } catch (const Json::parse_error& e) {
+  } catch (const Json::exception& e) {  // syntax, and numbers out of range (1e999)
     throw InputError(what + ": invalid JSON: " + e.what());
   }
   Scene scene;

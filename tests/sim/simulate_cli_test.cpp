@@ -146,5 +146,38 @@ TEST(SimulateCli, NonConvergenceIsExitOneAndWritesNothing) {
   EXPECT_FALSE(fs::exists(dir / "h.h5"));
 }
 
+// Bad scenes that only parsing numbers or building the cloth finds: exit 2 naming the file. A
+// number beyond double (1e999) used to be "internal error: [json.exception.out_of_range.406]" with
+// exit 1; a pin range selecting no vertex and a cloth too large for its spacing did not name the
+// file (and a 1e308 m cloth was "degenerate rest triangle").
+TEST(SimulateCli, SceneErrorsFoundBuildingTheClothNameTheFile) {
+  const fs::path dir = testing::TempDir();
+  const struct {
+    const char* name;
+    const char* json;
+    const char* message;
+  } cases[] = {
+      {"overflow.json", R"({"cloth": {"width_m": 1e999}})", "invalid JSON"},
+      {"pins.json", R"({"cloth": {"width_m": 0.1, "height_m": 0.1, "spacing_m": 0.02},
+        "pins": [{"u_range_m": [5, 6], "v_range_m": [5, 6]}]})",
+       "pins[0]: the u/v ranges select no vertex"},
+      {"huge.json", R"({"cloth": {"width_m": 1e308, "height_m": 0.1, "spacing_m": 0.02}})",
+       "is too large"},
+      {"fine.json", R"({"cloth": {"width_m": 100, "height_m": 100, "spacing_m": 0.001}})",
+       "is too large"},
+  };
+  for (const auto& c : cases) {
+    const fs::path scene = dir / c.name;
+    std::ofstream(scene) << c.json;
+    const auto r = testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " --out " +
+                                        (dir / "r.h5").string());
+    EXPECT_EQ(r.exit_code, 2) << c.name << ": " << r.output;
+    EXPECT_NE(r.output.find("drapelab: error: " + scene.string() + ": "), std::string::npos)
+        << c.name << ": " << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.name << ": " << r.output;
+    EXPECT_FALSE(fs::exists(dir / "r.h5")) << c.name;
+  }
+}
+
 }  // namespace
 }  // namespace drapelab
