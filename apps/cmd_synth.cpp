@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "datasets/synth.h"
 #include "sim/scene.h"
+#include "sim/static_solver.h"
 
 namespace drapelab::apps {
 
@@ -27,9 +28,17 @@ int RunSynth(const SynthArgs& a) {
   RequireWritableFolder(a.out_dir, "--out");  // before the drape and the render
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);
+  // What only building the cloth finds (a pin range that selects no vertex, a cloth too large)
+  // names the scene file too, as in simulate.
+  try {
+    sim::BuildDrapeProblem(scene);
+  } catch (const InputError& e) {
+    throw InputError(a.scene_path + ": " + e.what());
+  }
   datasets::SynthOptions options;
   options.seed = a.seed;
-  if (a.supersampling > 0) options.render.supersampling = a.supersampling;
+  // 0: the default; a negative value is checked (it used to be taken for the default).
+  if (a.supersampling != 0) options.render.supersampling = a.supersampling;
   options.require_converged = !a.allow_unconverged;
   options.Check("--supersampling");
   // The drape's Newton iterations, on a terminal (a two-corner hang takes about 15 s).

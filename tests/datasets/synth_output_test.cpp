@@ -210,6 +210,28 @@ TEST(SynthCli, BadInputExitsWithCode2NamingTheFileAndKey) {
   const auto missing = testing::RunDrapelab("synth --scene " + (dir / "missing.json").string() +
                                             " --out " + (dir / "o").string());
   EXPECT_EQ(missing.exit_code, 2) << missing.output;
+  // A pin range that selects no vertex is found building the cloth; it used to be reported
+  // without the file ("drapelab: error: pins[0]: ...").
+  const fs::path pins = dir / "pins_off_the_cloth.json";
+  std::ofstream(pins) << R"({"cloth": {"width_m": 0.1, "height_m": 0.1, "spacing_m": 0.02},
+    "pins": [{"u_range_m": [5, 6], "v_range_m": [5, 6]}]})";
+  const auto off =
+      testing::RunDrapelab("synth --scene " + pins.string() + " --out " + (dir / "o").string());
+  EXPECT_EQ(off.exit_code, 2) << off.output;
+  EXPECT_NE(off.output.find(pins.string() + ": pins[0]: the u/v ranges select no vertex"),
+            std::string::npos)
+      << off.output;
+  EXPECT_FALSE(fs::exists(dir / "o"));
+  // A negative --supersampling was taken for the default (exit 0).
+  const fs::path good = dir / "good.json";
+  std::ofstream(good) << R"({"cloth": {"width_m": 0.1, "height_m": 0.1, "spacing_m": 0.02},
+    "pins": [{"v_range_m": [0.1, 0.1]}]})";
+  const auto ss = testing::RunDrapelab("synth --scene " + good.string() +
+                                       " --supersampling -3 --out " + (dir / "o").string());
+  EXPECT_EQ(ss.exit_code, 2) << ss.output;
+  EXPECT_NE(ss.output.find("supersampling must be odd in [1, 7], got -3"), std::string::npos)
+      << ss.output;
+  EXPECT_FALSE(fs::exists(dir / "o"));
 }
 
 TEST(SynthScenes, BundledScenesParse) {
