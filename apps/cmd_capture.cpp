@@ -1,5 +1,8 @@
 // drapelab capture — stereo frames (+ calib.yaml) → cap.h5 [and --export DIR].
+#include <cerrno>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <memory>
 #include <regex>
@@ -27,7 +30,18 @@ struct CaptureArgs {
   int num_disparities = 0, min_disparity = 0, block_size = 0;
   std::string depth_range = "0.6,2.0";
   double texture_threshold = -1;
+  // Whether the option was given: a given value is checked, not taken for "unset".
+  bool num_disparities_given = false, block_size_given = false, texture_threshold_given = false;
 };
+
+/// A number of a MIN,MAX option: the whole text, finite (std::stod threw out of the command on
+/// "e" or "1e999").
+bool ParseFiniteNumber(const std::string& text, double* value) {
+  char* end = nullptr;
+  errno = 0;
+  *value = std::strtod(text.c_str(), &end);
+  return !text.empty() && end == text.c_str() + text.size() && errno == 0 && std::isfinite(*value);
+}
 
 /// Progress bar on stderr: "[=====>    ] 12/40 frame name".
 void Progress(int done, int total, const std::string& what) {
@@ -79,7 +93,7 @@ std::unique_ptr<capture::FrameSource> OpenSource(const CaptureArgs& a) {
   if (!a.sbs_video.empty()) return capture::OpenSideBySideVideo(a.sbs_video);
   capture::CameraSourceOptions o;
   std::smatch m;
-  static const std::regex kCam("^(\\d+)(,(\\d+))?$");
+  static const std::regex kCam("^(\\d{1,9})(,(\\d{1,9}))?$");  // std::stoi cannot throw
   DRAPELAB_CHECK_INPUT(std::regex_match(a.camera, m, kCam),
                        "--camera '" << a.camera
                                     << "': expected L,R device numbers (e.g. 0,1) or one number "
@@ -96,8 +110,13 @@ int RunCapture(const CaptureArgs& a) {
   if (!a.export_dir.empty()) RequireWritableFolder(a.export_dir, "--export");
   capture::StereoMatcherOptions options = capture::StereoMatcherOptions::FromPreset(
       capture::MatcherPresetFromString(a.preset, "--preset"));
-  if (a.block_size > 0) options.block_size = a.block_size;
-  if (a.texture_threshold >= 0) options.texture_threshold = a.texture_threshold;
+  if (a.block_size_given) options.block_size = a.block_size;  // checked by options.Check()
+  if (a.texture_threshold_given) {
+    DRAPELAB_CHECK_INPUT(
+        std::isfinite(a.texture_threshold) && a.texture_threshold >= 0,
+        "--texture-threshold: expected grey levels/px ≥ 0 (0 off), got " << a.texture_threshold);
+    options.texture_threshold = a.texture_threshold;
+  }
   if (a.no_refine) {
     options.refine_subpixel = false;
     options.plane_fit_window_px = 0;
@@ -110,18 +129,22 @@ int RunCapture(const CaptureArgs& a) {
     options.left_right_check = capture::LeftRightCheck::kRightMatcher;
   else
     throw InputError("--lr-check '" + a.lr_check + "': expected none, cost or right");
-  if (a.num_disparities > 0) {
-    options.num_disparities = a.num_disparities;
+  if (a.num_disparities_given || a.rectified) {   // --rectified: 64 unless given
+    options.num_disparities = a.num_disparities;  // checked by options.Check()
     options.min_disparity = a.min_disparity;
-  } else if (!a.rectified) {
+  } else {
     std::smatch m;
     static const std::regex kRange("^\\s*([0-9.eE+-]+)\\s*,\\s*([0-9.eE+-]+)\\s*$");
-    DRAPELAB_CHECK_INPUT(std::regex_match(a.depth_range, m, kRange),
+    double min_m = 0, max_m = 0;
+    DRAPELAB_CHECK_INPUT(std::regex_match(a.depth_range, m, kRange) &&
+                             ParseFiniteNumber(m[1], &min_m) && ParseFiniteNumber(m[2], &max_m),
                          "--depth-range '" << a.depth_range << "': expected MIN,MAX in metres");
-    options.min_depth_m = std::stod(m[1]);
-    options.max_depth_m = std::stod(m[2]);
-  } else {
-    options.min_disparity = a.min_disparity;
+    // (0 is "unset" to the matcher options, which would search their default range instead.)
+    DRAPELAB_CHECK_INPUT(min_m > 0 && max_m > min_m, "--depth-range '"
+                                                         << a.depth_range
+                                                         << "': expected 0 < MIN < MAX in metres");
+    options.min_depth_m = min_m;
+    options.max_depth_m = max_m;
   }
   const std::string problem = options.Check();
   DRAPELAB_CHECK_INPUT(problem.empty(), "matcher options: " << problem);
@@ -218,19 +241,25 @@ void RegisterCapture(CLI::App& app, Action& action) {
   sub->add_option("--depth-range", a->depth_range,
                   "MIN,MAX depth searched, metres (sets the disparity range)")
       ->capture_default_str();
-  sub->add_option("--num-disparities", a->num_disparities,
-                  "disparity range width, px (overrides --depth-range)");
+  CLI::Option* num_disparities =
+      sub->add_option("--num-disparities", a->num_disparities,
+                      "disparity range width, px (overrides --depth-range)");
   sub->add_option("--min-disparity", a->min_disparity,
                   "smallest disparity, px (with --num-disparities)");
-  sub->add_option("--block-size", a->block_size, "matching window, px (odd)");
+  CLI::Option* block_size =
+      sub->add_option("--block-size", a->block_size, "matching window, px (odd)");
   sub->add_option("--lr-check", a->lr_check,
                   "left-right check: cost (SGM cost volume), right (second matcher), none")
       ->capture_default_str();
-  sub->add_option("--texture-threshold", a->texture_threshold,
-                  "texture validation, mean |dI/dx| grey levels/px (0 off)");
+  CLI::Option* texture_threshold =
+      sub->add_option("--texture-threshold", a->texture_threshold,
+                      "texture validation, mean |dI/dx| grey levels/px (0 off)");
   sub->add_flag("--no-refine", a->no_refine, "disable the subpixel ridge suppression");
-  sub->callback([&action, a] {
-    if (a->rectified && a->num_disparities <= 0) a->num_disparities = 64;
+  sub->callback([&action, a, num_disparities, block_size, texture_threshold] {
+    a->num_disparities_given = num_disparities->count() > 0;
+    a->block_size_given = block_size->count() > 0;
+    a->texture_threshold_given = texture_threshold->count() > 0;
+    if (a->rectified && !a->num_disparities_given) a->num_disparities = 64;
     action = [a]() { return RunCapture(*a); };
   });
 }

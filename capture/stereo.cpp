@@ -904,6 +904,16 @@ cv::Mat ComputeDisparityRectified(const cv::Mat& left, const cv::Mat& right,
                            left.channels() == right.channels() &&
                            (left.channels() == 1 || left.channels() == 3),
                        "stereo: images must be 8-bit grey or BGR, both the same");
+  // A search range wholly beyond the image width matches no pixel (it used to give an empty
+  // capture and exit 0).
+  DRAPELAB_CHECK_INPUT(options.min_disparity < left.cols &&
+                           options.min_disparity + options.num_disparities > -left.cols,
+                       "stereo: the disparity search range "
+                           << options.min_disparity << ".."
+                           << options.min_disparity + options.num_disparities - 1
+                           << " px lies beyond the " << left.cols
+                           << " px wide image, so no pixel can match (check the depth or "
+                              "disparity range)");
   if (options.check_pair_order)
     CheckPairOrder(left, right, options.min_disparity, RoundUp16(options.num_disparities));
   const auto t0 = std::chrono::steady_clock::now();

@@ -97,6 +97,41 @@ TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
   EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
 }
 
+// Matcher options that were taken for "not given" (a negative --num-disparities or --block-size,
+// a NaN --texture-threshold, --depth-range 0,0: exit 0 with the default range), that threw out of
+// the command (--depth-range e,2 and an overlong --camera number: "internal error: stod/stoi",
+// exit 1), or that search beyond the image (--min-disparity 2000: an empty capture, exit 0).
+TEST(CaptureCommand, NonsenseMatcherOptionsExitTwoNamingTheOption) {
+  const auto dir = testing::TempDir();
+  cv::Mat noise(64, 64, CV_8UC3);
+  cv::randu(noise, cv::Scalar::all(0), cv::Scalar::all(255));
+  cv::imwrite((dir / "l.png").string(), noise);
+  cv::imwrite((dir / "r.png").string(), noise);
+  const std::string pair =
+      " --left " + (dir / "l.png").string() + " --right " + (dir / "r.png").string();
+  const std::string out = " --out " + (dir / "cap.h5").string();
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {"--rectified" + pair + " --num-disparities -16", "num_disparities must be in [1, 1024]"},
+      {"--rectified" + pair + " --block-size -5", "block_size must be odd"},
+      {"--rectified" + pair + " --texture-threshold nan", "--texture-threshold"},
+      {"--rectified" + pair + " --texture-threshold inf", "--texture-threshold"},
+      {"--rectified" + pair + " --num-disparities 16 --min-disparity 2000",
+       "lies beyond the 64 px wide image"},
+      {"--calib nope.yaml" + pair + " --depth-range 0,0", "--depth-range '0,0'"},
+      {"--calib nope.yaml" + pair + " --depth-range e,2", "--depth-range 'e,2'"},
+      {"--calib nope.yaml" + pair + " --depth-range 0.6,1e999", "--depth-range '0.6,1e999'"},
+      {"--rectified --camera 99999999999,1", "--camera '99999999999,1'"},
+  };
+  for (const auto& c : cases) {
+    const auto r = testing::RunDrapelab("capture " + c.args + out);
+    EXPECT_EQ(r.exit_code, 2) << c.args << ": " << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.args << ": " << r.output;
+    EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5")) << c.args;
+  }
+}
+
 // Left and right swapped: refused with a message saying so (it used to write a capture with a
 // cloth mask of 4 % of the image instead of 36 %, and exit 0).
 TEST(CaptureCommand, SwappedPairExitsTwoSayingSo) {
