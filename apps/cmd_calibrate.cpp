@@ -23,7 +23,7 @@ int RunCalibrate(const CalibrateArgs& a) {
   RequireWritableOutput(a.out, "--out");  // before the calibration, not after it
   capture::CalibrationOptions options;
   std::smatch m;
-  static const std::regex kBoard("^(\\d+)[xX](\\d+)$");
+  static const std::regex kBoard("^(\\d{1,4})[xX](\\d{1,4})$");  // std::stoi cannot throw
   DRAPELAB_CHECK_INPUT(std::regex_match(a.board, m, kBoard),
                        "--board '" << a.board << "': expected COLSxROWS inner corners, e.g. 9x6");
   options.board_cols = std::stoi(m[1]);

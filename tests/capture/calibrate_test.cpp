@@ -95,6 +95,13 @@ TEST(Calibrate, CommandWritesCalibYamlReadableBack) {
   EXPECT_EQ(c.image_width, 640);
   // Bad board string → exit 2.
   EXPECT_EQ(testing::RunDrapelab("calibrate --left x --right y --board 9by6").exit_code, 2);
+  // A number beyond int used to throw out of the command ("internal error: stoi", exit 1).
+  const auto overlong = testing::RunDrapelab(
+      "calibrate --left x --right y --board 99999999999x6 "
+      "--out '" +
+      (dir / "c2.yaml").string() + "'");
+  EXPECT_EQ(overlong.exit_code, 2) << overlong.output;
+  EXPECT_NE(overlong.output.find("--board '99999999999x6'"), std::string::npos) << overlong.output;
 }
 
 }  // namespace
