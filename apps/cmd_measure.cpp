@@ -41,6 +41,10 @@ int RunMeasure(const MeasureArgs& a) {
     const std::string ext = std::filesystem::path(a.heightfield_path).extension().string();
     DRAPELAB_CHECK_INPUT(ext == ".ply" || ext == ".obj",
                          a.heightfield_path << ": --heightfield must end in .ply or .obj");
+    // (Checked when the heightfield was written, after mesh.h5.)
+    DRAPELAB_CHECK_INPUT(
+        a.heightfield_step_px >= 1,
+        "--heightfield-step-px: expected ≥ 1 pixel, got " << a.heightfield_step_px);
   }
   if (!a.debug_dir.empty()) RequireWritableFolder(a.debug_dir, "--debug-dir");
   RequireReadableFile(a.capture_path, "--capture");
@@ -80,6 +84,11 @@ int RunMeasure(const MeasureArgs& a) {
     RequireReadableFile(a.right_path, "--right");
     DRAPELAB_CHECK_INPUT(calib, "--right needs --calib (triangulation)");
     right = capture::ReadImage(a.right_path, capture::ImageReadMode::kColor);
+    // Another camera's or a resized image found no corners and measured from the depth map alone.
+    DRAPELAB_CHECK_INPUT(right.cols == calib->image_width && right.rows == calib->image_height,
+                         a.right_path << ": --right image is " << right.cols << "×" << right.rows
+                                      << ", " << a.calib_path << " is for " << calib->image_width
+                                      << "×" << calib->image_height << " images");
   }
   measure::MeasureOptions options;
   options.detection.squares.channel = measure::LineChannelFromString(a.channel, "--channel");

@@ -18,6 +18,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "capture/calibration_io.h"
 #include "core/error.h"
@@ -474,6 +475,31 @@ TEST_F(MeasureCli, AnUnwritableOutputStopsItBeforeAnythingIsWritten) {
   res = testing::RunDrapelab(common + " --heightfield " + (dir_ / "h.xyz").string());
   EXPECT_EQ(res.exit_code, 2) << res.output;
   EXPECT_NE(res.output.find("must end in .ply or .obj"), std::string::npos) << res.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
+  // A heightfield step below one pixel: it used to be found writing the heightfield, after
+  // mesh.h5 and corners.csv, and without naming the option.
+  res = testing::RunDrapelab(common + " --heightfield " + (dir_ / "h.ply").string() +
+                             " --heightfield-step-px 0");
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+  EXPECT_NE(res.output.find("--heightfield-step-px"), std::string::npos) << res.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "corners.csv"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "h.ply"));
+}
+
+// A right image of another size than the calibration's: it found no grid, the mesh came from the
+// depth map alone and the command exited 0.
+TEST_F(MeasureCli, ARightImageOfAnotherSizeIsRefused) {
+  const auto& s = Scene();
+  cv::Mat small;
+  cv::resize(s.right, small, cv::Size(s.right.cols / 2, s.right.rows / 2));
+  cv::imwrite((dir_ / "small_right.png").string(), small);
+  const auto res = testing::RunDrapelab(
+      "measure --capture " + (dir_ / "cap.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
+      (dir_ / "calib.yaml").string() + " --right " + (dir_ / "small_right.png").string() +
+      " --out " + (dir_ / "mesh.h5").string());
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+  EXPECT_NE(res.output.find("small_right.png: --right image is"), std::string::npos) << res.output;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
 }
 
