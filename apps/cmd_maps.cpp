@@ -28,6 +28,8 @@ struct MapsOptions {
 
 int RunMaps(const MapsOptions& o) {
   RequireWritableFolder(o.out_dir, "--out");
+  DRAPELAB_CHECK_INPUT(o.calib_path.empty() || !o.capture_path.empty(),
+                       "--calib places the mesh in the --capture image: give --capture cap.h5 too");
   const ClothMesh mesh = datasets::ReadMeshFile(o.mesh_path);
   std::optional<Material> material;
   if (!o.material_path.empty()) material = datasets::ReadMaterialJson(o.material_path);
@@ -44,7 +46,13 @@ int RunMaps(const MapsOptions& o) {
     const capture::Capture cap = datasets::ReadCapture(file);
     options.image = cap.color;
     if (!o.calib_path.empty()) {
-      options.camera = capture::ReadCalibrationYaml(o.calib_path).left;
+      const StereoCalibration calib = capture::ReadCalibrationYaml(o.calib_path);
+      DRAPELAB_CHECK_INPUT(
+          calib.image_width == cap.color.cols && calib.image_height == cap.color.rows,
+          o.calib_path << ": calibration is for " << calib.image_width << "×" << calib.image_height
+                       << " images, " << o.capture_path << " is " << cap.color.cols << "×"
+                       << cap.color.rows);
+      options.camera = calib.left;
     } else {
       CameraIntrinsics camera;
       double rms_px = 0.0;

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "capture/calibration_io.h"
 #include "core/error.h"
 #include "datasets/figures.h"
 #include "datasets/h5_store.h"
@@ -172,6 +173,39 @@ TEST(MapsCommand, DrawsTheMapsOverTheCaptureImage) {
   const cv::Vec3b corner = overlay.at<cv::Vec3b>(44 + 5, 5);
   EXPECT_EQ(corner, cv::Vec3b(40, 40, 40));
   EXPECT_GT(centre[2], centre[0] + 40) << "expected a warm (red) colour, got " << centre;
+}
+
+// A calibration for another image size placed the mesh in the capture image with the wrong
+// camera, and --calib without --capture was ignored; both exited 0.
+TEST(MapsCommand, ACalibrationThatDoesNotFitTheCaptureIsRefused) {
+  const fs::path dir = testing::TempDir();
+  Eigen::Matrix3d K;
+  K << 800, 0, 319.5, 0, 800, 239.5, 0, 0, 1;
+  {
+    H5File file = H5File::Create(dir / "cap.h5");
+    WriteCapture(file, PlaneCapture(cv::Size(640, 480), K));
+    file.Commit();
+  }
+  WriteMeshFile(dir / "mesh.h5", KnownMesh());
+  StereoCalibration calib;
+  calib.image_width = 1024;
+  calib.image_height = 768;
+  calib.left.K = K;
+  calib.right.K = K;
+  calib.T = Vector3d(-0.1, 0, 0);
+  capture::WriteCalibrationYaml(dir / "calib.yaml", calib);
+  const std::string common = "maps --mesh '" + (dir / "mesh.h5").string() + "' --out '" +
+                             (dir / "maps").string() + "' --calib '" +
+                             (dir / "calib.yaml").string() + "'";
+  auto r = testing::RunDrapelab(common + " --capture '" + (dir / "cap.h5").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("calib.yaml: calibration is for 1024×768 images"), std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(dir / "maps"));
+  r = testing::RunDrapelab(common);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("give --capture"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "maps"));
 }
 
 TEST(Figures, ColorScalesAreMonotoneAndSymmetric) {
