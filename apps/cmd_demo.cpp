@@ -209,6 +209,14 @@ SpecimenRun RunSpecimen(const fs::path& dir, const std::string& scene_path, uint
 int RunDemo(const DemoOptions& o) {
   const auto t0 = Clock::now();
   const fs::path out = o.out_dir;
+  // The options and scenes the later stages use are checked first: a bad --second-scene,
+  // --params or --start-factor nan used to stop the demo after the first specimen (a minute),
+  // with its products written, and a missing --scene left an empty output folder.
+  const std::vector<MaterialParameter> parameters = fit::ParseParameterList(o.params);
+  DRAPELAB_CHECK_INPUT(std::isfinite(o.start_factor) && o.start_factor > 0,
+                       "--start-factor: expected a finite factor > 0, got " << o.start_factor);
+  sim::LoadScene(o.scene_path);
+  if (!o.second_scene_path.empty()) sim::LoadScene(o.second_scene_path);
   std::error_code ec;
   fs::create_directories(out, ec);
   DRAPELAB_CHECK_INPUT(fs::is_directory(out), out.string() << ": cannot create the output folder");
@@ -239,7 +247,7 @@ int RunDemo(const DemoOptions& o) {
   // 5. Fit the material to the measured drape(s), starting away from the truth.
   Stage("fit: Ceres adjusts the stiffness until the simulated drape matches the measured one");
   fit::FitOptions fit_options;
-  fit_options.parameters = fit::ParseParameterList(o.params);
+  fit_options.parameters = parameters;
   Material start = scene.material;
   double factor = o.start_factor;
   for (const MaterialParameter p : fit_options.parameters) {
