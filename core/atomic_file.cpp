@@ -1,6 +1,9 @@
 #include "core/atomic_file.h"
 
 #include <atomic>
+#include <cerrno>
+#include <cstring>
+#include <fcntl.h>
 #include <fstream>
 #include <system_error>
 #include <unistd.h>
@@ -11,7 +14,24 @@ namespace drapelab {
 
 namespace {
 std::atomic<int> g_temp_counter{0};  // Only makes temporary names unique within a process.
+
+/// Whether a file can be created in `folder`: creates one and removes it. access() does not tell
+/// for root, who passes it also where creating fails (/proc, an NFS export squashing root); the
+/// command then failed at its second output with the first one written.
+bool CanCreateFileIn(const std::filesystem::path& folder, std::string* error) {
+  std::string name(".drapelab-write-check-");
+  name.append(std::to_string(::getpid())).append("-").append(std::to_string(g_temp_counter++));
+  const std::filesystem::path probe = folder / name;
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0600);
+  if (fd < 0) {
+    *error = std::strerror(errno);
+    return false;
+  }
+  ::close(fd);
+  ::unlink(probe.c_str());
+  return true;
 }
+}  // namespace
 
 AtomicOutput::AtomicOutput(std::filesystem::path final_path) : final_path_(std::move(final_path)) {
   DRAPELAB_CHECK_INPUT(!final_path_.empty(), "output path is empty");
@@ -77,9 +97,11 @@ void RequireWritableOutput(const std::filesystem::path& path, const std::string&
   DRAPELAB_CHECK_INPUT(
       std::filesystem::is_directory(parent, ec),
       path.string() << ": " << what << " output folder '" << parent.string() << "' does not exist");
-  DRAPELAB_CHECK_INPUT(::access(parent.c_str(), W_OK | X_OK) == 0,
-                       path.string() << ": " << what << " output folder '" << parent.string()
-                                     << "' is not writable");
+  std::string error = "permission denied";
+  DRAPELAB_CHECK_INPUT(
+      ::access(parent.c_str(), W_OK | X_OK) == 0 && CanCreateFileIn(parent, &error),
+      path.string() << ": " << what << " output folder '" << parent.string()
+                    << "' is not writable (" << error << ")");
 }
 
 void RequireWritableFolder(const std::filesystem::path& dir, const std::string& what) {
@@ -94,9 +116,11 @@ void RequireWritableFolder(const std::filesystem::path& dir, const std::string& 
   DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(existing, ec),
                        dir.string() << ": " << what << " cannot be created: '" << existing.string()
                                     << "' is a file");
+  std::string error = "permission denied";
   DRAPELAB_CHECK_INPUT(
-      ::access(existing.c_str(), W_OK | X_OK) == 0,
-      dir.string() << ": " << what << " folder '" << existing.string() << "' is not writable");
+      ::access(existing.c_str(), W_OK | X_OK) == 0 && CanCreateFileIn(existing, &error),
+      dir.string() << ": " << what << " folder '" << existing.string() << "' is not writable ("
+                   << error << ")");
 }
 
 }  // namespace drapelab

@@ -109,5 +109,17 @@ TEST(RequireWritableOutput, RejectsAReadOnlyFolder) {
   std::filesystem::permissions(dir / "ro", std::filesystem::perms::owner_all);
 }
 
+// /proc lets root pass access(W_OK) but creates no file: the check used to accept it, and the
+// command failed at that output with the earlier ones already written.
+TEST(RequireWritableOutput, RejectsAFolderWhereNoFileCanBeCreated) {
+  if (!std::filesystem::exists("/proc/self")) GTEST_SKIP() << "no /proc";
+  EXPECT_THAT(drapelab::testing::InputErrorMessage(
+                  [] { RequireWritableOutput("/proc/o.png", "--overlay"); }),
+              ::testing::HasSubstr("--overlay output folder '/proc' is not writable"));
+  EXPECT_THAT(
+      drapelab::testing::InputErrorMessage([] { RequireWritableFolder("/proc/new", "--export"); }),
+      ::testing::HasSubstr("--export folder '/proc' is not writable"));
+}
+
 }  // namespace
 }  // namespace drapelab

@@ -485,6 +485,16 @@ TEST_F(MeasureCli, AnUnwritableOutputStopsItBeforeAnythingIsWritten) {
   EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
   EXPECT_FALSE(std::filesystem::exists(dir_ / "corners.csv"));
   EXPECT_FALSE(std::filesystem::exists(dir_ / "h.ply"));
+  // A folder where no file can be created though access() allows it (/proc, for root): the
+  // overlay used to fail after mesh.h5 and corners.csv were written.
+  if (std::filesystem::exists("/proc/self")) {
+    res = testing::RunDrapelab(common + " --overlay /proc/o.png");
+    EXPECT_EQ(res.exit_code, 2) << res.output;
+    EXPECT_NE(res.output.find("--overlay output folder '/proc' is not writable"), std::string::npos)
+        << res.output;
+    EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
+    EXPECT_FALSE(std::filesystem::exists(dir_ / "corners.csv"));
+  }
 }
 
 // A right image of another size than the calibration's: it found no grid, the mesh came from the
