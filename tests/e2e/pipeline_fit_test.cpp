@@ -128,5 +128,23 @@ TEST(PipelineFit, ExitsOneWhenTheFitDoesNotConvergeAndTwoOnBadInput) {
   EXPECT_FALSE(std::filesystem::exists(f.dir / "w.json"));
 }
 
+// A pin range that selects no vertex of the cloth: exit 2 naming the scene file and the pin's
+// index in it (it was reported without the file, with the index among the range pins only).
+TEST(PipelineFit, APinRangeOffTheClothNamesTheSceneAndThePin) {
+  const Files f = MakeCantileverFiles();
+  nlohmann::json scene = nlohmann::json::parse(std::ifstream(f.scene));
+  scene["pins"] = nlohmann::json::parse(R"([{"ij": [[0, 0]]}, {"u_range_m": [5, 6]}])");
+  const auto bad = f.dir / "pins_off.json";
+  std::ofstream(bad) << scene.dump();
+  const auto r = testing::RunDrapelab("fit --quiet --scene " + bad.string() + " --measured " +
+                                      f.mesh.string() + " --params bend_u --out " +
+                                      (f.dir / "p.json").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find(bad.string() + ": pins[1]: the u/v ranges select no vertex"),
+            std::string::npos)
+      << r.output;
+  EXPECT_FALSE(std::filesystem::exists(f.dir / "p.json"));
+}
+
 }  // namespace
 }  // namespace drapelab
