@@ -1,4 +1,5 @@
 // drapelab measure: grid detection on a capture → labelled corners → uv-xyz mesh (docs/measure.md).
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
@@ -68,6 +69,13 @@ int RunMeasure(const MeasureArgs& a) {
     cap = datasets::ReadCapture(file);
   }
   DRAPELAB_CHECK_INPUT(!cap.color.empty(), a.capture_path << ": no /capture/color");
+  // A step as large as the image wrote a heightfield of no vertex (exit 0).
+  DRAPELAB_CHECK_INPUT(a.heightfield_path.empty() ||
+                           a.heightfield_step_px < std::min(cap.color.cols, cap.color.rows),
+                       "--heightfield-step-px: " << a.heightfield_step_px
+                                                 << " px leaves no mesh on the " << cap.color.cols
+                                                 << "×" << cap.color.rows << " capture "
+                                                 << a.capture_path);
   std::optional<StereoCalibration> calib;
   if (!a.calib_path.empty()) calib = capture::ReadCalibrationYaml(a.calib_path);
   if (calib) {

@@ -485,6 +485,14 @@ TEST_F(MeasureCli, AnUnwritableOutputStopsItBeforeAnythingIsWritten) {
   EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
   EXPECT_FALSE(std::filesystem::exists(dir_ / "corners.csv"));
   EXPECT_FALSE(std::filesystem::exists(dir_ / "h.ply"));
+  // A step as large as the image: it wrote a heightfield of no vertex and exited 0.
+  res = testing::RunDrapelab(common + " --heightfield " + (dir_ / "h.ply").string() +
+                             " --heightfield-step-px 100000");
+  EXPECT_EQ(res.exit_code, 2) << res.output;
+  EXPECT_NE(res.output.find("--heightfield-step-px: 100000 px leaves no mesh"), std::string::npos)
+      << res.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "mesh.h5"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "h.ply"));
   // A folder where no file can be created though access() allows it (/proc, for root): the
   // overlay used to fail after mesh.h5 and corners.csv were written.
   if (std::filesystem::exists("/proc/self")) {
