@@ -155,15 +155,22 @@ TEST_P(MeasureFoldOver, LabelsEveryCornerItReportsRight) {
   // crease are fitted on the arms between present squares
   // (CornerOptions::fit_beside_missing_square); those with more missing, on the crease's roll, are
   // left out. Measured: 24/28, 50/55, 86/91, 131/136 along the diagonal, 37/45, 41/45, 44/52, 41/45
-  // off it (without: 20/28, 33/45, 40/52, 35/45 among them). At a reach of 0.40 m the sheet beside
+  // off it (without: 20/28, 33/45, 40/52, 35/45 among them); since the template fit places
+  // one-sided intersections (TemplateFitOptions::one_sided): 28/28, 55/55, 91/91, 136/136, and
+  // 42/45, 45/45, 48/52, 45/45. At a reach of 0.40 m the sheet beside
   // one free edge is a sliver without squares and the flap is dropped.
   if (fc.flap_labelled) {
     EXPECT_GE(found_flap, 0.8 * visible_flap);
     // The sheet's intersections beside the flap's free edges, whose squares on the flap's side
     // are cut to slivers (CornerOptions::flap_edge_corners). Measured: 14/14, 20/21, 26/27, 32/33
     // along the diagonal, 10–11/16, 18/18, 11–12/18 and 20/20 off it (without: 11/21, 14/27,
-    // 8/16, 5/18 among them).
+    // 8/16, 5/18 among them); with the one-sided template corners 14/14, 21/21, 27/27, 33/33, and
+    // 12–13/16, 18/18, 16–17/18, 20/20.
     EXPECT_GE(found_beside_edge, 0.5 * beside_edge.size());
+    // Issue 6's ≥ 98 % of the visible intersections found. Measured since the one-sided template
+    // corners: 100 % on six folds, 474–475/482 (98.3–98.5 %) on bottom_right_steep, 468–469/474
+    // (98.7–98.9 %) on bottom_left_shallow; before them 466–471/482 and 459–464/474.
+    EXPECT_GE(found, 0.98 * visible);
   }
 }
 
