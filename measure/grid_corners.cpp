@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <future>
 #include <limits>
 #include <map>
 #include <set>
@@ -818,7 +819,8 @@ class CornerDetector {
   void TraceFoldLines(std::vector<Corner>* kept_io);
   // Every grid intersection without a corner in `kept`, and why (sorted by (j, i)).
   std::vector<CornerNotPlaced> NotPlaced(const std::vector<Corner>& kept) const;
-  void ApplyTemplateFit(std::vector<Corner>* kept, std::vector<CornerNotPlaced>* without) const;
+  void ApplyTemplateFit(std::vector<Corner>* kept, std::vector<CornerNotPlaced>* without,
+                        TemplateImages images) const;
 
  private:
   struct Pending {
@@ -2234,6 +2236,17 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
                                   const CornerOptions& options,
                                   std::vector<CornerNotPlaced>* not_placed) {
   options.Check();
+  // The template fit's images need the squares only: made on another thread meanwhile (should
+  // that fail, the fitter makes them itself on its first fit, and fails there as it would have).
+  std::future<TemplateImages> template_images;
+  if (options.template_fit.enabled || options.template_fit.refine_border)
+    template_images = std::async(std::launch::async, [&set] {
+      try {
+        return PrepareTemplateImages(set);
+      } catch (...) {
+        return TemplateImages{};
+      }
+    });
   CornerDetector detector(set, lattice, grid, mask_in, options);
   detector.BuildRefiners();
   detector.CollectFlapKeys();
@@ -2245,7 +2258,8 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   std::vector<Corner> kept = detector.FilterCorners();
   if (options.trace_fold_lines) detector.TraceFoldLines(&kept);
   std::vector<CornerNotPlaced> without = detector.NotPlaced(kept);
-  detector.ApplyTemplateFit(&kept, &without);
+  detector.ApplyTemplateFit(&kept, &without,
+                            template_images.valid() ? template_images.get() : TemplateImages{});
   if (not_placed) *not_placed = std::move(without);
   return kept;
 }
@@ -2256,10 +2270,11 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
 // refine_border). One fitter for both: the images it prepares and the scene's line width, blur and
 // contrast are made once.
 void CornerDetector::ApplyTemplateFit(std::vector<Corner>* kept,
-                                      std::vector<CornerNotPlaced>* without) const {
+                                      std::vector<CornerNotPlaced>* without,
+                                      TemplateImages images) const {
   const TemplateFitOptions& o = options_.template_fit;
   if (!o.enabled && !o.refine_border) return;
-  const GridTemplateFitter fitter(set_, lattice_, grid_, o);
+  const GridTemplateFitter fitter(set_, lattice_, grid_, o, std::move(images));
   fitter.AddCorners(kept, without, [&](Corner* c) {
     c->beside_flap_edge = BesideFlapEdge({c->i, c->j}, c->px, set_.pitch_px);
   });

@@ -290,36 +290,56 @@ void Minimise(const Window& w, double robust_scale, Eigen::VectorXd* x_io) {
 }  // namespace
 
 GridTemplateFitter::GridTemplateFitter(const SquareSet& set, const SquareLattice& lattice,
-                                       const GridSpec& grid, const TemplateFitOptions& options)
+                                       const GridSpec& grid, const TemplateFitOptions& options,
+                                       TemplateImages images)
     : set_(set), lattice_(lattice), cells_(lattice), grid_(grid), options_(options) {
   options_.Check();
+  if (!images.nearest.empty()) {
+    DRAPELAB_CHECK_INPUT(images.nearest.size() == set.labels.size() &&
+                             images.intensity.size() == set.labels.size() &&
+                             images.inside.size() == set.labels.size(),
+                         "template images must be the size of the squares' label image");
+    intensity_ = images.intensity;
+    inside_ = images.inside;
+    nearest_ = images.nearest;
+  }
 }
 
 double GridTemplateFitter::PitchPx() const {
   return set_.pitch_px > 0 ? set_.pitch_px : 25.0;
 }
 
-// The images the fits read, made on the first fit: the intensity, the eroded mask and the square
-// each pixel is nearest (a distance transform to the square interiors, each interior pixel its
-// own label, mapped back to its square).
-void GridTemplateFitter::Prepare() const {
-  if (!nearest_.empty()) return;
-  set_.channel.convertTo(intensity_, CV_32F, -1.0, 255.0);
-  cv::erode(set_.mask, inside_, cv::Mat::ones(3, 3, CV_8U));
-  const cv::Mat not_interior = set_.labels == 0;
+// The nearest square of each pixel: a distance transform to the square interiors, each interior
+// pixel its own label, mapped back to its square.
+TemplateImages PrepareTemplateImages(const SquareSet& set) {
+  TemplateImages out;
+  if (set.labels.empty()) return out;
+  set.channel.convertTo(out.intensity, CV_32F, -1.0, 255.0);
+  cv::erode(set.mask, out.inside, cv::Mat::ones(3, 3, CV_8U));
+  const cv::Mat not_interior = set.labels == 0;
   cv::Mat dist, pixel_label;
   cv::distanceTransform(not_interior, dist, pixel_label, cv::DIST_L2, 5, cv::DIST_LABEL_PIXEL);
   double max_label = 0;
   cv::minMaxLoc(pixel_label, nullptr, &max_label);
   std::vector<int> square_of(static_cast<size_t>(max_label) + 1, -1);
-  for (int y = 0; y < set_.labels.rows; ++y)
-    for (int x = 0; x < set_.labels.cols; ++x)
-      if (const int l = set_.labels.at<int>(y, x); l > 0)
+  for (int y = 0; y < set.labels.rows; ++y)
+    for (int x = 0; x < set.labels.cols; ++x)
+      if (const int l = set.labels.at<int>(y, x); l > 0)
         square_of[pixel_label.at<int>(y, x)] = l - 1;
-  nearest_.create(set_.labels.size(), CV_32SC1);
-  for (int y = 0; y < set_.labels.rows; ++y)
-    for (int x = 0; x < set_.labels.cols; ++x)
-      nearest_.at<int>(y, x) = square_of[pixel_label.at<int>(y, x)];
+  out.nearest.create(set.labels.size(), CV_32SC1);
+  for (int y = 0; y < set.labels.rows; ++y)
+    for (int x = 0; x < set.labels.cols; ++x)
+      out.nearest.at<int>(y, x) = square_of[pixel_label.at<int>(y, x)];
+  return out;
+}
+
+// The images, made on the first fit unless the constructor was given them.
+void GridTemplateFitter::Prepare() const {
+  if (!nearest_.empty()) return;
+  TemplateImages images = PrepareTemplateImages(set_);
+  intensity_ = images.intensity;
+  inside_ = images.inside;
+  nearest_ = images.nearest;
 }
 
 bool GridTemplateFitter::PartOfCorner(int i, int j, int part) const {

@@ -46,12 +46,22 @@ struct TemplateFit {
   int num_pixels = 0;              ///< pixels in the window
 };
 
+/// The images the fits read, made from stage 1's squares alone (so that they can be made on
+/// another thread while the line fits run): intensity CV_32FC1 (255 − the line channel, lines
+/// bright), inside CV_8UC1 (the mask eroded by one pixel), nearest CV_32SC1 (index of the square
+/// whose interior is nearest each pixel, −1 none). All H×W.
+struct TemplateImages {
+  cv::Mat intensity, inside, nearest;
+};
+TemplateImages PrepareTemplateImages(const SquareSet& set);
+
 /// The square-level facts the fit needs, built once per image from the detection's stages.
 class GridTemplateFitter {
  public:
   /// set, lattice: stages 1 and 3 of the same image; grid: the grid as seen (seen labels).
+  /// images: PrepareTemplateImages(set), or empty to have them made on the first fit.
   GridTemplateFitter(const SquareSet& set, const SquareLattice& lattice, const GridSpec& grid,
-                     const TemplateFitOptions& options);
+                     const TemplateFitOptions& options, TemplateImages images = {});
   /// Fits intersection (i,j) with `corners` (seen labels, any order) as the neighbours.
   /// line_width_pitch / blur_px ≤ 0: fitted too. Returns false when there is no square of its
   /// own, fewer than 4 neighbours of its part agree on a homography, or the window is empty.
