@@ -144,15 +144,19 @@ TEST(Figures, IntrinsicsAreRecoveredFromAnOrganisedPointCloud) {
   EXPECT_NEAR(camera.K(1, 2), 241.0, 0.05);
 }
 
-TEST(MapsCommand, DrawsTheMapsOverTheCaptureImage) {
-  const fs::path dir = testing::TempDir();
+// A 640×480 capture of a plane (PlaneCapture) with f = 800 px, written to `path`; returns its K.
+Eigen::Matrix3d WritePlaneCapture640(const fs::path& path) {
   Eigen::Matrix3d K;
   K << 800, 0, 319.5, 0, 800, 239.5, 0, 0, 1;
-  {
-    H5File file = H5File::Create(dir / "cap.h5");
-    WriteCapture(file, PlaneCapture(cv::Size(640, 480), K));
-    file.Commit();
-  }
+  H5File file = H5File::Create(path);
+  WriteCapture(file, PlaneCapture(cv::Size(640, 480), K));
+  file.Commit();
+  return K;
+}
+
+TEST(MapsCommand, DrawsTheMapsOverTheCaptureImage) {
+  const fs::path dir = testing::TempDir();
+  WritePlaneCapture640(dir / "cap.h5");
   // A 0.3 × 0.26 m sheet 1 m in front of the camera, centred: it covers the middle of the image.
   ClothMesh mesh = KnownMesh();
   for (int k = 0; k < mesh.num_vertices(); ++k) {
@@ -179,13 +183,7 @@ TEST(MapsCommand, DrawsTheMapsOverTheCaptureImage) {
 // camera, and --calib without --capture was ignored; both exited 0.
 TEST(MapsCommand, ACalibrationThatDoesNotFitTheCaptureIsRefused) {
   const fs::path dir = testing::TempDir();
-  Eigen::Matrix3d K;
-  K << 800, 0, 319.5, 0, 800, 239.5, 0, 0, 1;
-  {
-    H5File file = H5File::Create(dir / "cap.h5");
-    WriteCapture(file, PlaneCapture(cv::Size(640, 480), K));
-    file.Commit();
-  }
+  const Eigen::Matrix3d K = WritePlaneCapture640(dir / "cap.h5");
   WriteMeshFile(dir / "mesh.h5", KnownMesh());
   StereoCalibration calib;
   calib.image_width = 1024;
