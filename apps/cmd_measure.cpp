@@ -151,6 +151,7 @@ int RunMeasure(const MeasureArgs& a) {
             "dense rest (u,v) per left-image pixel from drapelab measure; NaN off the grid"));
     file.Commit();
   }
+  for (const std::string& w : result.warnings) std::cerr << "warning: " << w << "\n";
   std::cout << result.BriefReport() << "\nmesh: " << valid << " of " << result.mesh.num_vertices()
             << " grid intersections measured → " << a.out_path << "\n";
   return 0;

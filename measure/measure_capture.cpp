@@ -508,6 +508,25 @@ void MeasureOptions::Check() const {
       "transfer pitch ratios must satisfy 0 ≤ min < max");
 }
 
+double NeighbourToPitchRatio(const ClothMesh& mesh, int* num_pairs) {
+  std::map<std::pair<int, int>, int> at;
+  for (int k = 0; k < mesh.num_vertices(); ++k)
+    if (mesh.valid(k) && mesh.ij(k, 0) >= 0) at[{mesh.ij(k, 0), mesh.ij(k, 1)}] = k;
+  std::vector<double> ratios;
+  for (const auto& [ij, k] : at)
+    for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
+      const auto it = at.find({ij.first + di, ij.second + dj});
+      if (it == at.end()) continue;
+      const double rest = (mesh.uv.row(it->second) - mesh.uv.row(k)).norm();
+      const double now = (mesh.xyz.row(it->second) - mesh.xyz.row(k)).norm();
+      if (rest > 0 && std::isfinite(now)) ratios.push_back(now / rest);
+    }
+  if (num_pairs) *num_pairs = static_cast<int>(ratios.size());
+  if (ratios.empty()) return kNaN;
+  std::nth_element(ratios.begin(), ratios.begin() + ratios.size() / 2, ratios.end());
+  return ratios[ratios.size() / 2];
+}
+
 std::string MeasureResult::BriefReport() const {
   std::ostringstream s;
   s << "left: " << left.BriefReport();
@@ -515,6 +534,9 @@ std::string MeasureResult::BriefReport() const {
   if (right) s << "\nright: " << right->BriefReport();
   if (!right_failure.empty()) s << "\nright: " << right_failure;
   s << "\n3D: " << corners_3d_summary.BriefReport();
+  if (num_neighbour_pairs > 0)
+    s << "\nscale: neighbours " << neighbour_to_pitch_ratio << " × the pitch apart (median of "
+      << num_neighbour_pairs << " pairs)";
   return s.str();
 }
 
@@ -791,6 +813,16 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   if (right_corners && options.transfer_right_only && !capture.depth.empty())
     AddRightOnlyCorners(capture, grid, *right_corners, *calib, options, &result);
   result.mesh = BuildClothMesh(grid, result.corners);
+  result.neighbour_to_pitch_ratio = NeighbourToPitchRatio(result.mesh, &result.num_neighbour_pairs);
+  if (result.num_neighbour_pairs >= 10 &&
+      !(result.neighbour_to_pitch_ratio >= 0.8 && result.neighbour_to_pitch_ratio <= 1.25)) {
+    std::ostringstream w;
+    w << "the measured corners lie " << result.neighbour_to_pitch_ratio
+      << " times the grid pitch apart (median of " << result.num_neighbour_pairs
+      << " neighbour pairs; pitch " << grid.pitch_u_m * 1e3 << " × " << grid.pitch_v_m * 1e3
+      << " mm): check the pitch (--pitch-mm, --pitch-v-mm) and the calibration";
+    result.warnings.push_back(w.str());
+  }
   std::vector<Corner> placed;  // every corner with a left pixel, for the dense (u,v)
   for (const auto& c : result.corners) {
     Corner p;

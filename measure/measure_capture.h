@@ -3,6 +3,7 @@
 /// the uv-xyz ClothMesh, the dense (u,v) image, and the files of `drapelab measure`
 /// (corners.csv, overlay PNG, the textured heightfield of the depth map).
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -110,8 +111,20 @@ struct MeasureResult {
   Corner3dSummary corners_3d_summary;
   ClothMesh mesh;  ///< num_u × num_v vertices, invalid where not measured
   cv::Mat uv;      ///< CV_32FC2 H×W dense (u,v), metres, NaN off the grid
+  /// The measured scale: the median over the mesh's measured 4-neighbour pairs of their 3D
+  /// distance over their rest distance (the pitch), and how many pairs. NaN without a pair.
+  double neighbour_to_pitch_ratio = std::numeric_limits<double>::quiet_NaN();
+  int num_neighbour_pairs = 0;
+  /// What the caller should be told (the CLI prints each as "warning: …"): a scale beyond
+  /// [0.8, 1.25] over at least 10 pairs — a grid pitch given in the wrong unit or for another
+  /// print, or a calibration of another rig; cloth stretched by its own weight stays well inside.
+  std::vector<std::string> warnings;
   std::string BriefReport() const;
 };
+
+/// MeasureResult::neighbour_to_pitch_ratio of a mesh (rest uv and xyz in metres, valid flags),
+/// over its 4-neighbour pairs along the grid (mesh ij), with the number of pairs used.
+double NeighbourToPitchRatio(const ClothMesh& mesh, int* num_pairs = nullptr);
 
 /// The occlusion test MeasureCapture drops left corners by (MeasureOptions::occlusion_*): true when
 /// the depth map (CV_32FC1 H×W, metres, NaN or ≤ 0 unknown) around pixel px is off its fitted plane

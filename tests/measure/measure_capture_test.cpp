@@ -534,6 +534,28 @@ TEST_F(MeasureCli, ImplausiblePitchesAreRefused) {
   EXPECT_FALSE(std::filesystem::exists(dir_ / "p.h5"));
 }
 
+// A pitch given in the wrong unit or for another print scales the whole mesh and the fit's
+// stiffness with it; the 3D neighbour distances tell.
+TEST_F(MeasureCli, APitchTheCornersDoNotShowIsWarnedAbout) {
+  auto run = [&](const std::string& pitch) {
+    return testing::RunDrapelab(
+        "measure --capture " + (dir_ / "cap.h5").string() + " --grid 21x25 " + pitch + " --out " +
+        (dir_ / "scaled.h5").string() + " --right " + (dir_ / "right.png").string() + " --calib " +
+        (dir_ / "calib.yaml").string());
+  };
+  const auto right = run("--pitch-mm 20");
+  ASSERT_EQ(right.exit_code, 0) << right.output;
+  EXPECT_EQ(right.output.find("warning"), std::string::npos) << right.output;
+  EXPECT_NE(right.output.find("scale: neighbours 1."), std::string::npos) << right.output;
+  for (const std::string pitch : {"--pitch-mm 200", "--pitch-mm 25.4"}) {
+    const auto wrong = run(pitch);
+    EXPECT_EQ(wrong.exit_code, 0) << wrong.output;  // a warning: the mesh is still written
+    EXPECT_NE(wrong.output.find("warning: the measured corners lie"), std::string::npos)
+        << pitch << ": " << wrong.output;
+    EXPECT_NE(wrong.output.find("--pitch-mm"), std::string::npos) << wrong.output;
+  }
+}
+
 TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
   const auto& s = Scene();
   // An image without a grid: exit 1, nothing written.
