@@ -14,7 +14,7 @@ target_compile_definitions(drapelab_testing PUBLIC
 # (`ctest -L known_failure`), carry the label "known_failure", and scripts/test.sh (CI) leaves
 # them out and lists them. Each names the open issue that tracks it.
 set(DRAPELAB_KNOWN_FAILURES
-  measure/bundled_scenes_found_slow  # issue 6: corner_fold (a flap folded over the front since session 7) 452/473 found (target 98 %: 464), missed along the crease's roll and beside the flap's free edges; its other targets are met (bundled_scenes_slow)
+  measure/bundled_scenes_found_slow  # issue 6: corner_fold (a flap folded over the front since session 7) 460/473 found (session 15; target 98 %: 464), missed on the crease's roll (7 seen nearly edge-on) and at its tip; its other targets are met (bundled_scenes_slow)
 )
 
 set(DRAPELAB_ALL_LIBS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture
