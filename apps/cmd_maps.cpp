@@ -34,9 +34,18 @@ int RunMaps(const MapsOptions& o) {
   std::optional<Material> material;
   if (!o.material_path.empty()) material = datasets::ReadMaterialJson(o.material_path);
   const sim::ClothMaps maps = sim::ComputeClothMaps(mesh, material, o.mesh_path);
+  if (maps.num_valid_triangles == 0 && maps.num_collapsed_triangles > 0) {
+    throw FailureError(o.mesh_path + ": all " + std::to_string(maps.num_collapsed_triangles) +
+                       " measured triangles have no area in 3D (their corners at one point or "
+                       "on one line): the mesh's xyz do not describe a surface");
+  }
   if (maps.num_valid_triangles == 0) {
     throw FailureError(o.mesh_path +
                        ": no triangle has three valid vertices, so there is nothing to map");
+  }
+  if (maps.num_collapsed_triangles > 0) {
+    std::cerr << "warning: " << o.mesh_path << ": " << maps.num_collapsed_triangles
+              << " measured triangles have no area in 3D and are left out of the maps\n";
   }
 
   datasets::MapsOutputOptions options;

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Geometry>
+
 #include "core/error.h"
 
 namespace drapelab::sim {
@@ -60,11 +62,18 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
   };
 
   std::vector<double> rest_area(m);
+  std::vector<char> collapsed(m, 0);
   for (int t = 0; t < m; ++t) {
     const int a = mesh.triangles(t, 0), b = mesh.triangles(t, 1), c = mesh.triangles(t, 2);
     const TriangleRest rest = ComputeTriangleRest(Uv(mesh, a), Uv(mesh, b), Uv(mesh, c));
     rest_area[t] = rest.area_m2;
     if (!triangle_valid(t)) continue;
+    const double area_m2 = 0.5 * (X(mesh, b) - X(mesh, a)).cross(X(mesh, c) - X(mesh, a)).norm();
+    if (!(area_m2 > 1e-6 * rest.area_m2)) {
+      collapsed[t] = 1;
+      ++maps.num_collapsed_triangles;
+      continue;
+    }
     const TriangleDeformation d =
         ComputeTriangleDeformation(rest, X(mesh, a), X(mesh, b), X(mesh, c));
     maps.strain_u_pct[t] = 100.0 * d.stretch_u;
@@ -87,11 +96,12 @@ ClothMaps ComputeClothMaps(const ClothMesh& mesh, const std::optional<Material>&
   std::vector<double> k_uu(m, 0.0), k_vv(m, 0.0), bend_energy(m, 0.0);
   std::vector<char> tensor_known(m, 1);
   std::vector<int> num_hinges(m, 0);
-  for (int t = 0; t < m; ++t) tensor_known[t] = triangle_valid(t);
+  for (int t = 0; t < m; ++t) tensor_known[t] = triangle_valid(t) && !collapsed[t];
   for (int e = 0; e < h; ++e) {
     const Hinge& hinge = maps.hinges[e];
     const bool known = mesh.valid(hinge.v0) && mesh.valid(hinge.v1) && mesh.valid(hinge.v2) &&
-                       mesh.valid(hinge.v3);
+                       mesh.valid(hinge.v3) && !collapsed[hinge.triangle_a] &&
+                       !collapsed[hinge.triangle_b];
     ++num_hinges[hinge.triangle_a];
     ++num_hinges[hinge.triangle_b];
     if (!known) {

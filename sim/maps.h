@@ -57,6 +57,10 @@ struct ClothMaps {
   Eigen::VectorXd bend_energy_J_m2;
 
   int num_valid_triangles = 0;  ///< triangles whose strain is known
+  /// Triangles with three valid vertices but (nearly) no area in 3D — below 1e-6 of their rest
+  /// area, their corners measured at one point or on one line: no strain directions, left
+  /// unknown like their hinges.
+  int num_collapsed_triangles = 0;
 };
 
 /// Computes the maps of `mesh` (ClothMesh::Validate is applied: NaN in a valid vertex or a

@@ -112,6 +112,30 @@ TEST(MapsCommand, MeshWithNoValidTriangleFailsWithExitOne) {
   EXPECT_NE(r.output.find("no triangle"), std::string::npos) << r.output;
 }
 
+// A mesh whose measured corners all sit at one point used to be mapped as −100 % strain and 90°
+// shear everywhere, exit 0; one with a few collapsed triangles left them in the statistics.
+TEST(MapsCommand, TrianglesWithNoAreaIn3DAreLeftOutOrFail) {
+  const fs::path dir = testing::TempDir();
+  ClothMesh mesh = KnownMesh();
+  mesh.xyz.setZero();
+  WriteMeshFile(dir / "flat.h5", mesh);
+  auto r = testing::RunDrapelab("maps --mesh '" + (dir / "flat.h5").string() + "' --out '" +
+                                (dir / "out").string() + "'");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("have no area in 3D"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "maps.h5"));
+  // One vertex moved onto its neighbour collapses the triangles between them: warned, left out.
+  mesh = KnownMesh();
+  mesh.xyz.row(40) = mesh.xyz.row(41);
+  WriteMeshFile(dir / "one.h5", mesh);
+  r = testing::RunDrapelab("maps --mesh '" + (dir / "one.h5").string() + "' --out '" +
+                           (dir / "out1").string() + "'");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("measured triangles have no area in 3D and are left out"),
+            std::string::npos)
+      << r.output;
+}
+
 /// A capture of a plane 1 m in front of a pinhole camera (fx 800, cx 319.5), with its points.
 capture::Capture PlaneCapture(cv::Size size, const Eigen::Matrix3d& K) {
   capture::Capture cap;

@@ -25,6 +25,36 @@ bool IsInterior(const ClothMesh& mesh, int t, int nu, int nv) {
   return true;
 }
 
+TEST(ClothMaps, ATriangleWithNoAreaIn3DHasNoStrain) {
+  ClothMesh mesh = Sheet(5, 4);
+  for (int k = 0; k < mesh.num_vertices(); ++k)
+    mesh.xyz.row(k) = Eigen::Vector3d(mesh.uv(k, 0), mesh.uv(k, 1), 1.0).transpose();
+  // Vertex (2,1) onto (3,1): the triangles holding both collapse to a segment.
+  mesh.xyz.row(2 + 5 * 1) = mesh.xyz.row(3 + 5 * 1);
+  const ClothMaps maps = ComputeClothMaps(mesh, std::nullopt);
+  int collapsed = 0;
+  for (int t = 0; t < mesh.num_triangles(); ++t) {
+    bool both = false, one = false;
+    for (int c = 0; c < 3; ++c) {
+      both = both || mesh.triangles(t, c) == 7;
+      one = one || mesh.triangles(t, c) == 8;
+    }
+    if (both && one) {
+      ++collapsed;
+      EXPECT_TRUE(std::isnan(maps.strain_u_pct[t])) << "triangle " << t;
+      EXPECT_TRUE(std::isnan(maps.shear_deg[t])) << "triangle " << t;
+    }
+  }
+  ASSERT_GT(collapsed, 0);
+  EXPECT_EQ(maps.num_collapsed_triangles, collapsed);
+  EXPECT_EQ(maps.num_valid_triangles, mesh.num_triangles() - collapsed);
+  // All at one point: nothing valid.
+  mesh.xyz.setZero();
+  const ClothMaps none = ComputeClothMaps(mesh, std::nullopt);
+  EXPECT_EQ(none.num_valid_triangles, 0);
+  EXPECT_EQ(none.num_collapsed_triangles, mesh.num_triangles());
+}
+
 TEST(ClothMaps, UniformStretchAlongUIsFivePercentEverywhere) {
   ClothMesh mesh = Sheet();
   // A rigid rotation on top shows the maps do not depend on the placement.
