@@ -175,8 +175,26 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   Vector2d seed_ei, seed_ej;
   const int seed = find_seed(allowed, middle, &seed_ei, &seed_ej);
   if (seed < 0) {
-    throw FailureError("no grid found: no square has four neighbouring squares (" +
-                       set.BriefReport() + ")");
+    std::ostringstream why;
+    why << "no grid found: no square has four neighbouring squares (" << set.BriefReport() << ")";
+    if (out.num_cut_3d > 0) {
+      // Every step cut in 3D: the pitch given is much smaller than the printed one (or the
+      // depth is wrong); say how far apart the neighbours are.
+      std::vector<double> steps_m;
+      for (int a = 0; a < n; ++a)
+        for (int b : nb.edge[a])
+          if (a < b && (*square_xyz_m)[a].allFinite() && (*square_xyz_m)[b].allFinite())
+            steps_m.push_back(((*square_xyz_m)[a] - (*square_xyz_m)[b]).norm());
+      if (!steps_m.empty()) {
+        std::nth_element(steps_m.begin(), steps_m.begin() + steps_m.size() / 2, steps_m.end());
+        why << "; " << out.num_cut_3d << " neighbour steps were cut for being longer than "
+            << options.max_step_3d_fraction << " × the pitch in 3D: the squares lie "
+            << steps_m[steps_m.size() / 2] * 1e3 << " mm apart (median), the grid's pitch is "
+            << std::max(grid.pitch_u_m, grid.pitch_v_m) * 1e3
+            << " mm (check --pitch-mm and the calibration)";
+      }
+    }
+    throw FailureError(why.str());
   }
 
   // Breadth-first walk from a seed over the not yet visited squares; each square's axes start

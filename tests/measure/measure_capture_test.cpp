@@ -554,6 +554,14 @@ TEST_F(MeasureCli, APitchTheCornersDoNotShowIsWarnedAbout) {
         << pitch << ": " << wrong.output;
     EXPECT_NE(wrong.output.find("--pitch-mm"), std::string::npos) << wrong.output;
   }
+  // Ten times too small: every lattice step is cut in 3D and no grid is found; the message says
+  // how far apart the squares are (it said only "no square has four neighbouring squares").
+  std::filesystem::remove(dir_ / "scaled.h5");
+  const auto tiny = run("--pitch-mm 2");
+  EXPECT_EQ(tiny.exit_code, 1) << tiny.output;
+  EXPECT_NE(tiny.output.find("the grid's pitch is 2 mm (check --pitch-mm"), std::string::npos)
+      << tiny.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "scaled.h5"));
 }
 
 TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
