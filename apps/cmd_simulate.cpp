@@ -186,7 +186,11 @@ void RegisterSimulate(CLI::App& app, Action& action) {
                   "docs/scene.md) | exact (a CHOLMOD solve every step)")
       ->check(CLI::IsMember({"inexact", "exact"}))
       ->capture_default_str();
-  sub->add_option("--threads", args->threads, "assembly threads")->capture_default_str();
+  sub->add_option("--threads", args->threads,
+                  "assembly threads: 1 serial; 2 or more split the energy assembly of meshes of "
+                  "2000 triangles or more in two halves on two threads")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
   sub->add_flag("--quiet", args->quiet, "no progress or report");
   sub->callback([args, &action] { action = [args]() -> int { return RunSimulate(*args); }; });
 }

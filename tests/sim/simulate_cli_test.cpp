@@ -110,6 +110,20 @@ TEST(SimulateCli, AnUnwritableOutputStopsItBeforeTheSolve) {
   EXPECT_FALSE(fs::exists(dir / "r.h5"));  // was written before the PLY failed
 }
 
+// The assembly uses one or two threads; a thread count out of [1, 1024] is refused by name (100000
+// was accepted and ran on two).
+TEST(SimulateCli, AThreadCountOutOfRangeIsRefusedByName) {
+  const fs::path dir = testing::TempDir();
+  const fs::path scene = WriteScene(dir, "ok.json", R"({"mode": "static"})");
+  for (const std::string threads : {"0", "100000", "-2"}) {
+    const auto r = testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " --out " +
+                                        (dir / "r.h5").string() + " --threads " + threads);
+    EXPECT_EQ(r.exit_code, 2) << threads << ": " << r.output;
+    EXPECT_NE(r.output.find("--threads"), std::string::npos) << r.output;
+    EXPECT_FALSE(fs::exists(dir / "r.h5"));
+  }
+}
+
 // Every frame is held in memory: a run that cannot hold them is refused before stepping (it used
 // to step until memory ran out).
 TEST(SimulateCli, TooManyFramesForTheMemoryIsRefusedUpFront) {
