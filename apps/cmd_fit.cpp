@@ -15,6 +15,7 @@
 #include "core/error.h"
 #include "datasets/fit_report.h"
 #include "datasets/h5_store.h"
+#include "datasets/synth.h"
 #include "fit/fit_io.h"
 #include "fit/material_fit.h"
 #include "sim/scene.h"
@@ -67,6 +68,7 @@ int RunFit(const FitArgs& a) {
     fit::FitExperiment ex;
     ex.name = std::filesystem::path(a.measured[e]).filename().string();
     ex.scene = sim::LoadScene(a.scenes[e]);
+    datasets::CheckRenderSections(ex.scene, a.scenes[e]);  // synth's sections, checked here too
     // What only building the cloth finds (a pin range that selects no vertex, a cloth too large)
     // names the scene file, as in simulate; the fit found it without naming it. Grid-intersection
     // pins need the measured mesh: here they stand in as pins of every vertex, so that the

@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "core/mesh_io.h"
 #include "datasets/h5_store.h"
+#include "datasets/synth.h"
 #include "sim/dynamics.h"
 #include "sim/scene.h"
 #include "sim/static_solver.h"
@@ -41,6 +42,7 @@ int RunSimulate(const SimulateArgs& a) {
   if (!a.ply_frames_dir.empty()) RequireWritableFolder(a.ply_frames_dir, "--ply-frames");
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);
+  datasets::CheckRenderSections(scene, a.scene_path);  // synth's sections, checked here too
   // What only building the cloth finds (a pin range that selects no vertex, a cloth too large)
   // names the scene file too.
   const sim::DrapeProblem problem = [&] {

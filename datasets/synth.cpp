@@ -375,6 +375,14 @@ SynthResult RenderDrape(const sim::Scene& scene, const ClothMesh& drape_world,
   return result;
 }
 
+void CheckRenderSections(const sim::Scene& scene, const std::string& what) {
+  // Only the sections the file has: without one, synth's defaults follow the cloth (a default
+  // grid need not fit a cantilever strip, which no one renders).
+  if (!scene.pattern_json.empty()) ParsePattern(scene.pattern_json, scene.cloth, what);
+  RenderOptions render;
+  if (!scene.cameras_json.empty()) ParseCameras(scene.cameras_json, scene, &render, what);
+}
+
 SynthResult SynthesizeDrape(const sim::Scene& scene, const SynthOptions& options) {
   options.Check();
   // Parse pattern/cameras before the (slower) solve so that bad input fails fast.

@@ -52,6 +52,13 @@ Pattern ParsePattern(const std::string& pattern_json, const sim::ClothSpec& clot
 RigOptions ParseCameras(const std::string& cameras_json, const sim::Scene& scene,
                         RenderOptions* render, const std::string& what = "scene");
 
+/// Checks the scene's `pattern` and `cameras` sections, where it has them, as synth reads them
+/// (InputErrors as
+/// ParsePattern and ParseCameras give, naming `what`), for the commands that do not use them
+/// (simulate, fit): one scene file serves them all, and a bad section is reported by the first
+/// command that reads the file, not only by synth.
+void CheckRenderSections(const sim::Scene& scene, const std::string& what);
+
 /// Drapes the scene statically (sim::SolveDrape) and renders it: every vertex of the result
 /// valid, grid intersections that coincide with mesh vertices get their ij. Throws InputError
 /// for a bad scene/pattern/cameras and FailureError when the solve fails (require_converged).

@@ -110,6 +110,26 @@ TEST(SimulateCli, AnUnwritableOutputStopsItBeforeTheSolve) {
   EXPECT_FALSE(fs::exists(dir / "r.h5"));  // was written before the PLY failed
 }
 
+// The scene's pattern and cameras sections are synth's, but one scene file serves every command:
+// simulate checks them too (a bad one was accepted, and found only by synth).
+TEST(SimulateCli, BadPatternOrCamerasSectionsAreExitTwoNamingTheKey) {
+  const fs::path dir = testing::TempDir();
+  const fs::path pattern =
+      WriteScene(dir, "pattern.json", R"({"mode": "static"}, "pattern": {"pitch": 0.02})");
+  auto r = testing::RunDrapelab("simulate --quiet --scene " + pattern.string() + " --out " +
+                                (dir / "r.h5").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find(pattern.string() + ": pattern.pitch: unknown key"), std::string::npos)
+      << r.output;
+  const fs::path cameras =
+      WriteScene(dir, "cameras.json", R"({"mode": "static"}, "cameras": {"focal_px": -3})");
+  r = testing::RunDrapelab("simulate --quiet --scene " + cameras.string() + " --out " +
+                           (dir / "r.h5").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("focal_px must be positive"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "r.h5"));
+}
+
 // The assembly uses one or two threads; a thread count out of [1, 1024] is refused by name (100000
 // was accepted and ran on two).
 TEST(SimulateCli, AThreadCountOutOfRangeIsRefusedByName) {
