@@ -11,15 +11,14 @@
 #include <vector>
 
 #include "apps/command.h"
+#include "apps/scene_file.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "datasets/fit_report.h"
 #include "datasets/h5_store.h"
-#include "datasets/synth.h"
 #include "fit/fit_io.h"
 #include "fit/material_fit.h"
 #include "sim/scene.h"
-#include "sim/static_solver.h"
 
 namespace drapelab::apps {
 namespace {
@@ -68,21 +67,8 @@ int RunFit(const FitArgs& a) {
     fit::FitExperiment ex;
     ex.name = std::filesystem::path(a.measured[e]).filename().string();
     ex.scene = sim::LoadScene(a.scenes[e]);
-    datasets::CheckRenderSections(ex.scene, a.scenes[e]);  // synth's sections, checked here too
-    // What only building the cloth finds (a pin range that selects no vertex, a cloth too large)
-    // names the scene file, as in simulate; the fit found it without naming it. Grid-intersection
-    // pins need the measured mesh: here they stand in as pins of every vertex, so that the
-    // others keep their index.
-    {
-      sim::Scene ranges = ex.scene;
-      for (sim::PinSpec& pin : ranges.pins)
-        if (!pin.ij.empty()) pin = sim::PinSpec{};
-      try {
-        sim::BuildDrapeProblem(ranges);
-      } catch (const InputError& error) {
-        throw InputError(a.scenes[e] + ": " + error.what());
-      }
-    }
+    // (The fit itself found a bad pin range without naming the file.)
+    CheckSceneFile(ex.scene, a.scenes[e], /*grid_pins=*/true);
     ex.measured = datasets::ReadMeshFile(a.measured[e]);
     if (a.stereo_noise_ratio > 0.0) {
       ex.camera_center_m = Vector3d::Zero();  // a captured mesh is in the left camera frame

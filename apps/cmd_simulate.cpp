@@ -6,11 +6,11 @@
 #include <unistd.h>
 
 #include "apps/command.h"
+#include "apps/scene_file.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/mesh_io.h"
 #include "datasets/h5_store.h"
-#include "datasets/synth.h"
 #include "sim/dynamics.h"
 #include "sim/scene.h"
 #include "sim/static_solver.h"
@@ -42,16 +42,7 @@ int RunSimulate(const SimulateArgs& a) {
   if (!a.ply_frames_dir.empty()) RequireWritableFolder(a.ply_frames_dir, "--ply-frames");
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);
-  datasets::CheckRenderSections(scene, a.scene_path);  // synth's sections, checked here too
-  // What only building the cloth finds (a pin range that selects no vertex, a cloth too large)
-  // names the scene file too.
-  const sim::DrapeProblem problem = [&] {
-    try {
-      return sim::BuildDrapeProblem(scene);
-    } catch (const InputError& e) {
-      throw InputError(a.scene_path + ": " + e.what());
-    }
-  }();
+  const sim::DrapeProblem problem = CheckSceneFile(scene, a.scene_path);
   const bool progress = !a.quiet && isatty(STDERR_FILENO);
   const sim::LinearSolverType solver_type = sim::LinearSolverTypeFromString(a.linear_solver);
   DRAPELAB_CHECK_INPUT(a.threads >= 1, "--threads: must be ≥ 1");

@@ -6,11 +6,11 @@
 #include <unistd.h>
 
 #include "apps/command.h"
+#include "apps/scene_file.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "datasets/synth.h"
 #include "sim/scene.h"
-#include "sim/static_solver.h"
 
 namespace drapelab::apps {
 
@@ -28,13 +28,7 @@ int RunSynth(const SynthArgs& a) {
   RequireWritableFolder(a.out_dir, "--out");  // before the drape and the render
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);
-  // What only building the cloth finds (a pin range that selects no vertex, a cloth too large)
-  // names the scene file too, as in simulate.
-  try {
-    sim::BuildDrapeProblem(scene);
-  } catch (const InputError& e) {
-    throw InputError(a.scene_path + ": " + e.what());
-  }
+  CheckSceneFile(scene, a.scene_path);
   datasets::SynthOptions options;
   options.seed = a.seed;
   // 0: the default; a negative value is checked (it used to be taken for the default).

@@ -581,8 +581,8 @@ std::string StereoMatcherOptions::Check() const {
     s << "left_right_max_diff_px must be ≥ 0";
   else if (uniqueness_ratio_percent < 0 || uniqueness_ratio_percent > 100)
     s << "uniqueness_ratio_percent must be in [0, 100]";
-  else if (!(texture_threshold >= 0))
-    s << "texture_threshold must be ≥ 0";
+  else if (!(texture_threshold >= 0 && std::isfinite(texture_threshold)))
+    s << "texture_threshold must be finite and ≥ 0";
   else if (median_filter_px != 0 && median_filter_px != 3 && median_filter_px != 5)
     s << "median_filter_px must be 0, 3 or 5, got " << median_filter_px;
   else if (speckle_window_px < 0)
