@@ -1,4 +1,5 @@
 // drapelab capture — stereo frames (+ calib.yaml) → cap.h5 [and --export DIR].
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -7,6 +8,7 @@
 #include <memory>
 #include <regex>
 #include <sstream>
+#include <vector>
 
 #include "apps/command.h"
 #include "capture/calibration_io.h"
@@ -193,10 +195,31 @@ int RunCapture(const CaptureArgs& a) {
     } else {
       std::printf("%s\n", summary.BriefReport().c_str());
       long cloth = 0;
+      // The depth on the cloth, so that a depth range that misses it shows (the printed grid
+      // then matches one or more periods off, at depths within the range searched).
+      // (None for a --rectified pair, which has disparity only.)
+      const bool has_depth =
+          !cap.depth.empty() && cap.depth.size() == cap.mask.size() && cap.depth.type() == CV_32FC1;
+      std::vector<float> z_m;
       for (int y = 0; y < cap.mask.rows; ++y)
-        for (int x = 0; x < cap.mask.cols; ++x) cloth += cap.mask.at<uchar>(y, x) != 0;
-      std::printf("cloth mask: %ld pixels (%.1f%% of the image)\n", cloth,
+        for (int x = 0; x < cap.mask.cols; ++x) {
+          if (!cap.mask.at<uchar>(y, x)) continue;
+          ++cloth;
+          const float z = has_depth ? cap.depth.at<float>(y, x) : NAN;
+          if (std::isfinite(z)) z_m.push_back(z);
+        }
+      std::printf("cloth mask: %ld pixels (%.1f%% of the image)", cloth,
                   100.0 * cloth / (cap.mask.rows * cap.mask.cols));
+      if (!z_m.empty()) {
+        auto percentile = [&](double p) {
+          const size_t k = static_cast<size_t>(p * (z_m.size() - 1));
+          std::nth_element(z_m.begin(), z_m.begin() + k, z_m.end());
+          return z_m[k];
+        };
+        const float p5 = percentile(0.05), p50 = percentile(0.5), p95 = percentile(0.95);
+        std::printf(", its depth %.3f m (median; 5–95 %%: %.3f–%.3f m)", p50, p5, p95);
+      }
+      std::printf("\n");
       std::printf("wrote %s%s%s\n", out.c_str(), a.export_dir.empty() ? "" : " and ",
                   a.export_dir.c_str());
     }

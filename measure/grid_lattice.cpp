@@ -110,10 +110,37 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   };
   // 4-adjacency without the steps that fail the 3D check (symmetric).
   std::vector<std::vector<int>> edge(n);
+  int num_steps_3d = 0;  // 4-adjacencies with 3D at both ends (each counted twice)
   for (int s = 0; s < n; ++s)
-    for (int m : nb.edge[s])
+    for (int m : nb.edge[s]) {
+      if (square_xyz_m && (*square_xyz_m)[s].allFinite() && (*square_xyz_m)[m].allFinite())
+        ++num_steps_3d;
       if (step_ok_3d(s, m)) edge[s].push_back(m);
+    }
   out.num_cut_3d /= 2;
+  num_steps_3d /= 2;
+  // Why the lattice may have failed, for the failure messages below: most steps cut in 3D means
+  // the pitch given is much smaller than the printed one, or the depth is wrong (a depth range
+  // that misses the cloth matches the printed grid one or more periods off). Empty otherwise.
+  // any: whenever a step was cut (else only where at least half of them were).
+  auto steps_cut_report = [&](bool any = false) -> std::string {
+    if (out.num_cut_3d == 0 || (!any && 2 * out.num_cut_3d < num_steps_3d)) return "";
+    std::vector<double> steps_m;
+    for (int a = 0; a < n; ++a)
+      for (int b : nb.edge[a])
+        if (a < b && (*square_xyz_m)[a].allFinite() && (*square_xyz_m)[b].allFinite())
+          steps_m.push_back(((*square_xyz_m)[a] - (*square_xyz_m)[b]).norm());
+    std::nth_element(steps_m.begin(), steps_m.begin() + steps_m.size() / 2, steps_m.end());
+    std::ostringstream why;
+    why << "; " << out.num_cut_3d << " of " << num_steps_3d
+        << " neighbour steps were cut for being longer than " << options.max_step_3d_fraction
+        << " × the pitch in 3D: the squares lie " << steps_m[steps_m.size() / 2] * 1e3
+        << " mm apart (median), the grid's pitch is "
+        << std::max(grid.pitch_u_m, grid.pitch_v_m) * 1e3
+        << " mm (check --pitch-mm, the calibration, and the capture's depth: a --depth-range "
+           "that misses the cloth gives depth far off)";
+    return why.str();
+  };
 
   // Seed of a component: a square with four 4-neighbours, one each to the right, left, top and
   // bottom (among the allowed squares), closest to `middle`. Returns −1 when there is none.
@@ -176,24 +203,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   const int seed = find_seed(allowed, middle, &seed_ei, &seed_ej);
   if (seed < 0) {
     std::ostringstream why;
-    why << "no grid found: no square has four neighbouring squares (" << set.BriefReport() << ")";
-    if (out.num_cut_3d > 0) {
-      // Every step cut in 3D: the pitch given is much smaller than the printed one (or the
-      // depth is wrong); say how far apart the neighbours are.
-      std::vector<double> steps_m;
-      for (int a = 0; a < n; ++a)
-        for (int b : nb.edge[a])
-          if (a < b && (*square_xyz_m)[a].allFinite() && (*square_xyz_m)[b].allFinite())
-            steps_m.push_back(((*square_xyz_m)[a] - (*square_xyz_m)[b]).norm());
-      if (!steps_m.empty()) {
-        std::nth_element(steps_m.begin(), steps_m.begin() + steps_m.size() / 2, steps_m.end());
-        why << "; " << out.num_cut_3d << " neighbour steps were cut for being longer than "
-            << options.max_step_3d_fraction << " × the pitch in 3D: the squares lie "
-            << steps_m[steps_m.size() / 2] * 1e3 << " mm apart (median), the grid's pitch is "
-            << std::max(grid.pitch_u_m, grid.pitch_v_m) * 1e3
-            << " mm (check --pitch-mm and the calibration)";
-      }
-    }
+    why << "no grid found: no square has four neighbouring squares (" << set.BriefReport() << ")"
+        << steps_cut_report(true);
     throw FailureError(why.str());
   }
 
@@ -340,7 +351,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   const int cells[2] = {grid.num_u - 1, grid.num_v - 1};
   const Extent main_extent = extent_of(components[0]);
   if (main_extent.count == 0)
-    throw FailureError("no grid found: no consistent lattice (" + set.BriefReport() + ")");
+    throw FailureError("no grid found: no consistent lattice (" + set.BriefReport() + ")" +
+                       steps_cut_report());
   const int span_u = main_extent.hi[0] - main_extent.lo[0] + 1,
             span_v = main_extent.hi[1] - main_extent.lo[1] + 1;
   std::ostringstream found;
@@ -350,7 +362,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   if (span_u > cells[0] || span_v > cells[1]) {
     throw FailureError("wrong grid size: " + found.str() +
                        " (check --grid; a corner folded over the front can also join its flap to "
-                       "the sheet in one lattice, larger than the grid)");
+                       "the sheet in one lattice, larger than the grid)" +
+                       steps_cut_report());
   }
 
   // Border evidence for a side of component k: the cloth one step beyond its outer squares
@@ -499,7 +512,8 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       throw FailureError(std::string("cannot anchor the grid labels along ") +
                          (failed_axis == 1 ? "j" : "i") + ": " + found.str() +
                          " and neither outer line of the detected part is the grid border "
-                         "(use a label override file with \"shift\")");
+                         "(use a label override file with \"shift\")" +
+                         steps_cut_report());
     }
     if (main != 0) {
       how = "the part at the image's middle (" + first_how +

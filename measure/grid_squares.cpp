@@ -77,6 +77,10 @@ std::string SquareSet::BriefReport() const {
     << std::round(pitch_px * 10) / 10 << " px, " << num_markers << " markers; rejected "
     << num_rejected_small << " small, " << num_rejected_mask << " off the cloth, "
     << num_rejected_large << " merged/elongated; " << num_split << " split)";
+  // Most of the grid's basins outside the mask: the mask, not the image, lacks the grid.
+  if (num_rejected_mask > static_cast<int>(squares.size()))
+    s << "; most squares lie off the cloth mask (check the capture's --depth-range, or give "
+         "capture the mask with --mask)";
   return s.str();
 }
 

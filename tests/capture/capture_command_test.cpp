@@ -55,6 +55,16 @@ TEST(CaptureCommand, SyntheticPairToCapH5AndExport) {
   std::nth_element(err.begin(), err.begin() + err.size() / 2, err.end());
   EXPECT_LT(err[err.size() / 2], 1.5e-3);
   EXPECT_GT(static_cast<double>(err.size()) / cloth, 0.95);
+  // The log gives the cloth's median depth (a depth range that misses the cloth shows there).
+  std::vector<float> z_true;
+  for (int y = 0; y < cap.depth.rows; ++y)
+    for (int x = 0; x < cap.depth.cols; ++x)
+      if (scene.render.mask_left.at<uchar>(y, x))
+        z_true.push_back(scene.render.depth_left.at<float>(y, x));
+  std::nth_element(z_true.begin(), z_true.begin() + z_true.size() / 2, z_true.end());
+  const size_t at = r.output.find(", its depth ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  EXPECT_NEAR(std::stod(r.output.substr(at + 12)), z_true[z_true.size() / 2], 0.01) << r.output;
   // Export files.
   const cv::Mat depth_tiff = cv::imread((dir / "export/depth.tiff").string(), cv::IMREAD_UNCHANGED);
   ASSERT_EQ(depth_tiff.type(), CV_32FC1);

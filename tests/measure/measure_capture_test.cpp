@@ -564,6 +564,42 @@ TEST_F(MeasureCli, APitchTheCornersDoNotShowIsWarnedAbout) {
   EXPECT_FALSE(std::filesystem::exists(dir_ / "scaled.h5"));
 }
 
+// A capture whose depth range missed the cloth has depth far off (the printed grid matched one or
+// more periods off) and a mask that misses most of the grid: measure cannot find the grid, and its
+// message points at the capture's --depth-range.
+TEST_F(MeasureCli, AGridLostToTheCapturesDepthOrMaskPointsAtItsDepthRange) {
+  const auto& s = Scene();
+  capture::Capture far = CaptureOf(s);
+  far.depth *= 3.0;  // 3 m for 1 m: every 20 mm step is 60 mm long in 3D
+  WriteCap(dir_ / "far.h5", far);
+  const auto res_far = testing::RunDrapelab(
+      "measure --capture " + (dir_ / "far.h5").string() + " --grid 21x25 --pitch-mm 20 --calib " +
+      (dir_ / "calib.yaml").string() + " --out " + (dir_ / "far_mesh.h5").string());
+  EXPECT_EQ(res_far.exit_code, 1) << res_far.output;
+  EXPECT_NE(res_far.output.find("neighbour steps were cut"), std::string::npos) << res_far.output;
+  EXPECT_NE(res_far.output.find("a --depth-range that misses the cloth"), std::string::npos)
+      << res_far.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "far_mesh.h5"));
+  // The mask keeps a band of two columns of squares only.
+  capture::Capture narrow = CaptureOf(s);
+  const int u = s.grid.num_u, mid = u * (s.grid.num_v / 2);
+  const int x0 = static_cast<int>(s.px_left[mid + 9].x()),
+            x1 = static_cast<int>(s.px_left[mid + 11].x());
+  narrow.mask.colRange(0, x0).setTo(0);
+  narrow.mask.colRange(x1, narrow.mask.cols).setTo(0);
+  WriteCap(dir_ / "narrow.h5", narrow);
+  const auto res_narrow =
+      testing::RunDrapelab("measure --capture " + (dir_ / "narrow.h5").string() +
+                           " --grid 21x25 --pitch-mm 20 --calib " + (dir_ / "calib.yaml").string() +
+                           " --out " + (dir_ / "narrow_mesh.h5").string());
+  EXPECT_EQ(res_narrow.exit_code, 1) << res_narrow.output;
+  EXPECT_NE(res_narrow.output.find("most squares lie off the cloth mask (check the capture's "
+                                   "--depth-range"),
+            std::string::npos)
+      << res_narrow.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "narrow_mesh.h5"));
+}
+
 TEST_F(MeasureCli, BadInputExitsWithWhatWasFound) {
   const auto& s = Scene();
   // An image without a grid: exit 1, nothing written.
