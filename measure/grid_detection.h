@@ -187,6 +187,9 @@ struct SquareLattice {
   /// square around them (the crease's rim, on the roll of the fold, is 1–2.5 px off).
   std::vector<char> mirrored;
   std::string anchoring;  ///< how the absolute (i,j) were fixed (human readable)
+  /// Doubts about the anchoring worth a user's look (both borders of an axis seen fewer squares
+  /// apart than the grid has: a --grid larger than the print?); empty when none.
+  std::vector<std::string> warnings;
   bool IsLabelled(int square) const;
 };
 

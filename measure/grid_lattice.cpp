@@ -443,8 +443,9 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
   // Shift of component k along an axis; returns false (with `why`) when it cannot be anchored.
   // `prefer_low`: when both sides look like the border, take the low one (the main component,
   // as before); other components are then ambiguous and dropped.
+  // `warning` (may be null): set where both sides look like the border and the low one is taken.
   auto anchor = [&](int k, const Extent& e, int axis, bool prefer_low, bool as_main, int* shift,
-                    std::string* how) {
+                    std::string* how, std::string* warning = nullptr) {
     const char* name = axis == 0 ? "i" : "j";
     const int lo = e.lo[axis], hi = e.hi[axis];
     if (hi - lo + 1 == cells[axis]) {
@@ -454,7 +455,25 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     }
     const bool low = is_border(k, e, axis, -1, as_main), high = is_border(k, e, axis, +1, as_main);
     if (low && (prefer_low || !high)) {
-      *how += std::string(name) + ": border found on the low side; ";
+      if (high) {
+        // Both printed borders seen, fewer squares apart than the grid has: a --grid larger than
+        // the print, or the cloth cut on both sides by the mask or the image edge (which looks
+        // the same to the test above, so this is no failure).
+        *how += std::string(name) + ": both sides look like the border, the low side taken; ";
+        if (warning) {
+          std::ostringstream w;
+          w << (axis == 0 ? "the outer grid lines on the left and right of the image"
+                          : "the outer grid lines at the bottom and top of the image")
+            << " both look like the grid's border, but they are " << hi - lo + 1
+            << " squares apart and the grid has " << cells[axis] << ": the labels count from the "
+            << (axis == 0 ? "left" : "bottom")
+            << " one (check --grid; where the mask or the image edge cuts the cloth on both "
+               "sides it looks the same, and a label override file's \"shift\" corrects it)";
+          *warning = w.str();
+        }
+      } else {
+        *how += std::string(name) + ": border found on the low side; ";
+      }
       *shift = -lo;
       return true;
     }
@@ -492,8 +511,10 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       const Extent e = extent_of(components[k]);
       if (e.hi[0] - e.lo[0] + 1 > cells[0] || e.hi[1] - e.lo[1] + 1 > cells[1]) continue;
       int axis = 0, score = 0, shift[2];
+      std::string warnings[2];
       for (; axis < 2; ++axis) {
-        if (!anchor(static_cast<int>(k), e, axis, true, true, &shift[axis], &h)) break;
+        if (!anchor(static_cast<int>(k), e, axis, true, true, &shift[axis], &h, &warnings[axis]))
+          break;
         score += e.hi[axis] - e.lo[axis] + 1 == cells[axis] ? 2 : 1;
       }
       if (k == 0) {
@@ -506,6 +527,9 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
         best_score = score;
         shift_main[0] = shift[0];
         shift_main[1] = shift[1];
+        out.warnings.clear();
+        for (const std::string& w : warnings)
+          if (!w.empty()) out.warnings.push_back(w);
       }
     }
     if (main == components.size()) {

@@ -813,6 +813,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   if (right_corners && options.transfer_right_only && !capture.depth.empty())
     AddRightOnlyCorners(capture, grid, *right_corners, *calib, options, &result);
   result.mesh = BuildClothMesh(grid, result.corners);
+  for (const std::string& w : result.left.lattice.warnings) result.warnings.push_back(w);
   result.neighbour_to_pitch_ratio = NeighbourToPitchRatio(result.mesh, &result.num_neighbour_pairs);
   if (result.num_neighbour_pairs >= 10 &&
       !(result.neighbour_to_pitch_ratio >= 0.8 && result.neighbour_to_pitch_ratio <= 1.25)) {

@@ -564,6 +564,33 @@ TEST_F(MeasureCli, APitchTheCornersDoNotShowIsWarnedAbout) {
   EXPECT_FALSE(std::filesystem::exists(dir_ / "scaled.h5"));
 }
 
+// A --grid larger than the print: both printed borders are seen along each axis it overstates,
+// fewer squares apart than it has. Warned about, naming the axis and the counts (it used to
+// label from the low side in silence); the right --grid is not.
+TEST_F(MeasureCli, AGridLargerThanThePrintIsWarnedAbout) {
+  auto run = [&](const std::string& grid) {
+    return testing::RunDrapelab("measure --capture " + (dir_ / "cap.h5").string() + " --grid " +
+                                grid + " --pitch-mm 20 --calib " + (dir_ / "calib.yaml").string() +
+                                " --out " + (dir_ / "g.h5").string());
+  };
+  const auto right = run("21x25");
+  ASSERT_EQ(right.exit_code, 0) << right.output;
+  EXPECT_EQ(right.output.find("look like the grid's border"), std::string::npos) << right.output;
+  const auto wider = run("23x25");
+  ASSERT_EQ(wider.exit_code, 0) << wider.output;
+  EXPECT_NE(wider.output.find("warning: the outer grid lines on the left and right of the image "
+                              "both look like the grid's border, but they are 20 squares apart "
+                              "and the grid has 22"),
+            std::string::npos)
+      << wider.output;
+  EXPECT_EQ(wider.output.find("at the bottom and top"), std::string::npos) << wider.output;
+  const auto taller = run("21x27");
+  EXPECT_NE(taller.output.find("at the bottom and top of the image both look like the grid's "
+                               "border, but they are 24 squares apart and the grid has 26"),
+            std::string::npos)
+      << taller.output;
+}
+
 // A capture whose depth range missed the cloth has depth far off (the printed grid matched one or
 // more periods off) and a mask that misses most of the grid: measure cannot find the grid, and its
 // message points at the capture's --depth-range.
