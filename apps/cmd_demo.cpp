@@ -335,7 +335,9 @@ void RegisterDemo(CLI::App& app, Action& action) {
                   "fitted parameters start at truth × f, ÷ f, × f, ... (> 0)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  sub->add_option("--seed", o->seed, "sensor-noise seed of the render")->capture_default_str();
+  sub->add_option("--seed", o->seed, "sensor-noise seed of the render")
+      ->check(SeedValidator())
+      ->capture_default_str();
   sub->callback([o, &action] { action = [o] { return RunDemo(*o); }; });
 }
 

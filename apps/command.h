@@ -14,6 +14,22 @@ namespace drapelab::apps {
 
 using Action = std::function<int()>;
 
+/// A validator for a random seed option (uint64_t): a whole number from 0 to 2⁶⁴ − 1, written in
+/// decimal digits. CLI11 alone took "-1" (as 2⁶⁴ − 1) and numbers past 2⁶⁴.
+inline CLI::Validator SeedValidator() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        const std::string why =
+            "expected a whole number from 0 to 18446744073709551615, got '" + text + "'";
+        if (text.empty() || text.size() > 20 ||
+            text.find_first_not_of("0123456789") != std::string::npos)
+          return why;
+        if (text.size() == 20 && text > "18446744073709551615") return why;
+        return "";
+      },
+      "SEED");
+}
+
 /// A static drape's progress on stderr, one line rewritten per Newton iteration
 /// (sim::StaticSolverOptions::progress), starting with `prefix`. While it lives the line is
 /// drawn; its destructor ends the line, also when the solve throws. Off: does nothing.

@@ -24,6 +24,8 @@ TEST(DemoCli, BadOptionsAndScenesAreRefusedBeforeTheWork) {
       {"--params shear,wibble", "unknown material parameter 'wibble'"},
       {"--start-factor nan", "--start-factor: expected a finite factor > 0"},
       {"--scene " + (dir / "missing.json").string(), "missing.json: cannot open scene file"},
+      // Taken as 2⁶⁴ − 1 before.
+      {"--seed -1", "--seed: expected a whole number from 0 to 18446744073709551615, got '-1'"},
   };
   for (const auto& c : cases) {
     const auto r = testing::RunDrapelab("demo --out " + (dir / "out").string() + " " + c.args);

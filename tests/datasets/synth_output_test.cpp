@@ -232,6 +232,18 @@ TEST(SynthCli, BadInputExitsWithCode2NamingTheFileAndKey) {
   EXPECT_NE(ss.output.find("supersampling must be odd in [1, 7], got -3"), std::string::npos)
       << ss.output;
   EXPECT_FALSE(fs::exists(dir / "o"));
+  // A negative seed was taken as 2⁶⁴ − 1, one past 2⁶⁴ − 1 wrapped round (both exit 0).
+  for (const std::string seed : {"-1", "18446744073709551616"}) {
+    const auto bad_seed = testing::RunDrapelab("synth --scene " + good.string() + " --seed " +
+                                               seed + " --out " + (dir / "o").string());
+    EXPECT_EQ(bad_seed.exit_code, 2) << bad_seed.output;
+    EXPECT_NE(bad_seed.output.find("--seed: expected a whole number from 0 to "
+                                   "18446744073709551615, got '" +
+                                   seed + "'"),
+              std::string::npos)
+        << bad_seed.output;
+    EXPECT_FALSE(fs::exists(dir / "o"));
+  }
 }
 
 TEST(SynthScenes, BundledScenesParse) {
