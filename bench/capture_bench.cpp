@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "capture/image_io.h"
+#include "capture/segmentation.h"
 #include "capture/stereo.h"
 #include "datasets/synth.h"
 #include "datasets/test_scene.h"
@@ -114,6 +115,19 @@ void RunRotatedCapture(benchmark::State& state, StereoMatcherOptions o) {
     benchmark::DoNotOptimize(c.depth.data);
   }
   state.SetLabel("rotated scene 1024x768, 0.6-2.0 m, whole capture");
+}
+
+// The cloth mask alone on the rotated scene's left image (SegmentCloth, with the renderer's depth
+// for the growth step), with its hysteresis (default) and without (arg 0).
+void BM_SegmentClothRotated(benchmark::State& state) {
+  const auto& r = RotatedScene().render;
+  drapelab::capture::SegmentationOptions o;
+  if (state.range(0) == 0) o.hysteresis_ratio = 0;
+  for (auto _ : state) {
+    cv::Mat m = drapelab::capture::SegmentCloth(r.left, r.depth_left, o);
+    benchmark::DoNotOptimize(m.data);
+  }
+  state.SetLabel(state.range(0) ? "rotated left 1024x768, with hysteresis" : "without hysteresis");
 }
 
 void Run(benchmark::State& state, StereoMatcherOptions o) {
@@ -295,6 +309,8 @@ BENCHMARK(BM_RotatedCaptureNoOrderCheck)
     ->MinTime(2.0)
     ->MeasureProcessCPUTime()
     ->UseRealTime();
+
+BENCHMARK(BM_SegmentClothRotated)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 
 }  // namespace
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
+#include <vector>
 
 #include <opencv2/imgproc.hpp>
 
@@ -18,6 +19,8 @@ std::string SegmentationOptions::Check() const {
     s << "threshold must be < 0 (Otsu) or in [0, 255], got " << threshold;
   else if (morphology_radius_px < 0 || morphology_radius_px > 50)
     s << "morphology_radius_px must be in [0, 50]";
+  else if (!(hysteresis_ratio >= 0 && hysteresis_ratio < 1))
+    s << "hysteresis_ratio must be in [0, 1)";
   else if (grow_into_depth_px < 0 || grow_into_depth_px > 500)
     s << "grow_into_depth_px must be in [0, 500]";
   else if (!(grow_depth_step_m > 0))
@@ -47,6 +50,36 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
     const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k));
     cv::morphologyEx(bright, bright, cv::MORPH_OPEN, se);
     cv::morphologyEx(bright, bright, cv::MORPH_CLOSE, se);
+  }
+  // Hysteresis (Canny 1986): pixels above the lower threshold join where they connect to the
+  // pixels above the threshold (the cloth in its own shade: a fold turning away from the light).
+  if (options.hysteresis_ratio > 0) {
+    cv::Mat weak;
+    cv::threshold(gray, weak, options.hysteresis_ratio * threshold_used, 255, cv::THRESH_BINARY);
+    if (options.morphology_radius_px > 0) {
+      const int k = 2 * options.morphology_radius_px + 1;
+      cv::morphologyEx(weak, weak, cv::MORPH_OPEN,
+                       cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+    }
+    // Not the silhouette's anti-aliased rim: a pixel partly on the cloth is darker than the
+    // cloth but brighter than the lower threshold; only weak pixels whose four neighbours are
+    // weak too join (measured: a 1 px rim, 862 pixels, on the test tea towel otherwise).
+    cv::erode(weak, weak, cv::getStructuringElement(cv::MORPH_CROSS, cv::Size(3, 3)));
+    weak |= bright;
+    cv::Mat labels;
+    const int n = cv::connectedComponents(weak, labels, 8, CV_32S);
+    std::vector<uchar> strong(n, 0);
+    for (int y = 0; y < gray.rows; ++y) {
+      const int* l = labels.ptr<int>(y);
+      const uchar* b = bright.ptr<uchar>(y);
+      for (int x = 0; x < gray.cols; ++x)
+        if (b[x]) strong[l[x]] = 1;
+    }
+    for (int y = 0; y < gray.rows; ++y) {
+      const int* l = labels.ptr<int>(y);
+      uchar* b = bright.ptr<uchar>(y);
+      for (int x = 0; x < gray.cols; ++x) b[x] = l[x] > 0 && strong[l[x]] ? 255 : 0;
+    }
   }
   if (options.largest_component_only) {
     cv::Mat labels, stats, centroids;

@@ -14,6 +14,10 @@ struct SegmentationOptions {
   /// Brightness threshold (grey levels 0..255); < 0 → Otsu's threshold.
   double threshold = -1;
   int morphology_radius_px = 2;  ///< opening/closing structuring element radius, px
+  /// Hysteresis (Canny 1986): pixels brighter than this fraction of the threshold also count
+  /// where they connect to the pixels above it, so that the cloth in its own shade (a fold
+  /// turning away from the light) stays cloth. 0: off.
+  double hysteresis_ratio = 0.4;
   bool largest_component_only = true;
   bool fill_holes = true;           ///< grid lines printed dark on the cloth stay cloth
   bool require_valid_depth = true;  ///< mask ∧ finite depth (when a depth map is given)

@@ -1,0 +1,81 @@
+// The cloth mask's hysteresis (SegmentationOptions::hysteresis_ratio): the cloth in its own
+// shade stays cloth, a shaded patch of background apart from it does not, and the silhouette
+// does not grow by the anti-aliased rim.
+#include "capture/segmentation.h"
+
+#include <limits>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+
+#include "core/error.h"
+
+namespace drapelab::capture {
+namespace {
+
+// 200×200 grey: background 13 ± 2, the cloth [40, 160)² at 180, a shaded band on it
+// x ∈ [100, 116), y ∈ [100, 160) at 60 (it reaches the cloth's lower edge, so it is no hole to
+// fill), and a patch of background x ∈ [170, 190), y ∈ [20, 40) at 60.
+struct Picture {
+  cv::Mat image;
+  cv::Rect cloth{40, 40, 120, 120}, band{100, 100, 16, 60}, patch{170, 20, 20, 20};
+};
+
+Picture MakePicture() {
+  Picture p;
+  p.image = cv::Mat(200, 200, CV_8UC1);
+  cv::randu(p.image, cv::Scalar(11), cv::Scalar(16));
+  p.image(p.cloth).setTo(180);
+  p.image(p.band).setTo(60);
+  p.image(p.patch).setTo(60);
+  return p;
+}
+
+int Count(const cv::Mat& mask, const cv::Rect& r) {
+  return cv::countNonZero(mask(r));
+}
+
+TEST(Segmentation, HysteresisKeepsTheClothInItsOwnShadeAndNothingElse) {
+  const Picture p = MakePicture();
+  const cv::Mat mask = SegmentCloth(p.image);
+  // The band, but for its last row on the silhouette (a weak pixel joins only with four weak
+  // neighbours).
+  const cv::Rect band_inside(p.band.x, p.band.y, p.band.width, p.band.height - 1);
+  EXPECT_EQ(Count(mask, band_inside), band_inside.area());
+  EXPECT_EQ(Count(mask, p.patch), 0);
+  // Nothing outside the cloth: the silhouette has not grown.
+  EXPECT_EQ(cv::countNonZero(mask), Count(mask, p.cloth));
+  // All of it but the corners the opening rounds (3 px).
+  const cv::Rect inner(p.cloth.x + 3, p.cloth.y + 3, p.cloth.width - 6, p.cloth.height - 6);
+  EXPECT_EQ(Count(mask, inner), inner.area());
+
+  // Without it the band is background (it used to be: a fold turning away from the light), but
+  // for the corners the closing fills.
+  SegmentationOptions off;
+  off.hysteresis_ratio = 0;
+  const cv::Mat plain = SegmentCloth(p.image, cv::Mat(), off);
+  const cv::Rect band_core(p.band.x + 3, p.band.y + 3, p.band.width - 6, p.band.height - 3);
+  EXPECT_EQ(Count(plain, band_core), 0);
+  EXPECT_LE(Count(plain, p.band), 8);
+  const cv::Rect left_of_band(inner.x, inner.y, p.band.x - inner.x - 3, inner.height);
+  EXPECT_EQ(Count(plain, left_of_band), left_of_band.area());
+}
+
+TEST(Segmentation, AHysteresisRatioOutsideZeroToOneIsRefused) {
+  const Picture p = MakePicture();
+  for (double ratio : {-0.1, 1.0, std::numeric_limits<double>::quiet_NaN()}) {
+    SegmentationOptions o;
+    o.hysteresis_ratio = ratio;
+    try {
+      SegmentCloth(p.image, cv::Mat(), o);
+      ADD_FAILURE() << ratio << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("hysteresis_ratio must be in [0, 1)"), std::string::npos)
+          << e.what();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace drapelab::capture
