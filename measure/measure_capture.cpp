@@ -188,6 +188,34 @@ bool AtOcclusionEdgeWithin(const cv::Mat& depth, const Vector2d& px, int r,
 
 }  // namespace
 
+// True where every prediction of p's depth by its neighbours along the grid lines (the midpoint
+// of the two beside it, the linear extrapolation from the two inwards on either side; depths of
+// those in z_m, metres) lies within tolerance_m of it, and there is at least one.
+bool DepthConfirmedByNeighbours(const Corner3d& p, const std::map<std::pair<int, int>, double>& z_m,
+                                double tolerance_m) {
+  auto at = [&](int i, int j, double* v) {
+    const auto it = z_m.find({i, j});
+    if (it == z_m.end()) return false;
+    *v = it->second;
+    return true;
+  };
+  int predictions = 0;
+  for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
+    double zm, zp, z1, z2;
+    if (at(p.i - di, p.j - dj, &zm) && at(p.i + di, p.j + dj, &zp)) {
+      ++predictions;
+      if (std::abs(p.xyz_m.z() - 0.5 * (zm + zp)) > tolerance_m) return false;
+    }
+    for (int sgn : {1, -1})
+      if (at(p.i + sgn * di, p.j + sgn * dj, &z1) &&
+          at(p.i + 2 * sgn * di, p.j + 2 * sgn * dj, &z2)) {
+        ++predictions;
+        if (std::abs(p.xyz_m.z() - (2 * z1 - z2)) > tolerance_m) return false;
+      }
+  }
+  return predictions > 0;
+}
+
 bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options) {
   return AtOcclusionEdgeWithin(depth, px, options.occlusion_window_radius_px, options);
 }
@@ -775,16 +803,19 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // scenes > 2 %). A fold seen edge-on is off the plane too (rotated: 2 corners) but continuous:
   // a corner is dropped only where the depths also step. The step test alone drops corners beside
   // the stripes stereo matching leaves along grid lines (demo: 2 of 522).
+  std::vector<Corner> at_occlusion_edge;  // dropped here; kept below where triangulated
   {
     std::vector<Corner> kept;
     for (const auto& c : result.left.corners) {
       const int r = c.beside_flap_edge ? std::min(options.occlusion_window_radius_px,
                                                   options.flap_edge_occlusion_radius_px)
                                        : options.occlusion_window_radius_px;
-      if (c.one_sided || !AtOcclusionEdgeWithin(capture.depth, c.px, r, options))
+      if (c.one_sided || !AtOcclusionEdgeWithin(capture.depth, c.px, r, options)) {
         kept.push_back(c);
-      else
+      } else {
         record(c.i, c.j, CornerDrop::kAtOcclusionEdge, c.px);
+        at_occlusion_edge.push_back(c);
+      }
     }
     // Recorded for every corner kept so far; only those the surface check drops stay without one.
     for (const auto& c : kept) record(c.i, c.j, CornerDrop::kOffSheetSurface, c.px);
@@ -806,6 +837,36 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
       right_corners = &result.right->corners;
     } else {
       result.right_failure = r.failure;
+    }
+  }
+  if (right_corners && options.occlusion_edge_kept_if_triangulated && !at_occlusion_edge.empty()) {
+    // The corners at an occlusion edge that pass the stereo checks together with the others.
+    std::vector<Corner> all = result.left.corners;
+    all.insert(all.end(), at_occlusion_edge.begin(), at_occlusion_edge.end());
+    std::set<std::pair<int, int>> candidates;
+    for (const Corner& c : at_occlusion_edge) candidates.insert({c.i, c.j});
+    const std::vector<Corner3d> trial =
+        ComputeCorners3d(all, right_corners, capture, calib, options.corners_3d);
+    // The depths of the triangulated corners that passed the occlusion test.
+    std::map<std::pair<int, int>, double> z_m;
+    for (const Corner3d& c : trial)
+      if (c.source == CornerSource::kStereo && !candidates.count({c.i, c.j}))
+        z_m[{c.i, c.j}] = c.xyz_m.z();
+    std::set<std::pair<int, int>> confirmed;
+    for (const Corner3d& c : trial)
+      if (c.source == CornerSource::kStereo && candidates.count({c.i, c.j}) &&
+          DepthConfirmedByNeighbours(c, z_m, options.corners_3d.max_depth_roughness_m))
+        confirmed.insert({c.i, c.j});
+    const size_t before = result.left.corners.size();
+    for (const Corner& c : at_occlusion_edge)
+      if (confirmed.count({c.i, c.j})) result.left.corners.push_back(c);
+    if (result.left.corners.size() > before) {
+      std::sort(
+          result.left.corners.begin(), result.left.corners.end(),
+          [](const Corner& a, const Corner& b) { return std::tie(a.j, a.i) < std::tie(b.j, b.i); });
+      result.left.not_placed = IntersectionsWithoutCorner(
+          grid, result.left.corners, why,
+          options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare);
     }
   }
   result.corners = ComputeCorners3d(result.left.corners, right_corners, capture, calib,

@@ -87,6 +87,17 @@ struct MeasureOptions {
   /// 2 px beside (9,1)). Measured on the 18 fold_over cases (true and SGBM depth): the hidden
   /// intersections the fit places on a roll's or a flap's outline are all dropped by it.
   double one_sided_clear_px = 0.0;
+  /// With the right image, a corner the occlusion test drops is kept where it is triangulated
+  /// with the right corner of the same label, passes the 3D stage's stereo checks, and every
+  /// prediction of its depth by its triangulated neighbours that passed the occlusion test (the
+  /// midpoint of the two beside it along a grid line, the extrapolation from the two inwards; at
+  /// least one) lies within Corner3dOptions::max_depth_roughness_m of it. Stereo matching fails
+  /// on a fold seen steeply and leaves steps in the depth map there that no occluder made
+  /// (bundled rotated through SGBM: 23 corners along its fold); a corner detected on an
+  /// occluder's outline, its intersection hidden, triangulates inconsistently with its
+  /// neighbours. (The 3D stage's own roughness test needs only one prediction to agree: on
+  /// rotated it kept (15,23) 11 mm off.)
+  bool occlusion_edge_kept_if_triangulated = true;
   /// Intersections the right image shows and the left does not — a fold the left camera sees
   /// more obliquely than the right, its lines too thin to resolve (bundled rotated scene: columns
   /// 12–13 of the fold 2–5 px apart in the left image, 7–9 px in the right) — are placed in the

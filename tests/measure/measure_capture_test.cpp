@@ -8,6 +8,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -81,6 +82,53 @@ TEST(MeasureCapture, TriangulatesMatchedCornersWithinAMillimetre) {
     EXPECT_NEAR(r.mesh.uv(k, 0), s.grid.RestUv(r.mesh.ij(k, 0), r.mesh.ij(k, 1)).x(), 1e-12);
   }
   EXPECT_EQ(valid, static_cast<int>(r.corners.size()));
+}
+
+// Stereo matching that fails on a steep fold leaves steps in the depth map that no occluder
+// made; the occlusion test then drops the corners beside them. With the right image they are kept
+// where they triangulate and their triangulated neighbours confirm the depth
+// (MeasureOptions::occlusion_edge_kept_if_triangulated); without it, or with the option off,
+// they are dropped.
+TEST(MeasureCapture, CornersBesideAFalseDepthStepAreKeptWhereTriangulated) {
+  const auto& s = Scene();
+  capture::Capture cap = CaptureOf(s);
+  // A strip 3 px wide, 3 cm nearer, through the crossings of column 10 in rows 5–15.
+  const int u = s.grid.num_u;
+  std::set<std::pair<int, int>> beside;
+  for (int j = 5; j <= 15; ++j) {
+    const Vector2d p = s.px_left[10 + u * j];
+    const int x = static_cast<int>(std::lround(p.x())) + 2,
+              y = static_cast<int>(std::lround(p.y()));
+    cv::Mat strip = cap.depth(cv::Rect(x, y - 3, 3, 7));
+    strip -= 0.03;
+    beside.insert({10, j});
+  }
+  auto count_beside = [&](const MeasureResult& r, double* rms_m) {
+    int n = 0;
+    double sum2 = 0;
+    for (const auto& c : r.corners)
+      if (beside.count({c.i, c.j})) {
+        ++n;
+        sum2 += (c.xyz_m - s.xyz[c.i + u * c.j]).squaredNorm();
+      }
+    if (rms_m) *rms_m = n ? std::sqrt(sum2 / n) : 0;
+    return n;
+  };
+  MeasureOptions off;
+  off.occlusion_edge_kept_if_triangulated = false;
+  const int dropped_off =
+      11 - count_beside(MeasureCapture(cap, s.grid, s.right, &s.calib, off), nullptr);
+  const int dropped_depth_only =
+      11 - count_beside(MeasureCapture(cap, s.grid, cv::Mat(), &s.calib), nullptr);
+  double rms_m = 0;
+  const int kept = count_beside(MeasureCapture(cap, s.grid, s.right, &s.calib), &rms_m);
+  std::cout << "beside the false step: dropped " << dropped_off << " of 11 with the option off, "
+            << dropped_depth_only << " without the right image; kept " << kept
+            << " with it, 3D rms " << rms_m * 1e3 << " mm\n";
+  EXPECT_GE(dropped_off, 8);  // the step is there: the occlusion test drops them
+  EXPECT_EQ(dropped_depth_only, dropped_off);
+  EXPECT_EQ(kept, 11);
+  EXPECT_LE(rms_m, 1.5e-3);
 }
 
 TEST(MeasureCapture, FallsBackToTheDepthMapWithoutARightImage) {
