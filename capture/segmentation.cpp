@@ -53,9 +53,24 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
   }
   // Hysteresis (Canny 1986): pixels above the lower threshold join where they connect to the
   // pixels above the threshold (the cloth in its own shade: a fold turning away from the light).
+  // The lower threshold lies hysteresis_ratio of the way from the background's level (the median
+  // of the pixels below the threshold) up to the threshold: a grey backdrop stays background.
   if (options.hysteresis_ratio > 0) {
+    int histogram[256] = {0};
+    for (int y = 0; y < gray.rows; ++y) {
+      const uchar* g = gray.ptr<uchar>(y);
+      for (int x = 0; x < gray.cols; ++x) ++histogram[g[x]];
+    }
+    long below = 0;
+    for (int v = 0; v <= 255 && v <= threshold_used; ++v) below += histogram[v];
+    double background = 0;
+    for (long seen = 0; background <= threshold_used && background <= 255; ++background) {
+      seen += histogram[static_cast<int>(background)];
+      if (2 * seen >= below) break;
+    }
+    const double low = background + options.hysteresis_ratio * (threshold_used - background);
     cv::Mat weak;
-    cv::threshold(gray, weak, options.hysteresis_ratio * threshold_used, 255, cv::THRESH_BINARY);
+    cv::threshold(gray, weak, low, 255, cv::THRESH_BINARY);
     if (options.morphology_radius_px > 0) {
       const int k = 2 * options.morphology_radius_px + 1;
       cv::morphologyEx(weak, weak, cv::MORPH_OPEN,

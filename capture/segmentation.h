@@ -14,10 +14,12 @@ struct SegmentationOptions {
   /// Brightness threshold (grey levels 0..255); < 0 → Otsu's threshold.
   double threshold = -1;
   int morphology_radius_px = 2;  ///< opening/closing structuring element radius, px
-  /// Hysteresis (Canny 1986): pixels brighter than this fraction of the threshold also count
-  /// where they connect to the pixels above it, so that the cloth in its own shade (a fold
-  /// turning away from the light) stays cloth. 0: off.
-  double hysteresis_ratio = 0.4;
+  /// Hysteresis (Canny 1986, whose lower threshold is 1/2–1/3 of the upper): pixels brighter than
+  /// the background's level (the median of the pixels below the threshold) plus this fraction of
+  /// the way up to the threshold also count where they connect to the pixels above it, so that
+  /// the cloth in its own shade (a fold turning away from the light) stays cloth. Measured from
+  /// the background's level, a grey backdrop stays background. 0: off.
+  double hysteresis_ratio = 1.0 / 3;
   bool largest_component_only = true;
   bool fill_holes = true;           ///< grid lines printed dark on the cloth stay cloth
   bool require_valid_depth = true;  ///< mask ∧ finite depth (when a depth map is given)

@@ -1,6 +1,6 @@
 // The cloth mask's hysteresis (SegmentationOptions::hysteresis_ratio): the cloth in its own
-// shade stays cloth, a shaded patch of background apart from it does not, and the silhouette
-// does not grow by the anti-aliased rim.
+// shade stays cloth, a shaded patch of background apart from it does not, a grey backdrop stays
+// background, and the silhouette does not grow by the anti-aliased rim.
 #include "capture/segmentation.h"
 
 #include <limits>
@@ -60,6 +60,20 @@ TEST(Segmentation, HysteresisKeepsTheClothInItsOwnShadeAndNothingElse) {
   EXPECT_LE(Count(plain, p.band), 8);
   const cv::Rect left_of_band(inner.x, inner.y, p.band.x - inner.x - 3, inner.height);
   EXPECT_EQ(Count(plain, left_of_band), left_of_band.area());
+}
+
+// The lower threshold is measured from the background's level: on a grey backdrop (60, the
+// threshold about 130) a fixed fraction of the threshold (0.4 × 130 = 52) would take the whole
+// backdrop.
+TEST(Segmentation, AGreyBackdropStaysBackground) {
+  Picture p = MakePicture();
+  p.image.setTo(60);
+  p.image(p.cloth).setTo(200);
+  p.image(p.band).setTo(110);
+  const cv::Mat mask = SegmentCloth(p.image);
+  EXPECT_EQ(cv::countNonZero(mask), Count(mask, p.cloth));
+  const cv::Rect band_inside(p.band.x, p.band.y, p.band.width, p.band.height - 1);
+  EXPECT_EQ(Count(mask, band_inside), band_inside.area());
 }
 
 TEST(Segmentation, AHysteresisRatioOutsideZeroToOneIsRefused) {
