@@ -171,6 +171,25 @@ bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib
   return false;
 }
 
+std::vector<double> DepthPredictionsAlongGridLines(
+    int i, int j, const std::map<std::pair<int, int>, double>& z_m) {
+  auto at = [&](int a, int b, double* v) {
+    const auto it = z_m.find({a, b});
+    if (it == z_m.end()) return false;
+    *v = it->second;
+    return true;
+  };
+  std::vector<double> out;
+  for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
+    double zm, zp, z1, z2;
+    if (at(i - di, j - dj, &zm) && at(i + di, j + dj, &zp)) out.push_back(0.5 * (zm + zp));
+    for (int sgn : {1, -1})
+      if (at(i + sgn * di, j + sgn * dj, &z1) && at(i + 2 * sgn * di, j + 2 * sgn * dj, &z2))
+        out.push_back(2 * z1 - z2);
+  }
+  return out;
+}
+
 std::vector<Corner3d> ComputeCorners3d(const std::vector<Corner>& left_corners,
                                        const std::vector<Corner>* right_corners,
                                        const capture::Capture& capture,
@@ -240,25 +259,12 @@ std::vector<Corner3d> ComputeCorners3d(const std::vector<Corner>& left_corners,
     std::map<std::pair<int, int>, double> z;
     for (const auto& p : out)
       if (p.source == CornerSource::kStereo) z[{p.i, p.j}] = p.xyz_m.z();
-    auto at = [&](int i, int j, double* v) {
-      const auto it = z.find({i, j});
-      if (it == z.end()) return false;
-      *v = it->second;
-      return true;
-    };
     for (size_t k = 0; k < out.size(); ++k) {
       Corner3d& p = out[k];
       if (p.source != CornerSource::kStereo) continue;
       double best = std::numeric_limits<double>::infinity();
-      for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
-        double zm, zp, z1, z2;
-        if (at(p.i - di, p.j - dj, &zm) && at(p.i + di, p.j + dj, &zp))
-          best = std::min(best, std::abs(p.xyz_m.z() - 0.5 * (zm + zp)));
-        for (int sgn : {1, -1})
-          if (at(p.i + sgn * di, p.j + sgn * dj, &z1) &&
-              at(p.i + 2 * sgn * di, p.j + 2 * sgn * dj, &z2))
-            best = std::min(best, std::abs(p.xyz_m.z() - (2 * z1 - z2)));
-      }
+      for (double prediction : DepthPredictionsAlongGridLines(p.i, p.j, z))
+        best = std::min(best, std::abs(p.xyz_m.z() - prediction));
       if (!std::isfinite(best) || best <= options.max_depth_roughness_m) continue;
       --sum.num_stereo;
       ++sum.num_stereo_rejected;

@@ -2,9 +2,11 @@
 /// 3D positions of the detected grid intersections, in the original left camera frame (metres):
 /// stereo triangulation of corners matched by (i,j) in the right image, falling back to a robust
 /// local lookup in the capture's depth map (or point cloud). Each corner says which it used.
+#include <map>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -86,6 +88,12 @@ bool TriangulatePoint(const StereoCalibration& calib, const Vector2d& px_left,
 /// of `capture.points` when there is no calibration. Returns false when too few samples.
 bool LookupDepth(const capture::Capture& capture, const StereoCalibration* calib,
                  const Vector2d& px, const Corner3dOptions& options, Vector3d* xyz_m);
+
+/// Depth of intersection (i,j) predicted by its neighbours along the grid lines, metres: the
+/// midpoint of the two beside it along a line, and 2 z₁ − z₂ from the two inwards on either side
+/// (up to 6 predictions; none where the neighbours are missing). z_m: depth per (i,j), metres.
+std::vector<double> DepthPredictionsAlongGridLines(
+    int i, int j, const std::map<std::pair<int, int>, double>& z_m);
 
 /// xyz for every left corner: triangulated with the right corner of the same (i,j) when
 /// `right_corners` and `calib` are given and the checks pass, else the depth lookup.

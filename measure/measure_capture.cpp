@@ -188,39 +188,21 @@ bool AtOcclusionEdgeWithin(const cv::Mat& depth, const Vector2d& px, int r,
 
 }  // namespace
 
-// True where every prediction of p's depth by its neighbours along the grid lines (the midpoint
-// of the two beside it, the linear extrapolation from the two inwards on either side; depths of
-// those in z_m, metres) lies within tolerance_m of it, and there is at least one.
-bool DepthConfirmedByNeighbours(const Corner3d& p, const std::map<std::pair<int, int>, double>& z_m,
-                                double tolerance_m) {
-  auto at = [&](int i, int j, double* v) {
-    const auto it = z_m.find({i, j});
-    if (it == z_m.end()) return false;
-    *v = it->second;
-    return true;
-  };
-  int predictions = 0;
-  for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
-    double zm, zp, z1, z2;
-    if (at(p.i - di, p.j - dj, &zm) && at(p.i + di, p.j + dj, &zp)) {
-      ++predictions;
-      if (std::abs(p.xyz_m.z() - 0.5 * (zm + zp)) > tolerance_m) return false;
-    }
-    for (int sgn : {1, -1})
-      if (at(p.i + sgn * di, p.j + sgn * dj, &z1) &&
-          at(p.i + 2 * sgn * di, p.j + 2 * sgn * dj, &z2)) {
-        ++predictions;
-        if (std::abs(p.xyz_m.z() - (2 * z1 - z2)) > tolerance_m) return false;
-      }
-  }
-  return predictions > 0;
-}
-
 bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOptions& options) {
   return AtOcclusionEdgeWithin(depth, px, options.occlusion_window_radius_px, options);
 }
 
 namespace {
+// True where p's depth lies within tolerance_m of every prediction by its neighbours in z_m
+// (DepthPredictionsAlongGridLines), and there is at least one.
+bool ConfirmedByEveryPrediction(const Corner3d& p, const std::map<std::pair<int, int>, double>& z_m,
+                                double tolerance_m) {
+  const std::vector<double> predictions = DepthPredictionsAlongGridLines(p.i, p.j, z_m);
+  for (double z : predictions)
+    if (std::abs(p.xyz_m.z() - z) > tolerance_m) return false;
+  return !predictions.empty();
+}
+
 // Bilinear depth at px (metres) from the four pixels around it, NaN unless all four are valid.
 double DepthBilinear(const cv::Mat& depth, const Vector2d& px) {
   const int x0 = static_cast<int>(std::floor(px.x())), y0 = static_cast<int>(std::floor(px.y()));
@@ -855,7 +837,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     std::set<std::pair<int, int>> confirmed;
     for (const Corner3d& c : trial)
       if (c.source == CornerSource::kStereo && candidates.count({c.i, c.j}) &&
-          DepthConfirmedByNeighbours(c, z_m, options.corners_3d.max_depth_roughness_m))
+          ConfirmedByEveryPrediction(c, z_m, options.corners_3d.max_depth_roughness_m))
         confirmed.insert({c.i, c.j});
     const size_t before = result.left.corners.size();
     for (const Corner& c : at_occlusion_edge)
