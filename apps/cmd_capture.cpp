@@ -32,6 +32,7 @@ struct CaptureArgs {
   int num_disparities = 0, min_disparity = 0, block_size = 0;
   std::string depth_range = "0.6,2.0";
   double texture_threshold = -1;
+  double mask_hysteresis = capture::SegmentationOptions().hysteresis_ratio;
   // Whether the option was given: a given value is checked, not taken for "unset".
   bool num_disparities_given = false, block_size_given = false, texture_threshold_given = false;
 };
@@ -119,6 +120,10 @@ int RunCapture(const CaptureArgs& a) {
         "--texture-threshold: expected grey levels/px ≥ 0 (0 off), got " << a.texture_threshold);
     options.texture_threshold = a.texture_threshold;
   }
+  DRAPELAB_CHECK_INPUT(
+      a.mask_hysteresis >= 0 && a.mask_hysteresis < 1,
+      "--mask-hysteresis: expected a fraction in [0, 1) (0 off), got " << a.mask_hysteresis);
+  options.segmentation.hysteresis_ratio = a.mask_hysteresis;
   if (a.no_refine) {
     options.refine_subpixel = false;
     options.plane_fit_window_px = 0;
@@ -258,6 +263,11 @@ void RegisterCapture(CLI::App& app, Action& action) {
       "also write color.png, depth.tiff (float32 m), mask.png, points.ply, depth_color.png here");
   sub->add_option("--mask", a->mask,
                   "manual cloth mask image (nonzero = cloth), overrides the segmentation");
+  sub->add_option("--mask-hysteresis", a->mask_hysteresis,
+                  "the segmentation also takes pixels this fraction of the way from the "
+                  "background's brightness up to its threshold where they connect to the cloth "
+                  "(a fold in its own shade); 0 off, for a backdrop that is not dark throughout")
+      ->capture_default_str();
   sub->add_option("--preset", a->preset,
                   "matcher: sgbm (default), triclops (seed report Table 1), opencv-sgbm")
       ->capture_default_str();

@@ -609,6 +609,8 @@ std::string StereoMatcherOptions::Check() const {
       << max_depth_m;
   else if (!(rectify_alpha >= -1 && rectify_alpha <= 1))
     s << "rectify_alpha must be in [-1, 1]";
+  else if (const std::string m = segmentation.Check(); !m.empty())
+    s << "segmentation: " << m;
   return s.str();
 }
 
@@ -1095,7 +1097,8 @@ bool SameIntrinsics(const CameraIntrinsics& a, const CameraIntrinsics& b) {
 /// capture->color = the left image as BGR; capture->mask = the manual mask when one is given
 /// (8-bit, the left image's size; InputError otherwise), else SegmentCloth on `depth_or_disparity`.
 void SetColorAndMask(const cv::Mat& left, const cv::Mat& depth_or_disparity,
-                     const cv::Mat& manual_mask, Capture* capture) {
+                     const cv::Mat& manual_mask, const SegmentationOptions& segmentation,
+                     Capture* capture) {
   if (left.channels() == 3)
     capture->color = left.clone();
   else
@@ -1106,7 +1109,7 @@ void SetColorAndMask(const cv::Mat& left, const cv::Mat& depth_or_disparity,
         "manual mask must be 8-bit single-channel " << left.cols << "×" << left.rows);
     capture->mask = (manual_mask != 0) / 255;
   } else {
-    capture->mask = SegmentCloth(left, depth_or_disparity);
+    capture->mask = SegmentCloth(left, depth_or_disparity, segmentation);
   }
 }
 
@@ -1176,7 +1179,7 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
   RegisterDisparityToLeft(rect, disparity, &capture.depth, &capture.points);
   s.depth_valid_fraction =
       static_cast<double>(CountFinite(capture.depth)) / (left.rows * left.cols);
-  SetColorAndMask(left, capture.depth, manual_mask, &capture);
+  SetColorAndMask(left, capture.depth, manual_mask, o.segmentation, &capture);
   return capture;
 }
 
@@ -1185,7 +1188,7 @@ Capture ComputeCaptureRectified(const cv::Mat& left, const cv::Mat& right,
                                 const cv::Mat& manual_mask) {
   Capture capture;
   capture.disparity = ComputeDisparityRectified(left, right, options, summary);
-  SetColorAndMask(left, capture.disparity, manual_mask, &capture);
+  SetColorAndMask(left, capture.disparity, manual_mask, options.segmentation, &capture);
   return capture;
 }
 

@@ -17,6 +17,7 @@
 #include <opencv2/core.hpp>
 
 #include "capture/capture_types.h"
+#include "capture/segmentation.h"
 #include "core/stereo_calibration.h"
 
 namespace drapelab::capture {
@@ -114,6 +115,9 @@ struct StereoMatcherOptions {
   /// round: refused when its correlation peak is over 1.5× sharper (docs/capture.md). The plain
   /// reference preset (kOpenCvSgbm) leaves it off.
   bool check_pair_order = true;
+  /// The cloth mask ComputeCapture and ComputeCaptureRectified make where no manual mask is
+  /// given (SegmentCloth).
+  SegmentationOptions segmentation;
 
   /// Settings of `preset` with everything else default.
   static StereoMatcherOptions FromPreset(MatcherPreset preset);

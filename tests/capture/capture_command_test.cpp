@@ -133,6 +133,7 @@ TEST(CaptureCommand, NonsenseMatcherOptionsExitTwoNamingTheOption) {
       {"--calib nope.yaml" + pair + " --depth-range e,2", "--depth-range 'e,2'"},
       {"--calib nope.yaml" + pair + " --depth-range 0.6,1e999", "--depth-range '0.6,1e999'"},
       {"--rectified --camera 99999999999,1", "--camera '99999999999,1'"},
+      {"--rectified" + pair + " --mask-hysteresis 1", "--mask-hysteresis: expected a fraction"},
   };
   for (const auto& c : cases) {
     const auto r = testing::RunDrapelab("capture " + c.args + out);

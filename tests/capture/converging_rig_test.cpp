@@ -127,6 +127,25 @@ TEST(ConvergingRig, RotatedSceneHasDepthOnTheWholeCloth) {
     EXPECT_GE(static_cast<double>(third_valid[t]) / third_cloth[t], 0.95) << "third " << t;
   EXPECT_LE(median_mm, 1.5);
   EXPECT_GE(iou, 0.95);
+  // The mask's hysteresis takes the fold in its own shade (SegmentationOptions::hysteresis_ratio):
+  // measured 0.9969, and 0.9686 without it (a 16 px strip along the fold seen edge-on).
+  auto iou_of = [&](const cv::Mat& mask) {
+    long b = 0, e = 0;
+    for (int y = 0; y < mask.rows; ++y)
+      for (int x = 0; x < mask.cols; ++x) {
+        const bool m = mask.at<uchar>(y, x), t = r.mask_left.at<uchar>(y, x);
+        b += m && t;
+        e += m || t;
+      }
+    return static_cast<double>(b) / std::max(1L, e);
+  };
+  EXPECT_GE(iou, 0.99);
+  StereoMatcherOptions no_hysteresis = o;
+  no_hysteresis.segmentation.hysteresis_ratio = 0;
+  const double iou_without =
+      iou_of(ComputeCapture(r.left, r.right, r.calibration, no_hysteresis).mask);
+  std::printf("mask IoU without the hysteresis: %.4f\n", iou_without);
+  EXPECT_LT(iou_without, iou - 0.01);
   // Given the wrong way round it is refused. The search range spans zero here, so the sign of the
   // dominant disparity cannot tell (−27 px in order, −44 px swapped); rectified the other way
   // round the pair lines up (correlation peak 0.24 against 0.12). It used to be matched, with a
