@@ -61,11 +61,11 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
       const uchar* g = gray.ptr<uchar>(y);
       for (int x = 0; x < gray.cols; ++x) ++histogram[g[x]];
     }
-    long below = 0;
+    long below = 0;  // pixels at or below the threshold
     for (int v = 0; v <= 255 && v <= threshold_used; ++v) below += histogram[v];
-    double background = 0;
-    for (long seen = 0; background <= threshold_used && background <= 255; ++background) {
-      seen += histogram[static_cast<int>(background)];
+    int background = 0;  // their median grey level (at most the threshold)
+    for (long seen = 0; background < 255; ++background) {
+      seen += histogram[background];
       if (2 * seen >= below) break;
     }
     const double low = background + options.hysteresis_ratio * (threshold_used - background);
