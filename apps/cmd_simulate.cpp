@@ -1,7 +1,9 @@
 // drapelab simulate: static drape or implicit dynamics of a scene.json (docs/scene.md).
 #include <cstdio>
 #include <filesystem>
+#include <iomanip>
 #include <iostream>
+#include <optional>
 #include <sstream>
 #include <unistd.h>
 
@@ -11,6 +13,7 @@
 #include "core/error.h"
 #include "core/mesh_io.h"
 #include "datasets/h5_store.h"
+#include "sim/drape_coefficient.h"
 #include "sim/dynamics.h"
 #include "sim/scene.h"
 #include "sim/static_solver.h"
@@ -123,8 +126,37 @@ int RunSimulate(const SimulateArgs& a) {
     result.xyz = integrator.xyz();
   }
 
+  // On a drape tester (one disk among the obstacles) the Cusick drape coefficient of the result.
+  std::optional<sim::DrapeCoefficient> drape;
+  {
+    const sim::Obstacle* disk = nullptr;
+    int num_disks = 0;
+    for (const sim::Obstacle& o : scene.obstacles)
+      if (o.type == sim::ObstacleType::kDisk) {
+        disk = &o;
+        ++num_disks;
+      }
+    if (num_disks == 1) {
+      ClothMesh draped = result;
+      if (scene.solve.mode != sim::SolveMode::kStatic) draped.xyz = frames.back();
+      drape = sim::CusickDrapeCoefficient(draped, *disk);
+      std::ostringstream s;
+      s << "\nCusick drape coefficient " << std::fixed << std::setprecision(3) << drape->coefficient
+        << " (" << std::setprecision(1) << 100 * drape->coefficient << " %): shadow "
+        << std::setprecision(4) << drape->shadow_area_m2 << " m², specimen "
+        << drape->specimen_area_m2 << " m², disk " << drape->disk_area_m2 << " m²";
+      report += s.str();
+    }
+  }
+
   auto file = datasets::H5File::Create(a.out_path);
   datasets::WriteMesh(file, result);
+  if (drape) {
+    file.SetAttribute("/", "cusick_drape_coefficient", drape->coefficient);
+    file.SetAttribute("/", "cusick_shadow_area_m2", drape->shadow_area_m2);
+    file.SetAttribute("/", "cusick_specimen_area_m2", drape->specimen_area_m2);
+    file.SetAttribute("/", "cusick_disk_area_m2", drape->disk_area_m2);
+  }
   file.SetAttribute("/mesh", "frame", std::string("world (scene placement)"));
   file.SetAttribute("/", "scene_json", sim::SceneToJson(scene));
   file.SetAttribute("/", "solve_mode", sim::ToString(scene.solve.mode));

@@ -4,11 +4,13 @@
 // vertical in the xy plane, hung from its two top corners under gravity −y.
 #include <algorithm>
 #include <ctime>
+#include <string>
 #include <vector>
 
 #include <benchmark/benchmark.h>
 
 #include "sim/cloth_energy.h"
+#include "sim/drape_coefficient.h"
 #include "sim/dynamics.h"
 #include "sim/energies.h"
 #include "sim/linear_solver.h"
@@ -319,6 +321,20 @@ BENCHMARK(BM_ImplicitStep)
     ->Args({200, static_cast<int>(LinearSolverType::kCholmod), 0, 0, 5, 0, 2, 10})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(10);
+
+// The Cusick drape coefficient of the bundled Cusick experiment's drape (961 vertices, 1800
+// triangles, the shadow in 0.5 mm cells), solved once.
+void BM_CusickDrapeCoefficient(benchmark::State& state) {
+  const Scene scene =
+      LoadScene(std::string(DRAPELAB_SOURCE_DIR) + "/datasets/experiments/cusick.json");
+  const DrapeResult r = SolveDrape(scene);
+  for (auto _ : state) {
+    const DrapeCoefficient dc = CusickDrapeCoefficient(r.mesh, scene.obstacles.at(0));
+    benchmark::DoNotOptimize(dc.coefficient);
+  }
+  state.SetLabel("961 vertices, 0.5 mm cells");
+}
+BENCHMARK(BM_CusickDrapeCoefficient)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace drapelab::sim

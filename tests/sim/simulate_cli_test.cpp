@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "datasets/h5_store.h"
 #include "testing/test_utils.h"
 
 namespace drapelab {
@@ -45,6 +46,35 @@ TEST(SimulateCli, StaticWritesResultCsvAndPly) {
   int rows = 0;
   for (std::string line; std::getline(csv, line);) ++rows;
   EXPECT_EQ(rows, 11 * 11);
+}
+
+// On a drape tester (one disk obstacle) simulate reports the Cusick drape coefficient and stores
+// it in result.h5; other scenes have none.
+TEST(SimulateCli, ACusickDrapeReportsItsDrapeCoefficient) {
+  const fs::path dir = testing::TempDir();
+  const auto r = testing::RunDrapelab(
+      "simulate --scene " +
+      (testing::SourceDir() / "datasets" / "experiments" / "cusick.json").string() + " --out " +
+      (dir / "cusick.h5").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const size_t at = r.output.find("Cusick drape coefficient ");
+  ASSERT_NE(at, std::string::npos) << r.output;
+  const double printed = std::stod(r.output.substr(at + 25));
+  const auto file = datasets::H5File::OpenRead(dir / "cusick.h5");
+  const double stored = file.GetAttributeDouble("/", "cusick_drape_coefficient");
+  EXPECT_NEAR(printed, stored, 5e-4);
+  EXPECT_GT(stored, 0.0);
+  EXPECT_LT(stored, 1.0);
+  EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_specimen_area_m2"), 0.09, 1e-9);
+  EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_disk_area_m2"), M_PI * 0.09 * 0.09, 1e-9);
+  // Without a disk: no coefficient.
+  const fs::path scene = WriteScene(dir, "scene.json", R"({"mode": "static"})");
+  const auto plain = testing::RunDrapelab("simulate --scene " + scene.string() + " --out " +
+                                          (dir / "plain.h5").string());
+  ASSERT_EQ(plain.exit_code, 0) << plain.output;
+  EXPECT_EQ(plain.output.find("drape coefficient"), std::string::npos) << plain.output;
+  EXPECT_FALSE(
+      datasets::H5File::OpenRead(dir / "plain.h5").HasAttribute("/", "cusick_drape_coefficient"));
 }
 
 TEST(SimulateCli, DynamicWritesFrames) {
