@@ -139,12 +139,17 @@ int RunSimulate(const SimulateArgs& a) {
     if (num_disks == 1) {
       ClothMesh draped = result;
       if (scene.solve.mode != sim::SolveMode::kStatic) draped.xyz = frames.back();
-      drape = sim::CusickDrapeCoefficient(draped, *disk);
       std::ostringstream s;
-      s << "\nCusick drape coefficient " << std::fixed << std::setprecision(3) << drape->coefficient
-        << " (" << std::setprecision(1) << 100 * drape->coefficient << " %): shadow "
-        << std::setprecision(4) << drape->shadow_area_m2 << " m², specimen "
-        << drape->specimen_area_m2 << " m², disk " << drape->disk_area_m2 << " m²";
+      try {
+        drape = sim::CusickDrapeCoefficient(draped, *disk);
+        s << "\nCusick drape coefficient " << std::fixed << std::setprecision(3)
+          << drape->coefficient << " (" << std::setprecision(1) << 100 * drape->coefficient
+          << " %): shadow " << std::setprecision(4) << drape->shadow_area_m2 << " m², specimen "
+          << drape->specimen_area_m2 << " m², disk " << drape->disk_area_m2 << " m²";
+      } catch (const InputError& e) {
+        // Not a drape test (a specimen no larger than the disk): the drape itself stands.
+        s << "\nno Cusick drape coefficient: " << e.what();
+      }
       report += s.str();
     }
   }

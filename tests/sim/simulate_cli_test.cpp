@@ -75,6 +75,23 @@ TEST(SimulateCli, ACusickDrapeReportsItsDrapeCoefficient) {
   EXPECT_EQ(plain.output.find("drape coefficient"), std::string::npos) << plain.output;
   EXPECT_FALSE(
       datasets::H5File::OpenRead(dir / "plain.h5").HasAttribute("/", "cusick_drape_coefficient"));
+  // A disk larger than the specimen: the drape is written, without a coefficient.
+  const fs::path big = dir / "big_disk.json";
+  std::ofstream(big) << R"({"cloth": {"width_m": 0.1, "height_m": 0.1, "spacing_m": 0.02},
+ "placement": {"origin_m": [-0.05, 0, 0.05], "u_axis": [1, 0, 0], "v_axis": [0, 0, -1]},
+ "pins": [{"u_range_m": [0.04, 0.06], "v_range_m": [0.04, 0.06]}],
+ "gravity_m_s2": [0, -9.81, 0],
+ "obstacles": [{"type": "disk", "center_m": [0, -0.001, 0], "normal": [0, 1, 0],
+                "radius_m": 0.09, "thickness_m": 0.005}],
+ "solve": {"mode": "static"}})";
+  const auto on_big = testing::RunDrapelab("simulate --scene " + big.string() + " --out " +
+                                           (dir / "big.h5").string());
+  ASSERT_EQ(on_big.exit_code, 0) << on_big.output;
+  EXPECT_NE(on_big.output.find("no Cusick drape coefficient: drape coefficient: the specimen"),
+            std::string::npos)
+      << on_big.output;
+  EXPECT_FALSE(
+      datasets::H5File::OpenRead(dir / "big.h5").HasAttribute("/", "cusick_drape_coefficient"));
 }
 
 TEST(SimulateCli, DynamicWritesFrames) {
