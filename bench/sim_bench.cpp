@@ -322,8 +322,8 @@ BENCHMARK(BM_ImplicitStep)
     ->Unit(benchmark::kMillisecond)
     ->Iterations(10);
 
-// The Cusick drape coefficient of the bundled Cusick experiment's drape (961 vertices, 1800
-// triangles, the shadow in 0.5 mm cells), solved once.
+// The Cusick drape coefficient of the bundled Cusick experiment's drape (the 30 cm disc at 1 cm
+// spacing, the shadow in 0.5 mm cells), solved once.
 void BM_CusickDrapeCoefficient(benchmark::State& state) {
   const Scene scene =
       LoadScene(std::string(DRAPELAB_SOURCE_DIR) + "/datasets/experiments/cusick.json");
@@ -332,7 +332,8 @@ void BM_CusickDrapeCoefficient(benchmark::State& state) {
     const DrapeCoefficient dc = CusickDrapeCoefficient(r.mesh, scene.obstacles.at(0));
     benchmark::DoNotOptimize(dc.coefficient);
   }
-  state.SetLabel("961 vertices, 0.5 mm cells");
+  state.SetLabel(std::to_string(r.mesh.num_vertices()) +
+                 " vertices (the 30 cm disc), 0.5 mm cells");
 }
 BENCHMARK(BM_CusickDrapeCoefficient)->Unit(benchmark::kMillisecond);
 

@@ -165,13 +165,27 @@ Scene ParseScene(const std::string& text, const std::string& what) {
                          {"cloth", "material", "placement", "pins", "gravity_m_s2", "obstacles",
                           "solve", "pattern", "cameras", "name", "description"});
   if (top.Has("cloth")) {
-    const ObjectReader r(top.At("cloth"), "cloth", what, {"width_m", "height_m", "spacing_m"});
+    const ObjectReader r(top.At("cloth"), "cloth", what,
+                         {"width_m", "height_m", "spacing_m", "shape"});
     r.Number("width_m", scene.cloth.width_m, 0.0, true);
     r.Number("height_m", scene.cloth.height_m, 0.0, true);
     r.Number("spacing_m", scene.cloth.spacing_m, 0.0, true);
     DRAPELAB_CHECK_INPUT(
         scene.cloth.spacing_m <= std::min(scene.cloth.width_m, scene.cloth.height_m),
         what << ": cloth.spacing_m: must not exceed the cloth width and height");
+    if (r.Has("shape"))
+      scene.cloth.shape = r.String("shape", {"rectangle", "disc"}) == "disc"
+                              ? ClothShape::kDisc
+                              : ClothShape::kRectangle;
+    if (scene.cloth.shape == ClothShape::kDisc) {
+      DRAPELAB_CHECK_INPUT(
+          std::abs(scene.cloth.width_m - scene.cloth.height_m) <= 1e-9 * scene.cloth.width_m,
+          what << ": cloth.shape: a disc has one diameter: width_m (" << scene.cloth.width_m
+               << ") and height_m (" << scene.cloth.height_m << ") must be equal");
+      DRAPELAB_CHECK_INPUT(
+          scene.cloth.spacing_m <= 0.25 * scene.cloth.width_m,
+          what << ": cloth.spacing_m: a disc needs at least 4 spacings across its diameter");
+    }
   }
   if (top.Has("material")) {
     const ObjectReader r(
@@ -351,6 +365,7 @@ std::string SceneToJson(const Scene& s) {
   j["cloth"] = {{"width_m", s.cloth.width_m},
                 {"height_m", s.cloth.height_m},
                 {"spacing_m", s.cloth.spacing_m}};
+  if (s.cloth.shape == ClothShape::kDisc) j["cloth"]["shape"] = "disc";
   const Material& m = s.material;
   j["material"] = {{"density_kg_m2", m.density_kg_m2}, {"stretch_u_N_m", m.stretch_u_N_m},
                    {"stretch_v_N_m", m.stretch_v_N_m}, {"shear_N_m", m.shear_N_m},
@@ -412,9 +427,54 @@ std::string SceneToJson(const Scene& s) {
   return j.dump(2);
 }
 
+ClothMesh TrimToDisc(const ClothMesh& mesh, const Vector2d& centre_uv_m, double radius_m) {
+  std::vector<int> kept_triangles;
+  std::vector<int> new_index(mesh.num_vertices(), -1);
+  int num_vertices = 0;
+  for (int t = 0; t < mesh.num_triangles(); ++t) {
+    Vector2d centroid = Vector2d::Zero();
+    for (int k = 0; k < 3; ++k) centroid += mesh.uv.row(mesh.triangles(t, k)).transpose() / 3;
+    if ((centroid - centre_uv_m).norm() >= radius_m) continue;
+    kept_triangles.push_back(t);
+    for (int k = 0; k < 3; ++k) {
+      const int v = mesh.triangles(t, k);
+      if (new_index[v] < 0) new_index[v] = 0;  // used; numbered below in vertex order
+    }
+  }
+  DRAPELAB_CHECK_INPUT(!kept_triangles.empty(),
+                       "cloth: the disc of radius " << radius_m << " m holds no triangle");
+  for (int v = 0; v < mesh.num_vertices(); ++v)
+    if (new_index[v] >= 0) new_index[v] = num_vertices++;
+  ClothMesh out;
+  out.uv.resize(num_vertices, 2);
+  out.xyz.resize(num_vertices, 3);
+  out.valid.resize(num_vertices);
+  out.ij.resize(num_vertices, 2);
+  for (int v = 0; v < mesh.num_vertices(); ++v) {
+    const int n = new_index[v];
+    if (n < 0) continue;
+    Vector2d uv = mesh.uv.row(v).transpose();
+    const double d = (uv - centre_uv_m).norm();
+    if (d > radius_m) uv = centre_uv_m + (uv - centre_uv_m) * (radius_m / d);
+    out.uv.row(n) = uv.transpose();
+    out.xyz.row(n) = mesh.xyz.row(v);
+    out.valid(n) = mesh.valid(v);
+    out.ij.row(n) = mesh.ij.row(v);
+  }
+  out.triangles.resize(static_cast<int>(kept_triangles.size()), 3);
+  for (size_t k = 0; k < kept_triangles.size(); ++k)
+    for (int c = 0; c < 3; ++c)
+      out.triangles(static_cast<int>(k), c) = new_index[mesh.triangles(kept_triangles[k], c)];
+  return out;
+}
+
 ClothMesh BuildRestMesh(const Scene& scene) {
   ClothMesh mesh =
       ClothMesh::FromRectangle(scene.cloth.width_m, scene.cloth.height_m, scene.cloth.spacing_m);
+  if (scene.cloth.shape == ClothShape::kDisc) {
+    const double r = 0.5 * scene.cloth.width_m;
+    mesh = TrimToDisc(mesh, Vector2d(r, 0.5 * scene.cloth.height_m), r);
+  }
   const Placement& p = scene.placement;
   for (int v = 0; v < mesh.num_vertices(); ++v) {
     mesh.xyz.row(v) =

@@ -13,11 +13,16 @@
 
 namespace drapelab::sim {
 
-/// `cloth`: the rest rectangle u ∈ [0, width_m], v ∈ [0, height_m], meshed at spacing_m.
+/// The cloth's rest outline: the rectangle, or the disc inscribed in it (a Cusick specimen).
+enum class ClothShape { kRectangle = 0, kDisc };
+
+/// `cloth`: the rest rectangle u ∈ [0, width_m], v ∈ [0, height_m], meshed at spacing_m; with
+/// `"shape": "disc"` the disc of diameter width_m (= height_m) inscribed in it (BuildRestMesh).
 struct ClothSpec {
   double width_m = 0.42;    ///< extent along u (warp), m
   double height_m = 0.50;   ///< extent along v (weft), m
   double spacing_m = 0.01;  ///< target vertex spacing, m (ClothMesh::FromRectangle)
+  ClothShape shape = ClothShape::kRectangle;
 };
 
 /// `placement`: the flat rest rectangle in the world frame, x = origin + u·u_axis + v·v_axis.
@@ -122,8 +127,15 @@ Scene ParseScene(const std::string& json_text, const std::string& what = "scene"
 std::string SceneToJson(const Scene& scene);
 
 /// The rest mesh of the scene's cloth: ClothMesh::FromRectangle(width, height, spacing) with
-/// xyz = origin + u·u_axis + v·v_axis (world frame, m).
+/// xyz = origin + u·u_axis + v·v_axis (world frame, m). A disc keeps the rectangle's triangles
+/// whose centroids lie inside it, with the vertices outside moved radially onto its edge
+/// (TrimToDisc); rest uv stay in the rectangle's frame.
 ClothMesh BuildRestMesh(const Scene& scene);
+
+/// The triangles of `mesh` whose rest centroids lie within radius_m of centre_uv_m, their
+/// vertices (reindexed, in their order) and, for those beyond the radius, rest uv moved radially
+/// onto the circle. Throws InputError when no triangle is left.
+ClothMesh TrimToDisc(const ClothMesh& mesh, const Vector2d& centre_uv_m, double radius_m);
 
 /// World position (m) of the rest point uv_m (m) in the placed initial state: origin + u·u_axis +
 /// v·v_axis, with `fold` applied when there is one (see FoldSpec).

@@ -142,6 +142,38 @@ std::string WithFold(const std::string& fold) {
   return json;
 }
 
+// A disc specimen (cloth.shape "disc", the Cusick test's 30 cm disc): every vertex on or inside
+// the circle, the area within 2 % of π r² at 1 cm spacing (the rectangle's triangles whose
+// centroids lie inside, the outer vertices moved onto the circle), a valid mesh, and the shape
+// kept through SceneToJson; a disc with two diameters or an unknown shape is refused.
+TEST(Scene, ADiscSpecimenIsMeshedInsideItsCircle) {
+  const Scene s = ParseScene(R"({"cloth": {"width_m": 0.3, "height_m": 0.3, "spacing_m": 0.01,
+                                          "shape": "disc"}})");
+  EXPECT_EQ(s.cloth.shape, ClothShape::kDisc);
+  const ClothMesh m = BuildRestMesh(s);
+  EXPECT_NO_THROW(m.Validate("disc"));
+  double area = 0, min_area = 1e9;
+  for (int t = 0; t < m.num_triangles(); ++t) {
+    area += m.RestArea(t);
+    min_area = std::min(min_area, m.RestArea(t));
+  }
+  const double r = 0.15;
+  EXPECT_NEAR(area, M_PI * r * r, 0.02 * M_PI * r * r);
+  EXPECT_GT(min_area, 0.3 * 0.5 * 0.01 * 0.01);  // no slivers: ≥ 0.3 of a regular triangle
+  double max_radius = 0;
+  for (int v = 0; v < m.num_vertices(); ++v)
+    max_radius = std::max(max_radius, (m.uv.row(v).transpose() - Vector2d(r, r)).norm());
+  EXPECT_LE(max_radius, r + 1e-12);
+  EXPECT_GE(max_radius, r - 1e-12);  // the outer vertices lie on the circle
+  EXPECT_EQ(ParseScene(SceneToJson(s)).cloth.shape, ClothShape::kDisc);
+  EXPECT_EQ(ParseScene(R"({"cloth": {"width_m": 0.3, "height_m": 0.3}})").cloth.shape,
+            ClothShape::kRectangle);
+  EXPECT_THROW(ParseScene(R"({"cloth": {"width_m": 0.3, "height_m": 0.2, "shape": "disc"}})"),
+               InputError);
+  EXPECT_THROW(ParseScene(R"({"cloth": {"width_m": 0.3, "height_m": 0.3, "shape": "oval"}})"),
+               InputError);
+}
+
 TEST(Scene, PlacementFoldLaysTheCornerOverTheFrontWithoutStretch) {
   const Scene s = ParseScene(
       WithFold(R"({"corner_uv_m": [0.42, 0], "target_uv_m": [0.2, 0.22], "roll_radius_m": 0.004})"),

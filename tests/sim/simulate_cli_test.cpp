@@ -65,7 +65,9 @@ TEST(SimulateCli, ACusickDrapeReportsItsDrapeCoefficient) {
   EXPECT_NEAR(printed, stored, 5e-4);
   EXPECT_GT(stored, 0.0);
   EXPECT_LT(stored, 1.0);
-  EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_specimen_area_m2"), 0.09, 1e-9);
+  // The 30 cm disc, meshed at 1 cm: within 2 % of π r².
+  EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_specimen_area_m2"), M_PI * 0.15 * 0.15,
+              0.02 * M_PI * 0.15 * 0.15);
   EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_disk_area_m2"), M_PI * 0.09 * 0.09, 1e-9);
   // Without a disk: no coefficient.
   const fs::path scene = WriteScene(dir, "scene.json", R"({"mode": "static"})");
