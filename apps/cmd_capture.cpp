@@ -202,9 +202,7 @@ int RunCapture(const CaptureArgs& a) {
       long cloth = 0;
       // The depth on the cloth, so that a depth range that misses it shows (the printed grid
       // then matches one or more periods off, at depths within the range searched).
-      // (None for a --rectified pair, which has disparity only.)
-      const bool has_depth =
-          !cap.depth.empty() && cap.depth.size() == cap.mask.size() && cap.depth.type() == CV_32FC1;
+      const bool has_depth = !cap.depth.empty();  // none for a --rectified pair (disparity only)
       std::vector<float> z_m;
       for (int y = 0; y < cap.mask.rows; ++y)
         for (int x = 0; x < cap.mask.cols; ++x) {

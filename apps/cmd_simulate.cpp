@@ -137,11 +137,9 @@ int RunSimulate(const SimulateArgs& a) {
         ++num_disks;
       }
     if (num_disks == 1) {
-      ClothMesh draped = result;
-      if (scene.solve.mode != sim::SolveMode::kStatic) draped.xyz = frames.back();
       std::ostringstream s;
       try {
-        drape = sim::CusickDrapeCoefficient(draped, *disk);
+        drape = sim::CusickDrapeCoefficient(result, *disk);  // the final state in either mode
         s << "\nCusick drape coefficient " << std::fixed << std::setprecision(3)
           << drape->coefficient << " (" << std::setprecision(1) << 100 * drape->coefficient
           << " %): shadow " << std::setprecision(4) << drape->shadow_area_m2 << " m², specimen "

@@ -77,8 +77,7 @@ void RegisterSynth(CLI::App& app, Action& action) {
   sub->add_option("--out", args->out_dir,
                   "output folder (created; replaced only if it holds synth output)")
       ->required();
-  sub->add_option("--seed", args->seed, "sensor-noise seed (default 0)")
-      ->check(SeedValidator());
+  sub->add_option("--seed", args->seed, "sensor-noise seed (default 0)")->check(SeedValidator());
   sub->add_option("--supersampling", args->supersampling, "S×S samples per pixel, odd (default 3)");
   sub->add_flag("--allow-unconverged", args->allow_unconverged,
                 "render the drape even if the static solve did not converge");

@@ -299,9 +299,7 @@ GridTemplateFitter::GridTemplateFitter(const SquareSet& set, const SquareLattice
                              images.intensity.size() == set.labels.size() &&
                              images.inside.size() == set.labels.size(),
                          "template images must be the size of the squares' label image");
-    intensity_ = images.intensity;
-    inside_ = images.inside;
-    nearest_ = images.nearest;
+    images_ = std::move(images);
   }
 }
 
@@ -335,11 +333,7 @@ TemplateImages PrepareTemplateImages(const SquareSet& set) {
 
 // The images, made on the first fit unless the constructor was given them.
 void GridTemplateFitter::Prepare() const {
-  if (!nearest_.empty()) return;
-  TemplateImages images = PrepareTemplateImages(set_);
-  intensity_ = images.intensity;
-  inside_ = images.inside;
-  nearest_ = images.nearest;
+  if (images_.nearest.empty()) images_ = PrepareTemplateImages(set_);
 }
 
 bool GridTemplateFitter::PartOfCorner(int i, int j, int part) const {
@@ -404,8 +398,8 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
     }
   const int ix0 = std::max(0, static_cast<int>(std::floor(x0)));
   const int iy0 = std::max(0, static_cast<int>(std::floor(y0)));
-  const int ix1 = std::min(intensity_.cols - 1, static_cast<int>(std::ceil(x1)));
-  const int iy1 = std::min(intensity_.rows - 1, static_cast<int>(std::ceil(y1)));
+  const int ix1 = std::min(images_.intensity.cols - 1, static_cast<int>(std::ceil(x1)));
+  const int iy1 = std::min(images_.intensity.rows - 1, static_cast<int>(std::ceil(y1)));
   // The window spans 1.2 pitches; one spanning more than 4 is a degenerate homography.
   const double pitch_px = PitchPx();
   if (ix1 < ix0 || iy1 < iy0 || ix1 - ix0 > 4 * pitch_px || iy1 - iy0 > 4 * pitch_px) return false;
@@ -417,8 +411,8 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   const Matrix3d H0i = w.H0.inverse();
   for (int y = iy0; y <= iy1; y += stride)
     for (int x = ix0; x <= ix1; x += stride) {
-      if (!inside_.at<uchar>(y, x)) continue;
-      const int s = nearest_.at<int>(y, x);
+      if (!images_.inside.at<uchar>(y, x)) continue;
+      const int s = images_.nearest.at<int>(y, x);
       if (!own_set.count(s)) continue;
       if (((x - ix0) / stride) % 2 || ((y - iy0) / stride) % 2) {
         const Vector2d ab = Apply(H0i, Vector2d(x, y));
@@ -427,7 +421,7 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
         if (std::min(da, db) > 0.2) continue;
       }
       w.px.emplace_back(x, y);
-      w.intensity.push_back(intensity_.at<float>(y, x));
+      w.intensity.push_back(images_.intensity.at<float>(y, x));
       w.cell.emplace_back(lattice_.cell[s].x() - i, lattice_.cell[s].y() - j);
     }
   w.free_shape = line_width_pitch <= 0 || blur_px <= 0;
@@ -603,7 +597,8 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
       if (!fitted[q] || !Accepted(f, look->contrast)) continue;
       const int x = static_cast<int>(std::lround(f.px.x())),
                 y = static_cast<int>(std::lround(f.px.y()));
-      if (x < 0 || y < 0 || x >= inside_.cols || y >= inside_.rows || !inside_.at<uchar>(y, x))
+      if (x < 0 || y < 0 || x >= images_.inside.cols || y >= images_.inside.rows ||
+          !images_.inside.at<uchar>(y, x))
         continue;
       // Not on another corner's crossing (placed before, or in this round).
       auto near = [&](const Corner& c) { return (c.px - f.px).norm() < 0.3 * pitch_px; };

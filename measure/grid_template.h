@@ -82,10 +82,8 @@ class GridTemplateFitter {
   const LatticeCells cells_;
   GridSpec grid_;
   TemplateFitOptions options_;
-  // Made by Prepare() on the first fit:
-  mutable cv::Mat intensity_;  ///< CV_32FC1, 255 − the line channel (lines bright)
-  mutable cv::Mat inside_;     ///< CV_8UC1, the mask eroded by one pixel
-  mutable cv::Mat nearest_;  ///< CV_32SC1, index of the square whose interior is nearest, −1 none
+  /// Made by Prepare() on the first fit, unless the constructor was given them.
+  mutable TemplateImages images_;
   void Prepare() const;
   /// The print as the image shows it: line width (pitches), blur (px), line contrast (0..255).
   struct Look {

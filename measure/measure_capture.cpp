@@ -803,11 +803,6 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     for (const auto& c : kept) record(c.i, c.j, CornerDrop::kOffSheetSurface, c.px);
     result.left.corners = KeepMarkedCornersOnTheirSurface(kept, capture.depth, options);
   }
-  // Every intersection of the cloth's grid without a left corner, and why (without an entry: a
-  // label the overrides' shift brought in from outside the detected grid).
-  result.left.not_placed = IntersectionsWithoutCorner(
-      grid, result.left.corners, why,
-      options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare);
 
   const std::vector<Corner>* right_corners = nullptr;
   if (right_job.valid()) {
@@ -846,11 +841,13 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
       std::sort(
           result.left.corners.begin(), result.left.corners.end(),
           [](const Corner& a, const Corner& b) { return std::tie(a.j, a.i) < std::tie(b.j, b.i); });
-      result.left.not_placed = IntersectionsWithoutCorner(
-          grid, result.left.corners, why,
-          options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare);
     }
   }
+  // Every intersection of the cloth's grid without a left corner, and why (without an entry: a
+  // label the overrides' shift brought in from outside the detected grid).
+  result.left.not_placed = IntersectionsWithoutCorner(
+      grid, result.left.corners, why,
+      options.overrides ? CornerDrop::kOverridden : CornerDrop::kNoSquare);
   result.corners = ComputeCorners3d(result.left.corners, right_corners, capture, calib,
                                     options.corners_3d, &result.corners_3d_summary);
   if (right_corners && options.transfer_right_only && !capture.depth.empty())
