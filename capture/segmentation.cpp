@@ -73,8 +73,9 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
     cv::threshold(gray, weak, low, 255, cv::THRESH_BINARY);
     if (options.morphology_radius_px > 0) {
       const int k = 2 * options.morphology_radius_px + 1;
-      cv::morphologyEx(weak, weak, cv::MORPH_OPEN,
-                       cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+      const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k));
+      cv::morphologyEx(weak, weak, cv::MORPH_OPEN, se);
+      cv::morphologyEx(weak, weak, cv::MORPH_CLOSE, se);
     }
     // Not the silhouette's anti-aliased rim: a pixel partly on the cloth is darker than the
     // cloth but brighter than the lower threshold; only weak pixels whose four neighbours are

@@ -18,7 +18,9 @@ struct SegmentationOptions {
   /// the background's level (the median of the pixels below the threshold) plus this fraction of
   /// the way up to the threshold also count where they connect to the pixels above it, so that
   /// the cloth in its own shade (a fold turning away from the light) stays cloth. Measured from
-  /// the background's level, a grey backdrop stays background. 0: off.
+  /// the background's level, a grey backdrop stays background. The weak pixels are opened and
+  /// closed as the strong ones are (morphology_radius_px), so that the printed lines crossing the
+  /// shade do not fence it off. 0: off.
   double hysteresis_ratio = 1.0 / 3;
   bool largest_component_only = true;
   bool fill_holes = true;           ///< grid lines printed dark on the cloth stay cloth
