@@ -143,7 +143,8 @@ int RunSimulate(const SimulateArgs& a) {
         s << "\nCusick drape coefficient " << std::fixed << std::setprecision(3)
           << drape->coefficient << " (" << std::setprecision(1) << 100 * drape->coefficient
           << " %): shadow " << std::setprecision(4) << drape->shadow_area_m2 << " m², specimen "
-          << drape->specimen_area_m2 << " m², disk " << drape->disk_area_m2 << " m²";
+          << drape->specimen_area_m2 << " m², disk " << drape->disk_area_m2 << " m²; "
+          << drape->nodes << (drape->nodes == 1 ? " node" : " nodes");
       } catch (const InputError& e) {
         // Not a drape test (a specimen no larger than the disk): the drape itself stands.
         s << "\nno Cusick drape coefficient: " << e.what();
@@ -159,6 +160,7 @@ int RunSimulate(const SimulateArgs& a) {
     file.SetAttribute("/", "cusick_shadow_area_m2", drape->shadow_area_m2);
     file.SetAttribute("/", "cusick_specimen_area_m2", drape->specimen_area_m2);
     file.SetAttribute("/", "cusick_disk_area_m2", drape->disk_area_m2);
+    file.SetAttribute("/", "cusick_nodes", static_cast<int64_t>(drape->nodes));
   }
   file.SetAttribute("/mesh", "frame", std::string("world (scene placement)"));
   file.SetAttribute("/", "scene_json", sim::SceneToJson(scene));

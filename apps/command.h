@@ -59,6 +59,7 @@ void RegisterCalibrate(CLI::App& app, Action& action);
 void RegisterCapture(CLI::App& app, Action& action);
 void RegisterMeasure(CLI::App& app, Action& action);
 void RegisterMaps(CLI::App& app, Action& action);
+void RegisterCusick(CLI::App& app, Action& action);
 void RegisterSimulate(CLI::App& app, Action& action);
 void RegisterFit(CLI::App& app, Action& action);
 void RegisterSynth(CLI::App& app, Action& action);

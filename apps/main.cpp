@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   apps::RegisterCapture(app, action);
   apps::RegisterMeasure(app, action);
   apps::RegisterMaps(app, action);
+  apps::RegisterCusick(app, action);
   apps::RegisterSimulate(app, action);
   apps::RegisterFit(app, action);
   apps::RegisterSynth(app, action);

@@ -39,6 +39,13 @@ cv::Mat SegmentCloth(const cv::Mat& image, const cv::Mat& depth,
     gray = image;
   else
     cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  {
+    // An image of one grey level (a capped lens, a blank frame) shows no cloth: Otsu's threshold
+    // would put every pixel above it.
+    double lo = 0, hi = 0;
+    cv::minMaxLoc(gray, &lo, &hi);
+    if (lo == hi) return cv::Mat::zeros(gray.size(), CV_8U);
+  }
   cv::Mat bright;
   double threshold_used = options.threshold;
   if (options.threshold < 0)

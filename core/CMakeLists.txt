@@ -8,5 +8,6 @@ drapelab_add_library(NAME core
     memory_policy.cpp
     mesh_io.cpp
     stereo_calibration.cpp
+    shadow.cpp
     units.cpp
   PUBLIC_DEPS Eigen3::Eigen)

@@ -98,14 +98,10 @@ cv::Mat ToCvD(const Eigen::VectorXd& d) {
   return m;
 }
 
-// xyz (left frame) of every `step`-th pixel with valid depth, via the calibration or the
-// capture's point cloud. Unavailable pixels are NaN. Returns a CV_32FC3 image of the grid
-// (rows/step × cols/step).
-// With `only` (8-bit, the capture's size), the pixels where it is zero stay NaN and are not
-// undistorted (cv::undistortPoints iterates per point; the right image's mask needs the cloth's
-// pixels only).
-cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* calib, int step,
-                    const cv::Mat& only = cv::Mat()) {
+}  // namespace
+
+cv::Mat BackProjectDepth(const capture::Capture& capture, const StereoCalibration* calib, int step,
+                         const cv::Mat& only) {
   const int H = capture.depth.empty() ? capture.points.rows : capture.depth.rows;
   const int W = capture.depth.empty() ? capture.points.cols : capture.depth.cols;
   const int h = (H + step - 1) / step, w = (W + step - 1) / step;
@@ -142,11 +138,13 @@ cv::Mat BackProject(const capture::Capture& capture, const StereoCalibration* ca
   return xyz;
 }
 
+namespace {
+
 // The cloth mask seen by the right camera: left cloth pixels with depth, projected.
 cv::Mat RightMaskFromLeft(const capture::Capture& capture, const StereoCalibration& calib,
                           cv::Size size) {
   if (capture.depth.empty() || capture.mask.empty()) return {};
-  const cv::Mat xyz = BackProject(capture, &calib, 2, capture.mask);
+  const cv::Mat xyz = BackProjectDepth(capture, &calib, 2, capture.mask);
   std::vector<cv::Point3d> points;
   for (int y = 0; y < xyz.rows; ++y)
     for (int x = 0; x < xyz.cols; ++x) {
@@ -935,7 +933,7 @@ int WriteHeightfieldMesh(const std::filesystem::path& path, const capture::Captu
                          const StereoCalibration* calib, int step, double max_jump_m) {
   DRAPELAB_CHECK_INPUT(step >= 1, "heightfield step must be ≥ 1 pixel");
   DRAPELAB_CHECK_INPUT(!capture.color.empty(), "heightfield: the capture has no colour image");
-  const cv::Mat xyz = BackProject(capture, calib, step);
+  const cv::Mat xyz = BackProjectDepth(capture, calib, step);
   const int h = xyz.rows, w = xyz.cols;
   std::vector<int> index(size_t(h) * w, -1);
   std::vector<cv::Vec3f> vertices;

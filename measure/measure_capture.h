@@ -194,6 +194,14 @@ void WriteCornersCsv(const std::filesystem::path& path, const GridSpec& grid,
 /// Overlay PNG content: DrawDetection plus 3D source (green ring: stereo, blue ring: depth).
 cv::Mat DrawOverlay(const cv::Mat& color_bgr, const MeasureResult& result);
 
+/// xyz (left camera frame, m) of every `step`-th pixel with valid depth (finite, > 0): Z·K⁻¹[x y 1]
+/// with the left camera's distortion undone (calib), or capture.points. A CV_32FC3 image of
+/// ceil(rows/step) × ceil(cols/step); NaN where unknown. With `only` (CV_8UC1, the capture's
+/// size) the pixels where it is 0 stay NaN. Throws InputError when neither calib (with depth)
+/// nor capture.points is there.
+cv::Mat BackProjectDepth(const capture::Capture& capture, const StereoCalibration* calib, int step,
+                         const cv::Mat& only = cv::Mat());
+
 /// The heightfield mesh of the depth map (report Figure 7): a vertex every `step_px` pixels
 /// where depth is valid (xyz in the left camera frame: Z·K⁻¹[x y 1] undistorted, or
 /// capture.points), two triangles per 2×2 block of valid vertices whose depths differ by less

@@ -16,13 +16,16 @@ struct DrapeCoefficient {
   double specimen_area_m2 = 0;  ///< A_D: the rest mesh's area (uv), m²
   double disk_area_m2 = 0;      ///< A_d = π r², m²
   double resolution_m = 0;      ///< the raster's cell size the shadow was measured with, m
+  /// The shadow's nodes (folds) about the disk's centre (CountShadowNodes, core/shadow.h).
+  int nodes = 0;
 };
 
 /// DC of `draped` (xyz in the frame of `disk`, metres; uv the rest shape) on `disk` (an obstacle
-/// of type kDisk). The shadow is rasterised on the disk's plane with cells of resolution_m (made
-/// coarser where the shadow would need more than 4096² cells); a cell counts when its centre lies
-/// in a projected triangle. Throws InputError for an obstacle that is not a disk, a mesh with
-/// non-finite xyz or no triangles, a resolution ≤ 0, or a specimen not larger than the disk.
+/// of type kDisk). The shadow is rasterised on the disk's plane with cells of resolution_m
+/// (RasterizeShadow, core/shadow.h: made coarser where the shadow would need more than 4096
+/// cells along an axis; a cell counts when its centre lies in a projected triangle). Throws
+/// InputError for an obstacle that is not a disk, a mesh with non-finite xyz or no triangles, a
+/// resolution ≤ 0, or a specimen not larger than the disk.
 DrapeCoefficient CusickDrapeCoefficient(const ClothMesh& draped, const Obstacle& disk,
                                         double resolution_m = 0.5e-3);
 

@@ -95,6 +95,15 @@ TEST(Segmentation, AGreyBackdropStaysBackground) {
   EXPECT_EQ(Count(mask, band_inside), band_inside.area());
 }
 
+// A blank frame (one grey level: a capped lens) has no cloth; Otsu's threshold alone put every
+// pixel above it, and the whole image was cloth.
+TEST(Segmentation, ABlankFrameHasNoCloth) {
+  for (const int grey : {0, 10, 128, 255}) {
+    const cv::Mat blank(120, 160, CV_8UC3, cv::Scalar(grey, grey, grey));
+    EXPECT_EQ(cv::countNonZero(SegmentCloth(blank)), 0) << "grey " << grey;
+  }
+}
+
 TEST(Segmentation, AHysteresisRatioOutsideZeroToOneIsRefused) {
   const Picture p = MakePicture();
   for (double ratio : {-0.1, 1.0, std::numeric_limits<double>::quiet_NaN()}) {

@@ -104,8 +104,8 @@ TEST(DrapeCoefficient, TheCusickExperimentRisesWithTheBendingRigidity) {
     const DrapeResult r = SolveDrape(s);
     ASSERT_TRUE(r.summary.IsSolutionUsable()) << r.summary.BriefReport();
     const DrapeCoefficient dc = CusickDrapeCoefficient(r.mesh, s.obstacles.at(0));
-    std::printf("bending %g N·m: drape coefficient %.3f (shadow %.4f m²)\n", bend_Nm,
-                dc.coefficient, dc.shadow_area_m2);
+    std::printf("bending %g N·m: drape coefficient %.3f (shadow %.4f m²), %d nodes\n", bend_Nm,
+                dc.coefficient, dc.shadow_area_m2, dc.nodes);
     EXPECT_GT(dc.coefficient, 0.0);
     EXPECT_LT(dc.coefficient, 1.0);
     EXPECT_GT(dc.coefficient, previous + 0.02);

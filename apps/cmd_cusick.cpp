@@ -1,0 +1,157 @@
+// drapelab cusick --capture cap.h5 --calib calib.yaml [--specimen-diameter-mm 300]
+// [--disk-diameter-mm 180] [--out drape.json] [--picture shadow.png]
+// The Cusick drape coefficient and node count of a drape tester seen from above, from its stereo
+// capture (measure/drape_shadow.h); no printed grid needed.
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "apps/command.h"
+#include "capture/calibration_io.h"
+#include "capture/export.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "datasets/h5_store.h"
+#include "measure/drape_shadow.h"
+
+namespace drapelab::apps {
+
+namespace {
+struct CusickArgs {
+  std::string capture_path, calib_path, out_path, picture_path, silhouette_path;
+  double specimen_mm = 300, disk_mm = 180, resolution_mm = 0.5;
+};
+
+int RunCusick(const CusickArgs& a) {
+  RequireReadableFile(a.capture_path, "--capture");
+  if (!a.out_path.empty()) RequireWritableOutput(a.out_path, "--out");
+  if (!a.picture_path.empty()) RequireWritableOutput(a.picture_path, "--picture");
+  if (!a.silhouette_path.empty()) RequireWritableOutput(a.silhouette_path, "--silhouette");
+  measure::CaptureDrapeOptions options;
+  options.specimen_diameter_m = a.specimen_mm * 1e-3;
+  options.disk_diameter_m = a.disk_mm * 1e-3;
+  options.resolution_m = a.resolution_mm * 1e-3;
+  options.Check();
+
+  capture::Capture cap;
+  {
+    const auto file = datasets::H5File::OpenRead(a.capture_path);
+    cap = datasets::ReadCapture(file);
+  }
+  DRAPELAB_CHECK_INPUT(!cap.mask.empty(), a.capture_path << ": no /capture/mask");
+  DRAPELAB_CHECK_INPUT(!cap.depth.empty() || !cap.points.empty(),
+                       a.capture_path << ": no /capture/depth (a --rectified capture has "
+                                         "disparity only; capture with --calib)");
+  std::optional<StereoCalibration> calib;
+  if (!a.calib_path.empty()) {
+    calib = capture::ReadCalibrationYaml(a.calib_path);
+    DRAPELAB_CHECK_INPUT(
+        calib->image_width == cap.mask.cols && calib->image_height == cap.mask.rows,
+        a.calib_path << ": calibration is for " << calib->image_width << "×" << calib->image_height
+                     << " images, the capture is " << cap.mask.cols << "×" << cap.mask.rows);
+  }
+  DRAPELAB_CHECK_INPUT(
+      calib || !cap.points.empty(),
+      a.capture_path << ": has no /capture/points; give --calib to back-project the depth map");
+
+  const measure::CaptureDrape d =
+      measure::CusickDrapeFromCapture(cap, calib ? &*calib : nullptr, options);
+
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(3) << "Cusick drape coefficient " << d.coefficient << " ("
+    << std::setprecision(1) << 100 * d.coefficient << " %), " << d.nodes
+    << (d.nodes == 1 ? " node" : " nodes") << "; between " << std::setprecision(3)
+    << d.coefficient_lower << " and " << d.coefficient_upper
+    << " (the outline to within a pixel, and the cloth the camera cannot see below it)\n"
+    << std::setprecision(4) << "  shadow " << d.shadow_area_m2 << " m² (of it " << d.filled_area_m2
+    << " m² within the outline without depth), specimen " << d.specimen_area_m2 << " m² ("
+    << std::setprecision(0) << a.specimen_mm << " mm), disk " << std::setprecision(4)
+    << d.disk_area_m2 << " m² (" << std::setprecision(0) << a.disk_mm << " mm)\n"
+    << std::setprecision(4) << "  flat top " << d.flat_area_m2 << " m², its plane "
+    << std::setprecision(2) << d.plane_rms_m * 1e3 << " mm RMS, " << std::setprecision(3)
+    << d.plane_point_m.norm() << " m from the camera, tilted " << std::setprecision(1)
+    << std::acos(std::min(1.0, std::abs(d.plane_normal.z()))) * 180 / M_PI
+    << "° from its view axis\n"
+    << "  silhouette " << d.cloth_pixels << " pixels (" << d.pixels_from_colour
+    << " of them from the colour image beyond the capture's mask), " << std::setprecision(1)
+    << 100.0 * d.pixels_with_depth / std::max<int64_t>(1, d.cloth_pixels)
+    << " % with depth of their own\n"
+    << std::setprecision(4) << "  outline " << d.outline_length_m << " m long: ± "
+    << d.outline_uncertainty_m2 << " m² for a pixel, and at most " << d.hidden_area_bound_m2
+    << " m² hidden below it\n";
+  std::cout << s.str();
+  if (!d.warning.empty()) std::cerr << "warning: " << d.warning << "\n";
+
+  if (!a.out_path.empty()) {
+    nlohmann::json j;
+    j["cusick_drape_coefficient"] = d.coefficient;
+    j["cusick_drape_coefficient_lower"] = d.coefficient_lower;
+    j["cusick_drape_coefficient_upper"] = d.coefficient_upper;
+    j["outline_length_m"] = d.outline_length_m;
+    j["outline_uncertainty_m2"] = d.outline_uncertainty_m2;
+    j["hidden_area_bound_m2"] = d.hidden_area_bound_m2;
+    j["nodes"] = d.nodes;
+    j["shadow_area_m2"] = d.shadow_area_m2;
+    j["shadow_filled_area_m2"] = d.filled_area_m2;
+    j["specimen_area_m2"] = d.specimen_area_m2;
+    j["disk_area_m2"] = d.disk_area_m2;
+    j["specimen_diameter_m"] = options.specimen_diameter_m;
+    j["disk_diameter_m"] = options.disk_diameter_m;
+    j["resolution_m"] = d.shadow.cell_m;
+    j["plane"] = {{"point_m", {d.plane_point_m.x(), d.plane_point_m.y(), d.plane_point_m.z()}},
+                  {"normal", {d.plane_normal.x(), d.plane_normal.y(), d.plane_normal.z()}},
+                  {"rms_m", d.plane_rms_m},
+                  {"flat_area_m2", d.flat_area_m2}};
+    j["cloth_pixels"] = d.cloth_pixels;
+    j["pixels_with_depth"] = d.pixels_with_depth;
+    j["pixels_from_colour"] = d.pixels_from_colour;
+    j["warning"] = d.warning;
+    j["capture"] = a.capture_path;
+    WriteTextFileAtomically(a.out_path, j.dump(2) + "\n");
+    std::cout << "wrote " << a.out_path << "\n";
+  }
+  if (!a.picture_path.empty()) {
+    capture::WritePngAtomic(a.picture_path, measure::DrawCaptureDrape(d));
+    std::cout << "wrote " << a.picture_path << "\n";
+  }
+  if (!a.silhouette_path.empty()) {
+    capture::WritePngAtomic(a.silhouette_path, measure::DrawSilhouette(cap, d));
+    std::cout << "wrote " << a.silhouette_path << "\n";
+  }
+  return 0;
+}
+}  // namespace
+
+void RegisterCusick(CLI::App& app, Action& action) {
+  auto a = std::make_shared<CusickArgs>();
+  CLI::App* sub = app.add_subcommand(
+      "cusick",
+      "Cusick drape coefficient and nodes of a drape tester seen from above, from its capture "
+      "(no printed grid needed; docs/cusick.md)");
+  sub->add_option("--capture", a->capture_path, "cap.h5 (capture output: depth and cloth mask)")
+      ->required();
+  sub->add_option("--calib", a->calib_path,
+                  "calib.yaml (left camera) to back-project the depth map; not needed when the "
+                  "capture has /capture/points");
+  sub->add_option("--specimen-diameter-mm", a->specimen_mm,
+                  "the flat specimen's diameter, mm (ISO 9073-9: 300)")
+      ->capture_default_str();
+  sub->add_option("--disk-diameter-mm", a->disk_mm,
+                  "the support disk's diameter, mm (ISO 9073-9: 180)")
+      ->capture_default_str();
+  sub->add_option("--resolution-mm", a->resolution_mm, "the shadow raster's cell, mm")
+      ->capture_default_str();
+  sub->add_option("--out", a->out_path, "drape.json: the coefficient, areas, nodes and plane");
+  sub->add_option("--picture", a->picture_path,
+                  "PNG top view: the shadow with the disk's and the specimen's circles");
+  sub->add_option("--silhouette", a->silhouette_path,
+                  "PNG: the left image with the measured silhouette outlined (magenta; the "
+                  "capture's mask in green)");
+  sub->callback([a, &action] { action = [a] { return RunCusick(*a); }; });
+}
+
+}  // namespace drapelab::apps
