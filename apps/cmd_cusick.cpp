@@ -5,7 +5,6 @@
 #include <iomanip>
 #include <iostream>
 #include <memory>
-#include <optional>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -24,6 +23,7 @@ namespace {
 struct CusickArgs {
   std::string capture_path, calib_path, out_path, picture_path, silhouette_path;
   double specimen_mm = 300, disk_mm = 180, resolution_mm = 0.5;
+  bool capture_mask_only = false;
 };
 
 int RunCusick(const CusickArgs& a) {
@@ -35,6 +35,7 @@ int RunCusick(const CusickArgs& a) {
   options.specimen_diameter_m = a.specimen_mm * 1e-3;
   options.disk_diameter_m = a.disk_mm * 1e-3;
   options.resolution_m = a.resolution_mm * 1e-3;
+  options.silhouette_from_colour = !a.capture_mask_only;
   options.Check();
 
   capture::Capture cap;
@@ -46,20 +47,13 @@ int RunCusick(const CusickArgs& a) {
   DRAPELAB_CHECK_INPUT(!cap.depth.empty() || !cap.points.empty(),
                        a.capture_path << ": no /capture/depth (a --rectified capture has "
                                          "disparity only; capture with --calib)");
-  std::optional<StereoCalibration> calib;
-  if (!a.calib_path.empty()) {
-    calib = capture::ReadCalibrationYaml(a.calib_path);
-    DRAPELAB_CHECK_INPUT(
-        calib->image_width == cap.mask.cols && calib->image_height == cap.mask.rows,
-        a.calib_path << ": calibration is for " << calib->image_width << "×" << calib->image_height
-                     << " images, the capture is " << cap.mask.cols << "×" << cap.mask.rows);
-  }
-  DRAPELAB_CHECK_INPUT(
-      calib || !cap.points.empty(),
-      a.capture_path << ": has no /capture/points; give --calib to back-project the depth map");
+  const StereoCalibration calib = capture::ReadCalibrationYaml(a.calib_path);
+  DRAPELAB_CHECK_INPUT(calib.image_width == cap.mask.cols && calib.image_height == cap.mask.rows,
+                       a.calib_path << ": calibration is for " << calib.image_width << "×"
+                                    << calib.image_height << " images, the capture is "
+                                    << cap.mask.cols << "×" << cap.mask.rows);
 
-  const measure::CaptureDrape d =
-      measure::CusickDrapeFromCapture(cap, calib ? &*calib : nullptr, options);
+  const measure::CaptureDrape d = measure::CusickDrapeFromCapture(cap, &calib, options);
 
   std::ostringstream s;
   s << std::fixed << std::setprecision(3) << "Cusick drape coefficient " << d.coefficient << " ("
@@ -135,8 +129,9 @@ void RegisterCusick(CLI::App& app, Action& action) {
   sub->add_option("--capture", a->capture_path, "cap.h5 (capture output: depth and cloth mask)")
       ->required();
   sub->add_option("--calib", a->calib_path,
-                  "calib.yaml (left camera) to back-project the depth map; not needed when the "
-                  "capture has /capture/points");
+                  "calib.yaml the capture was made with (its left camera places every pixel of "
+                  "the silhouette, also those without depth)")
+      ->required();
   sub->add_option("--specimen-diameter-mm", a->specimen_mm,
                   "the flat specimen's diameter, mm (ISO 9073-9: 300)")
       ->capture_default_str();
@@ -145,6 +140,9 @@ void RegisterCusick(CLI::App& app, Action& action) {
       ->capture_default_str();
   sub->add_option("--resolution-mm", a->resolution_mm, "the shadow raster's cell, mm")
       ->capture_default_str();
+  sub->add_flag("--capture-mask-only", a->capture_mask_only,
+                "measure the capture's mask alone (a hand-drawn capture --mask that leaves the "
+                "tester's parts out), without the colour silhouette and its outline");
   sub->add_option("--out", a->out_path, "drape.json: the coefficient, areas, nodes and plane");
   sub->add_option("--picture", a->picture_path,
                   "PNG top view: the shadow with the disk's and the specimen's circles");

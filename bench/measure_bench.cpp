@@ -4,11 +4,14 @@
 // leave.
 #include <cmath>
 #include <string>
+#include <utility>
 
 #include <benchmark/benchmark.h>
 
+#include "capture/stereo.h"
 #include "datasets/synth.h"
 #include "datasets/test_scene.h"
+#include "measure/drape_shadow.h"
 #include "measure/measure_capture.h"
 #include "sim/scene.h"
 
@@ -179,5 +182,30 @@ void BM_DetectGridCornerFoldNoTemplate(benchmark::State& state) {
   RunDetectGridCornerFold(state, false);
 }
 BENCHMARK(BM_DetectGridCornerFoldNoTemplate)->Unit(benchmark::kMillisecond);
+
+// The Cusick drape coefficient of the bundled Cusick experiment (datasets/experiments/cusick.json)
+// seen from above at 1 m, from its SGBM capture (made once): the flat top's plane, the colour
+// silhouette, the shadow of ~120 000 pixel triangles in 0.5 mm cells and the interval.
+void BM_CusickFromCapture(benchmark::State& state) {
+  static const auto data = [] {
+    const drapelab::datasets::SynthResult synth =
+        drapelab::datasets::SynthesizeDrape(drapelab::sim::LoadScene(
+            std::string(DRAPELAB_SOURCE_DIR) + "/datasets/experiments/cusick.json"));
+    drapelab::capture::StereoMatcherOptions o;
+    o.min_depth_m = 0.6;
+    o.max_depth_m = 2.0;
+    return std::make_pair(drapelab::capture::ComputeCapture(synth.render.left, synth.render.right,
+                                                            synth.render.calibration, o),
+                          synth.render.calibration);
+  }();
+  double dc = 0;
+  for (auto _ : state) {
+    dc = drapelab::measure::CusickDrapeFromCapture(data.first, &data.second).coefficient;
+    benchmark::DoNotOptimize(dc);
+  }
+  state.counters["DC"] = dc;
+  state.SetLabel("1024x768, the 30 cm disc at 1 m");
+}
+BENCHMARK(BM_CusickFromCapture)->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();

@@ -32,6 +32,8 @@ void CaptureDrapeOptions::Check() const {
                        "drape: the resolution must be positive, got " << resolution_m << " m");
   DRAPELAB_CHECK_INPUT(positive(plane_inlier_m),
                        "drape: plane_inlier_m must be positive, got " << plane_inlier_m);
+  DRAPELAB_CHECK_INPUT(outline_growth_px >= 0 && outline_growth_px <= 50,
+                       "drape: outline_growth_px must be in [0, 50], got " << outline_growth_px);
   DRAPELAB_CHECK_INPUT(ransac_iterations >= 1,
                        "drape: ransac_iterations must be at least 1, got " << ransac_iterations);
 }
@@ -381,6 +383,12 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
     w << "the shadow (" << out.shadow_area_m2 << " m²) is larger than the flat specimen ("
       << out.specimen_area_m2 << " m²): is --specimen-diameter-mm right, and does the mask hold "
       << "the cloth only?";
+  }
+  if (!calib && out.pixels_with_depth < out.cloth_pixels) {
+    if (!w.str().empty()) w << "; ";
+    w << out.cloth_pixels - out.pixels_with_depth
+      << " pixels of the silhouette have no depth and, without the calibration, no ray: they are "
+         "left out";
   }
   out.warning = w.str();
   return out;

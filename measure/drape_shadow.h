@@ -86,7 +86,8 @@ struct CaptureDrape {
 
 /// DC of the drape in `capture` (colour, depth and mask on the left image grid; the colour for
 /// the silhouette, see silhouette_from_colour), whose pixels are back-projected with `calib` (or
-/// capture.points when calib is null). Throws InputError for a capture without depth or mask, or
+/// capture.points when calib is null: the silhouette's pixels without depth are then left out,
+/// and `warning` says so). Throws InputError for a capture without depth or mask, or
 /// without the calibration or points, or with images of different sizes, and FailureError when
 /// the silhouette has fewer than 100 pixels with depth or no plane is found.
 CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const StereoCalibration* calib,

@@ -69,6 +69,9 @@ TEST(SimulateCli, ACusickDrapeReportsItsDrapeCoefficient) {
   EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_specimen_area_m2"), M_PI * 0.15 * 0.15,
               0.02 * M_PI * 0.15 * 0.15);
   EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_disk_area_m2"), M_PI * 0.09 * 0.09, 1e-9);
+  // The drape falls into four nodes (as its render shows, docs/cusick.md).
+  EXPECT_NE(r.output.find("; 4 nodes"), std::string::npos) << r.output;
+  EXPECT_EQ(file.GetAttributeDouble("/", "cusick_nodes"), 4.0);
   // Without a disk: no coefficient.
   const fs::path scene = WriteScene(dir, "scene.json", R"({"mode": "static"})");
   const auto plain = testing::RunDrapelab("simulate --scene " + scene.string() + " --out " +

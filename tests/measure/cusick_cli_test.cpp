@@ -1,0 +1,132 @@
+// `drapelab cusick`: the bundled Cusick experiment synthesised, captured and measured through the
+// command line; its outputs, exit codes and messages (DESIGN.md CLI contract). The accuracy
+// against the simulated drape is drape_shadow_test's.
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "capture/capture_types.h"
+#include "datasets/h5_store.h"
+#include "testing/test_utils.h"
+
+namespace drapelab {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::RunDrapelab;
+using testing::ShellQuote;
+
+// One synthesised and captured Cusick drape for all tests of this file.
+class CusickCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(testing::TempDir());
+    const fs::path scene = testing::SourceDir() / "datasets" / "experiments" / "cusick.json";
+    auto r = RunDrapelab("synth --quiet --scene " + ShellQuote(scene) + " --out " +
+                         ShellQuote(*dir_ / "synth"));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    r = RunDrapelab("capture --left " + ShellQuote(*dir_ / "synth" / "left.png") + " --right " +
+                    ShellQuote(*dir_ / "synth" / "right.png") + " --calib " + Calib() + " --out " +
+                    ShellQuote(*dir_ / "cap.h5"));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  static std::string Calib() { return ShellQuote(*dir_ / "synth" / "calib.yaml"); }
+  static std::string Cap() { return ShellQuote(*dir_ / "cap.h5"); }
+  static fs::path* dir_;
+};
+fs::path* CusickCli::dir_ = nullptr;
+
+TEST_F(CusickCli, MeasuresTheDrapeAndWritesItsJsonAndPictures) {
+  const fs::path out = *dir_ / "drape.json", picture = *dir_ / "shadow.png",
+                 silhouette = *dir_ / "silhouette.png";
+  const auto r = RunDrapelab("cusick --capture " + Cap() + " --calib " + Calib() + " --out " +
+                             ShellQuote(out) + " --picture " + ShellQuote(picture) +
+                             " --silhouette " + ShellQuote(silhouette));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::printf("%s", r.output.c_str());
+  EXPECT_NE(r.output.find("Cusick drape coefficient "), std::string::npos);
+  EXPECT_NE(r.output.find("4 nodes"), std::string::npos);
+  EXPECT_TRUE(fs::exists(picture));
+  EXPECT_TRUE(fs::exists(silhouette));
+  std::ifstream in(out);
+  const nlohmann::json j = nlohmann::json::parse(in);
+  const double dc = j.at("cusick_drape_coefficient");
+  EXPECT_LE(j.at("cusick_drape_coefficient_lower").get<double>(), dc);
+  EXPECT_GE(j.at("cusick_drape_coefficient_upper").get<double>(), dc);
+  EXPECT_EQ(j.at("nodes").get<int>(), 4);
+  EXPECT_NEAR(j.at("specimen_area_m2").get<double>(), M_PI * 0.15 * 0.15, 1e-12);
+  EXPECT_NEAR(j.at("disk_area_m2").get<double>(), M_PI * 0.09 * 0.09, 1e-12);
+  // DC = (A_s − A_d) / (A_D − A_d) from the file's own areas.
+  EXPECT_NEAR(dc,
+              (j.at("shadow_area_m2").get<double>() - j.at("disk_area_m2").get<double>()) /
+                  (j.at("specimen_area_m2").get<double>() - j.at("disk_area_m2").get<double>()),
+              1e-12);
+  EXPECT_EQ(j.at("warning").get<std::string>(), "");
+
+  // The capture's mask alone: a smaller silhouette, a smaller shadow.
+  const fs::path mask_only = *dir_ / "mask_only.json";
+  const auto m = RunDrapelab("cusick --capture-mask-only --capture " + Cap() + " --calib " +
+                             Calib() + " --out " + ShellQuote(mask_only));
+  ASSERT_EQ(m.exit_code, 0) << m.output;
+  std::ifstream in2(mask_only);
+  const nlohmann::json k = nlohmann::json::parse(in2);
+  EXPECT_EQ(k.at("pixels_from_colour").get<int>(), 0);
+  EXPECT_LT(k.at("shadow_area_m2").get<double>(), j.at("shadow_area_m2").get<double>());
+}
+
+TEST_F(CusickCli, BadInputExitsTwoNamingItAndWritesNothing) {
+  const fs::path out = *dir_ / "bad.json";
+  auto expect_refused = [&](const std::string& args, const std::string& says) {
+    const auto r = RunDrapelab("cusick " + args + " --out " + ShellQuote(out));
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+    EXPECT_NE(r.output.find(says), std::string::npos) << args << "\n" << r.output;
+    EXPECT_FALSE(fs::exists(out)) << args;
+  };
+  expect_refused("--capture " + ShellQuote(*dir_ / "missing.h5") + " --calib " + Calib(),
+                 "missing.h5");
+  expect_refused("--capture " + Cap() + " --calib " + Calib() + " --specimen-diameter-mm 150",
+                 "larger than the disk");
+  expect_refused("--capture " + Cap() + " --calib " + Calib() + " --disk-diameter-mm -1",
+                 "disk's diameter");
+  expect_refused("--capture " + Cap(), "--calib");
+  // A file that is not HDF5.
+  const fs::path junk = *dir_ / "junk.h5";
+  std::ofstream(junk) << "not an HDF5 file";
+  expect_refused("--capture " + ShellQuote(junk) + " --calib " + Calib(), "junk.h5");
+  // A rectified capture has disparity only.
+  auto r = RunDrapelab("capture --rectified --left " + ShellQuote(*dir_ / "synth" / "left.png") +
+                       " --right " + ShellQuote(*dir_ / "synth" / "right.png") + " --out " +
+                       ShellQuote(*dir_ / "rect.h5"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  expect_refused("--capture " + ShellQuote(*dir_ / "rect.h5") + " --calib " + Calib(),
+                 "no /capture/depth");
+}
+
+TEST_F(CusickCli, AFrameWithoutClothExitsOne) {
+  // The capture's depth with no cloth in the image or the mask.
+  capture::Capture cap;
+  {
+    const auto file = datasets::H5File::OpenRead(*dir_ / "cap.h5");
+    cap = datasets::ReadCapture(file);
+  }
+  cap.color.setTo(cv::Scalar::all(12));
+  cap.mask.setTo(0);
+  {
+    auto file = datasets::H5File::Create(*dir_ / "empty.h5");
+    datasets::WriteCapture(file, cap);
+    file.Commit();
+  }
+  const fs::path out = *dir_ / "empty.json";
+  const auto r = RunDrapelab("cusick --capture " + ShellQuote(*dir_ / "empty.h5") + " --calib " +
+                             Calib() + " --out " + ShellQuote(out));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("empty"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace
+}  // namespace drapelab
