@@ -2,26 +2,31 @@
 // [--disk-diameter-mm 180] [--out drape.json] [--picture shadow.png]
 // The Cusick drape coefficient and node count of a drape tester seen from above, from its stereo
 // capture (measure/drape_shadow.h); no printed grid needed.
+#include <cmath>
 #include <iomanip>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 
 #include "apps/command.h"
+#include "apps/scene_file.h"
 #include "capture/calibration_io.h"
 #include "capture/export.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "datasets/h5_store.h"
+#include "fit/drape_coefficient_fit.h"
 #include "measure/drape_shadow.h"
+#include "sim/scene.h"
 
 namespace drapelab::apps {
 
 namespace {
 struct CusickArgs {
-  std::string capture_path, calib_path, out_path, picture_path, silhouette_path;
+  std::string capture_path, calib_path, out_path, picture_path, silhouette_path, fit_scene_path;
   double specimen_mm = 300, disk_mm = 180, resolution_mm = 0.5;
   bool capture_mask_only = false;
 };
@@ -37,6 +42,33 @@ int RunCusick(const CusickArgs& a) {
   options.resolution_m = a.resolution_mm * 1e-3;
   options.silhouette_from_colour = !a.capture_mask_only;
   options.Check();
+  std::optional<sim::Scene> scene;
+  if (!a.fit_scene_path.empty()) {
+    // The tester the scene simulates must be the one measured.
+    scene = sim::LoadScene(a.fit_scene_path);
+    CheckSceneFile(*scene, a.fit_scene_path);
+    const sim::Obstacle* disk = nullptr;
+    int disks = 0;
+    for (const sim::Obstacle& o : scene->obstacles)
+      if (o.type == sim::ObstacleType::kDisk) {
+        disk = &o;
+        ++disks;
+      }
+    DRAPELAB_CHECK_INPUT(disks == 1, a.fit_scene_path << ": --fit-scene needs a drape tester, a "
+                                                         "scene with exactly one disk obstacle; "
+                                                         "it has "
+                                                      << disks);
+    DRAPELAB_CHECK_INPUT(scene->cloth.shape == sim::ClothShape::kDisc,
+                         a.fit_scene_path << ": --fit-scene: cloth.shape must be \"disc\"");
+    DRAPELAB_CHECK_INPUT(std::abs(scene->cloth.width_m * 1e3 - a.specimen_mm) <= 1.0,
+                         a.fit_scene_path << ": its specimen is " << scene->cloth.width_m * 1e3
+                                          << " mm across, --specimen-diameter-mm says "
+                                          << a.specimen_mm << " mm");
+    DRAPELAB_CHECK_INPUT(std::abs(disk->radius_m * 2e3 - a.disk_mm) <= 1.0,
+                         a.fit_scene_path << ": its disk is " << disk->radius_m * 2e3
+                                          << " mm across, --disk-diameter-mm says " << a.disk_mm
+                                          << " mm");
+  }
 
   capture::Capture cap;
   {
@@ -80,6 +112,29 @@ int RunCusick(const CusickArgs& a) {
   std::cout << s.str();
   if (!d.warning.empty()) std::cerr << "warning: " << d.warning << "\n";
 
+  std::optional<fit::BendingFromDc> bending;
+  if (scene) {
+    fit::BendingFromDcOptions fo;
+    fo.progress = [](int n, double factor, double dc) {
+      std::cerr << "  static drape " << n << ": bending × " << std::setprecision(4) << factor
+                << " → DC " << std::fixed << std::setprecision(4) << dc << std::defaultfloat
+                << "\n";
+    };
+    std::cerr << "bending rigidity from the DC: static drapes of " << a.fit_scene_path << "\n";
+    bending = fit::FitBendingToDrapeCoefficient(*scene, d.coefficient, d.coefficient_lower,
+                                                d.coefficient_upper, fo);
+    std::ostringstream b;
+    b << std::setprecision(3) << "bending rigidity bend_u " << bending->bend_u_Nm << " N·m, bend_v "
+      << bending->bend_v_Nm << " N·m (" << bending->factor << " × " << a.fit_scene_path
+      << "'s); between " << bending->factor_lower << " and " << bending->factor_upper
+      << " × (the DC's interval and the drapes' scatter, ± " << std::fixed << std::setprecision(4)
+      << bending->dc_scatter << " in DC)"
+      << (bending->lower_at_bound || bending->upper_at_bound ? ", an end at the search's bound"
+                                                             : "")
+      << "; " << bending->solves << " static drapes\n";
+    std::cout << b.str();
+  }
+
   if (!a.out_path.empty()) {
     nlohmann::json j;
     j["cusick_drape_coefficient"] = d.coefficient;
@@ -105,6 +160,20 @@ int RunCusick(const CusickArgs& a) {
     j["pixels_from_colour"] = d.pixels_from_colour;
     j["warning"] = d.warning;
     j["capture"] = a.capture_path;
+    if (bending) {
+      j["bending_fit"] = {{"scene", a.fit_scene_path},
+                          {"factor", bending->factor},
+                          {"bend_u_Nm", bending->bend_u_Nm},
+                          {"bend_v_Nm", bending->bend_v_Nm},
+                          {"factor_lower", bending->factor_lower},
+                          {"factor_upper", bending->factor_upper},
+                          {"lower_at_bound", bending->lower_at_bound},
+                          {"upper_at_bound", bending->upper_at_bound},
+                          {"dc_scatter", bending->dc_scatter},
+                          {"dc_at_factor", bending->dc_at_factor},
+                          {"nodes_at_factor", bending->nodes_at_factor},
+                          {"static_drapes", bending->solves}};
+    }
     WriteTextFileAtomically(a.out_path, j.dump(2) + "\n");
     std::cout << "wrote " << a.out_path << "\n";
   }
@@ -143,6 +212,10 @@ void RegisterCusick(CLI::App& app, Action& action) {
   sub->add_flag("--capture-mask-only", a->capture_mask_only,
                 "measure the capture's mask alone (a hand-drawn capture --mask that leaves the "
                 "tester's parts out), without the colour silhouette and its outline");
+  sub->add_option("--fit-scene", a->fit_scene_path,
+                  "scene.json of the tester (a disc on one disk): also estimate the bending "
+                  "rigidity (bend_u and bend_v of the scene, scaled together) whose static drape "
+                  "has the measured DC");
   sub->add_option("--out", a->out_path, "drape.json: the coefficient, areas, nodes and plane");
   sub->add_option("--picture", a->picture_path,
                   "PNG top view: the shadow with the disk's and the specimen's circles");

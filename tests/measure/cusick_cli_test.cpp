@@ -78,6 +78,27 @@ TEST_F(CusickCli, MeasuresTheDrapeAndWritesItsJsonAndPictures) {
   EXPECT_LT(k.at("shadow_area_m2").get<double>(), j.at("shadow_area_m2").get<double>());
 }
 
+// With the tester's scene, the bending rigidity whose drape has the measured DC. The capture was
+// rendered from cusick.json's own drape (bend 1e-5 N·m): its interval must hold that.
+TEST_F(CusickCli, EstimatesTheBendingRigidityWhoseDrapeHasTheMeasuredDc) {
+  const fs::path out = *dir_ / "bending.json";
+  const fs::path scene = testing::SourceDir() / "datasets" / "experiments" / "cusick.json";
+  const auto r = RunDrapelab("cusick --capture " + Cap() + " --calib " + Calib() + " --fit-scene " +
+                             ShellQuote(scene) + " --out " + ShellQuote(out));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::printf("%s", r.output.c_str());
+  std::ifstream in(out);
+  const nlohmann::json b = nlohmann::json::parse(in).at("bending_fit");
+  const double truth = 1e-5;
+  EXPECT_LE(b.at("factor_lower").get<double>() * 1e-5, truth);
+  EXPECT_GE(b.at("factor_upper").get<double>() * 1e-5, truth);
+  EXPECT_NEAR(b.at("bend_u_Nm").get<double>(), b.at("factor").get<double>() * 1e-5, 1e-15);
+  EXPECT_FALSE(b.at("lower_at_bound").get<bool>());
+  EXPECT_FALSE(b.at("upper_at_bound").get<bool>());
+  EXPECT_EQ(b.at("nodes_at_factor").get<int>(), 4);
+  EXPECT_NE(r.output.find("bending rigidity bend_u "), std::string::npos);
+}
+
 TEST_F(CusickCli, BadInputExitsTwoNamingItAndWritesNothing) {
   const fs::path out = *dir_ / "bad.json";
   auto expect_refused = [&](const std::string& args, const std::string& says) {
@@ -93,6 +114,14 @@ TEST_F(CusickCli, BadInputExitsTwoNamingItAndWritesNothing) {
   expect_refused("--capture " + Cap() + " --calib " + Calib() + " --disk-diameter-mm -1",
                  "disk's diameter");
   expect_refused("--capture " + Cap(), "--calib");
+  // A scene that is no drape tester, or another tester than the one measured.
+  const fs::path hang = testing::SourceDir() / "datasets" / "scenes" / "seed_top_edge.json";
+  expect_refused("--capture " + Cap() + " --calib " + Calib() + " --fit-scene " + ShellQuote(hang),
+                 "exactly one disk");
+  const fs::path cusick = testing::SourceDir() / "datasets" / "experiments" / "cusick.json";
+  expect_refused("--capture " + Cap() + " --calib " + Calib() + " --fit-scene " +
+                     ShellQuote(cusick) + " --specimen-diameter-mm 254",
+                 "300 mm across, --specimen-diameter-mm says 254");
   // A file that is not HDF5.
   const fs::path junk = *dir_ / "junk.h5";
   std::ofstream(junk) << "not an HDF5 file";
