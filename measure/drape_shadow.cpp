@@ -107,7 +107,21 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
                          "drape: the colour image and the mask differ in size");
     capture::SegmentationOptions so;
     so.require_valid_depth = false;
-    const cv::Mat colour = capture::SegmentCloth(capture.color, depth, so) != 0;
+    cv::Mat colour = capture::SegmentCloth(capture.color, depth, so) != 0;
+    if (cv::countNonZero(cloth.mask) > 0) {
+      // Only the colour's parts that touch the capture's cloth (not something else bright).
+      cv::Mat labels;
+      const int n = cv::connectedComponents(colour, labels, 8, CV_32S);
+      std::vector<uint8_t> touches(n, 0);
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x)
+          if (cloth.mask.at<uint8_t>(y, x)) touches[labels.at<int>(y, x)] = 1;
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+          const int l = labels.at<int>(y, x);
+          if (l == 0 || !touches[l]) colour.at<uint8_t>(y, x) = 0;
+        }
+    }
     cloth.mask |= colour;
     // The outline at half intensity: a segmentation's opening and its rule against the
     // anti-aliased rim keep the silhouette a pixel or more inside the cloth's edge, and on a wall

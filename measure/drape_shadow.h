@@ -34,7 +34,8 @@ struct CaptureDrapeOptions {
   double plane_inlier_m = 0.002;
   int ransac_iterations = 400;  ///< plane hypotheses (deterministic)
   /// The silhouette is the capture's mask united with the colour image's cloth segmentation
-  /// (capture::SegmentCloth with its defaults, not requiring depth): stereo matching leaves the
+  /// (capture::SegmentCloth with its defaults, not requiring depth; where the capture's mask has
+  /// pixels, only its parts that touch them): stereo matching leaves the
   /// steep hanging walls without depth, and capture's mask keeps only pixels with depth. The
   /// silhouette's pixels without depth take their neighbours' (a top view's shadow moves by
   /// only Δz · tan θ for a depth error Δz, θ the ray's angle from the normal). false: the

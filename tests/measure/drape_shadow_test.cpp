@@ -129,6 +129,17 @@ TEST(DrapeShadow, TheBundledCusickDrapeFromAboveHoldsItsTrueCoefficient) {
   Print("1 m, SGBM, the capture's mask", from_mask, one_m.truth);
   EXPECT_LT(from_mask.shadow_area_m2, sgbm.shadow_area_m2);
 
+  // Something bright apart from the drape, larger than it (the colour segmentation's largest
+  // part then): it does not enter the silhouette, which keeps to the capture's cloth.
+  capture::Capture with_board = cap;
+  with_board.color = cap.color.clone();
+  with_board.color(cv::Rect(0, 0, 330, 330)).setTo(cv::Scalar::all(200));
+  const CaptureDrape beside = CusickDrapeFromCapture(with_board, &r.calibration);
+  Print("1 m, SGBM, a bright board beside it", beside, one_m.truth);
+  EXPECT_EQ(cv::countNonZero(beside.silhouette(cv::Rect(0, 0, 330, 330))), 0);
+  EXPECT_LE(beside.shadow_area_m2, sgbm.shadow_area_m2);
+  EXPECT_GE(beside.shadow_area_m2, from_mask.shadow_area_m2);
+
   // From 2 m (the same image scale), less hangs out of sight: the error and the bound shrink.
   const Rendered two_m = Render(2.0);
   const CaptureDrape far =
