@@ -20,6 +20,7 @@
 #include "datasets/h5_store.h"
 #include "fit/drape_coefficient_fit.h"
 #include "measure/drape_shadow.h"
+#include "sim/drape_coefficient.h"
 #include "sim/scene.h"
 
 namespace drapelab::apps {
@@ -47,17 +48,12 @@ int RunCusick(const CusickArgs& a) {
     // The tester the scene simulates must be the one measured.
     scene = sim::LoadScene(a.fit_scene_path);
     CheckSceneFile(*scene, a.fit_scene_path);
-    const sim::Obstacle* disk = nullptr;
     int disks = 0;
-    for (const sim::Obstacle& o : scene->obstacles)
-      if (o.type == sim::ObstacleType::kDisk) {
-        disk = &o;
-        ++disks;
-      }
-    DRAPELAB_CHECK_INPUT(disks == 1, a.fit_scene_path << ": --fit-scene needs a drape tester, a "
-                                                         "scene with exactly one disk obstacle; "
-                                                         "it has "
-                                                      << disks);
+    const sim::Obstacle* disk = sim::TesterDisk(*scene, &disks);
+    DRAPELAB_CHECK_INPUT(disk, a.fit_scene_path << ": --fit-scene needs a drape tester, a "
+                                                   "scene with exactly one disk obstacle; "
+                                                   "it has "
+                                                << disks);
     DRAPELAB_CHECK_INPUT(scene->cloth.shape == sim::ClothShape::kDisc,
                          a.fit_scene_path << ": --fit-scene: cloth.shape must be \"disc\"");
     DRAPELAB_CHECK_INPUT(std::abs(scene->cloth.width_m * 1e3 - a.specimen_mm) <= 1.0,

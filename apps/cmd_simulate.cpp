@@ -128,29 +128,20 @@ int RunSimulate(const SimulateArgs& a) {
 
   // On a drape tester (one disk among the obstacles) the Cusick drape coefficient of the result.
   std::optional<sim::DrapeCoefficient> drape;
-  {
-    const sim::Obstacle* disk = nullptr;
-    int num_disks = 0;
-    for (const sim::Obstacle& o : scene.obstacles)
-      if (o.type == sim::ObstacleType::kDisk) {
-        disk = &o;
-        ++num_disks;
-      }
-    if (num_disks == 1) {
-      std::ostringstream s;
-      try {
-        drape = sim::CusickDrapeCoefficient(result, *disk);  // the final state in either mode
-        s << "\nCusick drape coefficient " << std::fixed << std::setprecision(3)
-          << drape->coefficient << " (" << std::setprecision(1) << 100 * drape->coefficient
-          << " %): shadow " << std::setprecision(4) << drape->shadow_area_m2 << " m², specimen "
-          << drape->specimen_area_m2 << " m², disk " << drape->disk_area_m2 << " m²; "
-          << drape->nodes << (drape->nodes == 1 ? " node" : " nodes");
-      } catch (const InputError& e) {
-        // Not a drape test (a specimen no larger than the disk): the drape itself stands.
-        s << "\nno Cusick drape coefficient: " << e.what();
-      }
-      report += s.str();
+  if (const sim::Obstacle* disk = sim::TesterDisk(scene)) {
+    std::ostringstream s;
+    try {
+      drape = sim::CusickDrapeCoefficient(result, *disk);  // the final state in either mode
+      s << "\nCusick drape coefficient " << std::fixed << std::setprecision(3) << drape->coefficient
+        << " (" << std::setprecision(1) << 100 * drape->coefficient << " %): shadow "
+        << std::setprecision(4) << drape->shadow_area_m2 << " m², specimen "
+        << drape->specimen_area_m2 << " m², disk " << drape->disk_area_m2 << " m²; " << drape->nodes
+        << (drape->nodes == 1 ? " node" : " nodes");
+    } catch (const InputError& e) {
+      // Not a drape test (a specimen no larger than the disk): the drape itself stands.
+      s << "\nno Cusick drape coefficient: " << e.what();
     }
+    report += s.str();
   }
 
   auto file = datasets::H5File::Create(a.out_path);

@@ -201,14 +201,9 @@ Root FindFactor(DcOfFactor& dc, double target, const BendingFromDcOptions& o) {
 BendingFromDc FitBendingToDrapeCoefficient(const sim::Scene& scene, double dc, double dc_lower,
                                            double dc_upper, const BendingFromDcOptions& options) {
   options.Check();
-  const sim::Obstacle* disk = nullptr;
   int disks = 0;
-  for (const sim::Obstacle& o : scene.obstacles)
-    if (o.type == sim::ObstacleType::kDisk) {
-      disk = &o;
-      ++disks;
-    }
-  DRAPELAB_CHECK_INPUT(disks == 1,
+  const sim::Obstacle* disk = sim::TesterDisk(scene, &disks);
+  DRAPELAB_CHECK_INPUT(disk,
                        "bending from DC: the scene must hold exactly one disk "
                        "obstacle (a drape tester), it has "
                            << disks);

@@ -36,4 +36,16 @@ DrapeCoefficient CusickDrapeCoefficient(const ClothMesh& draped, const Obstacle&
   return out;
 }
 
+const Obstacle* TesterDisk(const Scene& scene, int* num_disks) {
+  const Obstacle* disk = nullptr;
+  int n = 0;
+  for (const Obstacle& o : scene.obstacles)
+    if (o.type == ObstacleType::kDisk) {
+      disk = &o;
+      ++n;
+    }
+  if (num_disks) *num_disks = n;
+  return n == 1 ? disk : nullptr;
+}
+
 }  // namespace drapelab::sim

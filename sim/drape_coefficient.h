@@ -29,4 +29,8 @@ struct DrapeCoefficient {
 DrapeCoefficient CusickDrapeCoefficient(const ClothMesh& draped, const Obstacle& disk,
                                         double resolution_m = 0.5e-3);
 
+/// The drape tester's disk of `scene`: its one obstacle of type kDisk, or nullptr when it has
+/// none or several (`num_disks`, when given, receives how many).
+const Obstacle* TesterDisk(const Scene& scene, int* num_disks = nullptr);
+
 }  // namespace drapelab::sim
