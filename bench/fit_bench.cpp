@@ -15,12 +15,15 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <string>
 
 #include <benchmark/benchmark.h>
 
 #include "core/error.h"
+#include "fit/drape_coefficient_fit.h"
 #include "fit/material_fit.h"
 #include "fit/synthetic_measurement.h"
+#include "sim/drape_coefficient.h"
 #include "sim/scene.h"
 #include "sim/static_solver.h"
 
@@ -126,6 +129,33 @@ void BM_Fit3ParametersWarpWeft(benchmark::State& state) {
   state.counters["bend_v_err_pct"] = 100.0 * (s.material.bend_v_Nm / truth.bend_v_Nm - 1.0);
 }
 BENCHMARK(BM_Fit3ParametersWarpWeft)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+// The bending rigidity a Cusick DC implies (fit/drape_coefficient_fit.h) on the bundled Cusick
+// experiment (datasets/experiments/cusick.json): the DC of its drape at 2 × its rigidity, with
+// the interval [DC at 1 ×, DC at 8 ×], solved from the scene's own rigidity. Counters: the static
+// drapes made, the wall time over one static solve of the scene (timed in the same run), and the
+// estimate's error.
+void BM_BendingFromDc(benchmark::State& state) {
+  const sim::Scene scene =
+      sim::LoadScene(std::string(DRAPELAB_SOURCE_DIR) + "/datasets/experiments/cusick.json");
+  auto dc_at = [&](double factor) {
+    sim::Scene s = scene;
+    s.material.bend_u_Nm *= factor;
+    s.material.bend_v_Nm *= factor;
+    return sim::CusickDrapeCoefficient(sim::SolveDrape(s).mesh, s.obstacles.at(0)).coefficient;
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  const double dc1 = dc_at(1);
+  const double one_solve_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double dc2 = dc_at(2), dc8 = dc_at(8);
+  fit::BendingFromDc r;
+  for (auto _ : state) r = fit::FitBendingToDrapeCoefficient(scene, dc2, dc1, dc8);
+  state.counters["static_drapes"] = r.solves;
+  state.counters["factor_error_pct"] = 100 * (r.factor / 2 - 1);
+  state.counters["one_solve_s"] = one_solve_s;
+}
+BENCHMARK(BM_BendingFromDc)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 
 }  // namespace
 
