@@ -90,7 +90,7 @@ int RunCusick(const CusickArgs& a) {
     << d.coefficient_lower << " and " << d.coefficient_upper
     << " (the outline to within a pixel, and the cloth the camera cannot see below it)\n"
     << std::setprecision(4) << "  shadow " << d.shadow_area_m2 << " m² (of it " << d.filled_area_m2
-    << " m² within the outline without depth), specimen " << d.specimen_area_m2 << " m² ("
+    << " m² in holes the outline encloses), specimen " << d.specimen_area_m2 << " m² ("
     << std::setprecision(0) << a.specimen_mm << " mm), disk " << std::setprecision(4)
     << d.disk_area_m2 << " m² (" << std::setprecision(0) << a.disk_mm << " mm)\n"
     << std::setprecision(4) << "  flat top " << d.flat_area_m2 << " m², its plane "
