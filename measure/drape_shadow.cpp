@@ -105,6 +105,8 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
   if (options.silhouette_from_colour && !capture.color.empty()) {
     DRAPELAB_CHECK_INPUT(capture.color.rows == H && capture.color.cols == W,
                          "drape: the colour image and the mask differ in size");
+    DRAPELAB_CHECK_INPUT(capture.color.type() == CV_8UC3,
+                         "drape: the colour image must be 8-bit with three channels (BGR)");
     capture::SegmentationOptions so;
     so.require_valid_depth = false;
     cv::Mat colour = capture::SegmentCloth(capture.color, depth, so) != 0;
@@ -392,11 +394,15 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
     w << "the flat top (" << out.flat_area_m2 << " m²) is less than half the disk's area ("
       << out.disk_area_m2
       << " m²): is the camera looking down on the tester, and is --disk-diameter-mm right?";
-  if (out.shadow_area_m2 > 1.02 * out.specimen_area_m2) {
-    if (!w.str().empty()) w << "; ";
-    w << "the shadow (" << out.shadow_area_m2 << " m²) is larger than the flat specimen ("
-      << out.specimen_area_m2 << " m²): is --specimen-diameter-mm right, and does the mask hold "
-      << "the cloth only?";
+  if (out.shadow_area_m2 - out.outline_uncertainty_m2 > out.specimen_area_m2) {
+    // A drape's shadow is no larger than the flat specimen (DC ≤ 1).
+    std::ostringstream f;
+    f << "drape: the shadow (" << out.shadow_area_m2 << " m², ± " << out.outline_uncertainty_m2
+      << " m² for the outline) is larger than the flat specimen (" << out.specimen_area_m2
+      << " m², " << options.specimen_diameter_m * 1e3
+      << " mm across), which no drape's shadow is: this is no drape tester seen from above, "
+         "or the specimen's diameter is wrong, or the mask holds more than the cloth";
+    throw FailureError(f.str());
   }
   if (!calib && out.pixels_with_depth < out.cloth_pixels) {
     if (!w.str().empty()) w << "; ";

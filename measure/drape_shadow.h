@@ -90,7 +90,9 @@ struct CaptureDrape {
 /// capture.points when calib is null: the silhouette's pixels without depth are then left out,
 /// and `warning` says so). Throws InputError for a capture without depth or mask, or
 /// without the calibration or points, or with images of different sizes, and FailureError when
-/// the silhouette has fewer than 100 pixels with depth or no plane is found.
+/// the silhouette has fewer than 100 pixels with depth, no plane is found, or the shadow is larger
+/// than the flat specimen by more than the outline's uncertainty (DC > 1: no drape tester seen
+/// from above, a wrong specimen diameter, or a mask that holds more than the cloth).
 CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const StereoCalibration* calib,
                                     const CaptureDrapeOptions& options = CaptureDrapeOptions());
 

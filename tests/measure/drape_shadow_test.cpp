@@ -16,6 +16,7 @@
 #include "capture/stereo.h"
 #include "core/error.h"
 #include "datasets/synth.h"
+#include "datasets/test_scene.h"
 #include "sim/drape_coefficient.h"
 #include "sim/scene.h"
 #include "testing/test_utils.h"
@@ -182,6 +183,16 @@ TEST(DrapeShadow, ACaptureWithoutDepthOrClothIsRefused) {
     ADD_FAILURE() << "no failure on an empty mask";
   } catch (const FailureError& e) {
     EXPECT_NE(std::string(e.what()).find("cloth"), std::string::npos) << e.what();
+  }
+  // A hanging sheet seen from the front (the demo's tea towel, 0.42 × 0.50 m) is no drape
+  // tester: its "shadow" is larger than the flat specimen.
+  const datasets::TestStereoScene sheet = datasets::MakeTestStereoScene();
+  try {
+    CusickDrapeFromCapture(TrueCapture(sheet.render), &sheet.render.calibration);
+    ADD_FAILURE() << "a hanging sheet was measured as a drape";
+  } catch (const FailureError& e) {
+    EXPECT_NE(std::string(e.what()).find("larger than the flat specimen"), std::string::npos)
+        << e.what();
   }
   // A specimen no larger than its disk, a NaN diameter.
   CaptureDrapeOptions o;
