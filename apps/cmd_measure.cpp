@@ -188,7 +188,9 @@ void RegisterMeasure(CLI::App& app, Action& action) {
                   "calib.yaml (needed for --right and to back-project depth)");
   sub->add_option("--overrides", args->overrides_path,
                   "JSON {\"reject\": [[i,j]], \"relabel\": [{\"from\": [i,j], \"to\": [i,j]}], "
-                  "\"shift\": [di,dj]}");
+                  "\"shift\": [di,dj], \"anchor\": {\"px\": [x,y], \"ij\": [i,j]}} (anchor: "
+                  "the intersection nearest the left image's pixel (x,y) is (i,j), for a grid "
+                  "that shows no border)");
   sub->add_option("--channel", args->channel, "grid-line channel: auto, red, green, blue, gray")
       ->capture_default_str();
   sub->add_option("--heightfield", args->heightfield_path,

@@ -2497,11 +2497,28 @@ LabelOverrides ReadLabelOverrides(const std::filesystem::path& path) {
       }
     } else if (key == "shift") {
       out.shift = read_ij(value, "shift");
+    } else if (key == "anchor") {
+      DRAPELAB_CHECK_INPUT(
+          value.is_object() && value.contains("px") && value.contains("ij") && value.size() == 2,
+          path.string() << ": anchor: expected {\"px\": [x, y], \"ij\": [i, j]}");
+      const auto& px = value["px"];
+      DRAPELAB_CHECK_INPUT(px.is_array() && px.size() == 2 && px[0].is_number() &&
+                               px[1].is_number() && std::isfinite(px[0].get<double>()) &&
+                               std::isfinite(px[1].get<double>()),
+                           path.string() << ": anchor.px: expected [x, y], pixels of the left "
+                                            "image");
+      LabelOverrides::Anchor a;
+      a.px = Vector2d(px[0].get<double>(), px[1].get<double>());
+      a.ij = read_ij(value["ij"], "anchor.ij");
+      out.anchor = a;
     } else {
       throw InputError(path.string() + ": unknown key '" + key +
-                       "' (expected reject, relabel, shift)");
+                       "' (expected reject, relabel, shift, anchor)");
     }
   }
+  DRAPELAB_CHECK_INPUT(!out.anchor || out.shift == Eigen::Vector2i::Zero(),
+                       path.string() << ": give an anchor or a shift, not both (the anchor names "
+                                        "the labels themselves)");
   return out;
 }
 
@@ -2515,6 +2532,7 @@ void LabelOverrides::Validate(const GridSpec& grid) const {
                              << ")");
   };
   for (const auto& ij : reject) check(ij, "reject");
+  if (anchor) check(anchor->ij, "anchor.ij");
   for (const auto& [from, to] : relabel) {
     check(from, "relabel.from");
     check(to, "relabel.to");

@@ -14,6 +14,7 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -161,6 +162,15 @@ struct LatticeOptions {
   /// corner folded over the front, seen from its back: labelled as the mirror image of the grid
   /// corner it holds (one not seen in the main part), when exactly one corner fits.
   bool label_folded_flaps = true;
+  /// An anchor for a grid that shows no printed border to count from (the image, the mask or a
+  /// disc specimen's edge cuts it): the detected intersection nearest `px` (image pixels) is
+  /// labelled `ij` (the labels as the image shows them: i right, j up), and the part it lies in
+  /// is the main part, whatever borders are seen. Unset: the labels are anchored on the borders.
+  struct Anchor {
+    Vector2d px = Vector2d::Zero();
+    Eigen::Vector2i ij = Eigen::Vector2i::Zero();
+  };
+  std::optional<Anchor> anchor;
   void Check() const;
 };
 
@@ -592,16 +602,24 @@ cv::Mat DrawDetection(const cv::Mat& color_bgr, const GridDetection& detection,
 // Manual corrections.
 
 /// A JSON override file: {"reject": [[i, j], ...], "relabel": [{"from": [i, j], "to": [i, j]},
-/// ...], "shift": [di, dj]}. "shift" is added to every label first (fixes an anchoring off by whole
-/// cells), then relabels apply, then rejections (by the final label).
+/// ...], "shift": [di, dj], "anchor": {"px": [x, y], "ij": [i, j]}}. "shift" is added to every
+/// label first (fixes an anchoring off by whole cells), then relabels apply, then rejections (by
+/// the final label). "anchor" labels a grid that shows no border to count from: the intersection
+/// nearest the left image's pixel (x, y) is the cloth's (i, j) (LatticeOptions::anchor); it
+/// excludes a shift.
 struct LabelOverrides {
+  struct Anchor {
+    Vector2d px = Vector2d::Zero();                ///< left image, pixels
+    Eigen::Vector2i ij = Eigen::Vector2i::Zero();  ///< the cloth's label (as corners.csv names it)
+  };
   std::vector<Eigen::Vector2i> reject;
   std::vector<std::pair<Eigen::Vector2i, Eigen::Vector2i>> relabel;
   Eigen::Vector2i shift = Eigen::Vector2i::Zero();
+  std::optional<Anchor> anchor;
   std::string source;  ///< where they were read from, for messages (ReadLabelOverrides)
 
-  /// Throws InputError naming `source` and the entry when a rejected or relabelled (i,j) lies
-  /// outside `grid` (a typo would otherwise change nothing, silently).
+  /// Throws InputError naming `source` and the entry when a rejected, relabelled or anchored
+  /// (i,j) lies outside `grid` (a typo would otherwise change nothing, silently).
   void Validate(const GridSpec& grid) const;
 };
 /// Throws InputError naming the file and the bad key.

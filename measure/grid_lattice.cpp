@@ -3,6 +3,7 @@
 #include <climits>
 #include <cmath>
 #include <deque>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -505,7 +506,63 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
     std::string first_how;
     int failed_axis = -1, best_score = -1;
     size_t main = components.size();
+    if (options.anchor) {
+      // The labelled square nearest the anchor's pixel, and of its four corners the nearest.
+      const Vector2d at = options.anchor->px;
+      int best = -1;
+      double best_d2 = std::numeric_limits<double>::infinity();
+      for (size_t k = 0; k < components.size(); ++k)
+        for (int s : components[k]) {
+          const double d2 = (sq[s].centroid_px - at).squaredNorm();
+          if (d2 < best_d2) {
+            best_d2 = d2;
+            best = s;
+          }
+        }
+      if (best < 0)
+        throw FailureError("the anchor: no labelled square to anchor (" + found.str() + ")");
+      Eigen::Vector2i corner = out.cell[best];
+      double corner_d = std::numeric_limits<double>::infinity();
+      for (int di = 0; di <= 1; ++di)
+        for (int dj = 0; dj <= 1; ++dj) {
+          const Vector2d p = sq[best].centroid_px + (di - 0.5) * out.axis_i_px[best] +
+                             (dj - 0.5) * out.axis_j_px[best];
+          if ((p - at).norm() < corner_d) {
+            corner_d = (p - at).norm();
+            corner = out.cell[best] + Eigen::Vector2i(di, dj);
+          }
+        }
+      const double step = 0.5 * (out.axis_i_px[best].norm() + out.axis_j_px[best].norm());
+      if (corner_d > 0.35 * step) {
+        std::ostringstream m;
+        m << "the anchor at (" << at.x() << ", " << at.y() << ") px lies " << corner_d
+          << " px from the nearest detected intersection, more than 0.35 of a cell (" << step
+          << " px): give the pixel of an intersection of the grid (" << found.str() << ")";
+        throw FailureError(m.str());
+      }
+      const size_t k = static_cast<size_t>(component_of[best]);
+      const Extent e = extent_of(components[k]);
+      for (int axis = 0; axis < 2; ++axis) {
+        shift_main[axis] = options.anchor->ij[axis] - corner[axis];
+        if (e.lo[axis] + shift_main[axis] < 0 || e.hi[axis] + shift_main[axis] > cells[axis] - 1) {
+          std::ostringstream m;
+          m << "the anchor (" << options.anchor->ij.x() << ", " << options.anchor->ij.y()
+            << ") at (" << at.x() << ", " << at.y() << ") px puts the detected part's squares "
+            << (axis == 0 ? "i" : "j") << " " << e.lo[axis] + shift_main[axis] << ".."
+            << e.hi[axis] + shift_main[axis] << " outside the grid's 0.." << cells[axis] - 1 << " ("
+            << found.str() << ")";
+          throw FailureError(m.str());
+        }
+      }
+      main = k;
+      std::ostringstream h;
+      h << "anchored by the override file: the intersection " << corner_d << " px from (" << at.x()
+        << ", " << at.y() << ") px is (" << options.anchor->ij.x() << ", " << options.anchor->ij.y()
+        << "); ";
+      how = h.str();
+    }
     for (size_t k : order) {
+      if (options.anchor) break;
       if (k > 0 && static_cast<int>(components[k].size()) < options.min_component_squares) break;
       std::string h;
       const Extent e = extent_of(components[k]);
@@ -536,12 +593,16 @@ SquareLattice LabelSquares(const SquareSet& set, const Neighbourhoods& nb, const
       throw FailureError(std::string("cannot anchor the grid labels along ") +
                          (failed_axis == 1 ? "j" : "i") + ": " + found.str() +
                          " and neither outer line of the detected part is the grid border "
-                         "(use a label override file with \"shift\")" +
+                         "(give the label of one intersection in a label override file: "
+                         "{\"anchor\": {\"px\": [x, y], \"ij\": [i, j]}}, the intersection "
+                         "nearest the left image's pixel (x, y) is (i, j); --debug-dir "
+                         "squares.png shows the squares found)" +
                          steps_cut_report());
     }
     if (main != 0) {
-      how = "the part at the image's middle (" + first_how +
-            ") is not the main part; the part with the most border evidence: " + how;
+      if (!options.anchor)
+        how = "the part at the image's middle (" + first_how +
+              ") is not the main part; the part with the most border evidence: " + how;
       std::swap(components[0], components[main]);
       for (size_t k = 0; k < components.size(); ++k)
         for (int s : components[k]) component_of[s] = static_cast<int>(k);

@@ -725,7 +725,33 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // on its own thread while the left's lattice and corners are found (one image each on two
   // cores; each detection is the same as alone).
   options.detection.Check();
-  SquareSet left_squares = DetectSquares(capture.color, mask, seen_grid, options.detection.squares);
+  // An anchor of the override file (the cloth's label of the intersection nearest a pixel) for
+  // the left lattice, in the labels the image shows; for the right one, its pixel carried there
+  // through the depth map (none where the pixel has no depth).
+  GridDetectionOptions left_options = options.detection;
+  std::optional<LatticeOptions::Anchor> right_anchor;
+  if (options.overrides && options.overrides->anchor) {
+    const LabelOverrides::Anchor& a = *options.overrides->anchor;
+    LatticeOptions::Anchor seen;
+    seen.px = a.px;
+    bool found = false;
+    for (int i = 0; i < seen_grid.num_u && !found; ++i)
+      for (int j = 0; j < seen_grid.num_v && !found; ++j)
+        if (options.cloth_axes.ClothLabel(grid, i, j) == a.ij) {
+          seen.ij = Eigen::Vector2i(i, j);
+          found = true;
+        }
+    DRAPELAB_CHECK(found, "the anchor's label has no seen label");
+    left_options.lattice.anchor = seen;
+    Vector3d xyz;
+    Vector2d px_right;
+    if (calib && xyz_at && xyz_at(a.px, &xyz) &&
+        ProjectPoint(calib->right, calib->R * xyz + calib->T, &px_right)) {
+      right_anchor = seen;
+      right_anchor->px = px_right;
+    }
+  }
+  SquareSet left_squares = DetectSquares(capture.color, mask, seen_grid, left_options.squares);
   struct RightDetection {
     std::optional<GridDetection> detection;
     std::string failure;
@@ -744,6 +770,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     // the left image's occlusion and surface checks. Its refinement of the border corners
     // (refine_border) runs in both.
     right_options.corners.template_fit.enabled = false;
+    right_options.lattice.anchor = right_anchor;
     right_job =
         std::async(std::launch::async, [&capture, calib, &right_bgr, &seen_grid, right_options]() {
           RightDetection r;
@@ -757,7 +784,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
         });
   }
   result.left =
-      DetectGridFromSquares(std::move(left_squares), mask, seen_grid, options.detection, xyz_at);
+      DetectGridFromSquares(std::move(left_squares), mask, seen_grid, left_options, xyz_at);
   // Why each intersection without a left corner has none, by cloth label: the detection's
   // reasons, then those of this stage's drops below (a later entry replaces an earlier one; only
   // the labels left without a corner are reported). The overrides' shift applies to every label.

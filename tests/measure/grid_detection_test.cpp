@@ -251,6 +251,26 @@ TEST(GridDetection, OverridesRejectAndRelabel) {
   EXPECT_THROW(ReadLabelOverrides(path).Validate(s.grid), InputError);
   std::ofstream(path) << R"({"reject": [[20, 24]], "relabel": [{"from": [0, 0], "to": [1, 0]}]})";
   EXPECT_NO_THROW(ReadLabelOverrides(path).Validate(s.grid));
+  // The anchor: read, checked against the grid, and not with a shift.
+  std::ofstream(path) << R"({"anchor": {"px": [512.5, 300], "ij": [10, 12]}})";
+  const LabelOverrides a = ReadLabelOverrides(path);
+  ASSERT_TRUE(a.anchor);
+  EXPECT_EQ(a.anchor->px, Vector2d(512.5, 300));
+  EXPECT_EQ(a.anchor->ij, Eigen::Vector2i(10, 12));
+  std::ofstream(path) << R"({"anchor": {"px": [512, 300], "ij": [10, 25]}})";
+  EXPECT_NE(testing::InputErrorMessage([&] {
+              ReadLabelOverrides(path).Validate(s.grid);
+            }).find("anchor.ij [10, 25] is outside"),
+            std::string::npos);
+  std::ofstream(path) << R"({"anchor": {"px": [512, 300], "ij": [10, 12]}, "shift": [1, 0]})";
+  EXPECT_NE(testing::InputErrorMessage([&] { ReadLabelOverrides(path); }).find("not both"),
+            std::string::npos);
+  std::ofstream(path) << R"({"anchor": {"px": ["a", 300], "ij": [10, 12]}})";
+  EXPECT_NE(testing::InputErrorMessage([&] { ReadLabelOverrides(path); }).find("anchor.px"),
+            std::string::npos);
+  std::ofstream(path) << R"({"anchor": {"px": [512, 300]}})";
+  EXPECT_NE(testing::InputErrorMessage([&] { ReadLabelOverrides(path); }).find("anchor:"),
+            std::string::npos);
 }
 
 }  // namespace

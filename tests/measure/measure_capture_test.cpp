@@ -379,6 +379,72 @@ TEST(MeasureCapture, CornersTheOverridesRejectAreNotPlacedWhereTheyWere) {
             static_cast<size_t>(s.grid.num_intersections()));
 }
 
+// A capture whose mask shows no printed border (a disc specimen's edge, an image that cuts the
+// cloth): the labels cannot be anchored on a border, the failure says how to give an anchor, and
+// with the override file's anchor every corner lands at its own label's truth.
+TEST(MeasureCapture, AnAnchorLabelsAGridThatShowsNoBorder) {
+  const auto& s = Scene();
+  capture::Capture cap = CaptureOf(s);
+  // The cloth within 8 pitches of intersection (10, 12), in the image: no border line in it.
+  const Vector2d centre = s.px_left[10 + s.grid.num_u * 12];
+  const double pitch_px = (s.px_left[11 + s.grid.num_u * 12] - centre).norm();
+  cv::Mat disc = cv::Mat::zeros(cap.mask.size(), CV_8U);
+  cv::circle(disc, cv::Point(static_cast<int>(centre.x()), static_cast<int>(centre.y())),
+             static_cast<int>(8 * pitch_px), cv::Scalar(1), cv::FILLED);
+  cap.mask &= disc;
+  MeasureOptions options;
+  try {
+    MeasureCapture(cap, s.grid, s.right, &s.calib, options);
+    ADD_FAILURE() << "anchored without a border";
+  } catch (const FailureError& e) {
+    EXPECT_NE(std::string(e.what()).find("\"anchor\""), std::string::npos) << e.what();
+  }
+  // The anchor a user reads off the image: (13, 9)'s pixel, rounded.
+  const Vector2d at = s.px_left[13 + s.grid.num_u * 9];
+  LabelOverrides overrides;
+  overrides.anchor = LabelOverrides::Anchor{Vector2d(std::round(at.x()), std::round(at.y())),
+                                            Eigen::Vector2i(13, 9)};
+  options.overrides = overrides;
+  const MeasureResult r = MeasureCapture(cap, s.grid, s.right, &s.calib, options);
+  EXPECT_NE(r.left.lattice.anchoring.find("anchored by the override file"), std::string::npos)
+      << r.left.lattice.anchoring;
+  ASSERT_GT(r.corners.size(), 80u);
+  int within = 0, stereo = 0;
+  for (const auto& c : r.corners) {
+    const double e = (c.px_left - s.px_left[c.i + s.grid.num_u * c.j]).norm();
+    within += e <= 1.0;
+    stereo += c.source == CornerSource::kStereo;
+    EXPECT_LE(e, 1.0) << "(" << c.i << ", " << c.j << ") " << e << " px from its truth";
+  }
+  std::printf("%zu corners within an 8-pitch disc, %d within 1 px, %d triangulated\n",
+              r.corners.size(), within, stereo);
+  // The right image is anchored too, through the depth at the anchor's pixel: the corners are
+  // triangulated.
+  EXPECT_GT(stereo, 0.9 * r.corners.size());
+
+  // An anchor off every intersection (a square's middle) or off the grid is refused.
+  overrides.anchor->px =
+      0.5 * (s.px_left[13 + s.grid.num_u * 9] + s.px_left[14 + s.grid.num_u * 10]);
+  options.overrides = overrides;
+  try {
+    MeasureCapture(cap, s.grid, s.right, &s.calib, options);
+    ADD_FAILURE() << "an anchor in a square's middle was taken";
+  } catch (const FailureError& e) {
+    EXPECT_NE(std::string(e.what()).find("from the nearest detected intersection"),
+              std::string::npos)
+        << e.what();
+  }
+  overrides.anchor->px = Vector2d(std::round(at.x()), std::round(at.y()));
+  overrides.anchor->ij = Eigen::Vector2i(19, 9);  // puts the part beyond the grid's i 0..19
+  options.overrides = overrides;
+  try {
+    MeasureCapture(cap, s.grid, s.right, &s.calib, options);
+    ADD_FAILURE() << "an anchor putting the grid beyond its border was taken";
+  } catch (const FailureError& e) {
+    EXPECT_NE(std::string(e.what()).find("outside the grid"), std::string::npos) << e.what();
+  }
+}
+
 TEST(MeasureCapture, ClothAxesParseAndRejectBadText) {
   EXPECT_EQ(ClothAxes::Parse("up,left").ToString(), "up,left");
   EXPECT_TRUE(ClothAxes::Parse("Right,Up").IsImageFrame());
