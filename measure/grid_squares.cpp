@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <sstream>
 
@@ -259,8 +260,55 @@ std::vector<BasinStats> ComputeBasinStats(const cv::Mat& basins, int num_basins,
 
 }  // namespace
 
+namespace {
+
+// The median distance from each square's centroid to the nearest other's, pixels (0 for fewer
+// than two squares): the pitch, on a lattice of squares.
+double MedianNearestCentroidDistance(const std::vector<Square>& squares) {
+  std::vector<double> nearest;
+  for (size_t a = 0; a < squares.size(); ++a) {
+    double best = std::numeric_limits<double>::infinity();
+    for (size_t b = 0; b < squares.size(); ++b)
+      if (a != b) best = std::min(best, (squares[a].centroid_px - squares[b].centroid_px).norm());
+    if (std::isfinite(best)) nearest.push_back(best);
+  }
+  if (nearest.empty()) return 0;
+  std::nth_element(nearest.begin(), nearest.begin() + nearest.size() / 2, nearest.end());
+  return nearest[nearest.size() / 2];
+}
+
+SquareSet DetectSquaresOnce(const cv::Mat& color_bgr, const cv::Mat& mask_in, const GridSpec& grid,
+                            const SquareDetectionOptions& options);
+
+}  // namespace
+
 SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const GridSpec& grid,
                         const SquareDetectionOptions& options) {
+  SquareSet out = DetectSquaresOnce(color_bgr, mask_in, grid, options);
+  if (options.pitch_px > 0 || out.squares.size() < 9) return out;
+  // The pitch estimate from the mask's area assumes the whole grid on the mask. Where the mask
+  // shows part of it (a cloth cut by the image or the mask, a disc specimen), the squares' own
+  // spacing says otherwise, and the line width and the neighbourhoods' dilations that follow
+  // from the pitch are wrong: a synthetic grid cut to a disc of 6 pitches was estimated at
+  // 10.7 px for 25 px, and no square had four neighbours. Detected again at the squares' spacing,
+  // kept where that detection agrees with itself.
+  const double spacing = MedianNearestCentroidDistance(out.squares);
+  if (spacing > 1.25 * out.pitch_px || spacing < 0.8 * out.pitch_px) {
+    SquareDetectionOptions again = options;
+    again.pitch_px = spacing;
+    SquareSet second = DetectSquaresOnce(color_bgr, mask_in, grid, again);
+    const double spacing2 = MedianNearestCentroidDistance(second.squares);
+    if (second.squares.size() >= 9 && spacing2 <= 1.25 * second.pitch_px &&
+        spacing2 >= 0.8 * second.pitch_px)
+      return second;
+  }
+  return out;
+}
+
+namespace {
+
+SquareSet DetectSquaresOnce(const cv::Mat& color_bgr, const cv::Mat& mask_in, const GridSpec& grid,
+                            const SquareDetectionOptions& options) {
   options.Check();
   grid.Validate("grid");
   DRAPELAB_CHECK_INPUT(!color_bgr.empty() && color_bgr.type() == CV_8UC3,
@@ -524,6 +572,8 @@ SquareSet DetectSquares(const cv::Mat& color_bgr, const cv::Mat& mask_in, const 
   }
   return out;
 }
+
+}  // namespace
 
 cv::Mat DrawSquares(const cv::Mat& color_bgr, const SquareSet& squares) {
   cv::Mat out = color_bgr.clone();
