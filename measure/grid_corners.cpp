@@ -2260,6 +2260,35 @@ std::vector<Corner> DetectCorners(const SquareSet& set, const SquareLattice& lat
   std::vector<CornerNotPlaced> without = detector.NotPlaced(kept);
   detector.ApplyTemplateFit(&kept, &without,
                             template_images.valid() ? template_images.get() : TemplateImages{});
+  // Every corner on the cloth, to within 3 px: a printed intersection cannot lie off it. (The
+  // bundled Cusick drape seen from above had one extrapolated onto the background beside a steep
+  // wall, labelled (4, 11) and 16 px from it, 8 px off the cloth.) Not closer: a capture's mask
+  // keeps only pixels with depth, and has holes along the outline where stereo matching found
+  // none (bundled corner_fold through SGBM: within 1 px it lost (15, 4), 0.26 px from its truth,
+  // in the right image, whose mask is the left's projected).
+  if (!set.mask.empty()) {
+    std::vector<Corner> on;
+    on.reserve(kept.size());
+    for (const Corner& c : kept) {
+      if (OnCloth(set.mask, c.px, 3)) {
+        on.push_back(c);
+        continue;
+      }
+      CornerNotPlaced n;
+      n.i = c.i;
+      n.j = c.j;
+      n.why = CornerDrop::kOffCloth;
+      n.px = c.px;
+      without.push_back(n);
+    }
+    if (on.size() < kept.size()) {
+      kept = std::move(on);
+      std::sort(without.begin(), without.end(),
+                [](const CornerNotPlaced& a, const CornerNotPlaced& b) {
+                  return std::tie(a.j, a.i) < std::tie(b.j, b.i);
+                });
+    }
+  }
   if (not_placed) *not_placed = std::move(without);
   return kept;
 }

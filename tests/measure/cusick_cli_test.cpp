@@ -1,8 +1,10 @@
 // `drapelab cusick`: the bundled Cusick experiment synthesised, captured and measured through the
 // command line; its outputs, exit codes and messages (DESIGN.md CLI contract). The accuracy
 // against the simulated drape is drape_shadow_test's.
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -97,6 +99,53 @@ TEST_F(CusickCli, EstimatesTheBendingRigidityWhoseDrapeHasTheMeasuredDc) {
   EXPECT_FALSE(b.at("upper_at_bound").get<bool>());
   EXPECT_EQ(b.at("nodes_at_factor").get<int>(), 4);
   EXPECT_NE(r.output.find("bending rigidity bend_u "), std::string::npos);
+}
+
+// The same capture measured with its printed grid: the disc's edge cuts the grid's border away,
+// so `measure` needs the override file's anchor (the centre intersection (7, 7), whose pixel a
+// user reads off the image). Every label must be right; a corner extrapolated onto the
+// background beside a steep wall, labelled (4, 11), used to be the one wrong one.
+TEST_F(CusickCli, MeasuresTheDiscsGridFromAnAnchor) {
+  const auto truth = datasets::H5File::OpenRead(*dir_ / "synth" / "truth.h5");
+  const auto ij = truth.ReadMatrixI("/truth/corners/ij", 2);
+  const auto px = truth.ReadMatrixD("/truth/corners/px_left", 2);
+  const auto visible = truth.ReadMatrixU8("/truth/corners/visible_left");
+  int centre = -1;
+  for (int k = 0; k < ij.rows(); ++k)
+    if (ij(k, 0) == 7 && ij(k, 1) == 7) centre = k;
+  ASSERT_GE(centre, 0);
+  const fs::path overrides = *dir_ / "anchor.json";
+  std::ofstream(overrides) << "{\"anchor\": {\"px\": [" << std::lround(px(centre, 0)) << ", "
+                           << std::lround(px(centre, 1)) << "], \"ij\": [7, 7]}}";
+  const fs::path csv = *dir_ / "disc_corners.csv";
+  const auto r = RunDrapelab("measure --capture " + Cap() + " --grid 15x15 --pitch-mm 20 --out " +
+                             ShellQuote(*dir_ / "disc_mesh.h5") + " --csv " + ShellQuote(csv) +
+                             " --right " + ShellQuote(*dir_ / "synth" / "right.png") + " --calib " +
+                             Calib() + " --overrides " + ShellQuote(overrides));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);  // header
+  int corners = 0, within = 0, num_visible = 0;
+  for (int k = 0; k < visible.rows(); ++k) num_visible += visible(k, 0) != 0;
+  for (; std::getline(in, line); ++corners) {
+    std::stringstream row(line);
+    std::string cell[6];
+    for (auto& c : cell) std::getline(row, c, ',');
+    const int i = std::stoi(cell[0]), j = std::stoi(cell[1]);
+    const double x = std::stod(cell[4]), y = std::stod(cell[5]);
+    int k = -1;
+    for (int q = 0; q < ij.rows(); ++q)
+      if (ij(q, 0) == i && ij(q, 1) == j) k = q;
+    ASSERT_GE(k, 0);
+    const double e = std::hypot(x - px(k, 0), y - px(k, 1));
+    within += e <= 1.0;
+    // The pitch is 16–25 px here: a label one off lands at least that far from its truth.
+    EXPECT_LT(e, 5.0) << "(" << i << ", " << j << ") is " << e << " px from its truth";
+  }
+  std::printf("the disc's grid: %d corners of %d visible intersections, %d within 1 px\n", corners,
+              num_visible, within);
+  EXPECT_GT(corners, num_visible / 2);
 }
 
 TEST_F(CusickCli, BadInputExitsTwoNamingItAndWritesNothing) {
