@@ -101,7 +101,8 @@ int RunCusick(const CusickArgs& a) {
     << "  silhouette " << d.cloth_pixels << " pixels (" << d.pixels_from_colour
     << " of them from the colour image beyond the capture's mask), " << std::setprecision(1)
     << 100.0 * d.pixels_with_depth / std::max<int64_t>(1, d.cloth_pixels)
-    << " % with depth of their own\n"
+    << " % with depth of their own, " << d.pixels_off_specimen
+    << " outside the specimen's space left out\n"
     << std::setprecision(4) << "  outline " << d.outline_length_m << " m long: ± "
     << d.outline_uncertainty_m2 << " m² for a pixel, and at most " << d.hidden_area_bound_m2
     << " m² hidden below it\n";
@@ -154,6 +155,7 @@ int RunCusick(const CusickArgs& a) {
     j["cloth_pixels"] = d.cloth_pixels;
     j["pixels_with_depth"] = d.pixels_with_depth;
     j["pixels_from_colour"] = d.pixels_from_colour;
+    j["pixels_off_specimen"] = d.pixels_off_specimen;
     j["warning"] = d.warning;
     j["capture"] = a.capture_path;
     if (bending) {

@@ -287,6 +287,25 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
   out.silhouette = cloth.mask;
   out.plane_normal = best.normal;
 
+  // The specimen lies within a slab: from its flat top down to h_max = (d_specimen − d_disk) / 2
+  // below it (hanging straight down from the disk's edge), and within its own radius of the
+  // flat top's centre (it does not stretch). A point beyond, by more than 1 cm, is no part of it
+  // (a stereo outlier, the tester's stand, the floor), and its triangles would cast a shadow of
+  // any size.
+  const double h_max = (options.specimen_diameter_m - options.disk_diameter_m) / 2;
+  const double r_max = options.specimen_diameter_m / 2;
+  constexpr double kSlabMargin_m = 0.01;
+  std::vector<uint8_t> on_slab(points.size(), 0);
+  for (size_t k = 0; k < points.size(); ++k) {
+    const Vector3d d = points[k] - best.point;
+    const double h = -d.dot(best.normal);  // > 0 below the flat top
+    const double r = (d + h * best.normal).norm();
+    on_slab[k] = h >= -kSlabMargin_m && h <= h_max + kSlabMargin_m && r <= r_max + kSlabMargin_m;
+    out.pixels_off_specimen += !on_slab[k];
+  }
+  for (int& k : index)
+    if (k >= 0 && !on_slab[k]) k = -1;
+
   // The pixel triangles: two per 2×2 block of the silhouette's pixels with depth.
   std::vector<Eigen::Vector3i> tris;
   tris.reserve(2 * points.size());
@@ -348,7 +367,6 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
       std::nth_element(inv_f.begin(), inv_f.begin() + inv_f.size() / 2, inv_f.end());
       px_over_z = inv_f[inv_f.size() / 2];
     }
-    const double h_max = (options.specimen_diameter_m - options.disk_diameter_m) / 2;
     double hidden_sum = 0, footprint_sum = 0;
     int64_t n = 0;
     for (int y = 0; y < H; ++y)
@@ -403,6 +421,13 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
       << " mm across), which no drape's shadow is: this is no drape tester seen from above, "
          "or the specimen's diameter is wrong, or the mask holds more than the cloth";
     throw FailureError(f.str());
+  }
+  if (out.pixels_off_specimen > 0.01 * out.cloth_pixels) {
+    if (!w.str().empty()) w << "; ";
+    w << out.pixels_off_specimen << " of the silhouette's " << out.cloth_pixels
+      << " pixels lie outside the space the specimen can take (from its flat top to " << h_max * 1e3
+      << " mm below it, within " << r_max * 1e3
+      << " mm of its centre) and are left out: a mask that holds more than the cloth?";
   }
   if (!calib && out.pixels_with_depth < out.cloth_pixels) {
     if (!w.str().empty()) w << "; ";

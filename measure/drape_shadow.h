@@ -64,6 +64,9 @@ struct CaptureDrape {
   int64_t cloth_pixels = 0;        ///< pixels of the silhouette (see silhouette_from_colour)
   int64_t pixels_with_depth = 0;   ///< of those, with depth of their own
   int64_t pixels_from_colour = 0;  ///< of those, added by the colour segmentation
+  /// Of those, left out for lying outside the space the specimen can take: from its flat top to
+  /// (d_specimen − d_disk) / 2 below it, within its radius of the flat top's centre, ± 1 cm.
+  int64_t pixels_off_specimen = 0;
   /// The shadow's outer outline, m.
   double outline_length_m = 0;
   /// Where the image puts the silhouette, to within a pixel: the outline's length times a pixel's

@@ -68,11 +68,12 @@ capture::Capture TrueCapture(const datasets::StereoRender& render) {
 void Print(const std::string& what, const CaptureDrape& d, const Truth& t) {
   std::printf(
       "%s: DC %.4f in [%.4f, %.4f] (truth %.4f, error %+.4f), %d nodes (truth %d); shadow %.5f m², "
-      "outline %.3f m ± %.5f m², hidden ≤ %.5f m²; silhouette %lld px (%lld from colour)\n",
+      "outline %.3f m ± %.5f m², hidden ≤ %.5f m²; silhouette %lld px (%lld from colour, %lld off "
+      "the specimen's space)\n",
       what.c_str(), d.coefficient, d.coefficient_lower, d.coefficient_upper, t.coefficient,
       d.coefficient - t.coefficient, d.nodes, t.nodes, d.shadow_area_m2, d.outline_length_m,
       d.outline_uncertainty_m2, d.hidden_area_bound_m2, static_cast<long long>(d.cloth_pixels),
-      static_cast<long long>(d.pixels_from_colour));
+      static_cast<long long>(d.pixels_from_colour), static_cast<long long>(d.pixels_off_specimen));
 }
 
 // The measured interval holds the true DC, the nodes are the drape's, and the flat top is the
@@ -129,6 +130,26 @@ TEST(DrapeShadow, TheBundledCusickDrapeFromAboveHoldsItsTrueCoefficient) {
   const CaptureDrape from_mask = CusickDrapeFromCapture(cap, &r.calibration, mask_only);
   Print("1 m, SGBM, the capture's mask", from_mask, one_m.truth);
   EXPECT_LT(from_mask.shadow_area_m2, sgbm.shadow_area_m2);
+
+  // Stereo outliers on the cloth (40 pixels at 3 m, far below the tester): left out, as lying
+  // outside the space the specimen can take. Their triangles, reaching 2 m down, used to cast
+  // shadows of any size.
+  capture::Capture outliers = cap;
+  outliers.depth = cap.depth.clone();
+  {
+    int put = 0;
+    for (int y = 0; y < cap.mask.rows && put < 40; y += 7)
+      for (int x = 0; x < cap.mask.cols && put < 40; x += 7)
+        if (cap.mask.at<uint8_t>(y, x) && std::isfinite(cap.depth.at<float>(y, x))) {
+          outliers.depth.at<float>(y, x) = 3.0f;
+          ++put;
+        }
+  }
+  const CaptureDrape with_outliers = CusickDrapeFromCapture(outliers, &r.calibration);
+  Print("1 m, SGBM, 40 outliers at 3 m", with_outliers, one_m.truth);
+  EXPECT_GE(with_outliers.pixels_off_specimen, sgbm.pixels_off_specimen + 40);
+  EXPECT_LT(std::abs(with_outliers.shadow_area_m2 - sgbm.shadow_area_m2),
+            0.1 * sgbm.outline_uncertainty_m2);
 
   // Something bright apart from the drape, larger than it (the colour segmentation's largest
   // part then): it does not enter the silhouette, which keeps to the capture's cloth.
