@@ -469,9 +469,17 @@ cv::Mat DrawCaptureDrape(const CaptureDrape& drape, int size_px) {
   std::ostringstream t;
   t.setf(std::ios::fixed);
   t.precision(3);
-  t << "DC " << drape.coefficient << "   " << drape.nodes << " nodes";
+  t << "DC " << drape.coefficient << " in [" << drape.coefficient_lower << ", "
+    << drape.coefficient_upper << "]   " << drape.nodes << " nodes";
   cv::putText(img, t.str(), cv::Point(12, 30), cv::FONT_HERSHEY_SIMPLEX, 0.8, cv::Scalar(0, 0, 0),
               2, cv::LINE_AA);
+  // A 10 cm scale bar in the bottom right corner.
+  const int bar_px = static_cast<int>(std::lround(0.1 * px_per_m));
+  const cv::Point bar_end(size_px - 16, size_px - 36),
+      bar_start(size_px - 16 - bar_px, size_px - 36);
+  cv::line(img, bar_start, bar_end, cv::Scalar(0, 0, 0), 2, cv::LINE_AA);
+  cv::putText(img, "10 cm", cv::Point(bar_start.x, bar_start.y - 8), cv::FONT_HERSHEY_SIMPLEX, 0.5,
+              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   cv::putText(img, "green: flat specimen   blue: disk   grey: shadow", cv::Point(12, size_px - 14),
               cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(60, 60, 60), 1, cv::LINE_AA);
   return img;

@@ -101,7 +101,7 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
 
 /// A top view of the result (BGR, `size_px` square, the left camera's x axis to the right and
 /// image-up up): the shadow in grey, the disk's and the flat specimen's circles about the flat
-/// top's centre, and the DC and node count written in.
+/// top's centre, the DC with its interval and the node count written in, and a 10 cm scale bar.
 cv::Mat DrawCaptureDrape(const CaptureDrape& drape, int size_px = 800);
 
 /// The capture's colour image (BGR) with the silhouette the shadow was measured from outlined in
