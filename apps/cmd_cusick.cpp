@@ -27,7 +27,8 @@ namespace drapelab::apps {
 
 namespace {
 struct CusickArgs {
-  std::string capture_path, calib_path, out_path, picture_path, silhouette_path, fit_scene_path;
+  std::string capture_path, calib_path, out_path, picture_path, silhouette_path, fit_scene_path,
+      profile_path;
   double specimen_mm = 300, disk_mm = 180, resolution_mm = 0.5;
   bool capture_mask_only = false;
 };
@@ -37,6 +38,7 @@ int RunCusick(const CusickArgs& a) {
   if (!a.out_path.empty()) RequireWritableOutput(a.out_path, "--out");
   if (!a.picture_path.empty()) RequireWritableOutput(a.picture_path, "--picture");
   if (!a.silhouette_path.empty()) RequireWritableOutput(a.silhouette_path, "--silhouette");
+  if (!a.profile_path.empty()) RequireWritableOutput(a.profile_path, "--profile");
   measure::CaptureDrapeOptions options;
   options.specimen_diameter_m = a.specimen_mm * 1e-3;
   options.disk_diameter_m = a.disk_mm * 1e-3;
@@ -103,6 +105,8 @@ int RunCusick(const CusickArgs& a) {
     << 100.0 * d.pixels_with_depth / std::max<int64_t>(1, d.cloth_pixels)
     << " % with depth of their own, " << d.pixels_off_specimen
     << " outside the specimen's space left out\n"
+    << std::setprecision(1) << "  profile: radius " << d.radius_min_m * 1e3 << "–"
+    << d.radius_max_m * 1e3 << " mm, mean " << d.radius_mean_m * 1e3 << " mm\n"
     << std::setprecision(4) << "  outline " << d.outline_length_m << " m long: ± "
     << d.outline_uncertainty_m2 << " m² for a pixel, and at most " << d.hidden_area_bound_m2
     << " m² hidden below it\n";
@@ -141,6 +145,9 @@ int RunCusick(const CusickArgs& a) {
     j["outline_uncertainty_m2"] = d.outline_uncertainty_m2;
     j["hidden_area_bound_m2"] = d.hidden_area_bound_m2;
     j["nodes"] = d.nodes;
+    j["radius_mean_m"] = d.radius_mean_m;
+    j["radius_min_m"] = d.radius_min_m;
+    j["radius_max_m"] = d.radius_max_m;
     j["shadow_area_m2"] = d.shadow_area_m2;
     j["shadow_filled_area_m2"] = d.filled_area_m2;
     j["specimen_area_m2"] = d.specimen_area_m2;
@@ -178,6 +185,14 @@ int RunCusick(const CusickArgs& a) {
   if (!a.picture_path.empty()) {
     capture::WritePngAtomic(a.picture_path, measure::DrawCaptureDrape(d));
     std::cout << "wrote " << a.picture_path << "\n";
+  }
+  if (!a.profile_path.empty()) {
+    std::ostringstream csv;
+    csv << "angle_deg,radius_m\n" << std::setprecision(6);
+    for (int k = 0; k < static_cast<int>(d.radius_profile_m.size()); ++k)
+      csv << k + 0.5 << "," << d.radius_profile_m[k] << "\n";
+    WriteTextFileAtomically(a.profile_path, csv.str());
+    std::cout << "wrote " << a.profile_path << "\n";
   }
   if (!a.silhouette_path.empty()) {
     capture::WritePngAtomic(a.silhouette_path, measure::DrawSilhouette(cap, d));
@@ -217,6 +232,9 @@ void RegisterCusick(CLI::App& app, Action& action) {
   sub->add_option("--out", a->out_path, "drape.json: the coefficient, areas, nodes and plane");
   sub->add_option("--picture", a->picture_path,
                   "PNG top view: the shadow with the disk's and the specimen's circles");
+  sub->add_option("--profile", a->profile_path,
+                  "CSV angle_deg,radius_m: the outline's radius about the flat top's centre in "
+                  "1° sectors, from the camera's x axis towards image-up (the drape profile)");
   sub->add_option("--silhouette", a->silhouette_path,
                   "PNG: the left image with the measured silhouette outlined (magenta; the "
                   "capture's mask in green)");

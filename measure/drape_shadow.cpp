@@ -343,6 +343,15 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
   out.coefficient =
       (out.shadow_area_m2 - out.disk_area_m2) / (out.specimen_area_m2 - out.disk_area_m2);
   out.nodes = CountShadowNodes(out.shadow, Vector2d::Zero());
+  {
+    // ShadowRadiusProfile's sector k starts at −180° + k°.
+    const std::vector<double> r = ShadowRadiusProfile(out.shadow, Vector2d::Zero(), 360);
+    out.radius_profile_m.assign(360, 0.0);
+    for (int k = 0; k < 360; ++k) out.radius_profile_m[(k + 180) % 360] = r[k];
+    out.radius_min_m = *std::min_element(r.begin(), r.end());
+    out.radius_max_m = *std::max_element(r.begin(), r.end());
+    for (double v : r) out.radius_mean_m += v / 360;
+  }
 
   // The outline's two uncertainties, each as a width along the outline's length (of the shadow
   // raster's outer contour).

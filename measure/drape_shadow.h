@@ -15,6 +15,7 @@
 /// outline (holes filled), as Cusick's traced outline measures it. The nodes are counted on the
 /// outline about the flat top's centre (CountShadowNodes).
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -57,6 +58,11 @@ struct CaptureDrape {
   double specimen_area_m2 = 0;  ///< A_D = π (d_specimen / 2)², m²
   double disk_area_m2 = 0;      ///< A_d = π (d_disk / 2)², m²
   int nodes = 0;                ///< the outline's nodes (folds)
+  /// The outline's radius about the flat top's centre in 360 sectors of 1°: element k covers the
+  /// angles [k°, k + 1°) from e1 (the camera's x axis) towards e2 (image-up), m. The drape profile
+  /// (its nodes' sizes and places); 0 in a sector the shadow does not reach.
+  std::vector<double> radius_profile_m;
+  double radius_mean_m = 0, radius_min_m = 0, radius_max_m = 0;  ///< over the 360 sectors, m
   Vector3d plane_point_m = Vector3d::Zero();  ///< the flat top's centroid, left camera frame, m
   Vector3d plane_normal = Vector3d::UnitZ();  ///< its unit normal, towards the camera
   double plane_rms_m = 0;          ///< RMS distance of the flat top's points from the plane, m

@@ -44,10 +44,11 @@ fs::path* CusickCli::dir_ = nullptr;
 
 TEST_F(CusickCli, MeasuresTheDrapeAndWritesItsJsonAndPictures) {
   const fs::path out = *dir_ / "drape.json", picture = *dir_ / "shadow.png",
-                 silhouette = *dir_ / "silhouette.png";
-  const auto r = RunDrapelab("cusick --capture " + Cap() + " --calib " + Calib() + " --out " +
-                             ShellQuote(out) + " --picture " + ShellQuote(picture) +
-                             " --silhouette " + ShellQuote(silhouette));
+                 silhouette = *dir_ / "silhouette.png", profile = *dir_ / "profile.csv";
+  const auto r =
+      RunDrapelab("cusick --capture " + Cap() + " --calib " + Calib() + " --out " +
+                  ShellQuote(out) + " --picture " + ShellQuote(picture) + " --silhouette " +
+                  ShellQuote(silhouette) + " --profile " + ShellQuote(profile));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::printf("%s", r.output.c_str());
   EXPECT_NE(r.output.find("Cusick drape coefficient "), std::string::npos);
@@ -68,6 +69,18 @@ TEST_F(CusickCli, MeasuresTheDrapeAndWritesItsJsonAndPictures) {
                   (j.at("specimen_area_m2").get<double>() - j.at("disk_area_m2").get<double>()),
               1e-12);
   EXPECT_EQ(j.at("warning").get<std::string>(), "");
+  // The profile: a header and 360 sectors, their radii between the JSON's minimum and maximum.
+  std::ifstream pin(profile);
+  std::string line;
+  std::getline(pin, line);
+  EXPECT_EQ(line, "angle_deg,radius_m");
+  int sectors = 0;
+  for (; std::getline(pin, line); ++sectors) {
+    const double radius = std::stod(line.substr(line.find(',') + 1));
+    EXPECT_GE(radius, j.at("radius_min_m").get<double>() - 1e-9);
+    EXPECT_LE(radius, j.at("radius_max_m").get<double>() + 1e-9);
+  }
+  EXPECT_EQ(sectors, 360);
 
   // The capture's mask alone: a smaller silhouette, a smaller shadow.
   const fs::path mask_only = *dir_ / "mask_only.json";

@@ -116,6 +116,18 @@ TEST(DrapeShadow, TheBundledCusickDrapeFromAboveHoldsItsTrueCoefficient) {
   ExpectMatchesTruth(sgbm, one_m.truth);
   // What stereo matching and segmentation change: less than a pixel along the outline.
   EXPECT_LT(std::abs(sgbm.shadow_area_m2 - exact.shadow_area_m2), exact.outline_uncertainty_m2);
+  // The drape profile: 360 sectors; the star-shaped shadow's area is ½ Σ r² Δθ, to 2 %: the
+  // largest radius in each 1° sector overstates a ragged outline (by 1.1 % here).
+  ASSERT_EQ(sgbm.radius_profile_m.size(), 360u);
+  double half_r2 = 0;
+  for (double r2 : sgbm.radius_profile_m) half_r2 += 0.5 * r2 * r2 * (2 * M_PI / 360);
+  std::printf("profile: radius %.1f–%.1f mm, mean %.1f mm; ½ Σ r² Δθ %.5f m² against %.5f m²\n",
+              1e3 * sgbm.radius_min_m, 1e3 * sgbm.radius_max_m, 1e3 * sgbm.radius_mean_m, half_r2,
+              sgbm.shadow_area_m2);
+  EXPECT_NEAR(half_r2, sgbm.shadow_area_m2, 0.02 * sgbm.shadow_area_m2);
+  EXPECT_LE(sgbm.radius_max_m, 0.15 + 0.01);
+  EXPECT_GE(sgbm.radius_min_m, 0.08);
+
   // The silhouette from the colour image, at half intensity, is closer to the truth than the
   // capture's mask (which keeps only pixels with depth).
   const double iou_silhouette = Iou(sgbm.silhouette, r.mask_left);
