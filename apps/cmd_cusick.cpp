@@ -77,11 +77,8 @@ int RunCusick(const CusickArgs& a) {
   DRAPELAB_CHECK_INPUT(!cap.depth.empty() || !cap.points.empty(),
                        a.capture_path << ": no /capture/depth (a --rectified capture has "
                                          "disparity only; capture with --calib)");
-  const StereoCalibration calib = capture::ReadCalibrationYaml(a.calib_path);
-  DRAPELAB_CHECK_INPUT(calib.image_width == cap.mask.cols && calib.image_height == cap.mask.rows,
-                       a.calib_path << ": calibration is for " << calib.image_width << "×"
-                                    << calib.image_height << " images, the capture is "
-                                    << cap.mask.cols << "×" << cap.mask.rows);
+  const StereoCalibration calib =
+      capture::ReadCalibrationYamlFor(a.calib_path, cap.mask.cols, cap.mask.rows, "the capture");
 
   const measure::CaptureDrape d = measure::CusickDrapeFromCapture(cap, &calib, options);
 

@@ -55,12 +55,8 @@ int RunMaps(const MapsOptions& o) {
     const capture::Capture cap = datasets::ReadCapture(file);
     options.image = cap.color;
     if (!o.calib_path.empty()) {
-      const StereoCalibration calib = capture::ReadCalibrationYaml(o.calib_path);
-      DRAPELAB_CHECK_INPUT(
-          calib.image_width == cap.color.cols && calib.image_height == cap.color.rows,
-          o.calib_path << ": calibration is for " << calib.image_width << "×" << calib.image_height
-                       << " images, " << o.capture_path << " is " << cap.color.cols << "×"
-                       << cap.color.rows);
+      const StereoCalibration calib = capture::ReadCalibrationYamlFor(
+          o.calib_path, cap.color.cols, cap.color.rows, o.capture_path);
       options.camera = calib.left;
     } else {
       CameraIntrinsics camera;

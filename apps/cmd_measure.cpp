@@ -77,13 +77,9 @@ int RunMeasure(const MeasureArgs& a) {
                                                  << "×" << cap.color.rows << " capture "
                                                  << a.capture_path);
   std::optional<StereoCalibration> calib;
-  if (!a.calib_path.empty()) calib = capture::ReadCalibrationYaml(a.calib_path);
-  if (calib) {
-    DRAPELAB_CHECK_INPUT(
-        calib->image_width == cap.color.cols && calib->image_height == cap.color.rows,
-        a.calib_path << ": calibration is for " << calib->image_width << "×" << calib->image_height
-                     << " images, the capture is " << cap.color.cols << "×" << cap.color.rows);
-  }
+  if (!a.calib_path.empty())
+    calib = capture::ReadCalibrationYamlFor(a.calib_path, cap.color.cols, cap.color.rows,
+                                            "the capture");
   DRAPELAB_CHECK_INPUT(
       calib || !cap.points.empty(),
       a.capture_path << ": has no /capture/points; give --calib to back-project the depth map");

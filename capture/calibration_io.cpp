@@ -153,4 +153,14 @@ void WriteCalibrationYaml(const std::filesystem::path& path, const StereoCalibra
   WriteString(path, fs.releaseAndGetString());
 }
 
+StereoCalibration ReadCalibrationYamlFor(const std::filesystem::path& path, int width, int height,
+                                         const std::string& images) {
+  StereoCalibration calib = ReadCalibrationYaml(path);
+  DRAPELAB_CHECK_INPUT(calib.image_width == width && calib.image_height == height,
+                       path.string() << ": calibration is for " << calib.image_width << "×"
+                                     << calib.image_height << " images, " << images << " is "
+                                     << width << "×" << height);
+  return calib;
+}
+
 }  // namespace drapelab::capture

@@ -12,6 +12,11 @@ namespace drapelab::capture {
 /// Reads and validates calib.yaml. Throws InputError naming the file and the missing/bad key.
 StereoCalibration ReadCalibrationYaml(const std::filesystem::path& path);
 
+/// ReadCalibrationYaml for images of width × height pixels: also throws InputError, "<path>:
+/// calibration is for W×H images, <images> is width×height", when it was made for another size.
+StereoCalibration ReadCalibrationYamlFor(const std::filesystem::path& path, int width, int height,
+                                         const std::string& images);
+
 /// Writes calib.yaml atomically (temporary file + rename). Extra fields (per-view errors etc.)
 /// may follow the required ones.
 void WriteCalibrationYaml(const std::filesystem::path& path, const StereoCalibration& calibration);

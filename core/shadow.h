@@ -46,6 +46,12 @@ ShadowRaster RasterizeShadow(const MatrixX3d& xyz_m, const MatrixX3i& triangles,
                              double resolution_m, bool fill_holes,
                              const Vector3d& e1_hint = Vector3d::Zero());
 
+/// The Cusick drape coefficient DC = (A_s − A_d) / (A_D − A_d) of a shadow A_s on a disk A_d
+/// under a flat specimen A_D (all m²; Cusick 1968).
+inline double CusickCoefficient(double shadow_m2, double specimen_m2, double disk_m2) {
+  return (shadow_m2 - disk_m2) / (specimen_m2 - disk_m2);
+}
+
 /// The outline's radius about `centre` (in-plane coordinates, m) in `num_bins` equal sectors:
 /// the largest distance from it to the centre of a covered cell in each sector (0 where none).
 std::vector<double> ShadowRadiusProfile(const ShadowRaster& shadow, const Vector2d& centre_m,

@@ -40,8 +40,18 @@ void CaptureDrapeOptions::Check() const {
 
 namespace {
 
+// The median of a histogram of n grey levels (0 when n is 0).
+int HistogramMedian(const int (&hist)[256], int64_t n) {
+  int64_t seen = 0;
+  for (int v = 0; v < 256; ++v) {
+    seen += hist[v];
+    if (n > 0 && 2 * seen >= n) return v;
+  }
+  return 0;
+}
+
 // The median grey of `grey`'s pixels where `where` is nonzero (0 where none).
-uint8_t MedianGrey(const cv::Mat& grey, const cv::Mat& where) {
+int MedianGrey(const cv::Mat& grey, const cv::Mat& where) {
   int hist[256] = {0};
   int64_t n = 0;
   for (int y = 0; y < grey.rows; ++y)
@@ -50,12 +60,7 @@ uint8_t MedianGrey(const cv::Mat& grey, const cv::Mat& where) {
         ++hist[grey.at<uint8_t>(y, x)];
         ++n;
       }
-  int64_t seen = 0;
-  for (int v = 0; v < 256; ++v) {
-    seen += hist[v];
-    if (n > 0 && 2 * seen >= n) return static_cast<uint8_t>(v);
-  }
-  return 0;
+  return HistogramMedian(hist, n);
 }
 
 struct Plane {
@@ -133,7 +138,7 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
     // an edge blurred symmetrically. Up to outline_growth_px rings.
     cv::Mat grey;
     cv::cvtColor(capture.color, grey, cv::COLOR_BGR2GRAY);
-    const uint8_t background = MedianGrey(grey, cloth.mask == 0);
+    const int background = MedianGrey(grey, cloth.mask == 0);
     for (int ring = 0; ring < options.outline_growth_px; ++ring) {
       cv::Mat grown;
       cv::dilate(cloth.mask, grown, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3)));
@@ -150,12 +155,8 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
               ++hist[grey.at<uint8_t>(yy, xx)];
               ++n;
             }
-          int level = 0;
-          for (int seen = 0; level < 255; ++level) {
-            seen += hist[level];
-            if (2 * seen >= n) break;
-          }
-          if (2.0 * grey.at<uint8_t>(y, x) > background + level) join.emplace_back(x, y);
+          const int level = HistogramMedian(hist, n);
+          if (2 * grey.at<uint8_t>(y, x) > background + level) join.emplace_back(x, y);
         }
       if (join.empty()) break;
       for (const cv::Point& q : join) cloth.mask.at<uint8_t>(q) = 255;
@@ -340,8 +341,10 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
   out.shadow_area_m2 = out.shadow.area_m2();
   out.filled_area_m2 =
       static_cast<double>(out.shadow.num_filled) * out.shadow.cell_m * out.shadow.cell_m;
-  out.coefficient =
-      (out.shadow_area_m2 - out.disk_area_m2) / (out.specimen_area_m2 - out.disk_area_m2);
+  auto dc = [&](double shadow_m2) {
+    return CusickCoefficient(shadow_m2, out.specimen_area_m2, out.disk_area_m2);
+  };
+  out.coefficient = dc(out.shadow_area_m2);
   out.nodes = CountShadowNodes(out.shadow, Vector2d::Zero());
   {
     // ShadowRadiusProfile's sector k starts at −180° + k°.
@@ -396,31 +399,20 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
         footprint_sum += p.z() * px_over_z;
         ++n;
       }
-    // The outline's length on its radius profile about the flat top's centre (1° sectors; the
-    // raster's own contour is a staircase of cells, twice as long).
+    // The outline's length on its radius profile (1° sectors; the raster's own contour is a
+    // staircase of cells, twice as long).
+    const std::vector<double>& r = out.radius_profile_m;
     double outline_m = 0;
-    {
-      const std::vector<double> r = ShadowRadiusProfile(out.shadow, Vector2d::Zero(), 360);
-      const double dtheta = 2 * M_PI / 360;
-      for (size_t k = 0; k < r.size(); ++k)
-        outline_m += std::hypot(r[k] * dtheta, r[(k + 1) % r.size()] - r[k]);
-    }
+    for (size_t k = 0; k < r.size(); ++k)
+      outline_m += std::hypot(r[k] * 2 * M_PI / r.size(), r[(k + 1) % r.size()] - r[k]);
     out.outline_length_m = outline_m;
     out.hidden_area_bound_m2 = n > 0 ? hidden_sum / n * outline_m : 0;
     out.outline_uncertainty_m2 = n > 0 ? footprint_sum / n * outline_m : 0;
-    auto dc = [&](double shadow_m2) {
-      return (shadow_m2 - out.disk_area_m2) / (out.specimen_area_m2 - out.disk_area_m2);
-    };
     out.coefficient_lower = dc(out.shadow_area_m2 - out.outline_uncertainty_m2);
     out.coefficient_upper =
         dc(out.shadow_area_m2 + out.outline_uncertainty_m2 + out.hidden_area_bound_m2);
   }
 
-  std::ostringstream w;
-  if (out.flat_area_m2 < 0.5 * out.disk_area_m2)
-    w << "the flat top (" << out.flat_area_m2 << " m²) is less than half the disk's area ("
-      << out.disk_area_m2
-      << " m²): is the camera looking down on the tester, and is --disk-diameter-mm right?";
   if (out.shadow_area_m2 - out.outline_uncertainty_m2 > out.specimen_area_m2) {
     // A drape's shadow is no larger than the flat specimen (DC ≤ 1).
     std::ostringstream f;
@@ -431,6 +423,11 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
          "or the specimen's diameter is wrong, or the mask holds more than the cloth";
     throw FailureError(f.str());
   }
+  std::ostringstream w;
+  if (out.flat_area_m2 < 0.5 * out.disk_area_m2)
+    w << "the flat top (" << out.flat_area_m2 << " m²) is less than half the disk's area ("
+      << out.disk_area_m2
+      << " m²): is the camera looking down on the tester, and is --disk-diameter-mm right?";
   if (out.pixels_off_specimen > 0.01 * out.cloth_pixels) {
     if (!w.str().empty()) w << "; ";
     w << out.pixels_off_specimen << " of the silhouette's " << out.cloth_pixels

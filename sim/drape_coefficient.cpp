@@ -31,8 +31,7 @@ DrapeCoefficient CusickDrapeCoefficient(const ClothMesh& draped, const Obstacle&
   out.shadow_area_m2 = shadow.area_m2();
   out.resolution_m = shadow.cell_m;
   out.nodes = CountShadowNodes(shadow, Vector2d::Zero());
-  out.coefficient =
-      (out.shadow_area_m2 - out.disk_area_m2) / (out.specimen_area_m2 - out.disk_area_m2);
+  out.coefficient = CusickCoefficient(out.shadow_area_m2, out.specimen_area_m2, out.disk_area_m2);
   return out;
 }
 
