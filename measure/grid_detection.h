@@ -271,8 +271,12 @@ struct TemplateFitOptions {
   /// as an intensity misfit of robust_scale (the robust loss's scale, 0..255 intensity units).
   double prior_scale_px = 1.0;
   double robust_scale = 20.0;
-  /// Kept only when R² ≥ min_r2 and c1 ≥ min_contrast_ratio × the detected corners' median c1.
-  /// min_r2 is the 5th percentile of R² over detected corners on the bundled scenes (0.86).
+  /// Kept only when R² ≥ min_r2 and the relative line contrast c1 / (255 − c0)
+  /// (TemplateFit::relative_contrast) lies within min_contrast_ratio of the detected corners'
+  /// median, both ways. Relative, so that shade (a fold's far side, a roll) does not refuse a
+  /// print that is there: on bundled corner_fold's roll the rim corner (19,7) has 0.46 of the
+  /// scene's absolute contrast and 1.00 of its relative one. min_r2 is the 5th percentile of R²
+  /// over detected corners on the bundled scenes (0.86).
   double min_r2 = 0.85;
   double min_contrast_ratio = 0.5;
   /// Rounds: corners placed in one round are neighbours in the next.

@@ -450,6 +450,7 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   fit->px = Apply(w.H(x), Vector2d::Zero());
   fit->r2 = r2;
   fit->contrast = coef(3);
+  fit->relative_contrast = 255.0 - coef(0) > 0 ? coef(3) / (255.0 - coef(0)) : kNaN;
   fit->line_width_pitch = w.free_shape ? x(8) : w.width;
   fit->blur_px = w.free_shape ? x(9) : w.blur;
   fit->num_pixels = w.NumUsed();
@@ -473,7 +474,7 @@ std::optional<GridTemplateFitter::Look> GridTemplateFitter::LearnScene(
   cv::parallel_for_(cv::Range(0, n_ref), [&](const cv::Range& range) {
     for (int k = range.start; k < range.end; ++k) {
       const Corner& c = *full[(static_cast<size_t>(k) * full.size()) / n_ref];
-      ok[k] = Fit(c.i, c.j, corners, 0, 0, &fits[k]) && fits[k].contrast > 0;
+      ok[k] = Fit(c.i, c.j, corners, 0, 0, &fits[k]) && fits[k].relative_contrast > 0;
     }
   });
   std::vector<double> widths, blurs, contrasts;
@@ -481,7 +482,7 @@ std::optional<GridTemplateFitter::Look> GridTemplateFitter::LearnScene(
     if (ok[k]) {
       widths.push_back(fits[k].line_width_pitch);
       blurs.push_back(fits[k].blur_px);
-      contrasts.push_back(fits[k].contrast);
+      contrasts.push_back(fits[k].relative_contrast);
     }
   if (widths.empty()) return look_;
   auto median = [](std::vector<double> v) {
@@ -492,10 +493,11 @@ std::optional<GridTemplateFitter::Look> GridTemplateFitter::LearnScene(
   return look_;
 }
 
-bool GridTemplateFitter::Accepted(const TemplateFit& f, double contrast) const {
+bool GridTemplateFitter::Accepted(const TemplateFit& f, double relative_contrast) const {
   // (Written so that a NaN fails.)
-  return f.r2 >= options_.min_r2 && f.contrast >= options_.min_contrast_ratio * contrast &&
-         f.contrast <= contrast / options_.min_contrast_ratio;
+  return f.r2 >= options_.min_r2 &&
+         f.relative_contrast >= options_.min_contrast_ratio * relative_contrast &&
+         f.relative_contrast <= relative_contrast / options_.min_contrast_ratio;
 }
 
 bool GridTemplateFitter::Fittable(int i, int j) const {
@@ -537,7 +539,8 @@ int GridTemplateFitter::RefineBorderCorners(std::vector<Corner>* corners) const 
       const Corner& c = detected[border[q]];
       TemplateFit f;
       if (Fit(c.i, c.j, detected, look->width_pitch, look->blur_px, &f) &&
-          Accepted(f, look->contrast) && (f.px - c.px).norm() <= options_.refine_max_shift_px)
+          Accepted(f, look->relative_contrast) &&
+          (f.px - c.px).norm() <= options_.refine_max_shift_px)
         refined[q] = f.px;
     }
   });
@@ -594,7 +597,7 @@ int GridTemplateFitter::AddCorners(std::vector<Corner>* corners,
     for (size_t q = 0; q < to_fit.size(); ++q) {
       const Key& key = to_fit[q];
       const TemplateFit& f = fits[q];
-      if (!fitted[q] || !Accepted(f, look->contrast)) continue;
+      if (!fitted[q] || !Accepted(f, look->relative_contrast)) continue;
       const int x = static_cast<int>(std::lround(f.px.x())),
                 y = static_cast<int>(std::lround(f.px.y()));
       if (x < 0 || y < 0 || x >= images_.inside.cols || y >= images_.inside.rows ||

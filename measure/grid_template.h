@@ -41,9 +41,13 @@ struct TemplateFit {
   Vector2d px = Vector2d::Zero();  ///< H(0,0), pixels
   double r2 = 0;                   ///< share of the window's intensity variance explained
   double contrast = 0;             ///< c1, intensity units (0..255) of the lines over the cloth
-  double line_width_pitch = 0;     ///< w
-  double blur_px = 0;              ///< σ
-  int num_pixels = 0;              ///< pixels in the window
+  /// c1 / (255 − c0): the lines' darkness as a share of the cloth's brightness beside them (c0,
+  /// the model's intensity at the crossing without the lines; NaN where 255 − c0 ≤ 0). Shading
+  /// scales cloth and lines alike and leaves it unchanged (so does a gamma curve).
+  double relative_contrast = 0;
+  double line_width_pitch = 0;  ///< w
+  double blur_px = 0;           ///< σ
+  int num_pixels = 0;           ///< pixels in the window
 };
 
 /// The images the fits read, made from stage 1's squares alone (so that they can be made on
@@ -85,9 +89,9 @@ class GridTemplateFitter {
   /// Made by Prepare() on the first fit, unless the constructor was given them.
   mutable TemplateImages images_;
   void Prepare() const;
-  /// The print as the image shows it: line width (pitches), blur (px), line contrast (0..255).
+  /// The print as the image shows it: line width (pitches), blur (px), relative line contrast.
   struct Look {
-    double width_pitch = 0, blur_px = 0, contrast = 0;
+    double width_pitch = 0, blur_px = 0, relative_contrast = 0;
   };
   /// Learnt on the first call from options_.num_reference_corners detected corners with four
   /// squares, then kept; none when no such corner fits.
@@ -96,7 +100,7 @@ class GridTemplateFitter {
   mutable std::optional<Look> look_;
   /// The detection's pitch estimate (SquareSet::pitch_px), 25 px without one.
   double PitchPx() const;
-  bool Accepted(const TemplateFit& f, double contrast) const;
+  bool Accepted(const TemplateFit& f, double relative_contrast) const;
   /// Has a square of its own, and inside the grid squares on both sides of both its lines.
   bool Fittable(int i, int j) const;
   /// Has a square of its own, but inside the grid squares on one side of one of its lines only.

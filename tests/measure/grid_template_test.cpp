@@ -192,6 +192,47 @@ TEST(GridTemplate, RefusesAnIntersectionWhosePrintIsNotThere) {
       1);
 }
 
+TEST(GridTemplate, PlacesAnIntersectionInTheShade) {
+  // The channel around (10,12) darkened to 35 % (within 2 pitches, back to full brightness at 3),
+  // as on the shaded side of a fold: cloth and lines darken alike, so the lines' absolute contrast
+  // falls to about a third of the scene's while their contrast relative to the cloth beside them
+  // stays. The fit must place it as in the light.
+  const auto& det = Detection();
+  GridDetection shaded = det;
+  shaded.squares.channel = det.squares.channel.clone();
+  const Vector2d p = Truth(10, 12);
+  const double pitch_px = (Truth(11, 12) - p).norm();
+  for (int y = 0; y < shaded.squares.channel.rows; ++y)
+    for (int x = 0; x < shaded.squares.channel.cols; ++x) {
+      const double r = (Vector2d(x, y) - p).norm() / pitch_px;
+      const double shade = r <= 2 ? 0.35 : r >= 3 ? 1.0 : 0.35 + 0.65 * (r - 2);
+      uchar& v = shaded.squares.channel.at<uchar>(y, x);
+      v = cv::saturate_cast<uchar>(shade * v);
+    }
+  std::vector<Corner> corners = Without(det.corners, {{10, 12}});
+  const GridTemplateFitter fitter(shaded.squares, shaded.lattice, Scene().grid, {});
+  const GridTemplateFitter light(det.squares, det.lattice, Scene().grid, {});
+  TemplateFit in_shade, in_light;
+  ASSERT_TRUE(fitter.Fit(10, 12, corners, 0.1, 0.7, &in_shade));
+  ASSERT_TRUE(light.Fit(10, 12, corners, 0.1, 0.7, &in_light));
+  std::cout << "contrast in the light " << in_light.contrast << " (relative "
+            << in_light.relative_contrast << "), in the shade " << in_shade.contrast
+            << " (relative " << in_shade.relative_contrast << ")\n";
+  // The shade takes the absolute contrast below half the light's (a rule on it would refuse) ...
+  EXPECT_LT(in_shade.contrast, 0.5 * in_light.contrast);
+  // ... and leaves the relative contrast within 10 %.
+  EXPECT_NEAR(in_shade.relative_contrast, in_light.relative_contrast,
+              0.1 * in_light.relative_contrast);
+  std::vector<CornerNotPlaced> not_placed = {{10, 12, CornerDrop::kFitTooFar}};
+  ASSERT_EQ(fitter.AddCorners(&corners, &not_placed), 1);
+  const auto it = std::find_if(corners.begin(), corners.end(),
+                               [](const Corner& c) { return c.i == 10 && c.j == 12; });
+  ASSERT_NE(it, corners.end());
+  const double e = (it->px - p).norm();
+  std::cout << "(10,12) in the shade placed " << e << " px from its truth\n";
+  EXPECT_LE(e, 0.1);
+}
+
 TEST(GridTemplate, FitsALargePrintOnACoarserRaster) {
   // A close-up: 11×9 lines at a pitch of about 75 px (f = 3750 px at 1 m), sampled every 2nd
   // pixel. Every 3rd intersection, its own corner left out.

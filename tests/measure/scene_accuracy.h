@@ -75,7 +75,10 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
   }
   const MeasureResult m = MeasureCapture(cap, grid, r.right, &r.calibration, measure_options);
 
-  if (std::getenv("MEASURE_VERBOSE")) std::cout << "left " << m.left.NotPlacedReport(60) << "\n";
+  if (std::getenv("MEASURE_VERBOSE")) {
+    std::cout << "left " << m.left.NotPlacedReport(60) << "\n";
+    if (m.right) std::cout << "right " << m.right->NotPlacedReport(60) << "\n";
+  }
   const auto& t = r.corners;
   int visible = 0;
   std::map<std::pair<int, int>, int> truth_of;
