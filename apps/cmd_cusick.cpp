@@ -185,7 +185,7 @@ int RunCusick(const CusickArgs& a) {
   }
   if (!a.profile_path.empty()) {
     std::ostringstream csv;
-    csv << "angle_deg,radius_m\n" << std::setprecision(6);
+    csv << "angle_deg,radius_m\n" << std::setprecision(9);
     for (int k = 0; k < static_cast<int>(d.radius_profile_m.size()); ++k)
       csv << k + 0.5 << "," << d.radius_profile_m[k] << "\n";
     WriteTextFileAtomically(a.profile_path, csv.str());

@@ -1,7 +1,10 @@
 #include "sim/cloth_energy.h"
 
 #include <algorithm>
+#include <limits>
+#include <map>
 #include <thread>
+#include <utility>
 
 #include "core/error.h"
 #include "sim/element_kernels.h"
@@ -22,6 +25,27 @@ ClothEnergy::ClothEnergy(const DrapeProblem& problem, std::vector<int> free_slot
                                             mesh.uv.row(c).transpose());
     for (int k = 0; k < 3; ++k)
       lumped_area_[mesh.triangles(t, k)] += triangle_rest_[t].area_m2 / 3.0;
+  }
+  // The contact points on the edges (ContactEdge), each edge once.
+  const int samples = problem_.obstacles.empty() ? 0 : problem_.contact_edge_samples;
+  if (samples > 0) {
+    std::map<std::pair<int, int>, size_t> edge_of;
+    // Pair index in triangle_slots: (0,0) (0,1) (0,2) (1,1) (1,2) (2,2).
+    constexpr int kPair[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+    for (int t = 0; t < m; ++t)
+      for (int k = 0; k < 3; ++k) {
+        const int ka = k, kb = (k + 1) % 3;
+        const int a = mesh.triangles(t, ka), b = mesh.triangles(t, kb);
+        const auto key = std::minmax(a, b);
+        if (!edge_of.try_emplace({key.first, key.second}, contact_edges_.size()).second) continue;
+        ContactEdge e;
+        e.a = a;
+        e.b = b;
+        e.triangle = t;
+        e.pair = kPair[ka][kb];
+        e.point_weight_m2 = 0.5 * (lumped_area_[a] + lumped_area_[b]);
+        contact_edges_.push_back(e);
+      }
   }
   hinges_ = BuildHinges(mesh);
   hinge_rest_.resize(hinges_.size());
@@ -169,6 +193,9 @@ EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material
   const bool has_external = problem_.external_force_N.rows() == n;
   const bool projected = mode != HessianMode::kExact;
   const bool has_attraction = problem_.attraction_stiffness_N_m.size() == n;
+  // Each vertex's distance to the nearest obstacle (m; for the edge points' quick rejection).
+  Eigen::VectorXd clearance_m;
+  if (!contact_edges_.empty()) clearance_m.setConstant(n, std::numeric_limits<double>::infinity());
   for (int v = 0; v < n; ++v) {
     const Vector3d x(xyz(v, 0), xyz(v, 1), xyz(v, 2));
     const Vector3d dx = x - rest_xyz.row(v).transpose();
@@ -189,6 +216,9 @@ EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material
         hessian->AddDiagonalBlock(free_slot_[v], k * Eigen::Matrix3d::Identity());
     }
     if (!problem_.obstacles.empty()) {
+      if (clearance_m.size() > 0)
+        for (const Obstacle& o : problem_.obstacles)
+          clearance_m[v] = std::min(clearance_m[v], ComputeSignedDistance(o, x).phi_m);
       const ContactEnergy c = VertexContactEnergy(
           problem_.obstacles, problem_.contact_stiffness_N_m3, lumped_area_[v], x, projected);
       if (c.energy_J > 0) {
@@ -199,7 +229,45 @@ EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material
       }
     }
   }
+  if (!contact_edges_.empty())
+    AddEdgeContact(xyz, clearance_m, projected, gradient, hessian, terms);
   return terms;
+}
+
+void ClothEnergy::AddEdgeContact(const MatrixX3d& xyz, const Eigen::VectorXd& clearance_m,
+                                 bool projected, Eigen::VectorXd* gradient,
+                                 HessianAssembler* hessian, EnergyTerms& terms) const {
+  const int samples = problem_.contact_edge_samples;
+  for (const ContactEdge& e : contact_edges_) {
+    const Vector3d xa = xyz.row(e.a).transpose(), xb = xyz.row(e.b).transpose();
+    const double length = (xb - xa).norm();
+    // The signed distance is 1-Lipschitz: a point at t along the edge is at least
+    // max(φ_a − t L, φ_b − (1 − t) L) from every obstacle.
+    if (clearance_m[e.a] > length || clearance_m[e.b] > length) continue;
+    for (int k = 1; k <= samples; ++k) {
+      const double t = static_cast<double>(k) / (samples + 1);
+      if (clearance_m[e.a] > t * length || clearance_m[e.b] > (1 - t) * length) continue;
+      const Vector3d x = (1 - t) * xa + t * xb;
+      const ContactEnergy c = VertexContactEnergy(
+          problem_.obstacles, problem_.contact_stiffness_N_m3, e.point_weight_m2, x, projected);
+      if (!(c.energy_J > 0)) continue;
+      terms.contact_J += c.energy_J;
+      terms.max_penetration_m = std::max(terms.max_penetration_m, c.max_penetration_m);
+      // x = (1 − t) x_a + t x_b: the point's gradient and Hessian carried to its two vertices.
+      if (gradient) {
+        gradient->segment<3>(3 * e.a) += (1 - t) * c.gradient_N;
+        gradient->segment<3>(3 * e.b) += t * c.gradient_N;
+      }
+      if (!hessian) continue;
+      const int sa = free_slot_[e.a], sb = free_slot_[e.b];
+      if (sa >= 0) hessian->AddDiagonalBlock(sa, (1 - t) * (1 - t) * c.hessian_N_m);
+      if (sb >= 0) hessian->AddDiagonalBlock(sb, t * t * c.hessian_N_m);
+      const Matrix3d off = (1 - t) * t * c.hessian_N_m;  // symmetric
+      HessianAssembler::AddBlock(
+          hessian->triangle_slots(e.triangle).pair[e.pair],
+          [&](int r, int col) { return off(r, col); }, hessian->matrix().values.data());
+    }
+  }
 }
 
 Eigen::VectorXd ClothEnergy::ParameterGradient(const MatrixX3d& xyz,

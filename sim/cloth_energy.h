@@ -64,6 +64,20 @@ class ClothEnergy {
   std::vector<HingeRest> hinge_rest_;
   std::vector<double> hinge_factor_;  ///< ½‖ē‖²/(Ā1+Ā2) per hinge, m⁰ (energy = B·this·θ²)
   Eigen::VectorXd lumped_area_;
+  /// Contact points on the edges (DrapeProblem::contact_edge_samples = S, at t = k/(S+1) along
+  /// each): each weighs as its two vertices on average, ½(ā_a + ā_b), so that the penalty's
+  /// stiffness against a sharp rim, which touches the cloth along a line, does not fall as S rises.
+  struct ContactEdge {
+    int a = 0, b = 0;  ///< vertices
+    int triangle = 0;  ///< a triangle holding the edge, for the Hessian's (a, b) block
+    int pair = 0;      ///< that block's index in HessianAssembler::triangle_slots(triangle)
+    double point_weight_m2 = 0;  ///< rest area each of its points weighs, m²
+  };
+  std::vector<ContactEdge> contact_edges_;
+  /// Adds the edge points' contact (energy, gradient, Hessian on the free DOFs).
+  void AddEdgeContact(const MatrixX3d& xyz, const Eigen::VectorXd& clearance_m, bool projected,
+                      Eigen::VectorXd* gradient, HessianAssembler* hessian,
+                      EnergyTerms& terms) const;
 };
 
 }  // namespace drapelab::sim

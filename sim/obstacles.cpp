@@ -46,6 +46,13 @@ SignedDistance ComputeSignedDistance(const Obstacle& o, const Vector3d& x) {
         const Vector3d r = x - clamped;
         d.phi_m = r.norm();
         d.gradient = d.phi_m > 0 ? Vector3d(r / d.phi_m) : Vector3d::UnitZ();
+        // Distance to the nearest face, edge or corner: (P − ∇φ∇φᵀ)/φ, P the projector on the
+        // axes the point lies beyond the box along.
+        if (d.phi_m > 0) {
+          Matrix3d P = Matrix3d::Zero();
+          for (int k = 0; k < 3; ++k) P(k, k) = r[k] != 0 ? 1.0 : 0.0;
+          d.hessian_1_m = (P - d.gradient * d.gradient.transpose()) / d.phi_m;
+        }
       }
       break;
     }
@@ -56,6 +63,9 @@ SignedDistance ComputeSignedDistance(const Obstacle& o, const Vector3d& x) {
       const Vector3d radial = rel - h * o.normal;
       const double rho = radial.norm();
       const Vector3d er = rho > 1e-12 ? Vector3d(radial / rho) : Vector3d::UnitX();
+      // The projector on the direction about the axis (∇²ρ = this / ρ).
+      const Matrix3d tangential =
+          Matrix3d::Identity() - o.normal * o.normal.transpose() - er * er.transpose();
       const double depth_top = -h, depth_bottom = h + o.thickness_m, depth_side = o.radius_m - rho;
       if (depth_top > 0 && depth_bottom > 0 && depth_side > 0) {
         if (depth_top <= depth_bottom && depth_top <= depth_side) {
@@ -67,6 +77,7 @@ SignedDistance ComputeSignedDistance(const Obstacle& o, const Vector3d& x) {
         } else {
           d.phi_m = -depth_side;
           d.gradient = er;
+          if (rho > 1e-12) d.hessian_1_m = tangential / rho;  // ∇²ρ
         }
       } else {
         // Outside: distance to the nearest point of the solid in the (radial, axial) plane.
@@ -75,6 +86,14 @@ SignedDistance ComputeSignedDistance(const Obstacle& o, const Vector3d& x) {
         d.phi_m = std::hypot(dr, dh);
         d.gradient =
             d.phi_m > 0 ? Vector3d((dr * er + dh * o.normal) / d.phi_m) : Vector3d(o.normal);
+        // φ² = dr² + dh²: ∇²φ = (dr ∇²ρ + [dr > 0] e_r e_rᵀ + [dh ≠ 0] n nᵀ − ∇φ∇φᵀ) / φ, with
+        // ∇²ρ = (I − n nᵀ − e_r e_rᵀ) / ρ.
+        if (d.phi_m > 0 && rho > 1e-12) {
+          Matrix3d H = -d.gradient * d.gradient.transpose();
+          if (dr > 0) H += dr * tangential / rho + er * er.transpose();
+          if (dh != 0) H += o.normal * o.normal.transpose();
+          d.hessian_1_m = H / d.phi_m;
+        }
       }
       break;
     }

@@ -19,7 +19,8 @@ struct SignedDistance {
   Matrix3d hessian_1_m = Matrix3d::Zero();
 };
 /// Exact for plane and sphere; for box and disk exact outside and, inside, the distance to the
-/// nearest face (gradient its normal).
+/// nearest face (gradient its normal). The Hessian is that of φ where φ is smooth (the
+/// curvature of a disk's side and rim, a box's edges and corners).
 SignedDistance ComputeSignedDistance(const Obstacle& obstacle, const Vector3d& x_m);
 
 /// Contact energy (J), gradient (N) and Hessian (N/m) of one vertex against all obstacles.

@@ -317,10 +317,10 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     }
   }
   if (top.Has("solve")) {
-    const ObjectReader r(
-        top.At("solve"), "solve", what,
-        {"mode", "dt_s", "steps", "frame_every", "damping_mass_1_s", "damping_stiffness_s",
-         "contact_stiffness_N_m3", "max_iterations", "gradient_tolerance_N"});
+    const ObjectReader r(top.At("solve"), "solve", what,
+                         {"mode", "dt_s", "steps", "frame_every", "damping_mass_1_s",
+                          "damping_stiffness_s", "contact_stiffness_N_m3", "contact_edge_samples",
+                          "max_iterations", "gradient_tolerance_N"});
     SolveSpec& s = scene.solve;
     if (r.Has("mode"))
       s.mode = r.String("mode", {"static", "dynamic"}) == "static" ? SolveMode::kStatic
@@ -331,6 +331,7 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     r.Number("damping_mass_1_s", s.damping_mass_1_s, 0.0);
     r.Number("damping_stiffness_s", s.damping_stiffness_s, 0.0);
     r.Number("contact_stiffness_N_m3", s.contact_stiffness_N_m3, 0.0, true);
+    r.Integer("contact_edge_samples", s.contact_edge_samples, 0);
     r.Integer("max_iterations", s.max_iterations, 1);
     r.Number("gradient_tolerance_N", s.gradient_tolerance_N, 0.0);
   }
@@ -420,6 +421,7 @@ std::string SceneToJson(const Scene& s) {
                 {"damping_mass_1_s", v.damping_mass_1_s},
                 {"damping_stiffness_s", v.damping_stiffness_s},
                 {"contact_stiffness_N_m3", v.contact_stiffness_N_m3},
+                {"contact_edge_samples", v.contact_edge_samples},
                 {"max_iterations", v.max_iterations},
                 {"gradient_tolerance_N", v.gradient_tolerance_N}};
   if (!s.pattern_json.empty()) j["pattern"] = Json::parse(s.pattern_json);

@@ -94,6 +94,7 @@ struct SolveSpec {
   double damping_mass_1_s = 0.5;     ///< dynamic: Rayleigh mass damping α, 1/s (force −α M v)
   double damping_stiffness_s = 0.0;  ///< dynamic: Rayleigh stiffness damping β, s (force −β K v)
   double contact_stiffness_N_m3 = 1e6;  ///< obstacle penalty stiffness per rest area, N/m³
+  int contact_edge_samples = 3;         ///< contact points per mesh edge besides its vertices
   int max_iterations = 200;             ///< static: Newton iterations
   double gradient_tolerance_N = 1e-9;   ///< static: converged when max |∇E| per DOF ≤ this, N
 };

@@ -65,6 +65,7 @@ DrapeProblem FinishProblem(const Scene& scene, ClothMesh mesh, std::vector<int> 
   problem.gravity_m_s2 = scene.gravity_m_s2;
   problem.obstacles = scene.obstacles;
   problem.contact_stiffness_N_m3 = scene.solve.contact_stiffness_N_m3;
+  problem.contact_edge_samples = scene.solve.contact_edge_samples;
   return problem;
 }
 
@@ -89,6 +90,9 @@ void DrapeProblem::Validate(const std::string& what) const {
   DRAPELAB_CHECK_INPUT(gravity_m_s2.allFinite(), what << ": gravity must be finite");
   DRAPELAB_CHECK_INPUT(std::isfinite(contact_stiffness_N_m3) && contact_stiffness_N_m3 > 0,
                        what << ": contact stiffness must be positive");
+  DRAPELAB_CHECK_INPUT(
+      contact_edge_samples >= 0 && contact_edge_samples <= 64,
+      what << ": contact_edge_samples must be in [0, 64], got " << contact_edge_samples);
   DRAPELAB_CHECK_INPUT(external_force_N.rows() == 0 ||
                            (external_force_N.rows() == n && external_force_N.allFinite()),
                        what << ": external forces must be empty or " << n << "×3 finite values");

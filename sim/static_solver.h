@@ -30,7 +30,10 @@ struct DrapeProblem {
   Vector3d gravity_m_s2 = Vector3d(0.0, -9.81, 0.0);
   std::vector<Obstacle> obstacles;
   double contact_stiffness_N_m3 = 1e6;  ///< obstacle penalty per rest area, N/m³
-  MatrixX3d external_force_N;           ///< optional N×3 nodal forces, N (empty = none)
+  /// Contact points on each mesh edge besides its two vertices (sim/obstacles.h): 0 = vertices
+  /// only. With none, an edge can pass through an obstacle's sharp rim between its vertices.
+  int contact_edge_samples = 3;
+  MatrixX3d external_force_N;  ///< optional N×3 nodal forces, N (empty = none)
   /// Optional attraction of vertex v to attraction_xyz_m.row(v) (world frame, m) with energy
   /// ½ k_v ‖x_v − a_v‖², k_v = attraction_stiffness_N_m[v] ≥ 0 (N/m; 0 = none). Both empty
   /// (none) or N rows. Used for continuation from data (fit: homotopy from the measurement).
