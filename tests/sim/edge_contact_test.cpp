@@ -157,7 +157,9 @@ TEST(EdgeContact, AStripHungOverASharpRimDoesNotPassThroughIt) {
     } else {
       EXPECT_LT(deepest, gap_m / (2 * std::sqrt(2.0)) + r.summary.max_penetration_m);
     }
-    if (samples == 15) EXPECT_LT(deepest, 0.2 * deepest_vertices_only);
+    if (samples == 15) {
+      EXPECT_LT(deepest, 0.2 * deepest_vertices_only);
+    }
   }
 }
 
