@@ -6,6 +6,9 @@
 /// density ρ resting on a surface under gravity g penetrates by about ρ g / k_c (2 µm for
 /// 0.2 kg/m² at the default 1e6 N/m³; ≤ 1 mm as long as the contact pressure is ≤ 1000 Pa).
 /// The energy is C¹ with a piecewise-continuous Hessian (Newton with line search handles it).
+/// ClothEnergy applies it at the vertices and at DrapeProblem::contact_edge_samples points along
+/// every mesh edge (each weighing as the mean of its edge's two vertices), so that a sharp rim
+/// cannot pass between vertices.
 #include "core/types.h"
 #include "sim/scene.h"
 
