@@ -1,8 +1,10 @@
 // drapelab simulate: static drape or implicit dynamics of a scene.json (docs/scene.md).
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <map>
 #include <optional>
 #include <sstream>
 #include <unistd.h>
@@ -25,6 +27,7 @@ struct SimulateArgs {
   std::string scene_path, out_path, csv_path, ply_path, ply_frames_dir, linear_solver = "cholmod";
   std::string step = "inexact";
   int threads = 2;
+  int repeats = 1;
   bool quiet = false;
 };
 
@@ -49,11 +52,20 @@ int RunSimulate(const SimulateArgs& a) {
   const bool progress = !a.quiet && isatty(STDERR_FILENO);
   const sim::LinearSolverType solver_type = sim::LinearSolverTypeFromString(a.linear_solver);
   DRAPELAB_CHECK_INPUT(a.threads >= 1, "--threads: must be ≥ 1");
+  DRAPELAB_CHECK_INPUT(a.repeats >= 1, "--repeats: must be ≥ 1");
+  if (a.repeats > 1) {
+    DRAPELAB_CHECK_INPUT(scene.solve.mode == sim::SolveMode::kStatic && sim::TesterDisk(scene),
+                         "--repeats: only for a static drape on a tester's disk (a Cusick test)");
+    DRAPELAB_CHECK_INPUT(scene.placement.imperfection_m > 0,
+                         a.scene_path << ": --repeats needs placement.imperfection_m > 0: without "
+                                         "an imperfection every repeat is the same drape");
+  }
 
   ClothMesh result = problem.mesh;
   std::vector<MatrixX3d> frames;
   std::vector<double> frame_times;
   std::string report;
+  double final_energy_J = std::nan("");  // static: the drape's total energy
   if (scene.solve.mode == sim::SolveMode::kStatic) {
     sim::StaticSolverOptions options;
     options.linear_solver = solver_type;
@@ -71,6 +83,7 @@ int RunSimulate(const SimulateArgs& a) {
           " (tried Newton with line search; raise solve.max_iterations or check pins/obstacles)");
     }
     result = r.mesh;
+    final_energy_J = r.summary.final_energy_J;
   } else {
     sim::DynamicsOptions options;
     options.time_step_s = scene.solve.dt_s;
@@ -143,6 +156,46 @@ int RunSimulate(const SimulateArgs& a) {
     }
     report += s.str();
   }
+  // --repeats: the same test on specimens whose starts differ by their imperfection's seed, as a
+  // drape test is repeated on several specimens (seed, DC, nodes, energy J per row).
+  Eigen::MatrixXd repeats;
+  if (a.repeats > 1 && drape) {
+    repeats.resize(a.repeats, 4);
+    repeats.row(0) << scene.placement.imperfection_seed, drape->coefficient, drape->nodes,
+        final_energy_J;
+    const sim::Obstacle& disk = *sim::TesterDisk(scene);
+    for (int k = 1; k < a.repeats; ++k) {
+      sim::Scene again = scene;
+      again.placement.imperfection_seed = scene.placement.imperfection_seed + k;
+      sim::StaticSolverOptions options;
+      options.linear_solver = solver_type;
+      options.num_threads = a.threads;
+      const sim::DrapeResult r = sim::SolveDrape(again, options);
+      if (!r.summary.IsSolutionUsable())
+        throw FailureError(a.scene_path + ": repeat " + std::to_string(k + 1) + " (seed " +
+                           std::to_string(again.placement.imperfection_seed) +
+                           ") did not converge: " + r.summary.BriefReport());
+      const sim::DrapeCoefficient dc = sim::CusickDrapeCoefficient(r.mesh, disk);
+      repeats.row(k) << again.placement.imperfection_seed, dc.coefficient, dc.nodes,
+          r.summary.final_energy_J;
+      if (progress)
+        std::fprintf(stderr, "repeat %d/%d (seed %u): DC %.3f, %d nodes\n", k + 1, a.repeats,
+                     again.placement.imperfection_seed, dc.coefficient, dc.nodes);
+    }
+    const Eigen::VectorXd dcs = repeats.col(1);
+    const double mean = dcs.mean();
+    const double sd = std::sqrt((dcs.array() - mean).square().sum() / (a.repeats - 1));
+    std::map<int, int> nodes;
+    for (int k = 0; k < a.repeats; ++k) ++nodes[static_cast<int>(repeats(k, 2))];
+    std::ostringstream s;
+    s << "\nover " << a.repeats << " specimens (placement.imperfection_seed "
+      << scene.placement.imperfection_seed << "–"
+      << scene.placement.imperfection_seed + a.repeats - 1 << "): DC " << std::fixed
+      << std::setprecision(3) << mean << " ± " << sd << " (SD; " << dcs.minCoeff() << "–"
+      << dcs.maxCoeff() << "); nodes";
+    for (const auto& [count, times] : nodes) s << " " << count << " ×" << times;
+    report += s.str();
+  }
 
   auto file = datasets::H5File::Create(a.out_path);
   datasets::WriteMesh(file, result);
@@ -152,6 +205,10 @@ int RunSimulate(const SimulateArgs& a) {
     file.SetAttribute("/", "cusick_specimen_area_m2", drape->specimen_area_m2);
     file.SetAttribute("/", "cusick_disk_area_m2", drape->disk_area_m2);
     file.SetAttribute("/", "cusick_nodes", static_cast<int64_t>(drape->nodes));
+  }
+  if (repeats.rows() > 0) {
+    file.WriteMatrix("/cusick_repeats", datasets::MatrixXdRow(repeats), "seed, DC, nodes, J");
+    file.SetAttribute("/cusick_repeats", "columns", std::string("seed,dc,nodes,energy_J"));
   }
   file.SetAttribute("/mesh", "frame", std::string("world (scene placement)"));
   file.SetAttribute("/", "scene_json", sim::SceneToJson(scene));
@@ -212,6 +269,11 @@ void RegisterSimulate(CLI::App& app, Action& action) {
                   "2000 triangles or more in two halves on two threads")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
+  sub->add_option("--repeats", args->repeats,
+                  "Cusick test: also drape N−1 more specimens whose starts differ by "
+                  "placement.imperfection_seed, and report the DC's mean, SD and the nodes "
+                  "(result.h5 /cusick_repeats: seed, DC, nodes, energy J per row)")
+      ->check(CLI::Range(1, 1000));
   sub->add_flag("--quiet", args->quiet, "no progress or report");
   sub->callback([args, &action] { action = [args]() -> int { return RunSimulate(*args); }; });
 }

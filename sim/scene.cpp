@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <random>
 #include <set>
 #include <sstream>
 
@@ -200,8 +201,15 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     r.Number("bend_v_Nm", m.bend_v_Nm, 0.0);
   }
   if (top.Has("placement")) {
-    const ObjectReader r(top.At("placement"), "placement", what,
-                         {"origin_m", "u_axis", "v_axis", "fold"});
+    const ObjectReader r(
+        top.At("placement"), "placement", what,
+        {"origin_m", "u_axis", "v_axis", "fold", "imperfection_m", "imperfection_seed"});
+    r.Number("imperfection_m", scene.placement.imperfection_m, 0.0);
+    if (r.Has("imperfection_seed")) {
+      int seed = 1;
+      r.Integer("imperfection_seed", seed, 0);
+      scene.placement.imperfection_seed = static_cast<unsigned>(seed);
+    }
     r.Vector<3>("origin_m", scene.placement.origin_m);
     r.Vector<3>("u_axis", scene.placement.u_axis);
     r.Vector<3>("v_axis", scene.placement.v_axis);
@@ -374,6 +382,10 @@ std::string SceneToJson(const Scene& s) {
   j["placement"] = {{"origin_m", vec(s.placement.origin_m)},
                     {"u_axis", vec(s.placement.u_axis)},
                     {"v_axis", vec(s.placement.v_axis)}};
+  if (s.placement.imperfection_m > 0) {
+    j["placement"]["imperfection_m"] = s.placement.imperfection_m;
+    j["placement"]["imperfection_seed"] = s.placement.imperfection_seed;
+  }
   if (s.placement.fold) {
     const FoldSpec& f = *s.placement.fold;
     j["placement"]["fold"] = {{"corner_uv_m", {f.corner_uv_m.x(), f.corner_uv_m.y()}},
@@ -507,6 +519,21 @@ Vector3d PlacedPosition(const Placement& p, const Vector2d& uv_m) {
   }
   const Vector3d front = p.u_axis.cross(p.v_axis).normalized();
   return p.origin_m + q.x() * p.u_axis + q.y() * p.v_axis + z * front;
+}
+
+Eigen::VectorXd ImperfectionDisplacements(const Placement& placement, int num_vertices) {
+  Eigen::VectorXd d = Eigen::VectorXd::Zero(num_vertices);
+  if (!(placement.imperfection_m > 0)) return d;
+  std::mt19937 rng(placement.imperfection_seed);
+  // Uniform in (0, 1) from the generator's raw 32 bits (specified by the standard, unlike
+  // std::normal_distribution's output), then Box–Muller.
+  auto uniform = [&rng] { return (static_cast<double>(rng()) + 0.5) / 4294967296.0; };
+  for (int v = 0; v < num_vertices; v += 2) {
+    const double r = std::sqrt(-2.0 * std::log(uniform())), a = 2.0 * M_PI * uniform();
+    d[v] = placement.imperfection_m * r * std::cos(a);
+    if (v + 1 < num_vertices) d[v + 1] = placement.imperfection_m * r * std::sin(a);
+  }
+  return d;
 }
 
 ClothMesh BuildPlacedMesh(const Scene& scene) {

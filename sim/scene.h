@@ -44,7 +44,19 @@ struct Placement {
   Vector3d u_axis = Vector3d::UnitX();   ///< unit direction of u in the world frame
   Vector3d v_axis = Vector3d::UnitY();   ///< unit direction of v in the world frame
   std::optional<FoldSpec> fold;          ///< `placement.fold`: initial state folded over
+  /// RMS of a random displacement of the initial state's vertices along the placement's normal
+  /// (u_axis × v_axis), m (0: none). A flat start on a symmetric mesh and support keeps the
+  /// solve in the symmetric configurations (a square mesh on a round disk: 4 or 8 Cusick nodes
+  /// only); an imperfection lets it leave them, as a real specimen's does. Pins are not moved.
+  double imperfection_m = 0.0;
+  /// Seed of that displacement (the same seed, the same start on every platform: std::mt19937
+  /// and a Box–Muller transform of its raw output).
+  unsigned imperfection_seed = 1;
 };
+
+/// The initial-state displacements of `placement.imperfection_m` for `num_vertices` vertices, m
+/// along the placement's normal (zero when imperfection_m is 0).
+Eigen::VectorXd ImperfectionDisplacements(const Placement& placement, int num_vertices);
 
 /// One entry of `pins`. A range pin holds every vertex whose rest (u,v) lies within both ranges
 /// (inclusive, to within a quarter spacing; a missing range means all of [0, width]/[0, height]),

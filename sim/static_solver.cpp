@@ -5,6 +5,8 @@
 #include <cmath>
 #include <sstream>
 
+#include <Eigen/Geometry>
+
 #include "core/error.h"
 #include "sim/cloth_energy.h"
 #include "sim/linear_solver.h"
@@ -120,8 +122,15 @@ DrapeProblem BuildDrapeProblem(const Scene& scene) {
   std::vector<Vector3d> positions;
   std::vector<bool> taken(mesh.num_vertices(), false);
   AddRangePins(scene, mesh, vertices, positions, taken);
-  // Pins are placed on the unfolded cloth; the free vertices start from the placed state.
+  // Pins are placed on the unfolded cloth; the free vertices start from the placed state, with
+  // the placement's imperfection (pinned vertices are held at their own positions).
   if (scene.placement.fold) mesh.xyz = BuildPlacedMesh(scene).xyz;
+  if (scene.placement.imperfection_m > 0) {
+    const Vector3d normal = scene.placement.u_axis.cross(scene.placement.v_axis).normalized();
+    const Eigen::VectorXd d = ImperfectionDisplacements(scene.placement, mesh.num_vertices());
+    for (int v = 0; v < mesh.num_vertices(); ++v)
+      if (!taken[v]) mesh.xyz.row(v) += d[v] * normal.transpose();
+  }
   return FinishProblem(scene, std::move(mesh), std::move(vertices), std::move(positions));
 }
 

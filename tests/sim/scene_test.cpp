@@ -278,5 +278,53 @@ TEST(Scene, BundledCornerFoldSolvesToAFlapInFrontOfTheSheet) {
   EXPECT_GT(min_gap_m, 0.0);
 }
 
+// placement.imperfection_m: a seeded displacement of the initial state along the placement's
+// normal, the same on every platform; pins stay where they are.
+TEST(Scene, AnImperfectionDisplacesTheStartAlongTheNormalOnly) {
+  const Scene s = ParseScene(R"({"cloth": {"width_m": 0.3, "height_m": 0.3, "spacing_m": 0.01},
+    "placement": {"origin_m": [0, 0, 0], "u_axis": [1, 0, 0], "v_axis": [0, 0, -1],
+                  "imperfection_m": 2e-4, "imperfection_seed": 7},
+    "pins": [{"u_range_m": [0.14, 0.16], "v_range_m": [0.14, 0.16]}]})",
+                             "scene.json");
+  EXPECT_EQ(s.placement.imperfection_m, 2e-4);
+  EXPECT_EQ(s.placement.imperfection_seed, 7u);
+  Scene flat = s;
+  flat.placement.imperfection_m = 0;
+  const DrapeProblem p = BuildDrapeProblem(s), p0 = BuildDrapeProblem(flat);
+  const MatrixX3d d = p.mesh.xyz - p0.mesh.xyz;
+  // Along u × v = (0, 1, 0) only.
+  EXPECT_EQ(d.col(0).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(d.col(2).cwiseAbs().maxCoeff(), 0.0);
+  // Its RMS over the free vertices is the amplitude (961 draws: within 10 %), pins not moved.
+  double sum2 = 0;
+  int free = 0;
+  std::vector<char> pinned(p.mesh.num_vertices(), 0);
+  for (int v : p.pinned_vertices) pinned[v] = 1;
+  for (int v = 0; v < p.mesh.num_vertices(); ++v) {
+    if (pinned[v]) {
+      EXPECT_EQ(d(v, 1), 0.0) << "pinned vertex " << v;
+      continue;
+    }
+    sum2 += d(v, 1) * d(v, 1);
+    ++free;
+  }
+  EXPECT_NEAR(std::sqrt(sum2 / free), 2e-4, 0.1 * 2e-4);
+  EXPECT_GT(p.pinned_vertices.size(), 0u);
+  // The same seed, the same start; another seed, another; written back by SceneToJson.
+  EXPECT_EQ(ImperfectionDisplacements(s.placement, 50), ImperfectionDisplacements(s.placement, 50));
+  Scene other = s;
+  other.placement.imperfection_seed = 8;
+  EXPECT_NE(ImperfectionDisplacements(s.placement, 50),
+            ImperfectionDisplacements(other.placement, 50));
+  const Scene again = ParseScene(SceneToJson(s), "round trip");
+  EXPECT_EQ(again.placement.imperfection_m, 2e-4);
+  EXPECT_EQ(again.placement.imperfection_seed, 7u);
+  EXPECT_NE(ErrorOf(R"({"placement": {"imperfection_m": -1}})").find("placement.imperfection_m"),
+            std::string::npos);
+  EXPECT_NE(
+      ErrorOf(R"({"placement": {"imperfection_seed": -3}})").find("placement.imperfection_seed"),
+      std::string::npos);
+}
+
 }  // namespace
 }  // namespace drapelab::sim

@@ -99,6 +99,66 @@ TEST(SimulateCli, ACusickDrapeReportsItsDrapeCoefficient) {
       datasets::H5File::OpenRead(dir / "big.h5").HasAttribute("/", "cusick_drape_coefficient"));
 }
 
+// The bundled experiment starts flat and symmetric: the square mesh on the round disk keeps the
+// solve in configurations with the mesh's four-fold symmetry, whose node counts are multiples of
+// 4. With an imperfection (placement.imperfection_m) the specimens of --repeats leave them.
+TEST(SimulateCli, RepeatsACusickTestOnImperfectSpecimens) {
+  const fs::path dir = testing::TempDir();
+  std::ifstream in(testing::SourceDir() / "datasets" / "experiments" / "cusick.json");
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string json = text.str();
+  const std::string placement = R"("v_axis": [0, 0, -1]})";
+  ASSERT_NE(json.find(placement), std::string::npos);
+  const fs::path symmetric = dir / "symmetric.json", imperfect = dir / "imperfect.json";
+  std::ofstream(symmetric) << json;
+  json.replace(json.find(placement), placement.size(),
+               R"("v_axis": [0, 0, -1], "imperfection_m": 1e-4, "imperfection_seed": 1})");
+  std::ofstream(imperfect) << json;
+
+  const auto plain = testing::RunDrapelab("simulate --scene " + symmetric.string() + " --out " +
+                                          (dir / "s.h5").string());
+  ASSERT_EQ(plain.exit_code, 0) << plain.output;
+  const double symmetric_nodes =
+      datasets::H5File::OpenRead(dir / "s.h5").GetAttributeDouble("/", "cusick_nodes");
+  EXPECT_EQ(std::fmod(symmetric_nodes, 4.0), 0.0) << symmetric_nodes << " nodes";
+
+  const auto r = testing::RunDrapelab("simulate --scene " + imperfect.string() + " --out " +
+                                      (dir / "r.h5").string() + " --repeats 3");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::printf("%s", r.output.c_str());
+  EXPECT_NE(r.output.find("over 3 specimens (placement.imperfection_seed 1–3): DC "),
+            std::string::npos)
+      << r.output;
+  const auto file = datasets::H5File::OpenRead(dir / "r.h5");
+  const auto rows = file.ReadMatrixD("/cusick_repeats", 4);
+  ASSERT_EQ(rows.rows(), 3);
+  bool not_four_fold = false;
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(rows(k, 0), k + 1) << "seed";
+    EXPECT_GT(rows(k, 1), 0.0);
+    EXPECT_LT(rows(k, 1), 1.0);
+    EXPECT_LT(rows(k, 3), 0.0) << "energy J";
+    not_four_fold = not_four_fold || std::fmod(rows(k, 2), 4.0) != 0.0;
+  }
+  // The first row is the drape the file holds.
+  EXPECT_EQ(rows(0, 1), file.GetAttributeDouble("/", "cusick_drape_coefficient"));
+  EXPECT_TRUE(not_four_fold) << "every imperfect specimen kept a four-fold symmetric drape";
+
+  // Refused before any solve: repeats of the same start, and repeats of no drape test.
+  const auto same = testing::RunDrapelab("simulate --scene " + symmetric.string() + " --out " +
+                                         (dir / "x.h5").string() + " --repeats 2");
+  EXPECT_EQ(same.exit_code, 2) << same.output;
+  EXPECT_NE(same.output.find("needs placement.imperfection_m > 0"), std::string::npos)
+      << same.output;
+  const fs::path hang = WriteScene(dir, "hang.json", R"({"mode": "static"})");
+  const auto no_disk = testing::RunDrapelab("simulate --scene " + hang.string() + " --out " +
+                                            (dir / "y.h5").string() + " --repeats 2");
+  EXPECT_EQ(no_disk.exit_code, 2) << no_disk.output;
+  EXPECT_FALSE(fs::exists(dir / "x.h5"));
+  EXPECT_FALSE(fs::exists(dir / "y.h5"));
+}
+
 TEST(SimulateCli, DynamicWritesFrames) {
   const fs::path dir = testing::TempDir();
   const fs::path scene = WriteScene(
