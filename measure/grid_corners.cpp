@@ -2371,6 +2371,8 @@ constexpr CornerDropName kCornerDropNames[] = {
     {CornerDrop::kAtOcclusionEdge, "at_occlusion_edge", "at an occlusion edge of the depth map"},
     {CornerDrop::kOffSheetSurface, "off_sheet_surface",
      "beside a flap's edge, off the sheet's surface in depth"},
+    {CornerDrop::kNeighbourTooFar, "neighbour_too_far",
+     "further from a neighbour in 3D than the line between them can stretch"},
     {CornerDrop::kOverridden, "overridden", "rejected or relabelled away by the overrides file"},
 };
 const CornerDropName* FindCornerDropName(CornerDrop why) {

@@ -515,6 +515,7 @@ enum class CornerDrop {
   // Dropped by MeasureCapture after the detection:
   kAtOcclusionEdge,  ///< at an occlusion edge of the depth map (it may be hidden)
   kOffSheetSurface,  ///< beside a flap's edge, off the sheet's surface in depth
+  kNeighbourTooFar,  ///< further from a neighbour in 3D than the line between them can stretch
   kOverridden,       ///< rejected or relabelled away by the overrides file (keep last: tests loop
                      ///< to it)
 };

@@ -498,6 +498,9 @@ void ClothAxes::ToCloth(const GridSpec& cloth, std::vector<CornerNotPlaced>* not
 }
 
 void MeasureOptions::Check() const {
+  DRAPELAB_CHECK_INPUT(std::isfinite(max_link_to_median_ratio) &&
+                           (max_link_to_median_ratio <= 0 || max_link_to_median_ratio >= 1),
+                       "max_link_to_median_ratio must be finite and ≥ 1 (≤ 0: off)");
   detection.Check();
   cloth_axes.Check();
   corners_3d.Check();
@@ -514,6 +517,72 @@ void MeasureOptions::Check() const {
   DRAPELAB_CHECK_INPUT(
       transfer_min_pitch_ratio >= 0 && transfer_max_pitch_ratio > transfer_min_pitch_ratio,
       "transfer pitch ratios must satisfy 0 ≤ min < max");
+}
+
+std::vector<std::pair<int, int>> CornersTooFarFromTheirNeighbours(
+    const std::vector<Corner3d>& corners, double pitch_u_m, double pitch_v_m,
+    double max_link_to_median_ratio) {
+  std::vector<std::pair<int, int>> dropped;
+  if (!(max_link_to_median_ratio > 0)) return dropped;
+  std::map<std::pair<int, int>, Vector3d> at;
+  for (const Corner3d& c : corners)
+    if (c.source != CornerSource::kNone && c.xyz_m.allFinite()) at[{c.i, c.j}] = c.xyz_m;
+  // Every link once: (corner, its neighbour at +i or +j) and the ratio of its length to the pitch.
+  struct Link {
+    std::pair<int, int> a, b;
+    double ratio;
+  };
+  std::vector<Link> links;
+  for (const auto& [ij, x] : at)
+    for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
+      const auto it = at.find({ij.first + di, ij.second + dj});
+      if (it == at.end()) continue;
+      links.push_back({ij, it->first, (it->second - x).norm() / (di ? pitch_u_m : pitch_v_m)});
+    }
+  if (links.size() < 4) return dropped;
+  std::vector<double> ratios;
+  for (const Link& l : links) ratios.push_back(l.ratio);
+  std::nth_element(ratios.begin(), ratios.begin() + ratios.size() / 2, ratios.end());
+  const double median = ratios[ratios.size() / 2];
+  if (!(median > 0)) return dropped;
+  const double limit = max_link_to_median_ratio * median;
+  std::set<std::pair<int, int>> gone;
+  while (true) {
+    // Per corner: its links, those too long, and the sum of |log(ratio / median)|.
+    struct Tally {
+      int links = 0, too_long = 0;
+      double log_sum = 0;
+    };
+    std::map<std::pair<int, int>, Tally> tally;
+    bool any = false;
+    for (const Link& l : links) {
+      if (gone.count(l.a) || gone.count(l.b)) continue;
+      const bool bad = l.ratio > limit;
+      any = any || bad;
+      for (const auto& ij : {l.a, l.b}) {
+        Tally& t = tally[ij];
+        ++t.links;
+        t.too_long += bad;
+        t.log_sum += std::abs(std::log(std::max(l.ratio, 1e-9) / median));
+      }
+    }
+    if (!any) break;
+    std::pair<int, int> worst{};
+    double worst_share = -1, worst_log = -1;
+    for (const auto& [ij, t] : tally) {
+      if (t.too_long == 0) continue;
+      const double share = static_cast<double>(t.too_long) / t.links,
+                   mean_log = t.log_sum / t.links;
+      if (share > worst_share || (share == worst_share && mean_log > worst_log)) {
+        worst = ij;
+        worst_share = share;
+        worst_log = mean_log;
+      }
+    }
+    gone.insert(worst);
+    dropped.push_back(worst);
+  }
+  return dropped;
 }
 
 double NeighbourToPitchRatio(const ClothMesh& mesh, int* num_pairs) {
@@ -877,6 +946,29 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
                                     options.corners_3d, &result.corners_3d_summary);
   if (right_corners && options.transfer_right_only && !capture.depth.empty())
     AddRightOnlyCorners(capture, grid, *right_corners, *calib, options, &result);
+  // Corners further from a neighbour than the line between them can stretch: one line off.
+  if (const auto too_far = CornersTooFarFromTheirNeighbours(
+          result.corners, grid.pitch_u_m, grid.pitch_v_m, options.max_link_to_median_ratio);
+      !too_far.empty()) {
+    const std::set<std::pair<int, int>> drop(too_far.begin(), too_far.end());
+    auto dropped = [&](int i, int j) { return drop.count({i, j}) > 0; };
+    auto& np = result.left.not_placed;  // (a right-only corner's label is in it already)
+    np.erase(std::remove_if(np.begin(), np.end(),
+                            [&](const CornerNotPlaced& n) { return dropped(n.i, n.j); }),
+             np.end());
+    for (const Corner3d& c : result.corners)
+      if (dropped(c.i, c.j)) np.push_back({c.i, c.j, CornerDrop::kNeighbourTooFar, c.px_left});
+    result.corners.erase(std::remove_if(result.corners.begin(), result.corners.end(),
+                                        [&](const Corner3d& c) { return dropped(c.i, c.j); }),
+                         result.corners.end());
+    result.left.corners.erase(std::remove_if(result.left.corners.begin(), result.left.corners.end(),
+                                             [&](const Corner& c) { return dropped(c.i, c.j); }),
+                              result.left.corners.end());
+    std::sort(result.left.not_placed.begin(), result.left.not_placed.end(),
+              [](const CornerNotPlaced& a, const CornerNotPlaced& b) {
+                return std::tie(a.j, a.i) < std::tie(b.j, b.i);
+              });
+  }
   result.mesh = BuildClothMesh(grid, result.corners);
   for (const std::string& w : result.left.lattice.warnings) result.warnings.push_back(w);
   result.neighbour_to_pitch_ratio = NeighbourToPitchRatio(result.mesh, &result.num_neighbour_pairs);

@@ -111,8 +111,23 @@ struct MeasureOptions {
   bool transfer_right_only = true;
   double transfer_min_pitch_ratio = 0.5;
   double transfer_max_pitch_ratio = 1.5;
+  /// Two 4-neighbouring corners cannot lie further apart in 3D than the printed line between them
+  /// is long, stretched: a corner with such a link is a crossing one line off its label (measured
+  /// on the bundled Cusick drape's 8-node variant: (12,10), traced across a sliver of a cell on a
+  /// steep wall, 2.13 pitches from (11,10)). Where a link is longer than this × the median link
+  /// (median: so that a wrong --pitch-mm does not drop every corner), the corner with the larger
+  /// share of such links (then the larger mean |log| of its links' ratios) is dropped, until none
+  /// is left (CornerDrop::kNeighbourTooFar). ≤ 0 disables it.
+  double max_link_to_median_ratio = 1.4;
   void Check() const;
 };
+
+/// The check of MeasureOptions::max_link_to_median_ratio on `corners` (grid labels, xyz in any
+/// metric frame; those without a 3D source are not checked and do not count): the labels to
+/// drop, in the order dropped. pitch_u_m, pitch_v_m: the grid's pitches (m).
+std::vector<std::pair<int, int>> CornersTooFarFromTheirNeighbours(
+    const std::vector<Corner3d>& corners, double pitch_u_m, double pitch_v_m,
+    double max_link_to_median_ratio);
 
 struct MeasureResult {
   GridDetection left;

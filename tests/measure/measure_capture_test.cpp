@@ -866,6 +866,45 @@ TEST(OcclusionEdge, AnOccludingStepIsAnEdgeASteepContinuousFoldIsNot) {
   EXPECT_THROW(AtOcclusionEdge(cv::Mat(8, 8, CV_8UC1, cv::Scalar(1)), px, o), InputError);
 }
 
+// MeasureOptions::max_link_to_median_ratio: a 9 × 9 grid at a 20 mm pitch, draped over a
+// cylinder (links shortened by nothing: the chord of a 20 mm arc on a 5 cm radius is 0.9967 of
+// it), with one corner placed on its neighbour's crossing, as a label one line off is.
+TEST(NeighbourCheck, DropsTheCornerOneLineOffAndNothingElse) {
+  const double pitch = 0.02, radius = 0.05;
+  auto grid_corners = [&](double scale) {
+    std::vector<Corner3d> c;
+    for (int j = 0; j < 9; ++j)
+      for (int i = 0; i < 9; ++i) {
+        Corner3d p;
+        p.i = i;
+        p.j = j;
+        const double a = scale * i * pitch / radius;
+        p.xyz_m = Vector3d(radius * std::sin(a), scale * j * pitch, 1.0 - radius * std::cos(a));
+        p.source = CornerSource::kStereo;
+        c.push_back(p);
+      }
+    return c;
+  };
+  EXPECT_TRUE(CornersTooFarFromTheirNeighbours(grid_corners(1.0), pitch, pitch, 1.4).empty());
+  // A wrong pitch (the cloth 30 % larger than stated) scales every link alike: nothing goes.
+  EXPECT_TRUE(CornersTooFarFromTheirNeighbours(grid_corners(1.3), pitch, pitch, 1.4).empty());
+  // (4,4) on (5,4)'s crossing: 2 pitches from (3,4), √2 from (4,3) and (4,5), 0 from (5,4).
+  std::vector<Corner3d> shifted = grid_corners(1.0);
+  shifted[4 + 9 * 4].xyz_m = shifted[5 + 9 * 4].xyz_m;
+  const auto dropped = CornersTooFarFromTheirNeighbours(shifted, pitch, pitch, 1.4);
+  ASSERT_EQ(dropped.size(), 1u);
+  EXPECT_EQ(dropped[0], std::make_pair(4, 4));
+  // A corner without 3D is not judged, and does not judge its neighbours.
+  std::vector<Corner3d> no_3d = shifted;
+  no_3d[4 + 9 * 4].source = CornerSource::kNone;
+  EXPECT_TRUE(CornersTooFarFromTheirNeighbours(no_3d, pitch, pitch, 1.4).empty());
+  // Off (≤ 0).
+  EXPECT_TRUE(CornersTooFarFromTheirNeighbours(shifted, pitch, pitch, 0).empty());
+  MeasureOptions bad;
+  bad.max_link_to_median_ratio = 0.9;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
 TEST(SurfaceTest, KeepsAOneSidedCornerOnlyWhereItsCrossingLiesOnItsOwnSurface) {
   // A row of corners (i, 2) at x = 12, 22, 32 px on a plane tilted 1 mm per pixel; the last one,
   // (2,2), placed one-sided by the template fit (its squares on the left only). An occluder 3 cm
