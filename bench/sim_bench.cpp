@@ -337,6 +337,34 @@ void BM_CusickDrapeCoefficient(benchmark::State& state) {
 }
 BENCHMARK(BM_CusickDrapeCoefficient)->Unit(benchmark::kMillisecond);
 
+// The bundled Cusick experiment's static drape (761 vertices on the 9 cm disk), with
+// solve.contact_edge_samples = arg 0 (points per edge besides its vertices) and
+// placement.imperfection_m = arg 1 µm.
+void BM_CusickStaticDrape(benchmark::State& state) {
+  Scene scene = LoadScene(std::string(DRAPELAB_SOURCE_DIR) + "/datasets/experiments/cusick.json");
+  scene.solve.contact_edge_samples = static_cast<int>(state.range(0));
+  scene.placement.imperfection_m = 1e-6 * static_cast<double>(state.range(1));
+  int iterations = 0;
+  double dc = 0;
+  int nodes = 0;
+  for (auto _ : state) {
+    const DrapeResult r = SolveDrape(scene);
+    iterations = r.summary.iterations;
+    const DrapeCoefficient d = CusickDrapeCoefficient(r.mesh, scene.obstacles.at(0));
+    dc = d.coefficient;
+    nodes = d.nodes;
+  }
+  state.counters["newton_iterations"] = iterations;
+  state.counters["dc"] = dc;
+  state.counters["nodes"] = nodes;
+}
+BENCHMARK(BM_CusickStaticDrape)
+    ->Args({0, 0})
+    ->Args({3, 0})
+    ->Args({3, 100})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(3);
+
 }  // namespace
 }  // namespace drapelab::sim
 
