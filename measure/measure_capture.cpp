@@ -582,6 +582,18 @@ std::vector<std::pair<int, int>> CornersTooFarFromTheirNeighbours(
     gone.insert(worst);
     dropped.push_back(worst);
   }
+  // Then the corners all of whose links went with those dropped: every neighbour they had was a
+  // line off, and they may have been placed from it (extrapolated along the grid).
+  if (!dropped.empty()) {
+    std::map<std::pair<int, int>, int> links_before, links_after;
+    for (const Link& l : links)
+      for (const auto& ij : {l.a, l.b}) {
+        ++links_before[ij];
+        if (!gone.count(l.a) && !gone.count(l.b)) ++links_after[ij];
+      }
+    for (const auto& [ij, n] : links_before)
+      if (!gone.count(ij) && n > 0 && !links_after.count(ij)) dropped.push_back(ij);
+  }
   return dropped;
 }
 

@@ -43,14 +43,14 @@ TEST(BendingFromDc, TheExperimentsOwnCoefficientsGiveTheirRigiditiesBack) {
   std::printf("factor %.4f in [%.4f, %.4f], DC there %.4f, %d nodes, %d solves\n", r.factor,
               r.factor_lower, r.factor_upper, r.dc_at_factor, r.nodes_at_factor, r.solves);
   // The estimate lies within the scatter of the drapes about their trend, σ = dc_scatter /
-  // (d DC / d log factor) (the test asks 2σ). Measured: scatter 0.042, slope 0.29, σ 14.4 %. (It
-  // was 0.012, 0.25 and 4.8 % while the contact acted on vertices alone and the hem could cut
-  // through the disk's rim and tuck under it: the drapes now settle into 4 or 8 folds, which
-  // differ more in DC.) The bound asks that the DC tell the rigidity to within 20 %.
+  // (d DC / d log factor) (the test asks 2σ). Measured: scatter 0.010, slope 0.25, σ 4.0 %.
+  // (From the flat symmetric start, whose drapes have 4 or 8 nodes only, it was 0.042, 0.29 and
+  // 14 % once the hem could no longer cut through the disk's rim; with the imperfect start the
+  // drapes' folds change gradually with the rigidity.)
   const double relative_sigma = r.dc_scatter / r.trend_slope;
   std::printf("DC scatter %.4f, slope %.3f per e-fold: factor ± %.1f %%\n", r.dc_scatter,
               r.trend_slope, 100 * relative_sigma);
-  EXPECT_LT(relative_sigma, 0.20) << "a DC determines the bending rigidity to 20 % (14.4 % here)";
+  EXPECT_LT(relative_sigma, 0.10) << "a DC determines the bending rigidity to 10 % (4.0 % here)";
   EXPECT_NEAR(std::log(r.factor / 2), 0, 2 * relative_sigma);
   // The interval's ends: 1 and 8, widened by 2σ of DC. Near 8 × the DC flattens towards 1 (0.84
   // at 4 ×, 0.96 at 16 ×), so the upper end is only bounded below.
@@ -61,7 +61,9 @@ TEST(BendingFromDc, TheExperimentsOwnCoefficientsGiveTheirRigiditiesBack) {
   EXPECT_NEAR(r.bend_v_Nm / scene.material.bend_v_Nm, r.factor, 1e-12);
   EXPECT_FALSE(r.lower_at_bound);
   EXPECT_FALSE(r.upper_at_bound);
-  EXPECT_EQ(r.nodes_at_factor, 4);
+  // Folded (the drapes of this experiment have 5 to 8 nodes).
+  EXPECT_GE(r.nodes_at_factor, 4);
+  EXPECT_LE(r.nodes_at_factor, 10);
   EXPECT_EQ(r.solves, static_cast<int>(r.samples.size()));
   for (const auto& [f, dc] : r.samples) std::printf("  %.4f %.4f\n", f, dc);
 }

@@ -96,7 +96,7 @@ double Iou(const cv::Mat& a, const cv::Mat& b) {
 
 TEST(DrapeShadow, TheBundledCusickDrapeFromAboveHoldsItsTrueCoefficient) {
   const Rendered one_m = Render(1.0);
-  ASSERT_EQ(one_m.truth.nodes, 4);  // the drape falls into four nodes
+  ASSERT_EQ(one_m.truth.nodes, 8);  // the drape falls into eight nodes
   const datasets::StereoRender& r = one_m.synth.render;
 
   // From the renderer's depth and mask: only what the camera cannot see below the outline.

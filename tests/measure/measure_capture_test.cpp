@@ -894,6 +894,18 @@ TEST(NeighbourCheck, DropsTheCornerOneLineOffAndNothingElse) {
   const auto dropped = CornersTooFarFromTheirNeighbours(shifted, pitch, pitch, 1.4);
   ASSERT_EQ(dropped.size(), 1u);
   EXPECT_EQ(dropped[0], std::make_pair(4, 4));
+  // A corner whose only link was to one dropped goes with it: (8,8), its neighbour (7,8) not
+  // measured, is linked to (8,7) alone, and (8,7) lies on (6,7)'s crossing.
+  std::vector<Corner3d> orphan = grid_corners(1.0);
+  orphan.erase(orphan.begin() + (7 + 9 * 8));  // (7,8): (8,8) keeps (8,7) as its only link
+  for (Corner3d& c : orphan)
+    if (c.i == 8 && c.j == 7) c.xyz_m = orphan[6 + 9 * 7].xyz_m;  // (8,7) on (6,7)'s crossing
+  const auto with_orphan = CornersTooFarFromTheirNeighbours(orphan, pitch, pitch, 1.4);
+  EXPECT_NE(std::find(with_orphan.begin(), with_orphan.end(), std::make_pair(8, 7)),
+            with_orphan.end());
+  EXPECT_NE(std::find(with_orphan.begin(), with_orphan.end(), std::make_pair(8, 8)),
+            with_orphan.end());
+  EXPECT_EQ(with_orphan.size(), 2u);
   // A corner without 3D is not judged, and does not judge its neighbours.
   std::vector<Corner3d> no_3d = shifted;
   no_3d[4 + 9 * 4].source = CornerSource::kNone;

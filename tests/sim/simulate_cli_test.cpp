@@ -69,9 +69,9 @@ TEST(SimulateCli, ACusickDrapeReportsItsDrapeCoefficient) {
   EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_specimen_area_m2"), M_PI * 0.15 * 0.15,
               0.02 * M_PI * 0.15 * 0.15);
   EXPECT_NEAR(file.GetAttributeDouble("/", "cusick_disk_area_m2"), M_PI * 0.09 * 0.09, 1e-9);
-  // The drape falls into four nodes (as its render shows, docs/cusick.md).
-  EXPECT_NE(r.output.find("; 4 nodes"), std::string::npos) << r.output;
-  EXPECT_EQ(file.GetAttributeDouble("/", "cusick_nodes"), 4.0);
+  // The drape falls into eight nodes (as its render shows, docs/cusick.md).
+  EXPECT_NE(r.output.find("; 8 nodes"), std::string::npos) << r.output;
+  EXPECT_EQ(file.GetAttributeDouble("/", "cusick_nodes"), 8.0);
   // Without a disk: no coefficient.
   const fs::path scene = WriteScene(dir, "scene.json", R"({"mode": "static"})");
   const auto plain = testing::RunDrapelab("simulate --scene " + scene.string() + " --out " +
@@ -99,22 +99,22 @@ TEST(SimulateCli, ACusickDrapeReportsItsDrapeCoefficient) {
       datasets::H5File::OpenRead(dir / "big.h5").HasAttribute("/", "cusick_drape_coefficient"));
 }
 
-// The bundled experiment starts flat and symmetric: the square mesh on the round disk keeps the
-// solve in configurations with the mesh's four-fold symmetry, whose node counts are multiples of
-// 4. With an imperfection (placement.imperfection_m) the specimens of --repeats leave them.
+// From a flat, symmetric start the square mesh on the round disk keeps the solve in
+// configurations with the mesh's four-fold symmetry, whose node counts are multiples of 4. With
+// the bundled experiment's imperfection (placement.imperfection_m) the specimens of --repeats
+// leave them.
 TEST(SimulateCli, RepeatsACusickTestOnImperfectSpecimens) {
   const fs::path dir = testing::TempDir();
   std::ifstream in(testing::SourceDir() / "datasets" / "experiments" / "cusick.json");
   std::stringstream text;
   text << in.rdbuf();
   std::string json = text.str();
-  const std::string placement = R"("v_axis": [0, 0, -1]})";
-  ASSERT_NE(json.find(placement), std::string::npos);
-  const fs::path symmetric = dir / "symmetric.json", imperfect = dir / "imperfect.json";
+  const std::string imperfection = R"("imperfection_m": 1e-4)";
+  ASSERT_NE(json.find(imperfection), std::string::npos);
+  const fs::path symmetric = dir / "symmetric.json",
+                 imperfect = testing::SourceDir() / "datasets" / "experiments" / "cusick.json";
+  json.replace(json.find(imperfection), imperfection.size(), R"("imperfection_m": 0)");
   std::ofstream(symmetric) << json;
-  json.replace(json.find(placement), placement.size(),
-               R"("v_axis": [0, 0, -1], "imperfection_m": 1e-4, "imperfection_seed": 1})");
-  std::ofstream(imperfect) << json;
 
   const auto plain = testing::RunDrapelab("simulate --scene " + symmetric.string() + " --out " +
                                           (dir / "s.h5").string());
