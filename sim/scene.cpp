@@ -340,6 +340,9 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     r.Number("damping_stiffness_s", s.damping_stiffness_s, 0.0);
     r.Number("contact_stiffness_N_m3", s.contact_stiffness_N_m3, 0.0, true);
     r.Integer("contact_edge_samples", s.contact_edge_samples, 0);
+    DRAPELAB_CHECK_INPUT(
+        s.contact_edge_samples <= 64,
+        what << ": solve.contact_edge_samples: must be ≤ 64, got " << s.contact_edge_samples);
     r.Integer("max_iterations", s.max_iterations, 1);
     r.Number("gradient_tolerance_N", s.gradient_tolerance_N, 0.0);
   }

@@ -319,6 +319,9 @@ TEST(Scene, AnImperfectionDisplacesTheStartAlongTheNormalOnly) {
   const Scene again = ParseScene(SceneToJson(s), "round trip");
   EXPECT_EQ(again.placement.imperfection_m, 2e-4);
   EXPECT_EQ(again.placement.imperfection_seed, 7u);
+  EXPECT_NE(ErrorOf(R"({"solve": {"contact_edge_samples": 100}})")
+                .find("solve.contact_edge_samples: must be ≤ 64"),
+            std::string::npos);
   EXPECT_NE(ErrorOf(R"({"placement": {"imperfection_m": -1}})").find("placement.imperfection_m"),
             std::string::npos);
   EXPECT_NE(
