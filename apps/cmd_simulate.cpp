@@ -159,6 +159,7 @@ int RunSimulate(const SimulateArgs& a) {
   // --repeats: the same test on specimens whose starts differ by their imperfection's seed, as a
   // drape test is repeated on several specimens (seed, DC, nodes, energy J per row).
   Eigen::MatrixXd repeats;
+  double repeats_dc_mean = std::nan(""), repeats_dc_sd = std::nan("");  // the DCs' mean and SD
   if (a.repeats > 1 && drape) {
     repeats.resize(a.repeats, 4);
     repeats.row(0) << scene.placement.imperfection_seed, drape->coefficient, drape->nodes,
@@ -183,8 +184,9 @@ int RunSimulate(const SimulateArgs& a) {
                      again.placement.imperfection_seed, dc.coefficient, dc.nodes);
     }
     const Eigen::VectorXd dcs = repeats.col(1);
-    const double mean = dcs.mean();
-    const double sd = std::sqrt((dcs.array() - mean).square().sum() / (a.repeats - 1));
+    const double mean = repeats_dc_mean = dcs.mean();
+    const double sd = repeats_dc_sd =
+        std::sqrt((dcs.array() - mean).square().sum() / (a.repeats - 1));
     std::map<int, int> nodes;
     for (int k = 0; k < a.repeats; ++k) ++nodes[static_cast<int>(repeats(k, 2))];
     std::ostringstream s;
@@ -209,6 +211,8 @@ int RunSimulate(const SimulateArgs& a) {
   if (repeats.rows() > 0) {
     file.WriteMatrix("/cusick_repeats", datasets::MatrixXdRow(repeats), "seed, DC, nodes, J");
     file.SetAttribute("/cusick_repeats", "columns", std::string("seed,dc,nodes,energy_J"));
+    file.SetAttribute("/cusick_repeats", "dc_mean", repeats_dc_mean);
+    file.SetAttribute("/cusick_repeats", "dc_sd", repeats_dc_sd);
   }
   file.SetAttribute("/mesh", "frame", std::string("world (scene placement)"));
   file.SetAttribute("/", "scene_json", sim::SceneToJson(scene));
@@ -272,7 +276,8 @@ void RegisterSimulate(CLI::App& app, Action& action) {
   sub->add_option("--repeats", args->repeats,
                   "Cusick test: also drape N−1 more specimens whose starts differ by "
                   "placement.imperfection_seed, and report the DC's mean, SD and the nodes "
-                  "(result.h5 /cusick_repeats: seed, DC, nodes, energy J per row)")
+                  "(result.h5 /cusick_repeats: seed, DC, nodes, energy J per row; attributes "
+                  "dc_mean, dc_sd)")
       ->check(CLI::Range(1, 1000));
   sub->add_flag("--quiet", args->quiet, "no progress or report");
   sub->callback([args, &action] { action = [args]() -> int { return RunSimulate(*args); }; });

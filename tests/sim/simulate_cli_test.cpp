@@ -141,6 +141,12 @@ TEST(SimulateCli, RepeatsACusickTestOnImperfectSpecimens) {
     EXPECT_LT(rows(k, 3), 0.0) << "energy J";
     not_four_fold = not_four_fold || std::fmod(rows(k, 2), 4.0) != 0.0;
   }
+  // The mean and SD of the DCs, as the report prints them.
+  const double mean = (rows(0, 1) + rows(1, 1) + rows(2, 1)) / 3;
+  EXPECT_NEAR(file.GetAttributeDouble("/cusick_repeats", "dc_mean"), mean, 1e-12);
+  double sum2 = 0;
+  for (int k = 0; k < 3; ++k) sum2 += (rows(k, 1) - mean) * (rows(k, 1) - mean);
+  EXPECT_NEAR(file.GetAttributeDouble("/cusick_repeats", "dc_sd"), std::sqrt(sum2 / 2), 1e-12);
   // The first row is the drape the file holds.
   EXPECT_EQ(rows(0, 1), file.GetAttributeDouble("/", "cusick_drape_coefficient"));
   EXPECT_TRUE(not_four_fold) << "every imperfect specimen kept a four-fold symmetric drape";
