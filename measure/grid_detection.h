@@ -51,6 +51,14 @@ struct SquareDetectionOptions {
   bool split_disconnected_interiors = true;
   /// Lower depths tried inside merged basins (prefer splitting to merging), 0..255.
   std::vector<int> retry_h_minima = {50, 25};
+  /// The depth tried inside every other basin too (0: none). A cell squeezed to a sliver (on a
+  /// steep wall, beside a fold) has no marker of its own at h_minima where the line between it and
+  /// its neighbour is faint, and is flooded into the neighbour's basin, which stays of square size.
+  /// Session 18, the bundled 8-node Cusick drape seen from above: the sliver (13,9) in (12,9)'s
+  /// basin put (12,10) on (13,10)'s crossing; with 50, 109 corners of 175 visible, 103 within
+  /// 1 px, 0.52 px RMS (103, 97 and 0.70 px without). No other bundled scene changed but rotated
+  /// (0.2484 → 0.2477 px RMS, 3D 0.81 → 0.83 mm; through SGBM 0.267 → 0.258 px).
+  int retry_h_minima_every_basin = 50;
   /// Line response (0..255) at and above which a pixel is grid line, not square interior.
   int line_threshold = 128;
   /// Local contrast (max − min of the channel, 0..255) below which the response is 0.

@@ -44,6 +44,8 @@ void SquareDetectionOptions::Check() const {
   DRAPELAB_CHECK_INPUT(h_minima >= 1 && h_minima <= 254, "squares.h_minima must be in [1, 254]");
   for (int h : retry_h_minima)
     DRAPELAB_CHECK_INPUT(h >= 1 && h <= 254, "squares.retry_h_minima must be in [1, 254]");
+  DRAPELAB_CHECK_INPUT(retry_h_minima_every_basin >= 0 && retry_h_minima_every_basin <= 254,
+                       "squares.retry_h_minima_every_basin must be in [0, 254]");
   DRAPELAB_CHECK_INPUT(line_threshold >= 1 && line_threshold <= 254,
                        "squares.line_threshold must be in [1, 254]");
   DRAPELAB_CHECK_INPUT(min_contrast >= 0 && min_contrast < 255,
@@ -471,13 +473,16 @@ SquareSet DetectSquaresOnce(const cv::Mat& color_bgr, const cv::Mat& mask_in, co
     if (changed) next_label += num_pieces;
   }
 
-  // Retry with lower h inside merged basins: split where the lower depth separates them.
-  if (median > 0 && !options.retry_h_minima.empty()) {
+  // Retry with lower h inside merged basins: split where the lower depth separates them. Every
+  // other basin is tried at retry_h_minima_every_basin, down to which a faint line between a
+  // square and a sliver of a cell flooded from it still separates them.
+  if (median > 0 && (!options.retry_h_minima.empty() || options.retry_h_minima_every_basin > 0)) {
     for (size_t b = 1; b < stats.size(); ++b) {
       const auto& s = stats[b];
       if (split[b]) continue;
       if (s.area == 0 || s.touches_border || s.inside < options.min_inside_mask * s.area) continue;
-      if (s.area <= options.max_area_ratio * median || s.area > 6.0 * median) continue;
+      const bool large = s.area > options.max_area_ratio * median;
+      if (s.area > 6.0 * median || (!large && options.retry_h_minima_every_basin <= 0)) continue;
       if (s.Elongation() > 2.0 * options.max_elongation) continue;
       const cv::Rect box =
           cv::Rect(s.x0, s.y0, s.x1 - s.x0 + 1, s.y1 - s.y0 + 1) & cv::Rect(0, 0, c.cols, c.rows);
@@ -486,7 +491,9 @@ SquareSet DetectSquaresOnce(const cv::Mat& color_bgr, const cv::Mat& mask_in, co
       cv::Mat region = basins(padded) == int(b);
       cv::Mat crop = out.response(padded).clone();
       crop.setTo(255, ~region);
-      for (int h : options.retry_h_minima) {
+      const std::vector<int> depths =
+          large ? options.retry_h_minima : std::vector<int>{options.retry_h_minima_every_basin};
+      for (int h : depths) {
         if (h >= options.h_minima) continue;
         cv::Mat sub_minima = ExtendedMinima(crop, h) & region;
         cv::Mat sub_labels, sub_stats, sub_centroids;

@@ -162,6 +162,11 @@ TEST_F(CusickCli, MeasuresTheDiscsGridFromAnAnchor) {
   std::printf("the disc's grid: %d corners of %d visible intersections, %d within 1 px\n", corners,
               num_visible, within);
   EXPECT_GT(corners, num_visible / 2);
+  // On the 8-node drape's steep walls squeezed cells are flooded from their neighbours across
+  // faint lines; the retry at a lower depth in every basin splits them again
+  // (SquareDetectionOptions::retry_h_minima_every_basin): 103 of 109 corners within 1 px, where
+  // there were 97 of 103 without it.
+  EXPECT_GE(within, 100);
 }
 
 TEST_F(CusickCli, BadInputExitsTwoNamingItAndWritesNothing) {
