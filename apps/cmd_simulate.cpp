@@ -40,6 +40,51 @@ void WriteMaterialAttributes(datasets::H5File& file, const std::string& group, c
   file.SetAttribute(group, "bend_v_Nm", m.bend_v_Nm);
 }
 
+// A Cusick test repeated on specimens whose starts differ by placement.imperfection_seed, as a
+// drape test is repeated on several specimens: one row per specimen (seed, DC, nodes, energy J),
+// the first the scene's own drape (`first`, its total energy `first_energy_J`), the DCs' mean
+// and sample SD, and the report line.
+struct CusickRepeats {
+  Eigen::MatrixXd rows;
+  double dc_mean = std::nan(""), dc_sd = std::nan("");
+  std::string report;
+};
+CusickRepeats RepeatCusickTest(const sim::Scene& scene, const std::string& scene_path,
+                               const sim::DrapeCoefficient& first, double first_energy_J, int n,
+                               const sim::StaticSolverOptions& options, bool progress) {
+  CusickRepeats out;
+  out.rows.resize(n, 4);
+  const unsigned seed0 = scene.placement.imperfection_seed;
+  out.rows.row(0) << seed0, first.coefficient, first.nodes, first_energy_J;
+  const sim::Obstacle& disk = *sim::TesterDisk(scene);
+  for (int k = 1; k < n; ++k) {
+    sim::Scene again = scene;
+    again.placement.imperfection_seed = seed0 + k;
+    const sim::DrapeResult r = sim::SolveDrape(again, options);
+    if (!r.summary.IsSolutionUsable())
+      throw FailureError(scene_path + ": repeat " + std::to_string(k + 1) + " (seed " +
+                         std::to_string(seed0 + k) +
+                         ") did not converge: " + r.summary.BriefReport());
+    const sim::DrapeCoefficient dc = sim::CusickDrapeCoefficient(r.mesh, disk);
+    out.rows.row(k) << seed0 + k, dc.coefficient, dc.nodes, r.summary.final_energy_J;
+    if (progress)
+      std::fprintf(stderr, "repeat %d/%d (seed %u): DC %.3f, %d nodes\n", k + 1, n, seed0 + k,
+                   dc.coefficient, dc.nodes);
+  }
+  const Eigen::VectorXd dcs = out.rows.col(1);
+  out.dc_mean = dcs.mean();
+  out.dc_sd = std::sqrt((dcs.array() - out.dc_mean).square().sum() / (n - 1));
+  std::map<int, int> nodes;
+  for (int k = 0; k < n; ++k) ++nodes[static_cast<int>(out.rows(k, 2))];
+  std::ostringstream s;
+  s << "\nover " << n << " specimens (placement.imperfection_seed " << seed0 << "–" << seed0 + n - 1
+    << "): DC " << std::fixed << std::setprecision(3) << out.dc_mean << " ± " << out.dc_sd
+    << " (SD; " << dcs.minCoeff() << "–" << dcs.maxCoeff() << "); nodes";
+  for (const auto& [count, times] : nodes) s << " " << count << " ×" << times;
+  out.report = s.str();
+  return out;
+}
+
 int RunSimulate(const SimulateArgs& a) {
   // Every output is checked before the solve (see RequireWritableOutput).
   RequireWritableOutput(a.out_path, "--out");
@@ -66,10 +111,11 @@ int RunSimulate(const SimulateArgs& a) {
   std::vector<double> frame_times;
   std::string report;
   double final_energy_J = std::nan("");  // static: the drape's total energy
+  sim::StaticSolverOptions static_options;
+  static_options.linear_solver = solver_type;
+  static_options.num_threads = a.threads;
   if (scene.solve.mode == sim::SolveMode::kStatic) {
-    sim::StaticSolverOptions options;
-    options.linear_solver = solver_type;
-    options.num_threads = a.threads;
+    sim::StaticSolverOptions options = static_options;
     sim::DrapeResult r;
     {
       const NewtonProgressLine line(progress, "");
@@ -156,47 +202,16 @@ int RunSimulate(const SimulateArgs& a) {
     }
     report += s.str();
   }
-  // --repeats: the same test on specimens whose starts differ by their imperfection's seed, as a
-  // drape test is repeated on several specimens (seed, DC, nodes, energy J per row).
-  Eigen::MatrixXd repeats;
-  double repeats_dc_mean = std::nan(""), repeats_dc_sd = std::nan("");  // the DCs' mean and SD
-  if (a.repeats > 1 && drape) {
-    repeats.resize(a.repeats, 4);
-    repeats.row(0) << scene.placement.imperfection_seed, drape->coefficient, drape->nodes,
-        final_energy_J;
-    const sim::Obstacle& disk = *sim::TesterDisk(scene);
-    for (int k = 1; k < a.repeats; ++k) {
-      sim::Scene again = scene;
-      again.placement.imperfection_seed = scene.placement.imperfection_seed + k;
-      sim::StaticSolverOptions options;
-      options.linear_solver = solver_type;
-      options.num_threads = a.threads;
-      const sim::DrapeResult r = sim::SolveDrape(again, options);
-      if (!r.summary.IsSolutionUsable())
-        throw FailureError(a.scene_path + ": repeat " + std::to_string(k + 1) + " (seed " +
-                           std::to_string(again.placement.imperfection_seed) +
-                           ") did not converge: " + r.summary.BriefReport());
-      const sim::DrapeCoefficient dc = sim::CusickDrapeCoefficient(r.mesh, disk);
-      repeats.row(k) << again.placement.imperfection_seed, dc.coefficient, dc.nodes,
-          r.summary.final_energy_J;
-      if (progress)
-        std::fprintf(stderr, "repeat %d/%d (seed %u): DC %.3f, %d nodes\n", k + 1, a.repeats,
-                     again.placement.imperfection_seed, dc.coefficient, dc.nodes);
+  // --repeats: the same test on specimens whose starts differ by their imperfection's seed.
+  CusickRepeats repeats;
+  if (a.repeats > 1) {
+    if (drape) {
+      repeats = RepeatCusickTest(scene, a.scene_path, *drape, final_energy_J, a.repeats,
+                                 static_options, progress);
+      report += repeats.report;
+    } else {
+      report += "\nno repeats: the drape has no Cusick drape coefficient";
     }
-    const Eigen::VectorXd dcs = repeats.col(1);
-    const double mean = repeats_dc_mean = dcs.mean();
-    const double sd = repeats_dc_sd =
-        std::sqrt((dcs.array() - mean).square().sum() / (a.repeats - 1));
-    std::map<int, int> nodes;
-    for (int k = 0; k < a.repeats; ++k) ++nodes[static_cast<int>(repeats(k, 2))];
-    std::ostringstream s;
-    s << "\nover " << a.repeats << " specimens (placement.imperfection_seed "
-      << scene.placement.imperfection_seed << "–"
-      << scene.placement.imperfection_seed + a.repeats - 1 << "): DC " << std::fixed
-      << std::setprecision(3) << mean << " ± " << sd << " (SD; " << dcs.minCoeff() << "–"
-      << dcs.maxCoeff() << "); nodes";
-    for (const auto& [count, times] : nodes) s << " " << count << " ×" << times;
-    report += s.str();
   }
 
   auto file = datasets::H5File::Create(a.out_path);
@@ -208,11 +223,11 @@ int RunSimulate(const SimulateArgs& a) {
     file.SetAttribute("/", "cusick_disk_area_m2", drape->disk_area_m2);
     file.SetAttribute("/", "cusick_nodes", static_cast<int64_t>(drape->nodes));
   }
-  if (repeats.rows() > 0) {
-    file.WriteMatrix("/cusick_repeats", datasets::MatrixXdRow(repeats), "seed, DC, nodes, J");
+  if (repeats.rows.rows() > 0) {
+    file.WriteMatrix("/cusick_repeats", datasets::MatrixXdRow(repeats.rows), "seed, DC, nodes, J");
     file.SetAttribute("/cusick_repeats", "columns", std::string("seed,dc,nodes,energy_J"));
-    file.SetAttribute("/cusick_repeats", "dc_mean", repeats_dc_mean);
-    file.SetAttribute("/cusick_repeats", "dc_sd", repeats_dc_sd);
+    file.SetAttribute("/cusick_repeats", "dc_mean", repeats.dc_mean);
+    file.SetAttribute("/cusick_repeats", "dc_sd", repeats.dc_sd);
   }
   file.SetAttribute("/mesh", "frame", std::string("world (scene placement)"));
   file.SetAttribute("/", "scene_json", sim::SceneToJson(scene));

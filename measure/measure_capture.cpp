@@ -773,6 +773,35 @@ std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& c
   return kept;
 }
 
+namespace {
+// Removes the corners of `labels` from result->corners and result->left.corners after the 3D
+// stage, and gives each label its reason in result->left.not_placed (replacing the one a
+// right-only corner's label had there), kept sorted by (j, i).
+void DropCornersAfter3d(const std::vector<std::pair<int, int>>& labels, CornerDrop why,
+                        MeasureResult* result) {
+  if (labels.empty()) return;
+  const std::set<std::pair<int, int>> drop(labels.begin(), labels.end());
+  auto dropped = [&](int i, int j) { return drop.count({i, j}) > 0; };
+  auto& np = result->left.not_placed;
+  np.erase(std::remove_if(np.begin(), np.end(),
+                          [&](const CornerNotPlaced& n) { return dropped(n.i, n.j); }),
+           np.end());
+  for (const Corner3d& c : result->corners)
+    if (dropped(c.i, c.j)) np.push_back({c.i, c.j, why, c.px_left});
+  std::sort(np.begin(), np.end(), [](const CornerNotPlaced& a, const CornerNotPlaced& b) {
+    return std::tie(a.j, a.i) < std::tie(b.j, b.i);
+  });
+  auto& c3 = result->corners;
+  c3.erase(
+      std::remove_if(c3.begin(), c3.end(), [&](const Corner3d& c) { return dropped(c.i, c.j); }),
+      c3.end());
+  auto& left = result->left.corners;
+  left.erase(
+      std::remove_if(left.begin(), left.end(), [&](const Corner& c) { return dropped(c.i, c.j); }),
+      left.end());
+}
+}  // namespace
+
 MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& grid,
                              const cv::Mat& right_bgr, const StereoCalibration* calib,
                              const MeasureOptions& options) {
@@ -959,28 +988,10 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   if (right_corners && options.transfer_right_only && !capture.depth.empty())
     AddRightOnlyCorners(capture, grid, *right_corners, *calib, options, &result);
   // Corners further from a neighbour than the line between them can stretch: one line off.
-  if (const auto too_far = CornersTooFarFromTheirNeighbours(
-          result.corners, grid.pitch_u_m, grid.pitch_v_m, options.max_link_to_median_ratio);
-      !too_far.empty()) {
-    const std::set<std::pair<int, int>> drop(too_far.begin(), too_far.end());
-    auto dropped = [&](int i, int j) { return drop.count({i, j}) > 0; };
-    auto& np = result.left.not_placed;  // (a right-only corner's label is in it already)
-    np.erase(std::remove_if(np.begin(), np.end(),
-                            [&](const CornerNotPlaced& n) { return dropped(n.i, n.j); }),
-             np.end());
-    for (const Corner3d& c : result.corners)
-      if (dropped(c.i, c.j)) np.push_back({c.i, c.j, CornerDrop::kNeighbourTooFar, c.px_left});
-    result.corners.erase(std::remove_if(result.corners.begin(), result.corners.end(),
-                                        [&](const Corner3d& c) { return dropped(c.i, c.j); }),
-                         result.corners.end());
-    result.left.corners.erase(std::remove_if(result.left.corners.begin(), result.left.corners.end(),
-                                             [&](const Corner& c) { return dropped(c.i, c.j); }),
-                              result.left.corners.end());
-    std::sort(result.left.not_placed.begin(), result.left.not_placed.end(),
-              [](const CornerNotPlaced& a, const CornerNotPlaced& b) {
-                return std::tie(a.j, a.i) < std::tie(b.j, b.i);
-              });
-  }
+  DropCornersAfter3d(
+      CornersTooFarFromTheirNeighbours(result.corners, grid.pitch_u_m, grid.pitch_v_m,
+                                       options.max_link_to_median_ratio),
+      CornerDrop::kNeighbourTooFar, &result);
   result.mesh = BuildClothMesh(grid, result.corners);
   for (const std::string& w : result.left.lattice.warnings) result.warnings.push_back(w);
   result.neighbour_to_pitch_ratio = NeighbourToPitchRatio(result.mesh, &result.num_neighbour_pairs);

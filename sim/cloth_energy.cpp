@@ -1,7 +1,6 @@
 #include "sim/cloth_energy.h"
 
 #include <algorithm>
-#include <limits>
 #include <map>
 #include <thread>
 #include <utility>
@@ -195,7 +194,7 @@ EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material
   const bool has_attraction = problem_.attraction_stiffness_N_m.size() == n;
   // Each vertex's distance to the nearest obstacle (m; for the edge points' quick rejection).
   Eigen::VectorXd clearance_m;
-  if (!contact_edges_.empty()) clearance_m.setConstant(n, std::numeric_limits<double>::infinity());
+  if (!contact_edges_.empty()) clearance_m.resize(n);
   for (int v = 0; v < n; ++v) {
     const Vector3d x(xyz(v, 0), xyz(v, 1), xyz(v, 2));
     const Vector3d dx = x - rest_xyz.row(v).transpose();
@@ -216,11 +215,9 @@ EnergyTerms ClothEnergy::Evaluate(const MatrixX3d& xyz, const Material& material
         hessian->AddDiagonalBlock(free_slot_[v], k * Eigen::Matrix3d::Identity());
     }
     if (!problem_.obstacles.empty()) {
-      if (clearance_m.size() > 0)
-        for (const Obstacle& o : problem_.obstacles)
-          clearance_m[v] = std::min(clearance_m[v], ComputeSignedDistance(o, x).phi_m);
       const ContactEnergy c = VertexContactEnergy(
           problem_.obstacles, problem_.contact_stiffness_N_m3, lumped_area_[v], x, projected);
+      if (clearance_m.size() > 0) clearance_m[v] = c.clearance_m;
       if (c.energy_J > 0) {
         terms.contact_J += c.energy_J;
         terms.max_penetration_m = std::max(terms.max_penetration_m, c.max_penetration_m);

@@ -106,6 +106,7 @@ ContactEnergy VertexContactEnergy(const std::vector<Obstacle>& obstacles, double
   ContactEnergy out;
   for (const Obstacle& o : obstacles) {
     const SignedDistance d = ComputeSignedDistance(o, x);
+    out.clearance_m = std::min(out.clearance_m, d.phi_m);
     if (d.phi_m >= 0) continue;
     const double ka = k * area;
     out.energy_J += 0.5 * ka * d.phi_m * d.phi_m;

@@ -9,6 +9,8 @@
 /// ClothEnergy applies it at the vertices and at DrapeProblem::contact_edge_samples points along
 /// every mesh edge (each weighing as the mean of its edge's two vertices), so that a sharp rim
 /// cannot pass between vertices.
+#include <limits>
+
 #include "core/types.h"
 #include "sim/scene.h"
 
@@ -33,6 +35,8 @@ struct ContactEnergy {
   Vector3d gradient_N = Vector3d::Zero();
   Matrix3d hessian_N_m = Matrix3d::Zero();
   double max_penetration_m = 0.0;
+  /// The smallest signed distance to an obstacle (m; negative inside; +∞ without obstacles).
+  double clearance_m = std::numeric_limits<double>::infinity();
 };
 ContactEnergy VertexContactEnergy(const std::vector<Obstacle>& obstacles, double stiffness_N_m3,
                                   double lumped_area_m2, const Vector3d& x_m, bool projected);
