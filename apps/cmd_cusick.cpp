@@ -31,6 +31,7 @@ struct CusickArgs {
       profile_path;
   double specimen_mm = 300, disk_mm = 180, resolution_mm = 0.5;
   bool capture_mask_only = false;
+  int fit_specimens = 1;
 };
 
 int RunCusick(const CusickArgs& a) {
@@ -45,6 +46,10 @@ int RunCusick(const CusickArgs& a) {
   options.resolution_m = a.resolution_mm * 1e-3;
   options.silhouette_from_colour = !a.capture_mask_only;
   options.Check();
+  DRAPELAB_CHECK_INPUT(a.fit_specimens == 1 || !a.fit_scene_path.empty(),
+                       "--fit-specimens needs --fit-scene");
+  DRAPELAB_CHECK_INPUT(a.fit_specimens >= 1 && a.fit_specimens <= 20,
+                       "--fit-specimens must be in [1, 20], got " << a.fit_specimens);
   std::optional<sim::Scene> scene;
   if (!a.fit_scene_path.empty()) {
     // The tester the scene simulates must be the one measured.
@@ -66,6 +71,11 @@ int RunCusick(const CusickArgs& a) {
                          a.fit_scene_path << ": its disk is " << disk->radius_m * 2e3
                                           << " mm across, --disk-diameter-mm says " << a.disk_mm
                                           << " mm");
+    DRAPELAB_CHECK_INPUT(a.fit_specimens == 1 || scene->placement.imperfection_m > 0,
+                         a.fit_scene_path
+                             << ": --fit-specimens " << a.fit_specimens
+                             << " needs an imperfect start (placement.imperfection_m > 0): from "
+                                "the flat start every specimen drapes the same");
   }
 
   capture::Capture cap;
@@ -113,12 +123,18 @@ int RunCusick(const CusickArgs& a) {
   std::optional<fit::BendingFromDc> bending;
   if (scene) {
     fit::BendingFromDcOptions fo;
+    fo.specimens = a.fit_specimens;
     fo.progress = [](int n, double factor, double dc) {
       std::cerr << "  static drape " << n << ": bending × " << std::setprecision(4) << factor
                 << " → DC " << std::fixed << std::setprecision(4) << dc << std::defaultfloat
                 << "\n";
     };
-    std::cerr << "bending rigidity from the DC: static drapes of " << a.fit_scene_path << "\n";
+    std::cerr << "bending rigidity from the DC: static drapes of " << a.fit_scene_path;
+    if (a.fit_specimens > 1)
+      std::cerr << ", " << a.fit_specimens << " specimens per rigidity (imperfection seeds "
+                << scene->placement.imperfection_seed << "–"
+                << scene->placement.imperfection_seed + a.fit_specimens - 1 << ")";
+    std::cerr << "\n";
     bending = fit::FitBendingToDrapeCoefficient(*scene, d.coefficient, d.coefficient_lower,
                                                 d.coefficient_upper, fo);
     std::ostringstream b;
@@ -126,10 +142,24 @@ int RunCusick(const CusickArgs& a) {
       << bending->bend_v_Nm << " N·m (" << bending->factor << " × " << a.fit_scene_path
       << "'s); between " << bending->factor_lower << " and " << bending->factor_upper
       << " × (the DC's interval and the drapes' scatter, ± " << std::fixed << std::setprecision(4)
-      << bending->dc_scatter << " in DC)"
+      << bending->dc_scatter << " in DC";
+    if (bending->specimens > 1)
+      b << " for a mean of " << bending->specimens << ", ± " << bending->dc_specimen_sd
+        << " for one specimen";
+    b << ")"
       << (bending->lower_at_bound || bending->upper_at_bound ? ", an end at the search's bound"
                                                              : "")
-      << "; " << bending->solves << " static drapes\n";
+      << "; " << bending->drapes << " static drapes";
+    if (bending->specimens > 1)
+      b << " (" << bending->solves << " rigidities × " << bending->specimens << " specimens)";
+    b << "\n";
+    if (bending->specimens > 1) {
+      b << "  at that rigidity: DC " << std::setprecision(3) << bending->dc_at_factor
+        << " (mean); specimens";
+      for (const auto& [dc, nodes] : bending->specimens_at_factor)
+        b << " " << dc << " (" << nodes << " nodes)";
+      b << "\n";
+    }
     std::cout << b.str();
   }
 
@@ -174,7 +204,14 @@ int RunCusick(const CusickArgs& a) {
                           {"dc_scatter", bending->dc_scatter},
                           {"dc_at_factor", bending->dc_at_factor},
                           {"nodes_at_factor", bending->nodes_at_factor},
-                          {"static_drapes", bending->solves}};
+                          {"specimens", bending->specimens},
+                          {"dc_specimen_sd", bending->dc_specimen_sd},
+                          {"rigidities_solved", bending->solves},
+                          {"static_drapes", bending->drapes}};
+      nlohmann::json at = nlohmann::json::array();
+      for (const auto& [dc, nodes] : bending->specimens_at_factor)
+        at.push_back({{"dc", dc}, {"nodes", nodes}});
+      j["bending_fit"]["specimens_at_factor"] = at;
     }
     WriteTextFileAtomically(a.out_path, j.dump(2) + "\n");
     std::cout << "wrote " << a.out_path << "\n";
@@ -226,6 +263,11 @@ void RegisterCusick(CLI::App& app, Action& action) {
                   "scene.json of the tester (a disc on one disk): also estimate the bending "
                   "rigidity (bend_u and bend_v of the scene, scaled together) whose static drape "
                   "has the measured DC");
+  sub->add_option("--fit-specimens", a->fit_specimens,
+                  "static drapes per rigidity for --fit-scene, from consecutive "
+                  "placement.imperfection_seed values (needs placement.imperfection_m > 0); the "
+                  "fit runs through their mean DC, as a test averages its specimens")
+      ->capture_default_str();
   sub->add_option("--out", a->out_path, "drape.json: the coefficient, areas, nodes and plane");
   sub->add_option("--picture", a->picture_path,
                   "PNG top view: the shadow with the disk's and the specimen's circles");

@@ -151,7 +151,7 @@ void BM_BendingFromDc(benchmark::State& state) {
   const double dc2 = dc_at(2), dc8 = dc_at(8);
   fit::BendingFromDc r;
   for (auto _ : state) r = fit::FitBendingToDrapeCoefficient(scene, dc2, dc1, dc8);
-  state.counters["static_drapes"] = r.solves;
+  state.counters["static_drapes"] = r.drapes;
   state.counters["factor_error_pct"] = 100 * (r.factor / 2 - 1);
   state.counters["one_solve_s"] = one_solve_s;
 }

@@ -24,57 +24,84 @@ void BendingFromDcOptions::Check() const {
   DRAPELAB_CHECK_INPUT(
       samples_per_bracket >= 3 && samples_per_bracket <= 50,
       "bending from DC: samples_per_bracket must be in [3, 50], got " << samples_per_bracket);
+  DRAPELAB_CHECK_INPUT(specimens >= 1 && specimens <= 20,
+                       "bending from DC: specimens must be in [1, 20], got " << specimens);
 }
 
 namespace {
 
-// DC of the scene's static drape with its bending rigidities times a factor, each factor solved
-// once.
+// Mean DC of the scene's static drapes (options.specimens of them, consecutive imperfection
+// seeds) with its bending rigidities times a factor, each factor solved once.
 class DcOfFactor {
  public:
+  struct Sample {
+    double mean = 0;
+    std::vector<std::pair<double, int>> specimens;  // DC and nodes per drape
+  };
   DcOfFactor(const sim::Scene& scene, const sim::Obstacle& disk,
              const BendingFromDcOptions& options)
       : scene_(scene), disk_(disk), options_(options) {}
 
   double operator()(double factor) {
     const auto it = cache_.find(factor);
-    if (it != cache_.end()) return it->second.first;
+    if (it != cache_.end()) return it->second.mean;
     if (solves_ >= options_.max_solves) {
       std::ostringstream s;
-      s << "bending from DC: " << solves_ << " static solves (max_solves) were not enough";
+      s << "bending from DC: " << solves_ << " factors solved (max_solves) were not enough";
       throw FailureError(s.str());
     }
-    sim::Scene s = scene_;
-    s.material.bend_u_Nm *= factor;
-    s.material.bend_v_Nm *= factor;
-    sim::DrapeResult r = sim::SolveDrape(s);
-    if (!r.summary.IsSolutionUsable()) {
-      s.solve.max_iterations *= 5;
-      r = sim::SolveDrape(s);
+    Sample sample;
+    for (int k = 0; k < options_.specimens; ++k) {
+      sim::Scene s = scene_;
+      s.material.bend_u_Nm *= factor;
+      s.material.bend_v_Nm *= factor;
+      s.placement.imperfection_seed = scene_.placement.imperfection_seed + k;
+      sim::DrapeResult r = sim::SolveDrape(s);
+      if (!r.summary.IsSolutionUsable()) {
+        s.solve.max_iterations *= 5;
+        r = sim::SolveDrape(s);
+      }
+      ++drapes_;
+      if (!r.summary.IsSolutionUsable()) {
+        std::ostringstream m;
+        m << "bending from DC: the static drape with bend_u " << s.material.bend_u_Nm
+          << " N·m, bend_v " << s.material.bend_v_Nm << " N·m";
+        if (options_.specimens > 1)
+          m << " (imperfection seed " << s.placement.imperfection_seed << ")";
+        m << " did not converge: " << r.summary.BriefReport();
+        throw FailureError(m.str());
+      }
+      const sim::DrapeCoefficient dc = sim::CusickDrapeCoefficient(r.mesh, disk_);
+      sample.specimens.push_back({dc.coefficient, dc.nodes});
+      sample.mean += dc.coefficient / options_.specimens;
+      if (options_.progress) options_.progress(drapes_, factor, dc.coefficient);
     }
     ++solves_;
-    if (!r.summary.IsSolutionUsable()) {
-      std::ostringstream m;
-      m << "bending from DC: the static drape with bend_u " << s.material.bend_u_Nm
-        << " N·m, bend_v " << s.material.bend_v_Nm
-        << " N·m did not converge: " << r.summary.BriefReport();
-      throw FailureError(m.str());
-    }
-    const sim::DrapeCoefficient dc = sim::CusickDrapeCoefficient(r.mesh, disk_);
-    cache_[factor] = {dc.coefficient, dc.nodes};
-    if (options_.progress) options_.progress(solves_, factor, dc.coefficient);
-    return dc.coefficient;
+    cache_[factor] = sample;
+    return sample.mean;
   }
-  int nodes(double factor) const { return cache_.at(factor).second; }
+  const Sample& sample(double factor) const { return cache_.at(factor); }
   int solves() const { return solves_; }
-  const std::map<double, std::pair<double, int>>& cache() const { return cache_; }
+  int drapes() const { return drapes_; }
+  const std::map<double, Sample>& cache() const { return cache_; }
+  // The SD of one drape's DC about its factor's mean, pooled over the factors; 0 with one
+  // specimen.
+  double PooledSpecimenSd() const {
+    double ss = 0;
+    int dof = 0;
+    for (const auto& [f, s] : cache_) {
+      for (const auto& [dc, nodes] : s.specimens) ss += (dc - s.mean) * (dc - s.mean);
+      dof += static_cast<int>(s.specimens.size()) - 1;
+    }
+    return dof > 0 ? std::sqrt(ss / dof) : 0.0;
+  }
 
  private:
   const sim::Scene& scene_;
   const sim::Obstacle& disk_;
   const BendingFromDcOptions& options_;
-  std::map<double, std::pair<double, int>> cache_;
-  int solves_ = 0;
+  std::map<double, Sample> cache_;
+  int solves_ = 0, drapes_ = 0;
 };
 
 // [lo, hi] with DC(lo) ≤ target ≤ DC(hi): from the factors solved so far, or grown by factors of
@@ -90,7 +117,7 @@ Bracket FindBracket(DcOfFactor& dc, double target, const BendingFromDcOptions& o
     const auto& c = dc.cache();
     double lo = 0, hi = 0;  // the largest factor below the target, the next above it
     for (const auto& [f, v] : c)
-      if (v.first <= target) lo = f;
+      if (v.mean <= target) lo = f;
     if (lo == 0) {  // every DC so far above the target: a smaller factor
       const double f0 = c.begin()->first;
       if (f0 <= o.min_factor) return {o.min_factor, o.min_factor, true};
@@ -98,7 +125,7 @@ Bracket FindBracket(DcOfFactor& dc, double target, const BendingFromDcOptions& o
       continue;
     }
     for (auto it = c.upper_bound(lo); it != c.end(); ++it)
-      if (it->second.first >= target) {
+      if (it->second.mean >= target) {
         hi = it->first;
         break;
       }
@@ -126,7 +153,7 @@ Trend FitTrend(const DcOfFactor& dc, double x_lo, double x_hi) {
   std::vector<std::pair<double, double>> pts;
   for (const auto& [f, v] : dc.cache()) {
     const double x = std::log(f);
-    if (x >= x_lo - 1e-12 && x <= x_hi + 1e-12) pts.push_back({x, v.first});
+    if (x >= x_lo - 1e-12 && x <= x_hi + 1e-12) pts.push_back({x, v.mean});
   }
   Trend t;
   t.n = static_cast<int>(pts.size());
@@ -217,6 +244,11 @@ BendingFromDc FitBendingToDrapeCoefficient(const sim::Scene& scene, double dc, d
                            << dc);
   DRAPELAB_CHECK_INPUT(scene.material.bend_u_Nm > 0 && scene.material.bend_v_Nm > 0,
                        "bending from DC: the scene's bending rigidities must be positive");
+  DRAPELAB_CHECK_INPUT(options.specimens == 1 || scene.placement.imperfection_m > 0,
+                       "bending from DC: " << options.specimens
+                                           << " specimens per rigidity need an imperfect start "
+                                              "(placement.imperfection_m > 0): from the flat "
+                                              "start every specimen drapes the same");
   DcOfFactor of(scene, *disk, options);
   BendingFromDc out;
   const Root point = FindFactor(of, dc, options);
@@ -229,12 +261,23 @@ BendingFromDc FitBendingToDrapeCoefficient(const sim::Scene& scene, double dc, d
   out.factor = point.factor;
   out.dc_scatter = point.trend.rms;
   out.trend_slope = point.trend.slope(std::log(point.factor));
-  // The drape that factor gives (solved once more: the estimate lies between samples).
+  // The drapes that factor gives (solved once more: the estimate lies between samples).
   out.dc_at_factor = of(point.factor);
-  out.nodes_at_factor = of.nodes(point.factor);
-  // The interval's ends, each widened by twice the drapes' scatter about the trend: one bending
-  // rigidity gives drapes whose DCs differ by that much (static equilibria with other folds).
-  const double widen = 2 * out.dc_scatter;
+  out.specimens_at_factor = of.sample(point.factor).specimens;
+  {
+    std::map<int, int> count;
+    for (const auto& [dc_k, nodes] : out.specimens_at_factor) ++count[nodes];
+    out.nodes_at_factor = out.specimens_at_factor.front().second;
+    for (const auto& [dc_k, nodes] : out.specimens_at_factor)
+      if (count[nodes] > count[out.nodes_at_factor]) out.nodes_at_factor = nodes;
+  }
+  // The interval's ends, each widened by twice the drapes' scatter: one bending rigidity gives
+  // drapes whose DCs differ (static equilibria with other folds), and the measured specimen is
+  // one of them. With one specimen per factor the scatter about the trend holds both the
+  // trend's own error and a specimen's; with several, the means' scatter about the trend is the
+  // first and the specimens' pooled SD the second.
+  out.dc_specimen_sd = of.PooledSpecimenSd();
+  const double widen = 2 * std::hypot(out.dc_scatter, out.dc_specimen_sd);
   const Root lower = FindFactor(of, dc_lower - widen, options);
   const Root upper = FindFactor(of, dc_upper + widen, options);
   out.factor_lower = lower.factor;
@@ -244,7 +287,9 @@ BendingFromDc FitBendingToDrapeCoefficient(const sim::Scene& scene, double dc, d
   out.bend_u_Nm = scene.material.bend_u_Nm * out.factor;
   out.bend_v_Nm = scene.material.bend_v_Nm * out.factor;
   out.solves = of.solves();
-  for (const auto& [f, v] : of.cache()) out.samples.push_back({f, v.first});
+  out.drapes = of.drapes();
+  out.specimens = options.specimens;
+  for (const auto& [f, v] : of.cache()) out.samples.push_back({f, v.mean});
   return out;
 }
 

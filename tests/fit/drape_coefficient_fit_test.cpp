@@ -95,6 +95,20 @@ TEST(BendingFromDc, NonsenseIsRefused) {
               FitBendingToDrapeCoefficient(scene, 0.4, 0.3, 0.5, o);
             }).find("max_factor"),
             std::string::npos);
+  o = BendingFromDcOptions();
+  o.specimens = 0;
+  EXPECT_NE(InputErrorMessage([&] {
+              FitBendingToDrapeCoefficient(scene, 0.4, 0.3, 0.5, o);
+            }).find("specimens must be in [1, 20]"),
+            std::string::npos);
+  // Several specimens from a flat start would all drape the same.
+  o.specimens = 3;
+  sim::Scene flat = scene;
+  flat.placement.imperfection_m = 0;
+  EXPECT_NE(InputErrorMessage([&] {
+              FitBendingToDrapeCoefficient(flat, 0.4, 0.3, 0.5, o);
+            }).find("imperfect start"),
+            std::string::npos);
   // Too few solves for the roots: a failure, not a wrong answer.
   o = BendingFromDcOptions();
   o.max_solves = 2;

@@ -115,6 +115,13 @@ TEST_F(CusickCli, EstimatesTheBendingRigidityWhoseDrapeHasTheMeasuredDc) {
   EXPECT_GE(b.at("nodes_at_factor").get<int>(), 4);
   EXPECT_LE(b.at("nodes_at_factor").get<int>(), 10);
   EXPECT_NE(r.output.find("bending rigidity bend_u "), std::string::npos);
+  // One specimen per rigidity (the default): one drape per rigidity solved, and no SD of its own.
+  EXPECT_EQ(b.at("specimens").get<int>(), 1);
+  EXPECT_EQ(b.at("dc_specimen_sd").get<double>(), 0.0);
+  EXPECT_EQ(b.at("static_drapes").get<int>(), b.at("rigidities_solved").get<int>());
+  ASSERT_EQ(b.at("specimens_at_factor").size(), 1u);
+  EXPECT_EQ(b.at("specimens_at_factor")[0].at("dc").get<double>(),
+            b.at("dc_at_factor").get<double>());
 }
 
 // The same capture measured with its printed grid: the disc's edge cuts the grid's border away,
@@ -192,6 +199,22 @@ TEST_F(CusickCli, BadInputExitsTwoNamingItAndWritesNothing) {
   expect_refused("--capture " + Cap() + " --calib " + Calib() + " --fit-scene " +
                      ShellQuote(cusick) + " --specimen-diameter-mm 254",
                  "300 mm across, --specimen-diameter-mm says 254");
+  // Several specimens per rigidity: only with a scene, and only from an imperfect start.
+  expect_refused("--capture " + Cap() + " --calib " + Calib() + " --fit-specimens 3",
+                 "--fit-specimens needs --fit-scene");
+  expect_refused("--capture " + Cap() + " --calib " + Calib() + " --fit-scene " +
+                     ShellQuote(cusick) + " --fit-specimens 0",
+                 "--fit-specimens must be in [1, 20]");
+  {
+    nlohmann::json flat;
+    std::ifstream(cusick) >> flat;
+    flat["placement"]["imperfection_m"] = 0.0;
+    const fs::path flat_path = *dir_ / "cusick_flat.json";
+    std::ofstream(flat_path) << flat.dump(2);
+    expect_refused("--capture " + Cap() + " --calib " + Calib() + " --fit-scene " +
+                       ShellQuote(flat_path) + " --fit-specimens 3",
+                   "needs an imperfect start");
+  }
   // A file that is not HDF5.
   const fs::path junk = *dir_ / "junk.h5";
   std::ofstream(junk) << "not an HDF5 file";
