@@ -8,6 +8,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/segmentation.h"
@@ -15,6 +16,20 @@
 #include "measure/measure_capture.h"
 
 namespace drapelab::measure {
+
+namespace {
+// Pixels of the left camera (original image) → normalised image coordinates (x/z, y/z).
+std::vector<cv::Point2d> NormalisedRays(const std::vector<cv::Point2d>& px,
+                                        const CameraIntrinsics& camera) {
+  cv::Mat K(3, 3, CV_64F), D(1, static_cast<int>(camera.distortion.size()), CV_64F);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) K.at<double>(r, c) = camera.K(r, c);
+  for (int k = 0; k < camera.distortion.size(); ++k) D.at<double>(0, k) = camera.distortion(k);
+  std::vector<cv::Point2d> n;
+  cv::undistortPoints(px, n, K, D);
+  return n;
+}
+}  // namespace
 
 void CaptureDrapeOptions::Check() const {
   auto positive = [](double v) { return std::isfinite(v) && v > 0; };
@@ -332,8 +347,45 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
     }
   if (tris.empty())
     throw FailureError("drape: no surface: no 2×2 block of cloth pixels with depth");
-  MatrixX3d vertices(static_cast<Eigen::Index>(points.size()), 3);
+  // The outline's pixels cast their whole footprint: the centres' triangles end half a pixel
+  // inside the silhouette, whose pixels each stand for the cloth over their square (the outline
+  // at half intensity puts a pixel in where its centre lies on the cloth).
+  std::vector<Vector3d> footprint;  // four corners per outline pixel
+  if (calib && options.outline_pixel_footprint) {
+    std::vector<cv::Point2d> corner_px;
+    std::vector<double> corner_z;
+    auto on = [&](int x, int y) {
+      return x >= 0 && y >= 0 && x < W && y < H && index[static_cast<size_t>(y) * W + x] >= 0;
+    };
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const int k = index[static_cast<size_t>(y) * W + x];
+        if (k < 0) continue;
+        bool outline = false;
+        for (int dy = -1; dy <= 1 && !outline; ++dy)
+          for (int dx = -1; dx <= 1 && !outline; ++dx) outline = !on(x + dx, y + dy);
+        if (!outline) continue;
+        for (const auto& [cx, cy] : {std::pair{-0.5, -0.5}, std::pair{0.5, -0.5},
+                                     std::pair{0.5, 0.5}, std::pair{-0.5, 0.5}}) {
+          corner_px.emplace_back(x + cx, y + cy);
+          corner_z.push_back(points[k].z());
+        }
+      }
+    if (!corner_px.empty()) {
+      const std::vector<cv::Point2d> n = NormalisedRays(corner_px, calib->left);
+      for (size_t q = 0; q < n.size(); ++q)
+        footprint.emplace_back(n[q].x * corner_z[q], n[q].y * corner_z[q], corner_z[q]);
+      const int base = static_cast<int>(points.size());
+      for (int q = 0; q + 3 < static_cast<int>(footprint.size()); q += 4) {
+        tris.emplace_back(base + q, base + q + 1, base + q + 2);
+        tris.emplace_back(base + q, base + q + 2, base + q + 3);
+      }
+    }
+  }
+  MatrixX3d vertices(static_cast<Eigen::Index>(points.size() + footprint.size()), 3);
   for (size_t k = 0; k < points.size(); ++k) vertices.row(static_cast<Eigen::Index>(k)) = points[k];
+  for (size_t k = 0; k < footprint.size(); ++k)
+    vertices.row(static_cast<Eigen::Index>(points.size() + k)) = footprint[k];
   MatrixX3i triangles(static_cast<Eigen::Index>(tris.size()), 3);
   for (size_t k = 0; k < tris.size(); ++k) triangles.row(static_cast<Eigen::Index>(k)) = tris[k];
   out.shadow = RasterizeShadow(vertices, triangles, best.point, best.normal, options.resolution_m,

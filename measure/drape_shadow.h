@@ -10,7 +10,8 @@
 /// disk: the largest plane among the cloth's 3D points (RANSAC, then least squares). The shadow
 /// is the union of the depth map's pixel triangles (every 2×2 block of the silhouette's pixels,
 /// also across a depth step: a triangle between a fold and the cloth seen beside it projects
-/// into a sliver between their shadows) projected along that plane's normal,
+/// into a sliver between their shadows) and of the outline pixels' squares
+/// (CaptureDrapeOptions::outline_pixel_footprint), projected along that plane's normal,
 /// rasterised as the simulator rasterises a simulated drape (core/shadow.h), and taken within its
 /// outline (holes filled), as Cusick's traced outline measures it. The nodes are counted on the
 /// outline about the flat top's centre (CountShadowNodes).
@@ -46,6 +47,11 @@ struct CaptureDrapeOptions {
   /// grey lies above the midpoint between the background's level and the cloth's beside them
   /// (the outline at half intensity).
   int outline_growth_px = 3;
+  /// The silhouette's outline pixels (those with an 8-neighbour that is not on the cloth) cast
+  /// their whole footprint, the pixel's square at its own depth, and not only the triangles
+  /// between pixel centres, whose outline runs half a pixel inside the silhouette's. Needs the
+  /// calibration (the rays through the pixel's corners); without it only the centres' triangles.
+  bool outline_pixel_footprint = true;
   /// Throws InputError naming the field unless diameters and distances are positive and finite,
   /// the specimen larger than the disk and the iterations ≥ 1.
   void Check() const;

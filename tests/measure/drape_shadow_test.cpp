@@ -105,6 +105,13 @@ TEST(DrapeShadow, TheBundledCusickDrapeFromAboveHoldsItsTrueCoefficient) {
   ExpectMatchesTruth(exact, one_m.truth);
   EXPECT_LE(exact.coefficient, one_m.truth.coefficient) << "the camera sees less than the shadow";
   EXPECT_TRUE(exact.warning.empty()) << exact.warning;
+  // A pixel along the outline, in DC (the interval's `lower` margin).
+  const double pixel_dc =
+      exact.outline_uncertainty_m2 / (exact.specimen_area_m2 - exact.disk_area_m2);
+  // The outline's pixels cast their whole footprint (CaptureDrapeOptions::outline_pixel_footprint),
+  // so the shadow is not half a pixel short all round: within half a pixel of the truth, with
+  // what hangs out of sight (−0.0017 measured; −0.011 from the pixel centres' triangles alone).
+  EXPECT_LT(one_m.truth.coefficient - exact.coefficient, 0.5 * pixel_dc);
 
   // Through SGBM (the capture command's defaults).
   capture::StereoMatcherOptions o;
@@ -116,6 +123,9 @@ TEST(DrapeShadow, TheBundledCusickDrapeFromAboveHoldsItsTrueCoefficient) {
   ExpectMatchesTruth(sgbm, one_m.truth);
   // What stereo matching and segmentation change: less than a pixel along the outline.
   EXPECT_LT(std::abs(sgbm.shadow_area_m2 - exact.shadow_area_m2), exact.outline_uncertainty_m2);
+  // So through SGBM too the DC is within a pixel of the truth (−0.0096 measured; −0.022 from the
+  // pixel centres' triangles alone).
+  EXPECT_LT(std::abs(sgbm.coefficient - one_m.truth.coefficient), pixel_dc);
   // The drape profile: 360 sectors; the star-shaped shadow's area is ½ Σ r² Δθ, to 2 %: the
   // largest radius in each 1° sector overstates a ragged outline (by 1.1 % here).
   ASSERT_EQ(sgbm.radius_profile_m.size(), 360u);
