@@ -64,8 +64,13 @@ using ObjectHandle = Handle<H5Oclose>;  // a group or dataset opened by path
 
 // HDF5 prints its error stack to stderr by default; drapelab turns errors into exceptions with
 // messages instead. Done once, before the first HDF5 call made through this file.
+// The library's own clean-up at exit is switched off: every file is closed by its H5File, and
+// one whose close failed (a full disk) was left open inside the library, whose exit handler then
+// crashed flushing it again (a segfault after the error message, exit 139). Its temporary file
+// has been removed by then, and the process's memory goes with it.
 void InitializeHdf5() {
   static const bool initialized = [] {
+    H5dont_atexit();
     H5open();
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
     return true;
@@ -383,7 +388,29 @@ struct H5File::Impl {
     if (!LinkExists(normalized)) Fail("dataset '" + normalized + "' not found");
     DatasetHandle dataset(H5Dopen2(id(), normalized.c_str(), H5P_DEFAULT));
     if (!dataset.valid()) Fail("cannot open dataset '" + normalized + "'");
+    CheckChunks(dataset.get(), normalized);
     return dataset;
+  }
+
+  // A chunked dataset's chunks must fit its fixed dimensions (HDF5 refuses to create any other):
+  // a corrupt file with a chunk larger than the dataset made H5Dread write past its buffer (a
+  // segfault inside libhdf5; one flipped bit in /capture/color's chunk rows, 85 → 8277).
+  void CheckChunks(hid_t dataset, const std::string& path) const {
+    PropertyListHandle dcpl(H5Dget_create_plist(dataset));
+    if (!dcpl.valid()) Fail("cannot read the layout of dataset '" + path + "' (corrupt file?)");
+    if (H5Pget_layout(dcpl.get()) != H5D_CHUNKED) return;
+    DataspaceHandle space(H5Dget_space(dataset));
+    const int rank = space.valid() ? H5Sget_simple_extent_ndims(space.get()) : -1;
+    if (rank < 0 || rank > 32) Fail("dataset '" + path + "' has no valid shape (corrupt file?)");
+    std::vector<hsize_t> dims(rank), max_dims(rank), chunk(rank);
+    if (rank > 0) H5Sget_simple_extent_dims(space.get(), dims.data(), max_dims.data());
+    if (H5Pget_chunk(dcpl.get(), rank, chunk.data()) != rank)
+      Fail("dataset '" + path + "' has chunks of another rank than its shape (corrupt file?)");
+    for (int k = 0; k < rank; ++k) {
+      if (chunk[k] == 0 || (max_dims[k] != H5S_UNLIMITED && chunk[k] > max_dims[k]))
+        Fail("dataset '" + path + "' has shape " + ShapeText(dims) + " but chunks " +
+             ShapeText(chunk) + " (corrupt file?)");
+    }
   }
 
   // Link-creation property list that creates missing parent groups.

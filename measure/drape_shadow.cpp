@@ -43,8 +43,11 @@ void CaptureDrapeOptions::Check() const {
                        "drape: the specimen (" << specimen_diameter_m * 1e3
                                                << " mm across) must be larger than the disk ("
                                                << disk_diameter_m * 1e3 << " mm)");
-  DRAPELAB_CHECK_INPUT(positive(resolution_m),
-                       "drape: the resolution must be positive, got " << resolution_m << " m");
+  DRAPELAB_CHECK_INPUT(positive(resolution_m) && resolution_m <= disk_diameter_m / 50,
+                       "drape: the resolution must be positive and at most the disk's diameter / "
+                       "50 ("
+                           << disk_diameter_m / 50 * 1e3 << " mm), got " << resolution_m * 1e3
+                           << " mm");
   DRAPELAB_CHECK_INPUT(positive(plane_inlier_m),
                        "drape: plane_inlier_m must be positive, got " << plane_inlier_m);
   DRAPELAB_CHECK_INPUT(outline_growth_px >= 0 && outline_growth_px <= 50,
@@ -150,9 +153,17 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
     // turning away from the light more. A pixel beside the silhouette joins it where its grey is
     // above the midpoint between the background's level and the cloth's level beside it (the
     // median grey of the silhouette's pixels within 3 px): its centre then lies on the cloth for
-    // an edge blurred symmetrically. Up to outline_growth_px rings.
-    cv::Mat grey;
-    cv::cvtColor(capture.color, grey, cv::COLOR_BGR2GRAY);
+    // an edge blurred symmetrically. Up to outline_growth_px rings. The grey is the brightest of
+    // the three channels: print in a saturated colour along the outline is as bright there as
+    // the cloth, and the background is dark in all three (the bundled drape's blue border
+    // line, 2–3 px along its outline, was left out by the luma: silhouette IoU 0.989 → 0.996, DC
+    // through SGBM −0.010 → −0.006).
+    cv::Mat grey;  // the brightest channel (HSV's value), not the luma
+    {
+      std::vector<cv::Mat> ch;
+      cv::split(capture.color, ch);
+      grey = cv::max(cv::max(ch[0], ch[1]), ch[2]);
+    }
     const int background = MedianGrey(grey, cloth.mask == 0);
     for (int ring = 0; ring < options.outline_growth_px; ++ring) {
       cv::Mat grown;
@@ -473,6 +484,29 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
       << " m², " << options.specimen_diameter_m * 1e3
       << " mm across), which no drape's shadow is: this is no drape tester seen from above, "
          "or the specimen's diameter is wrong, or the mask holds more than the cloth";
+    throw FailureError(f.str());
+  }
+  if (out.pixels_off_specimen > out.cloth_pixels / 2) {
+    // Most of what was measured is not the specimen (a mask of the whole frame: the plane found
+    // was the background's, and the "drape" a patch of it).
+    std::ostringstream f;
+    f << "drape: " << out.pixels_off_specimen << " of the silhouette's " << out.cloth_pixels
+      << " pixels lie outside the space the specimen can take (from its flat top to "
+      << h_max * 1e3 << " mm below it, within " << r_max * 1e3
+      << " mm of its centre): the mask holds more than the cloth, or this is no drape tester "
+         "seen from above";
+    throw FailureError(f.str());
+  }
+  if (out.shadow_area_m2 + out.outline_uncertainty_m2 + out.hidden_area_bound_m2 <
+      out.disk_area_m2) {
+    // The specimen covers the disk, so its shadow is no smaller than the disk (DC ≥ 0).
+    std::ostringstream f;
+    f << "drape: the shadow (" << out.shadow_area_m2 << " m², at most "
+      << out.outline_uncertainty_m2 + out.hidden_area_bound_m2
+      << " m² more for the outline and the cloth hidden below it) is smaller than the disk ("
+      << out.disk_area_m2 << " m², " << options.disk_diameter_m * 1e3
+      << " mm across), which the specimen covers: this is no drape tester seen from above, or "
+         "the disk's diameter or the calibration is wrong";
     throw FailureError(f.str());
   }
   std::ostringstream w;

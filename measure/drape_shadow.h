@@ -44,8 +44,9 @@ struct CaptureDrapeOptions {
   /// capture's mask alone (a manual mask that leaves something bright out).
   bool silhouette_from_colour = true;
   /// With silhouette_from_colour, the silhouette grows by up to this many rings of pixels whose
-  /// grey lies above the midpoint between the background's level and the cloth's beside them
-  /// (the outline at half intensity).
+  /// grey (the brightest of the three channels, so that saturated print counts as bright) lies
+  /// above the midpoint between the background's level and the cloth's beside them (the outline
+  /// at half intensity).
   int outline_growth_px = 3;
   /// The silhouette's outline pixels (those with an 8-neighbour that is not on the cloth) cast
   /// their whole footprint, the pixel's square at its own depth, and not only the triangles
@@ -53,7 +54,8 @@ struct CaptureDrapeOptions {
   /// calibration (the rays through the pixel's corners); without it only the centres' triangles.
   bool outline_pixel_footprint = true;
   /// Throws InputError naming the field unless diameters and distances are positive and finite,
-  /// the specimen larger than the disk and the iterations ≥ 1.
+  /// the specimen larger than the disk, the resolution at most the disk's diameter / 50 and the
+  /// iterations ≥ 1.
   void Check() const;
 };
 
@@ -105,9 +107,12 @@ struct CaptureDrape {
 /// capture.points when calib is null: the silhouette's pixels without depth are then left out,
 /// and `warning` says so). Throws InputError for a capture without depth or mask, or
 /// without the calibration or points, or with images of different sizes, and FailureError when
-/// the silhouette has fewer than 100 pixels with depth, no plane is found, or the shadow is larger
+/// the silhouette has fewer than 100 pixels with depth, no plane is found, the shadow is larger
 /// than the flat specimen by more than the outline's uncertainty (DC > 1: no drape tester seen
-/// from above, a wrong specimen diameter, or a mask that holds more than the cloth).
+/// from above, a wrong specimen diameter, or a mask that holds more than the cloth), or smaller
+/// than the disk even with the outline's uncertainty and the hidden cloth added (DC < 0: no
+/// tester seen from above, a wrong disk diameter or calibration), or when more than half of the
+/// silhouette's pixels lie outside the space the specimen can take.
 CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const StereoCalibration* calib,
                                     const CaptureDrapeOptions& options = CaptureDrapeOptions());
 

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <random>
 
@@ -275,6 +276,47 @@ TEST(H5Store, CaptureRoundTripsWithColorStoredAsRgb) {
   EXPECT_TRUE(back.disparity.empty());
 }
 
+// A chunk larger than its dataset (one flipped bit in the layout message of a real cap.h5 made
+// /capture/color's chunk rows 8277 for 768 rows) is refused, naming the dataset: H5Dread used to
+// write past the image's buffer and crash inside libhdf5.
+TEST(H5Store, AChunkLargerThanItsDatasetIsRefusedNotRead) {
+  const auto path = TempDir() / "cap.h5";
+  capture::Capture cap;
+  cap.color = cv::Mat(100, 80, CV_8UC3, cv::Scalar(10, 20, 30));
+  {
+    H5File file = H5File::Create(path);
+    WriteCapture(file, cap);
+    file.Commit();
+  }
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  // The chunked layout message ends with the chunk's dimensions and the element size, each a
+  // little-endian uint32: (rows, 80, 3, 1) for the colour image.
+  auto u32 = [&](size_t at) {
+    uint32_t v = 0;
+    for (int k = 3; k >= 0; --k) v = (v << 8) | static_cast<uint8_t>(bytes[at + k]);
+    return v;
+  };
+  std::vector<size_t> found;
+  for (size_t at = 0; at + 16 <= bytes.size(); ++at)
+    if (u32(at + 4) == 80 && u32(at + 8) == 3 && u32(at + 12) == 1 && u32(at) >= 1 &&
+        u32(at) <= 100)
+      found.push_back(at);
+  ASSERT_EQ(found.size(), 1u) << "the colour image's chunk dimensions were not found once";
+  bytes[found[0] + 1] = static_cast<char>(bytes[found[0] + 1] | 0x20);  // rows + 8192
+  {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out << bytes;
+  }
+  const H5File file = H5File::OpenRead(path);
+  const std::string message = InputErrorMessage([&] { file.ReadImage("/capture/color"); });
+  EXPECT_THAT(message, HasSubstr("/capture/color"));
+  EXPECT_THAT(message, HasSubstr("but chunks"));
+}
+
 TEST(H5Store, CaptureWithMismatchedImagesIsRejectedAndLeavesNoFile) {
   const auto dir = TempDir();
   capture::Capture cap;
@@ -445,6 +487,27 @@ TEST(H5Store, InvalidMeshesAreInputErrorsNamingFileAndProblem) {
   }
   EXPECT_THAT(InputErrorMessage([&] { ReadMesh(H5File::OpenRead(dir / "nan.h5"), "/other"); }),
               HasSubstr("mesh group '/other' not found"));
+}
+
+// A file the disk cannot hold (a limit on the file's size here, as a full disk would): the
+// command says so, exits 2 and leaves nothing behind. HDF5's own exit handler used to flush the
+// file whose close had failed once more and crash (a segfault after the message, exit 139).
+TEST(H5Store, AWriteTheDiskCannotHoldIsAnErrorNotACrash) {
+  const std::filesystem::path dir = drapelab::testing::TempDir();
+  const std::filesystem::path out = dir / "result.h5";
+  const std::filesystem::path scene =
+      drapelab::testing::SourceDir() / "datasets" / "experiments" / "cantilever.json";
+  // 20 blocks of 512 bytes: the result file is about 19 kB. SIGXFSZ ignored, so that the write
+  // fails with EFBIG instead of killing the process.
+  const auto r = drapelab::testing::RunShell(
+      "trap '' XFSZ; ulimit -f 20; " +
+      drapelab::testing::ShellQuote(drapelab::testing::Executable()) + " simulate --scene " +
+      drapelab::testing::ShellQuote(scene) + " --out " + drapelab::testing::ShellQuote(out));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("result.h5"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(out));
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    ADD_FAILURE() << "left behind: " << e.path();
 }
 
 }  // namespace

@@ -237,8 +237,36 @@ TEST(DrapeShadow, ACaptureWithoutDepthOrClothIsRefused) {
     EXPECT_NE(std::string(e.what()).find("larger than the flat specimen"), std::string::npos)
         << e.what();
   }
-  // A specimen no larger than its disk, a NaN diameter.
+  // The whole frame as the mask: the plane found is the backdrop's, and most of the "silhouette"
+  // lies outside the space the specimen can take (this gave DC −0.074 with exit 0).
+  c = TrueCapture(r);
+  c.mask = cv::Mat(r.mask_left.size(), CV_8U, cv::Scalar(255));
+  try {
+    CusickDrapeFromCapture(c, &r.calibration);
+    ADD_FAILURE() << "a mask of the whole frame was measured as a drape";
+  } catch (const FailureError& e) {
+    EXPECT_NE(std::string(e.what()).find("outside the space the specimen can take"),
+              std::string::npos)
+        << e.what();
+  }
+  // Depths half what they are (a calibration off by 2 in scale): the shadow is a quarter of the
+  // drape's, smaller than the disk it lies on.
+  c = TrueCapture(r);
+  c.depth = 0.5 * c.depth;
+  try {
+    CusickDrapeFromCapture(c, &r.calibration);
+    ADD_FAILURE() << "a shadow smaller than the disk was measured";
+  } catch (const FailureError& e) {
+    EXPECT_NE(std::string(e.what()).find("smaller than the disk"), std::string::npos) << e.what();
+  }
+  // A specimen no larger than its disk, a NaN diameter, a raster coarser than the disk allows
+  // (--resolution-mm 1000 gave DC −0.562 with exit 0).
   CaptureDrapeOptions o;
+  o.resolution_m = 1.0;
+  EXPECT_NE(drapelab::testing::InputErrorMessage([&] { o.Check(); })
+                .find("at most the disk's diameter / 50"),
+            std::string::npos);
+  o = CaptureDrapeOptions();
   o.specimen_diameter_m = 0.18;
   EXPECT_NE(drapelab::testing::InputErrorMessage([&] { o.Check(); }).find("larger than the disk"),
             std::string::npos);
