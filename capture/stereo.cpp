@@ -642,6 +642,15 @@ Rectification ComputeRectification(const StereoCalibration& calibration, double 
   cv::stereoRectify(K1, D1, K2, D2, r.size, R, T, r.R1, r.R2, r.P1, r.P2, r.Q, 0, alpha, r.size);
   cv::initUndistortRectifyMap(K1, D1, r.R1, r.P1, r.size, CV_32FC1, r.left_map_x, r.left_map_y);
   cv::initUndistortRectifyMap(K2, D2, r.R2, r.P2, r.size, CV_32FC1, r.right_map_x, r.right_map_y);
+  // A rig with the right camera above or below the left one is rectified vertically (its
+  // disparity along the columns), and the matcher searches along rows: its depth came out 13 m for
+  // a 1 m scene, with exit 0.
+  DRAPELAB_CHECK_INPUT(
+      std::abs(r.P2.at<double>(1, 3)) <= std::abs(r.P2.at<double>(0, 3)),
+      "calibration: the right camera lies above or below the left one (T = ["
+          << calibration.T.x() << ", " << calibration.T.y() << ", " << calibration.T.z()
+          << "] m): the matcher needs the cameras side by side, the right one to the right "
+             "(turn the rig, or rotate both images by 90° and calibrate them so)");
   r.focal_px = r.P1.at<double>(0, 0);
   r.baseline_m = std::abs(r.P2.at<double>(0, 3) / r.P2.at<double>(0, 0));
   r.disparity_offset_px = r.P1.at<double>(0, 2) - r.P2.at<double>(0, 2);
@@ -1148,16 +1157,33 @@ Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
   calibration.Validate("calibration");
   DRAPELAB_CHECK_INPUT(
       left.cols == calibration.image_width && left.rows == calibration.image_height,
-      "left image is " << left.cols << "×" << left.rows << " but calib.yaml is for "
+      "left image is " << left.cols << "×" << left.rows << " but the calibration is for "
                        << calibration.image_width << "×" << calibration.image_height);
   DRAPELAB_CHECK_INPUT(right.size() == left.size(),
                        "right image is " << right.cols << "×" << right.rows << ", left "
                                          << left.cols << "×" << left.rows);
+  // The same picture twice matches itself at disparity 0 (29 % "valid" depth, exit 0).
+  DRAPELAB_CHECK_INPUT(left.type() != right.type() || cv::norm(left, right, cv::NORM_INF) > 0,
+                       "the left and right images are identical (the same file given twice?)");
   const Rectification& rect = CachedRectification(calibration, options.rectify_alpha);
   StereoMatcherOptions o = options;
   if (o.min_depth_m > 0 && o.max_depth_m > 0) {
     const double fb = rect.focal_px * rect.baseline_m;
     const double offset = rect.disparity_offset_px;
+    // In doubles first: a calibration with T in millimetres, or a wild distortion, asks for a
+    // disparity range no matcher searches (it overflowed int: "min_disparity out of range:
+    // -2147483648").
+    const double d_lo = fb / o.max_depth_m + offset, d_hi = fb / o.min_depth_m + offset;
+    DRAPELAB_CHECK_INPUT(
+        std::isfinite(d_lo) && std::isfinite(d_hi) && std::abs(d_lo) <= 8192 &&
+            std::abs(d_hi) <= 8192 && d_hi - d_lo <= 1024,
+        "calibration: the depth range "
+            << o.min_depth_m << "–" << o.max_depth_m << " m needs disparities from " << d_lo
+            << " to " << d_hi << " px with this calibration (rectified focal length "
+            << rect.focal_px << " px, baseline " << rect.baseline_m
+            << " m), more than the matcher's 1024: is T in metres "
+               "(|T| = "
+            << calibration.T.norm() << "), and are the intrinsics and distortion right?");
     o.min_disparity = static_cast<int>(std::floor(fb / o.max_depth_m + offset));
     o.num_disparities =
         RoundUp16(static_cast<int>(std::ceil(fb / o.min_depth_m + offset)) - o.min_disparity + 1);

@@ -162,7 +162,8 @@ struct Rectification {
   cv::Mat left_inverse_x, left_inverse_y;
 };
 
-/// Builds the rectification. Throws InputError if `calibration` is invalid.
+/// Builds the rectification. Throws InputError if `calibration` is invalid, or if its right camera
+/// lies above or below the left one (|T_y| > |T_x| after rectification: the matcher searches rows).
 Rectification ComputeRectification(const StereoCalibration& calibration, double alpha = 0.0);
 /// Remaps an original image onto the rectified grid (bilinear). `right` selects the camera.
 cv::Mat RectifyImage(const Rectification& rectification, const cv::Mat& image, bool right);
@@ -203,7 +204,10 @@ void RegisterDisparityToLeft(const Rectification& rectification, const cv::Mat& 
 /// Full capture from an ORIGINAL (unrectified) pair: rectify, match, validate, refine,
 /// register depth and points to the original left image, segment the cloth
 /// (SegmentCloth, see segmentation.h). `manual_mask` (CV_8UC1, nonzero = cloth, optional)
-/// overrides the segmentation. Colour is the original left image (BGR).
+/// overrides the segmentation. Colour is the original left image (BGR). Throws InputError for
+/// images of another size than the calibration's, identical left and right images, a rig whose
+/// right camera lies above or below the left one (ComputeRectification), and a depth range that
+/// needs more than the matcher's 1024 disparities or beyond ±8192 px (a baseline in mm).
 Capture ComputeCapture(const cv::Mat& left, const cv::Mat& right,
                        const StereoCalibration& calibration, const StereoMatcherOptions& options,
                        StereoSummary* summary = nullptr, const cv::Mat& manual_mask = cv::Mat());

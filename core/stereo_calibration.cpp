@@ -23,8 +23,9 @@ void ValidateCamera(const CameraIntrinsics& cam, const std::string& what) {
 
 void StereoCalibration::Validate(const std::string& what) const {
   DRAPELAB_CHECK_INPUT(
-      image_width > 0 && image_height > 0,
-      what << ": image size must be positive, got " << image_width << "×" << image_height);
+      image_width > 0 && image_height > 0 && image_width <= 65536 && image_height <= 65536,
+      what << ": image size must be 1–65536 pixels each way, got " << image_width << "×"
+           << image_height);
   ValidateCamera(left, what + " (left camera, K1/D1)");
   ValidateCamera(right, what + " (right camera, K2/D2)");
   DRAPELAB_CHECK_INPUT(R.allFinite() && (R.transpose() * R - Matrix3d::Identity()).norm() < 1e-6 &&
