@@ -20,7 +20,10 @@ struct CalibrateArgs {
 };
 
 int RunCalibrate(const CalibrateArgs& a) {
-  RequireWritableOutput(a.out, "--out");  // before the calibration, not after it
+  // Before the calibration, not after it; calib.yaml may not be one of the images.
+  RequireSeparateOutputs(InputFiles({{a.left, "--left"}, {a.right, "--right"}}),
+                         {{a.out, "--out"}});
+  RequireWritableOutput(a.out, "--out");
   capture::CalibrationOptions options;
   std::smatch m;
   static const std::regex kBoard("^(\\d{1,4})[xX](\\d{1,4})$");  // std::stoi cannot throw

@@ -108,7 +108,17 @@ std::unique_ptr<capture::FrameSource> OpenSource(const CaptureArgs& a) {
 }
 
 int RunCapture(const CaptureArgs& a) {
-  // The outputs are checked before the matching (see RequireWritableOutput).
+  // The outputs are checked before the matching (see RequireWritableOutput), and may not be an
+  // input or each other (RequireSeparateOutputs).
+  RequireSeparateOutputs(InputFiles({{a.left, "--left"},
+                                     {a.right, "--right"},
+                                     {a.third, "--third"},
+                                     {a.left_video, "--left-video"},
+                                     {a.right_video, "--right-video"},
+                                     {a.sbs_video, "--sbs-video"},
+                                     {a.calib, "--calib"},
+                                     {a.mask, "--mask"}}),
+                         {{a.out, "--out"}}, {{a.export_dir, "--export"}});
   RequireWritableOutput(a.out, "--out");
   if (!a.export_dir.empty()) RequireWritableFolder(a.export_dir, "--export");
   capture::StereoMatcherOptions options = capture::StereoMatcherOptions::FromPreset(

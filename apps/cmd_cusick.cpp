@@ -35,6 +35,12 @@ struct CusickArgs {
 };
 
 int RunCusick(const CusickArgs& a) {
+  RequireSeparateOutputs(
+      {{a.capture_path, "--capture"}, {a.calib_path, "--calib"}, {a.fit_scene_path, "--fit-scene"}},
+      {{a.out_path, "--out"},
+       {a.picture_path, "--picture"},
+       {a.profile_path, "--profile"},
+       {a.silhouette_path, "--silhouette"}});
   RequireReadableFile(a.capture_path, "--capture");
   if (!a.out_path.empty()) RequireWritableOutput(a.out_path, "--out");
   if (!a.picture_path.empty()) RequireWritableOutput(a.picture_path, "--picture");
@@ -84,6 +90,10 @@ int RunCusick(const CusickArgs& a) {
     cap = datasets::ReadCapture(file);
   }
   DRAPELAB_CHECK_INPUT(!cap.mask.empty(), a.capture_path << ": no /capture/mask");
+  // Before any output (drawing the silhouette found it after drape.json and --picture were
+  // written).
+  DRAPELAB_CHECK_INPUT(a.silhouette_path.empty() || !cap.color.empty(),
+                       a.capture_path << ": no /capture/color, the image --silhouette draws on");
   DRAPELAB_CHECK_INPUT(!cap.depth.empty() || !cap.points.empty(),
                        a.capture_path << ": no /capture/depth (a --rectified capture has "
                                          "disparity only; capture with --calib)");

@@ -212,6 +212,8 @@ int RunDemo(const DemoOptions& o) {
   // The options and scenes the later stages use are checked first: a bad --second-scene,
   // --params or --start-factor nan used to stop the demo after the first specimen (a minute),
   // with its products written, and a missing --scene left an empty output folder.
+  RequireSeparateOutputs({{o.scene_path, "--scene"}, {o.second_scene_path, "--second-scene"}}, {},
+                         {{o.out_dir, "--out"}});
   const std::vector<MaterialParameter> parameters = fit::ParseParameterList(o.params);
   DRAPELAB_CHECK_INPUT(std::isfinite(o.start_factor) && o.start_factor > 0,
                        "--start-factor: expected a finite factor > 0, got " << o.start_factor);

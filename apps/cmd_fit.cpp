@@ -1,6 +1,7 @@
 // drapelab fit — Ceres estimation of cloth stiffness from measured drapes (fit/material_fit.h).
 //   drapelab fit --scene scene.json --measured mesh.h5 --params shear,bend_u,bend_v --out fit.json
 // Several --scene/--measured pairs make a joint fit of one fabric (shared parameters).
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -45,11 +46,23 @@ int RunFit(const FitArgs& a) {
   DRAPELAB_CHECK_INPUT(a.scenes.size() == a.measured.size(),
                        "give one --measured mesh per --scene (" << a.scenes.size() << " scenes, "
                                                                 << a.measured.size() << " meshes)");
-  // Every output is checked before the fit (see RequireWritableOutput).
+  // Every output is checked before the fit (see RequireWritableOutput), and may not be an input
+  // or another output (RequireSeparateOutputs).
+  std::vector<PathOption> inputs;
+  for (const std::string& scene : a.scenes) inputs.push_back({scene, "--scene"});
+  for (const std::string& mesh : a.measured) inputs.push_back({mesh, "--measured"});
+  RequireSeparateOutputs(inputs,
+                         {{a.out, "--out"}, {a.report_txt, "--report"}, {a.report_png, "--png"}});
   RequireWritableOutput(a.out, "--out");
   if (!a.report_txt.empty()) RequireWritableOutput(a.report_txt, "--report");
   if (!a.report_png.empty()) RequireWritableOutput(a.report_png, "--png");
-  DRAPELAB_CHECK_INPUT(a.loss_scale_mm > 0.0, "--loss-scale-mm must be positive");
+  DRAPELAB_CHECK_INPUT(std::isfinite(a.loss_scale_mm) && a.loss_scale_mm > 0.0,
+                       "--loss-scale-mm must be a positive finite number, got " << a.loss_scale_mm);
+  // 0 ran no iteration and exited 1 as "not converged".
+  DRAPELAB_CHECK_INPUT(a.max_iterations >= 1,
+                       "--max-iterations must be at least 1, got " << a.max_iterations);
+  DRAPELAB_CHECK_INPUT(a.max_relative_se > 0.0,
+                       "--max-relative-se must be positive, got " << a.max_relative_se);
   DRAPELAB_CHECK_INPUT(a.stereo_noise_ratio >= 0.0 && a.stereo_noise_ratio <= 1.0,
                        "--stereo-noise-ratio must be in [0, 1] (0 = off)");
   fit::FitOptions options;

@@ -1,6 +1,7 @@
 // drapelab maps --mesh mesh.h5 --out DIR [--material material.json] [--capture cap.h5] [--calib
 // calib.yaml] Stretch, shear and bend maps of a measured or simulated cloth (sim/maps.h,
 // datasets/maps_output.h).
+#include <filesystem>
 #include <iostream>
 #include <memory>
 
@@ -26,7 +27,25 @@ struct MapsOptions {
   std::string calib_path;
 };
 
+/// Removes the folders a failed command created for its output `dir`, from `dir` up to (not
+/// including) `existing`, the nearest folder above it that existed before: each only while it is
+/// still empty (std::filesystem::remove removes no folder with files in it).
+void RemoveCreatedEmptyFolders(const std::filesystem::path& dir,
+                               const std::filesystem::path& existing) {
+  std::error_code ec;
+  for (std::filesystem::path p = dir; !p.empty() && p != existing && p != p.parent_path();
+       p = p.parent_path()) {
+    if (!std::filesystem::is_directory(p, ec) || !std::filesystem::is_empty(p, ec) || ec) return;
+    if (!std::filesystem::remove(p, ec)) return;
+  }
+}
+
 int RunMaps(const MapsOptions& o) {
+  RequireSeparateOutputs({{o.mesh_path, "--mesh"},
+                          {o.material_path, "--material"},
+                          {o.capture_path, "--capture"},
+                          {o.calib_path, "--calib"}},
+                         {}, {{o.out_dir, "--out"}});
   RequireWritableFolder(o.out_dir, "--out");
   DRAPELAB_CHECK_INPUT(o.calib_path.empty() || !o.capture_path.empty(),
                        "--calib places the mesh in the --capture image: give --capture cap.h5 too");
@@ -73,7 +92,22 @@ int RunMaps(const MapsOptions& o) {
       options.camera = camera;
     }
   }
-  const auto summary = datasets::WriteMapsOutput(o.out_dir, mesh, maps, options);
+  // The nearest folder of --out that exists now: a failed write (a full disk) removes the empty
+  // folders it created below it, and leaves none behind.
+  std::error_code ec;
+  std::filesystem::path existing = o.out_dir;
+  while (!existing.empty() && !std::filesystem::exists(existing, ec)) {
+    const std::filesystem::path parent = existing.parent_path();
+    if (parent == existing) break;
+    existing = parent;
+  }
+  datasets::MapsOutputSummary summary;
+  try {
+    summary = datasets::WriteMapsOutput(o.out_dir, mesh, maps, options);
+  } catch (...) {
+    RemoveCreatedEmptyFolders(o.out_dir, existing);
+    throw;
+  }
   std::cout << "maps of " << o.mesh_path << ": " << maps.num_valid_triangles << " of "
             << mesh.num_triangles() << " triangles measured\n";
   std::cout << "quantity             unit       mean        p05        p50        p95\n";

@@ -1,5 +1,6 @@
 // drapelab measure: grid detection on a capture → labelled corners → uv-xyz mesh (docs/measure.md).
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
@@ -33,7 +34,23 @@ struct MeasureArgs {
 
 int RunMeasure(const MeasureArgs& a) {
   // Every output is checked before the work: a mistyped later path must not leave the earlier
-  // outputs written and the command failed.
+  // outputs written and the command failed. No output may be an input or another output (the
+  // capture is rewritten by --store-uv on purpose, after everything else is written).
+  std::vector<PathOption> outputs = {{a.out_path, "--out"},
+                                     {a.csv_path, "--csv"},
+                                     {a.overlay_path, "--overlay"},
+                                     {a.heightfield_path, "--heightfield"}};
+  if (std::filesystem::path(a.heightfield_path).extension() == ".obj") {
+    // An .obj heightfield also writes its material and texture beside it.
+    std::filesystem::path mtl = a.heightfield_path, png = a.heightfield_path;
+    outputs.push_back({mtl.replace_extension(".mtl"), "--heightfield (its .mtl)"});
+    outputs.push_back({png.replace_extension(".png"), "--heightfield (its texture .png)"});
+  }
+  RequireSeparateOutputs({{a.capture_path, "--capture"},
+                          {a.right_path, "--right"},
+                          {a.calib_path, "--calib"},
+                          {a.overrides_path, "--overrides"}},
+                         outputs, {{a.debug_dir, "--debug-dir"}});
   RequireWritableOutput(a.out_path, "--out");
   if (!a.csv_path.empty()) RequireWritableOutput(a.csv_path, "--csv");
   if (!a.overlay_path.empty()) RequireWritableOutput(a.overlay_path, "--overlay");
@@ -51,6 +68,12 @@ int RunMeasure(const MeasureArgs& a) {
   RequireReadableFile(a.capture_path, "--capture");
   if (a.store_uv) RequireWritableOutput(a.capture_path, "--capture (rewritten by --store-uv)");
   DRAPELAB_CHECK_INPUT(a.origin_mm.size() == 2, "--grid-origin-mm: expected two values U,V");
+  // No cloth's grid starts a kilometre away (-1e300 rounded the pitch away: it wrote a mesh whose
+  // every triangle has zero rest area).
+  for (const double origin_mm : a.origin_mm)
+    DRAPELAB_CHECK_INPUT(std::isfinite(origin_mm) && std::abs(origin_mm) <= 1e6,
+                         "--grid-origin-mm: expected finite values within ±1e6 mm, got "
+                             << a.origin_mm[0] << "," << a.origin_mm[1]);
   // A printed grid's pitch is millimetres to centimetres; 0 for --pitch-v-mm means "as u".
   DRAPELAB_CHECK_INPUT(a.pitch_mm > 0 && a.pitch_mm <= 1000,
                        "--pitch-mm: expected a grid pitch in (0, 1000] mm, got " << a.pitch_mm);
@@ -58,6 +81,13 @@ int RunMeasure(const MeasureArgs& a) {
       a.pitch_v_mm == 0 || (a.pitch_v_mm > 0 && a.pitch_v_mm <= 1000),
       "--pitch-v-mm: expected a grid pitch in (0, 1000] mm (or 0: as --pitch-mm), got "
           << a.pitch_v_mm);
+  // A pitch of 1e-300 mm squared is no area at all.
+  constexpr double kMinPitchMm = 0.01;
+  DRAPELAB_CHECK_INPUT(a.pitch_mm >= kMinPitchMm, "--pitch-mm: expected a grid pitch of at least "
+                                                      << kMinPitchMm << " mm, got " << a.pitch_mm);
+  DRAPELAB_CHECK_INPUT(a.pitch_v_mm == 0 || a.pitch_v_mm >= kMinPitchMm,
+                       "--pitch-v-mm: expected a grid pitch of at least "
+                           << kMinPitchMm << " mm (or 0: as --pitch-mm), got " << a.pitch_v_mm);
   GridSpec grid = GridSpec::Parse(a.grid, a.pitch_mm * 1e-3,
                                   (a.pitch_v_mm > 0 ? a.pitch_v_mm : a.pitch_mm) * 1e-3);
   grid.origin_uv_m = Vector2d(a.origin_mm[0] * 1e-3, a.origin_mm[1] * 1e-3);

@@ -86,7 +86,11 @@ CusickRepeats RepeatCusickTest(const sim::Scene& scene, const std::string& scene
 }
 
 int RunSimulate(const SimulateArgs& a) {
-  // Every output is checked before the solve (see RequireWritableOutput).
+  // Every output is checked before the solve (see RequireWritableOutput), and may not be the
+  // scene or another output (RequireSeparateOutputs).
+  RequireSeparateOutputs({{a.scene_path, "--scene"}},
+                         {{a.out_path, "--out"}, {a.csv_path, "--csv"}, {a.ply_path, "--ply"}},
+                         {{a.ply_frames_dir, "--ply-frames"}});
   RequireWritableOutput(a.out_path, "--out");
   if (!a.csv_path.empty()) RequireWritableOutput(a.csv_path, "--csv");
   if (!a.ply_path.empty()) RequireWritableOutput(a.ply_path, "--ply");

@@ -25,6 +25,7 @@ struct SynthArgs {
 };
 
 int RunSynth(const SynthArgs& a) {
+  RequireSeparateOutputs({{a.scene_path, "--scene"}}, {}, {{a.out_dir, "--out"}});
   RequireWritableFolder(a.out_dir, "--out");  // before the drape and the render
   RequireReadableFile(a.scene_path, "--scene");
   const sim::Scene scene = sim::LoadScene(a.scene_path);

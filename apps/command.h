@@ -5,10 +5,14 @@
 ///   InputError → 2 (bad usage, unreadable/invalid input), FailureError → 1 (work failed).
 #include <cstdio>
 #include <functional>
+#include <glob.h>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <CLI/CLI.hpp>
+
+#include "core/atomic_file.h"
 
 namespace drapelab::apps {
 
@@ -28,6 +32,27 @@ inline CLI::Validator SeedValidator() {
         return "";
       },
       "SEED");
+}
+
+/// The input files of options that take a file or a glob pattern (calibrate --left
+/// 'calib/left*.png', a capture sequence), for RequireSeparateOutputs: each pattern's matches, or
+/// the path itself when it has no pattern character. A pattern that matches nothing gives none
+/// (the command's own reading of it says so); options not given (empty) are left out.
+inline std::vector<PathOption> InputFiles(const std::vector<PathOption>& patterns) {
+  std::vector<PathOption> files;
+  for (const PathOption& p : patterns) {
+    if (p.path.empty()) continue;
+    const std::string text = p.path.string();
+    if (text.find_first_of("*?[") == std::string::npos) {
+      files.push_back(p);
+      continue;
+    }
+    glob_t g{};
+    if (::glob(text.c_str(), 0, nullptr, &g) == 0)
+      for (size_t k = 0; k < g.gl_pathc; ++k) files.push_back({g.gl_pathv[k], p.option});
+    globfree(&g);
+  }
+  return files;
 }
 
 /// A static drape's progress on stderr, one line rewritten per Newton iteration

@@ -1,6 +1,9 @@
 #include "core/cloth_mesh.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <vector>
 
 #include "core/error.h"
 
@@ -105,6 +108,25 @@ void ClothMesh::Validate(const std::string& what) const {
                              triangles(t, 0) != triangles(t, 2),
                          what << ": triangle " << t << " repeats a vertex");
     total_area += RestArea(t);
+  }
+  // The same three vertices twice (in any order): a doubled face, not a surface. It made every
+  // edge of a mesh listed twice look interior and its curvature NaN.
+  std::vector<std::array<int, 4>> sorted(m);  // sorted vertex indices, then the triangle
+  for (int t = 0; t < m; ++t) {
+    std::array<int, 3> v = {triangles(t, 0), triangles(t, 1), triangles(t, 2)};
+    std::sort(v.begin(), v.end());
+    sorted[t] = {v[0], v[1], v[2], t};
+  }
+  std::sort(sorted.begin(), sorted.end());
+  for (int k = 1; k < m; ++k) {
+    const auto& a = sorted[k - 1];
+    const auto& b = sorted[k];
+    if (a[0] != b[0] || a[1] != b[1] || a[2] != b[2]) continue;
+    const int first = std::min(a[3], b[3]), again = std::max(a[3], b[3]);
+    DRAPELAB_CHECK_INPUT(false, what << ": triangle " << again << " (vertices "
+                                     << triangles(again, 0) << ", " << triangles(again, 1) << ", "
+                                     << triangles(again, 2) << ") repeats triangle " << first
+                                     << " (the same three vertices)");
   }
   if (m > 0) {
     const double mean_area = total_area / m;

@@ -37,9 +37,10 @@ struct ClothMesh {
   /// intersections). Throws InputError for non-positive or non-finite sizes.
   static ClothMesh FromRectangle(double width_m, double height_m, double spacing_m);
 
-  /// Checks shapes agree, indices are in range, every valid xyz and every uv is finite, and no
-  /// triangle has (near) zero rest area (relative to the mean). Throws InputError naming
-  /// `what` (e.g. the file the mesh came from) and the first offending vertex/triangle.
+  /// Checks shapes agree, indices are in range, every valid xyz and every uv is finite, no
+  /// triangle has (near) zero rest area (relative to the mean) and no two triangles have the same
+  /// three vertices. Throws InputError naming `what` (e.g. the file the mesh came from) and the
+  /// first offending vertex/triangle.
   void Validate(const std::string& what = "mesh") const;
 
   /// Rest area of triangle t, m² (from uv).

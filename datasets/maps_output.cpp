@@ -60,6 +60,26 @@ MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const Cl
                                   const sim::ClothMaps& maps, const MapsOutputOptions& options) {
   DRAPELAB_CHECK_INPUT(options.image.empty() == !options.camera.has_value(),
                        "maps: an overlay needs both the capture image and its camera");
+  // A quantity without a single finite value has no statistics: refused before anything is
+  // written, rather than a stats.csv row of NaN (one triangle, or every triangle listed twice,
+  // gave NaN curvature statistics and exit 0).
+  const std::vector<sim::MapStatistics> statistics = sim::ComputeAllStatistics(maps);
+  for (const sim::MapStatistics& s : statistics) {
+    if (s.count > 0) continue;
+    const bool bending = s.quantity.rfind("curvature", 0) == 0 || s.quantity == "bend_energy_J_m2";
+    std::ostringstream why;
+    if (bending && maps.hinges.empty()) {
+      why << "the mesh has no interior edge (an edge shared by two triangles), so it has no "
+             "bending (a single triangle, or triangles that share no edge)";
+    } else if (bending) {
+      why << "none of its " << maps.hinges.size()
+          << " interior edges has its four vertices measured (valid)";
+    } else {
+      why << "no triangle has three valid vertices and an area in 3D";
+    }
+    throw InputError((options.source.empty() ? std::string("maps") : options.source) + ": " +
+                     s.quantity + " cannot be computed: " + why.str() + "; nothing was written");
+  }
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   DRAPELAB_CHECK_INPUT(std::filesystem::is_directory(out_dir),
@@ -76,7 +96,7 @@ MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const Cl
   } cleanup{staging};
 
   MapsOutputSummary summary;
-  summary.statistics = sim::ComputeAllStatistics(maps);
+  summary.statistics = statistics;
   const auto specs = MapSpecs(maps);
 
   // Pictures.

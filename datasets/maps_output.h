@@ -38,7 +38,9 @@ struct MapsOutputSummary {
 ///  - `stats.csv`: `quantity,unit,mean,std,min,p05,p50,p95,max`;
 ///  - `maps.h5`: /mesh plus /maps/<quantity> arrays (per triangle, per vertex, per hinge).
 /// Everything is first written to a temporary folder beside `out_dir`, then moved in, so a
-/// failure leaves no partial set of outputs.
+/// failure leaves no partial set of outputs. A quantity with no finite value at all (curvature
+/// of a mesh without an interior edge: one triangle) is an InputError naming options.source and
+/// the quantity, before anything is written: stats.csv never holds a row of NaN.
 MapsOutputSummary WriteMapsOutput(const std::filesystem::path& out_dir, const ClothMesh& mesh,
                                   const sim::ClothMaps& maps,
                                   const MapsOutputOptions& options = {});

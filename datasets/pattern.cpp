@@ -189,6 +189,11 @@ Vector3d PatternSampler::Color(double u, double v, double h_albedo, double h_flu
 
 void Pattern::Validate(const std::string& what) const {
   grid.Validate(what + ".grid");
+  const long long intersections = static_cast<long long>(grid.num_u) * grid.num_v;
+  DRAPELAB_CHECK_INPUT(intersections <= kMaxPatternIntersections,
+                       what << ".grid: " << grid.num_u << " × " << grid.num_v << " = "
+                            << intersections << " intersections, more than "
+                            << kMaxPatternIntersections);
   DRAPELAB_CHECK_INPUT(grid.origin_uv_m.allFinite(), what << ": grid origin must be finite");
   const double pitch = std::min(grid.pitch_u_m, grid.pitch_v_m);
   DRAPELAB_CHECK_INPUT(std::isfinite(line_width_m) && line_width_m > 0 && line_width_m < pitch,

@@ -18,6 +18,12 @@
 
 namespace drapelab::datasets {
 
+/// At most this many grid intersections in a Pattern (a 2000 × 2000 grid: 0.25 mm squares on a
+/// 0.5 m cloth, far finer than an image resolves). The rendered truth takes about 160 bytes per
+/// intersection (measured: a 1000 × 1000 grid peaked 162 MB above a 21 × 25 one), and a scene's
+/// [100000, 100000] overflowed num_u·num_v and ran out of memory.
+inline constexpr long long kMaxPatternIntersections = 4'000'000;
+
 enum class PatternType { kTeaTowel, kCheckerboard };
 /// "tea_towel", "checkerboard".
 std::string_view ToString(PatternType type);
@@ -79,7 +85,8 @@ struct Pattern {
     return Albedo(u_m, v_m, h_m) * FluffFactor(u_m, v_m, h_m);
   }
   /// Throws InputError naming `what` and the field unless the pattern is consistent (grid
-  /// valid, widths positive and below the pitch, colours in [0, 1], fluff sane).
+  /// valid with at most kMaxPatternIntersections, widths positive and below the pitch, colours
+  /// in [0, 1], fluff sane).
   void Validate(const std::string& what = "pattern") const;
 };
 

@@ -239,15 +239,25 @@ Pattern ParsePattern(const std::string& pattern_json, const sim::ClothSpec& clot
   const double pitch = r.Number("pitch_m", 0.02);
   const double pitch_u = r.Number("pitch_u_m", pitch), pitch_v = r.Number("pitch_v_m", pitch);
   DRAPELAB_CHECK_INPUT(pitch_u > 0 && pitch_v > 0, what << ": pattern pitch must be positive");
-  int num_u = static_cast<int>(std::floor(cloth.width_m / pitch_u + 1e-9));
-  int num_v = static_cast<int>(std::floor(cloth.height_m / pitch_v + 1e-9));
+  // Counts as doubles until they are known to be small: a cast of 1e10 to int is undefined, and
+  // [100000, 100000] overflowed num_u·num_v and ran out of memory.
+  double count_u = std::floor(cloth.width_m / pitch_u + 1e-9);
+  double count_v = std::floor(cloth.height_m / pitch_v + 1e-9);
+  std::string count_key = "pattern.pitch_m (the default grid fills the cloth)";
   if (r.Has("grid")) {
     const Eigen::VectorXd g = r.Numbers("grid", {2});
     DRAPELAB_CHECK_INPUT(g[0] == std::floor(g[0]) && g[1] == std::floor(g[1]) && g.minCoeff() >= 2,
                          what << ": pattern.grid: expected two integers ≥ 2, e.g. [21, 25]");
-    num_u = static_cast<int>(g[0]);
-    num_v = static_cast<int>(g[1]);
+    count_u = g[0];
+    count_v = g[1];
+    count_key = "pattern.grid";
   }
+  DRAPELAB_CHECK_INPUT(count_u * count_v <= static_cast<double>(kMaxPatternIntersections),
+                       what << ": " << count_key << ": a " << count_u << " × " << count_v
+                            << " grid has " << count_u * count_v << " intersections, more than the "
+                            << kMaxPatternIntersections
+                            << " synth renders (about 160 bytes of truth each)");
+  const int num_u = static_cast<int>(count_u), num_v = static_cast<int>(count_v);
   const double line_width = r.Number("line_width_m", 0.002);
   Pattern p;
   p.type = type;
@@ -357,6 +367,41 @@ RigOptions ParseCameras(const std::string& cameras_json, const sim::Scene& scene
   return o;
 }
 
+double EstimateSynthMemory_bytes(const Pattern& pattern, const RigOptions& rig,
+                                 const RenderOptions& render) {
+  const double kBytesPerPixelPerView = 32, kBytesPerIntersection = 256, kBase_bytes = 64e6;
+  const int num_views = (rig.third_offset_m && render.render_third) ? 3 : 2;
+  const double pixels = static_cast<double>(rig.image_width) * rig.image_height;
+  const double intersections = static_cast<double>(pattern.grid.num_u) * pattern.grid.num_v;
+  return kBase_bytes + kBytesPerPixelPerView * num_views * pixels +
+         kBytesPerIntersection * intersections;
+}
+
+void CheckSynthMemory(const Pattern& pattern, const RigOptions& rig, const RenderOptions& render,
+                      const std::string& what, double budget_bytes) {
+  if (budget_bytes < 0) {
+    const long pages = sysconf(_SC_PHYS_PAGES), page_bytes = sysconf(_SC_PAGE_SIZE);
+    if (pages <= 0 || page_bytes <= 0) return;  // unknown: nothing to compare with
+    budget_bytes = 0.5 * static_cast<double>(pages) * static_cast<double>(page_bytes);
+  }
+  const double need_bytes = EstimateSynthMemory_bytes(pattern, rig, render);
+  if (need_bytes <= budget_bytes) return;
+  const int num_views = (rig.third_offset_m && render.render_third) ? 3 : 2;
+  const double images_bytes =
+      32.0 * num_views * static_cast<double>(rig.image_width) * rig.image_height;
+  const double grid_bytes = 256.0 * pattern.grid.num_u * static_cast<double>(pattern.grid.num_v);
+  std::ostringstream s;
+  s.precision(3);
+  s << what << ": " << (images_bytes >= grid_bytes ? "cameras.image_size_px" : "pattern.grid")
+    << ": synth would "
+    << "need about " << need_bytes / 1e9 << " GB (" << num_views << " views of " << rig.image_width
+    << "×" << rig.image_height << " px: " << images_bytes / 1e9 << " GB; " << pattern.grid.num_u
+    << "×" << pattern.grid.num_v << " grid intersections: " << grid_bytes / 1e9
+    << " GB), more than " << budget_bytes / 1e9
+    << " GB (half of this machine's memory); render smaller images or a coarser grid";
+  throw InputError(s.str());
+}
+
 SynthResult RenderDrape(const sim::Scene& scene, const ClothMesh& drape_world,
                         const SynthOptions& options) {
   options.Check();
@@ -365,6 +410,7 @@ SynthResult RenderDrape(const sim::Scene& scene, const ClothMesh& drape_world,
   result.pattern = ParsePattern(scene.pattern_json, scene.cloth);
   result.render_options = options.render;
   result.rig_options = ParseCameras(scene.cameras_json, scene, &result.render_options);
+  CheckSynthMemory(result.pattern, result.rig_options, result.render_options);
   result.render_options.seed = options.seed;
   result.rig = MakeStereoRig(result.rig_options);
   result.drape_world = drape_world;
@@ -387,8 +433,9 @@ SynthResult SynthesizeDrape(const sim::Scene& scene, const SynthOptions& options
   options.Check();
   // Parse pattern/cameras before the (slower) solve so that bad input fails fast.
   RenderOptions render = options.render;
-  ParsePattern(scene.pattern_json, scene.cloth);
-  ParseCameras(scene.cameras_json, scene, &render);
+  const Pattern pattern = ParsePattern(scene.pattern_json, scene.cloth);
+  const RigOptions rig = ParseCameras(scene.cameras_json, scene, &render);
+  CheckSynthMemory(pattern, rig, render);
   DRAPELAB_CHECK_INPUT(scene.solve.mode == sim::SolveMode::kStatic,
                        "scene: solve.mode: synth drapes statically; got \""
                            << sim::ToString(scene.solve.mode) << "\"");

@@ -43,9 +43,23 @@ struct SynthResult {
 /// The scene's `pattern` JSON (sim::Scene::pattern_json; empty → defaults) for a cloth of the
 /// scene's size: by default the tea towel of MakeTeaTowel with a 20 mm grid filling the cloth
 /// (21 × 25 on 0.42 × 0.50 m). Unknown keys, wrong types and bad values are InputErrors naming
-/// `what` and the key, e.g. "scene.json: pattern.pitch: unknown key (did you mean pitch_m?)".
+/// `what` and the key, e.g. "scene.json: pattern.pitch: unknown key (did you mean pitch_m?)",
+/// and so is a grid of more than kMaxPatternIntersections.
 Pattern ParsePattern(const std::string& pattern_json, const sim::ClothSpec& cloth,
                      const std::string& what = "scene");
+/// Rough peak memory of SynthesizeDrape and WriteSynthOutput, bytes: about 32 bytes per pixel
+/// of every rendered view (float colour, depth, mask, the lens' ray table, the blur and the
+/// 8-bit image; measured 55 bytes per pixel of a pair, 1024×768 against 4096×3072), 256 per
+/// grid intersection and 64 MB for the rest (the seed scene's synth peaks at 80 MB).
+double EstimateSynthMemory_bytes(const Pattern& pattern, const RigOptions& rig,
+                                 const RenderOptions& render);
+
+/// Throws InputError naming `what` and `cameras.image_size_px` (or `pattern.grid`, whichever
+/// needs more) when EstimateSynthMemory_bytes exceeds `budget_bytes` (negative: half of this
+/// machine's physical memory, the rule `simulate` applies to its frames).
+void CheckSynthMemory(const Pattern& pattern, const RigOptions& rig, const RenderOptions& render,
+                      const std::string& what = "scene", double budget_bytes = -1.0);
+
 /// The scene's `cameras` JSON (empty → defaults); unset target_m/eye_m follow the placed cloth
 /// (target = its rest centre, eye = distance_m in front along u_axis × v_axis).
 /// `render` (optional sub-object) overrides fields of `render` (supersampling, noise, ...).
@@ -61,7 +75,9 @@ void CheckRenderSections(const sim::Scene& scene, const std::string& what);
 
 /// Drapes the scene statically (sim::SolveDrape) and renders it: every vertex of the result
 /// valid, grid intersections that coincide with mesh vertices get their ij. Throws InputError
-/// for a bad scene/pattern/cameras and FailureError when the solve fails (require_converged).
+/// for a bad scene/pattern/cameras, or images and grid that would need more than half the
+/// machine's memory (CheckSynthMemory, before the solve), and FailureError when the solve fails
+/// (require_converged).
 SynthResult SynthesizeDrape(const sim::Scene& scene, const SynthOptions& options = SynthOptions());
 
 /// Renders a given drape (world frame) of the scene with its pattern and cameras — for drapes

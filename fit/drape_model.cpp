@@ -162,6 +162,62 @@ void RigidAlign(const MatrixX3d& a, const MatrixX3d& b, Matrix3d* rotation, Vect
 
 }  // namespace
 
+namespace {
+
+/// RMS spreads of the rows of `points` (N×D) about their centroid along their principal axes,
+/// largest first: the singular values of the centred points / √N.
+Eigen::VectorXd PrincipalSpreads(const Eigen::MatrixXd& points) {
+  const Eigen::MatrixXd centred = points.rowwise() - points.colwise().mean();
+  return Eigen::JacobiSVD<Eigen::MatrixXd>(centred).singularValues() /
+         std::sqrt(static_cast<double>(points.rows()));
+}
+
+}  // namespace
+
+void CheckMeasuredSpread(const ClothMesh& measured, const std::string& what) {
+  std::vector<int> valid;
+  for (int v = 0; v < measured.num_vertices(); ++v)
+    if (measured.valid[v] && measured.xyz.row(v).allFinite()) valid.push_back(v);
+  if (valid.empty()) return;
+  const Eigen::Index n = static_cast<Eigen::Index>(valid.size());
+  Eigen::MatrixXd xyz(n, 3), uv(n, 2);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    xyz.row(k) = measured.xyz.row(valid[k]);
+    uv.row(k) = measured.uv.row(valid[k]);
+  }
+  // Singular values of an N×D matrix: min(N, D) of them; the missing ones are 0.
+  Eigen::VectorXd spread_xyz = Eigen::VectorXd::Zero(3), spread_uv = Eigen::VectorXd::Zero(2);
+  const Eigen::VectorXd sx = PrincipalSpreads(xyz), su = PrincipalSpreads(uv);
+  spread_xyz.head(sx.size()) = sx;
+  spread_uv.head(su.size()) = su;
+  const double kMinSpread_m = 1e-6, kMinFractionOfRest = 1e-3;
+  const Eigen::RowVector3d centroid = xyz.colwise().mean();
+  std::ostringstream s;
+  s.precision(3);
+  DRAPELAB_CHECK_INPUT(n >= 3, what << ": only " << n
+                                    << " valid measured vertices: not a measured surface (a fit "
+                                       "needs at least 3, not on one line)");
+  const double point_tolerance_m = std::max(kMinSpread_m, kMinFractionOfRest * spread_uv[0]);
+  if (!(spread_xyz[0] > point_tolerance_m)) {
+    s << what << ": the " << n
+      << " valid measured vertices all lie at one point: their RMS distance "
+      << "from (" << centroid.x() << ", " << centroid.y() << ", " << centroid.z() << ") m is "
+      << spread_xyz[0] * 1e3 << " mm (at most " << point_tolerance_m * 1e3
+      << " mm), while their rest (u,v) lie " << spread_uv[0] * 1e3
+      << " mm RMS from their centroid: not a measured surface (every xyz zero or the same?)";
+    throw InputError(s.str());
+  }
+  const double line_tolerance_m = std::max(kMinSpread_m, kMinFractionOfRest * spread_uv[1]);
+  if (!(spread_xyz[1] > line_tolerance_m)) {
+    s << what << ": the " << n << " valid measured vertices all lie on one line: their RMS "
+      << "distance from it is " << spread_xyz[1] * 1e3 << " mm (at most " << line_tolerance_m * 1e3
+      << " mm), while their rest (u,v) spread across it over " << spread_uv[1] * 1e3
+      << " mm: not a measured surface (a cloth cannot be folded onto a "
+         "line; are two xyz columns constant?)";
+    throw InputError(s.str());
+  }
+}
+
 struct DrapeModel::Impl {
   std::string name;
   DrapeModelOptions options;

@@ -117,6 +117,16 @@ struct DrapeModelOptions {
   bool IsValid(std::string* error = nullptr) const;
 };
 
+/// Throws InputError naming `what` (e.g. the measured file) when the valid vertices of
+/// `measured` do not span a surface: all of them within a tiny distance of one point, or of one
+/// line. Tiny is max(1 µm, 1e-3 × the same spread of their rest (u,v)): the RMS distance of the
+/// points from their centroid (one point) or from their least-squares line (the second singular
+/// value of the centred points / √N). A cloth cannot be folded onto a line or a point, and such
+/// a mesh (every xyz zero, or one position repeated) collapses the drape the fit starts from: the
+/// equilibrium is singular and its derivatives are not finite. Fewer than 3 valid vertices are
+/// refused too; meshes without any pass (other checks name them).
+void CheckMeasuredSpread(const ClothMesh& measured, const std::string& what);
+
 /// The simulation side of one experiment, stateful for repeated solves (warm starts, cached
 /// factorization). Not thread-safe.
 class DrapeModel {

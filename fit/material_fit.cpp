@@ -179,6 +179,8 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     log_parameters[k] = std::log(v);
   }
 
+  for (const FitExperiment& ex : experiments)
+    CheckMeasuredSpread(ex.measured, ex.name + ": measured mesh");
   std::vector<DrapeModel> models;
   models.reserve(experiments.size());
   for (const FitExperiment& ex : experiments) {
@@ -272,14 +274,32 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
   summary.message = ceres_summary.message;
   summary.final_cost = ceres_summary.final_cost;
 
+  // Evaluations Ceres could not use because the drape's residuals or derivatives were not
+  // finite (a singular equilibrium): say so, Ceres' own message only says evaluation failed.
+  const int nonfinite_during_fit = evaluator.num_nonfinite_evaluations();
+  if (nonfinite_during_fit > 0) {
+    std::ostringstream s;
+    s << "; the residuals or their derivatives with respect to the parameters (the Jacobian) were "
+         "not finite at "
+      << nonfinite_during_fit
+      << " evaluation(s): the simulated equilibrium is singular there (a collapsed drape?)";
+    summary.message += s.str();
+  }
+
   // Final state: solve (cached) with Jacobians at the estimate.
   bool final_ok = true;
   for (int e = 0; e < num_experiments; ++e)
     final_ok = evaluator.Ensure(e, log_parameters.data(), angles[e].data(), true) && final_ok;
   summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE && final_ok;
   if (!final_ok) {
-    summary.message += "; the drape at the estimate did not converge";
-    summary.termination = "DRAPE_SOLVE_FAILED";
+    if (evaluator.num_nonfinite_evaluations() > nonfinite_during_fit) {
+      summary.message +=
+          "; at the estimate the residuals or the Jacobian are not finite (singular equilibrium)";
+      summary.termination = "NONFINITE_JACOBIAN";
+    } else {
+      summary.message += "; the drape at the estimate did not converge";
+      summary.termination = "DRAPE_SOLVE_FAILED";
+    }
   }
   summary.material = evaluator.MaterialAt(log_parameters.data());
 
@@ -339,24 +359,41 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     est.std_error_si = std::numeric_limits<double>::quiet_NaN();
     est.relative_std_error = std::numeric_limits<double>::quiet_NaN();
   }
-  if (options.compute_covariance && final_ok && num_residuals > num_unknowns && n > 0) {
+  const bool covariance_wanted =
+      options.compute_covariance && final_ok && num_residuals > num_unknowns && n > 0;
+  std::vector<const double*> blocks = {log_parameters.data()};
+  if (options.fit_gravity_direction)
+    for (auto& a : angles) blocks.push_back(a.data());
+  bool jacobian_usable = false;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig;
+  if (covariance_wanted) {
     summary.residual_sigma_m = std::sqrt(2.0 * summary.final_cost / (num_residuals - num_unknowns));
-    std::vector<const double*> blocks = {log_parameters.data()};
-    if (options.fit_gravity_direction)
-      for (auto& a : angles) blocks.push_back(a.data());
 
     // Spectrum of JᵀJ (robustified, as Ceres sees it) for the rank diagnosis.
     ceres::Problem::EvaluateOptions eval_options;
     for (const double* b : blocks) eval_options.parameter_blocks.push_back(const_cast<double*>(b));
     ceres::CRSMatrix crs;
     double cost = 0.0;
-    problem.Evaluate(eval_options, &cost, nullptr, nullptr, &crs);
-    Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(crs.num_cols, crs.num_cols);
-    for (int row = 0; row < crs.num_rows; ++row)
+    const bool evaluated = problem.Evaluate(eval_options, &cost, nullptr, nullptr, &crs);
+    Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(num_unknowns, num_unknowns);
+    jacobian_usable = evaluated && crs.num_cols == num_unknowns && std::isfinite(cost);
+    for (int row = 0; jacobian_usable && row < crs.num_rows; ++row)
       for (int a = crs.rows[row]; a < crs.rows[row + 1]; ++a)
         for (int b = crs.rows[row]; b < crs.rows[row + 1]; ++b)
           jtj(crs.cols[a], crs.cols[b]) += crs.values[a] * crs.values[b];
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(jtj);
+    jacobian_usable = jacobian_usable && jtj.allFinite();
+    if (jacobian_usable) {
+      eig.compute(jtj);
+      jacobian_usable = eig.info() == Eigen::Success && eig.eigenvalues().allFinite() &&
+                        eig.eigenvectors().allFinite();
+    }
+    if (!jacobian_usable) {
+      summary.warnings.push_back(
+          "standard errors are not available: the Jacobian at the estimate could not be "
+          "evaluated or is not finite; no parameter is reported as determined");
+    }
+  }
+  if (covariance_wanted && jacobian_usable) {
     const double max_eig = eig.eigenvalues().maxCoeff();
     summary.reciprocal_condition_number =
         max_eig > 0.0 ? eig.eigenvalues().minCoeff() / max_eig : 0.0;
@@ -376,10 +413,11 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
     std::vector<std::pair<const double*, const double*>> pairs;
     for (const double* a : blocks)
       for (const double* b : blocks) pairs.emplace_back(a, b);
-    if (covariance.Compute(pairs, &problem)) {
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> cov(num_unknowns,
-                                                                                 num_unknowns);
-      covariance.GetCovarianceMatrix(blocks, cov.data());
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> cov(num_unknowns,
+                                                                               num_unknowns);
+    const bool computed = covariance.Compute(pairs, &problem) &&
+                          covariance.GetCovarianceMatrix(blocks, cov.data()) && cov.allFinite();
+    if (computed) {
       cov *= summary.residual_sigma_m * summary.residual_sigma_m;
       summary.covariance_available = true;
       summary.correlation.resize(n, n);
@@ -420,10 +458,10 @@ FitSummary FitMaterial(const std::vector<FitExperiment>& experiments, const FitO
           }
     } else {
       summary.warnings.push_back(
-          "the covariance could not be computed (Jacobian rank-deficient); "
+          "the covariance could not be computed (Jacobian rank-deficient, or not finite); "
           "no parameter is reported as determined");
     }
-  } else if (options.compute_covariance && n > 0) {
+  } else if (!covariance_wanted && options.compute_covariance && n > 0) {
     summary.warnings.push_back(
         "no covariance: the fit failed or there are not more residuals than unknowns");
   }

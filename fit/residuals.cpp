@@ -81,6 +81,12 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
       r.row(p) = (w[p] * r.row(p).transpose()).transpose();
     c.residuals =
         Eigen::Map<const Eigen::VectorXd>(r.data(), r.size());  // row-major: x,y,z per point
+    if (!c.residuals.allFinite()) {
+      ++num_nonfinite_;
+      c.ok = false;
+      c.key.clear();
+      return false;
+    }
     c.recent.emplace_back(key, c.residuals.squaredNorm());
     if (c.recent.size() > 8) c.recent.erase(c.recent.begin());
   }
@@ -96,6 +102,12 @@ bool ResidualEvaluator::Ensure(int e, const double* log_parameters, const double
     for (size_t p = 0; p < w.size(); ++p)
       c.jacobian.middleRows(3 * static_cast<Eigen::Index>(p), 3) =
           w[p] * c.jacobian.middleRows(3 * static_cast<Eigen::Index>(p), 3);
+    // A singular equilibrium (a collapsed drape) gives NaN derivatives; Ceres would go on with
+    // them into its linear algebra, and the covariance into an eigensolver that crashed.
+    if (!c.jacobian.allFinite()) {
+      ++num_nonfinite_;
+      return false;
+    }
     c.has_jacobian = true;
   }
   return true;

@@ -41,7 +41,9 @@ class ResidualEvaluator {
 
   /// Makes experiment e's cache hold the solution at (log_parameters, gravity_angles —
   /// ignored unless gravity is fitted) and, when `jacobians`, the Jacobian there. False when the
-  /// drape solve failed.
+  /// drape solve failed, or when the residuals or the Jacobian there are not finite (a singular
+  /// equilibrium, e.g. a drape collapsed onto a degenerate measurement; counted in
+  /// num_nonfinite_evaluations): Ceres then treats the point as one it cannot evaluate.
   bool Ensure(int e, const double* log_parameters, const double* gravity_angles, bool jacobians);
 
   /// After a successful Ensure: 3P residuals s − y (m) and 3P × (n [+2]) Jacobian (m per unit of
@@ -52,6 +54,8 @@ class ResidualEvaluator {
   double SquaredResidualSumAt(int e, const double* log_parameters,
                               const double* gravity_angles) const;
   int num_failed_solves() const { return num_failed_; }
+  /// Evaluations refused because the residuals or the Jacobian were not finite (see Ensure).
+  int num_nonfinite_evaluations() const { return num_nonfinite_; }
   /// Forgets experiment e's cached solution (after its model's state was changed from outside,
   /// e.g. DrapeModel::SwitchToMeasuredBranch), so that the next Ensure solves again.
   void Invalidate(int e) { caches_[e] = Cache{}; }
@@ -73,6 +77,7 @@ class ResidualEvaluator {
   bool fit_gravity_;
   std::vector<Cache> caches_;
   int num_failed_ = 0;
+  int num_nonfinite_ = 0;
 };
 
 /// The 3 residuals of measurement p of experiment e (one block per vertex, for the robust loss).

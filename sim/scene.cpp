@@ -92,8 +92,10 @@ class ObjectReader {
                                                                     << ", 1000000000], got " << x);
     out = static_cast<int>(x);
   }
+  /// Components beyond ±max_abs are errors (kMaxSceneCoordinate_m for positions, m).
   template <int N>
-  void Vector(const std::string& key, Eigen::Matrix<double, N, 1>& out) const {
+  void Vector(const std::string& key, Eigen::Matrix<double, N, 1>& out,
+              double max_abs = INFINITY) const {
     if (!Has(key)) return;
     const Json& v = json_.at(key);
     DRAPELAB_CHECK_INPUT(v.is_array() && v.size() == N, what_ << ": " << Key(key)
@@ -103,7 +105,17 @@ class ObjectReader {
       DRAPELAB_CHECK_INPUT(v[k].is_number() && std::isfinite(v[k].get<double>()),
                            what_ << ": " << Key(key) << "[" << k << "]: expected a finite number");
       out[k] = v[k].get<double>();
+      DRAPELAB_CHECK_INPUT(std::abs(out[k]) <= max_abs, what_ << ": " << Key(key) << "[" << k
+                                                              << "]: must be within ±" << max_abs
+                                                              << " m, got " << out[k]);
     }
+  }
+  /// A length or a coordinate (m): finite, at least min_value, at most kMaxSceneCoordinate_m.
+  void Length(const std::string& key, double& out, double min_value, bool strict_min) const {
+    Number(key, out, min_value, strict_min);
+    DRAPELAB_CHECK_INPUT(out <= kMaxSceneCoordinate_m, what_ << ": " << Key(key) << ": " << out
+                                                             << " m is too large (must be ≤ "
+                                                             << kMaxSceneCoordinate_m << " m)");
   }
   std::string String(const std::string& key, const std::vector<std::string>& choices) const {
     const Json& v = json_.at(key);
@@ -168,9 +180,9 @@ Scene ParseScene(const std::string& text, const std::string& what) {
   if (top.Has("cloth")) {
     const ObjectReader r(top.At("cloth"), "cloth", what,
                          {"width_m", "height_m", "spacing_m", "shape"});
-    r.Number("width_m", scene.cloth.width_m, 0.0, true);
-    r.Number("height_m", scene.cloth.height_m, 0.0, true);
-    r.Number("spacing_m", scene.cloth.spacing_m, 0.0, true);
+    r.Length("width_m", scene.cloth.width_m, 0.0, true);
+    r.Length("height_m", scene.cloth.height_m, 0.0, true);
+    r.Length("spacing_m", scene.cloth.spacing_m, 0.0, true);
     DRAPELAB_CHECK_INPUT(
         scene.cloth.spacing_m <= std::min(scene.cloth.width_m, scene.cloth.height_m),
         what << ": cloth.spacing_m: must not exceed the cloth width and height");
@@ -194,8 +206,10 @@ Scene ParseScene(const std::string& text, const std::string& what) {
         {"density_kg_m2", "stretch_u_N_m", "stretch_v_N_m", "shear_N_m", "bend_u_Nm", "bend_v_Nm"});
     Material& m = scene.material;
     r.Number("density_kg_m2", m.density_kg_m2, 0.0, true);
-    r.Number("stretch_u_N_m", m.stretch_u_N_m, 0.0);
-    r.Number("stretch_v_N_m", m.stretch_v_N_m, 0.0);
+    // Stretch holds the cloth together: without it a hanging strip stretched from 0.145 to
+    // 0.76 m and the solve stopped on its step tolerance. Shear and bending may be 0.
+    r.Number("stretch_u_N_m", m.stretch_u_N_m, 0.0, true);
+    r.Number("stretch_v_N_m", m.stretch_v_N_m, 0.0, true);
     r.Number("shear_N_m", m.shear_N_m, 0.0);
     r.Number("bend_u_Nm", m.bend_u_Nm, 0.0);
     r.Number("bend_v_Nm", m.bend_v_Nm, 0.0);
@@ -204,13 +218,13 @@ Scene ParseScene(const std::string& text, const std::string& what) {
     const ObjectReader r(
         top.At("placement"), "placement", what,
         {"origin_m", "u_axis", "v_axis", "fold", "imperfection_m", "imperfection_seed"});
-    r.Number("imperfection_m", scene.placement.imperfection_m, 0.0);
+    r.Length("imperfection_m", scene.placement.imperfection_m, 0.0, false);
     if (r.Has("imperfection_seed")) {
       int seed = 1;
       r.Integer("imperfection_seed", seed, 0);
       scene.placement.imperfection_seed = static_cast<unsigned>(seed);
     }
-    r.Vector<3>("origin_m", scene.placement.origin_m);
+    r.Vector<3>("origin_m", scene.placement.origin_m, kMaxSceneCoordinate_m);
     r.Vector<3>("u_axis", scene.placement.u_axis);
     r.Vector<3>("v_axis", scene.placement.v_axis);
     scene.placement.u_axis = UnitVector(r, "u_axis", scene.placement.u_axis, what);
@@ -225,7 +239,7 @@ Scene ParseScene(const std::string& text, const std::string& what) {
       FoldSpec fold;
       f.Vector<2>("corner_uv_m", fold.corner_uv_m);
       f.Vector<2>("target_uv_m", fold.target_uv_m);
-      f.Number("roll_radius_m", fold.roll_radius_m, 0.0, true);
+      f.Length("roll_radius_m", fold.roll_radius_m, 0.0, true);
       for (const auto& [key, uv] :
            {std::pair<const char*, Vector2d>{"corner_uv_m", fold.corner_uv_m},
             {"target_uv_m", fold.target_uv_m}}) {
@@ -256,7 +270,7 @@ Scene ParseScene(const std::string& text, const std::string& what) {
                              what << ": " << r.Key(key) << ": min must be ≤ max");
         (std::string(key) == "u_range_m" ? pin.u_range_m : pin.v_range_m) = range;
       }
-      r.Vector<3>("offset_m", pin.offset_m);
+      r.Vector<3>("offset_m", pin.offset_m, kMaxSceneCoordinate_m);
       if (r.Has("ij")) {
         const Json& ij = r.At("ij");
         DRAPELAB_CHECK_INPUT(ij.is_array() && !ij.empty(),
@@ -312,13 +326,13 @@ Scene ParseScene(const std::string& text, const std::string& what) {
                                                               << ": missing (" << type
                                                               << " needs it)");
       }
-      r.Vector<3>("point_m", obstacle.point_m);
+      r.Vector<3>("point_m", obstacle.point_m, kMaxSceneCoordinate_m);
       r.Vector<3>("normal", obstacle.normal);
-      r.Vector<3>("center_m", obstacle.center_m);
-      r.Number("radius_m", obstacle.radius_m, 0.0, true);
-      r.Vector<3>("min_m", obstacle.min_m);
-      r.Vector<3>("max_m", obstacle.max_m);
-      r.Number("thickness_m", obstacle.thickness_m, 0.0, true);
+      r.Vector<3>("center_m", obstacle.center_m, kMaxSceneCoordinate_m);
+      r.Length("radius_m", obstacle.radius_m, 0.0, true);
+      r.Vector<3>("min_m", obstacle.min_m, kMaxSceneCoordinate_m);
+      r.Vector<3>("max_m", obstacle.max_m, kMaxSceneCoordinate_m);
+      r.Length("thickness_m", obstacle.thickness_m, 0.0, true);
       if (r.Has("normal")) obstacle.normal = UnitVector(r, "normal", obstacle.normal, what);
       ValidateObstacle(obstacle, what + ": " + path);
       scene.obstacles.push_back(obstacle);

@@ -158,4 +158,9 @@ Vector3d PlacedPosition(const Placement& placement, const Vector2d& uv_m);
 /// unchanged without one). World frame, m; uv rest.
 ClothMesh BuildPlacedMesh(const Scene& scene);
 
+/// Largest coordinate a scene may give (|x| of a position, a length or an offset), m. Positions
+/// beyond it are not a cloth experiment in metres (1e300 m collapsed every vertex onto one value
+/// of double precision, and the solve "converged" in 0 iterations); ParseScene refuses them.
+inline constexpr double kMaxSceneCoordinate_m = 1e3;
+
 }  // namespace drapelab::sim

@@ -490,6 +490,41 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
   summary.final_energy_J = terms.total_J();
   summary.final_gradient_norm_N = max_free(gradient);
   summary.max_penetration_m = terms.max_penetration_m;
+  // The penalty holds a cloth in contact at a penetration of pressure / k_c (≤ 1 mm at the
+  // default k_c up to 1 kPa; a fabric's own weight is a few Pa). An equilibrium much deeper than
+  // that is not a contact but a cloth held inside the solid: pins inside it, or a cloth placed so
+  // deep that the penalty pushes it towards no outside (a 1 m sphere around a 15 cm strip
+  // "converged" 950 mm inside it). It is reported as not converged, naming the obstacle.
+  if (summary.termination_type == TerminationType::kConverged && !m.problem.obstacles.empty()) {
+    const double kMaxContactPressure_Pa = 1e4, kMinLimit_m = 1e-3;
+    const double limit_m =
+        std::max(kMinLimit_m, kMaxContactPressure_Pa / m.problem.contact_stiffness_N_m3);
+    if (summary.max_penetration_m > limit_m) {
+      int deepest_obstacle = 0, deepest_vertex = 0, num_inside = 0;
+      double deepest_m = 0.0;
+      for (size_t k = 0; k < m.problem.obstacles.size(); ++k)
+        for (int v = 0; v < n; ++v) {
+          const double depth_m =
+              -ComputeSignedDistance(m.problem.obstacles[k], x.row(v).transpose()).phi_m;
+          if (depth_m > limit_m) ++num_inside;
+          if (depth_m > deepest_m)
+            deepest_m = depth_m, deepest_obstacle = static_cast<int>(k), deepest_vertex = v;
+        }
+      std::ostringstream s;
+      s.precision(4);
+      s << "the equilibrium lies " << summary.max_penetration_m * 1e3 << " mm inside an obstacle ("
+        << num_inside << " vertices deeper than " << limit_m * 1e3
+        << " mm, the contact penalty's penetration at 10 kPa; the deepest vertex, "
+        << deepest_vertex << " at rest uv (" << m.problem.mesh.uv(deepest_vertex, 0) << ", "
+        << m.problem.mesh.uv(deepest_vertex, 1) << ") m, " << deepest_m * 1e3
+        << " mm inside obstacles[" << deepest_obstacle << "] ("
+        << ToString(m.problem.obstacles[deepest_obstacle].type)
+        << ")): the cloth is held inside the solid, not in contact with it (pins inside it, or a "
+           "start deep inside); place the cloth or the obstacle so that it starts outside";
+      summary.termination_type = TerminationType::kNoConvergence;
+      summary.message = s.str();
+    }
+  }
   summary.total_time_s = Seconds(start);
   return summary;
 }

@@ -107,6 +107,52 @@ TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
   EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5"));
 }
 
+// An output that is one of the inputs (an image, a pattern's match, the calibration, the mask) or
+// the other output is refused before the matching, naming both options, and nothing is written.
+TEST(CaptureCommand, AnOutputThatIsAnInputOrTheOtherOutputIsRefused) {
+  const auto dir = testing::TempDir();
+  const cv::Mat image(48, 64, CV_8UC3, cv::Scalar(90, 120, 150));
+  cv::imwrite((dir / "left_1.png").string(), image);
+  cv::imwrite((dir / "right_1.png").string(), image);
+  std::ofstream(dir / "calib.yaml") << "not read";
+  std::ofstream(dir / "mask.png") << "not read";
+  const auto left_size = std::filesystem::file_size(dir / "left_1.png");
+  const std::string q = "'";
+  const std::string calib = " --calib '" + (dir / "calib.yaml").string() + q;
+  const std::string pair = " --left '" + (dir / "left_1.png").string() + "' --right '" +
+                           (dir / "right_1.png").string() + q;
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {pair + calib + " --out '" + (dir / "left_1.png").string() + q,
+       "--out is the same file as the --left input"},
+      {" --left '" + (dir / "left_*.png").string() + "' --right '" +
+           (dir / "right_*.png").string() + q + calib + " --out '" +
+           (dir / "right_1.png").string() + q,
+       "--out is the same file as the --right input"},
+      {pair + calib + " --out '" + (dir / "calib.yaml").string() + q,
+       "--out is the same file as the --calib input"},
+      {pair + calib + " --mask '" + (dir / "mask.png").string() + "' --out '" +
+           (dir / "mask.png").string() + q,
+       "--out is the same file as the --mask input"},
+      {pair + calib + " --out '" + (dir / "cap.h5").string() + "' --export '" +
+           (dir / "cap.h5").string() + q,
+       "the --export output folder is the same path as the --out output"},
+      {pair + calib + " --out '" + (dir / "cap.h5").string() + "' --export '" +
+           (dir / "left_1.png").string() + q,
+       "the --export output folder is the same path as the --left input"},
+  };
+  for (const auto& c : cases) {
+    const auto r = testing::RunDrapelab("capture" + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_EQ(std::filesystem::file_size(dir / "left_1.png"), left_size) << c.args;
+    EXPECT_EQ(std::filesystem::file_size(dir / "calib.yaml"), 8u) << c.args;
+    EXPECT_EQ(std::filesystem::file_size(dir / "mask.png"), 8u) << c.args;
+    EXPECT_FALSE(std::filesystem::exists(dir / "cap.h5")) << c.args;
+  }
+}
+
 // Matcher options that were taken for "not given" (a negative --num-disparities or --block-size,
 // a NaN --texture-threshold, --depth-range 0,0: exit 0 with the default range), that threw out of
 // the command (--depth-range e,2 and an overlong --camera number: "internal error: stod/stoi",

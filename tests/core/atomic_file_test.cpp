@@ -5,6 +5,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include "core/error.h"
 #include "testing/test_utils.h"
@@ -119,6 +120,121 @@ TEST(RequireWritableOutput, RejectsAFolderWhereNoFileCanBeCreated) {
   EXPECT_THAT(
       drapelab::testing::InputErrorMessage([] { RequireWritableFolder("/proc/new", "--export"); }),
       ::testing::HasSubstr("--export folder '/proc' is not writable"));
+}
+
+// The audit's cases: an output that is an input, or another output, or a device, exited 0 with the
+// input overwritten, one output lost, or /dev/full replaced by a regular file.
+TEST(RequireSeparateOutputs, RefusesAnOutputThatIsAnInputNamingBothOptions) {
+  const auto dir = TempDir();
+  std::ofstream(dir / "scene.json") << "{}";
+  const auto scene = dir / "scene.json";
+  EXPECT_NO_THROW(RequireSeparateOutputs({{scene, "--scene"}},
+                                         {{dir / "r.h5", "--out"}, {dir / "v.csv", "--csv"}}));
+  EXPECT_EQ(drapelab::testing::InputErrorMessage([&] {
+              RequireSeparateOutputs({{scene, "--scene"}}, {{scene, "--out"}});
+            }),
+            scene.string() + ": --out is the same file as the --scene input '" + scene.string() +
+                "'; give the output another path");
+  // The same file under another name: a detour through a folder, a symbolic link, a hard link.
+  std::filesystem::create_directory(dir / "sub");
+  std::filesystem::create_symlink(scene, dir / "link.json");
+  std::filesystem::create_hard_link(scene, dir / "hard.json");
+  for (const std::filesystem::path& other :
+       {dir / "sub" / ".." / "scene.json", dir / "link.json", dir / "hard.json"}) {
+    const std::string message = drapelab::testing::InputErrorMessage([&] {
+      RequireSeparateOutputs({{scene, "--scene"}}, {{other, "--out"}});
+    });
+    EXPECT_THAT(message, ::testing::HasSubstr("--out is the same file as the --scene input"))
+        << other;
+  }
+  // A relative path and the absolute one.
+  const auto cwd = std::filesystem::current_path();
+  std::filesystem::current_path(dir);
+  const std::string relative = drapelab::testing::InputErrorMessage([&] {
+    RequireSeparateOutputs({{scene, "--capture"}}, {{"scene.json", "--overlay"}});
+  });
+  std::filesystem::current_path(cwd);
+  EXPECT_THAT(relative, ::testing::HasSubstr("--overlay is the same file as the --capture input"));
+  // Options not given (empty paths) are skipped.
+  EXPECT_NO_THROW(RequireSeparateOutputs({{"", "--calib"}, {scene, "--scene"}},
+                                         {{"", "--csv"}, {"", "--ply"}, {dir / "r.h5", "--out"}}));
+  std::ifstream in(scene);
+  std::string text;
+  in >> text;
+  EXPECT_EQ(text, "{}");  // the check writes nothing
+}
+
+TEST(RequireSeparateOutputs, RefusesTwoOutputsOfOneFile) {
+  const auto dir = TempDir();
+  // Neither exists yet.
+  EXPECT_EQ(drapelab::testing::InputErrorMessage([&] {
+              RequireSeparateOutputs({}, {{dir / "r.h5", "--out"}, {dir / "r.h5", "--csv"}});
+            }),
+            (dir / "r.h5").string() + ": --csv is the same file as the --out output '" +
+                (dir / "r.h5").string() + "'; give each output its own path");
+  EXPECT_THAT(drapelab::testing::InputErrorMessage([&] {
+                RequireSeparateOutputs({}, {{dir / "d.json", "--out"},
+                                            {dir / "s.png", "--picture"},
+                                            {dir / "." / "d.json", "--profile"}});
+              }),
+              ::testing::HasSubstr("--profile is the same file as the --out output"));
+}
+
+TEST(RequireSeparateOutputs, RefusesAnOutputThatIsNoRegularFile) {
+  const auto dir = TempDir();
+  EXPECT_EQ(drapelab::testing::InputErrorMessage([&] {
+              RequireSeparateOutputs({}, {{dir, "--out"}});
+            }),
+            dir.string() + ": --out is a folder, not a file");
+  ASSERT_EQ(::mkfifo((dir / "fifo").c_str(), 0600), 0);
+  EXPECT_EQ(drapelab::testing::InputErrorMessage([&] {
+              RequireSeparateOutputs({}, {{dir / "fifo", "--csv"}});
+            }),
+            (dir / "fifo").string() + ": --csv is a fifo, not a regular file");
+  // (The check only looks at the device: it writes nothing.)
+  if (std::filesystem::exists("/dev/full")) {
+    EXPECT_EQ(drapelab::testing::InputErrorMessage([&] {
+                RequireSeparateOutputs({}, {{"/dev/full", "--out"}});
+              }),
+              "/dev/full: --out is a character device, not a regular file");
+  }
+  EXPECT_TRUE(std::filesystem::is_fifo(dir / "fifo"));
+}
+
+TEST(RequireSeparateOutputs, RefusesAnOutputFolderThatIsAnInputOrAnOutputFile) {
+  const auto dir = TempDir();
+  std::ofstream(dir / "mesh.h5") << "x";
+  // An existing folder, or one to be created, is fine as an output folder.
+  EXPECT_NO_THROW(RequireSeparateOutputs({{dir / "mesh.h5", "--mesh"}}, {}, {{dir, "--out"}}));
+  EXPECT_NO_THROW(RequireSeparateOutputs({{dir / "mesh.h5", "--mesh"}}, {{dir / "r.h5", "--out"}},
+                                         {{dir / "frames", "--ply-frames"}}));
+  EXPECT_EQ(
+      drapelab::testing::InputErrorMessage([&] {
+        RequireSeparateOutputs({{dir / "mesh.h5", "--mesh"}}, {}, {{dir / "mesh.h5", "--out"}});
+      }),
+      (dir / "mesh.h5").string() + ": the --out output folder is the same path as the " +
+          "--mesh input '" + (dir / "mesh.h5").string() + "'");
+  EXPECT_THAT(
+      drapelab::testing::InputErrorMessage([&] {
+        RequireSeparateOutputs({}, {{dir / "cap.h5", "--out"}}, {{dir / "cap.h5/", "--export"}});
+      }),
+      ::testing::HasSubstr("the --export output folder is the same path as the --out "
+                           "output"));
+}
+
+TEST(AtomicOutput, RefusesToReplaceAFifo) {
+  const auto dir = TempDir();
+  ASSERT_EQ(::mkfifo((dir / "fifo").c_str(), 0600), 0);
+  EXPECT_EQ(drapelab::testing::InputErrorMessage([&] { AtomicOutput out(dir / "fifo"); }),
+            (dir / "fifo").string() + ": the output is a fifo, not a regular file");
+  EXPECT_EQ(
+      drapelab::testing::InputErrorMessage([&] { WriteTextFileAtomically(dir / "fifo", "text"); }),
+      (dir / "fifo").string() + ": the output is a fifo, not a regular file");
+  EXPECT_THAT(drapelab::testing::InputErrorMessage(
+                  [&] { RequireWritableOutput(dir / "fifo", "--profile"); }),
+              ::testing::HasSubstr("--profile is a fifo, not a regular file"));
+  EXPECT_TRUE(std::filesystem::is_fifo(dir / "fifo"));
+  EXPECT_EQ(CountFiles(dir), 1);
 }
 
 }  // namespace

@@ -144,5 +144,20 @@ TEST(GridSpec, ParsesCountsAndRejectsBadText) {
   EXPECT_THROW(GridSpec::Parse("21x25", -0.02, 0.02), InputError);
 }
 
+TEST(ClothMesh, ValidateRefusesATriangleListedTwice) {
+  // Every triangle listed twice gave NaN curvature statistics in `maps`, exit 0.
+  const ClothMesh good = ClothMesh::FromGrid(3, 3, 0.01, 0.01);
+  ClothMesh m = good;
+  m.triangles.conservativeResize(good.num_triangles() * 2, 3);
+  m.triangles.bottomRows(good.num_triangles()) = good.triangles;
+  EXPECT_THAT(ValidateMessage(m), HasSubstr("test.h5: triangle 8 (vertices 0, 1, 4) repeats "
+                                            "triangle 0 (the same three vertices)"));
+  // The same vertices in another order (the other orientation) are the same face.
+  m = good;
+  m.triangles.row(5) << good.triangles(2, 2), good.triangles(2, 1), good.triangles(2, 0);
+  EXPECT_THAT(ValidateMessage(m), HasSubstr("repeats triangle 2"));
+  EXPECT_EQ(ValidateMessage(good), "no exception");
+}
+
 }  // namespace
 }  // namespace drapelab

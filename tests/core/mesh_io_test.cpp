@@ -427,5 +427,21 @@ TEST(MeshIo, BadObjIsAnInputErrorNamingFileAndLine) {
               HasSubstr("zero rest area"));
 }
 
+TEST(MeshIo, AMeshWithATriangleListedTwiceIsRefusedNamingFileAndTriangle) {
+  const auto dir = TempDir();
+  ClothMesh mesh = TestMesh();
+  const int m = mesh.num_triangles();
+  mesh.triangles.conservativeResize(m + 1, 3);
+  mesh.triangles.row(m) = mesh.triangles.row(3);
+  // The writers do not check; the readers do.
+  WriteObj(dir / "twice.obj", mesh);
+  EXPECT_THAT(InputErrorMessage([&] { ReadObj(dir / "twice.obj"); }),
+              AllOf(HasSubstr("twice.obj"), HasSubstr("triangle " + std::to_string(m)),
+                    HasSubstr("repeats triangle 3")));
+  WritePly(dir / "twice.ply", mesh);
+  EXPECT_THAT(InputErrorMessage([&] { ReadPly(dir / "twice.ply"); }),
+              AllOf(HasSubstr("twice.ply"), HasSubstr("repeats triangle")));
+}
+
 }  // namespace
 }  // namespace drapelab

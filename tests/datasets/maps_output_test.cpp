@@ -101,6 +101,55 @@ TEST(MapsCommand, RejectsBadInputWithExitTwoAndWritesNothing) {
   EXPECT_FALSE(fs::exists(dir / "out" / "stats.csv"));
 }
 
+// An output folder that is one of the inputs is refused, naming both options.
+TEST(MapsCommand, AnOutputFolderThatIsAnInputIsRefused) {
+  const fs::path dir = testing::TempDir();
+  WriteMeshFile(dir / "mesh.h5", KnownMesh());
+  std::ofstream(dir / "material.json") << R"({"material": {"bend_v_Nm": 2e-5}})";
+  const auto mesh_size = fs::file_size(dir / "mesh.h5");
+  const std::string mesh = " --mesh '" + (dir / "mesh.h5").string() + "'";
+  auto r = testing::RunDrapelab("maps" + mesh + " --out '" + (dir / "mesh.h5").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("the --out output folder is the same path as the --mesh input"),
+            std::string::npos)
+      << r.output;
+  r = testing::RunDrapelab("maps" + mesh + " --material '" + (dir / "material.json").string() +
+                           "' --out '" + (dir / "material.json").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("the --out output folder is the same path as the --material input"),
+            std::string::npos)
+      << r.output;
+  EXPECT_EQ(fs::file_size(dir / "mesh.h5"), mesh_size);
+  EXPECT_TRUE(fs::is_regular_file(dir / "material.json"));
+}
+
+// On a full disk (here: a file size limit of 0, with SIGXFSZ ignored, so that every write fails
+// as on a full disk) maps exited 2 and left the empty --out folder it had created, and the
+// folders above it it had created.
+TEST(MapsCommand, AFailedWriteLeavesNoFolderItCreated) {
+  const fs::path dir = testing::TempDir();
+  WriteMeshFile(dir / "mesh.h5", KnownMesh());
+  const std::string full_disk = "trap '' XFSZ; ulimit -f 0; ";
+  const std::string maps =
+      testing::ShellQuote(testing::Executable()) + " maps --mesh '" + (dir / "mesh.h5").string();
+  auto r =
+      testing::RunShell(full_disk + maps + "' --out '" + (dir / "new" / "maps").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "new")) << r.output;
+  // A folder that was there stays, with what it holds.
+  fs::create_directory(dir / "kept");
+  r = testing::RunShell(full_disk + maps + "' --out '" + (dir / "kept").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(fs::is_directory(dir / "kept"));
+  EXPECT_TRUE(fs::is_empty(dir / "kept"));
+  fs::create_directory(dir / "holds");
+  std::ofstream(dir / "holds" / "notes.txt") << "";  // (an empty file: the limit allows it)
+  r = testing::RunShell(full_disk + maps + "' --out '" + (dir / "holds" / "maps").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "holds" / "maps"));
+  EXPECT_TRUE(fs::exists(dir / "holds" / "notes.txt"));
+}
+
 TEST(MapsCommand, MeshWithNoValidTriangleFailsWithExitOne) {
   const fs::path dir = testing::TempDir();
   ClothMesh mesh = KnownMesh();
@@ -244,6 +293,58 @@ TEST(Figures, ColorScalesAreMonotoneAndSymmetric) {
   const ColorScale s = AutoScale(v, ColorMapKind::kDiverging, "x", "1");
   EXPECT_DOUBLE_EQ(s.min, -s.max);
   EXPECT_EQ(s.Color(std::nan("")), cv::Vec3b(150, 150, 150));
+}
+
+TEST(MapsCommand, AQuantityThatCannotBeComputedIsRefusedNotWrittenAsNaN) {
+  // One triangle has no interior edge, so no curvature: its statistics were NaN, exit 0.
+  const fs::path dir = testing::TempDir();
+  ClothMesh one = ClothMesh::FromGrid(2, 2, 0.01, 0.01);
+  one.triangles.conservativeResize(1, 3);
+  for (int k = 0; k < one.num_vertices(); ++k) one.xyz(k, 2) = 0.001 * k;
+  WriteMeshFile(dir / "one.h5", one);
+  auto r = testing::RunDrapelab("maps --mesh '" + (dir / "one.h5").string() + "' --out '" +
+                                (dir / "out").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("one.h5: curvature_u_1_m cannot be computed: the mesh has no interior "
+                          "edge"),
+            std::string::npos)
+      << r.output;
+  EXPECT_EQ(r.output.find("nan"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "stats.csv"));
+  // Every triangle listed twice: refused when the mesh is read, naming the triangle.
+  ClothMesh twice = KnownMesh();
+  const int m = twice.num_triangles();
+  twice.triangles.conservativeResize(2 * m, 3);
+  twice.triangles.bottomRows(m) = KnownMesh().triangles;
+  WriteMeshFile(dir / "twice.h5", twice);  // written as given; checked when read
+  r = testing::RunDrapelab("maps --mesh '" + (dir / "twice.h5").string() + "' --out '" +
+                           (dir / "out").string() + "'");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("twice.h5"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("triangle " + std::to_string(m)), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("repeats triangle 0"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "stats.csv"));
+  // The library: two measured triangles, but every hinge has an unmeasured vertex (4×2 grid,
+  // vertices 1 and 6 missing: triangles (0, 5, 4) and (2, 3, 7) are left, sharing no edge).
+  ClothMesh holes = ClothMesh::FromGrid(4, 2, 0.01, 0.01);
+  for (int k = 0; k < holes.num_vertices(); ++k) holes.xyz(k, 2) = 0.001 * k * k;
+  ASSERT_FALSE(sim::ComputeClothMaps(holes, std::nullopt).hinges.empty());
+  for (int k : {1, 6}) {
+    holes.valid[k] = 0;
+    holes.xyz.row(k).setConstant(std::nan(""));
+  }
+  MapsOutputOptions options;
+  options.source = "holes.h5";
+  try {
+    WriteMapsOutput(dir / "holes", holes, sim::ComputeClothMaps(holes, std::nullopt), options);
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("holes.h5: curvature_u_1_m cannot be computed: none of "
+                                         "its"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir / "holes" / "stats.csv"));
 }
 
 }  // namespace

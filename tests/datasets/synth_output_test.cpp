@@ -260,5 +260,68 @@ TEST(SynthScenes, BundledScenesParse) {
   }
 }
 
+TEST(SynthPattern, AGridTooLargeToRenderIsRefusedNamingTheKey) {
+  // [100000, 100000] overflowed num_u·num_v and synth was killed by the OOM killer.
+  auto message = [](const std::string& json) {
+    try {
+      ParsePattern(json, sim::ClothSpec{}, "s.json");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string huge = message(R"({"grid": [100000, 100000]})");
+  EXPECT_NE(huge.find("s.json: pattern.grid: a 100000 × 100000 grid has 1e+10 intersections, "
+                      "more than the 4000000"),
+            std::string::npos)
+      << huge;
+  EXPECT_NE(message(R"({"grid": [2147483647, 3]})").find("pattern.grid"), std::string::npos);
+  // The default grid fills the cloth at the pitch: a 1 µm pitch is refused by that key.
+  const std::string fine =
+      message(R"({"pitch_m": 1e-6, "line_width_m": 1e-7, "yellow_line_width_m": 1e-7})");
+  EXPECT_NE(fine.find("s.json: pattern.pitch_m"), std::string::npos) << fine;
+  EXPECT_EQ(message(R"({"grid": [2000, 2000], "pitch_m": 0.0002, "line_width_m": 5e-5,
+                        "yellow_line_width_m": 5e-5})"),
+            "no error");
+  Pattern p;
+  p.grid.num_u = p.grid.num_v = 100000;
+  EXPECT_THROW(p.Validate("pattern"), InputError);
+  // SynthesizeDrape refuses the scene before its solve.
+  sim::Scene scene = sim::ParseScene(kQuickScene, "quick");
+  scene.pattern_json = R"({"grid": [100000, 100000]})";
+  EXPECT_THROW(SynthesizeDrape(scene), InputError);
+}
+
+TEST(SynthMemory, ImagesAndGridsBeyondTheMemoryBudgetAreRefusedBeforeTheWork) {
+  const Pattern pattern = ParsePattern("", sim::ClothSpec{});
+  const sim::Scene scene;
+  RenderOptions render;
+  RigOptions rig = ParseCameras("", scene, &render);
+  // The seed's 1024×768 pair: measured peak 80 MB.
+  EXPECT_LT(EstimateSynthMemory_bytes(pattern, rig, render), 200e6);
+  EXPECT_NO_THROW(CheckSynthMemory(pattern, rig, render, "s.json", 200e6));
+  rig.image_width = rig.image_height = 16384;  // the largest image RigOptions allows
+  EXPECT_GT(EstimateSynthMemory_bytes(pattern, rig, render), 16e9);
+  try {
+    CheckSynthMemory(pattern, rig, render, "s.json", 8e9);
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("s.json: cameras.image_size_px: synth would need about"),
+              std::string::npos)
+        << e.what();
+  }
+  rig = ParseCameras("", scene, &render);
+  Pattern fine = pattern;
+  fine.grid.num_u = fine.grid.num_v = 2000;
+  try {
+    CheckSynthMemory(fine, rig, render, "s.json", 0.5e9);
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("s.json: pattern.grid: synth would need"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace drapelab::datasets

@@ -6,12 +6,14 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <sstream>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "core/units.h"
+#include "datasets/h5_store.h"
 #include "testing/test_utils.h"
 
 namespace drapelab::fit {
@@ -92,6 +94,82 @@ TEST(ParseParameterList, AcceptsNamesAndRejectsUnknownRepeatedOrEmpty) {
   EXPECT_THROW(ParseParameterList("shear,bend"), InputError);
   EXPECT_THROW(ParseParameterList("shear,shear"), InputError);
   EXPECT_THROW(ParseParameterList(""), InputError);
+}
+
+std::string FileText(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+/// A fit's inputs in a fresh folder: a small hang and a measured mesh of it (its rest shape).
+struct FitInputs {
+  std::filesystem::path dir, scene, measured;
+};
+FitInputs MakeFitInputs() {
+  FitInputs in;
+  in.dir = testing::TempDir();
+  in.scene = in.dir / "scene.json";
+  std::ofstream(in.scene) << R"({"cloth": {"width_m": 0.1, "height_m": 0.1, "spacing_m": 0.02},
+ "placement": {"origin_m": [0, 0, 0], "u_axis": [1, 0, 0], "v_axis": [0, 1, 0]},
+ "pins": [{"u_range_m": [0, 0.1], "v_range_m": [0.1, 0.1]}],
+ "gravity_m_s2": [0, -9.81, 0], "solve": {"mode": "static"}})";
+  in.measured = in.dir / "mesh.h5";
+  datasets::WriteMeshFile(in.measured, ClothMesh::FromGrid(6, 6, 0.02, 0.02));
+  return in;
+}
+
+// `fit --out` the --measured mesh or the --scene, and --report the --out file, exited 0 with the
+// input (or fit.json) overwritten: refused before the fit, naming both options.
+TEST(FitCli, AnOutputThatIsAnInputOrAnotherOutputIsRefused) {
+  const FitInputs in = MakeFitInputs();
+  const std::string scene_text = FileText(in.scene), mesh_text = FileText(in.measured);
+  const std::string inputs =
+      "fit --quiet --scene " + in.scene.string() + " --measured " + in.measured.string();
+  const std::filesystem::path out = in.dir / "fit.json";
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {" --out " + in.measured.string(), "--out is the same file as the --measured input"},
+      {" --out " + in.scene.string(), "--out is the same file as the --scene input"},
+      {" --out " + out.string() + " --report " + out.string(),
+       "--report is the same file as the --out output"},
+      {" --out " + out.string() + " --png " + in.measured.string(),
+       "--png is the same file as the --measured input"},
+  };
+  for (const auto& c : cases) {
+    const auto r = testing::RunDrapelab(inputs + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_EQ(FileText(in.scene), scene_text) << c.args;
+    EXPECT_EQ(FileText(in.measured), mesh_text) << c.args;
+    EXPECT_FALSE(std::filesystem::exists(out)) << c.args;
+  }
+}
+
+// --max-iterations 0 ran and exited 1 ("not converged"); --loss-scale-mm inf was refused as
+// "fit options: loss_scale_m must be positive", an option the command does not have.
+TEST(FitCli, OptionsOutOfRangeAreRefusedByTheirName) {
+  const FitInputs in = MakeFitInputs();
+  const std::string common = "fit --quiet --scene " + in.scene.string() + " --measured " +
+                             in.measured.string() + " --out " + (in.dir / "fit.json").string();
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {" --max-iterations 0", "--max-iterations must be at least 1, got 0"},
+      {" --max-iterations -3", "--max-iterations must be at least 1, got -3"},
+      {" --loss-scale-mm inf", "--loss-scale-mm must be a positive finite number, got inf"},
+      {" --loss-scale-mm nan", "--loss-scale-mm must be a positive finite number"},
+      {" --loss-scale-mm 0", "--loss-scale-mm must be a positive finite number, got 0"},
+      {" --max-relative-se nan", "--max-relative-se must be positive"},
+  };
+  for (const auto& c : cases) {
+    const auto r = testing::RunDrapelab(common + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_FALSE(std::filesystem::exists(in.dir / "fit.json")) << c.args;
+  }
 }
 
 }  // namespace

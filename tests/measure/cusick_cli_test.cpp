@@ -228,6 +228,67 @@ TEST_F(CusickCli, BadInputExitsTwoNamingItAndWritesNothing) {
                  "no /capture/depth");
 }
 
+// An output that is the capture or the calibration, or another output, exited 0 with the input
+// overwritten or an output lost; each is refused before the measurement, naming both options.
+TEST_F(CusickCli, AnOutputThatIsAnInputOrAnotherOutputIsRefused) {
+  const fs::path calib_copy = *dir_ / "calib_copy.yaml", cap_copy = *dir_ / "cap_copy.h5";
+  fs::copy_file(*dir_ / "synth" / "calib.yaml", calib_copy, fs::copy_options::overwrite_existing);
+  fs::copy_file(*dir_ / "cap.h5", cap_copy, fs::copy_options::overwrite_existing);
+  const auto size_of_calib = fs::file_size(calib_copy), size_of_cap = fs::file_size(cap_copy);
+  const std::string inputs =
+      "cusick --capture " + ShellQuote(cap_copy) + " --calib " + ShellQuote(calib_copy);
+  const fs::path out = *dir_ / "clash.json";
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {" --out " + ShellQuote(cap_copy), "--out is the same file as the --capture input"},
+      {" --out " + ShellQuote(calib_copy), "--out is the same file as the --calib input"},
+      {" --out " + ShellQuote(out) + " --picture " + ShellQuote(out),
+       "--picture is the same file as the --out output"},
+      {" --out " + ShellQuote(out) + " --silhouette " + ShellQuote(cap_copy),
+       "--silhouette is the same file as the --capture input"},
+      {" --out " + ShellQuote(out) + " --profile " + ShellQuote(out),
+       "--profile is the same file as the --out output"},
+  };
+  for (const auto& c : cases) {
+    const auto r = RunDrapelab(inputs + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_EQ(fs::file_size(calib_copy), size_of_calib) << c.args;
+    EXPECT_EQ(fs::file_size(cap_copy), size_of_cap) << c.args;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+}
+
+// --silhouette on a capture without its colour image wrote drape.json and --picture, then exited
+// 2 without naming the file; it is refused once the capture is read, before any output.
+TEST_F(CusickCli, ASilhouetteOfACaptureWithoutColourIsRefusedBeforeAnyOutput) {
+  capture::Capture cap;
+  {
+    const auto file = datasets::H5File::OpenRead(*dir_ / "cap.h5");
+    cap = datasets::ReadCapture(file);
+  }
+  cap.color = cv::Mat();
+  const fs::path colourless = *dir_ / "colourless.h5";
+  {
+    auto file = datasets::H5File::Create(colourless);
+    datasets::WriteCapture(file, cap);
+    file.Commit();
+  }
+  const fs::path out = *dir_ / "colourless.json", picture = *dir_ / "colourless_shadow.png",
+                 silhouette = *dir_ / "colourless_silhouette.png";
+  const auto r = RunDrapelab("cusick --capture " + ShellQuote(colourless) + " --calib " + Calib() +
+                             " --out " + ShellQuote(out) + " --picture " + ShellQuote(picture) +
+                             " --silhouette " + ShellQuote(silhouette));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find(colourless.string() + ": no /capture/color"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("--silhouette"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(picture));
+  EXPECT_FALSE(fs::exists(silhouette));
+}
+
 TEST_F(CusickCli, AFrameWithoutClothExitsOne) {
   // The capture's depth with no cloth in the image or the mask.
   capture::Capture cap;

@@ -329,5 +329,88 @@ TEST(Scene, AnImperfectionDisplacesTheStartAlongTheNormalOnly) {
       std::string::npos);
 }
 
+TEST(Scene, StretchMustBePositiveWhileShearAndBendingMayBeZero) {
+  // A strip without stretch stiffness stretched from 0.145 to 0.76 m and "converged" on its step
+  // tolerance with max |gradient| 80510 N.
+  for (const char* key : {"stretch_u_N_m", "stretch_v_N_m"}) {
+    const std::string e = ErrorOf(std::string(R"({"material": {")") + key + R"(": 0}})");
+    EXPECT_NE(e.find(std::string("scene.json: material.") + key + ": must be > 0, got 0"),
+              std::string::npos)
+        << e;
+  }
+  const Scene s =
+      ParseScene(R"({"material": {"shear_N_m": 0, "bend_u_Nm": 0, "bend_v_Nm": 0}})", "scene.json");
+  EXPECT_EQ(s.material.shear_N_m, 0.0);
+  EXPECT_EQ(s.material.bend_u_Nm, 0.0);
+  EXPECT_EQ(s.material.bend_v_Nm, 0.0);
+}
+
+TEST(Scene, CoordinatesBeyondAKilometreAreRefusedNamingTheKey) {
+  // origin_m [1e300, 0, 0] put every vertex on one double: 0 Newton iterations, "CONVERGENCE".
+  const std::string e1 = ErrorOf(R"({"placement": {"origin_m": [1e300, 0, 0]}})");
+  EXPECT_NE(e1.find("scene.json: placement.origin_m[0]: must be within ±1000 m, got 1e+300"),
+            std::string::npos)
+      << e1;
+  EXPECT_NE(ErrorOf(R"({"pins": [{"offset_m": [0, -2e3, 0]}]})").find("pins[0].offset_m[1]"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0, 0, 5e3],
+                        "radius_m": 0.1}]})")
+                .find("obstacles[0].center_m[2]"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "sphere", "center_m": [0, 0, 0],
+                        "radius_m": 1e9}]})")
+                .find("obstacles[0].radius_m: 1e+09 m is too large (must be ≤ 1000 m)"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"obstacles": [{"type": "box", "min_m": [-1e4, 0, 0],
+                        "max_m": [1, 1, 1]}]})")
+                .find("obstacles[0].min_m[0]"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"cloth": {"width_m": 1e5}})").find("cloth.width_m: 100000 m is too large"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"placement": {"origin_m": [0, 1e999, 0]}})").find("invalid JSON"),
+            std::string::npos);  // not finite: the JSON parser refuses it
+  EXPECT_NO_THROW(ParseScene(R"({"placement": {"origin_m": [999, -1000, 0]}})", "scene.json"));
+}
+
+/// The audit's cantilever strip (0.145 × 0.02 m in the x–z plane at y = 0) with `obstacles`.
+Scene StripWith(const std::string& obstacles) {
+  return ParseScene(R"({"cloth": {"width_m": 0.145, "height_m": 0.02, "spacing_m": 0.005},
+    "placement": {"origin_m": [0, 0, 0], "u_axis": [1, 0, 0], "v_axis": [0, 0, -1]},
+    "pins": [{"u_range_m": [0, 0.02]}], "obstacles": )" +
+                        obstacles + "}",
+                    "scene.json");
+}
+
+TEST(Scene, AnEquilibriumHeldDeepInsideAnObstacleIsNotConverged) {
+  // A 1 m sphere around the strip: the solve "converged" 950 mm deep inside it, exit 0.
+  const DrapeResult r =
+      SolveDrape(StripWith(R"([{"type": "plane", "point_m": [0, -1, 0], "normal": [0, 1, 0]},
+                               {"type": "sphere", "center_m": [0.07, 0, 0], "radius_m": 1}])"));
+  EXPECT_FALSE(r.summary.IsSolutionUsable()) << r.summary.BriefReport();
+  EXPECT_NE(r.summary.message.find("inside obstacles[1] (sphere)"), std::string::npos)
+      << r.summary.message;
+  EXPECT_NE(r.summary.message.find("held inside the solid"), std::string::npos)
+      << r.summary.message;
+  // Pins pushed 5 cm into a floor hold the clamp inside it.
+  Scene pushed = StripWith(R"([{"type": "plane", "point_m": [0, 0, 0], "normal": [0, 1, 0]}])");
+  pushed.pins[0].offset_m = Vector3d(0, -0.05, 0);
+  const DrapeResult held = SolveDrape(pushed);
+  EXPECT_FALSE(held.summary.IsSolutionUsable()) << held.summary.BriefReport();
+  EXPECT_NE(held.summary.message.find("inside obstacles[0] (plane)"), std::string::npos)
+      << held.summary.message;
+  // A cloth free to leave is pushed out and rests on it (started 1 cm inside a box platform).
+  const DrapeResult out = SolveDrape(StripWith(R"([{"type": "box", "min_m": [0.03, -0.1, -0.1],
+                                                    "max_m": [0.2, 0.01, 0.1]}])"));
+  EXPECT_TRUE(out.summary.IsSolutionUsable()) << out.summary.BriefReport();
+  EXPECT_LT(out.summary.max_penetration_m, 1e-3);
+  // The bundled scenes with obstacles still converge.
+  for (const char* name : {"cantilever"}) {
+    const Scene bundled = LoadScene(
+        (testing::SourceDir() / "datasets" / "experiments" / (std::string(name) + ".json"))
+            .string());
+    EXPECT_TRUE(SolveDrape(bundled).summary.IsSolutionUsable()) << name;
+  }
+}
+
 }  // namespace
 }  // namespace drapelab::sim

@@ -7,6 +7,7 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include "datasets/h5_store.h"
 #include "testing/test_utils.h"
@@ -329,6 +330,52 @@ TEST(SimulateCli, SceneErrorsFoundBuildingTheClothNameTheFile) {
     EXPECT_NE(r.output.find(c.message), std::string::npos) << c.name << ": " << r.output;
     EXPECT_FALSE(fs::exists(dir / "r.h5")) << c.name;
   }
+}
+
+std::string FileText(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// An output that is the scene, or another output, exited 0: the scene overwritten by result.h5,
+// or one output lost. A fifo (like /dev/full, which printed "wrote /dev/full") was replaced by a
+// regular file. Each is refused before the solve, naming both options.
+TEST(SimulateCli, AnOutputThatIsTheSceneOrAnotherOutputIsRefused) {
+  const fs::path dir = testing::TempDir();
+  const fs::path scene = WriteScene(dir, "scene.json", R"({"mode": "static"})");
+  const std::string scene_text = FileText(scene);
+  fs::create_symlink(scene, dir / "link.json");
+  ASSERT_EQ(::mkfifo((dir / "fifo").c_str(), 0600), 0);
+  const fs::path out = dir / "r.h5";
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {"--out " + scene.string(), "--out is the same file as the --scene input"},
+      {"--out " + (dir / "link.json").string(), "--out is the same file as the --scene input"},
+      {"--out " + out.string() + " --csv " + scene.string(),
+       "--csv is the same file as the --scene input"},
+      {"--out " + out.string() + " --csv " + out.string(),
+       "--csv is the same file as the --out output"},
+      {"--out " + out.string() + " --csv " + (dir / "v.csv").string() + " --ply " +
+           (dir / "v.csv").string(),
+       "--ply is the same file as the --csv output"},
+      {"--out " + (dir / "fifo").string(), "--out is a fifo, not a regular file"},
+      {"--out " + out.string() + " --ply-frames " + scene.string(),
+       "the --ply-frames output folder is the same path as the --scene input"},
+  };
+  for (const auto& c : cases) {
+    const auto r =
+        testing::RunDrapelab("simulate --quiet --scene " + scene.string() + " " + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_EQ(FileText(scene), scene_text) << c.args;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+    EXPECT_FALSE(fs::exists(dir / "v.csv")) << c.args;
+  }
+  EXPECT_TRUE(fs::is_fifo(dir / "fifo"));
+  EXPECT_TRUE(fs::is_symlink(dir / "link.json"));
 }
 
 }  // namespace
