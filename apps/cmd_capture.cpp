@@ -233,6 +233,11 @@ int RunCapture(const CaptureArgs& a) {
         std::printf(", its depth %.3f m (median; 5–95 %%: %.3f–%.3f m)", p50, p5, p95);
       }
       std::printf("\n");
+      if (cloth == 0)
+        std::fprintf(stderr,
+                     "warning: the cloth mask is empty: nothing brighter than the background was "
+                     "found as cloth (measure and cusick will have nothing to measure; is the "
+                     "cloth lit and the background dark, or give --mask)\n");
       std::printf("wrote %s%s%s\n", out.c_str(), a.export_dir.empty() ? "" : " and ",
                   a.export_dir.c_str());
     }

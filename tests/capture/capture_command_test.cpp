@@ -84,6 +84,27 @@ TEST(CaptureCommand, SyntheticPairToCapH5AndExport) {
   while (std::getline(ply, line) && line != "end_header")
     if (line.rfind("element vertex ", 0) == 0) vertices = std::stol(line.substr(15));
   EXPECT_EQ(vertices, cv::countNonZero(cap.depth == cap.depth));
+  EXPECT_EQ(r.output.find("cloth mask is empty"), std::string::npos) << r.output;
+}
+
+// Dark frames (the lens cap on, or the light off): the capture is written, but it says that no
+// cloth was found (it used to report "0 pixels" in passing, with exit 0 and no warning).
+TEST(CaptureCommand, AnEmptyClothMaskIsWarnedAbout) {
+  const auto dir = testing::TempDir();
+  const datasets::TestStereoScene scene = datasets::MakeTestStereoScene();
+  cv::Mat left(scene.render.left.size(), CV_8UC3), right(scene.render.left.size(), CV_8UC3);
+  cv::randu(left, cv::Scalar::all(0), cv::Scalar::all(8));
+  cv::randu(right, cv::Scalar::all(0), cv::Scalar::all(8));
+  cv::imwrite((dir / "left.png").string(), left);
+  cv::imwrite((dir / "right.png").string(), right);
+  WriteCalibrationYaml(dir / "calib.yaml", scene.render.calibration);
+  const auto r = testing::RunDrapelab("capture --left '" + (dir / "left.png").string() +
+                                      "' --right '" + (dir / "right.png").string() + "' --calib '" +
+                                      (dir / "calib.yaml").string() + "' --out '" +
+                                      (dir / "cap.h5").string() + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("cloth mask: 0 pixels"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("warning: the cloth mask is empty"), std::string::npos) << r.output;
 }
 
 TEST(CaptureCommand, BadInputsExitTwoWithoutOutput) {
