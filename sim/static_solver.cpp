@@ -468,8 +468,22 @@ StaticSolverSummary DrapeSolver::Solve(const Material& material, const MatrixX3d
       summary.termination_type = TerminationType::kConverged;
       summary.message = "gradient tolerance reached";
     } else if (taken_step <= m.options.relative_step_tolerance * m.cloth_size_m) {
-      summary.termination_type = TerminationType::kConverged;
-      summary.message = "step tolerance reached";
+      // A vanishing step is convergence only where rounding keeps the gradient from its
+      // tolerance, within 1000 times it. With more force left the solve has stalled (a cloth
+      // without stretch stiffness stopped here at 80510 N and was reported converged).
+      if (gnorm <= 1e3 * m.options.gradient_tolerance_N) {
+        summary.termination_type = TerminationType::kConverged;
+        summary.message = "step tolerance reached";
+      } else {
+        summary.termination_type = TerminationType::kNoConvergence;
+        std::ostringstream s;
+        s << "stalled: the Newton step vanished (≤ " << m.options.relative_step_tolerance
+          << " × the cloth's size) with max |gradient| " << gnorm
+          << " N left, over 1000 × the gradient tolerance (" << m.options.gradient_tolerance_N
+          << " N): the problem is singular or ill-posed there";
+        summary.message = s.str();
+      }
+      break;
     }
   }
 

@@ -61,10 +61,13 @@ LinearSolverType LinearSolverTypeFromString(const std::string& name);
 struct StaticSolverOptions {
   int max_iterations = 200;            ///< Newton iterations (≥ 1)
   double gradient_tolerance_N = 1e-9;  ///< converged when max |∂E/∂x| over free DOFs ≤ this, N
-  double relative_step_tolerance = 1e-12;  ///< or when max |Δx| ≤ this · cloth size
-  int max_line_search_steps = 40;          ///< halvings before giving up (≥ 1)
-  double armijo_c = 1e-4;                  ///< sufficient-decrease constant, (0, 0.5)
-  double max_step_fraction = 0.1;          ///< largest vertex move per iteration / cloth size (> 0)
+  /// Or when max |Δx| ≤ this · cloth size with max |∂E/∂x| ≤ 1000 × gradient_tolerance_N
+  /// (rounding); with more force left a vanishing step ends the solve as not converged
+  /// ("stalled").
+  double relative_step_tolerance = 1e-12;
+  int max_line_search_steps = 40;  ///< halvings before giving up (≥ 1)
+  double armijo_c = 1e-4;          ///< sufficient-decrease constant, (0, 0.5)
+  double max_step_fraction = 0.1;  ///< largest vertex move per iteration / cloth size (> 0)
   /// Globalisation options, both off by default because neither is a net win (measured in
   /// bench/results/sim.md): where the exact Hessian is indefinite (compression, folds forming),
   /// factorize H + μ·d̄·I (d̄ the mean |diagonal|) with the smallest μ ∈ {1e-8, …, 1e-2} that is

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -185,6 +186,24 @@ TEST(DrapeSolver, ReportsProgressAfterEveryIteration) {
   ASSERT_EQ(static_cast<int>(energies.size()), s.iterations);
   for (size_t k = 1; k < energies.size(); ++k) EXPECT_LE(energies[k], energies[k - 1]);  // Armijo
   EXPECT_NEAR(gradients.back(), s.final_gradient_norm_N, 1e-6 * (1 + s.final_gradient_norm_N));
+}
+
+// A Newton step that vanishes while force is left is a stall, not convergence: with a step
+// tolerance of 10 % of the cloth's size the first steps stop the solve, far from equilibrium.
+// It used to be reported converged ("step tolerance reached"; a cloth without stretch stiffness
+// stopped so at max |gradient| 80510 N). Near the gradient tolerance it still converges.
+TEST(DrapeSolver, AVanishingStepWithForceLeftIsNotConvergence) {
+  const DrapeProblem problem = BuildDrapeProblem(SmallHang());
+  StaticSolverOptions options;
+  options.relative_step_tolerance = 0.1;
+  const DrapeResult stalled = SolveDrape(problem, options);
+  EXPECT_FALSE(stalled.summary.IsSolutionUsable()) << stalled.summary.BriefReport();
+  EXPECT_GT(stalled.summary.final_gradient_norm_N, 1e3 * options.gradient_tolerance_N);
+  EXPECT_NE(stalled.summary.message.find("stalled"), std::string::npos) << stalled.summary.message;
+  // The default tolerances reach the gradient tolerance itself.
+  const DrapeResult converged = SolveDrape(problem);
+  ASSERT_TRUE(converged.summary.IsSolutionUsable()) << converged.summary.BriefReport();
+  EXPECT_LE(converged.summary.final_gradient_norm_N, StaticSolverOptions().gradient_tolerance_N);
 }
 
 TEST(DrapeSolver, EquilibriumDerivativeMatchesFiniteDifferences) {
