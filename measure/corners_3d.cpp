@@ -66,13 +66,20 @@ double Median(std::vector<double> v) {
 
 }  // namespace
 
-Vector2d UndistortPixel(const CameraIntrinsics& cam, const Vector2d& px) {
+std::vector<cv::Point2d> UndistortPixels(const CameraIntrinsics& cam,
+                                         const std::vector<cv::Point2d>& px) {
+  std::vector<cv::Point2d> out;
+  if (px.empty()) return out;
   cv::Mat K(3, 3, CV_64F), D(1, static_cast<int>(cam.distortion.size()), CV_64F);
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) K.at<double>(r, c) = cam.K(r, c);
   for (int k = 0; k < cam.distortion.size(); ++k) D.at<double>(0, k) = cam.distortion(k);
-  std::vector<cv::Point2d> in{{px.x(), px.y()}}, out;
-  cv::undistortPoints(in, out, K, D);
+  cv::undistortPoints(px, out, K, D);
+  return out;
+}
+
+Vector2d UndistortPixel(const CameraIntrinsics& cam, const Vector2d& px) {
+  const std::vector<cv::Point2d> out = UndistortPixels(cam, {{px.x(), px.y()}});
   return Vector2d(out[0].x, out[0].y);
 }
 

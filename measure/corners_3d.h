@@ -75,6 +75,9 @@ struct Corner3dSummary {
 /// The undistorted normalised image coordinates (x/z, y/z) of pixel px (original image) of
 /// `camera`: the direction (x, y, 1) of its ray in the camera frame.
 Vector2d UndistortPixel(const CameraIntrinsics& camera, const Vector2d& px);
+/// The same for many pixels at once (one cv::undistortPoints call), in their order.
+std::vector<cv::Point2d> UndistortPixels(const CameraIntrinsics& camera,
+                                         const std::vector<cv::Point2d>& px);
 
 /// Linear (DLT, Hartley & Zisserman 12.2) triangulation on undistorted normalised coordinates,
 /// then Gauss–Newton on the pixel reprojection error in both images (with distortion). px in

@@ -8,28 +8,14 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
-#include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/segmentation.h"
 #include "core/error.h"
+#include "measure/corners_3d.h"
 #include "measure/measure_capture.h"
 
 namespace drapelab::measure {
-
-namespace {
-// Pixels of the left camera (original image) → normalised image coordinates (x/z, y/z).
-std::vector<cv::Point2d> NormalisedRays(const std::vector<cv::Point2d>& px,
-                                        const CameraIntrinsics& camera) {
-  cv::Mat K(3, 3, CV_64F), D(1, static_cast<int>(camera.distortion.size()), CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) K.at<double>(r, c) = camera.K(r, c);
-  for (int k = 0; k < camera.distortion.size(); ++k) D.at<double>(0, k) = camera.distortion(k);
-  std::vector<cv::Point2d> n;
-  cv::undistortPoints(px, n, K, D);
-  return n;
-}
-}  // namespace
 
 void CaptureDrapeOptions::Check() const {
   auto positive = [](double v) { return std::isfinite(v) && v > 0; };
@@ -383,7 +369,7 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
         }
       }
     if (!corner_px.empty()) {
-      const std::vector<cv::Point2d> n = NormalisedRays(corner_px, calib->left);
+      const std::vector<cv::Point2d> n = UndistortPixels(calib->left, corner_px);
       for (size_t q = 0; q < n.size(); ++q)
         footprint.emplace_back(n[q].x * corner_z[q], n[q].y * corner_z[q], corner_z[q]);
       const int base = static_cast<int>(points.size());
@@ -491,8 +477,8 @@ CaptureDrape CusickDrapeFromCapture(const capture::Capture& capture, const Stere
     // was the background's, and the "drape" a patch of it).
     std::ostringstream f;
     f << "drape: " << out.pixels_off_specimen << " of the silhouette's " << out.cloth_pixels
-      << " pixels lie outside the space the specimen can take (from its flat top to "
-      << h_max * 1e3 << " mm below it, within " << r_max * 1e3
+      << " pixels lie outside the space the specimen can take (from its flat top to " << h_max * 1e3
+      << " mm below it, within " << r_max * 1e3
       << " mm of its centre): the mask holds more than the cloth, or this is no drape tester "
          "seen from above";
     throw FailureError(f.str());

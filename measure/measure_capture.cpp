@@ -123,8 +123,7 @@ cv::Mat BackProjectDepth(const capture::Capture& capture, const StereoCalibratio
         depth.push_back(z);
       }
     if (px.empty()) return xyz;
-    std::vector<cv::Point2d> n;
-    cv::undistortPoints(px, n, ToCvK(calib->left.K), ToCvD(calib->left.distortion));
+    const std::vector<cv::Point2d> n = UndistortPixels(calib->left, px);
     for (size_t k = 0; k < px.size(); ++k)
       xyz.at<cv::Vec3f>(at[k]) =
           cv::Vec3f(float(n[k].x * depth[k]), float(n[k].y * depth[k]), depth[k]);

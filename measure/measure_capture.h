@@ -161,9 +161,9 @@ bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOpti
 /// Corner::one_sided by (MeasureOptions::flap_edge_clear_px, one_sided_clear_px): such a corner
 /// stays where, on every side with its two next corners along the grid found and unmarked (at
 /// least one such side), the depth extrapolated from them holds within occlusion_depth_step_m at
-/// the crossing and the clear distance beyond (depth: CV_32FC1 H×W, metres, NaN or ≤ 0 unknown; corners in pixels of
-/// the same image). Unmarked corners are kept as they are; without a depth map the marked ones are
-/// dropped. Order kept.
+/// the crossing and the clear distance beyond (depth: CV_32FC1 H×W, metres, NaN or ≤ 0 unknown;
+/// corners in pixels of the same image). Unmarked corners are kept as they are; without a depth map
+/// the marked ones are dropped. Order kept.
 std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& corners,
                                                     const cv::Mat& depth,
                                                     const MeasureOptions& options);

@@ -263,8 +263,9 @@ TEST(DrapeShadow, ACaptureWithoutDepthOrClothIsRefused) {
   // (--resolution-mm 1000 gave DC −0.562 with exit 0).
   CaptureDrapeOptions o;
   o.resolution_m = 1.0;
-  EXPECT_NE(drapelab::testing::InputErrorMessage([&] { o.Check(); })
-                .find("at most the disk's diameter / 50"),
+  EXPECT_NE(drapelab::testing::InputErrorMessage([&] {
+              o.Check();
+            }).find("at most the disk's diameter / 50"),
             std::string::npos);
   o = CaptureDrapeOptions();
   o.specimen_diameter_m = 0.18;
