@@ -747,6 +747,7 @@ bool TracedCrossing(const cv::Mat& f, const cv::Mat& cloth, const Vector2d& a0, 
   };
   cut_at_turn(&pa, da);
   cut_at_turn(&pb, db);
+
   if (pa.size() < 4 || pb.size() < 4) return false;
   // p + t r = q + u s.
   auto cross = [](const Vector2d& p, const Vector2d& r, const Vector2d& q, const Vector2d& s,
@@ -889,6 +890,7 @@ class CornerDetector {
     const cv::Mat* fit_cloth = nullptr;           // the mask the lines are fitted in
     double width = 0;                             // the line width, pixels
     bool traced = false;             // rim L junction on its traced lines (LineFitStart)
+    bool fit_slope = false;          // the lines' slopes are fitted (traced)
     int prefer_a = 0, prefer_b = 0;  // FitLine's `prefer` per line (border lines)
     bool rms_wanted = false;         // the fits' sample RMS is needed
   };
@@ -1354,6 +1356,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   st.fit_cloth = &fit_cloth;
   st.width = width;
   st.traced = traced;
+  st.fit_slope = traced;
   // With one square missing inside the grid, the fit on the arms between present squares only
   // (FitLines' one_arm).
   const bool missing_one = c.num_squares == 3 && !border_a && !border_b && !at_rim;
@@ -1384,6 +1387,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   // fitted on one arm per line, and kept only where that fit succeeds (below).
   const bool flap_crease =
       options_.fit_beside_missing_square && missing_one && flap_keys_.count(key);
+  const Vector2d da_traced = da, db_traced = db;
   bool ok = FitLines(st, flap_crease, &x, &da, &db, &pa, &pb, &separations, &rms_a, &rms_b);
   if (flap_crease && !ok) return;
   // Elsewhere, where the fit over every arm would replace the gradient estimate (below), the
@@ -1398,6 +1402,29 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
       db = db1;
     }
   }
+  // A rim L junction on its traced lines whose fit with the lines' slopes fails, lands too far or
+  // fits its samples roughly: fitted again with the traced directions kept, the lines' offsets
+  // only (CornerOptions::rim_offset_only_fallback), under the same limits below.
+  const double limit = at_flap_edge ? options_.flap_edge_max_disagreement_fraction * pitch
+                       : extrapolated && border_a && border_b
+                           ? options_.max_border_disagreement_fraction * pitch
+                           : options_.max_shift_fraction * pitch;
+  if (traced && options_.rim_offset_only_fallback &&
+      (!ok || !x.allFinite() || (x - x_start).norm() > limit ||
+       std::max(rms_a, rms_b) > options_.rim_trace_max_rms_px)) {
+    LineFitState offsets_only = st;
+    offsets_only.fit_slope = false;
+    Vector2d x1 = x_start, da1 = da_traced, db1 = db_traced;
+    double rms_a1 = 0, rms_b1 = 0;
+    if (FitLines(offsets_only, false, &x1, &da1, &db1, &pa, &pb, nullptr, &rms_a1, &rms_b1)) {
+      ok = true;
+      x = x1;
+      da = da1;
+      db = db1;
+      rms_a = rms_a1;
+      rms_b = rms_b1;
+    }
+  }
   if (!ok) {
     // Interior crossings keep the gradient estimate (symmetric surroundings, unbiased);
     // border ones are dropped (see below).
@@ -1409,11 +1436,7 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
   }
   // A grid corner (L junction, one short arm per line) is estimated twice: extrapolated
   // from the two intersections diagonally inwards and fitted on its own lines. Where they
-  // disagree the fit has locked onto the corner of the margin print (stripes).
-  const double limit = at_flap_edge ? options_.flap_edge_max_disagreement_fraction * pitch
-                       : extrapolated && border_a && border_b
-                           ? options_.max_border_disagreement_fraction * pitch
-                           : options_.max_shift_fraction * pitch;
+  // disagree the fit has locked onto the corner of the margin print (stripes): `limit` above.
   if (gradient_decides && !flap_crease && !replaces_gradient(x)) return;
   // A rim crossing must lie on the cloth (within a pixel of it): one extrapolated beyond the
   // outline is hidden behind the crease.
@@ -1564,11 +1587,11 @@ bool CornerDetector::FitLines(const LineFitState& st, bool one_arm, Vector2d* x_
     }
     auto fit_a = [&](std::vector<double>* seps) {
       return FitLine(f, fit_cloth, x, da, a_plus, a_minus, st.width, LocalSpacing(st, 1, 0), side_a,
-                     &pa, seps, st.prefer_a, st.traced, st.rms_wanted ? rms_a : nullptr);
+                     &pa, seps, st.prefer_a, st.fit_slope, st.rms_wanted ? rms_a : nullptr);
     };
     auto fit_b = [&](std::vector<double>* seps) {
       return FitLine(f, fit_cloth, x, db, b_plus, b_minus, st.width, LocalSpacing(st, 0, 1), side_b,
-                     &pb, seps, st.prefer_b, st.traced, st.rms_wanted ? rms_b : nullptr);
+                     &pb, seps, st.prefer_b, st.fit_slope, st.rms_wanted ? rms_b : nullptr);
     };
     const bool ok_a = fit_a(round == 0 ? separations_out : nullptr);
     const bool ok_b = fit_b(round == 0 ? separations_out : nullptr);
@@ -1811,6 +1834,7 @@ std::vector<Corner> CornerDetector::FilterCorners() {
       continue;
     }
     corners.push_back(c);
+    corners.back().rim_traced = rim_traced_.count(key) > 0;
   }
   std::sort(corners.begin(), corners.end(),
             [](const Corner& a, const Corner& b) { return a.j != b.j ? a.j < b.j : a.i < b.i; });

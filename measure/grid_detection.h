@@ -355,6 +355,12 @@ struct CornerOptions {
   /// silhouette beside it, alternate in its samples; measured 0.36 / 0.65 px on one, 0.04–0.13
   /// px on the good fits).
   double rim_trace_max_rms_px = 0.3;
+  /// ... and where that fit fails, lands beyond the shift limit or fits its samples roughly, the
+  /// lines are fitted again with the traced directions kept and only their offsets free (the
+  /// slopes fitted on one short arm each, bent towards the rim, made the two lines nearly
+  /// parallel: corner_fold's (12,2) landed 5.9 px off, with offsets only 0.30 px, its samples fit
+  /// to 0.06 and 0.28 px). The same limits and rim_trace_max_rms_px apply to the result.
+  bool rim_offset_only_fallback = true;
   /// A T junction on a flap's grid border with one of its two squares missing (the cell beside
   /// it lies over the flap's crease, where the cloth rolls over) is kept when its line-profile
   /// fit succeeds and both lines fit their samples to this RMS, pixels (all samples, outliers
@@ -501,6 +507,10 @@ struct Corner {
   /// tell it from an intersection hidden just beyond an occluding outline; MeasureCapture keeps
   /// it only where the depth map confirms it.
   bool one_sided = false;
+  /// An L junction on a silhouette, placed on its lines traced from inside
+  /// (CornerOptions::trace_rim_lines): where the cloth turns away from the camera, off the plane
+  /// of its neighbours.
+  bool rim_traced = false;
 };
 
 /// Why DetectCorners placed no corner at an intersection of the grid (GridDetection::not_placed),

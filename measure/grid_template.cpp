@@ -358,7 +358,11 @@ bool GridTemplateFitter::Fit(int i, int j, const std::vector<Corner>& corners,
   std::vector<cv::Point2f> src, dst;
   for (const Corner& c : corners) {
     const int di = c.i - i, dj = c.j - j;
-    if ((di == 0 && dj == 0) || std::abs(di) > 2 || std::abs(dj) > 2 || c.one_sided) continue;
+    // Not the one-sided corners (they may lie on an occluder's outline), nor the rim junctions
+    // (where the cloth turns away, off the plane the homography models: corner_fold's (12,2),
+    // 0.3 px from its truth, moved the fit of (11,0) off).
+    if ((di == 0 && dj == 0) || std::abs(di) > 2 || std::abs(dj) > 2 || c.one_sided || c.rim_traced)
+      continue;
     if (!PartOfCorner(c.i, c.j, part)) continue;
     src.emplace_back(static_cast<float>(di), static_cast<float>(dj));
     dst.emplace_back(static_cast<float>(c.px.x()), static_cast<float>(c.px.y()));

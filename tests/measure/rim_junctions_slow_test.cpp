@@ -3,6 +3,8 @@
 //   beside it with a square missing, placed by fitting the grid's picture (grid_template.h);
 // - CornerOptions::trace_rim_lines: the L junctions on the roll's rim (both lines end at the
 //   silhouette) are found only when their lines are traced from inside;
+// - CornerOptions::rim_offset_only_fallback: such a junction whose fit with the lines' slopes
+//   fails is fitted with the traced directions and only the lines' offsets free;
 // - CornerOptions::flap_border_max_rms_px: a T junction on the flap's border beside the crease
 //   (one of its two squares missing) is kept where both its lines fit cleanly.
 // Each corner an option adds lies within 0.5 px of the renderer's truth (the template fit's within
@@ -71,6 +73,12 @@ int CornersAddedOnCornerFold(const std::function<void(CornerOptions*)>& switch_o
 TEST(MeasureRimJunctions, TracedLinesAddTheRimCornersWithinHalfAPixel) {
   // Measured: (14,3), (15,4), (16,5), 0.03–0.34 px from their truth.
   EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->trace_rim_lines = false; }), 3);
+}
+
+TEST(MeasureRimJunctions, OffsetsOnlyPlaceARimJunctionWhoseSlopedFitFails) {
+  // Measured: (12,2), 0.30 px from its truth (its fit with slopes landed 5.9 px off).
+  EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->rim_offset_only_fallback = false; }),
+            1);
 }
 
 TEST(MeasureRimJunctions, CleanFitsKeepTheFlapsBorderJunctionsBesideItsCrease) {
