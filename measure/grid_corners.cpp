@@ -1462,7 +1462,9 @@ void CornerDetector::FitIntersection(const cv::Mat& f, const cv::Mat& cloth,
                            : !on_cloth ? CornerDrop::kOffCloth
                            : !stub     ? CornerDrop::kNoStubPastEdge
                                        : CornerDrop::kTracedFitRough;
-    why_[key] = {why, c.px};
+    // A rim junction dropped for its rough samples only is reported where its lines crossed: the
+    // stereo stage can still confirm it there (MeasureOptions::rough_rim_kept_if_triangulated).
+    why_[key] = {why, why == CornerDrop::kTracedFitRough ? x : c.px};
   }
 }
 

@@ -514,6 +514,9 @@ void MeasureOptions::Check() const {
   DRAPELAB_CHECK_INPUT(one_sided_clear_px >= 0 && std::isfinite(one_sided_clear_px),
                        "one_sided_clear_px must be finite and ≥ 0");
   DRAPELAB_CHECK_INPUT(
+      std::isfinite(silhouette_off_cloth_fraction) && silhouette_off_cloth_fraction <= 1,
+      "silhouette_off_cloth_fraction must be finite and ≤ 1 (≤ 0: off)");
+  DRAPELAB_CHECK_INPUT(
       transfer_min_pitch_ratio >= 0 && transfer_max_pitch_ratio > transfer_min_pitch_ratio,
       "transfer pitch ratios must satisfy 0 ≤ min < max");
 }
@@ -730,6 +733,34 @@ double DepthNear(const cv::Mat& depth, const Vector2d& px) {
 // under the flap, on the flap two roll radii in front; and the sheet's intersection the flap's edge
 // just covers, placed 1–1.3 px off (measured on the exact folds, tests/measure/fold_over). Neither
 // kind is a reference for the other corners' extrapolation.
+namespace {
+// True where at least `min_fraction` of the disc around corner c, of radius its mean distance to
+// its 4-neighbours in `at`, has no depth (off the cloth, or outside the image).
+bool AtOwnSilhouette(const Corner& c, const std::map<std::pair<int, int>, const Corner*>& at,
+                     const cv::Mat& depth, double min_fraction) {
+  double spacing = 0;
+  int n = 0;
+  for (const auto& [di, dj] :
+       {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
+    const auto it = at.find({c.i + di, c.j + dj});
+    if (it == at.end()) continue;
+    spacing += (it->second->px - c.px).norm();
+    ++n;
+  }
+  if (n == 0 || !c.px.allFinite()) return false;
+  const double r = spacing / n;
+  if (!(r >= 1) || r > 0.25 * std::max(depth.cols, depth.rows)) return false;
+  int num = 0, off = 0;
+  for (int y = static_cast<int>(std::floor(c.px.y() - r)); y <= c.px.y() + r; ++y)
+    for (int x = static_cast<int>(std::floor(c.px.x() - r)); x <= c.px.x() + r; ++x) {
+      if ((Vector2d(x, y) - c.px).squaredNorm() > r * r) continue;
+      ++num;
+      off += x < 0 || y < 0 || x >= depth.cols || y >= depth.rows || !(depth.at<float>(y, x) > 0);
+    }
+  return num > 0 && off >= min_fraction * num;
+}
+}  // namespace
+
 std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& corners,
                                                     const cv::Mat& depth,
                                                     const MeasureOptions& options) {
@@ -767,7 +798,14 @@ std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& c
         on_surface = std::isfinite(z) && std::abs(z - (z_pred + slope * t)) <= step_m;
       }
     }
-    if (sides > 0 && on_surface) kept.push_back(c);
+    if (sides > 0 && on_surface) {
+      kept.push_back(c);
+      continue;
+    }
+    if (options.silhouette_off_cloth_fraction > 0 &&
+        AtOwnSilhouette(c, at, depth, options.silhouette_off_cloth_fraction) &&
+        !AtOcclusionEdgeWithin(depth, c.px, options.occlusion_window_radius_px, options))
+      kept.push_back(c);
   }
   return kept;
 }
@@ -950,12 +988,32 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
       result.right_failure = r.failure;
     }
   }
-  if (right_corners && options.occlusion_edge_kept_if_triangulated && !at_occlusion_edge.empty()) {
-    // The corners at an occlusion edge that pass the stereo checks together with the others.
+  // Corners the stereo checks can still confirm: those at an occlusion edge, and the rim junctions
+  // the detection dropped for their lines' rough samples only, where their lines crossed.
+  std::vector<Corner> to_confirm;
+  if (options.occlusion_edge_kept_if_triangulated)
+    to_confirm.insert(to_confirm.end(), at_occlusion_edge.begin(), at_occlusion_edge.end());
+  if (right_corners && options.rough_rim_kept_if_triangulated) {
+    std::vector<Corner> rough;
+    for (const CornerNotPlaced& n : result.left.not_placed)
+      if (n.why == CornerDrop::kTracedFitRough && n.px.allFinite()) {
+        Corner c;
+        c.i = n.i;
+        c.j = n.j;
+        c.px = c.seed_px = n.px;
+        c.line_fit = true;
+        c.rim_traced = true;
+        rough.push_back(c);
+      }
+    if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &rough);
+    to_confirm.insert(to_confirm.end(), rough.begin(), rough.end());
+  }
+  if (right_corners && !to_confirm.empty()) {
+    // The candidates that pass the stereo checks together with the corners kept.
     std::vector<Corner> all = result.left.corners;
-    all.insert(all.end(), at_occlusion_edge.begin(), at_occlusion_edge.end());
+    all.insert(all.end(), to_confirm.begin(), to_confirm.end());
     std::set<std::pair<int, int>> candidates;
-    for (const Corner& c : at_occlusion_edge) candidates.insert({c.i, c.j});
+    for (const Corner& c : to_confirm) candidates.insert({c.i, c.j});
     const std::vector<Corner3d> trial =
         ComputeCorners3d(all, right_corners, capture, calib, options.corners_3d);
     // The depths of the triangulated corners that passed the occlusion test.
@@ -969,7 +1027,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
           ConfirmedByEveryPrediction(c, z_m, options.corners_3d.max_depth_roughness_m))
         confirmed.insert({c.i, c.j});
     const size_t before = result.left.corners.size();
-    for (const Corner& c : at_occlusion_edge)
+    for (const Corner& c : to_confirm)
       if (confirmed.count({c.i, c.j})) result.left.corners.push_back(c);
     if (result.left.corners.size() > before) {
       std::sort(

@@ -87,6 +87,18 @@ struct MeasureOptions {
   /// 2 px beside (9,1)). Measured on the 18 fold_over cases (true and SGBM depth): the hidden
   /// intersections the fit places on a roll's or a flap's outline are all dropped by it.
   double one_sided_clear_px = 0.0;
+  /// A marked corner (beside_flap_edge or one_sided) that fails that test is still kept where the
+  /// cloth ends beside it: at least this fraction of the disc around it, of radius its mean
+  /// distance to its 4-neighbours, has no depth (off the cloth), and the depth map within
+  /// occlusion_window_radius_px has no occlusion step (AtOcclusionEdge). Its squares then end at
+  /// the cloth's own silhouette against the background, with no other part of the cloth in front
+  /// to hide it, and the extrapolation fails only because the cloth turns away there. Measured on
+  /// corner_fold: (19,7) kept, 0.62 px from its truth, 4.8 mm off the straight extrapolation round
+  /// the roll (off-cloth share 0.34). Not (9,0), 0.30 px from its truth: the crease's roll lies
+  /// 22 mm in front 3 px beside it, as the flap does beside fold_over reach34cm's hidden (4,0)
+  /// (share 0.40, 2.1 px from where it projects; without the step test it is kept, a wrong label).
+  /// Through SGBM no corner of the bundled scenes meets it. ≤ 0 disables it.
+  double silhouette_off_cloth_fraction = 0.25;
   /// With the right image, a corner the occlusion test drops is kept where it is triangulated
   /// with the right corner of the same label, passes the 3D stage's stereo checks, and every
   /// prediction of its depth by its triangulated neighbours that passed the occlusion test (the
@@ -98,6 +110,13 @@ struct MeasureOptions {
   /// neighbours. (The 3D stage's own roughness test needs only one prediction to agree: on
   /// rotated it kept (15,23) 11 mm off.)
   bool occlusion_edge_kept_if_triangulated = true;
+  /// With the right image, a rim L junction the detection dropped only because its traced lines
+  /// fit their samples roughly (CornerDrop::kTracedFitRough: a line bent towards the silhouette
+  /// within the samples) is kept at its lines' crossing where it passes the same stereo checks.
+  /// Measured on corner_fold: (17,6), 0.10 px from its truth with samples fitted to 1.08 and
+  /// 1.03 px, the right image's corner 0.38 px from its truth; (18,7), 1.37 px off, has no right
+  /// corner and stays out.
+  bool rough_rim_kept_if_triangulated = true;
   /// Intersections the right image shows and the left does not — a fold the left camera sees
   /// more obliquely than the right, its lines too thin to resolve (bundled rotated scene: columns
   /// 12–13 of the fold 2–5 px apart in the left image, 7–9 px in the right) — are placed in the
@@ -162,8 +181,9 @@ bool AtOcclusionEdge(const cv::Mat& depth, const Vector2d& px, const MeasureOpti
 /// stays where, on every side with its two next corners along the grid found and unmarked (at
 /// least one such side), the depth extrapolated from them holds within occlusion_depth_step_m at
 /// the crossing and the clear distance beyond (depth: CV_32FC1 H×W, metres, NaN or ≤ 0 unknown;
-/// corners in pixels of the same image). Unmarked corners are kept as they are; without a depth map
-/// the marked ones are dropped. Order kept.
+/// corners in pixels of the same image), or where it lies at the cloth's own silhouette
+/// (MeasureOptions::silhouette_off_cloth_fraction). Unmarked corners are kept as they are; without
+/// a depth map the marked ones are dropped. Order kept.
 std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& corners,
                                                     const cv::Mat& depth,
                                                     const MeasureOptions& options);

@@ -962,6 +962,42 @@ TEST(SurfaceTest, KeepsAOneSidedCornerOnlyWhereItsCrossingLiesOnItsOwnSurface) {
   EXPECT_THROW(bad.Check(), InputError);
 }
 
+TEST(SurfaceTest, KeepsAOneSidedCornerAtTheClothsOwnSilhouette) {
+  // The row of the test above, on a sheet that bends away from the camera beyond x = 22 px (12 mm
+  // behind the straight extrapolation at the crossing, x = 32) and ends at x = 33: the background
+  // beyond has no depth. Nothing lies in front of the crossing, so it cannot be hidden.
+  const MeasureOptions o;
+  std::vector<Corner> corners(3);
+  for (int k = 0; k < 3; ++k) {
+    corners[k].i = k;
+    corners[k].j = 2;
+    corners[k].px = Vector2d(12 + 10 * k, 32);
+  }
+  corners[2].one_sided = true;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  auto bent = [=](int x) { return 1.0 + 0.001 * x + (x > 22 ? 0.00012 * (x - 22) * (x - 22) : 0); };
+  auto kept = [&](const cv::Mat& depth, const MeasureOptions& opt) {
+    const std::vector<Corner> out = KeepMarkedCornersOnTheirSurface(corners, depth, opt);
+    return std::any_of(out.begin(), out.end(), [](const Corner& q) { return q.i == 2; });
+  };
+  const cv::Mat silhouette = DepthMap([&](int x, int) { return x <= 32 ? bent(x) : nan; });
+  EXPECT_TRUE(kept(silhouette, o));
+  MeasureOptions off = o;
+  off.silhouette_off_cloth_fraction = 0;
+  EXPECT_FALSE(kept(silhouette, off));
+  // The same bend with the sheet going on beyond (no background): the extrapolation decides.
+  EXPECT_FALSE(kept(DepthMap([&](int x, int) { return bent(x); }), o));
+  // Another part of the cloth 3 cm in front 3 px beside the crossing (above it in the image), as
+  // a flap over a hidden intersection at the sheet's edge: it may hide it, dropped.
+  EXPECT_FALSE(kept(DepthMap([&](int x, int y) {
+                      return x > 32 ? nan : y <= 29 && x >= 26 ? bent(x) - 0.03 : bent(x);
+                    }),
+                    o));
+  MeasureOptions bad;
+  bad.silhouette_off_cloth_fraction = 2;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
 // A rig for the right-to-left transfer: 640×480, f = 1250 px, 12 cm baseline; toed in by 3° with
 // some distortion, or rectified (R = I, no distortion) where the test reasons in disparities.
 StereoCalibration TransferRig(bool rectified) {

@@ -7,6 +7,8 @@
 //   fails is fitted with the traced directions and only the lines' offsets free;
 // - CornerOptions::flap_border_max_rms_px: a T junction on the flap's border beside the crease
 //   (one of its two squares missing) is kept where both its lines fit cleanly.
+// - MeasureOptions::rough_rim_kept_if_triangulated: a rim junction dropped for its lines' rough
+//   samples is kept where the right image confirms it in 3D.
 // Each corner an option adds lies within 0.5 px of the renderer's truth (the template fit's within
 // issue 6's 1 px), with the right label, and every other corner is the same with the option on or
 // off.
@@ -19,6 +21,7 @@
 
 #include "datasets/synth.h"
 #include "measure/grid_detection.h"
+#include "measure/measure_capture.h"
 #include "sim/scene.h"
 #include "testing/test_utils.h"
 
@@ -91,6 +94,45 @@ TEST(MeasureRimJunctions, TheTemplateFitAddsTheFlapsBorderCornersWithinOnePixel)
   EXPECT_GE(CornersAddedOnCornerFold([](CornerOptions* c) { c->template_fit.enabled = false; },
                                      true, 1.0),
             4);
+}
+
+TEST(MeasureRimJunctions, TheRightImageConfirmsARoughRimJunction) {
+  const sim::Scene scene = sim::LoadScene(
+      (drapelab::testing::SourceDir() / "datasets" / "scenes" / "corner_fold.json").string());
+  datasets::SynthOptions o;
+  o.seed = 1;
+  const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, o);
+  const auto& r = synth.render;
+  capture::Capture cap;
+  cap.color = r.left;
+  cap.mask = r.mask_left;
+  cap.depth = r.depth_left;
+  MeasureOptions on, off;
+  off.rough_rim_kept_if_triangulated = false;
+  const MeasureResult with = MeasureCapture(cap, synth.pattern.grid, r.right, &r.calibration, on);
+  const MeasureResult without =
+      MeasureCapture(cap, synth.pattern.grid, r.right, &r.calibration, off);
+  std::map<std::pair<int, int>, Vector3d> before;
+  for (const Corner3d& c : without.corners) before[{c.i, c.j}] = c.xyz_m;
+  const auto& t = r.corners;
+  int added = 0;
+  for (const Corner3d& c : with.corners) {
+    if (before.erase({c.i, c.j})) continue;
+    ++added;
+    const int k = c.i + synth.pattern.grid.num_u * c.j;
+    EXPECT_TRUE(t.visible_left(k)) << "(" << c.i << "," << c.j << ")";
+    const double e_px = (t.px_left.row(k).transpose() - c.px_left).norm();
+    const double e_mm = (t.xyz.row(k).transpose() - c.xyz_m).norm() * 1e3;
+    EXPECT_LE(e_px, 0.5) << "(" << c.i << "," << c.j << ")";
+    // Issue 6's 3D target for the whole mesh is an RMS of 1.5 mm.
+    EXPECT_LE(e_mm, 1.5) << "(" << c.i << "," << c.j << ")";
+    EXPECT_EQ(c.source, CornerSource::kStereo);
+    std::cout << "added (" << c.i << "," << c.j << "): " << e_px << " px, " << e_mm
+              << " mm from its truth\n";
+  }
+  EXPECT_TRUE(before.empty()) << before.size() << " corners lost with the option on";
+  // Measured: (17,6), 0.10 px and 0.26 mm from its truth.
+  EXPECT_GE(added, 1);
 }
 
 }  // namespace
