@@ -759,6 +759,33 @@ bool AtOwnSilhouette(const Corner& c, const std::map<std::pair<int, int>, const 
     }
   return num > 0 && off >= min_fraction * num;
 }
+
+// True where, from each 4-neighbour of c in `at` (at least one), the depth along the straight
+// line to c's crossing, sampled every pixel (DepthNear), is known and steps by at most step_m
+// between samples.
+bool ContinuousFromEveryNeighbour(const Corner& c,
+                                  const std::map<std::pair<int, int>, const Corner*>& at,
+                                  const cv::Mat& depth, double step_m) {
+  int sides = 0;
+  for (const auto& [di, dj] :
+       {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
+    const auto it = at.find({c.i + di, c.j + dj});
+    if (it == at.end()) continue;
+    const Vector2d from = it->second->px;
+    const double length = (c.px - from).norm();
+    if (!(length >= 1)) return false;
+    const int n = static_cast<int>(std::ceil(length));
+    double z_prev = DepthNear(depth, from);
+    for (int k = 1; k <= n; ++k) {
+      const double z = DepthNear(depth, from + (c.px - from) * (static_cast<double>(k) / n));
+      if (!std::isfinite(z_prev) || !std::isfinite(z) || std::abs(z - z_prev) > step_m)
+        return false;
+      z_prev = z;
+    }
+    ++sides;
+  }
+  return sides > 0;
+}
 }  // namespace
 
 std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& corners,
@@ -804,7 +831,7 @@ std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& c
     }
     if (options.silhouette_off_cloth_fraction > 0 &&
         AtOwnSilhouette(c, at, depth, options.silhouette_off_cloth_fraction) &&
-        !AtOcclusionEdgeWithin(depth, c.px, options.occlusion_window_radius_px, options))
+        ContinuousFromEveryNeighbour(c, at, depth, step_m))
       kept.push_back(c);
   }
   return kept;
@@ -1021,11 +1048,23 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     for (const Corner3d& c : trial)
       if (c.source == CornerSource::kStereo && !candidates.count({c.i, c.j}))
         z_m[{c.i, c.j}] = c.xyz_m.z();
+    // A rough rim junction's left position is the uncertain one: off along the epipolar line it
+    // triangulates with the right corner fine, at the wrong depth. The depth map at its left pixel
+    // must agree too, within the occlusion step.
+    std::set<std::pair<int, int>> rough_rims;
+    for (const Corner& c : to_confirm)
+      if (c.rim_traced) rough_rims.insert({c.i, c.j});
     std::set<std::pair<int, int>> confirmed;
-    for (const Corner3d& c : trial)
-      if (c.source == CornerSource::kStereo && candidates.count({c.i, c.j}) &&
-          ConfirmedByEveryPrediction(c, z_m, options.corners_3d.max_depth_roughness_m))
-        confirmed.insert({c.i, c.j});
+    for (const Corner3d& c : trial) {
+      if (c.source != CornerSource::kStereo || !candidates.count({c.i, c.j}) ||
+          !ConfirmedByEveryPrediction(c, z_m, options.corners_3d.max_depth_roughness_m))
+        continue;
+      if (rough_rims.count({c.i, c.j}) &&
+          !(std::abs(DepthNear(capture.depth, c.px_left) - c.xyz_m.z()) <=
+            options.occlusion_depth_step_m))
+        continue;
+      confirmed.insert({c.i, c.j});
+    }
     const size_t before = result.left.corners.size();
     for (const Corner& c : to_confirm)
       if (confirmed.count({c.i, c.j})) result.left.corners.push_back(c);

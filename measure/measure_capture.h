@@ -88,16 +88,19 @@ struct MeasureOptions {
   /// intersections the fit places on a roll's or a flap's outline are all dropped by it.
   double one_sided_clear_px = 0.0;
   /// A marked corner (beside_flap_edge or one_sided) that fails that test is still kept where the
-  /// cloth ends beside it: at least this fraction of the disc around it, of radius its mean
-  /// distance to its 4-neighbours, has no depth (off the cloth), and the depth map within
-  /// occlusion_window_radius_px has no occlusion step (AtOcclusionEdge). Its squares then end at
-  /// the cloth's own silhouette against the background, with no other part of the cloth in front
-  /// to hide it, and the extrapolation fails only because the cloth turns away there. Measured on
-  /// corner_fold: (19,7) kept, 0.62 px from its truth, 4.8 mm off the straight extrapolation round
-  /// the roll (off-cloth share 0.34). Not (9,0), 0.30 px from its truth: the crease's roll lies
-  /// 22 mm in front 3 px beside it, as the flap does beside fold_over reach34cm's hidden (4,0)
-  /// (share 0.40, 2.1 px from where it projects; without the step test it is kept, a wrong label).
-  /// Through SGBM no corner of the bundled scenes meets it. ≤ 0 disables it.
+  /// cloth ends beside it and nothing lies between it and its neighbours: at least this fraction
+  /// of the disc around it, of radius its mean distance to its 4-neighbours, has no depth (off the
+  /// cloth), and from every 4-neighbour to the crossing the depth along the straight line, pixel
+  /// by pixel, is known and steps by no more than occlusion_depth_step_m. Its squares then end at
+  /// the cloth's own silhouette against the background, and the extrapolation fails only because
+  /// the cloth turns away there. Measured on corner_fold: (19,7), 0.62 px from its truth, 4.8 mm
+  /// off the straight extrapolation round the roll (off-cloth share 0.34), and (9,0), 0.30 px,
+  /// 7.4 mm off it at the crease's tip (0.39; the roll lies 22 mm in front 3 px beside it, not
+  /// between it and its neighbours). fold_over reach34cm's hidden (4,0), 2.1 px from where it
+  /// projects at the sheet's bottom edge (0.40), is dropped: its crossing lies on the flap, 8 mm in
+  /// front of the sheet from 4 px before it. Through SGBM it adds no corner on corner_fold,
+  /// rotated and the 18 folds of tests/measure/fold_over (their corners are unchanged). ≤ 0
+  /// disables it.
   double silhouette_off_cloth_fraction = 0.25;
   /// With the right image, a corner the occlusion test drops is kept where it is triangulated
   /// with the right corner of the same label, passes the 3D stage's stereo checks, and every
@@ -112,10 +115,14 @@ struct MeasureOptions {
   bool occlusion_edge_kept_if_triangulated = true;
   /// With the right image, a rim L junction the detection dropped only because its traced lines
   /// fit their samples roughly (CornerDrop::kTracedFitRough: a line bent towards the silhouette
-  /// within the samples) is kept at its lines' crossing where it passes the same stereo checks.
-  /// Measured on corner_fold: (17,6), 0.10 px from its truth with samples fitted to 1.08 and
-  /// 1.03 px, the right image's corner 0.38 px from its truth; (18,7), 1.37 px off, has no right
-  /// corner and stays out.
+  /// within the samples) is kept at its lines' crossing where it passes the same stereo checks and
+  /// its stereo depth agrees within occlusion_depth_step_m with the depth map at its left pixel
+  /// (its left position is the uncertain one: off along the epipolar line it still triangulates
+  /// with the right corner, at the wrong depth). Measured on corner_fold: (17,6), 0.10 px and
+  /// 0.26 mm from its truth with samples fitted to 1.08 and 1.03 px, the right corner 0.38 px
+  /// from its truth; (18,7), 1.37 px off, has no right corner and stays out. Rendered with other
+  /// noise seeds (2–5) (17,6) is kept 0.45 and 1.20 px from its truth and left out twice (with
+  /// seed 5 its fit lies 1.24 px off, 7.4 mm in depth, and only the depth map's check drops it).
   bool rough_rim_kept_if_triangulated = true;
   /// Intersections the right image shows and the left does not — a fold the left camera sees
   /// more obliquely than the right, its lines too thin to resolve (bundled rotated scene: columns

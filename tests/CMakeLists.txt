@@ -13,9 +13,8 @@ target_compile_definitions(drapelab_testing PUBLIC
 # Tests that assert a target the code does not meet yet. They stay registered and runnable
 # (`ctest -L known_failure`), carry the label "known_failure", and scripts/test.sh (CI) leaves
 # them out and lists them. Each names the open issue that tracks it.
-set(DRAPELAB_KNOWN_FAILURES
-  measure/bundled_scenes_found_slow  # issue 6: corner_fold (a flap folded over the front since session 7) 460/473 found (session 15; target 98 %: 464), missed on the crease's roll (7 seen nearly edge-on) and at its tip; its other targets are met (bundled_scenes_slow)
-)
+# None since session 20 (issue 6's corner_fold reached 464/473 found).
+set(DRAPELAB_KNOWN_FAILURES)
 
 set(DRAPELAB_ALL_LIBS drapelab::datasets drapelab::fit drapelab::measure drapelab::capture
     drapelab::sim drapelab::core)

@@ -987,12 +987,18 @@ TEST(SurfaceTest, KeepsAOneSidedCornerAtTheClothsOwnSilhouette) {
   EXPECT_FALSE(kept(silhouette, off));
   // The same bend with the sheet going on beyond (no background): the extrapolation decides.
   EXPECT_FALSE(kept(DepthMap([&](int x, int) { return bent(x); }), o));
-  // Another part of the cloth 3 cm in front 3 px beside the crossing (above it in the image), as
-  // a flap over a hidden intersection at the sheet's edge: it may hide it, dropped.
-  EXPECT_FALSE(kept(DepthMap([&](int x, int y) {
-                      return x > 32 ? nan : y <= 29 && x >= 26 ? bent(x) - 0.03 : bent(x);
-                    }),
-                    o));
+  // Another part of the cloth 3 cm in front from 4 px before the crossing on, as a flap over a
+  // hidden intersection at the sheet's edge (fold_over reach34cm's (4,0)): the depth steps on the
+  // way from the neighbour, and it is dropped. Beside the crossing only (bundled corner_fold's
+  // (9,0), the crease's roll 3 px to its side), it cannot hide it: kept.
+  EXPECT_FALSE(kept(
+      DepthMap([&](int x, int) { return x > 32    ? nan
+                                        : x >= 28 ? bent(x) - 0.03
+                                                  : bent(x); }), o));
+  EXPECT_TRUE(kept(DepthMap([&](int x, int y) {
+                     return x > 32 ? nan : y <= 29 && x >= 26 ? bent(x) - 0.03 : bent(x);
+                   }),
+                   o));
   MeasureOptions bad;
   bad.silhouette_off_cloth_fraction = 2;
   EXPECT_THROW(bad.Check(), InputError);

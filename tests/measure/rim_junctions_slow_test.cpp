@@ -96,11 +96,14 @@ TEST(MeasureRimJunctions, TheTemplateFitAddsTheFlapsBorderCornersWithinOnePixel)
             4);
 }
 
-TEST(MeasureRimJunctions, TheRightImageConfirmsARoughRimJunction) {
+// MeasureCapture on corner_fold rendered with noise seed `seed`, with and without
+// MeasureOptions::rough_rim_kept_if_triangulated: how many corners the option adds, each checked
+// against its truth (0.5 px, and issue 6's 3D RMS target of 1.5 mm as a bound per corner).
+int RoughRimsConfirmedOnCornerFold(int seed) {
   const sim::Scene scene = sim::LoadScene(
       (drapelab::testing::SourceDir() / "datasets" / "scenes" / "corner_fold.json").string());
   datasets::SynthOptions o;
-  o.seed = 1;
+  o.seed = seed;
   const datasets::SynthResult synth = datasets::SynthesizeDrape(scene, o);
   const auto& r = synth.render;
   capture::Capture cap;
@@ -123,16 +126,23 @@ TEST(MeasureRimJunctions, TheRightImageConfirmsARoughRimJunction) {
     EXPECT_TRUE(t.visible_left(k)) << "(" << c.i << "," << c.j << ")";
     const double e_px = (t.px_left.row(k).transpose() - c.px_left).norm();
     const double e_mm = (t.xyz.row(k).transpose() - c.xyz_m).norm() * 1e3;
-    EXPECT_LE(e_px, 0.5) << "(" << c.i << "," << c.j << ")";
-    // Issue 6's 3D target for the whole mesh is an RMS of 1.5 mm.
-    EXPECT_LE(e_mm, 1.5) << "(" << c.i << "," << c.j << ")";
+    EXPECT_LE(e_px, 0.5) << "(" << c.i << "," << c.j << "), seed " << seed;
+    EXPECT_LE(e_mm, 1.5) << "(" << c.i << "," << c.j << "), seed " << seed;
     EXPECT_EQ(c.source, CornerSource::kStereo);
-    std::cout << "added (" << c.i << "," << c.j << "): " << e_px << " px, " << e_mm
-              << " mm from its truth\n";
+    std::cout << "seed " << seed << ": added (" << c.i << "," << c.j << "): " << e_px << " px, "
+              << e_mm << " mm from its truth\n";
   }
   EXPECT_TRUE(before.empty()) << before.size() << " corners lost with the option on";
+  return added;
+}
+
+TEST(MeasureRimJunctions, TheRightImageConfirmsARoughRimJunction) {
   // Measured: (17,6), 0.10 px and 0.26 mm from its truth.
-  EXPECT_GE(added, 1);
+  EXPECT_GE(RoughRimsConfirmedOnCornerFold(1), 1);
+  // With noise seed 5 its rough fit lands 1.2 px off along the epipolar line: it triangulates
+  // with the right corner (0.02 px reprojected) and agrees with its neighbours, 7.4 mm off its
+  // truth; the depth map at its left pixel does not agree, and it is left out.
+  RoughRimsConfirmedOnCornerFold(5);
 }
 
 }  // namespace

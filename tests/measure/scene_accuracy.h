@@ -27,11 +27,7 @@
 
 namespace drapelab::measure::testing_scenes {
 
-/// Which of the issue's targets to assert (all are measured and printed).
-enum class Targets { kAll, kAllButFound, kFoundOnly };
-
-inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
-                                      Targets targets = Targets::kAll) {
+inline void ExpectIssueTargetsOnScene(const std::string& scene_name) {
   const sim::Scene scene = sim::LoadScene(
       (drapelab::testing::SourceDir() / "datasets" / "scenes" / (scene_name + ".json")).string());
   datasets::SynthOptions o;
@@ -251,10 +247,7 @@ inline void ExpectIssueTargetsOnScene(const std::string& scene_name,
             << rms_3d * 1e3 << " mm over " << n3d << "; " << m.corners_3d_summary.num_right_only
             << " seen only in the right image\n";
   EXPECT_GT(visible, 0);
-  if (targets != Targets::kAllButFound) {
-    EXPECT_GE(found_visible, 0.98 * visible);
-  }
-  if (targets == Targets::kFoundOnly) return;
+  EXPECT_GE(found_visible, 0.98 * visible);
   EXPECT_GE(within_1px, 0.995 * n);
   EXPECT_EQ(wrong_label, 0);
   EXPECT_LE(rms_px, 0.3);
