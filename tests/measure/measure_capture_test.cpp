@@ -917,11 +917,9 @@ TEST(NeighbourCheck, DropsTheCornerOneLineOffAndNothingElse) {
   EXPECT_THROW(bad.Check(), InputError);
 }
 
-TEST(SurfaceTest, KeepsAOneSidedCornerOnlyWhereItsCrossingLiesOnItsOwnSurface) {
-  // A row of corners (i, 2) at x = 12, 22, 32 px on a plane tilted 1 mm per pixel; the last one,
-  // (2,2), placed one-sided by the template fit (its squares on the left only). An occluder 3 cm
-  // in front from column `x_occ` on.
-  const MeasureOptions o;  // one_sided_clear_px 0, flap_edge_clear_px 2
+// A row of corners (i, 2) at x = 12, 22, 32 px; the last one, (2,2), placed one-sided by the
+// template fit (its squares on the left only).
+std::vector<Corner> RowEndingOneSided() {
   std::vector<Corner> corners(3);
   for (int k = 0; k < 3; ++k) {
     corners[k].i = k;
@@ -929,6 +927,13 @@ TEST(SurfaceTest, KeepsAOneSidedCornerOnlyWhereItsCrossingLiesOnItsOwnSurface) {
     corners[k].px = Vector2d(12 + 10 * k, 32);
   }
   corners[2].one_sided = true;
+  return corners;
+}
+
+TEST(SurfaceTest, KeepsAOneSidedCornerOnlyWhereItsCrossingLiesOnItsOwnSurface) {
+  // The row on a plane tilted 1 mm per pixel, an occluder 3 cm in front from column `x_occ` on.
+  const MeasureOptions o;  // one_sided_clear_px 0, flap_edge_clear_px 2
+  std::vector<Corner> corners = RowEndingOneSided();
   auto depth_with_occluder_from = [](int x_occ) {
     return DepthMap([=](int x, int) { return x < x_occ ? 1.0 + 0.001 * x : 0.97; });
   };
@@ -967,13 +972,7 @@ TEST(SurfaceTest, KeepsAOneSidedCornerAtTheClothsOwnSilhouette) {
   // behind the straight extrapolation at the crossing, x = 32) and ends at x = 33: the background
   // beyond has no depth. Nothing lies in front of the crossing, so it cannot be hidden.
   const MeasureOptions o;
-  std::vector<Corner> corners(3);
-  for (int k = 0; k < 3; ++k) {
-    corners[k].i = k;
-    corners[k].j = 2;
-    corners[k].px = Vector2d(12 + 10 * k, 32);
-  }
-  corners[2].one_sided = true;
+  std::vector<Corner> corners = RowEndingOneSided();
   const double nan = std::numeric_limits<double>::quiet_NaN();
   auto bent = [=](int x) { return 1.0 + 0.001 * x + (x > 22 ? 0.00012 * (x - 22) * (x - 22) : 0); };
   auto kept = [&](const cv::Mat& depth, const MeasureOptions& opt) {
