@@ -747,7 +747,6 @@ bool TracedCrossing(const cv::Mat& f, const cv::Mat& cloth, const Vector2d& a0, 
   };
   cut_at_turn(&pa, da);
   cut_at_turn(&pb, db);
-
   if (pa.size() < 4 || pb.size() < 4) return false;
   // p + t r = q + u s.
   auto cross = [](const Vector2d& p, const Vector2d& r, const Vector2d& q, const Vector2d& s,

@@ -719,21 +719,6 @@ double DepthNear(const cv::Mat& depth, const Vector2d& px) {
   return z[z.size() / 2];
 }
 
-}  // namespace
-
-// Corners beside a flap's free edge (Corner::beside_flap_edge) lie on their own part's surface, and
-// so does the cloth just beyond them towards the edge (their arms there); one-sided template
-// corners (Corner::one_sided) the same, with one_sided_clear_px for the distance beyond. On each
-// side where the two corners next to it are found and not beside the edge themselves (z₁ one step
-// in, z₂ two), the depth extrapolated along the grid, 2 z₁ − z₂ at the crossing and on along the
-// same slope outwards, must hold within step_m at the crossing and flap_edge_clear_px beyond it
-// (pixels, in the direction away from z₁). Found otherwise: where the flap's border line runs over
-// a hidden line of the sheet (a fold along the grid's diagonal lays the flap's lines onto the
-// sheet's, and a half-pitch margin puts its border line on one), the sheet's intersection hidden
-// under the flap, on the flap two roll radii in front; and the sheet's intersection the flap's edge
-// just covers, placed 1–1.3 px off (measured on the exact folds, tests/measure/fold_over). Neither
-// kind is a reference for the other corners' extrapolation.
-namespace {
 // True where at least `min_fraction` of the disc around corner c, of radius its mean distance to
 // its 4-neighbours in `at`, has no depth (off the cloth, or outside the image).
 bool AtOwnSilhouette(const Corner& c, const std::map<std::pair<int, int>, const Corner*>& at,
@@ -787,6 +772,19 @@ bool ContinuousFromEveryNeighbour(const Corner& c,
   return sides > 0;
 }
 }  // namespace
+
+// Corners beside a flap's free edge (Corner::beside_flap_edge) lie on their own part's surface, and
+// so does the cloth just beyond them towards the edge (their arms there); one-sided template
+// corners (Corner::one_sided) the same, with one_sided_clear_px for the distance beyond. On each
+// side where the two corners next to it are found and not beside the edge themselves (z₁ one step
+// in, z₂ two), the depth extrapolated along the grid, 2 z₁ − z₂ at the crossing and on along the
+// same slope outwards, must hold within step_m at the crossing and flap_edge_clear_px beyond it
+// (pixels, in the direction away from z₁). Found otherwise: where the flap's border line runs over
+// a hidden line of the sheet (a fold along the grid's diagonal lays the flap's lines onto the
+// sheet's, and a half-pitch margin puts its border line on one), the sheet's intersection hidden
+// under the flap, on the flap two roll radii in front; and the sheet's intersection the flap's edge
+// just covers, placed 1–1.3 px off (measured on the exact folds, tests/measure/fold_over). Neither
+// kind is a reference for the other corners' extrapolation.
 
 std::vector<Corner> KeepMarkedCornersOnTheirSurface(const std::vector<Corner>& corners,
                                                     const cv::Mat& depth,
@@ -1018,6 +1016,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
   // Corners the stereo checks can still confirm: those at an occlusion edge, and the rim junctions
   // the detection dropped for their lines' rough samples only, where their lines crossed.
   std::vector<Corner> to_confirm;
+  std::set<std::pair<int, int>> rough_rims;  // the latter's labels
   if (options.occlusion_edge_kept_if_triangulated)
     to_confirm.insert(to_confirm.end(), at_occlusion_edge.begin(), at_occlusion_edge.end());
   if (right_corners && options.rough_rim_kept_if_triangulated) {
@@ -1033,6 +1032,7 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
         rough.push_back(c);
       }
     if (options.overrides) ApplyLabelOverrides(*options.overrides, grid, &rough);
+    for (const Corner& c : rough) rough_rims.insert({c.i, c.j});
     to_confirm.insert(to_confirm.end(), rough.begin(), rough.end());
   }
   if (right_corners && !to_confirm.empty()) {
@@ -1051,9 +1051,6 @@ MeasureResult MeasureCapture(const capture::Capture& capture, const GridSpec& gr
     // A rough rim junction's left position is the uncertain one: off along the epipolar line it
     // triangulates with the right corner fine, at the wrong depth. The depth map at its left pixel
     // must agree too, within the occlusion step.
-    std::set<std::pair<int, int>> rough_rims;
-    for (const Corner& c : to_confirm)
-      if (c.rim_traced) rough_rims.insert({c.i, c.j});
     std::set<std::pair<int, int>> confirmed;
     for (const Corner3d& c : trial) {
       if (c.source != CornerSource::kStereo || !candidates.count({c.i, c.j}) ||
