@@ -40,6 +40,16 @@ const SynthResult& QuickResult() {
   return result;
 }
 
+// The InputError ParsePattern gives for `json` (a pattern object read from s.json), or "no error".
+std::string PatternMessage(const std::string& json) {
+  try {
+    ParsePattern(json, sim::ClothSpec{}, "s.json");
+  } catch (const InputError& e) {
+    return std::string(e.what());
+  }
+  return std::string("no error");
+}
+
 TEST(SynthPattern, DefaultsAreTheSeedTeaTowelFillingTheCloth) {
   const Pattern p = ParsePattern("", sim::ClothSpec{});
   EXPECT_EQ(p.type, PatternType::kTeaTowel);
@@ -61,14 +71,7 @@ TEST(SynthPattern, KeysAreParsedAndUnknownOrBadKeysAreErrors) {
   EXPECT_NEAR(p.grid.origin_uv_m.y(), 0.06, 1e-12);
   EXPECT_NEAR(p.dark_bgr[0], 0.3, 1e-12);  // RGB in the file, BGR inside
   EXPECT_EQ(p.fluff.seed, 4u);
-  auto message = [](const std::string& json) {
-    try {
-      ParsePattern(json, sim::ClothSpec{}, "s.json");
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
+  const auto message = PatternMessage;
   EXPECT_NE(message(R"({"pitch": 0.02})").find("pattern.pitch: unknown key"), std::string::npos);
   EXPECT_NE(message(R"({"type": "plaid"})").find("plaid"), std::string::npos);
   EXPECT_NE(message(R"({"grid": [21]})").find("pattern.grid"), std::string::npos);
@@ -262,14 +265,7 @@ TEST(SynthScenes, BundledScenesParse) {
 
 TEST(SynthPattern, AGridTooLargeToRenderIsRefusedNamingTheKey) {
   // [100000, 100000] overflowed num_u·num_v and synth was killed by the OOM killer.
-  auto message = [](const std::string& json) {
-    try {
-      ParsePattern(json, sim::ClothSpec{}, "s.json");
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
+  const auto message = PatternMessage;
   const std::string huge = message(R"({"grid": [100000, 100000]})");
   EXPECT_NE(huge.find("s.json: pattern.grid: a 100000 × 100000 grid has 1e+10 intersections, "
                       "more than the 4000000"),
